@@ -2,7 +2,7 @@
 """Print the AVR code size of every Uno role (and controller variant) of the thesis design.
 
 Builds the generated projects with Debian's avr-gcc against the real Arduino AVR core
-(wncs.toolchain) and prints flash / SRAM from avr-size, in bytes and as a share of the
+(wncs.firmware.toolchain) and prints flash / SRAM from avr-size, in bytes and as a share of the
 ATmega328P (32256 bytes of flash after the bootloader, 2048 bytes of SRAM). With simavr
 installed it also prints the cycle cost of one controller step (see bench_cycles.py).
 
@@ -13,9 +13,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wncs import golden
-from wncs.codegen import generate
-from wncs.toolchain import UNO_FLASH_BYTES, UNO_SRAM_BYTES, build_avr_project
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import goldens as golden  # noqa: E402  (the golden tool lives with the tests)
+from wncs.firmware.codegen import generate
+from wncs.firmware.toolchain import UNO_FLASH_BYTES, UNO_SRAM_BYTES, build_avr_project
 
 
 def main() -> int:

@@ -17,9 +17,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wncs import golden
-from wncs.codegen import GenOptions, generate
-from wncs.toolchain import build_avr_project
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import goldens as golden  # noqa: E402  (the golden tool lives with the tests)
+from wncs.firmware.codegen import GenOptions, generate
+from wncs.firmware.toolchain import build_avr_project
 
 SKETCH = r"""
 #include <Arduino.h>

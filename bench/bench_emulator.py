@@ -2,7 +2,7 @@
 
 Prints, in one run:
 
-1. emulated seconds per wall second of one closed loop in :mod:`wncs.emulator`
+1. emulated seconds per wall second of one closed loop in :mod:`wncs.sim.emulator`
    (the generated C controller and plant nodes over the relay network,
    adaptive Smith with DFR), best of ``--repeat`` runs;
 2. the same figure for :func:`control.forced_response` on the linear loop
@@ -39,9 +39,9 @@ def bench_emulator(duration: float, repeat: int, scenario: str = "adaptive-dfr-r
     ``simulate()`` renders the node sources and finds the cached build on every call; the emulator
     records the event loop's own wall time in ``meta["wall_run_s"]``.
     """
-    from wncs import scenarios
-    from wncs.design import load_design
-    from wncs.emulator import simulate
+    from wncs.sim import scenarios
+    from wncs.design.pipeline import load_design
+    from wncs.sim.emulator import simulate
 
     design = load_design(None)
     profile = scenarios.step_profile(period=duration / 4)
@@ -60,8 +60,8 @@ def bench_forced_response(duration: float, repeat: int, rtt: float = 0.28) -> tu
     """(best wall time s, emulated s per wall s) of control.forced_response on the linear delayed loop."""
     import control
 
-    from wncs import scenarios
-    from wncs.design import load_design
+    from wncs.sim import scenarios
+    from wncs.design.pipeline import load_design
 
     d = load_design(None)
     ts = d["ts"]

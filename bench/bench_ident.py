@@ -2,7 +2,7 @@
 """Wall time of identifying 2500 samples (the thesis's identification set, 2.4.5).
 
 Simulates thesis-like data (G(s) = 4.159/(s + 3.888), encoder and PWM quantisation, noise) and
-times wncs.ident.tfest for the 1st- and 2nd-order models and ARX(1,1,1) least squares, best of
+times wncs.design.ident.tfest for the 1st- and 2nd-order models and ARX(1,1,1) least squares, best of
 5 runs each. Goal (issue): under a second for 2500 samples.
 
     python bench/bench_ident.py
@@ -11,8 +11,8 @@ times wncs.ident.tfest for the 1st- and 2nd-order models and ARX(1,1,1) least sq
 import sys
 import time
 
-from wncs.ident import arx, make_data, tfest
-from wncs.plant import thesis_like_datasets
+from wncs.design.ident import arx, make_data, tfest
+from wncs.sim.plant import thesis_like_datasets
 
 
 def best(fn, n=5):

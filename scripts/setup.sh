@@ -26,6 +26,6 @@ PY="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip >/dev/null
+.venv/bin/python -m pip install -q --upgrade pip "setuptools>=77" wheel >/dev/null
 .venv/bin/python -m pip install -q -e ".[test]"
 echo "setup: ok (activate with: source .venv/bin/activate)"

@@ -9,7 +9,7 @@ import control
 import pytest
 
 from conftest import assert_one_line_error
-from wncs import stability as st
+from wncs.design import stability as st
 
 TABLE_5_1_DELAYS = [0.0, 0.04, 0.12, 0.18, 0.24, 0.3, 0.4, 0.6, 1.0, 2.0]
 

@@ -16,7 +16,7 @@ KEYS = ("iae", "ise", "overshoot_percent", "settling_time_s", "steady_state_erro
 def test_list_names_every_scenario(run_cli):
     res = run_cli("simulate", "--list")
     assert res.rc == 0, res.stderr
-    from wncs import scenarios
+    from wncs.sim import scenarios
 
     for s in scenarios.list_scenarios():
         assert s.name in res.stdout

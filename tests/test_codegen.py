@@ -2,7 +2,7 @@
 
 Golden files (tests/golden/<variant>/*.golden) are the projects rendered for the
 built-in thesis design; a stale committed file fails here. Regenerate after an
-intended change with ``python -m wncs.golden`` (or WNCS_REGEN_GOLDEN=1).
+intended change with ``python tests/goldens.py`` (or WNCS_REGEN_GOLDEN=1).
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import subprocess
 import pytest
 
 from conftest import ROOT, assert_one_line_error
-from wncs import golden
-from wncs.codegen import GenOptions, generate
-from wncs.toolchain import UNO_FLASH_BYTES, UNO_SRAM_BYTES, build_avr_project, compile_arm_sources, toolchain_available
+import goldens as golden
+from wncs.firmware.codegen import GenOptions, generate
+from wncs.firmware.toolchain import UNO_FLASH_BYTES, UNO_SRAM_BYTES, build_avr_project, compile_arm_sources, toolchain_available
 
 REGEN = os.environ.get("WNCS_REGEN_GOLDEN") == "1"
 
@@ -54,10 +54,10 @@ def test_golden_project_is_current(name, rendered):
     files = golden.golden_files(rendered[name])
     gdir = golden.GOLDEN_DIR / name
     stored = {str(p.relative_to(gdir))[: -len(golden.SUFFIX)] for p in gdir.rglob("*" + golden.SUFFIX)}
-    assert stored == set(files), f"golden file set of {name} is stale: run python -m wncs.golden"
+    assert stored == set(files), f"golden file set of {name} is stale: run python tests/goldens.py"
     for rel, text in files.items():
         want = (gdir / (rel + golden.SUFFIX)).read_text(encoding="utf-8")
-        assert text == want, f"{name}/{rel} differs from its golden file: run python -m wncs.golden if intended"
+        assert text == want, f"{name}/{rel} differs from its golden file: run python tests/goldens.py if intended"
 
 
 def test_runtime_copies_and_protocol_header_are_current(rendered):
@@ -214,8 +214,8 @@ def test_a_board_with_finer_pwm_scales_gains_limits_and_model(monkeypatch, desig
     the predictor's model input gain / 4095/255 (both shipped boards drive 8-bit PWM today)."""
     import copy
 
-    from wncs import codegen
-    from wncs.boards import Board, load_board
+    from wncs.firmware import codegen
+    from wncs.firmware.boards import Board, load_board
 
     due = load_board("due")
     data = copy.deepcopy(due.data)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from wncs.config import load_config
+from wncs.design.config import load_config
 from wncs.errors import WncsError
 
 

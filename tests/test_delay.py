@@ -1,4 +1,4 @@
-"""wncs.delay: Table 4.2 series, Tustin closed forms (eq. 4.12, 4.19, 4.20) and Table 4.3 ISE."""
+"""wncs.design.delay: Table 4.2 series, Tustin closed forms (eq. 4.12, 4.19, 4.20) and Table 4.3 ISE."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from scipy.integrate import simpson
 
-from wncs import delay
+from wncs.design import delay
 from wncs.errors import WncsError
-from wncs.thesis import THESIS_TABLE_4_3, THESIS_TABLE_4_3_RANKING
+from wncs.design.thesis import THESIS_TABLE_4_3, THESIS_TABLE_4_3_RANKING
 
 TAUS = (0.0, 0.001, 0.013, 0.02, 0.04, 0.06, 0.08, 0.12, 0.24, 0.3, 1.0, 2.7)
 TSS = (0.02, 0.01, 0.005)
 
-THESIS_TABLE_43 = THESIS_TABLE_4_3  # the thesis's printed values (wncs.thesis)
+THESIS_TABLE_43 = THESIS_TABLE_4_3  # the thesis's printed values (wncs.design.thesis)
 THESIS_RANKING = list(THESIS_TABLE_4_3_RANKING)
 
 

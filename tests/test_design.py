@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_line_error
-from wncs.config import load_config
-from wncs.design import build_design, load_design, validate_design
+from wncs.design.config import load_config
+from wncs.design.pipeline import build_design, load_design, validate_design
 from wncs.errors import WncsError
 
 
@@ -40,7 +40,7 @@ def test_design_gains_and_margins(thesis):
     c = thesis["controller"]
     assert (c["kp"], c["ki"], c["ki_ts"]) == (1.69, 7.44, pytest.approx(0.1488))
     a = c["achieved"]
-    # wncs.pi's own tests check these against control.stability_margins; here: they are carried over
+    # wncs.design.pi's own tests check these against control.stability_margins; here: they are carried over
     assert a["phase_margin_deg"] == pytest.approx(83.76, abs=0.05)
     assert a["crossover_rad_s"] == pytest.approx(7.478, abs=0.005)
     assert a["rise_time_s"] == pytest.approx(0.256, abs=0.005)
@@ -49,7 +49,7 @@ def test_design_gains_and_margins(thesis):
 
 
 def test_delay_model_is_the_tustin_dfr_at_the_round_trip(thesis):
-    from wncs.delay import discrete
+    from wncs.design.delay import discrete
 
     num, den = discrete("dfr", 0.08, 0.02)
     assert thesis["delay"]["num"] == pytest.approx(list(num), abs=1e-15)
@@ -61,7 +61,7 @@ def test_design_methods(tmp_path, kind, kp, ki):
     p = tmp_path / "wncs.toml"
     p.write_text(f'[controller]\ndesign = "{kind}"\n')
     d = build_design(load_config(p))
-    # values from wncs.pi's own tests (ZOH model), rounded there to 4 digits
+    # values from wncs.design.pi's own tests (ZOH model), rounded there to 4 digits
     assert d["controller"]["kp"] == pytest.approx(kp, rel=2e-3)
     assert d["controller"]["ki"] == pytest.approx(ki, rel=2e-3)
 

@@ -1,4 +1,4 @@
-"""wncs.discretize: c2d, which_method, and the thesis's eq. 2.43-2.44 (thesis 2.6.1)."""
+"""wncs.design.discretize: c2d, which_method, and the thesis's eq. 2.43-2.44 (thesis 2.6.1)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from wncs.discretize import METHODS, DiscreteTF, as_discrete, c2d, which_method, zoh_expansion
+from wncs.design.discretize import METHODS, DiscreteTF, as_discrete, c2d, which_method, zoh_expansion
 from wncs.errors import WncsError
 
 # thesis eq. 2.26: G(s) = b/(s + a), PWM counts -> rps; Ts = 20 ms (thesis 2.5)

@@ -1,8 +1,8 @@
-"""The host emulator: generated node sources compiled for the host, in closed loop (wncs.emulator).
+"""The host emulator: generated node sources compiled for the host, in closed loop (wncs.sim.emulator).
 
 Every run compiles the *generated* plant/controller/wired sources with the host board layer
 (firmware/host) into a cache under a session temp folder, and checks the C node against the
-float reference (wncs.smith.ReferenceController) run on exactly the same frames and times.
+float reference (wncs.sim.smith.ReferenceController) run on exactly the same frames and times.
 """
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wncs.config import load_config
-from wncs.design import build_design
-from wncs.emulator import FastMotor, Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
+from wncs.design.config import load_config
+from wncs.design.pipeline import build_design
+from wncs.sim.emulator import FastMotor, Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
 from wncs.errors import WncsError
-from wncs.plant import Motor
+from wncs.sim.plant import Motor
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
@@ -37,7 +37,7 @@ def _sim(design, build_dir, **kw):
 
 
 def test_fast_motor_matches_plant_motor():
-    """FastMotor (closed-form modal ZOH) = wncs.plant.Motor (expm ZOH) for integer duties, any dt.
+    """FastMotor (closed-form modal ZOH) = wncs.sim.plant.Motor (expm ZOH) for integer duties, any dt.
 
     Tolerance 1e-9 rps / 1e-9 rev: both exact, differing only by float round-off over 200 steps.
     """

@@ -1,4 +1,4 @@
-"""wncs.fixedpoint: Q-format choice, quantisation report, bit-exact models."""
+"""wncs.firmware.fixedpoint: Q-format choice, quantisation report, bit-exact models."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import scipy.signal
 
 from wncs.errors import WncsError
-from wncs.fixedpoint import (
+from wncs.firmware.fixedpoint import (
     FixedDF1,
     FixedPI,
     QFormat,
@@ -158,7 +158,7 @@ def test_allpass_table_formats_and_identity_entry():
 
 
 def test_allpass_table_matches_wncs_delay():
-    delay = pytest.importorskip("wncs.delay")
+    delay = pytest.importorskip("wncs.design.delay")
     a1a2 = {"pade": (0.5, 1 / 12), "dfr": (0.49, 0.0954)}
     for kind, (a1, a2) in a1a2.items():
         for tau in (0.02, 0.06, 0.08, 0.2):

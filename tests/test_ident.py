@@ -1,7 +1,7 @@
-"""wncs.ident: CSV loading, eq. 2.7/2.25, ARX (eq. 2.8-2.16), continuous output-error fits.
+"""wncs.design.ident: CSV loading, eq. 2.7/2.25, ARX (eq. 2.8-2.16), continuous output-error fits.
 
 Reference data come from python-control 0.10.2 (ZOH discretisation and
-forced responses), the simulator wncs.plant, and the real recording in
+forced responses), the simulator wncs.sim.plant, and the real recording in
 tests/data/real-motor.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from wncs.errors import WncsError
-from wncs.ident import (
+from wncs.design.ident import (
     ORDER_RULE_POINTS,
     Scaling,
     TfModel,
@@ -28,7 +28,7 @@ from wncs.ident import (
     to_plant_json,
     validate,
 )
-from wncs.plant import THESIS_DEN, THESIS_NUM, random_potentiometer, thesis_like_datasets
+from wncs.sim.plant import THESIS_DEN, THESIS_NUM, random_potentiometer, thesis_like_datasets
 
 REAL = Path(__file__).parent / "data" / "real-motor" / "step_pwm255_20ms.csv"
 TS = 0.02

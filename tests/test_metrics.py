@@ -1,4 +1,4 @@
-"""wncs.metrics: step metrics, multi-step profiles, and the sample-by-sample loop."""
+"""wncs.design.metrics: step metrics, multi-step profiles, and the sample-by-sample loop."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from wncs.discretize import c2d
+from wncs.design.discretize import c2d
 from wncs.errors import WncsError
-from wncs.metrics import profile_metrics, simulate_loop, step_metrics
-from wncs.pi import PIController, PIGains
+from wncs.design.metrics import profile_metrics, simulate_loop, step_metrics
+from wncs.design.pi import PIController, PIGains
 
 TS = 0.02
 ZOH = c2d([4.159], [1.0, 3.888], TS, "zoh")

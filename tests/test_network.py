@@ -1,4 +1,4 @@
-"""wncs.network: FIFO timing, presets against thesis 3.10.1, loss/error/outage statistics, specs."""
+"""wncs.sim.network: FIFO timing, presets against thesis 3.10.1, loss/error/outage statistics, specs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from wncs.errors import WncsError
-from wncs.network import (
+from wncs.sim.network import (
     Channel,
     FixedDelay,
     Network,

@@ -8,7 +8,7 @@ The outputs are
 
 1. committed (tests/golden/numeric/<variant>.out.golden) and compared exactly, so any change to
    the generated C's behaviour shows in a diff (regenerate: WNCS_REGEN_GOLDEN=1);
-2. compared with the float Python reference (wncs.pi.PIController and wncs.smith), which is fed
+2. compared with the float Python reference (wncs.design.pi.PIController and wncs.sim.smith), which is fed
    the same inputs and, for the predictor's model, the duties the C actually sent (shadow mode):
    the duty must be within 1 PWM count of the design's 8-bit unit.
 """
@@ -22,10 +22,10 @@ import subprocess
 import pytest
 
 from conftest import ROOT
-from wncs import golden
-from wncs.codegen import MODEL_FULL_SCALE, fixed_design, resolve_options
+import goldens as golden
+from wncs.firmware.codegen import MODEL_FULL_SCALE, fixed_design, resolve_options
 from wncs.fileio import atomic_write_text
-from wncs.pi import PIController, PIGains
+from wncs.design.pi import PIController, PIGains
 
 REGEN = os.environ.get("WNCS_REGEN_GOLDEN") == "1"
 NUMERIC = golden.GOLDEN_DIR / "numeric"
@@ -102,8 +102,8 @@ def test_numeric_golden_and_float_reference(name, design, tmp_path):
                       backcalc_gain=c["backcalc_gain"])
     smith = None
     if res.controller != "pi":
-        from wncs.discretize import DiscreteTF
-        from wncs.smith import SmithPredictor
+        from wncs.design.discretize import DiscreteTF
+        from wncs.sim.smith import SmithPredictor
 
         pd = design["plant_discrete"]
         model = DiscreteTF([b / s for b in pd["num"]], pd["den"], design["ts"])
@@ -124,7 +124,7 @@ def test_numeric_golden_and_float_reference(name, design, tmp_path):
     # the feedback itself is checked against the float predictor separately (below)
     assert worst <= 1.0, f"{name}: duty differs from the float reference by {worst:.3f} counts of {MODEL_FULL_SCALE}"
     if smith is not None:
-        # predictor feedback: rps; bounds from wncs.fixedpoint's worst-case analysis (test_runtime_c.py),
+        # predictor feedback: rps; bounds from wncs.firmware.fixedpoint's worst-case analysis (test_runtime_c.py),
         # plus the adaptive case's coefficient switching: measured worst 0.21 rps on 16-bit words and 3.7e-6 rps
         # on 32-bit words; the tolerances (0.5 rps = 0.2 encoder counts, 1e-4) leave ~2.4x and ~4x room
         tol = 0.5 if name.startswith("uno") else 1e-4

@@ -1,4 +1,4 @@
-"""wncs.pi: PI gains and forms, the position algorithm, root-locus and tuner designs (thesis 2.6.2-2.7)."""
+"""wncs.design.pi: PI gains and forms, the position algorithm, root-locus and tuner designs (thesis 2.6.2-2.7)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from wncs.discretize import DiscreteTF, c2d
+from wncs.design.discretize import DiscreteTF, c2d
 from wncs.errors import WncsError
-from wncs.pi import (
+from wncs.design.pi import (
     IdealPI,
     PIController,
     PIGains,

@@ -1,4 +1,4 @@
-"""wncs.plant: the exact motor simulator, its encoder and the thesis-like experiments.
+"""wncs.sim.plant: the exact motor simulator, its encoder and the thesis-like experiments.
 
 Independent references: python-control 0.10.2 (ZOH discretisation, forced
 responses, feedback interconnection) and plain arithmetic.
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from wncs.errors import WncsError
-from wncs.plant import (
+from wncs.sim.plant import (
     THESIS_DEN,
     THESIS_NUM,
     Motor,

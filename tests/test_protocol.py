@@ -13,7 +13,7 @@ import subprocess
 
 import pytest
 
-from wncs import protocol as P
+from wncs.firmware import protocol as P
 from wncs.errors import WncsError
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wsign-conversion", "-Wshadow"]

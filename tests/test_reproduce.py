@@ -8,7 +8,9 @@ import re
 import pytest
 
 from conftest import assert_one_line_error
-from wncs import delay, report, stability
+from wncs.design import delay
+from wncs.tools import report
+from wncs.design import stability
 from wncs.errors import WncsError
 
 PNG = b"\x89PNG\r\n\x1a\n"

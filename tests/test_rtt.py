@@ -1,4 +1,4 @@
-"""wncs.rtt: the delay-estimation rules of thesis 4.2, eq. 4.1/4.2 and Table 4.1."""
+"""wncs.design.rtt: the delay-estimation rules of thesis 4.2, eq. 4.1/4.2 and Table 4.1."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from wncs.errors import WncsError
-from wncs.rtt import RING_SIZE, RttEstimator, estimate_eq42, estimate_trace
+from wncs.design.rtt import RING_SIZE, RttEstimator, estimate_eq42, estimate_trace
 
 TABLE41 = Path(__file__).resolve().parent / "data" / "table41_events.csv"
 #: Table 4.1 columns, transcribed.

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from wncs.fixedpoint import (
+from wncs.firmware.fixedpoint import (
     PI_MODES,
     FixedDF1,
     FixedPI,
@@ -548,7 +548,7 @@ def test_primitives_saturate_and_count(lib):
 
 
 def test_rounding_shift_matches_model(lib):
-    # round half away from zero, bit-exact with wncs.fixedpoint.round_shift (incl. ties, MIN)
+    # round half away from zero, bit-exact with wncs.firmware.fixedpoint.round_shift (incl. ties, MIN)
     rng = np.random.default_rng(5)
     vals = [int(v) for v in rng.integers(lib.acc_min, lib.acc_max, 300, dtype=np.int64)]
     vals += [5, -5, 6, -6, 7, -7, lib.acc_min, lib.acc_max, 0, -1, 1]

@@ -13,8 +13,8 @@ import os
 import numpy as np
 import pytest
 
-from wncs import golden
-from wncs.emulator import SimConfig, host_compiler_available, simulate
+import goldens as golden
+from wncs.sim.emulator import SimConfig, host_compiler_available, simulate
 from wncs.fileio import atomic_write_text
 
 REGEN = os.environ.get("WNCS_REGEN_GOLDEN") == "1"

@@ -1,4 +1,4 @@
-"""wncs.scenarios: the thesis experiments in the emulator, and the issue's "must show" list.
+"""wncs.sim.scenarios: the thesis experiments in the emulator, and the issue's "must show" list.
 
 The emulated runs are shortened to keep CI fast: the profile steps every
 :data:`PERIOD` s (100 -> 150 -> 60 -> 120 rps) instead of 5 s. Every
@@ -14,10 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from wncs import scenarios
-from wncs.design import load_design
+from wncs.sim import scenarios
+from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
-from wncs.metrics import profile_metrics
+from wncs.design.metrics import profile_metrics
 
 #: Seconds per setpoint level in the emulated tests (the loop settles in ~1 s delay-free; PI at 400 ms rings longer).
 PERIOD = 2.5
@@ -119,7 +119,7 @@ def run(name, design, **over):
     if key not in _RUNS:
         prof = scenarios.step_profile(period=PERIOD)
         cfg = scenarios.sim_config(name, design, duration=DURATION, setpoint=prof, **over)
-        from wncs.emulator import simulate
+        from wncs.sim.emulator import simulate
 
         res = simulate(cfg)
         _RUNS[key] = (res, scenarios.evaluate(res, design, prof))

@@ -1,4 +1,4 @@
-"""wncs.serialtools over REAL pseudo-terminals (os.openpty), with fake devices in threads.
+"""wncs.tools.serialtools over REAL pseudo-terminals (os.openpty), with fake devices in threads.
 
 pyserial is not mocked: the code under test opens the pty's slave side by path
 (or gets a pyserial port opened on it); a fake HC-05 or a fake node answers on
@@ -18,8 +18,8 @@ import tty
 import pytest
 import serial
 
-from wncs import protocol as P
-from wncs import serialtools as S
+from wncs.firmware import protocol as P
+from wncs.tools import serialtools as S
 from wncs.errors import WncsError
 
 

@@ -1,4 +1,4 @@
-"""The float Smith predictor and the float reference of the controller node (wncs.smith)."""
+"""The float Smith predictor and the float reference of the controller node (wncs.sim.smith)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from wncs import delay as delay_mod
-from wncs.config import load_config
-from wncs.design import build_design
-from wncs.discretize import c2d
+from wncs.design import delay as delay_mod
+from wncs.design.config import load_config
+from wncs.design.pipeline import build_design
+from wncs.design.discretize import c2d
 from wncs.errors import WncsError
-from wncs.pi import PIController, PIGains
-from wncs.plant import THESIS_DEN, THESIS_NUM
-from wncs.smith import RING, ReferenceController, SmithPredictor
+from wncs.design.pi import PIController, PIGains
+from wncs.sim.plant import THESIS_DEN, THESIS_NUM
+from wncs.sim.smith import RING, ReferenceController, SmithPredictor
 
 TS = 0.02
 G = c2d(THESIS_NUM, THESIS_DEN, TS, "zoh")  # thesis eq. 2.26 discretised (ZOH): 0.0800 z^-1 / (1 - 0.9252 z^-1)
@@ -26,7 +26,7 @@ def design():
 
 
 def _filter_step(b, a, xs, ys, x):
-    """One step of y[k] = sum b_i x[k-i] - sum a_i y[k-i], histories newest first (independent of wncs.smith)."""
+    """One step of y[k] = sum b_i x[k-i] - sum a_i y[k-i], histories newest first (independent of wncs.sim.smith)."""
     xs.insert(0, x)
     xs.pop()
     y = sum(bi * xi for bi, xi in zip(b, xs)) - sum(ai * yi for ai, yi in zip(a[1:], ys))
@@ -156,7 +156,7 @@ def test_reference_watchdog_restarts_the_loop(design):
 
 def test_reference_scales_to_board_counts(design):
     """Gains and limits x pwm_max/255 of the board (codegen); the first duty is kp*s*e + ki_ts*s*e, rounded."""
-    from wncs.boards import load_board
+    from wncs.firmware.boards import load_board
 
     ref = ReferenceController(design, "pi", board="due")
     pwm_max = load_board("due").pwm_max

@@ -1,4 +1,4 @@
-"""Tests of wncs.stability: thesis chapter 5 (Table 5.1, eq. 5.14-5.16) and the PI loop."""
+"""Tests of wncs.design.stability: thesis chapter 5 (Table 5.1, eq. 5.14-5.16) and the PI loop."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from wncs.thesis import THESIS_TABLE_5_1
-from wncs import stability as st
+from wncs.design.thesis import THESIS_TABLE_5_1
+from wncs.design import stability as st
 from wncs.errors import WncsError
 
 K, A = 4.159, 3.888          # thesis eq. 5.14: G(s)H(s) = 4.159/(s + 3.888)
 KP, KI, TS = 1.69, 7.44, 0.02  # thesis 2.6.3.1 and 2.5
 
-#: Thesis Table 5.1 (delay s, phase margin deg), "calculated geometrically" (wncs.thesis).
+#: Thesis Table 5.1 (delay s, phase margin deg), "calculated geometrically" (wncs.design.thesis).
 TABLE_5_1 = list(THESIS_TABLE_5_1)
 
 

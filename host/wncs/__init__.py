@@ -1,10 +1,10 @@
 """wncs: wireless networked speed control of DC servo motors.
 
-Data flows one way: measurement (:mod:`wncs.ident`) -> model
-(:mod:`wncs.discretize`) -> design (:mod:`wncs.pi`, :mod:`wncs.delay`,
-:mod:`wncs.smith`, :mod:`wncs.stability`, :mod:`wncs.design`) -> generated
-firmware (:mod:`wncs.fixedpoint`, :mod:`wncs.protocol`, :mod:`wncs.codegen`)
--> emulation (:mod:`wncs.network`, :mod:`wncs.emulator`).
+Data flows one way: measurement (:mod:`wncs.design.ident`) -> model
+(:mod:`wncs.design.discretize`) -> design (:mod:`wncs.design.pi`, :mod:`wncs.design.delay`,
+:mod:`wncs.sim.smith`, :mod:`wncs.design.stability`, :mod:`wncs.design.pipeline`) -> generated
+firmware (:mod:`wncs.firmware.fixedpoint`, :mod:`wncs.firmware.protocol`, :mod:`wncs.firmware.codegen`)
+-> emulation (:mod:`wncs.sim.network`, :mod:`wncs.sim.emulator`).
 
 The reference is the thesis "Development of Embedded Speed Control System for
 DC Servo Motor using Wireless Communication" (NIT Silchar, 2019); docstrings

@@ -11,8 +11,8 @@ import argparse
 import importlib
 import sys
 
-from . import __version__
-from .errors import WncsError
+from wncs import __version__
+from wncs.errors import WncsError
 
 __all__ = ["main", "gen_firmware_main", "COMMANDS"]
 
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
 
 def gen_firmware_main(argv=None) -> int:
     """Entry point of ``gen-firmware`` (the same as ``wncs gen-firmware``)."""
-    from .commands import gen_firmware
+    from wncs.commands import gen_firmware
 
     parser = _Parser(prog="gen-firmware", description=gen_firmware.DESCRIPTION)
     gen_firmware.add_arguments(parser)

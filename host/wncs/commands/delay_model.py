@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from .. import delay
-from ..errors import WncsError
+from wncs.design import delay
+from wncs.errors import WncsError
 
 __all__ = ["register", "run", "difference_equation"]
 
@@ -52,7 +52,7 @@ def difference_equation(num, den) -> str:
 def run(args) -> int:
     ts = args.ts
     if ts is None:
-        from ..config import load_config
+        from wncs.design.config import load_config
 
         ts = load_config()["sampling"]["ts"]
     if not (args.tau >= 0 and args.tau < float("inf")):

@@ -18,14 +18,14 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..config import load_config
-    from ..design import build_design, summary
-    from ..fileio import atomic_write_json, read_json
+    from wncs.design.config import load_config
+    from wncs.design.pipeline import build_design, summary
+    from wncs.fileio import atomic_write_json, read_json
 
     cfg = load_config(args.config)
     plant = read_json(args.plant, "plant file") if args.plant else None
     if plant is not None and not isinstance(plant, dict):
-        from ..errors import WncsError
+        from wncs.errors import WncsError
 
         raise WncsError(f"plant file {args.plant} is not a JSON object; write one with `wncs identify`")
     design = build_design(cfg, plant, args.plant)

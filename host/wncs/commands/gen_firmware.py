@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 
-from ..errors import WncsError
+from wncs.errors import WncsError
 
 DESCRIPTION = (
     "Render a design into a complete PlatformIO project (fixed-point C difference equations, "
@@ -12,10 +12,10 @@ DESCRIPTION = (
 
 
 def add_arguments(p):
-    from ..codegen import CONTROLLERS, DELAY_MODELS, ROLES, SETPOINT_SOURCES
-    from ..boards import board_names
+    from wncs.firmware.codegen import CONTROLLERS, DELAY_MODELS, ROLES, SETPOINT_SOURCES
+    from wncs.firmware.boards import board_names
 
-    p.add_argument("--board", required=True, help=f"target board: {', '.join(board_names())}")
+    p.add_argument("--board", required=True, metavar="BOARD", help=f"target board: {', '.join(board_names())}, or the path of your own board file (BOARD.toml)")
     p.add_argument("--role", required=True, help=f"node role: {', '.join(ROLES)}")
     p.add_argument("--design", metavar="design.json", help="design from `wncs design` (default: the thesis motor's built-in design)")
     p.add_argument("--controller", help=f"{', '.join(CONTROLLERS)} (roles controller, wired; default: from the design)")
@@ -33,8 +33,8 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..codegen import GenOptions, generate, precheck
-    from ..design import load_design
+    from wncs.firmware.codegen import GenOptions, generate, precheck
+    from wncs.design.pipeline import load_design
 
     delay = None
     if args.delay is not None:

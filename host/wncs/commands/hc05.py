@@ -64,7 +64,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Run ``wncs hc05``; 0 on success (errors raise :class:`~wncs.errors.WncsError`)."""
-    from ..serialtools import Hc05
+    from wncs.tools.serialtools import Hc05
 
     with Hc05(args.port, baud=args.baud, timeout=args.timeout) as hc:
         if args.hc05_action == "at":

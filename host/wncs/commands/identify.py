@@ -1,6 +1,6 @@
 """``wncs identify``: fit the motor's transfer function from a logged experiment (thesis 2.4).
 
-Fits first- and second-order continuous models (:func:`wncs.ident.tfest`),
+Fits first- and second-order continuous models (:func:`wncs.design.ident.tfest`),
 picks the order by the rule of section 2.4.10 unless ``--order`` is given,
 prints a short summary and writes ``plant.json`` (docs/formats.md).
 ``--simulate-thesis DIR`` writes thesis-like example data instead.
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import WncsError
-from ..fileio import atomic_write_json, atomic_write_text
+from wncs.errors import WncsError
+from wncs.fileio import atomic_write_json, atomic_write_text
 
 __all__ = ["register", "run", "add_arguments", "DESCRIPTION"]
 
@@ -57,7 +57,7 @@ def _write_experiment_csv(path, exp):
 
 
 def _simulate_thesis(args):
-    from ..plant import thesis_like_datasets
+    from wncs.sim.plant import thesis_like_datasets
 
     if args.data:
         raise WncsError("give either DATA.csv or --simulate-thesis DIR, not both")
@@ -93,7 +93,7 @@ def _describe(model):
 
 def run(args) -> int:
     """Run ``wncs identify``; returns the exit code."""
-    from .. import ident
+    from wncs.design import ident
 
     if args.simulate_thesis:
         return _simulate_thesis(args)

@@ -19,9 +19,9 @@ import json
 import math
 from pathlib import Path
 
-from ..config import load_config
-from ..errors import WncsError
-from ..fileio import read_json
+from wncs.design.config import load_config
+from wncs.errors import WncsError
+from wncs.fileio import read_json
 
 __all__ = ["register", "run", "parse_delays", "TABLE_5_1_DELAYS"]
 
@@ -154,7 +154,7 @@ def run(args) -> int:
 
     import control  # imported late: slow, and not needed to reject bad input
 
-    from .. import stability as st
+    from wncs.design import stability as st
 
     plant = control.tf(num, den)
     if args.loop == "plant":

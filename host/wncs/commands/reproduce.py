@@ -3,7 +3,7 @@
 Writes ``DIR/README.md`` with the thesis's values beside the recomputed ones
 (PI gains of 2.6.3, Table 4.1, Table 4.3, Table 5.1, the delay margins), the
 regenerated figures (scenario responses, fig. 4.9, Nyquist/polar plots) and
-the scenario metrics table; see :mod:`wncs.report`. A progress bar goes to
+the scenario metrics table; see :mod:`wncs.tools.report`. A progress bar goes to
 stderr (one updating line on a terminal, plain lines otherwise).
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = ["register", "run", "DESCRIPTION"]
 
@@ -44,8 +44,8 @@ def run(args) -> int:
         raise WncsError("-o needs a folder name")
     if out.exists() and not out.is_dir():
         raise WncsError(f"-o {args.output}: is a file; give a folder")
-    from ..design import load_design
-    from ..report import reproduce
+    from wncs.design.pipeline import load_design
+    from wncs.tools.report import reproduce
 
     design = load_design(args.design)
     res = reproduce(out, quick=args.quick, design=design, board=args.board)

@@ -7,9 +7,9 @@ import io
 import sys
 from pathlib import Path
 
-from ..errors import WncsError
-from ..fileio import atomic_write_text
-from ..rtt import EVENTS, estimate_trace
+from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
+from wncs.design.rtt import EVENTS, estimate_trace
 
 __all__ = ["register", "run", "read_events"]
 
@@ -97,7 +97,7 @@ def read_events(path) -> list[tuple]:
 def run(args) -> int:
     ts = args.ts
     if ts is None:
-        from ..config import load_config
+        from wncs.design.config import load_config
 
         ts = load_config()["sampling"]["ts"]
     if not ts > 0 or ts == float("inf"):

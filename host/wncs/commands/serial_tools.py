@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..protocol import LOG_ROLES
+from wncs.firmware.protocol import LOG_ROLES
 
 __all__ = ["register", "run_monitor", "run_log", "run_capture"]
 
@@ -83,7 +83,7 @@ def register(subparsers) -> None:
 
 def run_monitor(args) -> int:
     """``wncs monitor``."""
-    from ..serialtools import monitor
+    from wncs.tools.serialtools import monitor
 
     res = monitor(args.port, args.baud, args.duration, args.role)
     print(f"monitor: {res.summary()}", file=sys.stderr)
@@ -92,7 +92,7 @@ def run_monitor(args) -> int:
 
 def run_log(args) -> int:
     """``wncs log``."""
-    from ..serialtools import log_csv
+    from wncs.tools.serialtools import log_csv
 
     res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every)
     print(f"log: wrote {res.stream.records} rows to {args.output}; {res.summary()}", file=sys.stderr)
@@ -101,7 +101,7 @@ def run_log(args) -> int:
 
 def run_capture(args) -> int:
     """``wncs capture``."""
-    from ..serialtools import capture
+    from wncs.tools.serialtools import capture
 
     res, info = capture(args.port, args.output, args.baud, args.duration, args.slots, args.ts, args.duty_max)
     print(f"capture: wrote {info['rows']} rows to {args.output} (missing samples {info['missing_samples']}); "

@@ -1,12 +1,12 @@
 """``wncs simulate``: run one closed loop in the emulator and print its metrics.
 
 The loop is the generated C controller and plant nodes co-simulated over a
-network model (:mod:`wncs.emulator`). ``--scenario`` picks one of the thesis
-experiments (:mod:`wncs.scenarios`, ``--list`` lists them) and sets the
+network model (:mod:`wncs.sim.emulator`). ``--scenario`` picks one of the thesis
+experiments (:mod:`wncs.sim.scenarios`, ``--list`` lists them) and sets the
 defaults; every explicit flag overrides it. Without ``--scenario`` the loop
 is the design's own: its Smith mode (``smith.mode``: none -> pi, classical ->
 smith, adaptive -> adaptive-smith) and delay model, on the relay network,
-over the thesis-like step profile (:data:`wncs.scenarios.THESIS_PROFILE`).
+over the thesis-like step profile (:data:`wncs.sim.scenarios.THESIS_PROFILE`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = ["register", "run", "resolve", "DESCRIPTION", "CONTROLLER_CHOICES"]
 
@@ -67,7 +67,7 @@ def _out_path(value: str | None, flag: str, suffix: str) -> Path | None:
 
 def _check_flags(args):
     """Reject bad flag values before anything slow is imported; returns the scenario or None."""
-    from .. import scenarios
+    from wncs.sim import scenarios
 
     sc = scenarios.get(args.scenario) if args.scenario is not None else None
     if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= _MAX_DURATION):
@@ -88,7 +88,7 @@ def resolve(args, design: dict) -> dict:
         ``scenario`` (name or None), ``controller``, ``delay_model``,
         ``delay``, ``network``, ``duration``, ``setpoint``, ``seed``, ``board``.
     """
-    from .. import scenarios
+    from wncs.sim import scenarios
 
     sc = _check_flags(args)
     if sc is not None:
@@ -127,7 +127,7 @@ def resolve(args, design: dict) -> dict:
 
 
 def _print_list() -> None:
-    from .. import scenarios
+    from wncs.sim import scenarios
 
     rows = [(s.name, s.controller, s.delay_model if "smith" in s.controller else "-",
              "-" if s.delay is None else f"{s.delay * 1000:g} ms", s.network, s.figure or "-", s.title)
@@ -141,7 +141,7 @@ def _print_list() -> None:
 def _write_csv(path: Path, res) -> None:
     import numpy as np
 
-    from ..fileio import atomic_write_text
+    from wncs.fileio import atomic_write_text
 
     cols = [("t_s", "t"), ("r_rps", "r"), ("y_rps", "y"), ("duty", "duty"), ("duty_ref", "duty_ref"),
             ("rtt_est_s", "rtt_est"), ("rtt_true_s", "rtt_true")]
@@ -175,17 +175,17 @@ def run(args) -> int:
         return 0
     plot = _out_path(args.plot, "--plot", ".png")
     csv_path = _out_path(args.csv, "--csv", ".csv")
-    from .. import scenarios
-    from ..network import network_from_spec
+    from wncs.sim import scenarios
+    from wncs.sim.network import network_from_spec
 
     sc = _check_flags(args)  # cheap checks first: a typo should not wait for the design to load
     net = args.network or (sc.network if sc is not None else "relay")
     network_from_spec(net, seed=0)  # validate the spec (one-line error) before anything runs
-    from ..design import load_design
+    from wncs.design.pipeline import load_design
 
     design = load_design(args.design)
     cfg = resolve(args, design)
-    from ..emulator import SimConfig, simulate
+    from wncs.sim.emulator import SimConfig, simulate
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
     res = simulate(SimConfig(design=design, board=cfg["board"], **fields))
@@ -195,7 +195,7 @@ def run(args) -> int:
     if len(sp) > 1 and sp[1][0] < cfg["duration"] - 2 * float(design["ts"]):
         m2 = scenarios.evaluate(res, design, sp, t_from=sp[1][0])
     if plot is not None:
-        from ..report import plot_result
+        from wncs.tools.report import plot_result
 
         rtt = getattr(res, "rtt_true", None)
         _, yb = scenarios.iae_bound(res.t, res.r, rtt if rtt is not None else [0.0] * len(res.t), design,

@@ -8,7 +8,7 @@ path, a pty path or a pyserial URL such as ``loop://`` all work).
   thesis table 3.3 (:meth:`Hc05.configure`), verifying each setting with its
   query form.
 * :func:`read_log` reads a node's USB serial output (the log lines of
-  ``docs/formats.md``, parsed by :mod:`wncs.protocol`); :func:`monitor`,
+  ``docs/formats.md``, parsed by :mod:`wncs.firmware.protocol`); :func:`monitor`,
   :func:`log_csv` and :func:`capture` are the ``wncs monitor|log|capture``
   commands on top of it.  Garbage, partial and over-long lines are counted
   and skipped; the first line after opening the port is dropped (counted as
@@ -33,9 +33,9 @@ from typing import Callable, TextIO
 
 import serial
 
-from .errors import WncsError
-from .fileio import atomic_write_text
-from .protocol import LogStream, log_fields
+from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
+from wncs.firmware.protocol import LogStream, log_fields
 
 __all__ = [
     "open_port",

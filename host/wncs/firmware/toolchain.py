@@ -22,7 +22,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "ARDUINO_AVR",

@@ -62,7 +62,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "Field",
@@ -97,7 +97,7 @@ CTYPES = {"uint8_t": 1, "uint16_t": 2, "uint32_t": 4}
 COUNTERS = ("frames", "bad_header", "bad_crc", "resync", "skipped", "duplicate", "stale")
 
 #: Folder of the Jinja2 templates (repository ``templates/``).
-from .templating import TEMPLATES_DIR  # noqa: E402  (re-exported)
+from wncs.firmware.templating import TEMPLATES_DIR  # noqa: E402  (re-exported)
 
 _IDENT = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -551,7 +551,7 @@ def render_c(protocol: Protocol = PROTOCOL) -> str:
     """
     import jinja2
 
-    from .templating import environment
+    from wncs.firmware.templating import environment
 
     try:
         tpl = environment().get_template("protocol/wncs_protocol.h.j2")
@@ -563,7 +563,7 @@ def render_c(protocol: Protocol = PROTOCOL) -> str:
 
 def write_c(path, protocol: Protocol = PROTOCOL) -> bool:
     """Write :func:`render_c` to ``path`` atomically; True if the file changed."""
-    from .fileio import atomic_write_text
+    from wncs.fileio import atomic_write_text
 
     return atomic_write_text(path, render_c(protocol))
 

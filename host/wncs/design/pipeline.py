@@ -1,7 +1,7 @@
 """The design artefact: everything the firmware generator and the emulator need.
 
 ``build_design(cfg, plant)`` runs the pipeline on a validated configuration
-(:func:`wncs.config.load_config`) and an optional identified plant
+(:func:`wncs.design.config.load_config`) and an optional identified plant
 (``plant.json`` from ``wncs identify``):
 
 1. the continuous plant G(s) (thesis eq. 2.26, or the identified one), in PWM
@@ -24,8 +24,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .errors import WncsError
-from .fileio import read_json
+from wncs.errors import WncsError
+from wncs.fileio import read_json
 
 __all__ = ["build_design", "validate_design", "load_design", "summary", "DESIGN_VERSION"]
 
@@ -62,7 +62,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     Parameters
     ----------
     cfg : dict
-        A validated configuration (:func:`wncs.config.load_config`).
+        A validated configuration (:func:`wncs.design.config.load_config`).
     plant_json : dict, optional
         An identified plant (``plant.json``); overrides ``cfg["plant"]``.
     plant_where : str, optional
@@ -75,11 +75,11 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     """
     import control
 
-    from . import delay as delay_mod
-    from . import pi as pi_mod
-    from . import stability
-    from .discretize import c2d
-    from .metrics import simulate_loop
+    from wncs.design import delay as delay_mod
+    from wncs.design import pi as pi_mod
+    from wncs.design import stability
+    from wncs.design.discretize import c2d
+    from wncs.design.metrics import simulate_loop
 
     ts = float(cfg["sampling"]["ts"])
     if plant_json is not None:
@@ -142,7 +142,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
             plant_c, stability.pi_discrete(kp, ki, ts), ts)),
         "delay_margin_pm_estimate_s": _finite_or_none(dm.delay_s),
         "note": "loop delay (round trip) at which the PI loop without a predictor becomes unstable "
-                "(exact sampled-data analysis, wncs.stability.discrete_critical_delay)",
+                "(exact sampled-data analysis, wncs.design.stability.discrete_critical_delay)",
     }
 
     slots = int(cfg["sensor"]["slots"])
@@ -231,7 +231,7 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
 def load_design(path: str | Path | None) -> dict:
     """Read and validate ``design.json``; ``None`` builds the thesis motor's design."""
     if path is None:
-        from .config import load_config
+        from wncs.design.config import load_config
 
         return build_design(load_config())
     return validate_design(read_json(path, "design file"), str(path))

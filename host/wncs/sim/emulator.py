@@ -21,7 +21,7 @@ dynamic loader does not share it), so two nodes of the same role, or
 successive runs, never share globals.
 
 :func:`simulate` is an event-driven co-simulation of the plant node and the
-controller node over a :mod:`wncs.network` link (or of the wired node),
+controller node over a :mod:`wncs.sim.network` link (or of the wired node),
 driving the motor model of the design (thesis G(s) = 4.159/(s + 3.888) by
 default, 20-slot encoder):
 
@@ -30,7 +30,7 @@ default, 20-slot encoder):
   raised on the plant node, whose ``loop()`` sends the sensor frame
   (uplink); the controller's ``loop()`` also runs at every tick (its link
   watchdog);
-* each delivery of a :class:`wncs.network.Channel` at its float arrival time
+* each delivery of a :class:`wncs.sim.network.Channel` at its float arrival time
   (``next_arrival`` / ``pop_until``): the bytes go to the receiving node's RX
   FIFO, ``millis()`` is the arrival time in whole ms, and its ``loop()``
   runs; whatever it writes goes to the other direction at that instant;
@@ -39,7 +39,7 @@ default, 20-slot encoder):
   = board counts x 255 / pwm_max (the Due's 12-bit duty keeps its
   resolution; the Uno's is an 8-bit integer).
 
-With ``reference=True`` the float :class:`wncs.smith.ReferenceController`
+With ``reference=True`` the float :class:`wncs.sim.smith.ReferenceController`
 runs in shadow on exactly the frames the C node accepted, at the same
 ``millis()``, with the same watchdog calls, and its duty is recorded next to
 the C duty.
@@ -63,8 +63,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .boards import PROJECT_ROOT, board_names
-from .errors import WncsError
+from wncs.assets import host_layer_dir
+from wncs.firmware.boards import load_board
+from wncs.errors import WncsError
 
 __all__ = [
     "HOST_DIR",
@@ -81,7 +82,7 @@ __all__ = [
 ]
 
 #: The host layer (Arduino shim, host board layer, hooks).
-HOST_DIR = PROJECT_ROOT / "firmware" / "host"
+HOST_DIR = host_layer_dir()
 #: Controller variants :func:`simulate` runs (``wired``: the single-board loop).
 EMULATED_CONTROLLERS = ("pi", "smith", "adaptive-smith", "wired")
 
@@ -126,7 +127,7 @@ def _compiler_id() -> str:
 def generate_sources(design: dict, board: str, role: str, controller: str | None = None,
                      delay_model: str | None = None, delay: float | None = None,
                      build_dir: str | os.PathLike | None = None) -> Path:
-    """Render a node's project with :func:`wncs.codegen.render_project` into the build folder.
+    """Render a node's project with :func:`wncs.firmware.codegen.render_project` into the build folder.
 
     The folder is named by the hash of the rendered files, so the same
     request reuses it.
@@ -136,8 +137,8 @@ def generate_sources(design: dict, board: str, role: str, controller: str | None
     Path
         The project folder (``src/``, ``include/``, ``lib/wncs/``, ...).
     """
-    from .codegen import GenOptions, render_project
-    from .fileio import atomic_write_text
+    from wncs.firmware.codegen import GenOptions, render_project
+    from wncs.fileio import atomic_write_text
 
     key = (hashlib.sha256(json.dumps(design, sort_keys=True).encode()).hexdigest(), board, role, controller,
            delay_model, delay, str(build_dir or default_build_dir()))
@@ -373,8 +374,8 @@ class Node:
         return np.concatenate(out)
 
     def counters(self) -> dict:
-        """The link decoder's counters (``wncs.protocol.COUNTERS``; duplicate/stale are not judged: 0)."""
-        from .protocol import COUNTERS
+        """The link decoder's counters (``wncs.firmware.protocol.COUNTERS``; duplicate/stale are not judged: 0)."""
+        from wncs.firmware.protocol import COUNTERS
 
         arr = (ctypes.c_uint32 * 7)()
         self._lib.wncs_host_counters(arr)
@@ -413,7 +414,7 @@ class Node:
 class FastMotor:
     """Exact zero-order-hold motor and encoder for event-driven simulation, any step ``dt``.
 
-    The same plant as :class:`wncs.plant.Motor` (its ``tf2ss`` realisation of
+    The same plant as :class:`wncs.sim.plant.Motor` (its ``tf2ss`` realisation of
     ``num/den``, validated by constructing one) and the same encoder rule
     (``floor(angle * slots + e)`` counted, the fraction kept), but without
     per-``dt`` matrix exponentials: in the modal coordinates of ``A`` every
@@ -436,7 +437,7 @@ class FastMotor:
     slots : int
         Encoder slots per revolution.
     noise_std : float
-        Encoder edge-position noise, slot pitches (as :class:`wncs.plant.Motor`).
+        Encoder edge-position noise, slot pitches (as :class:`wncs.sim.plant.Motor`).
     deadzone : float
         PWM counts.
     pwm_max : float
@@ -447,7 +448,7 @@ class FastMotor:
     def __init__(self, num, den, slots=20, noise_std=0.0, deadzone=0.0, pwm_max=255, seed=None):
         import scipy.signal
 
-        from .plant import Motor
+        from wncs.sim.plant import Motor
 
         ref = Motor(num, den, slots=slots, pwm_max=int(pwm_max), noise_std=noise_std, deadzone=deadzone)
         self.slots = ref.slots
@@ -534,7 +535,7 @@ class FastMotor:
         return float(s.real) if not self._real else s
 
     def read_encoder(self) -> int:
-        """Slot edges since the previous read (as :meth:`wncs.plant.Motor.read_encoder`)."""
+        """Slot edges since the previous read (as :meth:`wncs.sim.plant.Motor.read_encoder`)."""
         pos = self.theta * self.slots
         if self.noise_std:
             if self._ni >= self._noise.size:
@@ -567,7 +568,7 @@ class SimConfig:
     delay : float or None
         Classical predictor's fixed delay (s; default ``smith.tau_fixed``).
     network : str
-        :func:`wncs.network.network_from_spec` spec (ignored for ``wired``).
+        :func:`wncs.sim.network.network_from_spec` spec (ignored for ``wired``).
     duration : float
         Simulated time (s).
     setpoint : list of [t_s, rps] or None
@@ -579,7 +580,7 @@ class SimConfig:
     deadzone : float
         Static friction dead zone, model PWM counts.
     reference : bool
-        Run :class:`wncs.smith.ReferenceController` in shadow.
+        Run :class:`wncs.sim.smith.ReferenceController` in shadow.
     build_dir : str or None
         Build cache (default :func:`default_build_dir`).
     """
@@ -630,7 +631,7 @@ class SimResult:
     rtt_true : ndarray
         True round trip of the frame (s): realised uplink delay of the sensor
         frame + realised downlink delay of the control frame answering it
-        (``wncs.network.Network.round_trip_at`` of the tick for exchanged frames).
+        (``wncs.sim.network.Network.round_trip_at`` of the tick for exchanged frames).
     status : ndarray of int
         Status byte of the sensor frame.
     trace_t, trace_speed, trace_duty : ndarray
@@ -667,8 +668,7 @@ class SimResult:
 def _check_config(cfg: SimConfig) -> None:
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
         raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
-    if cfg.board not in board_names():
-        raise WncsError(f"unknown board '{cfg.board}'; known boards: {', '.join(board_names())}")
+    load_board(cfg.board)  # one line naming the known boards, or the bad board file
     if cfg.controller not in EMULATED_CONTROLLERS:
         raise WncsError(f"unknown controller '{cfg.controller}'; choose one of {', '.join(EMULATED_CONTROLLERS)}")
     d = cfg.duration
@@ -688,7 +688,7 @@ def _check_config(cfg: SimConfig) -> None:
 
 
 def _decode(frames: np.ndarray, name: str) -> dict:
-    from .protocol import PROTOCOL
+    from wncs.firmware.protocol import PROTOCOL
 
     m = PROTOCOL.message(name)
     sel = frames[frames["id"] == m.id]
@@ -703,7 +703,7 @@ def _decode(frames: np.ndarray, name: str) -> dict:
 
 
 def _parse_log(text: str, role: str) -> np.ndarray:
-    from .protocol import log_fields, parse_log_header
+    from wncs.firmware.protocol import log_fields, parse_log_header
 
     fields = log_fields(role)
     rows = []
@@ -819,7 +819,7 @@ def _run_wired(node: Node, motor: FastMotor, cfg: SimConfig, ts_ms: int) -> dict
 
 
 def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
-    from .network import network_from_spec
+    from wncs.sim.network import network_from_spec
 
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
@@ -929,7 +929,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         duty_ref = np.full(n, nan)
         u_ref = np.full(n, nan)
         if cfg.reference:
-            from .smith import ReferenceController
+            from wncs.sim.smith import ReferenceController
 
             ref = ReferenceController(design, "wired", board=cfg.board)
             counts = raw["tick_counts"]
@@ -949,7 +949,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
             meta={"network": "wired (single board)", "pwm_max": pwm_max, "ts": ts_ms / 1000.0},
         )
 
-    from .protocol import PROTOCOL
+    from wncs.firmware.protocol import PROTOCOL
 
     plant, ctrl = nodes
     net = raw["net"]
@@ -978,7 +978,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
     u_ref = np.full(n, nan)
     fb_ref = np.full(n, nan)
     if cfg.reference:
-        from .smith import ReferenceController
+        from wncs.sim.smith import ReferenceController
 
         ref = ReferenceController(design, cfg.controller, cfg.delay_model if cfg.controller != "pi" else None,
                                   cfg.delay if cfg.controller == "smith" else None, board=cfg.board)

@@ -6,7 +6,7 @@ suffix (they are expected outputs, not sources). ``tests/test_codegen.py``
 regenerates them in memory and diffs, so CI fails when committed generated
 code is stale. Regenerate after an intended change with::
 
-    python -m wncs.golden            # or: WNCS_REGEN_GOLDEN=1 pytest tests/test_codegen.py
+    python tests/goldens.py           # or: WNCS_REGEN_GOLDEN=1 pytest tests/test_codegen.py
 
 The runtime copies in ``lib/wncs/`` are not stored per project: the test
 checks they equal ``firmware/`` byte for byte, and the generated protocol
@@ -19,13 +19,12 @@ import shutil
 import sys
 from pathlib import Path
 
-from .boards import PROJECT_ROOT
-from .codegen import GenOptions, render_project
-from .fileio import atomic_write_text
+from wncs.firmware.codegen import GenOptions, render_project
+from wncs.fileio import atomic_write_text
 
 __all__ = ["GOLDEN_DIR", "VARIANTS", "render_variant", "golden_files", "regenerate"]
 
-GOLDEN_DIR = PROJECT_ROOT / "tests" / "golden"
+GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 SUFFIX = ".golden"
 
 _OTHER_ROLES = ("plant", "wired", "echo-master", "echo-slave", "ident", "hc05-at")
@@ -56,7 +55,7 @@ VARIANTS = _variants()
 
 def thesis_design() -> dict:
     """The built-in thesis-motor design every golden file is rendered from."""
-    from .design import load_design
+    from wncs.design.pipeline import load_design
 
     return load_design(None)
 

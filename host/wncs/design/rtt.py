@@ -22,7 +22,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = ["RING_SIZE", "RttEstimator", "estimate_eq42", "estimate_trace", "EVENTS"]
 

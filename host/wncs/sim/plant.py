@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "Motor",

@@ -1,19 +1,19 @@
 """The Jinja2 environment every generated file is rendered with.
 
 One place for the settings (strict undefined variables, kept trailing newlines, block trimming)
-and the C filters, shared by :mod:`wncs.codegen` and :mod:`wncs.protocol`.
+and the C filters, shared by :mod:`wncs.firmware.codegen` and :mod:`wncs.firmware.protocol`.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 
-from .boards import PROJECT_ROOT
+from wncs.assets import templates_dir
 
 __all__ = ["TEMPLATES_DIR", "environment", "c_int"]
 
 #: The top-level ``templates/`` folder.
-TEMPLATES_DIR = PROJECT_ROOT / "templates"
+TEMPLATES_DIR = templates_dir()
 
 
 def c_int(v) -> str:

@@ -45,8 +45,8 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .errors import WncsError
-from .fileio import atomic_savefig
+from wncs.errors import WncsError
+from wncs.fileio import atomic_savefig
 
 __all__ = [
     "DelayMargin",

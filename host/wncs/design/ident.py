@@ -24,7 +24,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "Data",
@@ -719,7 +719,7 @@ def _init_poles(order, u, y, ts):
 
 def _check_data(data, what="data"):
     if not isinstance(data, Data):
-        raise WncsError(f"{what} must be a wncs.ident.Data (use load_csv or make_data)")
+        raise WncsError(f"{what} must be a wncs.design.ident.Data (use load_csv or make_data)")
     if len(data) < MIN_SAMPLES:
         raise WncsError(f"{what}: only {len(data)} samples; identification needs at least {MIN_SAMPLES}")
     if np.ptp(data.y) == 0:
@@ -766,7 +766,7 @@ def tfest(data, order=1, input_delay=False, normalise=True, zero=False, sensor="
         How ``y`` relates to the speed. ``"average"`` (default): the mean
         speed over the sampling period that ended at each sample, which is
         what encoder counts over the period are (thesis 2.3.3, and the
-        simulator :func:`wncs.plant.simulate_experiment`). ``"sample"``: the
+        simulator :func:`wncs.sim.plant.simulate_experiment`). ``"sample"``: the
         speed at the sample instant, MATLAB ``tfest``'s assumption; on
         averaged data it over-estimates ``tau`` by about ``ts/2``
         (deliberate difference from the thesis' tool).
@@ -859,7 +859,7 @@ def tfest(data, order=1, input_delay=False, normalise=True, zero=False, sensor="
 
 def _model_for(model, data):
     if not isinstance(model, TfModel):
-        raise WncsError("model must be a wncs.ident.TfModel (from tfest)")
+        raise WncsError("model must be a wncs.design.ident.TfModel (from tfest)")
     if model.units.get("input") != data.units.get("input"):
         raise WncsError(f"{data.source}: input is in {data.units.get('input')} but the model's in "
                         f"{model.units.get('input')}; use data with the same input units")

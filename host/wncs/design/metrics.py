@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .discretize import as_discrete
-from .errors import WncsError
+from wncs.design.discretize import as_discrete
+from wncs.errors import WncsError
 
 __all__ = ["StepMetrics", "ProfileMetrics", "LoopResult", "step_metrics", "profile_metrics", "simulate_loop"]
 

@@ -31,9 +31,9 @@ import control
 import numpy as np
 import scipy.optimize
 
-from .discretize import DiscreteTF, as_discrete
-from .errors import WncsError
-from .metrics import StepMetrics, step_metrics
+from wncs.design.discretize import DiscreteTF, as_discrete
+from wncs.errors import WncsError
+from wncs.design.metrics import StepMetrics, step_metrics
 
 __all__ = [
     "ANTI_WINDUP",
@@ -380,7 +380,7 @@ def analyse_gains(plant_dz, gains: PIGains) -> LoopAnalysis:
     """Margins (:func:`loop_margins`) and linear unit-step metrics of ``gains`` on ``plant_dz``.
 
     The step response is :func:`control.forced_response` of the linear closed
-    loop (no actuator limits); use :func:`wncs.metrics.simulate_loop` for the
+    loop (no actuator limits); use :func:`wncs.design.metrics.simulate_loop` for the
     saturated, rounded loop.
     """
     g = as_discrete(plant_dz, gains.ts)

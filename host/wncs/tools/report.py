@@ -4,15 +4,15 @@
 printed and regenerates its figures:
 
 * the PI gains of section 2.6.3 (root locus eq. 2.59-2.66 and the tuner of
-  2.6.3.1) with :mod:`wncs.pi`;
-* Table 4.1 (online delay estimate) with :mod:`wncs.rtt` from the table's own
+  2.6.3.1) with :mod:`wncs.design.pi`;
+* Table 4.1 (online delay estimate) with :mod:`wncs.design.rtt` from the table's own
   send/receive stamps;
-* Table 4.3 (ISE of the delay series) with :func:`wncs.delay.ise_table`, and
+* Table 4.3 (ISE of the delay series) with :func:`wncs.design.delay.ise_table`, and
   the step responses of fig. 4.9;
 * Table 5.1 (phase margin against delay) and the delay margins with
-  :mod:`wncs.stability`, with the Nyquist/polar plots of fig. 5.1-5.11;
+  :mod:`wncs.design.stability`, with the Nyquist/polar plots of fig. 5.1-5.11;
 * the scenario responses of fig. 2.26, 3.19-3.22, 4.19-4.38 from the emulator
-  (:mod:`wncs.scenarios`), with a metrics table comparing PI, classical and
+  (:mod:`wncs.sim.scenarios`), with a metrics table comparing PI, classical and
   adaptive Smith and the DFR, Pade and exact delay models.
 
 Everything is rendered into a staging folder inside the output folder; only
@@ -38,8 +38,8 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import WncsError
-from .fileio import atomic_write_text
+from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
 
 __all__ = [
     "Progress",
@@ -65,7 +65,7 @@ __all__ = [
 #: Relative link from ``DIR/README.md`` to the errata (maintained in docs/).
 ERRATA_LINK = "../docs/thesis-errata.md"
 
-from .thesis import (  # noqa: E402  (re-exported: the report's reference values)
+from wncs.design.thesis import (  # noqa: E402  (re-exported: the report's reference values)
     THESIS_EQ_2_44,
     THESIS_GAINS,
     THESIS_RL_TARGET,
@@ -132,7 +132,7 @@ class Progress:
 
 def save_figure(fig, path) -> Path:
     """Render ``fig`` to PNG at ``path`` atomically (:func:`wncs.fileio.atomic_savefig`)."""
-    from .fileio import atomic_savefig
+    from wncs.fileio import atomic_savefig
 
     path = Path(path)
     atomic_savefig(fig, path, dpi=100)
@@ -218,13 +218,13 @@ def plot_result(res, path, title: str, metrics=None, bound=None) -> Path:
 def plot_delay_steps(path, taus=(0.04, 0.12, 0.24, 0.30, 1.0), kinds=None, horizon_factor: float = 4.0) -> Path:
     """Fig. 4.9: unit-step responses of the exact delay and each series of Table 4.2.
 
-    One panel per delay; each series is :func:`wncs.delay.continuous`
+    One panel per delay; each series is :func:`wncs.design.delay.continuous`
     simulated by :func:`control.step_response` on a grid of ``tau/200``.
     """
     import control
     from matplotlib.figure import Figure
 
-    from . import delay
+    from wncs.design import delay
 
     kinds = delay.SERIES_KINDS if kinds is None else kinds
     fig = Figure(figsize=(11, 2.4 * math.ceil(len(taus) / 2) + 0.5))
@@ -280,8 +280,8 @@ def pi_gain_rows(design: dict) -> list[tuple]:
     correct ZOH model; the tuner is run at the margins the thesis gains
     achieve (which must return 1.69 / 7.44) and at its default target.
     """
-    from .discretize import DiscreteTF
-    from .pi import PIGains, analyse_gains, design_root_locus, design_tuner, loop_margins
+    from wncs.design.discretize import DiscreteTF
+    from wncs.design.pi import PIGains, analyse_gains, design_root_locus, design_tuner, loop_margins
 
     ts = float(design["ts"])
     zoh = DiscreteTF(tuple(design["plant_discrete"]["num"]), tuple(design["plant_discrete"]["den"]), ts)
@@ -319,7 +319,7 @@ def table_4_1(ts: float = 0.02) -> list[tuple]:
     Events: each byte is sent at its row's ``t_1``; a byte reappears in the
     "Received data" column at that row's ``t_2`` (0 = nothing came back).
     """
-    from .rtt import estimate_trace
+    from wncs.design.rtt import estimate_trace
 
     sent = {row[0]: row[1] for row in THESIS_TABLE_4_1}
     events = [(t1, "send", b) for b, t1, *_ in THESIS_TABLE_4_1]
@@ -331,7 +331,7 @@ def table_4_1(ts: float = 0.02) -> list[tuple]:
 
 def table_4_3() -> list[tuple]:
     """Table 4.3 recomputed: (series, [(thesis, wncs) per tau], (thesis avg, wncs avg))."""
-    from . import delay
+    from wncs.design import delay
 
     got = delay.ise_table()
     rows = []
@@ -349,7 +349,7 @@ def _plant_tf(design: dict):
 
 def table_5_1(design: dict) -> list[tuple]:
     """Table 5.1 recomputed with eq. 5.16: (delay s, thesis PM, wncs PM) of the plant ``G(s)``."""
-    from .stability import phase_margin_vs_delay
+    from wncs.design.stability import phase_margin_vs_delay
 
     delays = [d for d, _ in THESIS_TABLE_5_1]
     pm = phase_margin_vs_delay(_plant_tf(design), delays)
@@ -358,7 +358,7 @@ def table_5_1(design: dict) -> list[tuple]:
 
 def margin_rows(design: dict) -> list[tuple]:
     """Delay margins: (loop, phase margin deg, crossover rad/s, delay margin s, how)."""
-    from . import stability as st
+    from wncs.design import stability as st
 
     ts = float(design["ts"])
     c = design["controller"]
@@ -393,7 +393,7 @@ class ReproduceResult:
     readme : Path
     figures : list of Path
     metrics : dict
-        Scenario name -> :class:`wncs.scenarios.ScenarioMetrics`.
+        Scenario name -> :class:`wncs.sim.scenarios.ScenarioMetrics`.
     seconds : float
         Wall time of the run.
     """
@@ -405,7 +405,7 @@ class ReproduceResult:
 
 
 def _scenario_list(quick: bool):
-    from . import scenarios
+    from wncs.sim import scenarios
 
     if quick:
         return [scenarios.get(n) for n in QUICK_SCENARIOS]
@@ -414,8 +414,8 @@ def _scenario_list(quick: bool):
 
 def _run_scenario(sc, design, board, quick):
     """Simulate one scenario (shortened with --quick); returns (result, metrics, bound, profile)."""
-    from . import scenarios
-    from .emulator import simulate
+    from wncs.sim import scenarios
+    from wncs.sim.emulator import simulate
 
     over = {}
     profile = sc.setpoint
@@ -499,7 +499,7 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
         Run :data:`QUICK_SCENARIOS` only, :data:`QUICK_PERIOD_S` per setpoint
         level, and fewer Nyquist plots.
     design : dict, optional
-        Default: the thesis motor's design (:func:`wncs.design.load_design`).
+        Default: the thesis motor's design (:func:`wncs.design.pipeline.load_design`).
     board : str
         Board the emulator runs (``due`` or ``uno``).
     progress : callable, optional
@@ -519,9 +519,9 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise WncsError(f"cannot create output folder {outdir}: {exc.strerror}") from None
-    from . import __version__
-    from .design import load_design, summary
-    from .stability import plot_nyquist
+    from wncs import __version__
+    from wncs.design.pipeline import load_design, summary
+    from wncs.design.stability import plot_nyquist
 
     if design is None:
         design = load_design(None)
@@ -576,7 +576,7 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
             "",
             "## 2. Online delay estimate (Table 4.1)",
             "",
-            "Recomputed with `wncs.rtt` from the table's own send (`t_1`) and receive (`t_2`, received byte) "
+            "Recomputed with `wncs.design.rtt` from the table's own send (`t_1`) and receive (`t_2`, received byte) "
             "stamps, Ts = 20 ms.",
             "",
             md_table(("sample (ms)", "t_m thesis (ms)", "t_m wncs (ms)"), t41),
@@ -584,7 +584,7 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
             "## 3. Delay approximations (Table 4.3, fig. 4.9)",
             "",
             "ISE of each series' unit-step response against the exact delay (eq. 4.3) over 20 s, computed "
-            "exactly (`wncs.delay.ise_table`). Each cell: thesis / wncs.",
+            "exactly (`wncs.design.delay.ise_table`). Each cell: thesis / wncs.",
             "",
         ]
         taus = ("0.04", "0.12", "0.24", "0.30", "1")

@@ -15,7 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = ["load_config", "default_config", "SCHEMA", "validate_config"]
 

@@ -12,12 +12,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import WncsError
+from wncs.assets import boards_dir
+from wncs.errors import WncsError
 
-__all__ = ["Board", "load_board", "board_names", "BOARDS_DIR", "PROJECT_ROOT"]
-
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-BOARDS_DIR = PROJECT_ROOT / "boards"
+__all__ = ["Board", "load_board", "board_names"]
 
 _REQUIRED = {
     "board": ("name", "title", "mcu", "f_cpu", "word_bits", "flash_bytes", "sram_bytes", "template", "io_volts",
@@ -40,6 +38,8 @@ class Board:
     name: str
     data: dict
     path: Path
+    #: How the user named it (``uno`` or ``./myboard.toml``): what a regenerate command repeats.
+    spec: str = ""
 
     @property
     def word_bits(self) -> int:
@@ -55,24 +55,40 @@ class Board:
 
 
 def board_names() -> list[str]:
-    """Names of the boards in ``boards/``."""
-    return sorted(p.stem for p in BOARDS_DIR.glob("*.toml"))
+    """Names of the boards that ship with wncs (``boards/*.toml``)."""
+    return sorted(p.stem for p in boards_dir().glob("*.toml"))
 
 
 def load_board(name: str) -> Board:
-    """Load ``boards/<name>.toml`` and check its keys.
+    """Load a shipped board by name, or a user's board file by path (``my/board.toml``).
+
+    A value that ends in ``.toml`` or contains a path separator is a file path; anything else is
+    the name of a shipped board.
 
     Raises
     ------
     WncsError
-        Unknown board (listing the known ones), or a board file with a
-        missing key or bad word size.
+        Unknown board (listing the known ones), a missing or unreadable file, or a board file with
+        a missing key or bad word size.
     """
-    path = BOARDS_DIR / f"{name}.toml"
-    if not path.is_file():
-        raise WncsError(f"unknown board '{name}'; known boards: {', '.join(board_names())} (add boards/{name}.toml for a new one)")
+    name = str(name)
+    if name.endswith(".toml") or "/" in name or "\\" in name:
+        path = Path(name).expanduser()
+        if not path.is_file():
+            raise WncsError(f"board file {path} not found; pass a board name ({', '.join(board_names())}) or the path of a board .toml")
+        board_name = path.stem
+    else:
+        path = boards_dir() / f"{name}.toml"
+        board_name = name
+        if not path.is_file():
+            raise WncsError(f"unknown board '{name}'; known boards: {', '.join(board_names())} "
+                            f"(or pass the path of your own board file, e.g. --board ./myboard.toml)")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise WncsError(f"{path}: not a text file (invalid UTF-8); a board file is TOML") from None
+    except OSError as exc:
+        raise WncsError(f"{path}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise WncsError(f"{path}: not valid TOML: {exc}") from None
     for section, keys in _REQUIRED.items():
@@ -83,4 +99,4 @@ def load_board(name: str) -> Board:
         raise WncsError(f"{path}: board.word_bits must be 16 or 32")
     if not 8 <= int(data["pwm"]["bits"]) <= 16:
         raise WncsError(f"{path}: pwm.bits must be between 8 and 16")
-    return Board(name=name, data=data, path=path)
+    return Board(name=board_name, data=data, path=path, spec=name)

@@ -31,7 +31,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import scipy.signal
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "WORD_BITS",

@@ -61,7 +61,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "DelayModel",

@@ -34,7 +34,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.polynomial import polynomial as P
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "KINDS",

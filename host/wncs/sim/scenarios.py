@@ -1,6 +1,6 @@
 """The thesis experiments as named emulator scenarios, and the metrics of a run.
 
-A :class:`Scenario` is a named set of :class:`wncs.emulator.SimConfig` fields
+A :class:`Scenario` is a named set of :class:`wncs.sim.emulator.SimConfig` fields
 (controller, delay model, classical fixed delay, network, duration, setpoint
 profile, seed) that reproduces one experiment of the thesis:
 
@@ -28,12 +28,12 @@ Where the scenarios differ from the thesis
   thesis's eq. 4.18 is a fitted model of MATLAB's transport-delay block
   (``0.9971 z^-3`` plus residues), i.e. a pure delay of 3 samples.
 * Thesis section 4.8 calls the point-to-point delay 60 ms, section 3.10.1 and
-  4.3 measure 80 ms; the ``p2p`` network is 80 ms (wncs.network) and the
+  4.3 measure 80 ms; the ``p2p`` network is 80 ms (wncs.sim.network) and the
   classical 60 ms predictor therefore runs 20 ms short on it (fig. 4.19).
 * The setpoint profile (:data:`THESIS_PROFILE`) is a stand-in for the
   thesis's hand-operated steps: 0 -> 100 -> 150 -> 60 -> 120 rps every 5 s.
 
-Metrics (:func:`evaluate`): the step metrics of :func:`wncs.metrics.profile_metrics`
+Metrics (:func:`evaluate`): the step metrics of :func:`wncs.design.metrics.profile_metrics`
 on the whole record; the RTT estimator's error against the true round trip
 after its first measurement; and ``iae_bound``, the limit eq. 4.16 sets for a
 Smith predictor with a perfect model and delay estimate: the delay-free
@@ -49,7 +49,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "THESIS_PROFILE",
@@ -131,7 +131,7 @@ def setpoint_at(profile, t) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One named experiment: the :class:`wncs.emulator.SimConfig` fields it sets.
+    """One named experiment: the :class:`wncs.sim.emulator.SimConfig` fields it sets.
 
     Attributes
     ----------
@@ -146,7 +146,7 @@ class Scenario:
     delay : float or None
         Classical predictor's fixed delay (s); None = the design's ``smith.tau_fixed``.
     network : str
-        A :func:`wncs.network.network_from_spec` spec.
+        A :func:`wncs.sim.network.network_from_spec` spec.
     duration : float
         s.
     setpoint : list of [t_s, rps]
@@ -241,8 +241,8 @@ def get(name: str) -> Scenario:
 
 
 def sim_config(scenario: Scenario | str, design: dict, board: str = "due", **overrides):
-    """A :class:`wncs.emulator.SimConfig` for a scenario; keyword overrides replace its fields."""
-    from .emulator import SimConfig
+    """A :class:`wncs.sim.emulator.SimConfig` for a scenario; keyword overrides replace its fields."""
+    from wncs.sim.emulator import SimConfig
 
     sc = get(scenario) if isinstance(scenario, str) else scenario
     kw = sc.fields()
@@ -326,7 +326,7 @@ def delay_free_response(design: dict, profile, duration: float, ts: float | None
 
     The design's discrete plant model ``plant_discrete`` and its PI (float,
     unrounded output, with the actuator limits and the anti-windup mode) run
-    by :func:`wncs.metrics.simulate_loop` at the design's ``Ts``, starting at
+    by :func:`wncs.design.metrics.simulate_loop` at the design's ``Ts``, starting at
     rest at ``t0`` with the setpoints ``r(t0 + k Ts)``.
 
     Returns
@@ -334,9 +334,9 @@ def delay_free_response(design: dict, profile, duration: float, ts: float | None
     t, y : numpy.ndarray
         Sample times ``t0 + k Ts`` (s) up to ``duration`` and the plant output (rps).
     """
-    from .discretize import DiscreteTF
-    from .metrics import simulate_loop
-    from .pi import PIController, PIGains
+    from wncs.design.discretize import DiscreteTF
+    from wncs.design.metrics import simulate_loop
+    from wncs.design.pi import PIController, PIGains
 
     ts = float(design["ts"]) if ts is None else float(ts)
     pd = design["plant_discrete"]
@@ -356,7 +356,7 @@ def iae_bound(t, r, rtt_true, design: dict, profile, t_start: float | None = Non
     ``y_b(t_k) = y_free(t_k - rtt_true[k])`` with ``y_free`` from
     :func:`delay_free_response` linearly interpolated between its samples
     (0 before it starts); the IAE uses the same rule as
-    :func:`wncs.metrics.profile_metrics`. The delay-free loop starts at the
+    :func:`wncs.design.metrics.profile_metrics`. The delay-free loop starts at the
     run's first sample ``t[0]`` (``t_start``): a networked controller cannot
     act before its first sensor frame has arrived (one uplink delay after the
     plant's first tick), and eq. 4.16 is the loop delayed from that instant.
@@ -376,7 +376,7 @@ def iae_bound(t, r, rtt_true, design: dict, profile, t_start: float | None = Non
     iae : float
     y_bound : numpy.ndarray
     """
-    from .metrics import profile_metrics
+    from wncs.design.metrics import profile_metrics
 
     t = np.asarray(t, dtype=float)
     rtt = np.nan_to_num(np.asarray(rtt_true, dtype=float), nan=0.0)
@@ -453,7 +453,7 @@ def evaluate(res, design: dict, profile=None, t_from: float | None = None) -> Sc
 
     Parameters
     ----------
-    res : wncs.emulator.SimResult or any object with ``t``, ``r``, ``y``, ``duty``
+    res : wncs.sim.emulator.SimResult or any object with ``t``, ``r``, ``y``, ``duty``
         (and optionally ``speed_true``, ``rtt_true``, ``rtt_est``, ``duty_ref``).
     design : dict
         The design that ran (for ``iae_bound``).
@@ -465,7 +465,7 @@ def evaluate(res, design: dict, profile=None, t_from: float | None = None) -> Sc
         delay-free loop still runs from ``t = 0``). RTT errors then count
         from ``t_from`` too.
     """
-    from .metrics import profile_metrics
+    from wncs.design.metrics import profile_metrics
 
     t = _arr(res, "t")
     if t is None or t.ndim != 1 or t.size < 2:

@@ -38,7 +38,7 @@ import control
 import numpy as np
 import scipy.signal
 
-from .errors import WncsError
+from wncs.errors import WncsError
 
 __all__ = [
     "METHODS",

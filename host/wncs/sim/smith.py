@@ -8,7 +8,7 @@
     y_fb[k]   = y_meas[k] + yhat[k] - yhat_d[k]       # the (1 - G_d) Ghat block
     u[k]      = PI(r[k] - y_fb[k])
 
-with the delay models of :func:`wncs.delay.discrete`: ``exact`` is the ring
+with the delay models of :func:`wncs.design.delay.discrete`: ``exact`` is the ring
 buffer with linear interpolation between neighbouring samples (the FIR
 ``discrete('exact', tau, ts)``), ``pade`` / ``dfr`` the second-order Tustin
 all-pass, whose state is kept when ``tau`` changes (only the coefficients
@@ -16,13 +16,13 @@ switch), as in ``firmware/wncs_smith.c``.
 
 :class:`ReferenceController` mirrors the event logic of
 ``templates/roles/controller.cpp.j2`` (and ``wired.cpp.j2``) in float, sample
-for sample, so that the fixed-point C node run by :mod:`wncs.emulator` can be
-checked against it: the RTT estimator (:class:`wncs.rtt.RttEstimator`, run in
+for sample, so that the fixed-point C node run by :mod:`wncs.sim.emulator` can be
+checked against it: the RTT estimator (:class:`wncs.design.rtt.RttEstimator`, run in
 ms as the C does), the predictor's catch-up over lost uplink frames, the
 restart after an outage or a stopped motor, the repeated setpoint profile,
-and the PI position algorithm (:class:`wncs.pi.PIController`), all in the
+and the PI position algorithm (:class:`wncs.design.pi.PIController`), all in the
 board's PWM counts (gains and limits x ``pwm_max / 255``, model input gain
-/ that scale, as :func:`wncs.codegen.fixed_design` does).
+/ that scale, as :func:`wncs.firmware.codegen.fixed_design` does).
 
 With a perfect model (``Ghat = G``, ``G_d`` = the loop delay) the predictor
 removes the delay from the characteristic equation (thesis eq. 4.16): the
@@ -35,11 +35,11 @@ from __future__ import annotations
 import bisect
 import math
 
-from . import delay as delay_mod
-from .discretize import as_discrete
-from .errors import WncsError
-from .pi import PIController, PIGains
-from .rtt import RttEstimator
+from wncs.design import delay as delay_mod
+from wncs.design.discretize import as_discrete
+from wncs.errors import WncsError
+from wncs.design.pi import PIController, PIGains
+from wncs.design.rtt import RttEstimator
 
 __all__ = [
     "DELAY_KINDS",
@@ -175,7 +175,7 @@ def _board_pwm_max(board) -> int:
         if board < 1:
             raise WncsError(f"board PWM full scale must be >= 1 (got {board!r})")
         return int(board)
-    from .boards import load_board
+    from wncs.firmware.boards import load_board
 
     return load_board(str(board)).pwm_max
 
@@ -195,7 +195,7 @@ class ReferenceController:
         Fixed delay of the classical predictor (s); default ``smith.tau_fixed``.
     board : str or int
         Board name (its PWM full scale scales gains, limits and the model
-        input, as :func:`wncs.codegen.fixed_design`), or the full scale itself.
+        input, as :func:`wncs.firmware.codegen.fixed_design`), or the full scale itself.
 
     Notes
     -----
@@ -211,7 +211,7 @@ class ReferenceController:
 
     def __init__(self, design: dict, controller: str = "adaptive-smith", delay_model: str | None = None,
                  delay: float | None = None, board="due"):
-        from .codegen import MODEL_FULL_SCALE, TABLE_MAX_MS, GenOptions, resolve_options
+        from wncs.firmware.codegen import MODEL_FULL_SCALE, TABLE_MAX_MS, GenOptions, resolve_options
 
         if controller not in REFERENCE_CONTROLLERS:
             raise WncsError(f"unknown controller {controller!r}; choose one of {', '.join(REFERENCE_CONTROLLERS)}")

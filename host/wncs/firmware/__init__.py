@@ -1,0 +1,3 @@
+"""Design -> generated firmware: fixed point, link protocol, boards, code generator, toolchains."""
+
+__all__: list[str] = []
