@@ -246,6 +246,99 @@ def test_outage_hold_delays_then_delivers_in_a_burst():
     assert n_held == drop.uplink.stats.frames_outage > 100
 
 
+def _numbered(ch: Channel, n: int, t0: float = 0.0) -> None:
+    for k in range(n):
+        ch.send(t0 + k * TS, k.to_bytes(8, "big"))
+
+
+def test_dup_delivers_a_second_copy_right_behind_the_first():
+    ch = Channel(0.01, dup=0.3, rng=3)
+    _numbered(ch, 5000)
+    got = ch.pop_until(math.inf)
+    seq = [int.from_bytes(b, "big") for _, b in got]
+    dups = [r for r in ch.log if r.copies == 2]
+    # binomial(5000, 0.3): sd 32; 5 sd
+    assert abs(len(dups) - 1500) < 5 * math.sqrt(5000 * 0.3 * 0.7)
+    assert ch.stats.frames_duplicated == len(dups)
+    assert len(seq) == 5000 + len(dups)
+    assert sorted(set(seq)) == list(range(5000))  # nothing lost, in order, each twice at most
+    assert seq == sorted(seq)
+    times = dict()
+    for t, b in got:
+        times.setdefault(int.from_bytes(b, "big"), []).append(t)
+    for r in dups:
+        k = int.from_bytes(r.sent, "big")
+        a, b = times[k]
+        assert a == pytest.approx(k * TS + SER8 + 0.01, abs=1e-12) and b == pytest.approx(a + SER8, abs=1e-12)
+
+
+def test_reorder_swaps_a_frame_with_the_next_one():
+    ch = Channel(0.01, reorder=0.2, rng=4)
+    _numbered(ch, 5000)
+    got = [int.from_bytes(b, "big") for _, b in ch.pop_until(math.inf)]
+    held = [r for r in ch.log if r.reordered]
+    assert abs(len(held) - 5000 * 0.2 / 1.2) < 5 * math.sqrt(5000 * 0.2)  # a frame is not held while one is
+    assert ch.stats.frames_reordered == len(held)
+    # every held frame k (except one held at the very end) arrives right behind k + 1
+    pos = {k: i for i, k in enumerate(got)}
+    for r in held:
+        k = int.from_bytes(r.sent, "big")
+        if k == 4999:
+            assert k not in pos and r.copies == 0
+            continue
+        assert pos[k] == pos[k + 1] + 1
+        assert ch.true_delay_at(k * TS) == pytest.approx(TS + 0.01 + 2 * SER8, abs=1e-12)
+    inversions = sum(1 for a, b in zip(got, got[1:]) if b < a)
+    assert inversions == len([r for r in held if r.copies == 1])
+    assert sorted(got) == [k for k in range(5000) if k in pos]
+
+
+def test_dup_and_reorder_do_not_change_loss_and_delays():
+    plain = network_from_spec("relay+loss=0.1+ber=1e-3", seed=8)
+    faulty = network_from_spec("relay+loss=0.1+ber=1e-3+dup=0.1+reorder=0.1", seed=8)
+    for net in (plain, faulty):
+        for k in range(500):
+            net.uplink.send(k * TS, b"12345678")
+    assert [r.fate for r in plain.uplink.log] == [r.fate for r in faulty.uplink.log]
+    assert [r.delivered for r in plain.uplink.log] == [r.delivered for r in faulty.uplink.log]
+    assert faulty.uplink.stats.frames_duplicated > 20 and faulty.uplink.stats.frames_reordered > 20
+
+
+def test_blackout_holds_one_direction_then_releases_a_burst():
+    net = network_from_spec("fixed:0.08+blackout=1:0.5:hold:down", seed=1)
+    assert net.uplink.outage is not net.downlink.outage
+    _numbered(net.uplink, 100)
+    _numbered(net.downlink, 100, t0=0.04)
+    up = net.uplink.pop_until(math.inf)
+    assert all(t == pytest.approx(k * TS + 0.04 + SER8, abs=1e-12) for k, (t, _b) in enumerate(up))  # untouched
+    down = net.downlink.pop_until(math.inf)
+    assert [int.from_bytes(b, "big") for _, b in down] == list(range(100))
+    held = [k for k in range(100) if 1.0 <= 0.04 + k * TS < 1.5]
+    assert len(held) == 25
+    for j, k in enumerate(held, start=1):  # leave at 1.5 s, 40 ms latency, then back to back
+        assert down[k][0] == pytest.approx(1.5 + 0.04 + j * SER8, abs=1e-12)
+    after = held[-1] + 1  # the first frame sent after the blackout queues behind the burst
+    assert down[after][0] == pytest.approx(max(0.04 + after * TS + 0.04 + SER8, down[held[-1]][0] + SER8), abs=1e-12)
+
+
+def test_blackout_drop_and_overlap_with_random_outages():
+    net = network_from_spec("wired+blackout=2:1:drop+outage=0.5:1:hold", seed=6)
+    assert net.uplink.outage is net.downlink.outage
+    _numbered(net.uplink, 500)
+    rnd = [(a, b) for a, b in zip(net.uplink.outage._starts, net.uplink.outage._ends)]
+    for r in net.uplink.log:
+        in_black = 2.0 <= r.t_send < 3.0
+        in_rnd = any(a <= r.t_send < b for a, b in rnd)
+        if in_black:
+            assert r.fate == "outage"
+        elif not in_rnd:
+            assert r.fate == "delivered" and r.t_arrival >= r.t_send + SER8 - 1e-12
+        else:  # held by a random outage: leaves at its end, unless that end falls in the blackout
+            end = next(b for a, b in rnd if a <= r.t_send < b)
+            assert r.fate == ("outage" if 2.0 <= end < 3.0 else "delivered")
+    assert (2.0, 3.0) in net.uplink.outage.intervals_until(10.0)
+
+
 def test_adding_impairments_does_not_change_the_delays():
     plain = network_from_spec("relay", seed=8)
     noisy = network_from_spec("relay+ber=1e-2+bytedrop=0.01", seed=8)
@@ -339,6 +432,11 @@ def test_bad_trace_names_the_row(tmp_path, text, needle):
         ("p2p+outage=0.1:0:hold", ["+outage needs RATE:MEAN_S"]),
         ("p2p+outage=0.1:0.5:keep", ["+outage needs RATE:MEAN_S"]),
         ("p2p+loss=0.1+loss=0.2", ["modifier +loss given twice"]),
+        ("p2p+dup=2", ["+dup needs a probability in [0, 1]"]),
+        ("p2p+reorder=-0.1", ["+reorder needs a probability in [0, 1]"]),
+        ("p2p+blackout=5", ["+blackout needs START:LEN[:hold|drop][:up|down|both]"]),
+        ("p2p+blackout=5:0", ["+blackout needs START:LEN", "LEN > 0 s"]),
+        ("p2p+blackout=5:1:sideways", ["+blackout needs START:LEN"]),
         ("fixed:abc", ["fixed:S needs a round trip S in seconds >= 0", "fixed:0.3"]),
         ("fixed:-0.1", ["fixed:S needs a round trip S in seconds >= 0"]),
         ("missing/trace.csv", ["network trace missing/trace.csv does not exist", "t_s,rtt_s"]),
@@ -359,6 +457,7 @@ def test_describe_is_one_line():
         "relay+loss=0.05": ["160 ms..400 ms", "loss 0.05"],
         "fixed:0.24+outage=0.1:0.5:drop": ["round trip 240 ms", "120 ms each way", "0.1/s", "drop"],
         "wired": ["serialisation only"],
+        "p2p+dup=0.1+reorder=0.2+blackout=3:1:drop:down": ["dup 0.1", "reorder 0.2", "blackout 3..4 s (drop, down)"],
     }
     for spec, needles in cases.items():
         text = network_from_spec(spec).describe()

@@ -1030,6 +1030,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=fb_ref, rtt_est=log[:, 5] / 1000.0, rtt_ref=rtt_ref, rtt_true=rtt_true,
         status=fr["status"], trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2], counters=counters,
         meta={"network": net.describe(), "pwm_max": pwm_max, "ts": ts_ms / 1000.0,
-              "outages": ([list(iv) for iv in net.uplink.outage.intervals_until(float(cfg.duration))]
-                          if getattr(net.uplink, "outage", None) is not None else [])},
+              "outages": [list(iv) for iv in sorted({tuple(iv) for ch in (net.uplink, net.downlink)
+                                                     if ch.outage is not None
+                                                     for iv in ch.outage.intervals_until(float(cfg.duration))})]},
     )

@@ -46,6 +46,17 @@ Conventions (where the thesis is silent)
 - Bit errors and byte drops are decided per byte when the frame is sent, so
   the receiver's CRC and resynchronisation logic sees corrupted or shortened
   frames; the frame keeps its timing (the bytes were clocked out).
+- Faults an SPP stream should not show but a buggy stack, a relay or a
+  replaying attacker can produce, to test the receivers' sequence logic:
+  ``dup`` delivers a frame a second time right behind itself (it occupies the
+  FIFO for another frame time); ``reorder`` holds a frame back and delivers
+  it right behind the *next* frame sent in that direction (a swap; a frame
+  held at the end of a run is never delivered). Neither changes the delays,
+  losses or bit errors drawn for the other frames.
+- Scheduled blackouts (``+blackout=START:LEN``) are outages at a given time,
+  in one or both directions; in ``hold`` mode what was sent during them is
+  released as one back-to-back burst at their end (the stale burst a
+  receiver must not act on).
 """
 
 from __future__ import annotations
@@ -93,7 +104,8 @@ BITS_PER_BYTE = 10
 PRESETS = ("wired", "p2p", "relay", "fixed:S", "PATH.csv")
 
 #: Modifiers accepted by :func:`network_from_spec`, appended with ``+``.
-MODIFIERS = ("loss=P", "ber=P", "bytedrop=P", "outage=RATE:MEAN_S[:hold|drop]")
+MODIFIERS = ("loss=P", "ber=P", "bytedrop=P", "dup=P", "reorder=P", "outage=RATE:MEAN_S[:hold|drop]",
+             "blackout=START:LEN[:hold|drop][:up|down|both]")
 
 _SEND_MATCH_TOL = 1e-9  # s: a query within this of a send time refers to that frame
 
@@ -359,9 +371,14 @@ class Outage:
         'hold': frames sent during an outage wait until it ends (a reliable
         SPP stream). 'drop': they are lost.
     rng : numpy.random.Generator or int, optional
+    blackouts : sequence of (start, end, mode), optional
+        Scheduled outages (s, s, 'hold' or 'drop') on top of the random ones;
+        they do not change the random schedule. Where a blackout and a random
+        outage overlap, a frame leaves at the later of their ends and is lost
+        if either drops it.
     """
 
-    def __init__(self, rate: float, mean_s: float, mode: str = "hold", rng=None):
+    def __init__(self, rate: float, mean_s: float, mode: str = "hold", rng=None, blackouts=()):
         self.rate = _check_num("outage rate", rate, lo=0.0)
         self.mean_s = _check_num("outage mean length", mean_s, lo=0.0, lo_open=True)
         if mode not in ("hold", "drop"):
@@ -371,6 +388,14 @@ class Outage:
         self._starts: list[float] = []
         self._ends: list[float] = []
         self._horizon = 0.0  # next outage start not yet generated begins after this
+        self.blackouts: list[tuple[float, float, str]] = []
+        for a, b, m in blackouts:
+            a = _check_num("blackout start", a, lo=0.0)
+            b = _check_num("blackout end", b, lo=a, lo_open=True)
+            if m not in ("hold", "drop"):
+                raise WncsError(f'blackout mode must be "hold" or "drop" (got {m!r})')
+            self.blackouts.append((a, b, m))
+        self.blackouts.sort()
 
     def _extend(self, t: float) -> None:
         if self.rate == 0.0:
@@ -383,7 +408,7 @@ class Outage:
             self._horizon = b
 
     def interval_at(self, t: float) -> tuple[float, float] | None:
-        """The outage ``(start, end)`` containing ``t`` (start <= t < end), or None."""
+        """The random outage ``(start, end)`` containing ``t`` (start <= t < end), or None (blackouts: :meth:`departure`)."""
         if t < 0.0 or self.rate == 0.0:
             return None
         self._extend(t)
@@ -393,12 +418,40 @@ class Outage:
         return None
 
     def intervals_until(self, t: float) -> list[tuple[float, float]]:
-        """All outages that start before ``t``."""
+        """All outages (random and scheduled) that start before ``t``, by start time."""
         self._extend(t)
-        return [(a, b) for a, b in zip(self._starts, self._ends) if a < t]
+        out = [(a, b) for a, b in zip(self._starts, self._ends) if a < t]
+        out += [(a, b) for a, b, _m in self.blackouts if a < t]
+        return sorted(out)
+
+    def departure(self, t: float) -> tuple[float, bool]:
+        """(departure time, dropped) of a frame sent at ``t``.
+
+        Outside every outage ``(t, False)``. In a 'drop' outage (random or
+        scheduled) the frame is lost: ``(t, True)``. In 'hold' outages it
+        leaves when the last of the outages holding it ends (an outage that
+        starts before the previous one ends extends the hold).
+        """
+        t_dep, moved = t, True
+        while moved:
+            moved = False
+            iv = self.interval_at(t_dep)
+            if iv is not None:
+                if self.mode == "drop":
+                    return t, True
+                if iv[1] > t_dep:
+                    t_dep, moved = iv[1], True
+            for a, b, m in self.blackouts:
+                if a <= t_dep < b:
+                    if m == "drop":
+                        return t, True
+                    t_dep, moved = b, True
+        return t_dep, False
 
     def describe(self) -> str:
-        return f"outages {self.rate:g}/s of mean {self.mean_s:g} s ({self.mode})"
+        parts = [f"outages {self.rate:g}/s of mean {self.mean_s:g} s ({self.mode})"] if self.rate else []
+        parts += [f"blackout {a:g}..{b:g} s ({m})" for a, b, m in self.blackouts]
+        return ", ".join(parts) or "no outages"
 
 
 # --------------------------------------------------------------------------- channel
@@ -422,6 +475,12 @@ class FrameRecord:
     fate : str
         'delivered', 'lost' (frame loss) or 'outage' (sent during a 'drop'
         outage).
+    copies : int
+        How many times it was delivered (2 if duplicated; 0 if lost or held
+        back by ``reorder`` and never released).
+    reordered : bool
+        Held back and delivered behind the next frame (its ``t_arrival`` is
+        updated when it is released).
     """
 
     t_send: float
@@ -429,6 +488,8 @@ class FrameRecord:
     sent: bytes
     delivered: bytes | None
     fate: str
+    copies: int = 1
+    reordered: bool = False
 
 
 @dataclass
@@ -440,6 +501,8 @@ class _Stats:
     bytes_sent: int = 0
     bytes_dropped: int = 0
     bits_flipped: int = 0
+    frames_duplicated: int = 0
+    frames_reordered: int = 0
 
 
 class Channel:
@@ -458,6 +521,12 @@ class Channel:
         Probability that a bit is flipped (independent per bit, applied per byte).
     byte_drop : float
         Probability that a byte is dropped from the stream (independent per byte).
+    dup : float
+        Probability that a delivered frame is delivered twice, the copy right
+        behind it.
+    reorder : float
+        Probability that a delivered frame is held back and delivered right
+        behind the next frame sent (at most one frame is held at a time).
     outage : Outage, optional
         Outage schedule (may be shared with the other direction).
     rng : numpy.random.Generator or int, optional
@@ -475,8 +544,9 @@ class Channel:
     """
 
     def __init__(self, delay: DelayModel | float = 0.0, *, baud: float = 115200, loss: float = 0.0,
-                 ber: float = 0.0, byte_drop: float = 0.0, outage: Outage | None = None, rng=None,
-                 bits_per_byte: int = BITS_PER_BYTE, name: str = "channel"):
+                 ber: float = 0.0, byte_drop: float = 0.0, dup: float = 0.0, reorder: float = 0.0,
+                 outage: Outage | None = None, rng=None, bits_per_byte: int = BITS_PER_BYTE,
+                 name: str = "channel"):
         self.name = name
         self.delay = delay if isinstance(delay, DelayModel) else FixedDelay(delay)
         self.baud = _check_num(f"{name} baud", baud, lo=0.0, lo_open=True)
@@ -484,9 +554,14 @@ class Channel:
         self.loss = _check_num(f"{name} frame loss probability", loss, lo=0.0, hi=1.0)
         self.ber = _check_num(f"{name} bit error probability", ber, lo=0.0, hi=1.0)
         self.byte_drop = _check_num(f"{name} byte drop probability", byte_drop, lo=0.0, hi=1.0)
+        self.dup = _check_num(f"{name} duplicate probability", dup, lo=0.0, hi=1.0)
+        self.reorder = _check_num(f"{name} reorder probability", reorder, lo=0.0, hi=1.0)
         self.outage = outage
         base = _rng(rng)
         self._loss_rng, self._ber_rng, self._drop_rng = _child(base), _child(base), _child(base)
+        # drawn after the first three: adding dup/reorder leaves the loss and error streams unchanged
+        self._dup_rng, self._reorder_rng = _child(base), _child(base)
+        self._held: FrameRecord | None = None  # a frame held back by reorder
         self._queue: deque[tuple[float, bytes]] = deque()
         self._last_arrival = -math.inf
         self._last_send = -math.inf
@@ -502,12 +577,22 @@ class Channel:
     def _departure(self, t: float) -> tuple[float, bool]:
         """(departure time, in a 'drop' outage) for a frame sent at ``t``."""
         if self.outage is not None:
-            iv = self.outage.interval_at(t)
-            if iv is not None:
-                if self.outage.mode == "drop":
-                    return t, True
-                return iv[1], False
+            return self.outage.departure(t)
         return t, False
+
+    def _enqueue(self, rec: FrameRecord) -> None:
+        """Queue a delivered frame (FIFO from ``rec.t_arrival`` on), and its duplicate."""
+        ser = len(rec.sent) * self.bits_per_byte / self.baud
+        rec.t_arrival = max(rec.t_arrival, self._last_arrival + ser)
+        self._last_arrival = rec.t_arrival
+        if rec.delivered:
+            self._queue.append((rec.t_arrival, rec.delivered))
+        if self.dup > 0.0 and self._dup_rng.random() < self.dup:
+            self._last_arrival += ser
+            if rec.delivered:
+                self._queue.append((self._last_arrival, rec.delivered))
+            rec.copies = 2
+            self.stats.frames_duplicated += 1
 
     def _corrupt(self, data: bytes) -> bytes:
         if not data or (self.ber <= 0.0 and self.byte_drop <= 0.0):
@@ -555,13 +640,27 @@ class Channel:
                 self.stats.frames_outage += 1
             else:
                 self.stats.frames_lost += 1
-        else:
+        elif self.dup == 0.0 and self.reorder == 0.0:
             out = self._corrupt(data) if (self.ber > 0.0 or self.byte_drop > 0.0) else data
             self._last_arrival = t_arr
             if out:
                 self._queue.append((t_arr, out))
             self.stats.frames_delivered += 1
             rec = FrameRecord(t, t_arr, data, out, "delivered")
+        else:
+            out = self._corrupt(data) if (self.ber > 0.0 or self.byte_drop > 0.0) else data
+            self.stats.frames_delivered += 1
+            rec = FrameRecord(t, t_arr, data, out, "delivered")
+            held, self._held = self._held, None
+            if held is None and self.reorder > 0.0 and self._reorder_rng.random() < self.reorder:
+                rec.reordered, rec.copies = True, 0
+                self._held = rec
+                self.stats.frames_reordered += 1
+            else:
+                self._enqueue(rec)
+                if held is not None:
+                    held.copies = 1
+                    self._enqueue(held)
         self._send_times.append(t)
         self.log.append(rec)
         return rec
@@ -607,6 +706,10 @@ class Channel:
             parts.append(f"bit errors {self.ber:g}/bit")
         if self.byte_drop:
             parts.append(f"byte drops {self.byte_drop:g}/byte")
+        if self.dup:
+            parts.append(f"duplicates {self.dup:g}")
+        if self.reorder:
+            parts.append(f"reorders {self.reorder:g}")
         if self.outage is not None:
             parts.append(self.outage.describe())
         return ", ".join(parts)
@@ -785,15 +888,44 @@ def _valid_list() -> str:
             "modifiers: " + ", ".join("+" + m for m in MODIFIERS))
 
 
+_PROB_MODS = ("loss", "ber", "bytedrop", "dup", "reorder")
+
+
+def _parse_blackout(value: str, spec: str) -> tuple[float, float, str, str]:
+    """``START:LEN[:hold|drop][:up|down|both]`` -> (start, end, mode, direction)."""
+    parts = [x.strip() for x in value.split(":")]
+    mode, direction = "hold", "both"
+    try:
+        if not 2 <= len(parts) <= 4:
+            raise ValueError
+        for extra in parts[2:]:
+            if extra in ("hold", "drop"):
+                mode = extra
+            elif extra in ("up", "down", "both"):
+                direction = extra
+            else:
+                raise ValueError
+        start, length = float(parts[0]), float(parts[1])
+        if not (math.isfinite(start) and start >= 0 and math.isfinite(length) and length > 0):
+            raise ValueError
+    except ValueError:
+        raise WncsError(f'network "{spec}": +blackout needs START:LEN[:hold|drop][:up|down|both] with START >= 0 s '
+                        f"and LEN > 0 s, e.g. +blackout=5:2:hold:down (got {value!r})") from None
+    return start, start + length, mode, direction
+
+
 def _parse_modifiers(mods: list[str], spec: str) -> dict:
-    out: dict = {}
+    out: dict = {"blackout": []}
     for m in mods:
         name, eq, value = m.partition("=")
         name = name.strip()
         value = value.strip()
-        if not eq or name not in ("loss", "ber", "bytedrop", "outage"):
+        if not eq or name not in (*_PROB_MODS, "outage", "blackout"):
             raise WncsError(f'network "{spec}": unknown modifier "+{m}"; valid modifiers: '
                            + ", ".join("+" + v for v in MODIFIERS))
+        if name == "blackout":  # may be given several times
+            out[name].append(_parse_blackout(value, spec))
+            continue
         if name in out:
             raise WncsError(f'network "{spec}": modifier +{name} given twice; give it once')
         if name == "outage":
@@ -837,10 +969,16 @@ def network_from_spec(spec: str, seed=0, baud: float = 115200) -> Network:
     - ``+loss=P``: each frame lost with probability P (independently per direction);
     - ``+ber=P``: each bit flipped with probability P;
     - ``+bytedrop=P``: each byte dropped with probability P;
+    - ``+dup=P``: each delivered frame delivered twice with probability P;
+    - ``+reorder=P``: each delivered frame, with probability P, delivered
+      behind the next frame of its direction (a swap);
     - ``+outage=RATE:MEAN_S[:hold|drop]``: outages starting at RATE per second of
       up time, exponentially long with mean MEAN_S s, hitting both directions
       at once (one shared schedule); ``hold`` (default) delivers what was sent
-      during the outage when it ends, ``drop`` loses it.
+      during the outage when it ends, ``drop`` loses it;
+    - ``+blackout=START:LEN[:hold|drop][:up|down|both]`` (may be repeated): a
+      scheduled outage from START s for LEN s, by default ``hold`` (released
+      as a burst at its end) in ``both`` directions.
 
     Example: ``p2p+loss=0.05+outage=0.1:0.5:drop``. The delays exclude UART
     serialisation (``10 * bytes / baud`` each way), which is added on top.
@@ -888,16 +1026,28 @@ def network_from_spec(spec: str, seed=0, baud: float = 115200) -> Network:
         up, down, desc = _preset_trace(base)
     else:
         raise WncsError(f'unknown network "{base}"; {_valid_list()}')
-    outage = None
-    if "outage" in options:
-        rate, mean, mode = options["outage"]
-        outage = Outage(rate, mean, mode, _rng(outage_ss))
+    rate, mean, mode = options.get("outage", (0.0, 1.0, "hold"))
+    blackouts = options["blackout"]
+
+    def outage_for(direction: str) -> Outage:
+        # the same seed gives both directions the same random schedule (one radio outage hits both)
+        return Outage(rate, mean, mode, _rng(outage_ss),
+                      blackouts=[(a, b, m) for a, b, m, d in blackouts if d in (direction, "both")])
+
+    if "outage" not in options and not blackouts:
+        out_up = out_down = None
+    elif all(d == "both" for *_x, d in blackouts):
+        out_up = out_down = outage_for("both")
+    else:
+        out_up, out_down = outage_for("up"), outage_for("down")
     common = dict(baud=baud, loss=options.get("loss", 0.0), ber=options.get("ber", 0.0),
-                  byte_drop=options.get("bytedrop", 0.0), outage=outage)
-    uplink = Channel(up, rng=_rng(up_ss), name="uplink", **common)
-    downlink = Channel(down, rng=_rng(down_ss), name="downlink", **common)
-    extras = [f"{n} {options[n]:g}" for n in ("loss", "ber", "bytedrop") if n in options]
-    if outage is not None:
-        extras.append(outage.describe())
+                  byte_drop=options.get("bytedrop", 0.0), dup=options.get("dup", 0.0),
+                  reorder=options.get("reorder", 0.0))
+    uplink = Channel(up, rng=_rng(up_ss), name="uplink", outage=out_up, **common)
+    downlink = Channel(down, rng=_rng(down_ss), name="downlink", outage=out_down, **common)
+    extras = [f"{n} {options[n]:g}" for n in _PROB_MODS if n in options]
+    if "outage" in options:
+        extras.append(f"outages {rate:g}/s of mean {mean:g} s ({mode})")
+    extras += [f"blackout {a:g}..{b:g} s ({m}, {d})" for a, b, m, d in blackouts]
     text = "; ".join([desc, *extras, f"{baud:g} baud 8N1"]) if extras else f"{desc}; no loss; {baud:g} baud 8N1"
     return Network(uplink, downlink, text)
