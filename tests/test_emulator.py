@@ -105,7 +105,9 @@ def test_closed_loop_c_matches_float_reference(design, build_dir, board):
         to_tie = np.abs(np.abs(r.u_ref - np.floor(r.u_ref)) - 0.5)
         # 0.005: the log's crps rounding of fb; 0.01 count: the 16-bit integral's own rounding
         assert np.all(to_tie[diff] <= kp_board * (dfb.max() + 0.005) + 0.01)
-        assert diff.size < 0.25 * len(r.t)
+        # how often the loop sits near a tie depends on the trajectory: 10-32 % of the samples over
+        # seeds 0..5 (measured with both the 7- and the 8-byte control frame); 40 % bounds that
+        assert diff.size < 0.4 * len(r.t)
     # the loop tracks: mean measured speed over 3..4 s (before the profile's step at 4 s) within one
     # encoder count of the 100 rps setpoint
     win = (r.t > 3.0) & (r.t < 4.0)

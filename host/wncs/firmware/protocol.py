@@ -25,7 +25,7 @@ version or message layout reject each other's frames instead of silently
 misreading them.  The length nibble is checked against the message id, so a
 false sync byte is followed by a valid header with probability 2/256 only.
 
-Why CRC-16 and not CRC-8: the frames are short (7 and 10 bytes, at most
+Why CRC-16 and not CRC-8: the frames are short (8 and 10 bytes, at most
 64 covered bits), so both CRCs have Hamming distance 4 here; the difference is
 in what gets through when more is wrong.  The thesis (3.11.1) saw "several bit
 errors" per run with SoftwareSerial on the Uno; SoftwareSerial errors are
@@ -40,7 +40,13 @@ Sequence numbers: each message names its sequence field (``sample`` for
 ``sensor``, ``seq`` for ``control``).  A frame whose CRC is good is accepted if
 it is the first of its type since reset, or if ``(seq - last) mod 256`` is in
 ``1..127``; 0 counts as ``duplicate``, ``128..255`` as ``stale`` (reordered or
-replayed).
+replayed).  The sequence window is the receivers' first filter only: it is
+restarted when a node's link watchdog re-initialises its parser (so a rebooted
+peer is not rejected for ever). What stops stale actuation by design is the
+control frame's ``answer`` field, the sample number of the sensor frame it
+answers: the plant applies a frame only if it answers one of its recent
+samples, newer than the last one answered, and sent after a failsafe stop
+(``firmware/wncs_fresh.h``), whatever state its parser is in.
 
 Resynchronisation: the parser keeps the bytes of the candidate frame; when the
 header or the CRC is bad it drops only the first byte (the false sync) and
@@ -287,9 +293,9 @@ class Protocol:
         raise WncsError(f"{message}.{field_name} has no bit {bit!r}")
 
 
-#: The wncs link, protocol version 1.
+#: The wncs link, protocol version 2 (v2: the control frame names the sample it answers).
 PROTOCOL = Protocol(
-    version=1,
+    version=2,
     sync=0xA5,  # 10100101: not 0x00/0xFF (what a noisy or broken line reads), not printable ASCII
     messages=(
         MessageType(
@@ -322,6 +328,7 @@ PROTOCOL = Protocol(
             "controller -> plant, one per received sensor frame (event driven, thesis 3.10)",
             (
                 Field("seq", "uint8_t", "sequence number of this control frame, +1 per frame"),
+                Field("answer", "uint8_t", "sample number of the sensor frame this frame answers (the plant applies only answers to recent samples)"),
                 Field("duty", "uint16_t", "PWM duty as a Q12 fraction of full scale (0..4095), whatever the boards' PWM resolution"),
             ),
             seq_field="seq",
@@ -441,6 +448,10 @@ class Parser:
         self._synced = True
         self._last: dict[int, int] = {}
         self.counters = {k: 0 for k in COUNTERS}
+
+    def forget(self, name: str) -> None:
+        """Forget the sequence window of message ``name`` (``wncs_parser_forget``): its next frame is accepted."""
+        self._last.pop(self.protocol.message(name).id, None)
 
     def _drop(self, n: int) -> None:
         del self._buf[:n]
