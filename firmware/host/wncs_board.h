@@ -37,6 +37,10 @@
 #define WNCS_LOG_BAUD WNCS_HOST_LOG_BAUD
 #define WNCS_AT_PORT Serial2
 
+/* The host has no hardware watchdog: arming and kicking it do nothing. */
+static inline void wncs_watchdog_arm(void) {}
+static inline void wncs_watchdog_kick(void) {}
+
 static inline void wncs_board_init(uint8_t with_encoder, uint8_t with_tick)
 {
     wncs_host_board_init(with_encoder, with_tick);

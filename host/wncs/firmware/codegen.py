@@ -85,6 +85,14 @@ TABLE_MAX_MS = 511
 #: Potentiometer full scale as a setpoint (the thesis's 0..200 rps range, 3.10).
 POT_FULL_RPS = 200.0
 
+#: Roles whose node drives the motor: their board layer arms the hardware watchdog.
+MOTOR_ROLES = ("plant", "wired", "ident")
+#: Hardware watchdog timeout (ms). A healthy loop() returns within a few ms (the longest blocking
+#: step is the Uno's SoftwareSerial log line, 13 ms for a header line); 250 ms is one of the AVR's
+#: fixed timeouts (WDTO_250MS) and 64 ticks of the SAM3X WDT's 256 Hz clock, so both boards reset a
+#: hung sketch (PWM pins back to inputs: motor off) within 250 ms (+-10 % oscillator tolerance).
+WATCHDOG_MS = 250
+
 FIRMWARE = runtime_dir()
 MANIFEST = ".wncs-manifest"
 
@@ -437,6 +445,8 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         "log_port_expr": None if soft_log else log_port,
         "uses_soft_log": soft_log,
         "uses_soft_at": uses_soft_at,
+        "drives_motor": res.role in MOTOR_ROLES,
+        "watchdog_ms": WATCHDOG_MS,
         "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else None,
         "duty_q12_max": DUTY_Q12_MAX,
         "model_full_scale": MODEL_FULL_SCALE,
