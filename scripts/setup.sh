@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Install everything wncs and its tests need on a fresh Debian/Ubuntu machine:
 # the Debian toolchains (avr-gcc + the real Arduino AVR core, arm-none-eabi-gcc,
-# simavr) and a Python virtual environment in .venv with wncs installed.
+# simavr, clang + libFuzzer for the fuzz tests) and a Python virtual environment in .venv with wncs installed.
 # Idempotent: a second run installs nothing new.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PKGS="gcc-avr avr-libc binutils-avr arduino-core-avr gcc-arm-none-eabi binutils-arm-none-eabi libnewlib-arm-none-eabi simavr gcc make"
+APT_PKGS="gcc-avr avr-libc binutils-avr arduino-core-avr gcc-arm-none-eabi binutils-arm-none-eabi libnewlib-arm-none-eabi simavr gcc make clang libclang-rt-dev"
 missing=""
 for p in $APT_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
