@@ -25,6 +25,7 @@ COMMANDS = [
     "margins",
     "gen_firmware",
     "simulate",
+    "faults",
     "reproduce",
     "hc05",
     "serial_tools",

@@ -739,6 +739,54 @@ def _match(accepted_samples: np.ndarray, frame_samples: np.ndarray) -> np.ndarra
     return idx
 
 
+def _audit_actuations(applied: list, plant_frames: np.ndarray, down_log: list, stopped: np.ndarray,
+                      ts_ms: int) -> dict:
+    """Check every duty the plant applied on a control delivery against what the controller sent.
+
+    For each PWM write caused by a control delivery, the frame applied is the last CRC-valid
+    control frame the plant read in that ``loop()`` whose (clamped) duty is the one written.
+    It is *corrupt* if no control frame the controller sent has its bytes (a corrupted frame that
+    passed the CRC), and *stale* if it answers a plant sample sent before the last failsafe stop
+    preceding the write (the stale actuation of issue 9).
+
+    Returns
+    -------
+    dict
+        ``actuations``, ``corrupt``, ``stale`` (counts).
+    """
+    from wncs.firmware.protocol import PROTOCOL
+
+    ctl = _decode(plant_frames, "control")
+    m = PROTOCOL.message("control")
+    payloads = [bytes(x) for x in plant_frames["payload"][plant_frames["id"] == m.id][:, :m.payload_len].tolist()]
+    by_loop: dict[int, list[int]] = {}
+    for i, lp in enumerate(ctl["loop"].tolist()):
+        by_loop.setdefault(lp, []).append(i)
+    sent = {rec.sent[2:2 + m.payload_len] for rec in down_log}
+    offsets = dict((f.name, o) for f, o in m.offsets())
+    # ticks where a failsafe stop began (STOPPED set, not set on the tick before)
+    st = np.asarray(stopped) != 0
+    stop_ticks = np.flatnonzero(st & ~np.concatenate([[False], st[:-1]]))
+    corrupt = stale = 0
+    q12_max = 4095
+    for lp, t, q12 in applied:
+        cand = by_loop.get(lp, [])
+        pick = [i for i in cand if min(int(ctl["duty"][i]), q12_max) == q12] or cand
+        if not pick:
+            continue
+        i = pick[-1]
+        if payloads[i] not in sent:
+            corrupt += 1
+            continue
+        if "answer" in offsets:
+            last_tick = int(math.floor(t * 1000.0 / ts_ms + 1e-9)) - 1  # the last sample sent before t
+            k = last_tick - ((last_tick - int(ctl["answer"][i])) % 256)
+            before = stop_ticks[stop_ticks <= last_tick]
+            if before.size and k < int(before[-1]):
+                stale += 1
+    return {"actuations": len(applied), "corrupt": corrupt, "stale": stale}
+
+
 def simulate(cfg: SimConfig) -> SimResult:
     """Run one closed loop of the generated firmware on the host (see the module docstring).
 
@@ -841,6 +889,7 @@ def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, desi
     up_pop, down_pop = up.pop_until, down.pop_until
     up_send, down_send = up.send, down.send
     tick_append, loop_append = tick_speed.append, ctrl_loop_ms.append
+    applied = []  # (plant loop index, time, duty Q12) of every PWM write caused by a control delivery
     t_motor = 0.0
     k = ts_ms
     inf = math.inf
@@ -881,6 +930,7 @@ def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, desi
                 tr_t.append(da_)
                 tr_v.append(motor.speed)
                 tr_u.append(motor.u)
+                applied.append((plant.loops, da_, int(pwm_state[0])))
             da = down_next()
         else:
             if k > t_end:
@@ -908,7 +958,7 @@ def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, desi
                 da = down_next()
             k += ts_ms
     return {"wired": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
-            "trace": (tr_t, tr_v, tr_u), "log": ctrl.pop(_LOG_PORT).decode("ascii", "replace"),
+            "trace": (tr_t, tr_v, tr_u), "applied": applied, "log": ctrl.pop(_LOG_PORT).decode("ascii", "replace"),
             "pwm_max": pwm_max}
 
 
@@ -1006,6 +1056,8 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
     stopped_bit = PROTOCOL.bit("sensor", "status", "stopped")
     sent = np.frombuffer(b"".join(rec.sent for rec in up_log), dtype=np.uint8).reshape(-1, sensor.frame_len)
     stopped = int(np.count_nonzero(sent[:, st_off] & stopped_bit))
+    audit = _audit_actuations(raw["applied"], plant.frames(), down_log, sent[:, st_off] & stopped_bit, ts_ms)
+    stops = int(np.count_nonzero(np.diff(np.concatenate([[0], (sent[:, st_off] & stopped_bit) != 0]).astype(int)) == 1))
     cc, pc = ctrl.counters(), plant.counters()
     us, ds = net.uplink.stats, net.downlink.stats
     counters = {
@@ -1021,6 +1073,10 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         "controller_rejected": int(len(frames["sample"]) - n),
         "parser_errors": sum(c["bad_header"] + c["bad_crc"] for c in (cc, pc)) + int(len(frames["sample"]) - n),
         "stopped_samples": stopped,
+        "motor_stops": stops,
+        "actuations": audit["actuations"],
+        "applied_corrupt": audit["corrupt"],
+        "applied_stale": audit["stale"],
         "sat_events_controller": ctrl.sat_events,
         "sat_events_plant": plant.sat_events,
     }

@@ -1,0 +1,144 @@
+"""Fault sweeps of the emulated loop: IAE ratio, motor stops and wrong actuations against faults (issue 9).
+
+One sweep varies one fault of the link at a time on a base network (default ``p2p``) and runs
+the generated C nodes in :func:`wncs.sim.emulator.simulate` for each value and seed:
+
+=============  ==========================================  =================================
+axis           network modifier                            values (default)
+=============  ==========================================  =================================
+``loss``       ``+loss=P`` (each frame, both directions)   0, 0.05, 0.1, 0.2, 0.3, 0.5
+``ber``        ``+ber=P`` (each bit, both directions)      0, 1e-4, 3e-4, 1e-3, 3e-3
+``outage``     ``+blackout=START:LEN`` (both directions,   0.1, 0.2, 0.5, 1, 2 s
+               hold: released as a burst at its end)
+``spikes``     ``+outage=0.5:MEAN:hold`` (delay spikes:    0.02, 0.05, 0.1, 0.2, 0.4 s
+               held frames, released as a burst)
+=============  ==========================================  =================================
+
+Metrics per point (mean over the seeds): the IAE ratio of :func:`wncs.sim.scenarios.evaluate`
+(IAE over the eq. 4.16 bound of the same run) and its ratio to the fault-free run of the same
+seed; ``motor_stops`` (failsafe stops: sensor frames whose STOPPED bit rises); ``wrong``
+(duties applied that the controller never sent, or answers to samples sent before a failsafe
+stop: the emulator's actuation audit). Everything is reproducible from the seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from wncs.errors import WncsError
+
+__all__ = ["AXES", "FaultPoint", "axis_spec", "run_sweep", "format_table", "plot_sweep"]
+
+#: axis -> (default values, unit, label)
+AXES = {
+    "loss": ((0.0, 0.05, 0.1, 0.2, 0.3, 0.5), "", "frame loss per direction"),
+    "ber": ((0.0, 1e-4, 3e-4, 1e-3, 3e-3), "", "bit error rate"),
+    "outage": ((0.1, 0.2, 0.5, 1.0, 2.0), "s", "one outage, length"),
+    "spikes": ((0.02, 0.05, 0.1, 0.2, 0.4), "s", "delay spikes (0.5/s), mean"),
+}
+
+#: When the single outage of the ``outage`` axis starts (s): after the second setpoint step.
+OUTAGE_START_S = 7.0
+
+
+@dataclass
+class FaultPoint:
+    """One point of a sweep (means over the seeds)."""
+
+    axis: str
+    value: float
+    network: str
+    iae_ratio: float
+    iae_vs_clean: float
+    motor_stops: float
+    wrong: float
+    stopped_s: float
+    seeds: int
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def axis_spec(base: str, axis: str, value: float) -> str:
+    """The network spec of one sweep point."""
+    if axis == "loss":
+        return f"{base}+loss={value:g}" if value else base
+    if axis == "ber":
+        return f"{base}+ber={value:g}" if value else base
+    if axis == "outage":
+        return f"{base}+blackout={OUTAGE_START_S:g}:{value:g}:hold"
+    if axis == "spikes":
+        return f"{base}+outage=0.5:{value:g}:hold"
+    raise WncsError(f"unknown fault axis {axis!r}; choose one of {', '.join(AXES)}")
+
+
+def run_sweep(design: dict, axes=tuple(AXES), base: str = "p2p", seeds=(0, 1), duration: float = 20.0,
+              board: str = "due", controller: str = "adaptive-smith", delay_model: str = "dfr",
+              setpoint=None, values: dict | None = None, progress=None) -> list[FaultPoint]:
+    """Run the sweep; one :class:`FaultPoint` per axis value, in order."""
+    from wncs.sim import scenarios
+    from wncs.sim.emulator import SimConfig, simulate
+
+    prof = [list(p) for p in (setpoint or scenarios.THESIS_PROFILE)]
+    ts = float(design["ts"])
+
+    def one(net: str, seed: int):
+        res = simulate(SimConfig(design, board=board, controller=controller, delay_model=delay_model, network=net,
+                                 duration=duration, seed=seed, setpoint=prof))
+        m = scenarios.evaluate(res, design, prof)
+        c = res.counters
+        return m.iae_ratio, m.iae, c["motor_stops"], c["applied_corrupt"] + c["applied_stale"], c["stopped_samples"] * ts
+
+    clean = {s: one(base, s) for s in seeds}
+    out = []
+    for axis in axes:
+        for v in (values or {}).get(axis, AXES[axis][0]):
+            net = axis_spec(base, axis, float(v))
+            rows = [clean[s] if net == base else one(net, s) for s in seeds]
+            a = np.array(rows, dtype=float)
+            vs_clean = float(np.mean([r[1] / clean[s][1] for r, s in zip(rows, seeds)]))
+            out.append(FaultPoint(axis, float(v), net, float(a[:, 0].mean()), vs_clean, float(a[:, 2].mean()),
+                                  float(a[:, 3].mean()), float(a[:, 4].mean()), len(seeds)))
+            if progress is not None:
+                progress(out[-1])
+    return out
+
+
+def format_table(points: list[FaultPoint]) -> str:
+    """A fixed-width text table."""
+    head = ("axis", "value", "IAE ratio", "IAE/clean", "motor stops", "wrong act.", "stopped s", "network")
+    rows = [(p.axis, f"{p.value:g}", f"{p.iae_ratio:.3f}", f"{p.iae_vs_clean:.3f}", f"{p.motor_stops:.1f}",
+             f"{p.wrong:.1f}", f"{p.stopped_s:.2f}", p.network) for p in points]
+    w = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(r)).rstrip() for r in [head, *rows])
+
+
+def plot_sweep(points: list[FaultPoint], path, title: str):
+    """IAE ratio, motor stops and wrong actuations against each swept fault, one column per axis."""
+    from matplotlib.figure import Figure
+
+    from wncs.tools.report import save_figure
+
+    axes = [a for a in AXES if any(p.axis == a for p in points)]
+    if not axes:
+        raise WncsError("nothing to plot: the sweep is empty")
+    fig = Figure(figsize=(3.2 * len(axes), 6.4))
+    grid = fig.subplots(3, len(axes), squeeze=False, sharex="col")
+    for j, a in enumerate(axes):
+        pts = [p for p in points if p.axis == a]
+        x = [p.value for p in pts]
+        for i, (key, label) in enumerate((("iae_ratio", "IAE ratio (eq. 4.16 bound)"),
+                                          ("motor_stops", "motor stops"), ("wrong", "wrong actuations"))):
+            ax = grid[i][j]
+            ax.plot(x, [getattr(p, key) for p in pts], "o-")
+            if a == "ber" and all(v > 0 for v in x):
+                ax.set_xscale("log")
+            if j == 0:
+                ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+        grid[2][j].set_xlabel(AXES[a][2] + (f" ({AXES[a][1]})" if AXES[a][1] else ""))
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
