@@ -49,3 +49,40 @@ def test_bad_config_names_the_key(tmp_path, text, needle):
 def test_missing_file(tmp_path):
     with pytest.raises(WncsError, match="does not exist"):
         load_config(tmp_path / "nope.toml")
+
+
+def test_failsafe_time_becomes_whole_samples(tmp_path):
+    from wncs.design.pipeline import build_design
+
+    d = build_design(load_config())
+    assert d["link"] == {"baud": 115200, "missed_frames_stop": 15, "failsafe_s": pytest.approx(0.3)}
+    p = tmp_path / "wncs.toml"
+    p.write_text("[link]\nfailsafe_s = 0.21\n")  # rounded up: never stop earlier than asked
+    assert build_design(load_config(p))["link"]["missed_frames_stop"] == 11
+    p.write_text("[link]\nmissed_frames_stop = 5\n")  # the older form still works, instead of the default time
+    link = build_design(load_config(p))["link"]
+    assert link["missed_frames_stop"] == 5 and link["failsafe_s"] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[link]\nfailsafe_s = 0.3\nmissed_frames_stop = 5\n", "give exactly one of link.failsafe_s"),
+    ("[link]\nfailsafe_s = 0\n", "link.failsafe_s must be a number > 0"),
+    ("[link]\nfailsafe_s = 5.01\n", "link.failsafe_s must be"),
+])
+def test_bad_failsafe(tmp_path, text, needle):
+    p = tmp_path / "wncs.toml"
+    p.write_text(text)
+    with pytest.raises(WncsError) as exc:
+        load_config(p)
+    assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_failsafe_beyond_254_samples(tmp_path):
+    from wncs.design.pipeline import build_design
+
+    p = tmp_path / "wncs.toml"
+    p.write_text("[link]\nfailsafe_s = 5.0\n")  # 250 samples: fine; at Ts = 10 ms it is 500
+    assert build_design(load_config(p))["link"]["missed_frames_stop"] == 250
+    p.write_text("[link]\nfailsafe_s = 5.0\n[sampling]\nts = 0.01\n")
+    with pytest.raises(WncsError, match="1..254 samples"):
+        build_design(load_config(p))

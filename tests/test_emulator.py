@@ -150,10 +150,11 @@ def test_rtt_estimate_converges_to_fixed_delay(design, build_dir):
 
 
 def test_outage_stops_the_motor_and_recovers(design, build_dir):
-    """A 0.59 s link outage (seed 2): the plant's watchdog stops the motor, the loop recovers after it."""
-    r = _sim(design, build_dir, controller="adaptive-smith", network="fixed:0.08+outage=0.2:0.6:drop",
+    """A 1 s link outage from t = 2 s: the plant's failsafe stops the motor, the loop recovers after it."""
+    r = _sim(design, build_dir, controller="adaptive-smith", network="fixed:0.08+blackout=2:1:drop",
              duration=6.0, seed=2, setpoint=[[0.0, 100.0]])
-    (a, b), = [iv for iv in r.meta["outages"] if iv[1] - iv[0] > 0.4]
+    (a, b), = r.meta["outages"]
+    assert (a, b) == (2.0, 3.0)
     # last control frame arrives <= a + 0.08 s; the plant stops after missed_frames_stop + 1 ticks
     stop_by = a + 0.08 + (design["link"]["missed_frames_stop"] + 2) * design["ts"]
     during = (r.trace_t >= stop_by) & (r.trace_t <= b)

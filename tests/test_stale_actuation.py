@@ -92,8 +92,8 @@ def test_stale_burst_after_a_failsafe_stop_never_restarts_the_motor(plant):
         sent[seq] = control(seq, m["sample"], 4000 if seq in (3, 4) else 2000 + seq)
         plant.rx(sent[seq])
         assert plant.duty == (4000 if seq in (3, 4) else 2000 + seq)
-    # 160 ms of silence: the link watchdog stops the motor after missed_frames_stop samples
-    for _ in range(8):
+    # silence: the failsafe stops the motor on the (missed_frames_stop + 1)-th tick without control
+    for _ in range(plant.stop_after + 3):
         plant.tick()
     assert plant.duty == 0 and plant.status[-1] & STOPPED
     writes = plant.writes
@@ -105,7 +105,7 @@ def test_stale_burst_after_a_failsafe_stop_never_restarts_the_motor(plant):
     assert m["status"] & STOPPED and m["status"] & P.PROTOCOL.bit("sensor", "status", "link_errors")
     # a controller that restarted its seq and answers a sample sent during the silence, before the
     # stop (recent, never answered, newer than the last applied answer) is refused too ...
-    stop_tick = 10 + plant.stop_after + 1  # ticks: 10 answered, then the stop on the 6th silent one
+    stop_tick = 10 + plant.stop_after + 1  # ticks: 10 answered, then the stop on the next silent one
     assert plant.status[stop_tick - 2] & STOPPED == 0 and plant.status[stop_tick - 1] & STOPPED
     plant.rx(control(1, plant.samples[stop_tick - 2], 3000))
     assert plant.duty == 0

@@ -109,7 +109,10 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
     },
     "link": {
         "baud": (_choice(9600, 19200, 38400, 57600, 115200, 230400, 460800), True),
-        "missed_frames_stop": (_num(1, 254, integer=True), True),  # the plant counts missed samples in 8 bits
+        # the failsafe: the plant stops the motor after this long without fresh control (s); the
+        # older form missed_frames_stop (samples) is still accepted instead of it, not with it
+        "failsafe_s": (_num(0, 5.0, lo_open=True), False),
+        "missed_frames_stop": (_num(1, 254, integer=True), False),  # the plant counts missed samples in 8 bits
     },
     "setpoint": {"profile": (_profile, True)},
 }
@@ -148,6 +151,10 @@ def validate_config(cfg: dict, where: str = "wncs.toml") -> dict:
         for key, (_, required) in keys.items():
             if required and key not in cfg.get(section, {}):
                 raise WncsError(f"{where}: missing key {section}.{key}")
+    link = cfg.get("link", {})
+    if ("failsafe_s" in link) == ("missed_frames_stop" in link):
+        raise WncsError(f"{where}: give exactly one of link.failsafe_s (s without fresh control before the plant "
+                        f"stops the motor, e.g. 0.3) and the older link.missed_frames_stop (samples)")
     if cfg["actuator"]["max"] <= cfg["actuator"]["min"]:
         raise WncsError(f"{where}: actuator.max must be greater than actuator.min")
     if len(cfg["plant"]["num"]) > len(cfg["plant"]["den"]):
@@ -191,6 +198,8 @@ def load_config(path: str | Path | None = None) -> dict:
                 raise WncsError(f"{path}: unknown section [{section}]; known sections: {', '.join(SCHEMA)}")
             if not isinstance(body, dict):
                 raise WncsError(f"{path}: [{section}] must be a table of keys")
+            if section == "link" and "missed_frames_stop" in body and "failsafe_s" not in body:
+                cfg["link"].pop("failsafe_s", None)  # the older form replaces the default failsafe time
             cfg.setdefault(section, {}).update(copy.deepcopy(body))
         base = path.resolve().parent
     validate_config(cfg, where)

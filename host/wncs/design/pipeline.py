@@ -56,6 +56,23 @@ def _plant_from_json(pj: dict, where: str) -> tuple[list, list, dict]:
     return num, list(pj["den"]), info
 
 
+def _link(cfg: dict, ts: float) -> dict:
+    """The link section: baud, and the failsafe as a whole number of samples and its time.
+
+    ``failsafe_s`` is rounded up to samples (the plant counts missed samples, in 8 bits), so the
+    motor never stops earlier than asked: ``missed_frames_stop = ceil(failsafe_s / Ts)``.
+    """
+    link = cfg["link"]
+    if "missed_frames_stop" in link:
+        n = int(link["missed_frames_stop"])
+    else:
+        n = int(math.ceil(float(link["failsafe_s"]) / ts - 1e-9))
+        if not 1 <= n <= 254:
+            raise WncsError(f"link.failsafe_s = {link['failsafe_s']!r} s is {n} samples of Ts = {ts:g} s; it must be "
+                            f"1..254 samples ({ts:g}..{254 * ts:g} s)")
+    return {"baud": int(link["baud"]), "missed_frames_stop": n, "failsafe_s": n * ts}
+
+
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
     """Run the design pipeline.
 
@@ -169,7 +186,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         "delay": {"model": model, "tau": tau, "num": [float(x) for x in dnum], "den": [float(x) for x in dden]},
         "smith": {"mode": cfg["smith"]["mode"], "tau_fixed": float(cfg["smith"]["tau_fixed"])},
         "sensor": {"slots": slots, "rps_per_count": 1.0 / (slots * ts)},
-        "link": {"baud": int(cfg["link"]["baud"]), "missed_frames_stop": int(cfg["link"]["missed_frames_stop"])},
+        "link": _link(cfg, ts),
         "setpoint": {"profile": [[float(a), float(b)] for a, b in cfg["setpoint"]["profile"]]},
         "margins": margin,
     }
