@@ -32,7 +32,7 @@ from wncs.firmware.fixedpoint import (
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
-RUNTIME = ["wncs_fixed.c", "wncs_df1.c", "wncs_pi.c", "wncs_rtt.c", "wncs_smith.c", "wncs_fresh.c"]
+RUNTIME = ["wncs_fixed.c", "wncs_df1.c", "wncs_pi.c", "wncs_rtt.c", "wncs_smith.c", "wncs_fresh.c", "wncs_log.c"]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 
 TS = 0.02

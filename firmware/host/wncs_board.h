@@ -35,6 +35,8 @@
 #define WNCS_HOST_LOG_BAUD 115200
 #endif
 #define WNCS_LOG_BAUD WNCS_HOST_LOG_BAUD
+#define WNCS_LOG_BYTES_PER_LOOP 255u /* the host's log port never blocks: a whole line per pass */
+#define WNCS_LOG_QUIET() 1             /* ... and is the emulator's record: never held back */
 #define WNCS_AT_PORT Serial2
 
 /* The host has no hardware watchdog: arming and kicking it do nothing. */
