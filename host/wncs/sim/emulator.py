@@ -638,7 +638,10 @@ class SimResult:
         Motor speed (rps) and applied duty (model counts) at every event that
         changed or read the motor (ticks, duty changes).
     counters : dict
+        Includes ``motor_stops`` (failsafe stops), ``actuations`` (duties the plant applied on
+        control frames), ``applied_corrupt`` and ``applied_stale`` (see ``_audit_actuations``).
     meta : dict
+        Includes ``actuation_t`` (s, when the plant applied each control duty) and ``outages``.
     """
 
     t: np.ndarray
@@ -1086,6 +1089,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=fb_ref, rtt_est=log[:, 5] / 1000.0, rtt_ref=rtt_ref, rtt_true=rtt_true,
         status=fr["status"], trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2], counters=counters,
         meta={"network": net.describe(), "pwm_max": pwm_max, "ts": ts_ms / 1000.0,
+              "actuation_t": np.array([a[1] for a in raw["applied"]], dtype=float),
               "outages": [list(iv) for iv in sorted({tuple(iv) for ch in (net.uplink, net.downlink)
                                                      if ch.outage is not None
                                                      for iv in ch.outage.intervals_until(float(cfg.duration))})]},

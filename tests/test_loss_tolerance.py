@@ -1,0 +1,88 @@
+"""Loss tolerance goals of issue 9 on the emulator (adaptive Smith, DFR; generated C nodes).
+
+Each goal is checked on two seeds of a 20 s run over the thesis-like step profile. IAE ratios
+are those of wncs.sim.scenarios.evaluate (IAE over the eq. 4.16 bound of the same run).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wncs.design.config import load_config
+from wncs.design.pipeline import build_design
+from wncs.sim import scenarios
+from wncs.sim.emulator import SimConfig, host_compiler_available, simulate
+
+pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
+
+PROFILE = [list(p) for p in scenarios.THESIS_PROFILE]
+SEEDS = (0, 1)
+
+
+@pytest.fixture(scope="module")
+def design():
+    return build_design(load_config())
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("wncs-build"))
+
+
+def _run(design, build_dir, network, seed, **kw):
+    kw.setdefault("setpoint", PROFILE)
+    kw.setdefault("duration", 20.0)
+    return simulate(SimConfig(design, board="due", controller="adaptive-smith", delay_model="dfr", network=network,
+                              seed=seed, build_dir=build_dir, **kw))
+
+
+@pytest.mark.parametrize("base", ["relay", "p2p"])
+def test_20_percent_loss_each_way_iae_ratio_at_most_1_3(design, build_dir, base):
+    """Measured (seeds 0..3): relay 1.16-1.25, p2p 1.11-1.28 (was 2.8-4.0 with the 5-sample failsafe)."""
+    for seed in SEEDS:
+        r = _run(design, build_dir, f"{base}+loss=0.2", seed)
+        m = scenarios.evaluate(r, design, PROFILE)
+        assert m.iae_ratio <= 1.3, (seed, m.iae_ratio)
+        assert r.counters["motor_stops"] == 0
+        assert r.counters["applied_corrupt"] == r.counters["applied_stale"] == 0
+
+
+@pytest.mark.parametrize("base", ["relay", "p2p"])
+def test_ber_1e3_iae_within_10_percent_and_no_corrupted_frame_applied(design, build_dir, base):
+    for seed in SEEDS:
+        clean = scenarios.evaluate(_run(design, build_dir, base, seed), design, PROFILE)
+        r = _run(design, build_dir, f"{base}+ber=1e-3", seed)
+        m = scenarios.evaluate(r, design, PROFILE)
+        assert m.iae <= 1.10 * clean.iae, (seed, m.iae / clean.iae)
+        c = r.counters
+        assert c["bits_flipped"] > 50                     # the run really had bit errors
+        assert c["plant_link"]["bad_crc"] > 0             # and the plant saw corrupted control frames
+        assert c["applied_corrupt"] == 0 and c["applied_stale"] == 0
+
+
+@pytest.mark.parametrize("base, mode", [("p2p", "drop"), ("p2p", "hold"), ("relay", "drop"), ("relay", "hold")])
+def test_2_s_outage_stops_after_the_failsafe_time_and_resumes(design, build_dir, base, mode):
+    """A 2 s outage (both directions) from t = 6 s under a 100 rps setpoint.
+
+    The motor stops between failsafe_s and failsafe_s + 50 ms after the last duty applied, stays
+    stopped, and resumes after the outage with an overshoot no larger than the smallest setpoint
+    step of the thesis profile (40 rps): measured 0.3 (p2p drop), 7.7 (p2p hold: the held burst of
+    old sensor frames winds the PI up; the plant refuses their answers), 0.8 and 26 rps (relay drop,
+    hold; the start step from rest overshoots 28 rps on relay).
+    """
+    r = _run(design, build_dir, f"{base}+blackout=6:2:{mode}", 0, duration=12.0, setpoint=[[0.0, 100.0]])
+    failsafe = float(design["link"]["failsafe_s"])
+    tt, u, v = r.trace_t, r.trace_duty, r.trace_speed
+    t_stop = tt[np.flatnonzero((tt > 6.0) & (u == 0.0))[0]]
+    act = r.meta["actuation_t"]
+    last = act[act < t_stop].max()
+    assert failsafe <= t_stop - last <= failsafe + 0.05, t_stop - last
+    assert np.all(u[(tt >= t_stop) & (tt < 8.0)] == 0.0)      # stopped for the rest of the outage
+    assert not np.any((act > t_stop) & (act < 8.0))           # and nothing held back restarts it
+    assert r.counters["motor_stops"] == 1 and r.counters["applied_stale"] == 0
+    resumed = act[act > 8.0].min()
+    assert resumed < 8.6                                      # within a round trip and a few samples
+    assert v[tt > resumed].max() - 100.0 <= 40.0
+    late = (tt > 11.0)
+    assert abs(np.mean(v[late]) - 100.0) < 2.5                # back on the setpoint
