@@ -438,6 +438,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         "uses_soft_log": soft_log,
         "uses_soft_at": uses_soft_at,
         "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else None,
+        "log_print": lambda values, indent="  ": protocol.log_print_c(res.role, values, indent=indent),
         "duty_q12_max": DUTY_Q12_MAX,
         "model_full_scale": MODEL_FULL_SCALE,
     }

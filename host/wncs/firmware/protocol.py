@@ -83,7 +83,11 @@ __all__ = [
     "TEMPLATES_DIR",
     "LOG_VERSION",
     "LOG_ROLES",
+    "LogField",
+    "LOG_FIELD_DEFS",
     "log_fields",
+    "log_spec",
+    "log_print_c",
     "log_header",
     "parse_log_header",
     "parse_log_line",
@@ -573,7 +577,59 @@ def write_c(path, protocol: Protocol = PROTOCOL) -> bool:
 #: Version of the log-line format (the ``v1`` of the header line).
 LOG_VERSION = 1
 
-#: role -> field names, in column order (docs/formats.md, "Log lines").
+@dataclass(frozen=True)
+class LogField:
+    """One column of a log line: the integer the firmware prints and what it means.
+
+    Attributes
+    ----------
+    name : str
+        Column name (ends in its raw unit: ``_ms``, ``_crps`` = centi-rps).
+    unit : str
+        Engineering unit of ``value = integer * scale``.
+    scale : float
+        Engineering value per printed integer.
+    quantity : str
+        Name of the engineering value (``t_ms`` -> ``t_s``, ``speed_crps`` -> ``speed_rps``).
+    signed : bool
+        Whether a negative integer is valid (otherwise the line is garbage).
+    description : str
+    """
+
+    name: str
+    unit: str
+    scale: float
+    quantity: str
+    signed: bool
+    description: str
+
+    def to_dict(self) -> dict:
+        """JSON-able (the ``log.fields`` entries of ``wncs-project.json``)."""
+        return {"name": self.name, "unit": self.unit, "scale": self.scale, "quantity": self.quantity,
+                "signed": self.signed, "description": self.description}
+
+
+def _f(name, unit, scale, quantity, signed, description):
+    return LogField(name, unit, float(scale), quantity, signed, description)
+
+
+#: Every log column, by name (docs/formats.md, "Log lines").
+LOG_FIELD_DEFS = {f.name: f for f in (
+    _f("t_ms", "s", 1e-3, "t_s", False, "millis() of the node when it wrote the line"),
+    _f("sample", "sample", 1, "sample", False, "sample counter (the sensor frame's 8-bit sample number on the link roles)"),
+    _f("setpoint_crps", "rps", 1e-2, "setpoint_rps", True, "setpoint"),
+    _f("speed_crps", "rps", 1e-2, "speed_rps", True, "measured speed (encoder counts of the sample x rps per count)"),
+    _f("duty", "PWM counts", 1, "duty", False, "duty in the board's PWM counts (0..pwm_max)"),
+    _f("rtt_ms", "s", 1e-3, "rtt_s", False, "round-trip time (the RTT estimate on the controller)"),
+    _f("fb_crps", "rps", 1e-2, "fb_rps", True, "the PI's feedback (Smith predictor y_fb; = speed without predictor)"),
+    _f("counts", "encoder counts", 1, "counts", False, "encoder counts of the sample"),
+    _f("missed", "ticks", 1, "missed", False, "ticks the plant node missed so far"),
+    _f("sent", "byte", 1, "sent", False, "last echo byte sent (1..150)"),
+    _f("received", "byte", 1, "received", False, "echo byte received"),
+)}
+
+#: role -> its log columns, in column order (docs/formats.md, "Log lines"): the one definition the
+#: C print statements (:func:`log_print_c`) and every reader (:func:`parse_log_line`, the emulator) use.
 LOG_ROLES = {
     "controller": ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps"),
     "plant": ("t_ms", "sample", "counts", "duty", "missed"),
@@ -581,6 +637,45 @@ LOG_ROLES = {
     "ident": ("t_ms", "sample", "duty", "counts"),
     "echo-master": ("t_ms", "sent", "received", "rtt_ms"),
 }
+
+
+def log_spec(role: str) -> tuple:
+    """The :class:`LogField` columns of ``role``; :class:`WncsError` for an unknown role."""
+    return tuple(LOG_FIELD_DEFS[n] for n in log_fields(role))
+
+
+def log_print_c(role: str, values: Mapping[str, str], port: str = "WNCS_LOG", indent: str = "  ") -> str:
+    """The C statements that print one log line of ``role``, rendered from :data:`LOG_ROLES`.
+
+    Parameters
+    ----------
+    role : str
+    values : mapping
+        Column name -> the C expression the sketch prints for it; exactly the role's columns.
+    port : str
+        The Arduino stream (``print``/``println``).
+    indent : str
+        Prefix of every line.
+
+    Raises
+    ------
+    WncsError
+        A column without an expression, or an expression for a column the role does not log.
+    """
+    names = log_fields(role)
+    missing = [n for n in names if n not in values]
+    extra = [n for n in values if n not in names]
+    if missing or extra:
+        raise WncsError(f"log line of role {role}: template gives {', '.join(extra) or 'no extra'} columns and misses "
+                        f"{', '.join(missing) or 'none'}; the columns are {', '.join(names)}")
+    out = []
+    for i, n in enumerate(names):
+        if i + 1 < len(names):
+            out.append(f"{indent}{port}.print({values[n]}); {port}.print(',');")
+        else:
+            out.append(f"{indent}{port}.println({values[n]});")
+    return "\n".join(out)
+
 
 _HEADER_RE = re.compile(r"^#wncs-log v(\d+) role=([a-z][a-z0-9-]*) fields=([a-z0-9_,]+)$")
 _INT_RE = re.compile(r"^-?[0-9]{1,10}$")
@@ -616,11 +711,14 @@ def parse_log_header(line) -> tuple[str, tuple] | None:
 
 
 def _convert(name: str, v: int) -> tuple[str, float | int] | None:
-    if name.endswith("_ms"):
-        return (name[:-3] + "_s", v / 1000.0) if v >= 0 else None
-    if name.endswith("_crps"):
-        return name[:-5] + "_rps", v / 100.0
-    return (name, v) if v >= 0 else None
+    f = LOG_FIELD_DEFS[name]
+    if v < 0 and not f.signed:
+        return None
+    if f.scale == 1.0:
+        return f.quantity, v
+    # divide by the integer reciprocal where there is one: v / 100 is exact to the last bit, v * 0.01 is not
+    inv = round(1.0 / f.scale)
+    return f.quantity, (v / inv if abs(inv * f.scale - 1.0) < 1e-12 else v * f.scale)
 
 
 def parse_log_line(line, role: str | None = None, raw: bool = False) -> dict | None:
