@@ -12,9 +12,8 @@ import pytest
 
 from wncs.design.config import load_config
 from wncs.design.pipeline import build_design
-from wncs.sim.emulator import FastMotor, Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
+from wncs.sim.emulator import Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
 from wncs.errors import WncsError
-from wncs.sim.plant import Motor
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
@@ -34,27 +33,6 @@ def build_dir(tmp_path_factory):
 def _sim(design, build_dir, **kw):
     kw.setdefault("reference", True)
     return simulate(SimConfig(design, build_dir=build_dir, **kw))
-
-
-def test_fast_motor_matches_plant_motor():
-    """FastMotor (closed-form modal ZOH) = wncs.sim.plant.Motor (expm ZOH) for integer duties, any dt.
-
-    Tolerance 1e-9 rps / 1e-9 rev: both exact, differing only by float round-off over 200 steps.
-    """
-    rng = np.random.default_rng(1)
-    for num, den in (([4.159], [1.0, 3.888]), ([50.0], [1.0, 12.0, 20.0])):
-        fast, ref = FastMotor(num, den), Motor(num, den)
-        counts_f = counts_r = 0
-        for _ in range(200):
-            duty, dt = int(rng.integers(0, 256)), float(rng.uniform(1e-4, 0.03))
-            fast.set_duty(duty)
-            fast.advance(dt)
-            ref.advance(duty, dt)
-            assert fast.speed == pytest.approx(ref.speed, abs=1e-9)
-            assert fast.theta == pytest.approx(ref.angle, abs=1e-9)
-            counts_f += fast.read_encoder()
-            counts_r += ref.read_encoder()
-        assert counts_f == counts_r and counts_f > 100
 
 
 def test_build_is_cached_and_nodes_are_independent(design, build_dir):

@@ -1,4 +1,4 @@
-"""wncs.sim.plant: the exact motor simulator, its encoder and the thesis-like experiments.
+"""wncs.sim.motor and wncs.sim.plant: the exact motor simulator, its encoder and the thesis-like experiments.
 
 Independent references: python-control 0.10.2 (ZOH discretisation, forced
 responses, feedback interconnection) and plain arithmetic.
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from wncs.errors import WncsError
+from wncs.sim.motor import Motor
 from wncs.sim.plant import (
     THESIS_DEN,
     THESIS_NUM,
-    Motor,
     random_potentiometer,
     simulate_experiment,
     thesis_like_datasets,
@@ -44,7 +44,7 @@ def test_advance_is_exact_zoh_like_python_control(den):
     m = Motor(num, den)
     speeds = []
     for d in duty:
-        m.advance(int(d), TS)
+        m.hold(int(d), TS)
         speeds.append(m.speed)
     ref = _zoh_reference(num, den, duty.astype(float), TS)
     # both are exact ZOH; only rounding differs (speeds up to ~270 rps, double precision)
@@ -57,7 +57,7 @@ def test_angle_is_the_exact_integral_of_the_speed():
     m = Motor(THESIS_NUM, THESIS_DEN, slots=20)
     counts = 0
     for d in duty:
-        m.advance(d, TS)
+        m.hold(d, TS)
         counts += m.read_encoder()
     theta = _zoh_reference(THESIS_NUM, THESIS_DEN, duty, TS, integrate=True)[-1]
     # counts read so far + the uncounted remainder = the exact angle, in slots
@@ -70,9 +70,9 @@ def test_angle_is_the_exact_integral_of_the_speed():
 def test_two_half_steps_equal_one_step(den):
     a, b = Motor([4.0], den), Motor([4.0], den)
     for d in (255, 17, 130, 0, 90):
-        a.advance(d, TS)
-        b.advance(d, TS / 2)
-        b.advance(d, TS / 2)
+        a.hold(d, TS)
+        b.hold(d, TS / 2)
+        b.hold(d, TS / 2)
     # exact propagation: the semigroup property holds to rounding (values ~100)
     assert b.speed == pytest.approx(a.speed, rel=1e-12)
     assert b.angle == pytest.approx(a.angle, rel=1e-12)
@@ -93,7 +93,7 @@ def test_mean_counts_per_period_is_speed_over_2_5():
     n = 500
     counts = []
     for _ in range(n):
-        m.advance(100, TS)
+        m.hold(100, TS)
         counts.append(m.read_encoder())
     # one count is 1/20 rev in 20 ms = 2.5 rps (thesis 2.3.3's final value; its
     # intermediate "(x/(20*20))*100" would give 0.25 rps per count)
@@ -113,7 +113,7 @@ def test_encoder_noise_jitters_counts_without_drift():
     for m, c in ((ideal, ci), (noisy, cn)):
         m.reset(speed=50.0)
         for _ in range(1000):
-            m.advance(50.0 / K_THESIS, TS)
+            m.hold(50.0 / K_THESIS, TS)
             c.append(m.read_encoder())
     # edge noise of 0.3 slot rms moves single counts by +-1 (a few, with 4-sigma margin,
     # +-2) but cannot accumulate: the totals differ by at most 2 counts
@@ -124,12 +124,12 @@ def test_encoder_noise_jitters_counts_without_drift():
 
 def test_deadzone_clamping_and_rounding():
     m = Motor(THESIS_NUM, THESIS_DEN, deadzone=30)
-    m.advance(29, 1.0)
+    m.hold(29, 1.0)
     assert m.speed == 0.0 and m.duty == 0.0
-    m.advance(30, 1.0)
+    m.hold(30, 1.0)
     assert m.speed > 0 and m.duty == 30.0
     for given, acts in ((300, 255.0), (-5, 0.0), (100.5, 101.0), (100.4, 100.0)):
-        m.advance(given, TS)
+        m.hold(given, TS)
         assert m.duty == acts
 
 
@@ -137,7 +137,7 @@ def test_reset_puts_the_motor_in_equilibrium():
     m = Motor([400.0], [1.0, 30.0, 100.0])  # G(0) = 4
     m.reset(speed=60.0)
     assert m.speed == pytest.approx(60.0, rel=1e-12)
-    m.advance(15, 1.0)  # the duty that holds 60 rps
+    m.hold(15, 1.0)  # the duty that holds 60 rps
     assert m.speed == pytest.approx(60.0, rel=1e-9)
     assert m.read_encoder() == 60 * 20  # 60 rev in 1 s, from an angle of 0
 
@@ -200,8 +200,8 @@ def test_bad_motor_parameters(kwargs, needle):
 def test_bad_steps():
     m = Motor(THESIS_NUM, THESIS_DEN)
     with pytest.raises(WncsError, match="dt must be >= 0"):
-        m.advance(10, -0.01)
+        m.hold(10, -0.01)
     with pytest.raises(WncsError, match="NaN"):
-        m.advance(float("nan"), 0.01)
+        m.hold(float("nan"), 0.01)
     with pytest.raises(WncsError, match="J must be"):
         Motor.from_physical(0, 0.1, 0.01, 1, 0.5, 0.05)

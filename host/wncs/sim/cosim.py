@@ -1,0 +1,294 @@
+"""Co-simulation: the host-built plant and controller nodes and the motor over a network model.
+
+:func:`simulate` is an event-driven co-simulation of the plant node and the
+controller node over a :mod:`wncs.sim.network` link (or of the wired node),
+driving the one motor model :class:`wncs.sim.motor.Motor` of the design
+(thesis G(s) = 4.159/(s + 3.888) by default, 20-slot encoder):
+
+* the plant tick every ``Ts`` at integer milliseconds: the motor is advanced
+  to the tick, the encoder counts of the sample are read and the tick is
+  raised on the plant node, whose ``loop()`` sends the sensor frame
+  (uplink); the controller's ``loop()`` also runs at every tick (its link
+  watchdog);
+* each delivery of a :class:`wncs.sim.network.Channel` at its float arrival time
+  (``next_arrival`` / ``pop_until``): the bytes go to the receiving node's RX
+  FIFO, ``millis()`` is the arrival time in whole ms, and its ``loop()``
+  runs; whatever it writes goes to the other direction at that instant;
+* the motor holds the duty between events (exact zero-order hold) and takes
+  the plant's new duty at the instant the plant node writes it: model input
+  = board counts x 255 / pwm_max (the Due's 12-bit duty keeps its
+  resolution; the Uno's is an 8-bit integer).
+
+The nodes are generated (:func:`wncs.sim.nodebuild.generate_sources`), built
+(:func:`wncs.sim.nodebuild.build_node`) and loaded (:class:`wncs.sim.node.Node`);
+the run's record becomes a :class:`wncs.sim.simresult.SimResult`
+(:func:`wncs.sim.simresult.assemble`). With ``reference=True`` the float
+:class:`wncs.sim.smith.ReferenceController` runs in shadow on exactly the
+frames the C node accepted, at the same ``millis()``, with the same watchdog
+calls, and its duty is recorded next to the C duty.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+from wncs.errors import WncsError
+from wncs.firmware.boards import load_board
+from wncs.firmware.manifest import load_manifest, log_spec_of
+from wncs.sim.motor import Motor
+from wncs.sim.network import network_from_spec
+from wncs.sim.node import LOG_PORT, Node
+from wncs.sim.nodebuild import build_node, generate_sources
+from wncs.sim.simresult import SimResult, assemble
+
+__all__ = ["EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]
+
+#: Controller variants :func:`simulate` runs (``wired``: the single-board loop).
+EMULATED_CONTROLLERS = ("pi", "smith", "adaptive-smith", "wired")
+
+
+@dataclass
+@dataclass
+class SimConfig:
+    """What to simulate.
+
+    Attributes
+    ----------
+    design : dict
+        ``design.json`` content.
+    board : str
+        Board the node sources are generated for (``due``, ``uno``); both nodes.
+    controller : {'pi', 'smith', 'adaptive-smith', 'wired'}
+    delay_model : {'exact', 'pade', 'dfr'} or None
+        Predictor delay model (default the design's).
+    delay : float or None
+        Classical predictor's fixed delay (s; default ``smith.tau_fixed``).
+    network : str
+        :func:`wncs.sim.network.network_from_spec` spec (ignored for ``wired``).
+    duration : float
+        Simulated time (s).
+    setpoint : list of [t_s, rps] or None
+        Setpoint profile compiled into the controller (default the design's).
+    seed : int
+        Seeds the network and the motor noise.
+    motor_noise : float
+        Encoder edge-position noise std, slot pitches.
+    deadzone : float
+        Static friction dead zone, model PWM counts.
+    reference : bool
+        Run :class:`wncs.sim.smith.ReferenceController` in shadow.
+    build_dir : str or None
+        Build cache (default :func:`default_build_dir`).
+    """
+
+    design: dict
+    board: str = "due"
+    controller: str = "adaptive-smith"
+    delay_model: str | None = None
+    delay: float | None = None
+    network: str = "p2p"
+    duration: float = 20.0
+    setpoint: list | None = None
+    seed: int = 0
+    motor_noise: float = 0.0
+    deadzone: float = 0.0
+    reference: bool = False
+    build_dir: str | None = None
+
+
+
+def _check_config(cfg: SimConfig) -> None:
+    if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
+        raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
+    load_board(cfg.board)  # one line naming the known boards, or the bad board file
+    if cfg.controller not in EMULATED_CONTROLLERS:
+        raise WncsError(f"unknown controller '{cfg.controller}'; choose one of {', '.join(EMULATED_CONTROLLERS)}")
+    d = cfg.duration
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0 or d > 1e6:
+        raise WncsError(f"duration must be a number of seconds in (0, 1e6] (got {d!r})")
+    for name in ("motor_noise", "deadzone"):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise WncsError(f"{name} must be a finite number >= 0 (got {v!r})")
+    if cfg.setpoint is not None:
+        sp = cfg.setpoint
+        ok = isinstance(sp, (list, tuple)) and sp and all(
+            isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in p)
+            for p in sp)
+        if not ok or any(b[0] <= a[0] for a, b in zip(sp, sp[1:])) or sp[0][0] < 0:
+            raise WncsError("setpoint must be a list of [t_s, rps] pairs with increasing t_s >= 0, e.g. [[0, 100], [4, 150]]")
+
+
+
+def simulate(cfg: SimConfig) -> SimResult:
+    """Run one closed loop of the generated firmware on the host (see the module docstring).
+
+    Raises
+    ------
+    WncsError
+        Bad configuration, a design the generator rejects, or no host compiler.
+    """
+    _check_config(cfg)
+    design = dict(cfg.design)
+    if cfg.setpoint is not None:
+        design["setpoint"] = dict(design.get("setpoint", {}), profile=[[float(t), float(r)] for t, r in cfg.setpoint])
+    wall0 = time.perf_counter()
+    bdir = cfg.build_dir
+    wired = cfg.controller == "wired"
+    ts = float(design["ts"])
+    ts_ms = int(round(ts * 1000))
+    smith = cfg.controller in ("smith", "adaptive-smith")
+    if wired:
+        src = generate_sources(design, cfg.board, "wired", "pi", build_dir=bdir)
+        libs = [build_node(src, bdir)]
+    else:
+        psrc = generate_sources(design, cfg.board, "plant", build_dir=bdir)
+        src = generate_sources(design, cfg.board, "controller", cfg.controller,
+                               cfg.delay_model if smith else None,
+                               cfg.delay if cfg.controller == "smith" else None, build_dir=bdir)
+        libs = [build_node(psrc, bdir), build_node(src, bdir)]
+    log_spec = log_spec_of(load_manifest(src))  # the logging node's columns, by name
+    wall_build = time.perf_counter() - wall0
+    motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
+                      noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
+    nodes = [Node(p) for p in libs]
+    try:
+        t1 = time.perf_counter()
+        if wired:
+            raw = _run_wired(nodes[0], motor, cfg, ts_ms)
+        else:
+            raw = _run_network(nodes[0], nodes[1], motor, cfg, design, ts_ms)
+        wall_run = time.perf_counter() - t1
+        res = assemble(raw, cfg, design, nodes, ts_ms, log_spec)
+    finally:
+        for n in nodes:
+            n.close()
+    res.meta.update({
+        "board": cfg.board, "controller": cfg.controller, "duration_s": float(cfg.duration),
+        "wall_build_s": wall_build, "wall_run_s": wall_run,
+        "realtime_factor": float(cfg.duration) / wall_run if wall_run > 0 else math.inf,
+        "wall_total_s": time.perf_counter() - wall0,
+    })
+    return res
+
+
+def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
+    pwm_max = node.pwm_max
+    scale = 255.0 / pwm_max
+    node.setup(0)
+    t_end = int(round(cfg.duration * 1000))
+    tick_speed, tick_counts = [], []
+    tr_t, tr_v, tr_u = [], [], []
+    step = node._step
+    pwm_state = node._pwm
+    t_motor = 0.0
+    k = ts_ms
+    while k <= t_end:
+        tt = k * 0.001
+        motor.advance(tt - t_motor)
+        t_motor = tt
+        c = motor.read_encoder()
+        tick_speed.append(motor.speed)
+        tick_counts.append(c)
+        if step(k, None, 0, c) & 0x10000:
+            motor.set_duty(pwm_state[1] * scale)
+        tr_t.append(tt)
+        tr_v.append(motor.speed)
+        tr_u.append(motor.u)
+        k += ts_ms
+    return {"wired": True, "tick_speed": tick_speed, "tick_counts": tick_counts, "trace": (tr_t, tr_v, tr_u),
+            "log": node.pop(LOG_PORT).decode("ascii", "replace"), "pwm_max": pwm_max}
+
+
+def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
+    net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
+    up, down = net.uplink, net.downlink
+    pwm_max = plant.pwm_max
+    scale = 255.0 / pwm_max
+    plant.capture(LOG_PORT, False)
+    plant.setup(0)
+    ctrl.setup(0)
+    t_end = int(round(cfg.duration * 1000))
+    tick_speed = []
+    ctrl_loop_ms = []
+    tr_t, tr_v, tr_u = [], [], []
+    pstep, cstep = plant._step, ctrl._step
+    pchunks, cchunks = plant._chunks, ctrl._chunks
+    pwm_state = plant._pwm
+    clens = ctrl._lens
+    cmv = memoryview(ctrl._tx).cast("B")
+    up_next, down_next = up.next_arrival, down.next_arrival
+    up_pop, down_pop = up.pop_until, down.pop_until
+    up_send, down_send = up.send, down.send
+    tick_append, loop_append = tick_speed.append, ctrl_loop_ms.append
+    t_motor = 0.0
+    k = ts_ms
+    inf = math.inf
+    ua = up_next()
+    da = down_next()
+    while True:
+        tt = k * 0.001
+        ua_ = inf if ua is None else ua
+        da_ = inf if da is None else da
+        if ua_ <= tt and ua_ <= da_:
+            # controller node: sensor frame(s) arrive
+            got = up_pop(ua_)
+            data = got[0][1] if len(got) == 1 else b"".join(d for _, d in got)
+            now = int(ua_ * 1000.0)
+            n = cstep(now, data, len(data), -1) & 0xFFFF
+            loop_append(now)
+            if n:
+                if n == 1:
+                    down_send(ua_, bytes(cmv[:clens[0]]))
+                else:
+                    for chunk in cchunks(n):
+                        down_send(ua_, chunk)
+                da = down_next()
+            ua = up_next()
+        elif da_ <= tt:
+            # plant node: control frame(s) arrive
+            motor.advance(da_ - t_motor)
+            t_motor = da_
+            got = down_pop(da_)
+            data = got[0][1] if len(got) == 1 else b"".join(d for _, d in got)
+            n = pstep(int(da_ * 1000.0), data, len(data), -1)
+            if n & 0xFFFF:
+                for chunk in pchunks(n & 0xFFFF):
+                    up_send(da_, chunk)
+                ua = up_next()
+            if n & 0x10000:
+                motor.set_duty(pwm_state[1] * scale)
+                tr_t.append(da_)
+                tr_v.append(motor.speed)
+                tr_u.append(motor.u)
+            da = down_next()
+        else:
+            if k > t_end:
+                break
+            motor.advance(tt - t_motor)
+            t_motor = tt
+            c = motor.read_encoder()
+            v = motor.speed
+            tick_append(v)
+            n = pstep(k, None, 0, c)
+            if n & 0xFFFF:
+                for chunk in pchunks(n & 0xFFFF):
+                    up_send(tt, chunk)
+                ua = up_next()
+            if n & 0x10000:
+                motor.set_duty(pwm_state[1] * scale)
+            tr_t.append(tt)
+            tr_v.append(v)
+            tr_u.append(motor.u)
+            n = cstep(k, None, 0, -1) & 0xFFFF
+            loop_append(k)
+            if n:
+                for chunk in cchunks(n):
+                    down_send(tt, chunk)
+                da = down_next()
+            k += ts_ms
+    return {"wired": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
+            "trace": (tr_t, tr_v, tr_u), "log": ctrl.pop(LOG_PORT).decode("ascii", "replace"),
+            "pwm_max": pwm_max}

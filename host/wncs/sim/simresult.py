@@ -1,0 +1,271 @@
+"""The emulator's result record, assembled from what the nodes logged and read.
+
+:func:`assemble` turns a co-simulation's raw record (:mod:`wncs.sim.cosim`) into
+a :class:`SimResult`: the controller's (or wired node's) log lines, parsed by
+column *name* through the project manifest's log definition
+(:func:`wncs.firmware.manifest.log_spec_of`, the one definition of
+:data:`wncs.firmware.protocol.LOG_ROLES`), matched with the sensor frames the
+controller accepted and with the network's per-frame delays; with
+``reference=True`` the float :class:`wncs.sim.smith.ReferenceController` is
+replayed in shadow on exactly the frames the C node accepted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wncs.errors import WncsError
+from wncs.firmware.protocol import PROTOCOL, parse_log_header
+from wncs.sim.smith import ReferenceController
+
+__all__ = ["SimResult", "assemble", "parse_log", "decode_frames"]
+
+
+@dataclass
+@dataclass
+class SimResult:
+    """Per-controller-sample arrays, a dense motor trace, counters and metadata.
+
+    Attributes
+    ----------
+    t : ndarray
+        Controller ``millis()`` of each sample (s).
+    sample : ndarray of int
+        Plant sample (tick) index, unwrapped; the tick was at ``t_sample``.
+    t_sample : ndarray
+        Plant tick time of the sample (s).
+    r, y, fb : ndarray
+        Setpoint, measured speed, controller feedback (Smith ``y_fb``), rps (C log).
+    speed_true : ndarray
+        True motor speed at the plant tick of the sample, rps.
+    duty, duty_ref : ndarray
+        C duty and shadow reference duty, model PWM counts (0..255); ``duty_ref`` NaN without reference.
+    duty_board, duty_ref_board : ndarray of int
+        The same in board PWM counts (-1 without reference).
+    u_ref : ndarray
+        The reference PI output before rounding, board counts (NaN without):
+        where ``duty_board`` and ``duty_ref_board`` differ, its distance to the
+        rounding boundary shows the quantisation event.
+    fb_ref : ndarray
+        The reference's feedback ``y_fb`` (rps; NaN without).
+    rtt_est, rtt_ref : ndarray
+        RTT estimate of the C controller (s, log) and of the reference (NaN without).
+    rtt_true : ndarray
+        True round trip of the frame (s): realised uplink delay of the sensor
+        frame + realised downlink delay of the control frame answering it
+        (``wncs.sim.network.Network.round_trip_at`` of the tick for exchanged frames).
+    status : ndarray of int
+        Status byte of the sensor frame.
+    trace_t, trace_speed, trace_duty : ndarray
+        Motor speed (rps) and applied duty (model counts) at every event that
+        changed or read the motor (ticks, duty changes).
+    counters : dict
+    meta : dict
+    """
+
+    t: np.ndarray
+    sample: np.ndarray
+    t_sample: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    fb: np.ndarray
+    speed_true: np.ndarray
+    duty: np.ndarray
+    duty_ref: np.ndarray
+    duty_board: np.ndarray
+    duty_ref_board: np.ndarray
+    u_ref: np.ndarray
+    fb_ref: np.ndarray
+    rtt_est: np.ndarray
+    rtt_ref: np.ndarray
+    rtt_true: np.ndarray
+    status: np.ndarray
+    trace_t: np.ndarray
+    trace_speed: np.ndarray
+    trace_duty: np.ndarray
+    counters: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+
+
+def decode_frames(frames: np.ndarray, name: str) -> dict:
+    """The fields of the ``name`` frames among a node's frame records, by field name (int64 arrays)."""
+    m = PROTOCOL.message(name)
+    sel = frames[frames["id"] == m.id]
+    out = {"t_ms": sel["t_ms"].astype(np.int64), "loop": sel["loop"].astype(np.int64)}
+    pl = sel["payload"].astype(np.int64)
+    for f, off in m.offsets():
+        v = np.zeros(len(sel), dtype=np.int64)
+        for b in range(f.size):
+            v |= pl[:, off + b] << (8 * b)
+        out[f.name] = v
+    return out
+
+
+def parse_log(text: str, spec: tuple, role: str) -> dict:
+    """A node's log output as columns by field name (int64 arrays).
+
+    Parameters
+    ----------
+    text : str
+        Everything the node wrote to its log port.
+    spec : tuple of wncs.firmware.protocol.LogField
+        The project's log columns (its manifest).
+    role : str
+        The role the header lines must name.
+    """
+    names = [f.name for f in spec]
+    rows = []
+    for line in text.splitlines():
+        if not line:
+            continue
+        if line.startswith("#"):
+            hdr = parse_log_header(line)
+            if hdr is None or hdr[0] != role or list(hdr[1]) != names:
+                raise WncsError(f"the {role} node logged an unexpected header {line!r}; regenerate its sources")
+            continue
+        rows.append(line)
+    if rows:
+        arr = np.array(",".join(rows).split(","), dtype=np.int64)
+        if arr.size != len(rows) * len(names):
+            raise WncsError(f"the {role} node's log has lines with other than {len(names)} fields")
+        arr = arr.reshape(len(rows), len(names))
+    else:
+        arr = np.zeros((0, len(names)), dtype=np.int64)
+    return {n: arr[:, i] for i, n in enumerate(names)}
+
+
+def _match(accepted_samples: np.ndarray, frame_samples: np.ndarray) -> np.ndarray:
+    """Index into the frames of each accepted sample (greedy, in order)."""
+    idx = np.empty(len(accepted_samples), dtype=np.int64)
+    fs = frame_samples.tolist()
+    j, nf = 0, len(fs)
+    for i, s in enumerate(accepted_samples.tolist()):
+        while j < nf and fs[j] != s:
+            j += 1
+        if j >= nf:
+            raise WncsError("internal: a logged controller sample has no matching frame (host layer out of step)")
+        idx[i] = j
+        j += 1
+    return idx
+
+
+def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tuple) -> SimResult:
+    """The :class:`SimResult` of a run (``cfg``: its :class:`wncs.sim.cosim.SimConfig`; ``log_spec``: the
+    log columns of the logging node's manifest)."""
+    pwm_max = raw["pwm_max"]
+    scale = 255.0 / pwm_max
+    tick_speed = np.asarray(raw["tick_speed"], dtype=float)
+    tr = raw["trace"]
+    trace = (np.asarray(tr[0], float), np.asarray(tr[1], float), np.asarray(tr[2], float))
+    nan = np.nan
+    if raw["wired"]:
+        log = parse_log(raw["log"], log_spec, "wired")
+        t_ms = log["t_ms"]
+        n = len(t_ms)
+        k = (t_ms // ts_ms) - 1
+        duty_b = log["duty"]
+        duty_ref_b = np.full(n, -1, dtype=np.int64)
+        duty_ref = np.full(n, nan)
+        u_ref = np.full(n, nan)
+        if cfg.reference:
+            ref = ReferenceController(design, "wired", board=cfg.board)
+            counts = raw["tick_counts"]
+            out = []
+            for kk, tm in zip(k.tolist(), t_ms.tolist()):
+                out.append((ref.on_tick(counts[kk], tm), ref.last["u"]))
+            duty_ref_b = np.array([o[0] for o in out], dtype=np.int64)
+            u_ref = np.array([o[1] for o in out], dtype=float)
+            duty_ref = duty_ref_b * scale
+        y = log["speed_crps"] / 100.0
+        return SimResult(
+            t=t_ms / 1000.0, sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=log["setpoint_crps"] / 100.0, y=y, fb=y,
+            speed_true=tick_speed[k], duty=duty_b * scale, duty_ref=duty_ref, duty_board=duty_b,
+            duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=y if cfg.reference else np.full(n, nan), rtt_est=np.zeros(n), rtt_ref=np.full(n, nan), rtt_true=np.zeros(n),
+            status=np.zeros(n, dtype=np.int64), trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2],
+            counters={"samples": n, "sat_events": nodes[0].sat_events, "ticks_missed": nodes[0].ticks_missed},
+            meta={"network": "wired (single board)", "pwm_max": pwm_max, "ts": ts_ms / 1000.0},
+        )
+
+    plant, ctrl = nodes
+    net = raw["net"]
+    log = parse_log(raw["log"], log_spec, "controller")
+    t_ms = log["t_ms"]
+    n = len(t_ms)
+    frames = decode_frames(ctrl.frames(), "sensor")
+    idx = _match(log["sample"], frames["sample"])
+    fr = {key: v[idx] for key, v in frames.items()}
+    if not np.array_equal(fr["t_ms"], t_ms):
+        raise WncsError("internal: controller log and link frames disagree on the sample times")
+    # plant tick of each sample: k = s + 256 m, the latest with tick time (k + 1) Ts <= t
+    s = log["sample"]
+    m = np.floor_divide(t_ms // ts_ms - 1 - s, 256)
+    k = s + 256 * m
+    up_log, down_log = net.uplink.log, net.downlink.log
+    up_delay = np.array([rec.t_arrival - rec.t_send for rec in up_log])
+    down_delay = np.array([rec.t_arrival - rec.t_send for rec in down_log])
+    if len(down_delay) != n or len(up_delay) != len(tick_speed):
+        raise WncsError("internal: frames sent do not match the samples (host layer out of step)")
+    rtt_true = up_delay[k] + down_delay
+    duty_b = log["duty"]
+    duty_ref_b = np.full(n, -1, dtype=np.int64)
+    duty_ref = np.full(n, nan)
+    rtt_ref = np.full(n, nan)
+    u_ref = np.full(n, nan)
+    fb_ref = np.full(n, nan)
+    if cfg.reference:
+        ref = ReferenceController(design, cfg.controller, cfg.delay_model if cfg.controller != "pi" else None,
+                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.board)
+        loop_ms = raw["ctrl_loop_ms"]
+        loops = fr["loop"].tolist()
+        prev = 0
+        out_d, out_r, out_u, out_f = [], [], [], []
+        for i, (L, smp, cnt, echo, hold, st, tm) in enumerate(zip(
+                loops, fr["sample"].tolist(), fr["counts"].tolist(), fr["echo"].tolist(), fr["hold_ms"].tolist(),
+                fr["status"].tolist(), t_ms.tolist())):
+            if L > prev and L >= 2:
+                ref.on_loop(loop_ms[L - 2])   # the watchdog of the last loop() before this frame's
+            prev = L
+            out_d.append(ref.on_sensor(smp, cnt, echo, hold, st, tm))
+            out_r.append(ref.last["tau_ms"])
+            out_u.append(ref.last["u"])
+            out_f.append(ref.last["y_fb"])
+        u_ref = np.array(out_u, dtype=float)
+        fb_ref = np.array(out_f, dtype=float)
+        duty_ref_b = np.array(out_d, dtype=np.int64)
+        duty_ref = duty_ref_b * scale
+        rtt_ref = np.array(out_r, dtype=float) / 1000.0
+    sensor = PROTOCOL.message("sensor")
+    st_off = 2 + dict((f.name, o) for f, o in sensor.offsets())["status"]
+    stopped_bit = PROTOCOL.bit("sensor", "status", "stopped")
+    sent = np.frombuffer(b"".join(rec.sent for rec in up_log), dtype=np.uint8).reshape(-1, sensor.frame_len)
+    stopped = int(np.count_nonzero(sent[:, st_off] & stopped_bit))
+    cc, pc = ctrl.counters(), plant.counters()
+    us, ds = net.uplink.stats, net.downlink.stats
+    counters = {
+        "samples": n,
+        "ticks": int(len(tick_speed)),
+        "frames_lost_up": us.frames_lost + us.frames_outage,
+        "frames_lost_down": ds.frames_lost + ds.frames_outage,
+        "frames_lost": us.frames_lost + us.frames_outage + ds.frames_lost + ds.frames_outage,
+        "bits_flipped": us.bits_flipped + ds.bits_flipped,
+        "bytes_dropped": us.bytes_dropped + ds.bytes_dropped,
+        "controller_link": cc,
+        "plant_link": pc,
+        "controller_rejected": int(len(frames["sample"]) - n),
+        "parser_errors": sum(c["bad_header"] + c["bad_crc"] for c in (cc, pc)) + int(len(frames["sample"]) - n),
+        "stopped_samples": stopped,
+        "sat_events_controller": ctrl.sat_events,
+        "sat_events_plant": plant.sat_events,
+    }
+    return SimResult(
+        t=t_ms / 1000.0, sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=log["setpoint_crps"] / 100.0,
+        y=log["speed_crps"] / 100.0, fb=log["fb_crps"] / 100.0, speed_true=tick_speed[k], duty=duty_b * scale, duty_ref=duty_ref, duty_board=duty_b,
+        duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=fb_ref, rtt_est=log["rtt_ms"] / 1000.0, rtt_ref=rtt_ref, rtt_true=rtt_true,
+        status=fr["status"], trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2], counters=counters,
+        meta={"network": net.describe(), "pwm_max": pwm_max, "ts": ts_ms / 1000.0,
+              "outages": ([list(iv) for iv in net.uplink.outage.intervals_until(float(cfg.duration))]
+                          if getattr(net.uplink, "outage", None) is not None else [])},
+    )

@@ -1,0 +1,92 @@
+"""wncs-project.json: the manifest of every golden project agrees with the project's own headers.
+
+The headers are what the compiler sees; the manifest is what the emulator and the serial tools
+read. They are rendered from the same values, and this test reads the golden files (not the
+generator) so a drift between the two shows up as a failing golden, not a silent mismatch.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+import goldens as golden
+from wncs.errors import WncsError
+from wncs.firmware import protocol
+from wncs.firmware.manifest import PROJECT_FILE, load_manifest, log_spec_of
+
+HOST = Path(__file__).resolve().parents[1] / "host"
+
+
+def _golden(name: str, rel: str) -> str:
+    return (golden.GOLDEN_DIR / name / (rel + golden.SUFFIX)).read_text(encoding="utf-8")
+
+
+def _define(text: str, macro: str) -> str | None:
+    m = re.search(rf"^#define {macro} (\S+)", text, re.M)
+    return m.group(1) if m else None
+
+
+@pytest.mark.parametrize("name", sorted(golden.VARIANTS))
+def test_manifest_matches_the_headers(name, tmp_path):
+    text = _golden(name, PROJECT_FILE)
+    (tmp_path / PROJECT_FILE).write_text(text, encoding="utf-8")
+    man = load_manifest(tmp_path)
+    board_h = _golden(name, "include/wncs_board.h")
+    design_h = _golden(name, "include/wncs_design.h")
+    main = _golden(name, "src/main.cpp")
+    opts = golden.VARIANTS[name]
+    assert man["board"]["name"] == opts.board == json.loads(_define(board_h, "WNCS_BOARD_NAME"))
+    assert man["board"]["pwm_max"] == int(_define(board_h, "WNCS_PWM_MAX"))
+    assert man["board"]["pwm_max"] == (1 << man["board"]["pwm_bits"]) - 1
+    word = re.search(r"^#if WNCS_WORD_BITS != (\d+)$", design_h, re.M)
+    assert man["board"]["word_bits"] == int(word.group(1))
+    assert f"{man['ts_ms']}u" == _define(design_h, "WNCS_TS_MS") and man["ts_s"] == man["ts_ms"] / 1000
+    assert man["role"] == opts.role
+    if opts.controller is not None:
+        assert (man["controller"], man["delay_model"]) == (opts.controller, opts.delay_model)
+    if man["link"] is not None:
+        assert f"{man['link']['baud']}UL" == _define(design_h, "WNCS_LINK_BAUD")
+        assert man["link"]["port"] == _define(board_h, "WNCS_LINK")
+    if man["log"] is not None:
+        assert man["log"]["baud"] == int(_define(board_h, "WNCS_LOG_BAUD"))
+        header = protocol.log_header(opts.role)
+        assert man["log"]["header"] == header and f'F("{header}")' in main
+        assert [f.name for f in log_spec_of(man)] == list(protocol.log_fields(opts.role))
+        # the sketch prints exactly the manifest's columns, in its order, one print per column
+        block = main[main.index(f"/* {header}"):]
+        prints = re.findall(r"WNCS_LOG\.print(ln)?\((?!',')(?!F\()", block)
+        n = len(man["log"]["fields"])
+        assert [bool(p) for p in prints[:n]] == [False] * (n - 1) + [True]
+    else:
+        assert opts.role in ("echo-slave", "hc05-at") or "WNCS_LOG.print(" not in main
+    assert man["regenerate"] in man["generated"] and man["design_sha256"] in man["generated"]
+
+
+def test_bad_manifests_give_one_line(tmp_path):
+    with pytest.raises(WncsError, match="not found.*regenerate"):
+        load_manifest(tmp_path)
+    p = tmp_path / PROJECT_FILE
+    for text, needle in (("{", "not valid JSON"), ('{"format": "x"}', "not a wncs-project manifest"),
+                         ('{"format": "wncs-project", "format_version": 99}', "format version 99"),
+                         ('{"format": "wncs-project", "format_version": 1}', "lacks wncs_version")):
+        p.write_text(text, encoding="utf-8")
+        with pytest.raises(WncsError, match=needle):
+            load_manifest(tmp_path)
+    good = json.loads(_golden("uno-controller-pi", PROJECT_FILE))
+    good["log"]["fields"] = good["log"]["fields"][:-1]
+    p.write_text(json.dumps(good), encoding="utf-8")
+    with pytest.raises(WncsError, match="log columns of role 'controller'"):
+        load_manifest(tmp_path)
+
+
+def test_the_emulator_reads_no_header_with_a_regex():
+    """The emulator's modules take the board facts from the manifest: no regex, no header read."""
+    for mod in ("emulator", "nodebuild", "node", "cosim", "simresult", "motor"):
+        src = (HOST / "wncs" / "sim" / f"{mod}.py").read_text(encoding="utf-8")
+        assert not re.search(r"^import re$|^from re import|re\.(search|match|compile|findall)\(", src, re.M), mod
+        # nor looks for a macro in a header's text
+        assert "#define" not in src and "#if WNCS" not in src, mod
