@@ -185,25 +185,19 @@ def run(args) -> int:
 
     design = load_design(args.design)
     cfg = resolve(args, design)
-    from wncs.sim.emulator import SimConfig, simulate
+    from wncs.sim.emulator import SimConfig
+    from wncs.sim.runner import run_scenario
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
-    res = simulate(SimConfig(design=design, board=cfg["board"], **fields))
-    m = scenarios.evaluate(res, design, cfg["setpoint"])
-    sp = cfg["setpoint"]
-    m2 = None
-    if len(sp) > 1 and sp[1][0] < cfg["duration"] - 2 * float(design["ts"]):
-        m2 = scenarios.evaluate(res, design, sp, t_from=sp[1][0])
+    run_ = run_scenario(SimConfig(design=design, board=cfg["board"], **fields))
+    res, m, m2 = run_.result, run_.metrics, run_.metrics_after_first_step
     if plot is not None:
         from wncs.tools.report import plot_result
 
-        rtt = getattr(res, "rtt_true", None)
-        _, yb = scenarios.iae_bound(res.t, res.r, rtt if rtt is not None else [0.0] * len(res.t), design,
-                                    cfg["setpoint"])
         title = (f"{cfg['scenario'] or 'simulate'}: {cfg['controller']}"
                  + (f" ({cfg['delay_model']})" if "smith" in cfg["controller"] else "")
                  + f", network {cfg['network']}")
-        plot_result(res, plot, title, m, yb)
+        plot_result(res, plot, title, m, run_.y_bound)
     if csv_path is not None:
         _write_csv(csv_path, res)
     out = {"scenario": cfg["scenario"], "network": cfg["network"], "controller": cfg["controller"],

@@ -413,23 +413,18 @@ def _scenario_list(quick: bool):
 
 
 def _run_scenario(sc, design, board, quick):
-    """Simulate one scenario (shortened with --quick); returns (result, metrics, bound, profile)."""
+    """Simulate and score one scenario (shortened with --quick); returns (result, metrics, bound, profile)."""
     from wncs.sim import scenarios
-    from wncs.sim.emulator import simulate
+    from wncs.sim.runner import run_scenario
 
     over = {}
-    profile = sc.setpoint
     if quick:
         period = QUICK_PERIOD_S
         profile = scenarios.step_profile(period=period)
         over = {"duration": period * len(profile), "setpoint": profile}
-    cfg = scenarios.sim_config(sc, design, board, **over)
-    res = simulate(cfg)
-    m = scenarios.evaluate(res, design, profile)
-    m2 = scenarios.evaluate(res, design, profile, t_from=profile[1][0]) if len(profile) > 1 else m
-    _, yb = scenarios.iae_bound(res.t, res.r, res.rtt_true if getattr(res, "rtt_true", None) is not None
-                                else np.zeros(len(res.t)), design, profile)
-    return res, (m, m2), yb, profile
+    run = run_scenario(scenarios.sim_config(sc, design, board, **over))
+    m2 = run.metrics_after_first_step or run.metrics
+    return run.result, (run.metrics, m2), run.y_bound, run.profile
 
 
 #: Seconds per setpoint level with --quick.
