@@ -148,3 +148,53 @@ def test_capture_of_a_plant_stream_fails_cleanly(run_cli, pty_pair, tmp_path):
     assert res.rc == 2
     assert_one_line_error(res, "no ident lines", "saw role=plant")
     assert not (tmp_path / "ident.csv").exists()
+
+
+@pytest.fixture
+def ident_project(tmp_path):
+    """A Due ident project for a 100-slot encoder (0.5 rps per count at 20 ms), and a plant project."""
+    import copy
+
+    import goldens as golden
+    from wncs.firmware.codegen import GenOptions, generate
+
+    design = copy.deepcopy(golden.thesis_design())
+    design["sensor"]["slots"] = 100
+    design["sensor"]["rps_per_count"] = 1 / 100 / design["ts"]
+    generate(design, GenOptions(board="due", role="ident"), tmp_path / "ident")
+    generate(design, GenOptions(board="due", role="echo-slave"), tmp_path / "slave")
+    return tmp_path / "ident"
+
+
+def test_capture_takes_slots_ts_and_baud_from_the_project(run_cli, pty_pair, tmp_path, ident_project):
+    with FakeNode(pty_pair, stream=True):
+        res = run_cli("capture", "--port", pty_pair.path, "-o", "ident.csv", "--duration", "1.0",
+                      "--project", ident_project, timeout=TIMEOUT)
+    assert res.rc == 0, res.stderr
+    lines = (tmp_path / "ident.csv").read_text().splitlines()[1:]
+    assert len(lines) > 50
+    for l in lines:
+        t, pwm, rps = l.split(",")
+        k = int(t) // 20
+        assert float(rps) == pytest.approx((k % 100) * 0.5, rel=1e-6, abs=1e-9)  # the project's 100 slots
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["capture", "-o", "x.csv", "--slots", "20"], "--slots 20 disagrees"),
+    (["monitor", "--baud", "9600"], "--baud 9600 disagrees"),
+    (["log", "-o", "x.csv", "--role", "plant"], "--role plant disagrees"),
+])
+def test_flags_that_disagree_with_the_project(run_cli, ident_project, args, needle):
+    res = run_cli(*args, "--port", "/dev/wncs-missing", "--duration", "1", "--project", ident_project,
+                  timeout=TIMEOUT)
+    assert res.rc == 2
+    assert_one_line_error(res, needle)
+
+
+def test_a_project_without_a_log_is_refused(run_cli, tmp_path, ident_project):
+    res = run_cli("monitor", "--port", "/dev/wncs-missing", "--project", tmp_path / "slave", timeout=TIMEOUT)
+    assert res.rc == 2
+    assert_one_line_error(res, "writes no log lines")
+    res = run_cli("monitor", "--port", "/dev/wncs-missing", "--project", tmp_path / "nothing", timeout=TIMEOUT)
+    assert res.rc == 2
+    assert_one_line_error(res, "wncs-project.json not found")

@@ -6,6 +6,11 @@
 * ``capture`` records an ``ident`` stream to ``time_ms,pwm,rps`` for ``wncs identify``.
 
 Garbage and partial lines are counted and skipped; the counts go to stderr.
+
+``--project DIR`` (a folder written by ``gen-firmware``) takes the baud rate,
+the role and, for ``capture``, the encoder slots, ``Ts`` and PWM full scale
+from its manifest ``wncs-project.json`` (:mod:`wncs.firmware.manifest`); an
+explicit flag that disagrees with the manifest is an error.
 """
 
 from __future__ import annotations
@@ -13,9 +18,14 @@ from __future__ import annotations
 import argparse
 import sys
 
+from wncs.errors import WncsError
+from wncs.firmware.manifest import PROJECT_FILE, load_manifest
 from wncs.firmware.protocol import LOG_ROLES
 
-__all__ = ["register", "run_monitor", "run_log", "run_capture"]
+__all__ = ["register", "run_monitor", "run_log", "run_capture", "from_project"]
+
+#: Defaults of the flags a manifest can supply.
+_DEFAULTS = {"baud": 115200, "role": None, "slots": 20, "ts": 0.02, "duty_max": 255}
 
 
 def _number(lo_open: float, what: str, allow_zero: bool = False):
@@ -43,7 +53,10 @@ def _count(v: str) -> int:
 
 def _common(p, role=True) -> None:
     p.add_argument("--port", required=True, help="serial port of the node (e.g. /dev/ttyACM0) or a pyserial URL")
-    p.add_argument("--baud", type=_count, default=115200, help="USB serial baud rate (default 115200)")
+    p.add_argument("--project", metavar="DIR",
+                   help=f"the node's gen-firmware project: baud, role (and for capture slots, Ts, PWM full scale) "
+                        f"from its {PROJECT_FILE}")
+    p.add_argument("--baud", type=_count, help="USB serial baud rate (default: the project's log baud, else 115200)")
     p.add_argument("--duration", type=_number(0.0, "a number of seconds > 0"),
                    help="seconds to read (default: until Ctrl-C)")
     if role:
@@ -73,18 +86,48 @@ def register(subparsers) -> None:
                                           "CSV time_ms,pwm,rps with rps = counts / slots / ts.")
     _common(c, role=False)
     c.add_argument("-o", "--output", required=True, metavar="ident.csv", help="CSV to write")
-    c.add_argument("--slots", type=_count, default=20, help="encoder slots per revolution (default 20)")
-    c.add_argument("--ts", type=_number(0.0, "a sampling period in seconds > 0"), default=0.02,
-                   help="sampling period in s (default 0.02)")
-    c.add_argument("--duty-max", dest="duty_max", type=_count, default=255,
-                   help="board PWM full scale; duty is rescaled to 0..255 (default 255)")
+    c.add_argument("--slots", type=_count, help="encoder slots per revolution (default: the project's, else 20)")
+    c.add_argument("--ts", type=_number(0.0, "a sampling period in seconds > 0"),
+                   help="sampling period in s (default: the project's, else 0.02)")
+    c.add_argument("--duty-max", dest="duty_max", type=_count,
+                   help="board PWM full scale; duty is rescaled to 0..255 (default: the project's, else 255)")
     c.set_defaults(func=run_capture)
+
+
+def from_project(args, keys) -> None:
+    """Fill ``keys`` of ``args`` from ``--project``'s manifest, else the defaults (in place).
+
+    Raises
+    ------
+    WncsError
+        The project logs nothing, or an explicit flag disagrees with its manifest.
+    """
+    if getattr(args, "project", None) is None:
+        for k in keys:
+            if getattr(args, k, None) is None:
+                setattr(args, k, _DEFAULTS[k])
+        return
+    man = load_manifest(args.project)
+    log = man["log"]
+    if log is None:
+        raise WncsError(f"the project {args.project} (role {man['role']} on {man['board']['name']}) writes no log "
+                        f"lines; give the project of a node that logs ({', '.join(LOG_ROLES)})")
+    have = {"baud": int(log["baud"]), "role": log["role"], "slots": int(man["sensor"]["slots"]),
+            "ts": float(man["ts_s"]), "duty_max": int(man["board"]["pwm_max"])}
+    for k in keys:
+        v = getattr(args, k, None)
+        if v is not None and v != have[k]:
+            flag = "--" + k.replace("_", "-")
+            raise WncsError(f"{flag} {v} disagrees with {args.project}/{PROJECT_FILE} ({k} = {have[k]}); "
+                            f"drop {flag} or regenerate the project")
+        setattr(args, k, have[k])
 
 
 def run_monitor(args) -> int:
     """``wncs monitor``."""
     from wncs.tools.serialtools import monitor
 
+    from_project(args, ("baud", "role"))
     res = monitor(args.port, args.baud, args.duration, args.role)
     print(f"monitor: {res.summary()}", file=sys.stderr)
     return 0
@@ -94,6 +137,7 @@ def run_log(args) -> int:
     """``wncs log``."""
     from wncs.tools.serialtools import log_csv
 
+    from_project(args, ("baud", "role"))
     res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every)
     print(f"log: wrote {res.stream.records} rows to {args.output}; {res.summary()}", file=sys.stderr)
     return 0
@@ -103,6 +147,10 @@ def run_capture(args) -> int:
     """``wncs capture``."""
     from wncs.tools.serialtools import capture
 
+    from_project(args, ("baud", "slots", "ts", "duty_max"))
+    if getattr(args, "project", None) is not None and load_manifest(args.project)["role"] != "ident":
+        raise WncsError(f"capture records the ident sketch's stream; {args.project} is not an ident project "
+                        f"(generate one with gen-firmware --role ident)")
     res, info = capture(args.port, args.output, args.baud, args.duration, args.slots, args.ts, args.duty_max)
     print(f"capture: wrote {info['rows']} rows to {args.output} (missing samples {info['missing_samples']}); "
           f"{res.summary()}", file=sys.stderr)

@@ -487,7 +487,8 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
     files[PROJECT_FILE] = render_manifest(build_manifest(
         banner=banner_line, version=__version__, digest=digest, design_source=design_source, command=res.command(), board=board,
         role=res.role, controller=res.controller, delay_model=res.delay_model, delay=res.delay,
-        setpoint=res.setpoint, ts_ms=fx["ts_ms"], link_port=board["link"]["port"] if link_role else None,
+        setpoint=res.setpoint, ts_ms=fx["ts_ms"], slots=fx["slots"],
+        rps_per_count=fx["rps_per_count"], link_port=board["link"]["port"] if link_role else None,
         link_baud=int(design["link"]["baud"]) if link_role else None, log_port=log_port,
         log_baud=log_baud, monitor_baud=log_baud or 115200))
     return files, fx["report_text"], res

@@ -35,13 +35,13 @@ FORMAT_VERSION = 1
 
 #: Keys every manifest has (``load_manifest`` checks them).
 _REQUIRED = ("format", "format_version", "wncs_version", "design_sha256", "regenerate", "board", "role",
-             "controller", "delay_model", "ts_ms", "ts_s", "link", "log")
+             "controller", "delay_model", "ts_ms", "ts_s", "sensor", "link", "log")
 _BOARD_KEYS = ("name", "mcu", "f_cpu", "word_bits", "pwm_bits", "pwm_max")
 
 
 def build_manifest(*, banner: str, version: str, digest: str, design_source: str, command: str, board, role: str,
                    controller: str | None, delay_model: str | None, delay: float | None, setpoint: str | None,
-                   ts_ms: int, link_port: str | None, link_baud: int | None, log_port: str | None,
+                   ts_ms: int, slots: int, rps_per_count: float, link_port: str | None, link_baud: int | None, log_port: str | None,
                    log_baud: int | None, monitor_baud: int) -> dict:
     """The manifest of one project as a dict (see docs/formats.md).
 
@@ -56,6 +56,8 @@ def build_manifest(*, banner: str, version: str, digest: str, design_source: str
     log_port, log_baud : str or None
         The log stream's port (``soft``: SoftwareSerial TX) and baud rate; None
         for roles that write no log lines.
+    slots, rps_per_count : int, float
+        The encoder: slots per revolution and rps per count per sample (thesis 2.3.3).
     monitor_baud : int
         The USB serial rate of ``platformio.ini``'s monitor.
     """
@@ -94,6 +96,7 @@ def build_manifest(*, banner: str, version: str, digest: str, design_source: str
         "setpoint": setpoint,
         "ts_ms": int(ts_ms),
         "ts_s": ts_ms / 1000.0,
+        "sensor": {"slots": int(slots), "rps_per_count": float(rps_per_count)},
         "link": None if link_port is None else {"port": link_port, "baud": int(link_baud)},
         "log": log,
         "monitor_baud": int(monitor_baud),
@@ -120,7 +123,7 @@ def load_manifest(project: str | os.PathLike) -> dict:
         one line naming the file and saying to regenerate the project.
     """
     path = Path(project)
-    if path.is_dir():
+    if path.suffix != ".json":
         path = path / PROJECT_FILE
     fix = "regenerate the project with gen-firmware"
     if not path.is_file():
