@@ -90,3 +90,21 @@ def test_the_emulator_reads_no_header_with_a_regex():
         assert not re.search(r"^import re$|^from re import|re\.(search|match|compile|findall)\(", src, re.M), mod
         # nor looks for a macro in a header's text
         assert "#define" not in src and "#if WNCS" not in src, mod
+
+
+def test_log_print_statements_come_from_the_definition():
+    from wncs.firmware.logformat import log_print_c, parse_log_line
+
+    exprs = {"t_ms": "now", "sample": "s", "duty": "d", "counts": "c"}
+    assert log_print_c("ident", exprs, indent="") == (
+        "WNCS_LOG.print(now); WNCS_LOG.print(',');\nWNCS_LOG.print(s); WNCS_LOG.print(',');\n"
+        "WNCS_LOG.print(d); WNCS_LOG.print(',');\nWNCS_LOG.println(c);")
+    with pytest.raises(WncsError, match="misses counts"):
+        log_print_c("ident", {k: v for k, v in exprs.items() if k != "counts"})
+    with pytest.raises(WncsError, match="gives rtt_ms"):
+        log_print_c("ident", dict(exprs, rtt_ms="x"))
+    # the scales of the definition are what the reader applies: 1234 centi-rps = 12.34 rps exactly
+    rec = parse_log_line("1240,62,1234,-5,180,80,-125", "controller")
+    assert rec == {"role": "controller", "t_s": 1.24, "sample": 62, "setpoint_rps": 12.34, "speed_rps": -0.05,
+                   "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25}
+    assert parse_log_line("1240,62,1234,5,-180,80,-125", "controller") is None  # duty is unsigned

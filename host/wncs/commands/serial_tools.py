@@ -20,7 +20,7 @@ import sys
 
 from wncs.errors import WncsError
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest
-from wncs.firmware.protocol import LOG_ROLES
+from wncs.firmware.logformat import LOG_ROLES
 
 __all__ = ["register", "run_monitor", "run_log", "run_capture", "from_project"]
 

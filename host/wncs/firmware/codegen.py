@@ -413,7 +413,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         The quantisation report.
     resolved : Resolved
     """
-    from wncs.firmware import protocol
+    from wncs.firmware import logformat, protocol
 
     res = resolve_options(design, opts)
     board = res.board
@@ -441,8 +441,8 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         "log_port_expr": None if soft_log else log_port,
         "uses_soft_log": soft_log,
         "uses_soft_at": uses_soft_at,
-        "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else None,
-        "log_print": lambda values, indent="  ": protocol.log_print_c(res.role, values, indent=indent),
+        "log_header": logformat.log_header(res.role) if res.role in logformat.LOG_ROLES else None,
+        "log_print": lambda values, indent="  ": logformat.log_print_c(res.role, values, indent=indent),
         "duty_q12_max": DUTY_Q12_MAX,
         "model_full_scale": MODEL_FULL_SCALE,
     }

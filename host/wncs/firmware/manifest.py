@@ -21,7 +21,7 @@ import os
 from pathlib import Path
 
 from wncs.errors import WncsError
-from wncs.firmware import protocol
+from wncs.firmware import logformat
 
 __all__ = ["PROJECT_FILE", "FORMAT", "FORMAT_VERSION", "build_manifest", "render_manifest", "load_manifest",
            "log_spec_of"]
@@ -63,14 +63,14 @@ def build_manifest(*, banner: str, version: str, digest: str, design_source: str
     """
     b = board["board"]
     log = None
-    if log_port is not None and role in protocol.LOG_ROLES:
+    if log_port is not None and role in logformat.LOG_ROLES:
         log = {
             "port": log_port,
             "baud": int(log_baud),
             "role": role,
-            "version": protocol.LOG_VERSION,
-            "header": protocol.log_header(role),
-            "fields": [f.to_dict() for f in protocol.log_spec(role)],
+            "version": logformat.LOG_VERSION,
+            "header": logformat.log_header(role),
+            "fields": [f.to_dict() for f in logformat.log_spec(role)],
         }
     return {
         "generated": banner,
@@ -157,15 +157,15 @@ def load_manifest(project: str | os.PathLike) -> dict:
             role = log["role"]
         except (KeyError, TypeError, ValueError):
             raise WncsError(f"{path}: log must have role, baud and fields with names; {fix}") from None
-        if protocol.LOG_ROLES.get(role) != names:
+        if logformat.LOG_ROLES.get(role) != names:
             raise WncsError(f"{path}: the log columns of role {role!r} ({', '.join(names)}) are not this wncs "
                             f"version's; {fix}")
     return data
 
 
 def log_spec_of(manifest: dict) -> tuple:
-    """The :class:`wncs.firmware.protocol.LogField` columns a project logs (empty if it logs nothing)."""
+    """The :class:`wncs.firmware.logformat.LogField` columns a project logs (empty if it logs nothing)."""
     log = manifest.get("log")
     if not log:
         return ()
-    return protocol.log_spec(log["role"])
+    return logformat.log_spec(log["role"])

@@ -4,7 +4,7 @@
 a :class:`SimResult`: the controller's (or wired node's) log lines, parsed by
 column *name* through the project manifest's log definition
 (:func:`wncs.firmware.manifest.log_spec_of`, the one definition of
-:data:`wncs.firmware.protocol.LOG_ROLES`), matched with the sensor frames the
+:data:`wncs.firmware.logformat.LOG_ROLES`), matched with the sensor frames the
 controller accepted and with the network's per-frame delays; with
 ``reference=True`` the float :class:`wncs.sim.smith.ReferenceController` is
 replayed in shadow on exactly the frames the C node accepted.
@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wncs.errors import WncsError
-from wncs.firmware.protocol import PROTOCOL, parse_log_header
+from wncs.firmware.logformat import parse_log_header
+from wncs.firmware.protocol import PROTOCOL
 from wncs.sim.smith import ReferenceController
 
 __all__ = ["SimResult", "assemble", "parse_log", "decode_frames"]
@@ -111,7 +112,7 @@ def parse_log(text: str, spec: tuple, role: str) -> dict:
     ----------
     text : str
         Everything the node wrote to its log port.
-    spec : tuple of wncs.firmware.protocol.LogField
+    spec : tuple of wncs.firmware.logformat.LogField
         The project's log columns (its manifest).
     role : str
         The role the header lines must name.

@@ -35,7 +35,7 @@ import serial
 
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
-from wncs.firmware.protocol import LogStream, log_fields
+from wncs.firmware.logformat import LogStream, log_fields
 
 __all__ = [
     "open_port",
