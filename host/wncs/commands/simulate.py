@@ -175,7 +175,6 @@ def run(args) -> int:
         return 0
     plot = _out_path(args.plot, "--plot", ".png")
     csv_path = _out_path(args.csv, "--csv", ".csv")
-    from wncs.sim import scenarios
     from wncs.sim.network import network_from_spec
 
     sc = _check_flags(args)  # cheap checks first: a typo should not wait for the design to load
@@ -185,7 +184,7 @@ def run(args) -> int:
 
     design = load_design(args.design)
     cfg = resolve(args, design)
-    from wncs.sim.emulator import SimConfig
+    from wncs.sim.cosim import SimConfig
     from wncs.sim.runner import run_scenario
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
