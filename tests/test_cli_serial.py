@@ -7,9 +7,13 @@ against a real pty whose other end is a fake HC-05 or a fake node thread
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 
 from conftest import assert_one_line_error
+import goldens as golden
+from wncs.firmware.codegen import GenOptions, generate
 from test_serialtools import FakeHc05, FakeNode, Pty
 
 TIMEOUT = 60
@@ -152,12 +156,7 @@ def test_capture_of_a_plant_stream_fails_cleanly(run_cli, pty_pair, tmp_path):
 
 @pytest.fixture
 def ident_project(tmp_path):
-    """A Due ident project for a 100-slot encoder (0.5 rps per count at 20 ms), and a plant project."""
-    import copy
-
-    import goldens as golden
-    from wncs.firmware.codegen import GenOptions, generate
-
+    """A Due ident project for a 100-slot encoder (0.5 rps per count at 20 ms), and an echo-slave project."""
     design = copy.deepcopy(golden.thesis_design())
     design["sensor"]["slots"] = 100
     design["sensor"]["rps_per_count"] = 1 / 100 / design["ts"]

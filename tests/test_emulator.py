@@ -7,6 +7,8 @@ float reference (wncs.sim.smith.ReferenceController) run on exactly the same fra
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -56,6 +58,21 @@ def test_build_is_cached_and_nodes_are_independent(design, build_dir):
 def test_build_rejects_a_non_project(tmp_path, build_dir):
     with pytest.raises(WncsError, match="gen-firmware"):
         build_node(tmp_path, build_dir)
+
+
+def test_build_takes_the_board_from_the_manifest(design, tmp_path, build_dir):
+    """No manifest, no build (the headers are not parsed); the manifest's PWM full scale reaches the node."""
+    src = generate_sources(design, "uno", "plant", build_dir=build_dir)
+    proj = tmp_path / "proj"
+    shutil.copytree(src, proj)
+    (proj / "wncs-project.json").unlink()
+    with pytest.raises(WncsError, match="wncs-project.json not found.*regenerate"):
+        build_node(proj, build_dir)
+    node = Node(build_node(src, build_dir))
+    try:
+        assert (node.pwm_max, node.word_bits) == (255, 16)
+    finally:
+        node.close()
 
 
 @pytest.mark.parametrize("board", ["due", "uno"])
