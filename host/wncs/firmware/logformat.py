@@ -67,6 +67,17 @@ class LogField:
     signed: bool
     description: str
 
+    def in_unit(self, v):
+        """The engineering value of a printed integer (or an integer array): ``v * scale``.
+
+        Divides by the integer reciprocal where there is one (``v / 100``, ``v / 1000``), which is
+        correctly rounded where ``v * 0.01`` is not.
+        """
+        if self.scale == 1.0:
+            return v
+        inv = round(1.0 / self.scale)
+        return v / inv if abs(inv * self.scale - 1.0) < 1e-12 else v * self.scale
+
     def to_dict(self) -> dict:
         """JSON-able (the ``log.fields`` entries of ``wncs-project.json``)."""
         return {"name": self.name, "unit": self.unit, "scale": self.scale, "quantity": self.quantity,
@@ -178,11 +189,7 @@ def _convert(name: str, v: int) -> tuple[str, float | int] | None:
     f = LOG_FIELD_DEFS[name]
     if v < 0 and not f.signed:
         return None
-    if f.scale == 1.0:
-        return f.quantity, v
-    # divide by the integer reciprocal where there is one: v / 100 is exact to the last bit, v * 0.01 is not
-    inv = round(1.0 / f.scale)
-    return f.quantity, (v / inv if abs(inv * f.scale - 1.0) < 1e-12 else v * f.scale)
+    return f.quantity, f.in_unit(v)
 
 
 def parse_log_line(line, role: str | None = None, raw: bool = False) -> dict | None:

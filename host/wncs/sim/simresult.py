@@ -2,9 +2,9 @@
 
 :func:`assemble` turns a co-simulation's raw record (:mod:`wncs.sim.cosim`) into
 a :class:`SimResult`: the controller's (or wired node's) log lines, parsed by
-column *name* through the project manifest's log definition
-(:func:`wncs.firmware.manifest.log_spec_of`, the one definition of
-:data:`wncs.firmware.logformat.LOG_ROLES`), matched with the sensor frames the
+column *name* and converted with the columns' scales, through the project
+manifest's log definition (:func:`wncs.firmware.manifest.log_spec_of`: the one
+definition :data:`wncs.firmware.logformat.LOG_ROLES`), matched with the sensor frames the
 controller accepted and with the network's per-frame delays; with
 ``reference=True`` the float :class:`wncs.sim.smith.ReferenceController` is
 replayed in shadow on exactly the frames the C node accepted.
@@ -105,8 +105,8 @@ def decode_frames(frames: np.ndarray, name: str) -> dict:
     return out
 
 
-def parse_log(text: str, spec: tuple, role: str) -> dict:
-    """A node's log output as columns by field name (int64 arrays).
+def parse_log(text: str, spec: tuple, role: str) -> tuple[dict, dict]:
+    """A node's log output as columns by field name: the printed integers and their engineering values.
 
     Parameters
     ----------
@@ -116,6 +116,13 @@ def parse_log(text: str, spec: tuple, role: str) -> dict:
         The project's log columns (its manifest).
     role : str
         The role the header lines must name.
+
+    Returns
+    -------
+    raw : dict
+        Column name (``speed_crps``) -> int64 array.
+    values : dict
+        Quantity (``speed_rps``) -> the column in its unit (:meth:`LogField.in_unit`).
     """
     names = [f.name for f in spec]
     rows = []
@@ -135,7 +142,8 @@ def parse_log(text: str, spec: tuple, role: str) -> dict:
         arr = arr.reshape(len(rows), len(names))
     else:
         arr = np.zeros((0, len(names)), dtype=np.int64)
-    return {n: arr[:, i] for i, n in enumerate(names)}
+    raw = {n: arr[:, i] for i, n in enumerate(names)}
+    return raw, {f.quantity: f.in_unit(raw[f.name]) for f in spec}
 
 
 def _match(accepted_samples: np.ndarray, frame_samples: np.ndarray) -> np.ndarray:
@@ -163,7 +171,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     trace = (np.asarray(tr[0], float), np.asarray(tr[1], float), np.asarray(tr[2], float))
     nan = np.nan
     if raw["wired"]:
-        log = parse_log(raw["log"], log_spec, "wired")
+        log, val = parse_log(raw["log"], log_spec, "wired")
         t_ms = log["t_ms"]
         n = len(t_ms)
         k = (t_ms // ts_ms) - 1
@@ -180,9 +188,9 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
             duty_ref_b = np.array([o[0] for o in out], dtype=np.int64)
             u_ref = np.array([o[1] for o in out], dtype=float)
             duty_ref = duty_ref_b * scale
-        y = log["speed_crps"] / 100.0
+        y = val["speed_rps"]
         return SimResult(
-            t=t_ms / 1000.0, sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=log["setpoint_crps"] / 100.0, y=y, fb=y,
+            t=val["t_s"], sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=val["setpoint_rps"], y=y, fb=y,
             speed_true=tick_speed[k], duty=duty_b * scale, duty_ref=duty_ref, duty_board=duty_b,
             duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=y if cfg.reference else np.full(n, nan), rtt_est=np.zeros(n), rtt_ref=np.full(n, nan), rtt_true=np.zeros(n),
             status=np.zeros(n, dtype=np.int64), trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2],
@@ -192,7 +200,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
 
     plant, ctrl = nodes
     net = raw["net"]
-    log = parse_log(raw["log"], log_spec, "controller")
+    log, val = parse_log(raw["log"], log_spec, "controller")
     t_ms = log["t_ms"]
     n = len(t_ms)
     frames = decode_frames(ctrl.frames(), "sensor")
@@ -262,9 +270,9 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         "sat_events_plant": plant.sat_events,
     }
     return SimResult(
-        t=t_ms / 1000.0, sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=log["setpoint_crps"] / 100.0,
-        y=log["speed_crps"] / 100.0, fb=log["fb_crps"] / 100.0, speed_true=tick_speed[k], duty=duty_b * scale, duty_ref=duty_ref, duty_board=duty_b,
-        duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=fb_ref, rtt_est=log["rtt_ms"] / 1000.0, rtt_ref=rtt_ref, rtt_true=rtt_true,
+        t=val["t_s"], sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=val["setpoint_rps"],
+        y=val["speed_rps"], fb=val["fb_rps"], speed_true=tick_speed[k], duty=duty_b * scale, duty_ref=duty_ref, duty_board=duty_b,
+        duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=fb_ref, rtt_est=val["rtt_s"], rtt_ref=rtt_ref, rtt_true=rtt_true,
         status=fr["status"], trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2], counters=counters,
         meta={"network": net.describe(), "pwm_max": pwm_max, "ts": ts_ms / 1000.0,
               "outages": ([list(iv) for iv in net.uplink.outage.intervals_until(float(cfg.duration))]
