@@ -18,6 +18,7 @@ from wncs.sim import scenarios
 from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
 from wncs.design.metrics import profile_metrics
+from wncs.sim.runner import run_scenario
 
 #: Seconds per setpoint level in the emulated tests (the loop settles in ~1 s delay-free; PI at 400 ms rings longer).
 PERIOD = 2.5
@@ -114,22 +115,25 @@ _RUNS: dict = {}
 
 
 def run(name, design, **over):
-    """Emulate a scenario on the short profile (cached per module); returns (result, metrics)."""
+    """Emulate a scenario on the short profile with the one runner (cached per module); returns (result, metrics)."""
+    return _run(name, design, **over).result, _run(name, design, **over).metrics
+
+
+def _run(name, design, **over):
     key = (name, tuple(sorted(over.items())))
     if key not in _RUNS:
         prof = scenarios.step_profile(period=PERIOD)
-        cfg = scenarios.sim_config(name, design, duration=DURATION, setpoint=prof, **over)
-        from wncs.sim.emulator import simulate
-
-        res = simulate(cfg)
-        _RUNS[key] = (res, scenarios.evaluate(res, design, prof))
+        _RUNS[key] = run_scenario(scenarios.sim_config(name, design, duration=DURATION, setpoint=prof, **over))
     return _RUNS[key]
 
 
 def after_start(name, design, **over):
     """Metrics from the second setpoint step on (the start-up transient excluded)."""
+    m2 = _run(name, design, **over).metrics_after_first_step
     res, _ = run(name, design, **over)
-    return scenarios.evaluate(res, design, scenarios.step_profile(period=PERIOD), t_from=PERIOD)
+    # the runner's figure is evaluate() from the second step (t = PERIOD) on
+    assert m2 == scenarios.evaluate(res, design, scenarios.step_profile(period=PERIOD), t_from=PERIOD)
+    return m2
 
 
 def test_1_pi_alone_degrades_with_delay_and_is_unstable_at_400ms(design):

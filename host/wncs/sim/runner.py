@@ -6,7 +6,7 @@
 whole record, and from the second setpoint step on (which separates the
 start-up transient: the adaptive predictors run on the estimator's initial 0
 and its vacant-sampling ramp until the first echo returns, thesis 4.2); and
-the eq. 4.16 bound's speed trace for plots (:func:`wncs.sim.scenarios.iae_bound`).
+the eq. 4.16 bound's speed trace for plots (:func:`wncs.sim.scenarios.bound_speed`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wncs.sim.cosim import SimConfig, simulate
-from wncs.sim.scenarios import ScenarioMetrics, evaluate, iae_bound
+from wncs.sim.scenarios import ScenarioMetrics, bound_speed, evaluate
 from wncs.sim.simresult import SimResult
 
 __all__ = ["ScenarioRun", "run_scenario"]
@@ -64,5 +64,4 @@ def run_scenario(cfg: SimConfig) -> ScenarioRun:
     m2 = None
     if len(profile) > 1 and profile[1][0] < float(cfg.duration) - 2 * float(design["ts"]):
         m2 = evaluate(res, design, profile, t_from=profile[1][0])
-    _, yb = iae_bound(res.t, res.r, res.rtt_true, design, profile)
-    return ScenarioRun(cfg, profile, res, m, m2, yb)
+    return ScenarioRun(cfg, profile, res, m, m2, bound_speed(res.t, res.rtt_true, design, profile))

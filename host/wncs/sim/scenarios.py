@@ -66,6 +66,7 @@ __all__ = [
     "sim_config",
     "delay_free_response",
     "iae_bound",
+    "bound_speed",
     "rtt_errors",
     "evaluate",
     "METRIC_KEYS",
@@ -378,13 +379,22 @@ def iae_bound(t, r, rtt_true, design: dict, profile, t_start: float | None = Non
     """
     from wncs.design.metrics import profile_metrics
 
+    yb = bound_speed(t, rtt_true, design, profile, t_start)
+    return profile_metrics(np.asarray(t, dtype=float), yb, r).iae, yb
+
+
+def bound_speed(t, rtt_true, design: dict, profile, t_start: float | None = None) -> np.ndarray:
+    """The speed of the eq. 4.16 limit at the run's samples: ``y_free(t_k - rtt_true[k])`` (see :func:`iae_bound`).
+
+    Unlike the IAE it needs no strictly increasing ``t`` (two frames may share a millisecond), so
+    plots of any run can show it.
+    """
     t = np.asarray(t, dtype=float)
     rtt = np.nan_to_num(np.asarray(rtt_true, dtype=float), nan=0.0)
     t0 = float(t[0]) if t_start is None else float(t_start)
     tf, yf = delay_free_response(design, profile, float(t[-1]) + 1.0, t0=t0)
     tq = t - rtt
-    yb = np.where(tq <= t0, 0.0, np.interp(tq, tf, yf))
-    return profile_metrics(t, yb, r).iae, yb
+    return np.where(tq <= t0, 0.0, np.interp(tq, tf, yf))
 
 
 def rtt_errors(rtt_est, rtt_true, measured=None, ts: float = 0.02) -> tuple[float, float]:
