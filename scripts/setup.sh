@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PKGS="gcc-avr avr-libc binutils-avr arduino-core-avr gcc-arm-none-eabi binutils-arm-none-eabi libnewlib-arm-none-eabi simavr gcc make"
+APT_PKGS="gcc-avr avr-libc binutils-avr arduino-core-avr gcc-arm-none-eabi binutils-arm-none-eabi libnewlib-arm-none-eabi simavr libsimavr-dev libelf-dev pkg-config gcc make"
 missing=""
 for p in $APT_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
