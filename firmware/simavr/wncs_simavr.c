@@ -32,6 +32,7 @@
 #include "sim_cycle_timers.h"
 #include "avr_ioport.h"
 #include "avr_uart.h"
+#include "sim_interrupts.h"
 
 #define WS_ABI 1
 #define WS_VEC_END 0x68u /* ATmega328P: 26 vectors of 4 bytes */
@@ -63,6 +64,8 @@ static void q_pop(ws_queue_t *q) { q->tail++; }
 typedef struct ws {
   avr_t *avr;
   avr_uart_t *uart;
+  avr_io_read_t udr_read; void *udr_param; /* simavr's own UDR0 read handler, wrapped */
+  avr_cycle_timer_t rxc_timer;             /* simavr's "RXC after one byte time" timer, found at run time */
   avr_irq_t *uart_in, *int0;
   elf_firmware_t *fw;
   /* link */
@@ -84,6 +87,9 @@ typedef struct ws {
   uint8_t isr_depth, isr_vec;
   uint64_t isr_cycles[WS_NVEC], isr_max[WS_NVEC], isr_cur;
   uint32_t isr_count[WS_NVEC];
+  uint64_t isr_first[WS_NVEC], isr_last[WS_NVEC];
+  /* hang: the main context stuck at one instruction (interrupts still run), to test the watchdog */
+  uint8_t hang; uint32_t hang_pc;
   uint64_t main_cycles;
   /* profiler */
   uint8_t *marks; uint32_t flash_size;
@@ -97,24 +103,45 @@ typedef struct ws {
 static avr_cycle_count_t rx_timer(avr_t *avr, avr_cycle_count_t when, void *param);
 static avr_cycle_count_t enc_timer(avr_t *avr, avr_cycle_count_t when, void *param);
 
-static uint64_t ws_cpb(ws_t *w) { return w->uart->cycles_per_byte ? w->uart->cycles_per_byte : 1389u; }
+/* simavr presents a received byte one byte time after it is input, and the next one a byte time after
+ * each UDR read, and its byte time counts 11 bits for 8N1. The harness inputs each byte when its stop
+ * bit ends, so a byte in simavr's FIFO has arrived: on the real chip RXC is set at once (and stays set
+ * while the two-level receive buffer holds a byte). rxc_now() cancels simavr's delayed RXC and raises
+ * it now; the timer's function is simavr-internal, so it is found once among the pending cycle timers
+ * (the one whose parameter is the UART and that is not the harness's). */
+static void rxc_now(ws_t *w) {
+  avr_t *avr = w->avr;
+  if (!w->rxc_timer) {
+    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
+      if (t->param == (void *)w->uart) { w->rxc_timer = t->timer; break; }
+  }
+  if (w->rxc_timer) avr_cycle_timer_cancel(avr, w->rxc_timer, w->uart);
+  avr_raise_interrupt(avr, &w->uart->rxc);
+}
+
+static uint8_t udr_read(avr_t *avr, avr_io_addr_t addr, void *param) {
+  ws_t *w = (ws_t *)param;
+  uint8_t v = w->udr_read(avr, addr, w->udr_param);
+  uart_fifo_t *f = &w->uart->input;
+  if (f->write != f->read) rxc_now(w); /* the next byte has arrived already: RXC stays set */
+  return v;
+}
+
 
 static void arm_rx(ws_t *w) {
   avr_cycle_timer_cancel(w->avr, rx_timer, w);
   if (q_empty(&w->rx)) return;
-  uint64_t cpb = ws_cpb(w);
-  uint64_t due = q_front(&w->rx)->c > cpb ? q_front(&w->rx)->c - cpb : 0;
+  uint64_t due = q_front(&w->rx)->c;
   uint64_t now = w->avr->cycle;
   avr_cycle_timer_register(w->avr, due > now ? due - now : 1, rx_timer, w);
 }
 
 static avr_cycle_count_t rx_timer(avr_t *avr, avr_cycle_count_t when, void *param) {
   ws_t *w = (ws_t *)param;
-  uint64_t cpb = ws_cpb(w);
   (void)when;
   while (!q_empty(&w->rx)) {
     ws_ev_t *e = q_front(&w->rx);
-    if (e->c > cpb && e->c - cpb > avr->cycle) break;
+    if (e->c > avr->cycle) break;
     uart_fifo_t *f = &w->uart->input; /* simavr's receive FIFO: the byte in UDR and those behind it */
     uint32_t unread = ((uint32_t)f->write + uart_fifo_fifo_size - f->read) & (uart_fifo_fifo_size - 1u);
     if (unread + 1u > w->rx_fifo_max) w->rx_fifo_max = unread + 1u;
@@ -123,6 +150,7 @@ static avr_cycle_count_t rx_timer(avr_t *avr, avr_cycle_count_t when, void *para
     } else {
       avr_raise_irq(w->uart_in, e->v & 0xFFu);
       w->rx_raised++;
+      rxc_now(w);
     }
     q_pop(&w->rx);
   }
@@ -232,6 +260,11 @@ ws_t *ws_open(const char *elf, uint32_t freq_hz) {
   w->uart_in = avr_io_getirq(w->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
   avr_irq_register_notify(avr_io_getirq(w->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, w);
   w->int0 = avr_io_getirq(w->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 2);
+  {
+    int io = AVR_DATA_TO_IO(w->uart->r_udr);
+    w->udr_read = w->avr->io[io].r.c; w->udr_param = w->avr->io[io].r.param;
+    w->avr->io[io].r.c = udr_read; w->avr->io[io].r.param = w;
+  }
   w->enc_width = freq_hz / 50000u; /* 20 us pulses */
   w->pwm_now = -2;
   w->flash_size = w->avr->flashend + 1u;
@@ -267,18 +300,27 @@ int ws_run(ws_t *w, uint64_t until, int stop_on_pwm) {
     } else {
       w->main_cycles += dc;
       if (w->prof_on) w->prof_acc += dc;
+      if (w->hang) {
+        if (w->hang == 1) { w->hang_pc = pc0; w->hang = 2; }
+        if (pc >= WS_VEC_END) avr->pc = pc = w->hang_pc; /* undo the step (an interrupt taken stays taken) */
+      }
     }
     if (pc == 0u) { /* reset (watchdog, or a jump to 0) */
       w->resets++;
       w->last_reset_cycle = avr->cycle;
       w->last_mcusr = avr->data[R_MCUSR];
-      w->isr_depth = 0; w->prof_on = 0; w->enc_level = 0;
+      w->isr_depth = 0; w->prof_on = 0; w->enc_level = 0; w->hang = 0;
       arm_rx(w); arm_enc(w);
       return 2;
     }
     if (pc < WS_VEC_END && !(in_isr && op != WS_RETI && pc0 < WS_VEC_END)) {
       /* an interrupt was taken: the PC is at its vector */
-      if (!w->isr_depth) { w->isr_vec = (uint8_t)(pc / 4u); w->isr_cur = 0; w->isr_count[w->isr_vec]++; }
+      if (!w->isr_depth) {
+        w->isr_vec = (uint8_t)(pc / 4u); w->isr_cur = 0;
+        if (!w->isr_count[w->isr_vec]) w->isr_first[w->isr_vec] = avr->cycle;
+        w->isr_last[w->isr_vec] = avr->cycle;
+        w->isr_count[w->isr_vec]++;
+      }
       w->isr_depth++;
     } else if (!w->isr_depth && pc < w->flash_size) {
       uint8_t m = w->marks[pc];
@@ -330,7 +372,7 @@ void ws_enc_width(ws_t *w, uint32_t cycles) { w->enc_width = cycles ? cycles : 1
 
 /* soft log decoder: TX pin = bit `bit` of the data-space register `addr` (PORTx) */
 void ws_soft_config(ws_t *w, uint16_t addr, uint8_t bit, uint32_t bit_cycles) {
-  w->soft_addr = addr; w->soft_mask = (uint8_t)(1u << bit); w->soft_bit_cycles = bit_cycles; w->soft_last = 1;
+  w->soft_addr = addr; w->soft_mask = (uint8_t)(1u << bit); w->soft_bit_cycles = bit_cycles; w->soft_last = 0; /* a start bit needs the line high (idle) first */
 }
 
 /* profiler marks: flag 1 = start, 2 = stop, at byte address pc */
@@ -349,9 +391,15 @@ void ws_counters(ws_t *w, uint64_t *out) {
   out[4] = w->enc_raised; out[5] = w->resets; out[6] = w->last_reset_cycle; out[7] = w->last_mcusr;
   out[8] = w->main_cycles; out[9] = w->soft_framing; out[10] = w->isr_depth;
 }
-void ws_isr_stats(ws_t *w, uint32_t *count, uint64_t *cycles, uint64_t *maxc) {
-  for (int i = 0; i < WS_NVEC; i++) { count[i] = w->isr_count[i]; cycles[i] = w->isr_cycles[i]; maxc[i] = w->isr_max[i]; }
+void ws_isr_stats(ws_t *w, uint32_t *count, uint64_t *cycles, uint64_t *maxc, uint64_t *first, uint64_t *last) {
+  for (int i = 0; i < WS_NVEC; i++) {
+    count[i] = w->isr_count[i]; cycles[i] = w->isr_cycles[i]; maxc[i] = w->isr_max[i];
+    first[i] = w->isr_first[i]; last[i] = w->isr_last[i];
+  }
 }
+
+/* freeze the main context at its next instruction until a reset (1) or release it (0) */
+void ws_hang(ws_t *w, int on) { w->hang = on ? 1 : 0; }
 
 /* drop the encoder edges not yet raised (the motor's trajectory changed) */
 void ws_enc_clear(ws_t *w) { w->enc.tail = w->enc.head; arm_enc(w); }

@@ -46,7 +46,10 @@ def register(subparsers) -> None:
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
     p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20)")
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
-    p.add_argument("--board", choices=("due", "uno"), help="board of both nodes (default: due)")
+    p.add_argument("--board", choices=("due", "uno"), help="board of both nodes (default: due; uno with --hil simavr)")
+    p.add_argument("--hil", choices=("host", "simavr"), default="host",
+                   help="where the firmware runs: host (the generated C compiled for this machine, board layer "
+                        "replaced; default) or simavr (both Uno ELFs as built for the board, on simavr's ATmega328P)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
@@ -110,7 +113,14 @@ def resolve(args, design: dict) -> dict:
         v = getattr(args, key)
         if v is not None:
             base[key] = v
-    base["board"] = args.board or "due"
+    hil = getattr(args, "hil", "host")
+    base["board"] = args.board or ("uno" if hil == "simavr" else "due")
+    if hil == "simavr":
+        if base["board"] != "uno":
+            raise WncsError(f"--hil simavr simulates the Uno's ATmega328P; use --board uno (got --board {base['board']})")
+        if base["controller"] == "wired":
+            raise WncsError("--hil simavr runs the plant and controller nodes over the link; "
+                            "choose --controller pi, smith or adaptive-smith")
     if args.delay is not None and base["controller"] != "smith":
         raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller smith "
                         f"(the controller is {base['controller']})")
@@ -188,7 +198,13 @@ def run(args) -> int:
     from wncs.sim.emulator import SimConfig, simulate
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
-    res = simulate(SimConfig(design=design, board=cfg["board"], **fields))
+    sim_cfg = SimConfig(design=design, board=cfg["board"], **fields)
+    if args.hil == "simavr":
+        from wncs.sim.simavr import simulate_simavr
+
+        res = simulate_simavr(sim_cfg)
+    else:
+        res = simulate(sim_cfg)
     m = scenarios.evaluate(res, design, cfg["setpoint"])
     sp = cfg["setpoint"]
     m2 = None
@@ -208,7 +224,7 @@ def run(args) -> int:
         _write_csv(csv_path, res)
     out = {"scenario": cfg["scenario"], "network": cfg["network"], "controller": cfg["controller"],
            "delay_model": cfg["delay_model"], "delay": cfg["delay"], "duration": cfg["duration"],
-           "seed": cfg["seed"], "board": cfg["board"], **m.to_dict()}
+           "seed": cfg["seed"], "board": cfg["board"], "hil": args.hil, **m.to_dict()}
     d2 = m2.to_dict() if m2 is not None else {}
     for k in ("iae", "iae_bound", "iae_ratio", "overshoot_percent"):
         out[f"{k}_after_first_step"] = d2.get(k)
@@ -227,7 +243,8 @@ def run(args) -> int:
     print(f"scenario {cfg['scenario'] or '(none)'}: controller {cfg['controller']}"
           + (f", delay model {cfg['delay_model']}" if "smith" in cfg["controller"] else "")
           + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"] == "smith" else "")
-          + f", network {cfg['network']}, {cfg['duration']:g} s, board {cfg['board']}, seed {cfg['seed']}")
+          + f", network {cfg['network']}, {cfg['duration']:g} s, board {cfg['board']}, seed {cfg['seed']}"
+          + (", on simavr (ATmega328P)" if args.hil == "simavr" else ""))
     d = m.to_dict()
     print(f"  IAE {fmtv(d['iae'], ' rps s')}   bound (eq. 4.16) {fmtv(d['iae_bound'], ' rps s')}"
           f"   ratio {fmtv(d['iae_ratio'], '', '{:.3f}')}")

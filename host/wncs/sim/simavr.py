@@ -62,6 +62,7 @@ __all__ = [
     "AvrChip",
     "build_uno_node",
     "simulate_simavr",
+    "mark_controller_step",
 ]
 
 #: The harness's C source (shipped with the runtime).
@@ -198,7 +199,8 @@ class AvrChip:
         lib.ws_peek.restype = u8
         lib.ws_poke.argtypes = [p, u16, u8]
         lib.ws_counters.argtypes = [p, p]
-        lib.ws_isr_stats.argtypes = [p, p, p, p]
+        lib.ws_isr_stats.argtypes = [p, p, p, p, p, p]
+        lib.ws_hang.argtypes = [p, ctypes.c_int]
         self._lib = lib
         self.elf = Path(elf)
         if not self.elf.is_file():
@@ -299,12 +301,26 @@ class AvrChip:
         return dict(zip(COUNTERS, map(int, arr)))
 
     def isr_stats(self) -> dict:
-        """Per interrupt vector number: (entries, total cycles, max cycles of one entry)."""
+        """Per interrupt vector number: (entries, total cycles, max cycles of one entry, cycle of the
+        first entry, cycle of the last entry)."""
         n = (ctypes.c_uint32 * _VECTORS)()
-        t = (ctypes.c_uint64 * _VECTORS)()
-        m = (ctypes.c_uint64 * _VECTORS)()
-        self._lib.ws_isr_stats(self._h, n, t, m)
-        return {v: (int(n[v]), int(t[v]), int(m[v])) for v in range(_VECTORS) if n[v]}
+        t, m, f, la = ((ctypes.c_uint64 * _VECTORS)() for _ in range(4))
+        self._lib.ws_isr_stats(self._h, n, t, m, f, la)
+        return {v: (int(n[v]), int(t[v]), int(m[v]), int(f[v]), int(la[v])) for v in range(_VECTORS) if n[v]}
+
+    def hang(self, on: bool = True) -> None:
+        """Freeze the main context at its next instruction (interrupts still run) until a reset:
+        a firmware stuck in a loop, for the watchdog test."""
+        self._lib.ws_hang(self._h, 1 if on else 0)
+
+    def data_symbol(self, name: str) -> int:
+        """Data-space address of a global variable (``avr-nm``'s 0x800000-based address, less the offset)."""
+        r = subprocess.run(["avr-nm", "-C", str(self.elf)], capture_output=True, text=True)
+        for line in r.stdout.splitlines():
+            parts = line.split(maxsplit=2)
+            if len(parts) == 3 and (parts[2] == name or parts[2].startswith(name + ".")) and parts[1] in "BbDd":
+                return int(parts[0], 16) - 0x800000
+        raise WncsError(f"{self.elf.name} has no global {name!r}")
 
     def close(self) -> None:
         """Free the simulated chip."""
@@ -558,7 +574,8 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
         if lv.size:
             log.extend(lv.astype(np.uint8).tobytes())
         c = cb
-    return {"tick_speed": tick_speed, "trace": (tr_t, tr_v, tr_u), "log": log.decode("ascii", "replace"),
+    text = log[:log.rfind(b"\n") + 1].decode("ascii", "replace")  # a line cut by the end of the run is dropped
+    return {"tick_speed": tick_speed, "trace": (tr_t, tr_v, tr_u), "log": text,
             "late": (down.late_bytes, up.late_bytes)}
 
 
@@ -617,3 +634,22 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int):
               "outages": ([list(iv) for iv in net.uplink.outage.intervals_until(float(cfg.duration))]
                           if getattr(net.uplink, "outage", None) is not None else [])},
     )
+
+
+def mark_controller_step(chip: AvrChip) -> None:
+    """Profile the controller's per-frame work on the real sketch, log excluded.
+
+    Each interval starts when the main context enters ``HardwareSerial::read`` (a link byte is
+    taken) and stops at the next ``HardwareSerial::available`` (back to polling) or the first entry
+    into ``Print``/``SoftwareSerial`` (the log line begins). The intervals of a frame's bytes sum to
+    its whole step: parse (every byte), RTT, predictor, PI, encode and send, interrupts excluded.
+    """
+    starts = [a for n, (a, _) in chip.symbols.items() if n.startswith("HardwareSerial::read(")]
+    stops = [a for n, (a, _) in chip.symbols.items()
+             if n.startswith(("HardwareSerial::available(", "Print::", "SoftwareSerial::"))]
+    if not starts or not stops:
+        raise WncsError(f"{chip.elf.name}: no HardwareSerial::read/available symbols to profile the step with")
+    for a in starts:
+        chip.mark(a, True)
+    for a in stops:
+        chip.mark(a, False)

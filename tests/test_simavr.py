@@ -1,0 +1,323 @@
+"""The generated Uno firmware on simavr's ATmega328P (wncs.sim.simavr, firmware/simavr/wncs_simavr.c).
+
+Both nodes are built exactly as for the board (avr-gcc, the Arduino AVR core, LTO) and run
+unchanged; the harness drives INT0, the link UART and reads the PWM registers. Every test uses the
+real toolchains and libsimavr; they are skipped, with the reason, where those are missing.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+from wncs.firmware.protocol import PROTOCOL, decode, encode
+from wncs.firmware.toolchain import toolchain_available
+from wncs.sim import scenarios
+from wncs.sim.emulator import Node, build_node, host_compiler_available, simulate
+from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, mark_controller_step, simavr_available, \
+    simulate_simavr
+
+pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
+                                reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
+
+TS_CYCLES = 320_000         # 20 ms at 16 MHz
+BYTE_CYCLES = 1389          # one 8N1 byte at 115200 baud, cycles (10 bits / 115200 * 16e6)
+SLOT_RPS = 2.5              # one encoder count per 20 ms sample at 20 slots, rps
+
+
+@pytest.fixture(scope="module")
+def design():
+    from wncs.design.pipeline import load_design
+
+    return load_design(None)
+
+
+@pytest.fixture(scope="module")
+def harness(tmp_path_factory):
+    return build_harness()
+
+
+@pytest.fixture(scope="module")
+def plant_elf(design):
+    return build_uno_node(design, "plant")[1].elf
+
+
+@pytest.fixture(scope="module")
+def ctrl_node(design):
+    return build_uno_node(design, "controller", "adaptive-smith", "dfr")
+
+
+def _sensor(k, counts=40, echo=0, hold=5, status=0):
+    return encode("sensor", sample=k & 0xFF, counts=counts, echo=echo, hold_ms=hold, status=status)
+
+
+def _push_frame(chip, frame, end):
+    chip.push_rx(frame, [end - (len(frame) - 1 - i) * BYTE_CYCLES for i in range(len(frame))])
+
+
+def _frames(values, name):
+    """Split a TX byte stream into frames of one message type (they are back to back, never mixed)."""
+    n = PROTOCOL.message(name).frame_len
+    data = bytes(int(v) for v in values)
+    assert len(data) % n == 0, f"the {name} stream is not whole frames: {len(data)} bytes"
+    return [decode(data[i:i + n]) for i in range(0, len(data), n)]
+
+
+# ---------------------------------------------------------------------------- closed loop
+
+
+@pytest.mark.parametrize("name", ["adaptive-dfr-240", "pi-80"])
+def test_simavr_agrees_with_host_emulator(design, harness, name):
+    """The closed loop on simavr and on the host emulator: measured speed within one encoder step RMS.
+
+    Both run the same generated sources for the Uno over the same link model and seed; they
+    differ in what the host emulator abstracts (UART byte timing, the tick's phase, millis() of
+    the real Timer0, edge timing of the encoder), so single samples may differ by a count; the RMS
+    over the run must stay under one count (2.5 rps), and the IAE within 2 %.
+    """
+    cfg = scenarios.sim_config(name, design, board="uno", duration=5.0)
+    a = simulate_simavr(cfg)
+    b = simulate(cfg)
+    # rows matched by plant sample (tick) index: the AVR's millis() (Timer0) may read 1 ms off the host's
+    common, ia, ib = np.intersect1d(a.sample, b.sample, return_indices=True)
+    assert len(common) >= 0.95 * min(len(a.t), len(b.t)), "the two runs do not answer the same samples"
+    rms = math.sqrt(float(np.mean((a.y[ia] - b.y[ib]) ** 2)))
+    assert rms <= SLOT_RPS, f"speed RMS difference {rms:.3f} rps exceeds one encoder step"
+    ma, mb = scenarios.evaluate(a, design), scenarios.evaluate(b, design)
+    assert ma.iae == pytest.approx(mb.iae, rel=0.02)
+    sv = a.counters["simavr"]
+    for node in ("plant", "controller"):
+        assert sv[node]["rx_overruns"] == 0 and sv[node]["late_bytes"] == 0
+        assert sv[node]["resets"] == 0
+
+
+# ---------------------------------------------------------------------------- plant node
+
+
+def test_tick_is_exactly_20_ms(plant_elf, harness):
+    """Timer2 interrupts every 16,000 cycles (1 ms) exactly, and a sensor frame follows every 20th one
+    within the loop's latency, without drift."""
+    with AvrChip(plant_elf, harness) as chip:
+        chip.run_until(F_CPU)  # 1 s
+        n, _, _, first, last = chip.isr_stats()[7]  # TIMER2_COMPA
+        assert (last - first) == (n - 1) * 16_000, "Timer2 compare interrupts are not 1 ms apart"
+        c, v = chip.take_tx()
+        flen = PROTOCOL.message("sensor").frame_len
+        starts = c[::flen]
+        assert len(starts) == 49 or len(starts) == 50
+        tick = first + 19 * 16_000 + np.arange(len(starts)) * TS_CYCLES  # 20th ms of each sample
+        lat = starts - tick
+        assert np.all(lat >= 0) and np.all(lat < 2_000), f"frame latency after the tick {lat.min()}..{lat.max()} cycles"
+        assert [f["sample"] for f in _frames(v, "sensor")] == list(range(len(starts)))
+
+
+def test_encoder_counts_exact_at_top_speed_with_link_traffic(design, plant_elf, harness):
+    """At the motor's top speed (K*255/a rps, 20 slots) every edge is counted in the right sample,
+    while control frames arrive every sample and the PWM is written."""
+    num, den = design["plant"]["num"], design["plant"]["den"]
+    top = num[-1] / den[-1] * 255  # rps at full duty (steady state)
+    period = F_CPU / (top * 20)
+    period = int(period) + 0.37    # not commensurate with the tick: edges fall everywhere in a sample
+    with AvrChip(plant_elf, harness) as chip:
+        chip.run_until(40_000)  # set-up done, Timer2 running
+        first_tick = chip.isr_stats()[7][3]
+        ticks = first_tick + 19 * 16_000 + np.arange(24) * TS_CYCLES  # the 20th ms of each sample
+        edges = np.arange(40_000, 24 * TS_CYCLES, period).round().astype(np.int64)
+        # an edge within a few cycles of the tick may land in either sample (ISR latency): leave those out
+        edges = edges[np.min(np.abs(edges[:, None] - ticks[None, :]), axis=1) > 200]
+        chip.push_edges(edges.tolist())
+        for k in range(1, 24):
+            _push_frame(chip, encode("control", seq=k, duty=4095), k * TS_CYCLES + 90_000)
+        chip.run_until(24 * TS_CYCLES)
+        _, v = chip.take_tx()
+        frames = _frames(v, "sensor")
+        assert chip.pwm == 255
+    ticks = ticks[:len(frames)]
+    expected = np.diff(np.concatenate([[0], np.searchsorted(edges, ticks, side="left")]))
+    got = np.array([f["counts"] for f in frames])
+    # the first sample starts with the INT0 set-up, before the first tick: compare from the second on
+    assert len(got) >= 22 and got[1:].tolist() == expected[1:].tolist()
+    assert expected[3] >= int(TS_CYCLES / period)
+
+
+def test_failsafe_stops_the_motor_without_control(plant_elf, harness):
+    """After the last control frame the plant holds the duty for WNCS_MISSED_FRAMES_STOP samples,
+    then writes PWM 0 and flags STOPPED (thesis 3.10; docs/firmware safety)."""
+    with AvrChip(plant_elf, harness) as chip:
+        for k in range(1, 11):
+            _push_frame(chip, encode("control", seq=k, duty=2048), k * TS_CYCLES + 90_000)
+        chip.run_until(11 * TS_CYCLES)
+        assert chip.pwm == 128  # Q12 2048 -> round(2048 * 255 / 4095)
+        last = 10 * TS_CYCLES + 90_000
+        chip.run_until(20 * TS_CYCLES)
+        pc, pv = chip.take_pwm()
+        stop = pc[(pv == 0) & (pc > last)]
+        assert stop.size, "the plant never stopped the motor"
+        held = (stop[0] - last) / TS_CYCLES
+        assert 5 <= held <= 7, f"stopped {held:.2f} samples after the last control frame (5 missed allowed)"
+        _, v = chip.take_tx()
+        st = [f["status"] for f in _frames(v, "sensor")]
+        assert st[-1] & PROTOCOL.bit("sensor", "status", "stopped")
+
+
+def _arms_watchdog(elf) -> bool:
+    dis = subprocess.run(["avr-objdump", "-d", str(elf)], capture_output=True, text=True).stdout
+    return "\twdr" in dis
+
+
+def test_watchdog_resets_a_hung_plant(plant_elf, harness):
+    """A plant whose loop hangs is reset by the hardware watchdog (simavr models the WDT) and comes
+    back with the motor off. Skipped until the firmware arms the WDT (issue 9)."""
+    if not _arms_watchdog(plant_elf):
+        pytest.skip("the plant firmware does not arm the watchdog yet (no wdr instruction; issue 9)")
+    with AvrChip(plant_elf, harness) as chip:
+        for k in range(1, 6):
+            _push_frame(chip, encode("control", seq=k, duty=2048), k * TS_CYCLES + 90_000)
+        chip.run_until(6 * TS_CYCLES)
+        assert chip.pwm > 0
+        chip.hang()
+        chip.run_until(6 * TS_CYCLES + 2 * F_CPU)  # the longest WDT period is 8 s; issue 9 uses <= 2 s
+        cnt = chip.counters()
+        assert cnt["resets"] >= 1 and cnt["last_mcusr"] & 0x08, "no watchdog reset (WDRF)"
+        assert chip.pwm <= 0
+
+
+# ---------------------------------------------------------------------------- controller node
+
+
+def _feed_controller(elf, harness, periods):
+    flen = PROTOCOL.message("sensor").frame_len
+    with AvrChip(elf, harness) as chip:
+        chip.log_pin(11, 115200)
+        chip.run_until(F_CPU // 10)
+        t = F_CPU // 10
+        for k, period in enumerate(periods):
+            t += period
+            _push_frame(chip, _sensor(k, echo=0), t)
+        chip.run_until(t + 3 * TS_CYCLES)
+        cnt = chip.counters()
+        _, v = chip.take_tx()
+        _, lv = chip.take_log()
+    return cnt, _frames(v, "control"), bytes(int(x) for x in lv).decode("ascii", "replace"), flen
+
+
+def test_uart_never_overruns_at_the_link_rate(ctrl_node, harness):
+    """One sensor frame per sample, arrivals jittered by up to +-5 ms, with the log running: no
+    hardware overrun (a byte ending while two are unread), every frame answered, every log line whole."""
+    rng = np.random.default_rng(3)
+    jitter = rng.integers(-80_000, 80_000, 150)
+    periods = (TS_CYCLES + np.diff(np.concatenate([[0], jitter]))).tolist()
+    cnt, frames, log, flen = _feed_controller(ctrl_node[1].elf, harness, periods)
+    assert cnt["rx_overruns"] == 0 and cnt["rx_raised"] == len(periods) * flen
+    assert len(frames) == len(periods)
+    assert cnt["log_framing_errors"] == 0 and log.count("\n") >= len(periods)
+
+
+@pytest.mark.xfail(strict=True, reason="finding (docs/simavr.md): with the soft log on, a frame takes ~3.5 ms "
+                                       "and the 32-byte RX ring overflows when an SPP 'hold' outage ends and "
+                                       "the backlog arrives back to back; the lost bytes are frames never answered")
+def test_uart_burst_after_a_hold_outage_is_answered(ctrl_node, harness):
+    """Six frames back to back (what the link delivers when a 'hold' outage ends): all answered."""
+    flen = PROTOCOL.message("sensor").frame_len
+    periods = [TS_CYCLES] * 20 + [flen * BYTE_CYCLES] * 6 + [TS_CYCLES] * 20
+    cnt, frames, _, _ = _feed_controller(ctrl_node[1].elf, harness, periods)
+    assert cnt["rx_overruns"] == 0, "hardware overrun"
+    assert len(frames) == len(periods)
+
+
+def test_controller_step_within_budget(ctrl_node, harness):
+    """The whole step (parse, RTT, predictor, PI, encode, send; log excluded) on the real sketch,
+    from the profiler: never above its budget. The budget is what the firmware reaches today
+    (bench/bench_cycles.py prints the figures, docs/simavr.md the goal of issue 10)."""
+    _, build = ctrl_node
+    flen = PROTOCOL.message("sensor").frame_len
+    budget = 8_000  # cycles (0.5 ms, 2.5 % of the sample period): the current code's max is ~7,650
+    with AvrChip(build.elf, harness) as chip:
+        mark_controller_step(chip)
+        chip.run_until(F_CPU // 10)
+        seq, steps = 0, []
+        for k in range(200):
+            counts = 0xFFFF if k % 37 == 5 else (0 if k % 11 == 3 else 40 + k % 9)  # saturation on purpose
+            end = F_CPU // 10 + k * TS_CYCLES + 50_000
+            _push_frame(chip, _sensor(k, counts=counts, echo=seq), end)
+            chip.run_until(end + 150_000)
+            _, v = chip.take_tx()
+            if len(v):
+                seq = _frames(v, "control")[-1]["seq"]
+            _, cyc = chip.take_profile()
+            assert len(cyc) == flen
+            steps.append(int(cyc.sum()))
+    assert max(steps) <= budget, f"step max {max(steps)} cycles > budget {budget}"
+
+
+def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
+    """The same generated controller on simavr and compiled for the host: identical control frames
+    and log lines over 2,000 sensor frames with bit errors, garbage bytes, outages and saturated
+    counts. The host node gets each frame at the AVR's own millis() (Timer0's, read from SRAM) and
+    runs its loop every millisecond in between, as the AVR's loop polls."""
+    if not host_compiler_available():
+        pytest.skip("needs the host C/C++ compilers")
+    proj, build = ctrl_node
+    host = Node(build_node(proj))
+    rng = np.random.default_rng(7)
+    avr_tx, host_tx = bytearray(), bytearray()
+    avr_log = bytearray()
+    n_frames = 2000
+    with AvrChip(build.elf, harness) as chip:
+        chip.log_pin(11, 115200)
+        chip.run_until(F_CPU // 10)
+        millis_at = chip.data_symbol("timer0_millis")
+        t0_at = chip.data_symbol("wncs_t0_ms")
+        ms = lambda a: sum(chip.peek(a + i) << (8 * i) for i in range(4))  # noqa: E731
+        host.setup(ms(t0_at))
+        ovf0 = chip.isr_stats()[16][3]  # TIMER0_OVF: millis() changes only at these, 16,384 cycles apart
+        seq, prev_ms, k, t = 0, ms(t0_at), 0, F_CPU // 10
+        outages = garbage = flips = sats = 0
+        for i in range(n_frames):
+            t += TS_CYCLES
+            if i % 400 == 399:
+                t += 8 * TS_CYCLES  # 160 ms without frames: the controller's link watchdog fires
+                outages += 1
+            counts = 40 + int(rng.integers(0, 12))
+            if i % 250 < 30:
+                counts = 0        # the motor "stalls": the PI saturates at full duty
+                sats += 1
+            elif i % 97 == 13:
+                counts = 0xFFFF   # encoder overflow
+                sats += 1
+            frame = bytearray(_sensor(i, counts=counts, echo=seq, hold=int(rng.integers(0, 256))))
+            if rng.random() < 0.05:
+                frame[int(rng.integers(0, len(frame)))] ^= 1 << int(rng.integers(0, 8))
+                flips += 1
+            if rng.random() < 0.03:
+                frame = bytearray(rng.integers(0, 256, int(rng.integers(1, 4))).astype(np.uint8).tobytes()) + frame
+                garbage += 1
+            n = -(-(t - ovf0) // 16_384)
+            end = ovf0 + n * 16_384 + 3_000  # right after a millis() step: the step reads the same ms
+            _push_frame(chip, bytes(frame), end)
+            chip.run_until(end)
+            now = ms(millis_at)
+            chip.run_until(end + 120_000)
+            _, v = chip.take_tx()
+            avr_tx += bytes(int(x) for x in v)
+            if len(v) >= PROTOCOL.message("control").frame_len:
+                seq = _frames(v, "control")[-1]["seq"]
+            _, lv = chip.take_log()
+            avr_log += bytes(int(x) for x in lv)
+            for m in range(prev_ms + 1, now):
+                for chunk in host.step(m):
+                    host_tx += chunk
+            for chunk in host.step(now, bytes(frame)):
+                host_tx += chunk
+            prev_ms = now
+            t = end
+        assert chip.counters()["rx_overruns"] == 0 and chip.counters()["log_framing_errors"] == 0
+    host_log = host.pop(0)
+    host.close()
+    assert outages >= 4 and flips > 60 and garbage > 30 and sats > 200
+    assert len(avr_tx) > 0.9 * n_frames * PROTOCOL.message("control").frame_len
+    assert bytes(avr_tx) == bytes(host_tx)
+    assert bytes(avr_log) == host_log
