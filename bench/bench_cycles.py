@@ -1,7 +1,13 @@
 #!/usr/bin/env python3
 """Cycle cost of one controller step on the ATmega328P, measured in simavr.
 
-Generates the Uno controller (adaptive Smith predictor, each delay model) for the thesis design,
+First the real generated sketch (built exactly as for the board) runs in the wncs simavr harness
+(wncs.sim.simavr): 300 sensor frames arrive over the link at the sample rate and the harness's
+profiler sums the main-context cycles of each frame from the first HardwareSerial::read to the log
+(parse, RTT, predictor, PI, encode, send; interrupts and the log excluded). Then, for the breakdown,
+the measuring sketch below; it also times an Arduino PID_v1-style float PI Compute() on the same chip.
+
+Then: generates the Uno controller (adaptive Smith predictor, each delay model) for the thesis design,
 replaces its sketch with a measuring one that runs the very runtime calls of the controller's
 per-frame path (parse a sensor frame, RTT estimator, Smith predictor, PI, encode the control
 frame) on synthetic inputs, timing each with Timer1 at clk/1, and runs it in simavr (16 MHz).
@@ -16,6 +22,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import goldens as golden  # noqa: E402  (the golden tool lives with the tests)
@@ -32,8 +40,23 @@ SKETCH = r"""
 #include "wncs_smith.h"
 
 static wncs_parser_t parser; static wncs_pi_t pi; static wncs_rtt_t rtt; static wncs_smith_t smith;
-static uint32_t acc[6]; static uint16_t mn[6], mx[6];
-static const char *names[6] = {"parse", "rtt", "smith", "pi", "encode", "step"};
+static uint32_t acc[7]; static uint16_t mn[7], mx[7];
+static const char *names[7] = {"parse", "rtt", "smith", "pi", "encode", "step", "pid_v1"};
+
+/* Arduino PID_v1's Compute() (P_ON_E, DIRECT), written here for the comparison: float PI with the
+   integral clamped to the output limits, as the library does (no D term used: kd = 0). */
+static float pid_kp = 0.5f, pid_ki = 2.0f * 0.02f, pid_kd = 0.0f, pid_out_min = 0.0f, pid_out_max = 255.0f;
+static float pid_sum = 0.0f, pid_last_in = 0.0f;
+static volatile float pid_in, pid_set, pid_out;
+static void pid_compute(void) {
+  float input = pid_in, error = pid_set - input, d_input = input - pid_last_in;
+  pid_sum += pid_ki * error;
+  if (pid_sum > pid_out_max) pid_sum = pid_out_max; else if (pid_sum < pid_out_min) pid_sum = pid_out_min;
+  float output = pid_kp * error + pid_sum - pid_kd * d_input;
+  if (output > pid_out_max) output = pid_out_max; else if (output < pid_out_min) output = pid_out_min;
+  pid_out = output;
+  pid_last_in = input;
+}
 
 static inline void note(uint8_t i, uint16_t c) { acc[i] += c; if (c < mn[i]) mn[i] = c; if (c > mx[i]) mx[i] = c; }
 
@@ -41,7 +64,7 @@ void setup() {
   Serial.begin(115200);
   wncs_parser_init(&parser); wncs_pi_init(&pi, &wncs_pi_cfg); wncs_rtt_init(&rtt, WNCS_TS_MS, WNCS_RTT_MAX_MS);
   wncs_smith_init(&smith, &wncs_smith_cfg);
-  for (uint8_t i = 0; i < 6; i++) { acc[i] = 0; mn[i] = 0xFFFF; mx[i] = 0; }
+  for (uint8_t i = 0; i < 7; i++) { acc[i] = 0; mn[i] = 0xFFFF; mx[i] = 0; }
   TCCR1A = 0; TCCR1B = _BV(CS10); /* Timer1 at clk/1: one count per cycle */
   uint8_t frame[WNCS_SENSOR_FRAME_LEN], out[WNCS_CONTROL_FRAME_LEN];
   for (uint16_t k = 0; k < 200; k++) {
@@ -69,8 +92,15 @@ void setup() {
     interrupts();
     (void)type; (void)tau; t6 = t5;
     note(0, t1 - t0); note(1, t2 - t1); note(2, t3 - t2); note(3, t4 - t3); note(4, t5 - t4); note(5, t6 - t0);
+    pid_in = (float)(40 + (k % 7)) * 2.5f; pid_set = 100.0f;
+    noInterrupts();
+    uint16_t p0 = TCNT1;
+    pid_compute();
+    uint16_t p1 = TCNT1;
+    interrupts();
+    note(6, p1 - p0);
   }
-  for (uint8_t i = 0; i < 6; i++) {
+  for (uint8_t i = 0; i < 7; i++) {
     Serial.print("cycles "); Serial.print(names[i]); Serial.print(' ');
     Serial.print(mn[i]); Serial.print(' '); Serial.print(acc[i] / 200u); Serial.print(' '); Serial.println(mx[i]);
   }
@@ -98,10 +128,46 @@ def measure(delay_model: str, tmp: Path) -> dict:
     return res
 
 
+def measure_real_sketch(delay_model: str) -> np.ndarray:
+    """Whole step per frame (cycles) of the generated controller, as built for the board, in simavr."""
+    from wncs.firmware.protocol import PROTOCOL, decode, encode
+    from wncs.sim.simavr import F_CPU, AvrChip, build_uno_node, mark_controller_step
+
+    _, build = build_uno_node(golden.thesis_design(), "controller", "adaptive-smith", delay_model)
+    flen = PROTOCOL.message("sensor").frame_len
+    clen = PROTOCOL.message("control").frame_len
+    steps = []
+    with AvrChip(build.elf) as chip:
+        mark_controller_step(chip)
+        chip.run_until(F_CPU // 10)
+        seq = 0
+        for k in range(300):
+            frame = encode("sensor", sample=k & 0xFF, counts=40 + k % 7, echo=seq, hold_ms=5, status=0)
+            end = F_CPU // 10 + k * 320_000 + 50_000
+            chip.push_rx(frame, [end - (flen - 1 - i) * 1389 for i in range(flen)])
+            chip.run_until(end + 150_000)
+            _, v = chip.take_tx()
+            if len(v) >= clen:
+                seq = decode(bytes(int(x) for x in v[-clen:]))["seq"]
+            _, cyc = chip.take_profile()
+            steps.append(int(cyc.sum()))
+    return np.array(steps[10:])  # from the 11th frame: the estimator has measured
+
+
 def main() -> int:
     if not shutil.which("simavr"):
         print("simavr is not installed (scripts/setup.sh installs it)")
         return 1
+    from wncs.sim.simavr import simavr_available
+
+    if simavr_available():
+        for dm in ("dfr", "pade", "exact"):
+            st = measure_real_sketch(dm)
+            print(f"ATmega328P, generated controller sketch as built for the Uno ({dm}), simavr harness: whole step "
+                  f"(parse .. send, log and interrupts excluded) min/mean/max {st.min()} / {st.mean():.0f} / {st.max()} "
+                  f"cycles ({st.mean() / 16:.0f} us mean); issue-10 goal <= 2,500 mean / 3,000 max")
+    else:
+        print("libsimavr-dev missing: the real-sketch measurement is skipped (scripts/setup.sh installs it)")
     with tempfile.TemporaryDirectory() as tmp:
         for dm in ("dfr", "pade", "exact"):
             res = measure(dm, Path(tmp))
