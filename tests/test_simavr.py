@@ -321,3 +321,11 @@ def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
     assert len(avr_tx) > 0.9 * n_frames * PROTOCOL.message("control").frame_len
     assert bytes(avr_tx) == bytes(host_tx)
     assert bytes(avr_log) == host_log
+
+
+def test_cli_hil_simavr_needs_the_uno(run_cli):
+    """--hil simavr with another board: one line naming the fix, no traceback."""
+    from conftest import assert_one_line_error
+
+    res = run_cli("simulate", "--scenario", "pi-80", "--hil", "simavr", "--board", "due", "--duration", "1")
+    assert_one_line_error(res, "--board uno")
