@@ -47,7 +47,7 @@ int wncs_smith_init(wncs_smith_t *s, const wncs_smith_config_t *cfg)
     s->table_len = cfg->table_len;
     s->table_step_ms = cfg->table_step_ms;
     if (cfg->kind != WNCS_SMITH_EXACT) {
-        if (cfg->table == 0 || cfg->table_len == 0u || cfg->table_step_ms == 0u
+        if (cfg->table == 0 || cfg->table_len == 0u || cfg->table_step_ms != 1u
             || cfg->table_frac >= (uint8_t)(WNCS_WORD_BITS - 1)) {
             return -1;
         }
@@ -83,8 +83,9 @@ void wncs_smith_reset(wncs_smith_t *s)
 /*
  * wncs_smith_set_tau -- the delay tau_m (ms) of eq. 4.13/4.19/4.20.
  *   exact:    tau clamped to (RING-1)*Ts - 1; n = tau / Ts, f = round((tau mod Ts) 2^F / Ts)
- *   pade/dfr: entry = min(round(tau / step), len - 1); coefficients switched, state kept.
- * Does nothing if tau is unchanged (the division runs only on a change).
+ *   pade/dfr: entry = min(tau, len - 1) (the table is indexed by tau in ms: no division on the
+ *             controller's per-frame path); coefficients switched, state kept.
+ * Does nothing if tau is unchanged (the exact kind's division runs only on a change).
  */
 void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
 {
@@ -109,7 +110,7 @@ void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
 #endif
         return;
     }
-    e = ((uint32_t)tau_ms + s->table_step_ms / 2u) / s->table_step_ms;
+    e = tau_ms; /* step 1 ms (checked at init): round(tau / step) = tau */
     if (e >= s->table_len) {
         e = (uint32_t)s->table_len - 1u;
     }

@@ -18,7 +18,7 @@
  *   WNCS_SMITH_PADE / WNCS_SMITH_DFR
  *                     2nd-order Tustin all-pass G_d = (c2 + c1 z^-1 + z^-2)/(1 + c1 z^-1 + c2 z^-2)
  *                     (numerator = reversed denominator, eq. 4.19/4.20), (c1, c2) read
- *                     from a generated flash table indexed by round(tau/step), clamped
+ *                     from a generated flash table indexed by tau in ms (step 1 ms), clamped
  *                     to the last entry; a tau change switches coefficients only (the
  *                     filter state is kept).  Entry 0 (tau = 0) must be the identity;
  *                     it is realised as a bypass (the Tustin form has a cancelled double
@@ -64,7 +64,7 @@ typedef struct {
     uint16_t ts_ms;              /* sampling period                                        */
     const wncs_coef_t *table;    /* pade/dfr: {c1, c2} per entry, WNCS_PROGMEM on AVR      */
     uint16_t table_len;          /* number of entries (taus 0, step, 2 step, ...)          */
-    uint16_t table_step_ms;      /* tau step between entries                               */
+    uint16_t table_step_ms;      /* tau step between entries: must be 1 ms (indexed by tau) */
     uint8_t table_frac;          /* fractional bits of c1, c2                              */
     uint16_t tau_ms;             /* initial (classical: the fixed) delay                   */
 } wncs_smith_config_t;

@@ -69,6 +69,7 @@ __all__ = [
     "MODEL_FULL_SCALE",
     "DUTY_Q12_MAX",
     "TABLE_MAX_MS",
+    "duty_q12_split",
 ]
 
 ROLES = ("plant", "controller", "wired", "echo-master", "echo-slave", "ident", "hc05-at")
@@ -80,6 +81,36 @@ SETPOINT_SOURCES = ("profile", "pot", "serial")
 MODEL_FULL_SCALE = 255
 #: Full scale of the duty on the link (Q12 fraction of full PWM).
 DUTY_Q12_MAX = 4095
+
+
+def duty_q12_split(pwm_full: int, q12_max: int = None) -> tuple[int, int, int] | None:
+    """Constants of a division-free ``round(duty * q12_max / pwm_full)`` for 16-bit boards.
+
+    With ``q12_max = A pwm_full + B`` (``0 <= B < pwm_full``) and ``h = pwm_full // 2``,
+    ``(duty q12_max + h) // pwm_full = A duty + (B duty + h) // pwm_full`` exactly; the last
+    quotient has ``B duty + h < pwm_full^2``, and is ``((B duty + h) M) >> 16`` for a multiplier
+    ``M`` searched near ``2^16 / pwm_full`` and *checked for every duty 0..pwm_full*
+    against the division (a 16x16->32 product and a shift by a constant: byte moves on AVR).
+
+    Returns
+    -------
+    (A, B, M) or None
+        None if no 16-bit ``M`` is exact or ``B duty + h`` leaves 16 bits (then the C keeps the division).
+    """
+    q12_max = DUTY_Q12_MAX if q12_max is None else q12_max
+    p = int(pwm_full)
+    if p <= 0:
+        return None
+    a, b, h = q12_max // p, q12_max % p, p // 2
+    if b * p + h >= 1 << 16:
+        return None
+    m0 = max(1, (1 << 16) // p - 1)
+    for m in range(m0, min(m0 + 256, 1 << 16)):
+        if all(a * d + (((b * d + h) * m) >> 16) == (d * q12_max + h) // p for d in range(p + 1)):
+            return a, b, m
+    return None
+
+
 #: Largest delay of the adaptive predictor's table (1 ms steps) and RTT clamp.
 TABLE_MAX_MS = 511
 #: Potentiometer full scale as a setpoint (the thesis's 0..200 rps range, 3.10).
@@ -439,6 +470,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         "uses_soft_at": uses_soft_at,
         "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else None,
         "duty_q12_max": DUTY_Q12_MAX,
+        "duty_q12_split": duty_q12_split(fx["pwm_max"]) if fx.get("word_bits") == 16 else None,
         "model_full_scale": MODEL_FULL_SCALE,
     }
     # the board template wants the port symbol
