@@ -157,19 +157,55 @@ static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 }
 
 /*
+ * wncs_uacc_shr / wncs_uacc_shl -- m >> n, m << n for a run-time n (0 <= n < WNCS_ACC_BITS), as a
+ * chain of shifts by the constants 16/32, 8, 4, 2, 1 selected by the bits of n.  The result is
+ * the plain shift; the point is the code: AVR has no barrel shifter and a shift by a run-time
+ * count compiles to a loop of ~7 cycles per bit (a >> 20 on 32 bits costs ~140 cycles), while the
+ * constant shifts are register moves and a few single-bit steps (< 40 cycles for any n), with no
+ * data-dependent loop (issue 10).
+ */
+static inline wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
+{
+#if WNCS_WORD_BITS == 32
+    if (n & 32u) { m >>= 32; }
+#endif
+    if (n & 16u) { m >>= 16; }
+    if (n & 8u) { m >>= 8; }
+    if (n & 4u) { m >>= 4; }
+    if (n & 2u) { m >>= 2; }
+    if (n & 1u) { m >>= 1; }
+    return m;
+}
+
+static inline wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
+{
+#if WNCS_WORD_BITS == 32
+    if (n & 32u) { m <<= 32; }
+#endif
+    if (n & 16u) { m <<= 16; }
+    if (n & 8u) { m <<= 8; }
+    if (n & 4u) { m <<= 4; }
+    if (n & 2u) { m <<= 2; }
+    if (n & 1u) { m <<= 1; }
+    return m;
+}
+
+/*
  * wncs_acc_rshift_round -- v / 2^n rounded half away from zero, 0 <= n < WNCS_ACC_BITS.
  *   q = floor(|v| / 2^n) + bit_{n-1}(|v|),  result = sign(v) * q.
  * |v| is taken in the unsigned type (well defined for WNCS_ACC_MIN); q <= 2^(2W-2)
  * for n >= 1, so the result never overflows.  Error <= 1/2 of the new LSB.
+ * Computed as r = |v| >> (n-1), q = (r >> 1) + (r & 1) (the same q).
  */
 static inline wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 {
-    wncs_uacc_t m, q;
+    wncs_uacc_t m, r, q;
     if (n == 0u) {
         return v;
     }
     m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
-    q = (m >> n) + ((m >> (n - 1u)) & 1u);
+    r = wncs_uacc_shr(m, (uint8_t)(n - 1u));
+    q = (r >> 1) + (r & 1u);
     return (v >= 0) ? (wncs_acc_t)q : -(wncs_acc_t)q;
 }
 
@@ -180,10 +216,10 @@ static inline wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
  */
 static inline wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
 {
-    wncs_acc_t lim = WNCS_ACC_MAX >> n; /* 2^(2W-1-n) - 1 */
+    wncs_acc_t lim = (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)WNCS_ACC_MAX, n); /* 2^(2W-1-n) - 1 */
     if (v > lim) { wncs_sat_note(); return WNCS_ACC_MAX; }
     if (v < -lim - 1) { wncs_sat_note(); return WNCS_ACC_MIN; }
-    return (wncs_acc_t)((wncs_uacc_t)v << n);
+    return (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)v, n);
 }
 
 /*

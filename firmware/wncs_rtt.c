@@ -33,7 +33,7 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
     r->t_send[s] = t_ms;
     r->id[s] = id;
-    r->valid |= (uint32_t)1u << s;
+    r->valid |= (uint32_t)wncs_uacc_shl(1u, s); /* 1 << s without a shift loop (wncs_fixed.h) */
 }
 
 /*
@@ -47,7 +47,7 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
 int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
 {
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
-    uint32_t bit = (uint32_t)1u << s;
+    uint32_t bit = (uint32_t)wncs_uacc_shl(1u, s);
     uint32_t dt;
     if ((r->valid & bit) == 0u || r->id[s] != id) {
         return 0;

@@ -23,6 +23,7 @@
 #define WNCS_RTT_H
 
 #include <stdint.h>
+#include "wncs_fixed.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -13,7 +13,7 @@ static void smith_load_entry(wncs_smith_t *s, uint16_t e)
     a[1] = WNCS_READ_COEF(p + 1);
     b[0] = a[1];
     b[1] = a[0];
-    b[2] = (wncs_coef_t)(((wncs_uacc_t)1u) << s->delay.coef_frac); /* 1.0, checked at init */
+    b[2] = (wncs_coef_t)wncs_uacc_shl(1u, s->delay.coef_frac); /* 1.0, checked at init */
     wncs_df1_set_coeffs(&s->delay, b, a);
 }
 

@@ -329,3 +329,112 @@ def test_cli_hil_simavr_needs_the_uno(run_cli):
 
     res = run_cli("simulate", "--scenario", "pi-80", "--hil", "simavr", "--board", "due", "--duration", "1")
     assert_one_line_error(res, "--board uno")
+
+
+# ---------------------------------------------------------------------------- hot path (issue 10)
+
+#: libgcc helpers the controller's per-frame path must not reach: division, 32x32 multiplies
+FORBIDDEN = ("__udivmodsi4", "__divmodsi4", "__udivmodhi4", "__divmodhi4", "__udivmodqi4", "__divmodqi4",
+             "__mulsi3", "__muldi3", "__ashlsi3", "__ashrsi3", "__lshrsi3")
+_SHIFT_BODY = {"lsl", "lsr", "rol", "ror", "asr", "dec", "subi", "sbci"}
+
+
+def _disassemble(elf):
+    """name -> [(address, mnemonic, operands)] of every function in an AVR ELF (avr-objdump -d -C)."""
+    import re
+
+    dis = subprocess.run(["avr-objdump", "-d", "-C", str(elf)], capture_output=True, text=True, check=True).stdout
+    funcs, cur = {}, None
+    for line in dis.splitlines():
+        m = re.match(r"^([0-9a-f]+) <(.+)>:$", line)
+        if m:
+            cur = m.group(2)
+            funcs[cur] = []
+            continue
+        m = re.match(r"^\s+([0-9a-f]+):\t(?:[0-9a-f]{2} )+\s*\t(\S+)\s*(.*)$", line)
+        if cur and m:
+            funcs[cur].append((int(m.group(1), 16), m.group(2), m.group(3)))
+    return funcs
+
+
+def _callees(funcs, name):
+    import re
+
+    out = set()
+    for _, op, args in funcs[name]:
+        if op in ("call", "rcall", "jmp", "rjmp"):
+            m = re.search(r"<([^>+]+)>", args)
+            if m and m.group(1) != name:
+                out.add(m.group(1))
+    return out
+
+
+def _runtime_count_shift_loops(ins):
+    """Backward branches over a body of shifts whose count register is not loaded with a constant
+    (ldi) right before the loop: a shift by a run-time count (~7 cycles per bit on AVR)."""
+    import re
+
+    found = []
+    for i, (a, op, args) in enumerate(ins):
+        m = re.match(r"\.(-\d+)", args) if op.startswith("br") else None
+        if not m:
+            continue
+        tgt = a + 2 + int(m.group(1))
+        body = [(o, x) for (aa, o, x) in ins if tgt <= aa < a]
+        if not body or not all(o in _SHIFT_BODY for o, _ in body) or not any(o in ("lsl", "lsr", "asr", "rol", "ror")
+                                                                           for o, _ in body):
+            continue
+        counter = next((x.split(",")[0].strip() for o, x in body if o == "dec"), None)
+        before = [(o, x) for (aa, o, x) in ins if tgt - 6 <= aa < tgt]
+        if counter is None or not any(o == "ldi" and x.split(",")[0].strip() == counter for o, x in before):
+            found.append(hex(a))
+    return found
+
+
+@pytest.mark.parametrize("delay_model", ["dfr", "pade"])
+def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(design, harness, delay_model):
+    """Issue 10 on the ELF built for the board: from main() (setup, loop and the inlined frame handler;
+    the log's Print/SoftwareSerial code left out) no division or 32x32 helper is reachable except the
+    exact-delay branch of wncs_smith_set_tau (a run-time kind, never taken by a table predictor: the
+    dynamic check below), and no reachable function shifts by a run-time count in a loop. Then, on
+    simavr, 300 frames with tau changes, outages and saturation never enter a forbidden helper."""
+    _, build = build_uno_node(design, "controller", "adaptive-smith", delay_model)
+    funcs = _disassemble(build.elf)
+    seen, todo = set(), ["main"]
+    while todo:
+        f = todo.pop()
+        if f in seen or f not in funcs or f.startswith(("Print::", "SoftwareSerial::")):
+            continue
+        seen.add(f)
+        todo += sorted(_callees(funcs, f))
+    callers = {h: sorted(f for f in seen if h in _callees(funcs, f)) for h in FORBIDDEN}
+    for h, fs in callers.items():
+        fs = [f for f in fs if not f.startswith("wncs_smith_set_tau") and not f.startswith("__")]
+        assert not fs, f"{h} is called from {fs} on the controller's path"
+    assert not any(h in seen for h in ("__mulsi3", "__muldi3")), "a 32x32 multiply is reachable"
+    loops = {f: _runtime_count_shift_loops(funcs[f]) for f in seen if not f.startswith("__")}
+    loops = {f: v for f, v in loops.items() if v}
+    assert not loops, f"shift loops with a run-time count: {loops}"
+    # dynamic: the profiled frame steps never enter a forbidden helper
+    flen = PROTOCOL.message("sensor").frame_len
+    with AvrChip(build.elf, harness) as chip:
+        mark_controller_step(chip)
+        for h in FORBIDDEN:
+            if h in chip.symbols:
+                chip.trap(chip.symbols[h][0])
+        chip.run_until(F_CPU // 10)
+        seq, t, answered = 0, F_CPU // 10, 0
+        for k in range(300):
+            t += TS_CYCLES * (9 if k % 100 == 99 else 1)  # an outage: the link watchdog restarts the loop
+            counts = 0xFFFF if k % 41 == 7 else (0 if k % 60 < 8 else 40 + k % 13)
+            _push_frame(chip, _sensor(k, counts=counts, echo=seq if k % 3 else (seq - 1) & 0xFF,
+                                      hold=(k * 7) % 256), t)
+            chip.run_until(t + 150_000)
+            _, v = chip.take_tx()
+            if len(v):
+                seq = _frames(v, "control")[-1]["seq"]
+                answered += 1
+        assert answered >= 290
+        assert chip.counters()["traps"] == 0, "a division or 32x32 helper ran inside a frame step"
+        _, cyc = chip.take_profile()
+        assert len(cyc) >= 300 * flen

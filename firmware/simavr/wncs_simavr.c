@@ -94,6 +94,7 @@ typedef struct ws {
   /* profiler */
   uint8_t *marks; uint32_t flash_size;
   uint8_t prof_on; uint64_t prof_acc, prof_t0;
+  uint32_t traps;   /* entries into "trap" addresses (flag 4) while the profiler is on */
   ws_queue_t prof;
   /* resets */
   uint32_t resets; uint64_t last_reset_cycle; uint8_t last_mcusr;
@@ -325,6 +326,7 @@ int ws_run(ws_t *w, uint64_t until, int stop_on_pwm) {
     } else if (!w->isr_depth && pc < w->flash_size) {
       uint8_t m = w->marks[pc];
       if (m) {
+        if ((m & 4u) && w->prof_on) w->traps++;
         if ((m & 2u) && w->prof_on) { (void)q_put(&w->prof, w->prof_t0, (uint32_t)w->prof_acc); w->prof_on = 0; }
         if ((m & 1u) && !w->prof_on) { w->prof_on = 1; w->prof_acc = 0; w->prof_t0 = avr->cycle; }
       }
@@ -375,7 +377,8 @@ void ws_soft_config(ws_t *w, uint16_t addr, uint8_t bit, uint32_t bit_cycles) {
   w->soft_addr = addr; w->soft_mask = (uint8_t)(1u << bit); w->soft_bit_cycles = bit_cycles; w->soft_last = 0; /* a start bit needs the line high (idle) first */
 }
 
-/* profiler marks: flag 1 = start, 2 = stop, at byte address pc */
+/* profiler marks: flag 1 = start, 2 = stop, 4 = trap (counted when entered inside a profiled
+ * interval), at byte address pc */
 int ws_mark(ws_t *w, uint32_t pc, uint8_t flag) {
   if (pc >= w->flash_size) return -1;
   w->marks[pc] |= flag;
@@ -389,7 +392,7 @@ void ws_poke(ws_t *w, uint16_t addr, uint8_t v) { w->avr->data[addr] = v; }
 void ws_counters(ws_t *w, uint64_t *out) {
   out[0] = w->rx_pushed; out[1] = w->rx_raised; out[2] = w->rx_overruns; out[3] = w->rx_fifo_max;
   out[4] = w->enc_raised; out[5] = w->resets; out[6] = w->last_reset_cycle; out[7] = w->last_mcusr;
-  out[8] = w->main_cycles; out[9] = w->soft_framing; out[10] = w->isr_depth;
+  out[8] = w->main_cycles; out[9] = w->soft_framing; out[10] = w->isr_depth; out[11] = w->traps;
 }
 void ws_isr_stats(ws_t *w, uint32_t *count, uint64_t *cycles, uint64_t *maxc, uint64_t *first, uint64_t *last) {
   for (int i = 0; i < WS_NVEC; i++) {

@@ -71,7 +71,7 @@ HARNESS_SOURCE = runtime_dir() / "simavr" / "wncs_simavr.c"
 F_CPU = 16_000_000
 #: Names of :meth:`AvrChip.counters` (the order of ``ws_counters`` in the harness).
 COUNTERS = ("rx_pushed", "rx_raised", "rx_overruns", "rx_fifo_max", "enc_edges", "resets", "last_reset_cycle",
-            "last_mcusr", "main_cycles", "log_framing_errors", "isr_depth")
+            "last_mcusr", "main_cycles", "log_framing_errors", "isr_depth", "traps")
 
 _ABI = 1
 _VECTORS = 26
@@ -290,6 +290,11 @@ class AvrChip:
         if self._lib.ws_mark(self._h, int(address), 1 if start else 2) != 0:
             raise WncsError(f"profiler address {address:#x} is outside the flash")
 
+    def trap(self, address: int) -> None:
+        """Count entries into ``address`` inside profiled intervals (``counters()["traps"]``)."""
+        if self._lib.ws_mark(self._h, int(address), 4) != 0:
+            raise WncsError(f"profiler address {address:#x} is outside the flash")
+
     def peek(self, addr: int) -> int:
         """A byte of the data space (registers, I/O, SRAM)."""
         return int(self._lib.ws_peek(self._h, int(addr)))
@@ -430,9 +435,12 @@ class _Encoder:
         self.slots = motor.slots
         self.pos = 0.0   # total slot edges passed (continuous)
 
-    def plan(self, t_a: float, t_b: float) -> tuple:
-        """Queue the edges of [t_a, t_b] for the duty held now; returns the motor state at t_b."""
+    def plan(self, t_b: float) -> tuple:
+        """Queue the edges from the motor's time to t_b for the duty held now; the state at t_b."""
         m = self.motor
+        t_a = m.time
+        if t_b <= t_a:  # the chip stopped past the step's end: nothing to plan
+            return (list(m._w), m.theta, m.time), self.pos
         saved = (list(m._w), m.theta, m.time)
         th0 = m.theta
         m.advance(t_b - t_a)
@@ -452,11 +460,13 @@ class _Encoder:
         m._w, m.theta, m.time = end
         self.pos = p1
 
-    def advance_to(self, t_a: float, t_c: float) -> None:
-        """Move the real motor to t_c (after a duty change there); the queued edges up to t_c stand."""
+    def advance_to(self, t_c: float) -> None:
+        """Move the real motor to t_c (a duty change there); the edges queued before t_c stand."""
         m = self.motor
+        if t_c <= m.time:
+            return
         th0 = m.theta
-        m.advance(t_c - t_a)
+        m.advance(t_c - m.time)
         self.pos += (m.theta - th0) * self.slots
 
 
@@ -543,8 +553,7 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
     while c < end:
         cb = c + q
         # plant: the encoder edges of this step for the duty held; stop at each duty change
-        t_a = c / F_CPU
-        plan = enc.plan(t_a, cb / F_CPU)
+        plan = enc.plan(cb / F_CPU)
         while True:
             rc = plant.run_until(cb, stop_on_pwm=True)
             if rc != 1:
@@ -552,13 +561,12 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
             cc = plant.cycle
             t_c = cc / F_CPU
             plant.clear_edges()
-            enc.advance_to(t_a, t_c)
+            enc.advance_to(t_c)
             motor.set_duty(max(plant.pwm, 0) * 255.0 / 255.0)
             tr_t.append(t_c)
             tr_v.append(motor.speed)
             tr_u.append(motor.u)
-            t_a = t_c
-            plan = enc.plan(t_a, cb / F_CPU)
+            plan = enc.plan(cb / F_CPU)
         enc.commit(*plan)
         ctrl.run_until(cb)
         pc, pv = plant.take_tx()
