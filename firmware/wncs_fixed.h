@@ -157,8 +157,8 @@ static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 }
 
 /*
- * wncs_uacc_shr / wncs_uacc_shl -- m >> n, m << n for a run-time n (0 <= n < WNCS_ACC_BITS), as a
- * chain of shifts by the constants 16/32, 8, 4, 2, 1 selected by the bits of n.  The result is
+ * wncs_uacc_shr / wncs_uacc_shl -- m >> n, m << n for a run-time n (0 <= n < WNCS_ACC_BITS).  On AVR
+ * (32-bit accumulator) as a chain of shifts by the constants 16, 8, 4, 2, 1 selected by the bits of n.  The result is
  * the plain shift; the point is the code: AVR has no barrel shifter and a shift by a run-time
  * count compiles to a loop of ~7 cycles per bit (a >> 20 on 32 bits costs ~140 cycles), while the
  * constant shifts are register moves and a few single-bit steps (< 40 cycles for any n), with no
@@ -166,28 +166,30 @@ static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
  */
 static inline wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
 {
-#if WNCS_WORD_BITS == 32
-    if (n & 32u) { m >>= 32; }
-#endif
+#if !defined(__AVR__) || WNCS_WORD_BITS != 16
+    return m >> n; /* a barrel shifter (Cortex-M3, the host): the plain shift is the fast one */
+#else
     if (n & 16u) { m >>= 16; }
     if (n & 8u) { m >>= 8; }
     if (n & 4u) { m >>= 4; }
     if (n & 2u) { m >>= 2; }
     if (n & 1u) { m >>= 1; }
     return m;
+#endif
 }
 
 static inline wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
 {
-#if WNCS_WORD_BITS == 32
-    if (n & 32u) { m <<= 32; }
-#endif
+#if !defined(__AVR__) || WNCS_WORD_BITS != 16
+    return m << n;
+#else
     if (n & 16u) { m <<= 16; }
     if (n & 8u) { m <<= 8; }
     if (n & 4u) { m <<= 4; }
     if (n & 2u) { m <<= 2; }
     if (n & 1u) { m <<= 1; }
     return m;
+#endif
 }
 
 /*
