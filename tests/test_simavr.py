@@ -234,7 +234,7 @@ def test_controller_step_within_budget(ctrl_node, harness):
     (bench/bench_cycles.py prints the figures, docs/simavr.md the goal of issue 10)."""
     _, build = ctrl_node
     flen = PROTOCOL.message("sensor").frame_len
-    budget = 8_000  # cycles (0.5 ms, 2.5 % of the sample period): the current code's max is ~7,650
+    budget = 6_000  # cycles (375 us, 1.9 % of the sample period): today's max is ~5,700 (issue-10 goal: 3,000)
     with AvrChip(build.elf, harness) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)

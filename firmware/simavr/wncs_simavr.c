@@ -95,6 +95,7 @@ typedef struct ws {
   uint8_t *marks; uint32_t flash_size;
   uint8_t prof_on; uint64_t prof_acc, prof_t0;
   uint32_t traps;   /* entries into "trap" addresses (flag 4) while the profiler is on */
+  uint32_t *hist;   /* cycles per instruction word inside profiled intervals (NULL: off) */
   ws_queue_t prof;
   /* resets */
   uint32_t resets; uint64_t last_reset_cycle; uint8_t last_mcusr;
@@ -234,6 +235,7 @@ static void ws_close_(ws_t *w) {
   if (!w) return;
   if (w->avr) { avr_terminate(w->avr); free(w->avr); }
   free(w->marks);
+  free(w->hist);
   free(w->fw);
   free(w);
 }
@@ -300,7 +302,10 @@ int ws_run(ws_t *w, uint64_t until, int stop_on_pwm) {
       }
     } else {
       w->main_cycles += dc;
-      if (w->prof_on) w->prof_acc += dc;
+      if (w->prof_on) {
+        w->prof_acc += dc;
+        if (w->hist && pc0 < w->flash_size) w->hist[pc0 >> 1] += (uint32_t)dc;
+      }
       if (w->hang) {
         if (w->hang == 1) { w->hang_pc = pc0; w->hang = 2; }
         if (pc >= WS_VEC_END) avr->pc = pc = w->hang_pc; /* undo the step (an interrupt taken stays taken) */
@@ -383,6 +388,15 @@ int ws_mark(ws_t *w, uint32_t pc, uint8_t flag) {
   if (pc >= w->flash_size) return -1;
   w->marks[pc] |= flag;
   return 0;
+}
+
+/* per-instruction cycle histogram of the profiled intervals: on = 1 allocates and clears it; copies
+ * flash_size/2 counters into out if out is not NULL; returns the number of counters */
+uint32_t ws_hist(ws_t *w, int on, uint32_t *out) {
+  uint32_t n = w->flash_size / 2u;
+  if (on && !w->hist) w->hist = (uint32_t *)calloc(n, sizeof(uint32_t));
+  if (out && w->hist) memcpy(out, w->hist, n * sizeof(uint32_t));
+  return n;
 }
 
 uint8_t ws_peek(ws_t *w, uint16_t addr) { return w->avr->data[addr]; }

@@ -201,6 +201,8 @@ class AvrChip:
         lib.ws_counters.argtypes = [p, p]
         lib.ws_isr_stats.argtypes = [p, p, p, p, p, p]
         lib.ws_hang.argtypes = [p, ctypes.c_int]
+        lib.ws_hist.argtypes = [p, ctypes.c_int, p]
+        lib.ws_hist.restype = u32
         self._lib = lib
         self.elf = Path(elf)
         if not self.elf.is_file():
@@ -312,6 +314,23 @@ class AvrChip:
         t, m, f, la = ((ctypes.c_uint64 * _VECTORS)() for _ in range(4))
         self._lib.ws_isr_stats(self._h, n, t, m, f, la)
         return {v: (int(n[v]), int(t[v]), int(m[v]), int(f[v]), int(la[v])) for v in range(_VECTORS) if n[v]}
+
+    def histogram(self, start: bool = False) -> dict[str, int]:
+        """Cycles of the profiled intervals per function (``start=True`` switches the histogram on)."""
+        if start:
+            self._lib.ws_hist(self._h, 1, None)
+            return {}
+        n = self._lib.ws_hist(self._h, 0, None)
+        buf = (ctypes.c_uint32 * n)()
+        self._lib.ws_hist(self._h, 0, buf)
+        h = np.frombuffer(buf, dtype=np.uint32).astype(np.int64)
+        out: dict[str, int] = {}
+        spans = sorted((a, a + max(sz, 2), name) for name, (a, sz) in self.symbols.items())
+        for word in np.flatnonzero(h):
+            addr = int(word) * 2
+            name = next((nm for a, e, nm in spans if a <= addr < e), f"?{addr:#x}")
+            out[name] = out.get(name, 0) + int(h[word])
+        return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
     def hang(self, on: bool = True) -> None:
         """Freeze the main context at its next instruction (interrupts still run) until a reset:
@@ -649,12 +668,14 @@ def mark_controller_step(chip: AvrChip) -> None:
 
     Each interval starts when the main context enters ``HardwareSerial::read`` (a link byte is
     taken) and stops at the next ``HardwareSerial::available`` (back to polling) or the first entry
-    into ``Print``/``SoftwareSerial`` (the log line begins). The intervals of a frame's bytes sum to
-    its whole step: parse (every byte), RTT, predictor, PI, encode and send, interrupts excluded.
+    into ``Print::print``/``Print::println``/``SoftwareSerial`` (the log line begins; the link's
+    ``Print::write`` of the control frame is part of the step). The intervals of a frame's bytes
+    sum to its whole step: parse (every byte), RTT, predictor, PI, encode and send, interrupts
+    excluded.
     """
     starts = [a for n, (a, _) in chip.symbols.items() if n.startswith("HardwareSerial::read(")]
     stops = [a for n, (a, _) in chip.symbols.items()
-             if n.startswith(("HardwareSerial::available(", "Print::", "SoftwareSerial::"))]
+             if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::"))]
     if not starts or not stops:
         raise WncsError(f"{chip.elf.name}: no HardwareSerial::read/available symbols to profile the step with")
     for a in starts:
