@@ -103,7 +103,10 @@ def test_tick_is_exactly_20_ms(plant_elf, harness):
     with AvrChip(plant_elf, harness) as chip:
         chip.run_until(F_CPU)  # 1 s
         n, _, _, first, last = chip.isr_stats()[7]  # TIMER2_COMPA
-        assert (last - first) == (n - 1) * 16_000, "Timer2 compare interrupts are not 1 ms apart"
+        # the compare match is exact; the ISR is entered when the current instruction ends, so an
+        # entry is late by at most the longest instruction (5 cycles): no drift over the second
+        assert abs((last - first) - (n - 1) * 16_000) <= 5, "Timer2 compare interrupts are not 1 ms apart"
+        assert n in (999, 1000)
         c, v = chip.take_tx()
         flen = PROTOCOL.message("sensor").frame_len
         starts = c[::flen]
