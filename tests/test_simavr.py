@@ -16,7 +16,9 @@ import pytest
 from wncs.firmware.protocol import PROTOCOL, decode, encode
 from wncs.firmware.toolchain import toolchain_available
 from wncs.sim import scenarios
-from wncs.sim.emulator import Node, build_node, host_compiler_available, simulate
+from wncs.sim.cosim import simulate
+from wncs.sim.node import Node
+from wncs.sim.nodebuild import build_node, host_compiler_available
 from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, mark_controller_step, simavr_available, \
     simulate_simavr
 

@@ -6,7 +6,7 @@ and built exactly as for the board (:func:`wncs.firmware.toolchain.build_avr_pro
 Arduino AVR core, LTO), and each ELF runs on simavr's ATmega328P at 16 MHz. A small C harness
 (``firmware/simavr/wncs_simavr.c``, compiled against Debian's ``libsimavr-dev`` on first use and
 cached) wires the chip to the outside; this module drives two of them from Python through ctypes
-in lock-step with the motor model (:class:`wncs.sim.emulator.FastMotor`) and the link model
+in lock-step with the motor model (:class:`wncs.sim.motor.Motor`) and the link model
 (:mod:`wncs.sim.network`):
 
 * **encoder**: the motor's angle over each step of the lock-step (1 ms) is interpolated linearly
@@ -99,7 +99,7 @@ def simavr_available() -> bool:
 
 
 def _default_build_dir() -> Path:
-    from wncs.sim.emulator import default_build_dir
+    from wncs.sim.nodebuild import default_build_dir
 
     return default_build_dir()
 
@@ -385,7 +385,7 @@ def build_uno_node(design: dict, role: str, controller: str | None = None, delay
     Cached: the ELF is rebuilt only when the generated files change.
     """
     from wncs.firmware.toolchain import build_avr_project, toolchain_available
-    from wncs.sim.emulator import generate_sources
+    from wncs.sim.nodebuild import generate_sources
 
     if not toolchain_available("avr-gcc"):
         raise WncsError("the simavr co-simulation needs avr-gcc and the Arduino AVR core; run scripts/setup.sh")
@@ -490,11 +490,11 @@ class _Encoder:
 
 
 def simulate_simavr(cfg, quantum_s: float = 0.001):
-    """:func:`wncs.sim.emulator.simulate` with both Uno nodes on simavr (see the module docstring).
+    """:func:`wncs.sim.cosim.simulate` with both Uno nodes on simavr (see the module docstring).
 
     Parameters
     ----------
-    cfg : wncs.sim.emulator.SimConfig
+    cfg : wncs.sim.cosim.SimConfig
         ``board`` must be ``uno`` (the simulated chip is the ATmega328P); ``controller`` one of
         ``pi``, ``smith``, ``adaptive-smith``; ``motor_noise`` 0.
     quantum_s : float
@@ -502,12 +502,14 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
 
     Returns
     -------
-    wncs.sim.emulator.SimResult
+    wncs.sim.simresult.SimResult
         As the host emulator's, ``meta["hil"] = "simavr"``; ``counters["simavr"]`` has the
         harness's counters of both chips (overruns, late bytes, interrupt cycles).
     """
     from wncs.firmware.boards import load_board
-    from wncs.sim.emulator import FastMotor, _check_config
+    from wncs.firmware.manifest import load_manifest, log_spec_of
+    from wncs.sim.cosim import _check_config
+    from wncs.sim.motor import Motor
     from wncs.sim.network import network_from_spec
 
     _check_config(cfg)
@@ -527,13 +529,14 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
     wall0 = time.perf_counter()
     smith = cfg.controller in ("smith", "adaptive-smith")
     _, pbuild = build_uno_node(design, "plant", build_dir=cfg.build_dir)
-    _, cbuild = build_uno_node(design, "controller", cfg.controller, cfg.delay_model if smith else None,
-                               cfg.delay if cfg.controller == "smith" else None, build_dir=cfg.build_dir)
+    cproj, cbuild = build_uno_node(design, "controller", cfg.controller, cfg.delay_model if smith else None,
+                                   cfg.delay if cfg.controller == "smith" else None, build_dir=cfg.build_dir)
+    log_spec = log_spec_of(load_manifest(cproj))  # the controller's log columns, by name
     lib = build_harness(cfg.build_dir)
     wall_build = time.perf_counter() - wall0
     ts_ms = int(round(float(design["ts"]) * 1000))
-    motor = FastMotor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
-                      deadzone=float(cfg.deadzone), seed=cfg.seed)
+    motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
+                  deadzone=float(cfg.deadzone), seed=cfg.seed)
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     plant, ctrl = AvrChip(pbuild.elf, lib), AvrChip(cbuild.elf, lib)
     try:
@@ -541,7 +544,7 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
         t1 = time.perf_counter()
         raw = _run(plant, ctrl, motor, net, cfg, quantum_s)
         wall_run = time.perf_counter() - t1
-        res = _assemble(raw, cfg, design, net, ts_ms)
+        res = _assemble(raw, cfg, design, net, ts_ms, log_spec)
         res.counters["simavr"] = {"plant": dict(plant.counters(), late_bytes=raw["late"][0], isr=plant.isr_stats()),
                                   "controller": dict(ctrl.counters(), late_bytes=raw["late"][1],
                                                      isr=ctrl.isr_stats())}
@@ -606,16 +609,17 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
             "late": (down.late_bytes, up.late_bytes)}
 
 
-def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int):
+def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
     from wncs.firmware.protocol import PROTOCOL
-    from wncs.sim.emulator import SimResult, _parse_log
+    from wncs.sim.simresult import SimResult, parse_log
 
-    log = _parse_log(raw["log"], "controller")  # t_ms, sample, setpoint_crps, speed_crps, duty, rtt_ms, fb_crps
+    log, val = parse_log(raw["log"], log_spec, "controller")  # columns by name, and in their units
     up_log, down_log = net.uplink.log, net.downlink.log
-    n = min(len(log), len(down_log))
-    log = log[:n]
-    t_ms = log[:, 0]
-    s = log[:, 1]
+    n = min(len(log["t_ms"]), len(down_log))
+    log = {k: v[:n] for k, v in log.items()}
+    val = {k: v[:n] for k, v in val.items()}
+    t_ms = log["t_ms"]
+    s = log["sample"]
     m = np.floor_divide(t_ms // ts_ms - 1 - s, 256)
     k = s + 256 * m
     tick_speed = np.asarray(raw["tick_speed"], dtype=float)
@@ -649,12 +653,12 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int):
         "bytes_dropped": us.bytes_dropped + ds.bytes_dropped,
         "stopped_samples": int(np.count_nonzero(sent[:, 2 + offs["status"]] & stopped_bit)),
     }
-    duty_b = log[:, 4]
+    duty_b = log["duty"]
     return SimResult(
-        t=t_ms / 1000.0, sample=k, t_sample=np.asarray(up_t[k] if len(up_t) else [], dtype=float),
-        r=log[:, 2] / 100.0, y=log[:, 3] / 100.0, fb=log[:, 6] / 100.0, speed_true=tick_speed[k],
+        t=val["t_s"], sample=k, t_sample=np.asarray(up_t[k] if len(up_t) else [], dtype=float),
+        r=val["setpoint_rps"], y=val["speed_rps"], fb=val["fb_rps"], speed_true=tick_speed[k],
         duty=duty_b.astype(float), duty_ref=np.full(n, nan), duty_board=duty_b, duty_ref_board=np.full(n, -1),
-        u_ref=np.full(n, nan), fb_ref=np.full(n, nan), rtt_est=log[:, 5] / 1000.0, rtt_ref=np.full(n, nan),
+        u_ref=np.full(n, nan), fb_ref=np.full(n, nan), rtt_est=val["rtt_s"], rtt_ref=np.full(n, nan),
         rtt_true=rtt_true, status=st, trace_t=np.asarray(tr[0], float), trace_speed=np.asarray(tr[1], float),
         trace_duty=np.asarray(tr[2], float), counters=counters,
         meta={"network": net.describe(), "pwm_max": 255, "ts": ts_ms / 1000.0,
