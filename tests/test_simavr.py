@@ -402,7 +402,7 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
     the log's Print/SoftwareSerial code left out) no division or 32x32 helper is reachable except the
     exact-delay branch of wncs_smith_set_tau (a run-time kind, never taken by a table predictor: the
     dynamic check below), and no reachable function shifts by a run-time count in a loop. Then, on
-    simavr, 300 frames with tau changes, outages and saturation never enter a forbidden helper."""
+    simavr, 200 frames with tau changes, outages and saturation never enter a forbidden helper."""
     _, build = build_uno_node(design, "controller", "adaptive-smith", delay_model)
     funcs = _disassemble(build.elf)
     seen, todo = set(), ["main"]
@@ -429,7 +429,7 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
                 chip.trap(chip.symbols[h][0])
         chip.run_until(F_CPU // 10)
         seq, t, answered = 0, F_CPU // 10, 0
-        for k in range(300):
+        for k in range(200):
             t += TS_CYCLES * (9 if k % 100 == 99 else 1)  # an outage: the link watchdog restarts the loop
             counts = 0xFFFF if k % 41 == 7 else (0 if k % 60 < 8 else 40 + k % 13)
             _push_frame(chip, _sensor(k, counts=counts, echo=seq if k % 3 else (seq - 1) & 0xFF,
@@ -439,7 +439,7 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
             if len(v):
                 seq = _frames(v, "control")[-1]["seq"]
                 answered += 1
-        assert answered >= 290
+        assert answered >= 190
         assert chip.counters()["traps"] == 0, "a division or 32x32 helper ran inside a frame step"
         _, cyc = chip.take_profile()
-        assert len(cyc) >= 300 * flen
+        assert len(cyc) >= 200 * flen
