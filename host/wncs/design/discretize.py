@@ -204,7 +204,8 @@ def as_discrete(plant, ts: float | None = None) -> DiscreteTF:
     return out
 
 
-def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zoh") -> DiscreteTF:
+def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zoh",
+        input_delay: float = 0.0) -> DiscreteTF:
     """Discretise ``G(s) = num(s)/den(s)`` at sampling time ``ts`` (thesis eq. 2.40-2.44).
 
     Parameters
@@ -220,6 +221,12 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zo
         ``s = (z-1)/(z Ts)``; ``matched``: poles and finite zeros mapped by
         ``z = exp(s Ts)`` and the DC gain matched (python-control's variant
         adds no zeros at ``z = -1`` for zeros at infinity).
+    input_delay : float
+        The plant's dead time ``theta`` (s, ``>= 0``, ``plant.json``'s
+        ``input_delay``), ZOH only: ``G(s) e^{-s theta}`` is sampled exactly.
+        A whole number ``d`` of samples multiplies the ZOH model by ``z^-d``;
+        a fraction of a sample gives the modified z-transform
+        (:func:`wncs.design.stability.zoh_delay_equivalent`), one more order.
 
     Returns
     -------
@@ -244,7 +251,28 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zo
     out = DiscreteTF.from_control(sysd, method)
     if not (all(map(math.isfinite, out.num)) and all(map(math.isfinite, out.den))):
         raise WncsError(f"discretising with {method} gave non-finite coefficients; use zoh")
-    return out
+    theta = input_delay
+    if isinstance(theta, bool) or not isinstance(theta, (int, float, np.floating)) or not math.isfinite(theta) or theta < 0:
+        raise WncsError(f"input_delay (the plant's dead time) must be a number of seconds >= 0 (got {theta!r})")
+    if theta == 0:
+        return out
+    if method != "zoh":
+        raise WncsError(f"a plant dead time (input_delay = {theta:g} s) needs discretization = \"zoh\" (got {method!r})")
+    r = theta / ts
+    if abs(r - round(r)) < 1e-9:
+        d = int(round(r))
+        return DiscreteTF((0.0,) * d + out.num, out.den + (0.0,) * d, ts, method)
+    from wncs.design.stability import zoh_delay_equivalent
+
+    tf = control.ss2tf(zoh_delay_equivalent(sysc, ts, float(theta)))
+    num = np.atleast_1d(np.asarray(tf.num[0][0], dtype=float))
+    dent = np.atleast_1d(np.asarray(tf.den[0][0], dtype=float))
+    scale = max(np.max(np.abs(num)), 1e-300)
+    num = np.where(np.abs(num) < 1e-12 * scale, 0.0, num)
+    dent = np.where(np.abs(dent) < 1e-12 * np.max(np.abs(dent)), 0.0, dent)
+    # the buffered inputs are poles at z = 0: keep them (the predictor's model is a delay line)
+    num = np.pad(num, (dent.size - num.size, 0))
+    return DiscreteTF(tuple(num), tuple(dent), ts, method)
 
 
 @dataclass(frozen=True)

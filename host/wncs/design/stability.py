@@ -62,6 +62,8 @@ __all__ = [
     "zoh_delay_equivalent",
     "closed_loop_spectral_radius",
     "discrete_critical_delay",
+    "modified_z_response",
+    "sampled_delay_margin",
     "nyquist_curve",
     "plot_nyquist",
 ]
@@ -532,6 +534,165 @@ def discrete_critical_delay(plant, controller, ts: float, tau_max: float | None 
             return float(scipy.optimize.brentq(g, lo, hi, xtol=xtol))
         lo = hi
     return math.inf
+
+
+def _plant_matrices(plant):
+    if not isinstance(plant, (control.TransferFunction, control.StateSpace)) or plant.isdtime(strict=True):
+        raise WncsError("plant must be a continuous control.TransferFunction or StateSpace")
+    sys = control.ss(plant)
+    return tuple(np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+
+
+def modified_z_response(plant, ts: float, tau: float, omega) -> np.ndarray:
+    """Frequency response of the exact ZOH equivalent of ``G(s) e^{-s tau}`` at ``z = e^{j w Ts}``.
+
+    The same model as :func:`zoh_delay_equivalent` (``tau = d Ts + f``), evaluated
+    directly instead of as an ``n + d + 1``-state system::
+
+        G_tau(z) = z^-d [ C (zI - Phi)^-1 (Gamma0 + Gamma1 z^-1) + D z^-(f > 0) ]
+
+    so the cost does not grow with the delay.
+
+    Parameters
+    ----------
+    plant : control.TransferFunction or control.StateSpace
+        Continuous SISO plant.
+    ts, tau : float
+        Sampling time and delay, s (``tau >= 0``).
+    omega : array_like
+        Frequencies, rad/s.
+    """
+    ts = _ts(ts)
+    tau = _gain(tau, "tau")
+    if tau < 0:
+        raise WncsError(f"tau must be >= 0 s (got {tau!r})")
+    a, b, c, dd = _plant_matrices(plant)
+    n = a.shape[0]
+    r = tau / ts
+    if abs(r - round(r)) < 1e-9:
+        d, f = int(round(r)), 0.0
+    else:
+        d = int(math.floor(r))
+        f = tau - d * ts
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    z = np.exp(1j * w * ts)
+    if n == 0:
+        g = np.full(w.shape, complex(dd[0, 0]))
+        return g * z ** -(d + (1 if f > 0 else 0))
+    phi, _ = _int_expm(a, b, ts)
+    e0, g0 = _int_expm(a, b, ts - f)
+    _, gf = _int_expm(a, b, f)
+    g1 = e0 @ gf
+    # (zI - Phi)^-1 for every z at once, through the eigen-decomposition when Phi is diagonalisable
+    m = z[:, None, None] * np.eye(n)[None] - phi[None]
+    rhs = (g0[None, :, :] + g1[None, :, :] / z[:, None, None]).astype(complex)
+    x = np.linalg.solve(m, rhs)
+    resp = (c[None] @ x)[:, 0, 0] + dd[0, 0] * (z ** -1 if f > 0 else 1.0)
+    return resp * z ** -d
+
+
+def _pi_loop_phase_margins(plant, controller, ts: float, tau: float, grid: np.ndarray):
+    """Gain crossovers ``w_i`` of ``C(z) G_tau(z)`` and their unwrapped phase margins (rad)."""
+    cz = lambda w: np.atleast_1d(control.frequency_response(controller, np.atleast_1d(w)).complex).ravel()  # noqa: E731
+    k = _count_integrators(controller)
+
+    def resp(w):
+        w = np.atleast_1d(w)
+        return cz(w) * modified_z_response(plant, ts, tau, w)
+
+    r = resp(grid)
+    with np.errstate(divide="ignore"):
+        lm = np.log(np.abs(r))
+    ph = np.unwrap(np.angle(r))
+    base = (np.exp(1j * grid[0] * ts) - 1.0) ** k
+    asym = -k * math.pi / 2 + (0.0 if (r[0] * base).real >= 0 else -math.pi)
+    ph = ph + 2 * math.pi * np.round((asym - ph[0]) / (2 * math.pi))
+    out = []
+    for i in np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
+        if lm[i + 1] == 0.0:
+            continue
+        wc = grid[i] if lm[i] == 0.0 else scipy.optimize.brentq(
+            lambda x: math.log(abs(complex(resp(x)[0]))), grid[i], grid[i + 1], xtol=1e-12 * grid[i + 1])
+        exact = float(np.angle(resp(wc)[0]))
+        near = float(np.interp(wc, grid, ph))
+        out.append((wc, math.pi + exact + 2 * math.pi * round((near - exact) / (2 * math.pi))))
+    return out
+
+
+def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, xtol: float = 1e-9) -> float:
+    """Extra loop delay (s) at which the sampled PI loop first has a pole on ``|z| = 1``.
+
+    The frequency-domain counterpart of :func:`discrete_critical_delay`, whose
+    cost does not grow with the delay. With the total delay ``tau = d Ts + f``
+    (``0 <= f < Ts``) the open loop is ``C(z) G_f(z) z^-d`` with ``G_f`` the
+    exact modified z-transform (:func:`modified_z_response`). ``z^-d`` has unit
+    magnitude, so the gain crossovers ``w_i(f)`` of ``C G_f`` are those of the
+    delayed loop, and it reaches -1 when the phase margin ``PM_i(f)`` there is
+    used up by ``w_i d Ts``. With ``R(f) = min_i PM_i(f) / (w_i Ts)`` (samples
+    of delay the loop still tolerates) the loop is marginally stable at the
+    smallest ``tau`` with ``h(tau) = R(f) - d = 0``; ``h`` is continuous in
+    ``tau`` (``G_Ts = z^-1 G_0``) and falls by about one per sample, so the root
+    is bracketed by a few steps of ``h Ts`` and refined with
+    :func:`scipy.optimize.brentq`.
+
+    Parameters
+    ----------
+    plant : control.TransferFunction
+        Continuous plant ``G(s)`` without its dead time.
+    controller : control.TransferFunction
+        Discrete controller ``C(z)`` (``dt = ts``).
+    ts : float
+        Sampling time, s.
+    dead_time : float
+        The plant's own input delay (s), already in the loop; the margin is
+        the delay that may be added to it.
+    xtol : float
+        Absolute tolerance on the delay, s.
+
+    Returns
+    -------
+    float
+        The delay margin in s beyond ``dead_time``: ``0.0`` if the loop is
+        unstable with the dead time alone, ``inf`` without a gain crossover
+        (``|L| > 1`` or ``< 1`` everywhere, so no delay reaches -1).
+    """
+    ts = _ts(ts)
+    theta = _gain(dead_time, "dead_time")
+    if theta < 0:
+        raise WncsError(f"dead_time must be >= 0 s (got {theta!r})")
+    nyq = math.pi / ts
+    grid = np.logspace(math.log10(nyq) - 6, math.log10(nyq), 1201)
+    grid[-1] = nyq
+
+    def h(tau):
+        d = int(math.floor(tau / ts + 1e-12))
+        f = max(tau - d * ts, 0.0)
+        pms = _pi_loop_phase_margins(plant, controller, ts, f, grid)
+        if not pms:
+            return math.inf
+        return min(pm / (w * ts) for w, pm in pms) - d
+
+    if closed_loop_spectral_radius(plant, controller, ts, theta) >= 1.0 - 1e-12:
+        return 0.0          # unstable (or marginal, e.g. a plant zero cancelling the integrator) already
+    h0 = h(theta)
+    if math.isinf(h0):
+        return math.inf
+    if h0 <= 0:
+        return 0.0
+    lo, hlo = theta, h0
+    for _ in range(200):
+        hi = lo + max(0.9 * hlo * ts, 1e-6 * ts) if hlo < 0.5 else lo + 0.45 * ts
+        hhi = h(hi)
+        if hhi <= 0:
+            root = scipy.optimize.brentq(h, lo, hi, xtol=xtol)
+            return float(root - theta)
+        lo, hlo = hi, hhi
+        if hlo > 1.0:   # far away: jump by the linear estimate, keeping half a sample in hand
+            jump = (hlo - 0.5) * ts
+            hj = h(lo + jump)
+            if hj > 0:
+                lo, hlo = lo + jump, hj
+    raise WncsError("the delay margin search did not converge; check the plant and the gains")
 
 
 # ---------------------------------------------------------------------------
