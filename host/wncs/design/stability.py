@@ -537,10 +537,77 @@ def discrete_critical_delay(plant, controller, ts: float, tau_max: float | None 
 
 
 def _plant_matrices(plant):
+    """``(A, B, C, D, expm_int)`` of a continuous SISO plant; ``expm_int(h)`` is :func:`_int_expm` at ``h``.
+
+    With distinct, non-zero eigenvalues (every plant in the design range) ``A = V diag(lam) V^-1``
+    gives ``e^{A h} = V diag(e^{lam h}) V^-1`` and ``int_0^h e^{A eta} d eta B =
+    V diag((e^{lam h} - 1)/lam) V^-1 B`` in closed form, far cheaper than
+    :func:`scipy.linalg.expm` per call; otherwise it falls back to that.
+    """
     if not isinstance(plant, (control.TransferFunction, control.StateSpace)) or plant.isdtime(strict=True):
         raise WncsError("plant must be a continuous control.TransferFunction or StateSpace")
     sys = control.ss(plant)
-    return tuple(np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    a, b, c, d = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    expm_int = None
+    if a.shape[0]:
+        lam, v = np.linalg.eig(a)
+        if np.linalg.cond(v) < 1e8 and np.all(np.abs(lam) > 1e-9 * max(1.0, float(np.max(np.abs(lam))))):
+            vi = np.linalg.inv(v)
+            vib = vi @ b
+
+            def expm_int(h):
+                e = np.exp(lam * h)
+                return (v * e) @ vi, ((v * ((e - 1.0) / lam)) @ vib)
+
+    if expm_int is None:
+        def expm_int(h):
+            return _int_expm(a, b, h)
+
+    def real(pair):
+        return tuple(np.real_if_close(x, tol=1e6).real if np.iscomplexobj(x) else x for x in pair)
+
+    return a, b, c, d, (lambda h: real(expm_int(h)))
+
+
+def _modified_z(matrices, ts: float, tau: float):
+    """A vectorised evaluator ``w -> G_tau(e^{j w Ts})`` (see :func:`modified_z_response`)."""
+    a, b, c, dd, expm_int = matrices
+    n = a.shape[0]
+    r = tau / ts
+    if abs(r - round(r)) < 1e-9:
+        d, f = int(round(r)), 0.0
+    else:
+        d = int(math.floor(r))
+        f = tau - d * ts
+    if n == 0:
+        return lambda w: np.full(np.shape(w), complex(dd[0, 0])) * np.exp(-1j * np.asarray(w) * ts * (d + (f > 0)))
+    phi, _ = expm_int(ts)
+    e0, g0 = expm_int(ts - f)
+    _, gf = expm_int(f)
+    g1 = e0 @ gf
+    # (zI - Phi)^-1 through the eigen-decomposition Phi = V diag(lam) V^-1 (distinct poles: ZOH of a
+    # plant with distinct poles), else one solve per frequency
+    lam, v = np.linalg.eig(phi)
+    use_eig = np.linalg.cond(v) < 1e8
+    if use_eig:
+        vi = np.linalg.inv(v)
+        cv = (c @ v).ravel()
+        g0v, g1v = (vi @ g0).ravel(), (vi @ g1).ravel()
+
+    def resp(w):
+        w = np.asarray(w, dtype=float)
+        z = np.exp(1j * w * ts)
+        if use_eig:
+            zz = z[..., None]
+            out = np.sum(cv * (g0v + g1v / zz) / (zz - lam), axis=-1)
+        else:
+            m = z[..., None, None] * np.eye(n) - phi
+            rhs = g0 + g1 / z[..., None, None]
+            out = (c @ np.linalg.solve(m, rhs))[..., 0, 0]
+        out = out + dd[0, 0] * (1.0 / z if f > 0 else 1.0)
+        return out * z ** -d
+
+    return resp
 
 
 def modified_z_response(plant, ts: float, tau: float, omega) -> np.ndarray:
@@ -566,54 +633,37 @@ def modified_z_response(plant, ts: float, tau: float, omega) -> np.ndarray:
     tau = _gain(tau, "tau")
     if tau < 0:
         raise WncsError(f"tau must be >= 0 s (got {tau!r})")
-    a, b, c, dd = _plant_matrices(plant)
-    n = a.shape[0]
-    r = tau / ts
-    if abs(r - round(r)) < 1e-9:
-        d, f = int(round(r)), 0.0
-    else:
-        d = int(math.floor(r))
-        f = tau - d * ts
-    w = np.atleast_1d(np.asarray(omega, dtype=float))
-    z = np.exp(1j * w * ts)
-    if n == 0:
-        g = np.full(w.shape, complex(dd[0, 0]))
-        return g * z ** -(d + (1 if f > 0 else 0))
-    phi, _ = _int_expm(a, b, ts)
-    e0, g0 = _int_expm(a, b, ts - f)
-    _, gf = _int_expm(a, b, f)
-    g1 = e0 @ gf
-    # (zI - Phi)^-1 for every z at once, through the eigen-decomposition when Phi is diagonalisable
-    m = z[:, None, None] * np.eye(n)[None] - phi[None]
-    rhs = (g0[None, :, :] + g1[None, :, :] / z[:, None, None]).astype(complex)
-    x = np.linalg.solve(m, rhs)
-    resp = (c[None] @ x)[:, 0, 0] + dd[0, 0] * (z ** -1 if f > 0 else 1.0)
-    return resp * z ** -d
+    return _modified_z(_plant_matrices(plant), ts, tau)(np.atleast_1d(np.asarray(omega, dtype=float)))
 
 
-def _pi_loop_phase_margins(plant, controller, ts: float, tau: float, grid: np.ndarray):
+def _tf_evaluator(sys):
+    num = np.asarray(sys.num[0][0], dtype=float)
+    den = np.asarray(sys.den[0][0], dtype=float)
+    ts = float(sys.dt)
+    return lambda w: np.polyval(num, np.exp(1j * np.asarray(w) * ts)) / np.polyval(den, np.exp(1j * np.asarray(w) * ts))
+
+
+def _pi_loop_phase_margins(matrices, controller_resp, k_int: int, ts: float, tau: float, grid: np.ndarray):
     """Gain crossovers ``w_i`` of ``C(z) G_tau(z)`` and their unwrapped phase margins (rad)."""
-    cz = lambda w: np.atleast_1d(control.frequency_response(controller, np.atleast_1d(w)).complex).ravel()  # noqa: E731
-    k = _count_integrators(controller)
+    g = _modified_z(matrices, ts, tau)
 
     def resp(w):
-        w = np.atleast_1d(w)
-        return cz(w) * modified_z_response(plant, ts, tau, w)
+        return controller_resp(w) * g(w)
 
     r = resp(grid)
     with np.errstate(divide="ignore"):
         lm = np.log(np.abs(r))
     ph = np.unwrap(np.angle(r))
-    base = (np.exp(1j * grid[0] * ts) - 1.0) ** k
-    asym = -k * math.pi / 2 + (0.0 if (r[0] * base).real >= 0 else -math.pi)
+    base = (np.exp(1j * grid[0] * ts) - 1.0) ** k_int
+    asym = -k_int * math.pi / 2 + (0.0 if (r[0] * base).real >= 0 else -math.pi)
     ph = ph + 2 * math.pi * np.round((asym - ph[0]) / (2 * math.pi))
     out = []
     for i in np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
         if lm[i + 1] == 0.0:
             continue
         wc = grid[i] if lm[i] == 0.0 else scipy.optimize.brentq(
-            lambda x: math.log(abs(complex(resp(x)[0]))), grid[i], grid[i + 1], xtol=1e-12 * grid[i + 1])
-        exact = float(np.angle(resp(wc)[0]))
+            lambda x: math.log(abs(complex(resp(x)))), grid[i], grid[i + 1], xtol=1e-12 * grid[i + 1])
+        exact = float(np.angle(resp(wc)))
         near = float(np.interp(wc, grid, ph))
         out.append((wc, math.pi + exact + 2 * math.pi * round((near - exact) / (2 * math.pi))))
     return out
@@ -661,13 +711,17 @@ def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, x
     if theta < 0:
         raise WncsError(f"dead_time must be >= 0 s (got {theta!r})")
     nyq = math.pi / ts
-    grid = np.logspace(math.log10(nyq) - 6, math.log10(nyq), 1201)
+    grid = np.logspace(math.log10(nyq) - 6, math.log10(nyq), 601)
     grid[-1] = nyq
+    matrices = _plant_matrices(plant)
+    controller = as_loop(controller, "controller")
+    c_resp = _tf_evaluator(controller)
+    k_int = _count_integrators(controller)
 
     def h(tau):
         d = int(math.floor(tau / ts + 1e-12))
         f = max(tau - d * ts, 0.0)
-        pms = _pi_loop_phase_margins(plant, controller, ts, f, grid)
+        pms = _pi_loop_phase_margins(matrices, c_resp, k_int, ts, f, grid)
         if not pms:
             return math.inf
         return min(pm / (w * ts) for w, pm in pms) - d
