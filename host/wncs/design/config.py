@@ -17,7 +17,16 @@ from typing import Any, Callable
 
 from wncs.errors import WncsError
 
-__all__ = ["load_config", "default_config", "SCHEMA", "validate_config"]
+__all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
+           "validate_config"]
+
+#: ``wncs design --gains``: the tuner (default), the thesis's root locus, or the thesis's own gains.
+GAINS_CHOICES = ("tuner", "root-locus", "thesis")
+
+#: The thesis's setpoint profile (rps) as played by the thesis-motor design and its sketches.
+THESIS_SETPOINT_PROFILE = [[0.0, 100.0], [4.0, 150.0], [8.0, 60.0], [12.0, 120.0]]
+#: The thesis's potentiometer full scale, 0..200 rps (3.10).
+THESIS_POT_FULL_RPS = 200.0
 
 
 def _num(lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
@@ -59,16 +68,35 @@ def _poly(v):
 
 
 def _profile(v):
-    msg = "a list of [time_s, speed] pairs with increasing times >= 0"
+    msg = "\"auto\" or a list of [time_s, rps] pairs with increasing times >= 0 and speeds >= 0"
+    if v == "auto":
+        return None
     if not isinstance(v, list) or not v:
         return msg
     last = -1.0
     for p in v:
         if not (isinstance(p, list) and len(p) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in p)):
             return msg
-        if p[0] < 0 or p[0] <= last:
+        if p[0] < 0 or p[0] <= last or p[1] < 0 or not all(math.isfinite(x) for x in p):
             return msg
         last = p[0]
+    return None
+
+
+def _auto_or(check):
+    def inner(v):
+        return None if v == "auto" else (lambda m: m and f'"auto" or {m}')(check(v))
+
+    return inner
+
+
+def _ts_ms(v):
+    """Sampling times the boards can run: a whole number of ms, 1..255 (firmware/codegen.fixed_design)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        return "a number of seconds"
+    ms = v * 1000.0
+    if abs(ms - round(ms)) > 1e-6 or not 1 <= round(ms) <= 255:
+        return "a whole number of milliseconds between 0.001 and 0.255 s (the boards' timer)"
     return None
 
 
@@ -80,10 +108,11 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "num": (_poly, True),
         "den": (_poly, True),
         "input_units": (_choice("pwm", "volts"), True),
-        "output_units": (_choice("rps", "rpm"), True),
+        "output_units": (_choice("rps", "rpm", "rad/s"), True),
+        "input_delay": (_num(0, 10), True),
         "file": (_str, False),
     },
-    "sampling": {"ts": (_num(0, 1.0, lo_open=True), True)},
+    "sampling": {"ts": (_ts_ms, True)},
     "actuator": {"min": (_num(), True), "max": (_num(), True)},
     "sensor": {"slots": (_num(1, 10000, integer=True), True)},
     "controller": {
@@ -97,6 +126,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "wd_ws": (_num(0, 0.5, lo_open=True, hi_open=True), True),
         "phase_margin_deg": (_num(1, 89), True),
         "crossover_rad_s": (_num(0, lo_open=True), False),
+        "min_delay_margin_s": (_auto_or(_num(0, 10)), True),
         "discretization": (_choice("zoh", "tustin", "euler", "backward", "matched"), True),
     },
     "delay": {
@@ -111,7 +141,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "baud": (_choice(9600, 19200, 38400, 57600, 115200, 230400, 460800), True),
         "missed_frames_stop": (_num(1, 254, integer=True), True),  # the plant counts missed samples in 8 bits
     },
-    "setpoint": {"profile": (_profile, True)},
+    "setpoint": {"profile": (_profile, True), "pot_full_rps": (_auto_or(_num(0, lo_open=True)), True)},
 }
 
 
@@ -179,6 +209,10 @@ def load_config(path: str | Path | None = None) -> dict:
             text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise WncsError(f"config file {path} does not exist; check the path or omit --config for the thesis defaults") from None
+        except IsADirectoryError:
+            raise WncsError(f"config file {path} is a folder; give a wncs.toml file") from None
+        except UnicodeDecodeError as exc:
+            raise WncsError(f"config file {path} is not UTF-8 text (byte {exc.start}); give a TOML text file") from None
         except OSError as exc:
             raise WncsError(f"cannot read config file {path}: {exc.strerror}") from None
         try:
@@ -196,4 +230,36 @@ def load_config(path: str | Path | None = None) -> dict:
     validate_config(cfg, where)
     cfg["_source"] = where
     cfg["_dir"] = str(base)
+    return cfg
+
+
+def apply_gains_choice(cfg: dict, choice: str | None) -> dict:
+    """``--gains``: ``tuner`` / ``root-locus`` set ``controller.design``; ``thesis`` the thesis's
+    implemented gains (Kp = 1.69, Ki = 7.44 1/s, 2.6.3.1) as ``design = "gains"``."""
+    from wncs.design.thesis import THESIS_GAINS
+
+    if choice is None:
+        return cfg
+    if choice not in GAINS_CHOICES:
+        raise WncsError(f"--gains must be one of {', '.join(GAINS_CHOICES)} (got {choice!r})")
+    c = cfg["controller"]
+    if choice == "thesis":
+        c.update(design="gains", kp=THESIS_GAINS["tuner_kp"], ki=THESIS_GAINS["tuner_ki"])
+    else:
+        c["design"] = choice
+    return cfg
+
+
+def thesis_config() -> dict:
+    """The thesis reproduction's project: the built-in motor with the thesis's gains, setpoints and pot.
+
+    ``wncs reproduce``, the scenarios and the goldens use it (:func:`wncs.design.pipeline.load_design`
+    with no file), so their numbers do not depend on the tuner.
+    """
+    cfg = load_config()
+    apply_gains_choice(cfg, "thesis")
+    cfg["setpoint"]["profile"] = [list(p) for p in THESIS_SETPOINT_PROFILE]
+    cfg["setpoint"]["pot_full_rps"] = THESIS_POT_FULL_RPS
+    validate_config({k: v for k, v in cfg.items() if not k.startswith("_")}, "thesis project")
+    cfg["_source"] = "built-in thesis motor (thesis gains)"
     return cfg

@@ -24,10 +24,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from wncs.design.config import THESIS_POT_FULL_RPS
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 
-__all__ = ["build_design", "validate_design", "load_design", "summary", "DESIGN_VERSION"]
+__all__ = ["build_design", "validate_design", "load_design", "thesis_design", "summary", "resolve_plant",
+           "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
 
@@ -37,23 +39,131 @@ def _finite_or_none(v):
     return float(v) if v is not None and math.isfinite(float(v)) else None
 
 
-def _plant_from_json(pj: dict, where: str) -> tuple[list, list, dict]:
+#: The generated plant model is a direct-form-I filter of at most this order (firmware/wncs_df1.h).
+MAX_MODEL_ORDER = 4
+#: ``setpoint.profile = "auto"``: levels as fractions of the pot full scale (the thesis's 100, 150,
+#: 60, 120 rps of its 0..200 rps pot).
+AUTO_PROFILE_FRACTIONS = (0.5, 0.75, 0.3, 0.6)
+#: ``setpoint.pot_full_rps = "auto"``: this fraction of the steady speed at full duty.
+AUTO_POT_FRACTION = 0.75
+#: ``controller.min_delay_margin_s = "auto"``: this multiple of ``delay.tau`` (the link's round trip).
+AUTO_DELAY_MARGIN_FACTOR = 1.25
+
+
+def _nums(v):
+    return isinstance(v, list) and v and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+
+
+def _plant_from_json(pj: dict, where: str) -> tuple[list, list, float, dict]:
+    """``(num, den, input_delay, info)`` of a ``plant.json`` (``wncs identify``), output converted to rps."""
+    from wncs.design.units import per_rps
+
+    if not isinstance(pj, dict):
+        raise WncsError(f"{where}: not a plant (expected a JSON object); write one with `wncs identify`")
     for key in ("num", "den"):
-        v = pj.get(key)
-        if not (isinstance(v, list) and v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        if not _nums(pj.get(key)):
             raise WncsError(f"{where}: '{key}' must be a non-empty list of numbers (continuous, descending powers of s)")
     units = pj.get("units", {})
-    if units.get("output", "rps") == "rpm":
-        # the design works in rps (2.5 rps per encoder count at 20 slots, 20 ms): rescale G by 1/60
-        num = [x / 60.0 for x in pj["num"]]
-        note = "converted from rpm to rps (divided by 60)"
-    else:
-        num = list(pj["num"])
-        note = None
+    if not isinstance(units, dict):
+        raise WncsError(f"{where}: 'units' must be an object such as {{\"input\": \"pwm\", \"output\": \"rps\"}}")
+    if units.get("input", "pwm") != "pwm":
+        raise WncsError(f"{where}: the plant's input is in {units.get('input')!r}; wncs designs for PWM-count inputs "
+                        "(identify from a log of the duty in counts)")
+    out = units.get("output")
     info = {"source": where, "fit_percent": pj.get("fit_percent")}
-    if note:
-        info["note"] = note
-    return num, list(pj["den"]), info
+    if out is None:
+        out = "rps"
+        info["note"] = "plant.json gives no units.output: taken as rps"
+    k = per_rps(out, f"{where}: units.output")
+    num = [x / k for x in pj["num"]]
+    if k != 1.0:
+        info["note"] = f"converted from {out} to rps (divided by {k:.6g})"
+    theta = pj.get("input_delay", 0.0)
+    if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not math.isfinite(theta) or theta < 0:
+        raise WncsError(f"{where}: input_delay must be a number of seconds >= 0 (got {theta!r})")
+    return num, list(pj["den"]), float(theta), info
+
+
+def resolve_plant(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None):
+    """The plant the design is for: ``plant_json`` (``--plant``), else ``[plant] file``, else ``[plant] num/den``.
+
+    Returns ``(num, den, input_delay, info)`` in PWM counts -> rps, s.
+    """
+    from wncs.design.units import per_rps
+    from wncs.fileio import read_json
+
+    pc = cfg["plant"]
+    if plant_json is not None:
+        return _plant_from_json(plant_json, plant_where or "plant.json")
+    if pc.get("file"):
+        path = Path(pc["file"])
+        if not path.is_absolute():
+            path = Path(cfg.get("_dir", ".")) / path
+        where = f"{cfg.get('_source', 'wncs.toml')}: plant.file {pc['file']}"
+        pj = read_json(path, "plant file (plant.file)")
+        num, den, theta, info = _plant_from_json(pj, str(path))
+        info["source"] = f"{path} (plant.file of {cfg.get('_source')})"
+        del where
+        return num, den, theta, info
+    k = per_rps(pc["output_units"], "plant.output_units")
+    info = {"source": cfg.get("_source", "built-in defaults")}
+    if k != 1.0:
+        info["note"] = f"plant.output_units = {pc['output_units']}: converted to rps (divided by {k:.6g})"
+    return [x / k for x in pc["num"]], list(pc["den"]), float(pc.get("input_delay", 0.0)), info
+
+
+def check_plant(num, den, where: str = "plant") -> None:
+    """A plant wncs can design for, or one line saying why not: causal, stable, positive DC gain."""
+    import numpy as np
+
+    n = np.trim_zeros(np.asarray(num, float), "f")
+    d = np.trim_zeros(np.asarray(den, float), "f")
+    if d.size == 0 or n.size == 0:
+        raise WncsError(f"{where}: num and den must not be all zeros")
+    if n.size > d.size:
+        raise WncsError(f"{where} is non-causal (num degree {n.size - 1} > den degree {d.size - 1}); "
+                        "give num and den in descending powers of s")
+    poles = np.roots(d)
+    if np.any(poles.real >= 0):
+        raise WncsError(f"{where} is not stable (a pole at or right of s = 0: {poles[poles.real >= 0][0]:.4g}); "
+                        "check plant.num/plant.den or the identification")
+    if d[-1] == 0 or n[-1] / d[-1] <= 0:
+        raise WncsError(f"{where} has a non-positive DC gain (num[-1]/den[-1] = "
+                        f"{(n[-1] / d[-1]) if d[-1] else float('nan'):.4g}); more duty must mean more speed "
+                        "(swap the motor leads or the encoder direction)")
+
+
+def _nice(x: float) -> float:
+    """``x`` to 3 significant digits."""
+    return float(f"{x:.3g}")
+
+
+def setpoint_plan(cfg: dict, y_full: float, settling_s: float | None) -> dict:
+    """The ``setpoint`` block: profile and pot full scale from the plant's reachable range ("auto") or as given."""
+    sp = cfg["setpoint"]
+    pot = sp["pot_full_rps"]
+    pot_src = "given"
+    if pot == "auto":
+        pot = _nice(AUTO_POT_FRACTION * y_full)
+        pot_src = f"{AUTO_POT_FRACTION:g} x the speed at full duty ({y_full:.4g} rps)"
+    prof = sp["profile"]
+    src = "given"
+    if prof == "auto":
+        period = 4.0
+        if settling_s is not None and math.isfinite(settling_s):
+            period = max(period, float(math.ceil(3.0 * settling_s)))
+        prof = [[i * period, _nice(f * pot)] for i, f in enumerate(AUTO_PROFILE_FRACTIONS)]
+        src = f"auto: {', '.join(f'{f:.0%}' for f in AUTO_PROFILE_FRACTIONS)} of the pot full scale, every {period:g} s"
+    top = max(p[1] for p in prof)
+    if top > y_full:
+        raise WncsError(f"setpoint.profile reaches {top:g} rps but the motor's steady speed at full duty is "
+                        f"{y_full:.4g} rps; lower the profile or use profile = \"auto\"")
+    if pot > y_full:
+        raise WncsError(f"setpoint.pot_full_rps = {pot:g} rps is above the speed at full duty ({y_full:.4g} rps); "
+                        "lower it or use \"auto\"")
+    return {"profile": [[float(a), float(b)] for a, b in prof], "profile_source": src,
+            "pot_full_rps": float(pot), "pot_full_source": pot_src, "reachable_rps": float(y_full)}
 
 
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
@@ -72,6 +182,12 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     -------
     dict
         The ``design.json`` content (docs/formats.md).
+
+    Raises
+    ------
+    WncsError
+        One line for a plant or target wncs cannot realise (non-positive gain,
+        unstable or non-causal plant, a model order the firmware cannot run).
     """
     import control
 
@@ -80,32 +196,45 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     from wncs.design import stability
     from wncs.design.discretize import c2d
     from wncs.design.metrics import simulate_loop
+    from wncs.design.tune import tune_pi
 
     ts = float(cfg["sampling"]["ts"])
-    if plant_json is not None:
-        num, den, pinfo = _plant_from_json(plant_json, plant_where or "plant.json")
-    else:
-        num, den = list(cfg["plant"]["num"]), list(cfg["plant"]["den"])
-        pinfo = {"source": cfg.get("_source", "built-in defaults")}
+    num, den, theta, pinfo = resolve_plant(cfg, plant_json, plant_where)
+    check_plant(num, den, pinfo["source"])
     method = cfg["controller"]["discretization"]
-    gz = c2d(num, den, ts, method)
+    gz = c2d(num, den, ts, method, input_delay=theta)
     if not all(abs(p) < 1 for p in gz.poles):
         raise WncsError("the plant model is not stable (a pole outside the unit circle); check plant.num/plant.den")
+    if gz.order > MAX_MODEL_ORDER:
+        raise WncsError(f"the sampled plant with its dead time has order {gz.order} (plant order {len(den) - 1} + "
+                        f"{gz.order - len(den) + 1} delay samples); the firmware's model runs at most order "
+                        f"{MAX_MODEL_ORDER}: shorten input_delay or raise sampling.ts")
 
     c = cfg["controller"]
     u_min, u_max = float(cfg["actuator"]["min"]), float(cfg["actuator"]["max"])
     kind = c["design"]
+    tau_rt = float(cfg["delay"]["tau"])
+    dm_req = c.get("min_delay_margin_s", "auto")
+    dm_req = AUTO_DELAY_MARGIN_FACTOR * tau_rt if dm_req == "auto" else float(dm_req)
     achieved = {}
+    notes = []
     if kind == "gains":
         kp, ki = float(c["kp"]), float(c["ki"])
+        achieved["rule"] = "given gains (controller.kp, controller.ki)"
     elif kind == "root-locus":
         rl = pi_mod.design_root_locus(gz, c["zeta"], c["wd_ws"], ts)
         kp, ki = float(rl.kp), float(rl.ki)
         achieved["dominant_pole"] = [float(rl.pole.real), float(rl.pole.imag)]
         achieved["zero"] = float(rl.zero)
+        achieved["rule"] = f"z-plane root locus (zeta {c['zeta']:g}, wd/ws {c['wd_ws']:g}, eq. 2.59-2.66)"
     else:
-        tn = pi_mod.design_tuner(gz, ts, phase_margin_deg=c["phase_margin_deg"], crossover_rad_s=c.get("crossover_rad_s"))
-        kp, ki = float(tn.kp), float(tn.ki)
+        tn = tune_pi(num, den, gz, ts, phase_margin_deg=c["phase_margin_deg"], crossover_rad_s=c.get("crossover_rad_s"),
+                     input_delay=theta, min_delay_margin_s=dm_req)
+        kp, ki = float(tn.gains.kp), float(tn.gains.ki)
+        notes += tn.notes
+        achieved.update({"rule": f"phase margin {c['phase_margin_deg']:g} deg, crossover: {tn.crossover_rule}",
+                         "phase_margin_target_deg": float(c["phase_margin_deg"]),
+                         "open_loop_pole_rad_s": float(tn.open_loop_pole_rad_s)})
     gains = pi_mod.PIGains(kp, ki, ts)
     m = pi_mod.loop_margins(gains.tf() * gz.as_control())
     achieved.update(
@@ -119,7 +248,8 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     r_step = 0.5 * (u_max + u_min) * gz.dc_gain
     ctrl = pi_mod.PIController(gains, u_min, u_max, anti_windup=c["anti_windup"],
                                integral_threshold=c.get("integral_threshold"), backcalc_gain=c["backcalc_gain"])
-    sm = simulate_loop(gz, ctrl, [r_step] * 150, 150).metrics()
+    n_sim = max(150, int(math.ceil(3.0 / ts)))
+    sm = simulate_loop(gz, ctrl, [r_step] * n_sim, n_sim).metrics()
     achieved.update(
         {
             "step_rps": r_step,
@@ -129,30 +259,34 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         }
     )
 
-    dcfg = cfg["delay"]
-    tau = float(dcfg["tau"])
-    model = dcfg["model"]
-    dnum, dden = delay_mod.discrete(model, tau, ts)
+    model = cfg["delay"]["model"]
+    dnum, dden = delay_mod.discrete(model, tau_rt, ts)
     plant_c = control.tf(num, den)
-    dm = stability.delay_margin(gains.tf() * gz.as_control())
+    dm_est = stability.delay_margin(gains.tf() * gz.as_control())
+    dm = stability.sampled_delay_margin(plant_c, stability.pi_discrete(kp, ki, ts), ts, dead_time=theta)
+    if dm <= tau_rt:
+        notes.append(f"the PI loop without a predictor goes unstable at {dm * 1000:.0f} ms of loop delay, "
+                     f"within the {tau_rt * 1000:g} ms round trip (delay.tau): only a Smith predictor keeps it stable")
     margin = {
         "phase_margin_deg": achieved["phase_margin_deg"],
         "crossover_rad_s": achieved["crossover_rad_s"],
-        "delay_margin_s": _finite_or_none(stability.discrete_critical_delay(
-            plant_c, stability.pi_discrete(kp, ki, ts), ts)),
-        "delay_margin_pm_estimate_s": _finite_or_none(dm.delay_s),
-        "note": "loop delay (round trip) at which the PI loop without a predictor becomes unstable "
-                "(exact sampled-data analysis, wncs.design.stability.discrete_critical_delay)",
+        "delay_margin_s": _finite_or_none(dm),
+        "delay_margin_pm_estimate_s": _finite_or_none(dm_est.delay_s),
+        "required_delay_margin_s": float(dm_req),
+        "plant_dead_time_s": theta,
+        "note": "loop delay (round trip, beyond the plant's own dead time) at which the PI loop without a "
+                "predictor becomes unstable (exact sampled-data loop, wncs.design.stability.sampled_delay_margin)",
     }
 
     slots = int(cfg["sensor"]["slots"])
     integral_threshold = c.get("integral_threshold", u_max)
+    y_full = float(gz.dc_gain) * u_max
     design = {
         "wncs_design": DESIGN_VERSION,
         "project": cfg["project"]["name"],
         "ts": ts,
         "units": {"input": cfg["plant"]["input_units"], "output": "rps", "time": "s"},
-        "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], **pinfo},
+        "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], "input_delay": theta, **pinfo},
         "plant_discrete": gz.to_dict(),
         "controller": {
             "design": kind,
@@ -166,12 +300,13 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
             "backcalc_gain": float(c["backcalc_gain"]),
             "achieved": achieved,
         },
-        "delay": {"model": model, "tau": tau, "num": [float(x) for x in dnum], "den": [float(x) for x in dden]},
+        "delay": {"model": model, "tau": tau_rt, "num": [float(x) for x in dnum], "den": [float(x) for x in dden]},
         "smith": {"mode": cfg["smith"]["mode"], "tau_fixed": float(cfg["smith"]["tau_fixed"])},
         "sensor": {"slots": slots, "rps_per_count": 1.0 / (slots * ts)},
         "link": {"baud": int(cfg["link"]["baud"]), "missed_frames_stop": int(cfg["link"]["missed_frames_stop"])},
-        "setpoint": {"profile": [[float(a), float(b)] for a, b in cfg["setpoint"]["profile"]]},
+        "setpoint": setpoint_plan(cfg, y_full, achieved.get("settling_time_s")),
         "margins": margin,
+        "notes": notes,
     }
     return validate_design(design, "design")
 
@@ -207,8 +342,22 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
         ("sensor.slots", "num"), ("sensor.rps_per_count", "num"), ("link.baud", "num"), ("link.missed_frames_stop", "num"),
     ]:
         _need(d, path, kind, where)
-    if not 0 < d["ts"] <= 1:
-        raise WncsError(f"{where}: ts must be in (0, 1] s (got {d['ts']})")
+    ms = d["ts"] * 1000.0
+    if abs(ms - round(ms)) > 1e-6 or not 1 <= round(ms) <= 255:
+        raise WncsError(f"{where}: ts = {d['ts']} s is not a whole number of milliseconds between 1 and 255 "
+                        "(what the boards' timer runs); set sampling.ts and run `wncs design` again")
+    for path in ("delay.tau", "smith.tau_fixed"):
+        sec, key = path.split(".")
+        if not 0 <= d[sec][key] <= 10:
+            raise WncsError(f"{where}: {path} = {d[sec][key]!r} must be a delay in seconds between 0 and 10")
+    theta = d["plant"].get("input_delay", 0.0)
+    if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not math.isfinite(theta) or theta < 0:
+        raise WncsError(f"{where}: plant.input_delay must be a number of seconds >= 0 (got {theta!r})")
+    if not 1 <= d["sensor"]["slots"] <= 10000 or d["sensor"]["rps_per_count"] <= 0:
+        raise WncsError(f"{where}: sensor.slots must be 1..10000 and sensor.rps_per_count > 0")
+    if len(d["plant_discrete"]["den"]) - 1 > MAX_MODEL_ORDER:
+        raise WncsError(f"{where}: plant_discrete has order {len(d['plant_discrete']['den']) - 1}; the firmware "
+                        f"runs at most order {MAX_MODEL_ORDER}")
     c = d["controller"]
     if c["u_max"] <= c["u_min"]:
         raise WncsError(f"{where}: controller.u_max must exceed controller.u_min")
@@ -223,42 +372,78 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
     if d["delay"]["model"] not in ("exact", "pade", "dfr", "marshall", "product", "laguerre", "paynter"):
         raise WncsError(f"{where}: delay.model {d['delay']['model']!r} is not a known delay model")
     prof = d.get("setpoint", {}).get("profile")
-    if not (isinstance(prof, list) and prof and all(isinstance(p, list) and len(p) == 2 for p in prof)):
+    if not (isinstance(prof, list) and prof and all(isinstance(p, list) and len(p) == 2 and _nums(p) for p in prof)):
         raise WncsError(f"{where}: setpoint.profile must be a list of [time_s, rps] pairs")
+    if any(p[1] < 0 for p in prof) or any(b[0] <= a[0] for a, b in zip(prof, prof[1:])) or prof[0][0] < 0:
+        raise WncsError(f"{where}: setpoint.profile needs increasing times >= 0 and speeds >= 0")
+    pot = d["setpoint"].get("pot_full_rps", THESIS_POT_FULL_RPS)
+    if isinstance(pot, bool) or not isinstance(pot, (int, float)) or not math.isfinite(pot) or pot <= 0:
+        raise WncsError(f"{where}: setpoint.pot_full_rps must be a speed > 0 rps (got {pot!r})")
     return d
 
 
-def load_design(path: str | Path | None) -> dict:
-    """Read and validate ``design.json``; ``None`` builds the thesis motor's design."""
-    if path is None:
-        from wncs.design.config import load_config
+def pot_full_rps(d: dict) -> float:
+    """The potentiometer's full scale (rps) of a design; designs written before it existed used the thesis's 200."""
+    return float(d.get("setpoint", {}).get("pot_full_rps", THESIS_POT_FULL_RPS))
 
-        return build_design(load_config())
+
+def thesis_design() -> dict:
+    """The thesis reproduction's design: the thesis motor with the thesis's gains (:func:`thesis_config`)."""
+    from wncs.design.config import thesis_config
+
+    return build_design(thesis_config())
+
+
+def load_design(path: str | Path | None) -> dict:
+    """Read and validate ``design.json``; ``None`` builds the thesis reproduction's design (:func:`thesis_design`)."""
+    if path is None:
+        return thesis_design()
     return validate_design(read_json(path, "design file"), str(path))
 
 
 def summary(d: dict) -> str:
-    """A short human summary of a design."""
+    """A short human summary of a design: always the achieved phase margin, crossover, rise time,
+    overshoot and delay margin (``n/a`` where a figure does not exist)."""
     c = d["controller"]
     a = c.get("achieved", {})
     pd = d["plant_discrete"]
+    m = d.get("margins") or {}
+    sp = d.get("setpoint", {})
 
-    def fmt(v, f="{:.4g}"):
-        return "n/a" if v is None else f.format(v)
+    def fmt(v, f="{:.4g}", k=1.0):
+        return "n/a" if v is None else f.format(v * k)
 
+    theta = d["plant"].get("input_delay", 0.0) or 0.0
     lines = [
         f"wncs design '{d['project']}'  Ts = {d['ts'] * 1000:g} ms",
-        f"  plant G(s)  = {d['plant']['num']} / {d['plant']['den']}   (PWM counts -> rps; from {d['plant'].get('source')})",
+        f"  plant G(s)  = {d['plant']['num']} / {d['plant']['den']}"
+        + (f" * exp(-{theta:g} s)" if theta else "")
+        + f"   (PWM counts -> rps; from {d['plant'].get('source')})",
+    ]
+    if d["plant"].get("note"):
+        lines.append(f"     {d['plant']['note']}")
+    lines += [
         f"  plant G(z)  = {[round(x, 6) for x in pd['num']]} / {[round(x, 6) for x in pd['den']]}  ({pd['method']}, coefficients of z^0, z^-1, ...)",
         f"  PI ({c['design']}): kp = {c['kp']:.4g} counts/rps, ki = {c['ki']:.4g} counts/(rps s)  (ki*Ts = {c['ki_ts']:.4g}),"
         f" output {c['u_min']:g}..{c['u_max']:g} counts, anti-windup {c['anti_windup']}",
-        f"     phase margin {fmt(a.get('phase_margin_deg'), '{:.1f}')} deg at {fmt(a.get('crossover_rad_s'), '{:.2f}')} rad/s,"
-        f" rise time {fmt(a.get('rise_time_s') and a['rise_time_s'] * 1000, '{:.0f}')} ms,"
-        f" overshoot {fmt(a.get('overshoot_percent'), '{:.1f}')} %",
+    ]
+    if a.get("rule"):
+        lines.append(f"     {a['rule']}")
+    lines += [
+        f"     achieved: phase margin {fmt(a.get('phase_margin_deg'), '{:.1f}')} deg at "
+        f"{fmt(a.get('crossover_rad_s'), '{:.3g}')} rad/s, gain margin {fmt(a.get('gain_margin'), '{:.3g}')},"
+        f" rise time {fmt(a.get('rise_time_s'), '{:.0f}', 1000)} ms, overshoot {fmt(a.get('overshoot_percent'), '{:.1f}')} %"
+        f" (step to {a.get('step_rps', 0):.4g} rps with the actuator limits)",
+        f"     delay margin {fmt(m.get('delay_margin_s'), '{:.0f}', 1000)} ms of loop delay (PI alone, exact sampled loop;"
+        f" round trip delay.tau = {d['delay']['tau'] * 1000:g} ms)",
         f"  delay model {d['delay']['model']} at tau = {d['delay']['tau'] * 1000:g} ms (round trip);"
         f" Smith predictor {d['smith']['mode']} (classical fixed delay {d['smith']['tau_fixed'] * 1000:g} ms)",
+        f"  encoder {d['sensor']['slots']} counts/rev: {d['sensor']['rps_per_count']:.4g} rps per count at Ts",
     ]
-    m = d.get("margins") or {}
-    if m.get("delay_margin_s") is not None:
-        lines.append(f"  PI loop without predictor goes unstable beyond {m['delay_margin_s'] * 1000:.0f} ms of loop delay")
+    if sp.get("profile"):
+        lines.append(f"  setpoints {', '.join(f'{r:g}' for _, r in sp['profile'])} rps"
+                     f" ({sp.get('profile_source', 'given')}); pot full scale {pot_full_rps(d):g} rps;"
+                     f" full duty gives {fmt(sp.get('reachable_rps'), '{:.4g}')} rps")
+    for note in d.get("notes", []):
+        lines.append(f"  warning: {note}")
     return "\n".join(lines)

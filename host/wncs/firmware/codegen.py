@@ -49,11 +49,13 @@ import numpy as np
 
 from wncs import __version__
 from wncs.assets import runtime_dir
+from wncs.design.pipeline import pot_full_rps
 from wncs.firmware.boards import Board, load_board
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
 
 __all__ = [
+    "check_design",
     "ROLES",
     "CONTROLLERS",
     "DELAY_MODELS",
@@ -82,8 +84,6 @@ MODEL_FULL_SCALE = 255
 DUTY_Q12_MAX = 4095
 #: Largest delay of the adaptive predictor's table (1 ms steps) and RTT clamp.
 TABLE_MAX_MS = 511
-#: Potentiometer full scale as a setpoint (the thesis's 0..200 rps range, 3.10).
-POT_FULL_RPS = 200.0
 
 FIRMWARE = runtime_dir()
 MANIFEST = ".wncs-manifest"
@@ -229,7 +229,8 @@ def fixed_design(design: dict, res: Resolved) -> dict:
     dc = sum(b) / sum(a)
     y_full = abs(dc) * c["u_max"]
     profile = design["setpoint"]["profile"]
-    r_max = max(max(abs(p[1]) for p in profile), POT_FULL_RPS)
+    pot_full = pot_full_rps(design)   # the design's (the thesis's 0..200 rps range, 3.10, for its motor)
+    r_max = max(max(abs(p[1]) for p in profile), pot_full)
     # signals hold speeds (and their differences, x2) and board duties (the model input)
     sig_q = choose_q(max(2 * y_full, 2 * r_max, pwm_max + 1), word)
     rps_per_count = float(design["sensor"]["rps_per_count"])
@@ -257,7 +258,8 @@ def fixed_design(design: dict, res: Resolved) -> dict:
 
     # setpoint profile (ms, signal)
     ctx["profile"] = [(int(round(t * 1000)), int(sig_q.to_int(r)), r) for t, r in profile]
-    ctx["pot_full"] = int(sig_q.to_int(POT_FULL_RPS))
+    ctx["pot_full"] = int(sig_q.to_int(pot_full))
+    ctx["pot_full_rps"] = pot_full
 
     if res.controller is None:
         ctx["report_text"] = "\n".join(report) + "\n"
@@ -315,6 +317,32 @@ def fixed_design(design: dict, res: Resolved) -> dict:
     return ctx
 
 
+def check_design(design: dict, boards=("due", "uno")) -> None:
+    """Choose the fixed-point formats of every loop variant on the shipped boards, or raise.
+
+    ``wncs design`` calls this before it writes ``design.json``, so a design that
+    ``gen-firmware`` would refuse (a sampling time the timer cannot run, a gain or
+    model that does not fit the words) is refused at design time, with the same
+    one-line error. Boards whose UART cannot run the design's link baud are
+    skipped (that is a choice of board, not a fault of the design).
+    """
+    variants = [("plant", None, None), ("wired", None, None), ("controller", "pi", None),
+                ("controller", "smith", "exact"), ("controller", "adaptive-smith", "dfr"),
+                ("controller", "adaptive-smith", "pade"), ("controller", "adaptive-smith", "exact")]
+    checked = 0
+    for name in boards:
+        board = load_board(name)
+        if int(design["link"]["baud"]) > int(board["board"]["max_link_baud"]):
+            continue
+        for role, ctl, dm in variants:
+            fixed_design(design, resolve_options(design, GenOptions(board=name, role=role, controller=ctl,
+                                                                     delay_model=dm)))
+        checked += 1
+    if not checked:
+        raise WncsError(f"link baud {design['link']['baud']} is too fast for every shipped board's UART; "
+                        "set [link] baud lower in wncs.toml")
+
+
 # --------------------------------------------------------------------------- rendering
 def _env():
     from wncs.firmware.templating import environment
@@ -338,7 +366,7 @@ def _design_digest(design: dict) -> str:
     return hashlib.sha256(json.dumps(_canonical(design), sort_keys=True).encode()).hexdigest()[:12]
 
 
-def _wiring(board: Board, role: str, baud: int) -> tuple[list, list]:
+def _wiring(board: Board, role: str, baud: int, pot_full: float) -> tuple[list, list]:
     p = board["pins"]
     link = board["link"]
     rows, notes = [], []
@@ -373,7 +401,7 @@ def _wiring(board: Board, role: str, baud: int) -> tuple[list, list]:
         rows.append(("log TX (SoftwareSerial)", board["log"]["soft_tx_pin"], "RX of a USB-serial adapter (3.3/5 V TTL), for `wncs monitor`"))
     if role in ("controller", "wired"):
         vref = "5 V" if five_volt else "3.3 V (not 5 V)"
-        rows.append(("setpoint pot", p["pot"], f"wiper, pot between {vref} and GND (-> 0..{POT_FULL_RPS:g} rps) with --setpoint pot"))
+        rows.append(("setpoint pot", p["pot"], f"wiper, pot between {vref} and GND (-> 0..{pot_full:g} rps) with --setpoint pot"))
     if motor:
         rows.append(("motor supply", "-", "L293D VCC2 (pin 8) from the motor supply; L293D VCC1 (pin 16) from 5 V"))
     if rows:
@@ -450,7 +478,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
     for src in sorted(FIRMWARE.glob("wncs_*.[ch]")):
         files[f"lib/wncs/{src.name}"] = src.read_text(encoding="utf-8")
     files["lib/wncs/wncs_protocol.h"] = protocol.render_c()
-    wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]))
+    wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]), pot_full_rps(design))
     if res.role == "hc05-at":
         log_baud = 38400  # the passthrough's USB side (hc05_at.cpp.j2)
     else:
