@@ -28,7 +28,7 @@ def test_override_keeps_other_defaults(tmp_path):
         ("[controller]\nkpp = 1\n", "unknown key controller.kpp"),
         ("[controller]\nkp = \"abc\"\n", "controller.kp must be a number"),
         ("[controller]\nkp = -1\n", "controller.kp must be a number >= 0"),
-        ("[sampling]\nts = 0\n", "sampling.ts must be a number > 0"),
+        ("[sampling]\nts = 0\n", "sampling.ts must be a whole number of milliseconds"),
         ("[delay]\nmodel = \"taylor\"\n", "delay.model must be one of"),
         ("[plant]\nden = [0, 1]\n", "plant.den must be a list whose first"),
         ("[actuator]\nmax = -5\n", "actuator.max must be greater than actuator.min"),

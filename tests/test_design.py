@@ -90,11 +90,29 @@ def test_validate_design_names_the_key(thesis):
 
 
 def test_cli_design_writes_json_and_summary(run_cli, tmp_path):
-    res = run_cli("design", "-o", "d.json")
+    res = run_cli("design", "--gains", "thesis", "-o", "d.json")
     assert res.rc == 0, res.stderr
-    assert "PI (gains): kp = 1.69" in res.stdout and "unstable beyond 196 ms" in res.stdout
+    assert "PI (gains): kp = 1.69" in res.stdout and "delay margin 196 ms" in res.stdout
     d = json.loads((tmp_path / "d.json").read_text())
     assert d["wncs_design"] == 1 and d["ts"] == 0.02
+
+
+def test_cli_design_tunes_by_default(run_cli, tmp_path):
+    """Without --gains the thesis motor is tuned (60 deg at 2/tau = 7.77 rad/s), not given the thesis gains."""
+    res = run_cli("design", "-o", "d.json")
+    assert res.rc == 0, res.stderr
+    d = json.loads((tmp_path / "d.json").read_text())
+    assert d["controller"]["design"] == "tuner"
+    a = d["controller"]["achieved"]
+    assert a["phase_margin_deg"] == pytest.approx(60.0, abs=0.01)   # the closed form is exact at one crossover
+    assert a["crossover_rad_s"] == pytest.approx(2 * 3.888, rel=2e-3)  # 2/tau, tau = 1/3.888 s
+    for word in ("phase margin 60.0 deg", "rise time", "overshoot", "delay margin 135 ms"):
+        assert word in res.stdout
+    res = run_cli("design", "--phase-margin", "70", "-o", "d.json")
+    assert json.loads((tmp_path / "d.json").read_text())["controller"]["achieved"]["phase_margin_deg"] == \
+        pytest.approx(70.0, abs=0.01)
+    assert_one_line_error(run_cli("design", "--gains", "thesis", "--crossover", "5", "-o", "e.json"),
+                          "--phase-margin and --crossover are tuner targets")
 
 
 @pytest.mark.parametrize(

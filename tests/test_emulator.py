@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from wncs.design.config import load_config
-from wncs.design.pipeline import build_design
+from wncs.design.pipeline import build_design, thesis_design
 from wncs.sim.emulator import FastMotor, Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
 from wncs.errors import WncsError
 from wncs.sim.plant import Motor
@@ -23,7 +23,7 @@ RPS_PER_COUNT = 2.5  # encoder resolution at 20 slots, 20 ms (docs/formats.md)
 
 @pytest.fixture(scope="module")
 def design():
-    return build_design(load_config())
+    return thesis_design()
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 
 from wncs.design import delay as delay_mod
 from wncs.design.config import load_config
-from wncs.design.pipeline import build_design
+from wncs.design.pipeline import build_design, thesis_design
 from wncs.design.discretize import c2d
 from wncs.errors import WncsError
 from wncs.design.pi import PIController, PIGains
@@ -22,7 +22,7 @@ G = c2d(THESIS_NUM, THESIS_DEN, TS, "zoh")  # thesis eq. 2.26 discretised (ZOH):
 
 @pytest.fixture(scope="module")
 def design():
-    return build_design(load_config())
+    return thesis_design()
 
 
 def _filter_step(b, a, xs, ys, x):
@@ -124,7 +124,7 @@ def test_bad_inputs():
     with pytest.raises(WncsError, match=">= 0"):
         SmithPredictor(G, "dfr", -0.1)
     with pytest.raises(WncsError, match="unknown controller"):
-        ReferenceController(build_design(load_config()), "lqr")
+        ReferenceController(thesis_design(), "lqr")
 
 
 def test_reference_setpoint_profile_repeats(design):

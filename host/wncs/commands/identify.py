@@ -29,6 +29,8 @@ def add_arguments(p):
     p.add_argument("--time-col", metavar="C", help="name of the time column")
     p.add_argument("--input-col", metavar="C", help="name of the input (PWM) column")
     p.add_argument("--output-col", metavar="C", help="name of the output (speed) column")
+    p.add_argument("--output-units", choices=("rps", "rpm", "rad/s"), dest="output_units",
+                   help="unit of the output (speed) column (default: from the column name, rps if it names none)")
     p.add_argument("--input-delay", action="store_true", help="also estimate an input (transport) delay")
     p.add_argument("--sensor", choices=("average", "sample"), default="average",
                    help="output is the speed averaged over each period (encoder counts, default) "
@@ -83,7 +85,7 @@ def _describe(model):
         s += f"\n    K = {model.gain:.5g} {out}/count, poles {poles} rad/s"
     if model.input_delay:
         s += f", input delay {model.input_delay * 1000:.3g} ms"
-    if out == "rpm":
+    if out != "rps":
         r = model.in_units("rps")
         s += f"\n    in rps: {r}"
         if r.order == 1:
@@ -105,7 +107,8 @@ def run(args) -> int:
     if out_path.exists() and not out_path.is_file():
         # an atomic write renames over the target: never replace a device or a pipe
         raise WncsError(f"-o {out_path} is not a regular file; give a file name such as plant.json")
-    cols = dict(time_col=args.time_col, input_col=args.input_col, output_col=args.output_col)
+    cols = dict(time_col=args.time_col, input_col=args.input_col, output_col=args.output_col,
+                output_units=args.output_units)
     data = ident.load_csv(args.data, **cols)
     val = ident.load_csv(args.validate, **cols) if args.validate else None
     if val is not None and val.units["input"] != data.units["input"]:
@@ -114,6 +117,7 @@ def run(args) -> int:
     print(f"{data.source}: {len(data)} samples every {data.ts * 1000:.4g} ms; time stamps in "
           f"{data.time_unit_detected} ({data.time_unit_reason}); columns {data.names['time']}, "
           f"{data.names['input']} ({data.units['input']}), {data.names['output']} ({data.units['output']})")
+    print(f"  speed unit {data.units['output']}: {data.output_unit_reason}")
     if val is not None:
         print(f"{val.source}: {len(val)} samples every {val.ts * 1000:.4g} ms; time stamps in "
               f"{val.time_unit_detected} ({val.time_unit_reason})")

@@ -8,13 +8,18 @@ Loops (``--loop``):
   the ZOH plant; the delay margin is also found exactly from the closed-loop
   poles of the fractional-delay ZOH model.
 
-The plant comes from ``--plant plant.json`` (keys ``num``, ``den``), else from
+The plant comes from ``--plant plant.json`` (keys ``num``, ``den``, its
+``units.output`` converted to rps as ``wncs design`` does), else from
 ``--design design.json`` (``plant.num``/``plant.den``), else from the project
-config. Gains and ``Ts`` come from the design file if given, else the config.
+config (``[plant] file`` or ``num``/``den`` in ``output_units``). Gains and
+``Ts`` come from the design file if given, else the config. The plant's dead
+time (``input_delay``) is part of every loop: the delays in the table and the
+delay margin are the *added* loop delay, beyond it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -80,13 +85,22 @@ def _poly(obj, key, where):
     return [float(x) for x in v]
 
 
-def _plant_from(obj, where):
+def _plant_from(obj, where, converted=False):
+    """``(num, den, input_delay)`` in rps; ``converted``: already in rps (a design's plant)."""
+    from wncs.design.pipeline import _plant_from_json
+
     if not isinstance(obj, dict):
         raise WncsError(f"{where} must be a JSON object with keys num and den")
     num, den = _poly(obj, "num", where), _poly(obj, "den", where)
     if len(num) > len(den):
         raise WncsError(f"{where}: num has more coefficients than den; the plant must be proper")
-    return num, den
+    if converted:
+        theta = obj.get("input_delay", 0.0)
+        if not _number(theta) or theta < 0:
+            raise WncsError(f"{where}: input_delay must be a number of seconds >= 0 (got {theta!r})")
+        return num, den, float(theta)
+    num, den, theta, _ = _plant_from_json(obj, where)
+    return num, den, theta
 
 
 def _design_value(design, section, key, path, positive=False):
@@ -118,7 +132,7 @@ def _sources(args):
     elif design is not None:
         if "plant" not in design:
             raise WncsError(f"design file {args.design}: missing object plant; re-run wncs design")
-        plant = _plant_from(design["plant"], f"design file {args.design}: plant")
+        plant = _plant_from(design["plant"], f"design file {args.design}: plant", converted=True)
         src.append(f"plant from {args.design}")
     if need_gains and design is not None:
         kp = _design_value(design, "controller", "kp", args.design)
@@ -128,8 +142,11 @@ def _sources(args):
     if plant is None or (need_gains and kp is None):
         cfg = load_config(args.config)
         if plant is None:
-            plant = (list(cfg["plant"]["num"]), list(cfg["plant"]["den"]))
-            src.append(f"plant from {cfg['_source']}")
+            from wncs.design.pipeline import resolve_plant
+
+            num, den, theta, info = resolve_plant(cfg)
+            plant = (num, den, theta)
+            src.append(f"plant from {info['source']}")
         if need_gains and kp is None:
             kp, ki = float(cfg["controller"]["kp"]), float(cfg["controller"]["ki"])
             ts = float(cfg["sampling"]["ts"])
@@ -150,11 +167,12 @@ def run(args) -> int:
         0 on success (bad input raises :class:`~wncs.errors.WncsError`, exit 2).
     """
     delays = parse_delays(args.delays) if args.delays is not None else list(TABLE_5_1_DELAYS)
-    (num, den), kp, ki, ts, source = _sources(args)
+    (num, den, theta), kp, ki, ts, source = _sources(args)
 
     import control  # imported late: slow, and not needed to reject bad input
 
     from wncs.design import stability as st
+    from wncs.design.discretize import c2d
 
     plant = control.tf(num, den)
     if args.loop == "plant":
@@ -162,14 +180,22 @@ def run(args) -> int:
     elif args.loop == "pi":
         loop, label = st.pi_continuous(kp, ki) * plant, "C(s)G(s), C = kp + ki/s"
     else:
-        loop = st.pi_discrete(kp, ki, ts) * control.sample_system(plant, ts, method="zoh")
+        loop = st.pi_discrete(kp, ki, ts) * c2d(num, den, ts, "zoh", input_delay=theta).as_control()
         label = f"C(z)G_zoh(z), C = kp + ki Ts/(1 - z^-1), Ts = {ts:g} s"
-    pms = st.phase_margin_vs_delay(loop, delays)
+    if theta and args.loop != "pi-discrete":
+        label += f", with the plant's dead time {theta * 1000:g} ms"
+    elif theta:
+        label += f", G_zoh with the plant's dead time {theta * 1000:g} ms"
+    # a continuous loop's dead time is a delay like the added one: shift by it
+    shift = theta if args.loop != "pi-discrete" else 0.0
+    pms = st.phase_margin_vs_delay(loop, [d + shift for d in delays])
     dm = st.delay_margin(loop)
+    if shift:
+        dm = dataclasses.replace(dm, delay_s=max(dm.delay_s - shift, 0.0))
     rows = [{"delay": d, "phase_margin_deg": _finite_or_none(pm)} for d, pm in zip(delays, pms)]
     exact = None
     if args.loop == "pi-discrete":
-        exact = st.discrete_critical_delay(plant, st.pi_discrete(kp, ki, ts), ts)
+        exact = st.sampled_delay_margin(plant, st.pi_discrete(kp, ki, ts), ts, dead_time=theta)
     plots = None
     if args.plot:
         plots = st.plot_nyquist(loop, delays, Path(args.plot), name="L")

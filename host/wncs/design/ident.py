@@ -91,6 +91,8 @@ class Data:
         File name (or a description for in-memory data).
     time_unit_reason : str
         How the time unit was decided (column-name suffix or median step).
+    output_unit_reason : str
+        How the speed unit was decided (``--output-units``, the column name, or assumed).
     """
 
     t: np.ndarray
@@ -102,6 +104,7 @@ class Data:
     time_unit_detected: str = "s"
     source: str = "<array>"
     time_unit_reason: str = "given in s"
+    output_unit_reason: str = "given"
 
     def __len__(self):
         return int(self.y.size)
@@ -160,7 +163,7 @@ def _pick(header, lower, explicit, candidates, contains, what, flag, where):
                     f"(name it with {flag})")
 
 
-def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
+def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=None) -> Data:
     """Read an experiment from a CSV file (header row; ``#`` lines are comments).
 
     Columns are found by name (case-insensitive): time ``time_ms, t_ms,
@@ -173,7 +176,9 @@ def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
     The time unit comes from the time column's suffix (``_ms`` / ``_s``);
     without one it is detected: a median step > 1 means milliseconds. The
     decision is recorded in ``time_unit_detected`` and ``time_unit_reason``.
-    The output unit is rpm if the column name says rpm, else rps.
+    The output unit is ``output_units`` (``rps``, ``rpm`` or ``rad/s``) when
+    given; only without it is it taken from the column name (rpm if the name
+    says rpm, else rps), and ``output_unit_reason`` says which.
 
     Raises
     ------
@@ -255,15 +260,23 @@ def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
     ts = float(np.median(np.diff(t_raw))) / k
     yname = lower[yi]
     out_unit, scale = "rps", 1.0
-    for key, (un, sc) in _OUTPUT_SCALE.items():  # crps before rps
-        if key in yname:
-            out_unit, scale = un, sc
-            break
+    out_reason = f"assumed: the column name {header[yi]!r} names no unit; give --output-units if it is not rps"
+    if output_units is not None:
+        from wncs.design.units import per_rps
+
+        per_rps(output_units, "--output-units")
+        out_unit, out_reason = output_units, "given (--output-units)"
+    else:
+        for key, (un, sc) in _OUTPUT_SCALE.items():  # crps before rps
+            if key in yname:
+                out_unit, scale = un, sc
+                out_reason = f"from the column name {header[yi]!r}; give --output-units to override"
+                break
     uname = lower[ui]
     in_unit = "volts" if ("volt" in uname or uname == "v") else "pwm"
     return Data(t, vals[:, 1].copy(), vals[:, 2] * scale, ts,
                 {"time": header[ti], "input": header[ui], "output": header[yi]},
-                {"input": in_unit, "output": out_unit, "time": "s"}, unit, path.name, reason)
+                {"input": in_unit, "output": out_unit, "time": "s"}, unit, path.name, reason, out_reason)
 
 
 # ---------------------------------------------------------------------------
@@ -628,13 +641,15 @@ class TfModel:
         return np.roots(self.den)
 
     def in_units(self, output):
-        """The same model with the output in ``"rps"`` or ``"rpm"`` (x60 per rps)."""
+        """The same model with the output in ``"rps"``, ``"rpm"`` (x60 per rps) or ``"rad/s"`` (x 2 pi)."""
+        from wncs.design.units import SPEED_UNITS
+
         cur = self.units.get("output", "rps")
         if output == cur:
             return self
-        factors = {"rps": 1.0, "rpm": 60.0}
+        factors = SPEED_UNITS
         if output not in factors or cur not in factors:
-            raise WncsError(f"cannot convert a model in {cur} to {output}; use rps or rpm")
+            raise WncsError(f"cannot convert a model in {cur} to {output}; use {', '.join(SPEED_UNITS)}")
         k = factors[output] / factors[cur]
         # the state is driven by the input alone (y = c^T x), so x0 is unchanged
         return replace(self, num=self.num * k, units={**self.units, "output": output})

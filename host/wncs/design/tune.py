@@ -12,7 +12,10 @@ crossover ``w_c``:
    to the 7.48 rad/s of the thesis's own tuned gains.
 2. ``w_c`` is kept below the upper end of the interval in which the closed
    form gives positive gains (:func:`wncs.design.pi.tuner_crossover_range`),
-   which falls with the plant's phase lag (second order, dead time).
+   which falls with the plant's phase lag (second order, dead time). If that
+   end is below the open-loop pole, the phase margin is lowered in 1 deg steps
+   down to :data:`MIN_PHASE_MARGIN_DEG` (a PI adds no phase lead, so margin is
+   the only thing to trade for speed), and the design says so.
 3. The loop must stay stable with the link's round trip: if the exact sampled
    delay margin (:func:`wncs.design.stability.sampled_delay_margin`) is below
    ``min_delay_margin_s`` (default 1.25 x ``delay.tau``, the p2p round trip),
@@ -38,10 +41,12 @@ from wncs.design.pi import PIGains, TunerDesign, design_tuner, tuner_crossover_r
 from wncs.design.stability import sampled_delay_margin
 from wncs.errors import WncsError
 
-__all__ = ["TunedPI", "slowest_time_constant", "tune_pi", "DEFAULT_BANDWIDTH_RATIO"]
+__all__ = ["TunedPI", "slowest_time_constant", "tune_pi", "DEFAULT_BANDWIDTH_RATIO", "MIN_PHASE_MARGIN_DEG"]
 
 #: ``w_c = DEFAULT_BANDWIDTH_RATIO / tau_slow`` before the limits of rules 2 and 3.
 DEFAULT_BANDWIDTH_RATIO = 2.0
+#: Rule 2 may lower the phase margin to this (1 deg steps) to keep ``w_c >= 1 / tau_slow``.
+MIN_PHASE_MARGIN_DEG = 50.0
 
 
 @dataclass(frozen=True)
@@ -120,9 +125,17 @@ def tune_pi(num, den, gz: DiscreteTF, ts: float, phase_margin_deg: float = 60.0,
             notes.append(f"delay margin {m * 1000:.0f} ms is below the {min_delay_margin_s * 1000:.0f} ms asked; "
                          "lower controller.crossover_rad_s")
         return TunedPI(td, "given", m, w_pole, notes)
-    w_lo, w_hi = tuner_crossover_range(gz, ts, phase_margin_deg)
-    # stay a little inside the feasible interval: at its ends one gain is 0
-    lo, hi = w_lo + 0.02 * (w_hi - w_lo), w_hi - 0.02 * (w_hi - w_lo)
+    pm_asked = phase_margin_deg
+    while True:
+        w_lo, w_hi = tuner_crossover_range(gz, ts, phase_margin_deg)
+        # stay a little inside the feasible interval: at its ends one gain is 0
+        lo, hi = w_lo + 0.02 * (w_hi - w_lo), w_hi - 0.02 * (w_hi - w_lo)
+        if hi >= w_pole or phase_margin_deg - 1.0 < min(MIN_PHASE_MARGIN_DEG, pm_asked):
+            break
+        phase_margin_deg -= 1.0  # a PI adds no phase lead: trade margin for the speed of the open-loop pole
+    if phase_margin_deg != pm_asked:
+        notes.append(f"phase margin lowered from {pm_asked:g} to {phase_margin_deg:g} deg so that the crossover is "
+                     f"no slower than the open-loop pole {w_pole:.3g} rad/s (the plant's phase lag)")
     w = min(max(DEFAULT_BANDWIDTH_RATIO * w_pole, lo), hi)
     rule = f"{DEFAULT_BANDWIDTH_RATIO:g}/tau_slow" if w == DEFAULT_BANDWIDTH_RATIO * w_pole else "positive-gain limit"
     td = design_tuner(gz, ts, phase_margin_deg, w)
