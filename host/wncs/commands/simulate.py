@@ -6,7 +6,9 @@ experiments (:mod:`wncs.sim.scenarios`, ``--list`` lists them) and sets the
 defaults; every explicit flag overrides it. Without ``--scenario`` the loop
 is the design's own: its Smith mode (``smith.mode``: none -> pi, classical ->
 smith, adaptive -> adaptive-smith) and delay model, on the relay network,
-over the thesis-like step profile (:data:`wncs.sim.scenarios.THESIS_PROFILE`).
+over the design's own setpoint profile (``setpoint.profile`` of design.json,
+what its sketches play). A scenario's thesis-scale profile is scaled to the
+design's pot full scale (:func:`wncs.sim.scenarios.for_design`).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def register(subparsers) -> None:
                    help="the predictor's delay model (default: the design's delay.model)")
     p.add_argument("--delay", type=float, metavar="S",
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
-    p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20)")
+    p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20, or the design's whole profile if longer)")
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
     p.add_argument("--board", choices=("due", "uno"), help="board of both nodes (default: due)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
@@ -94,16 +96,19 @@ def resolve(args, design: dict) -> dict:
     if sc is not None:
         base = sc.fields()
         base["scenario"] = sc.name
+        base["setpoint"] = scenarios.for_design(base["setpoint"], design)
     else:
         model = design["delay"]["model"]
+        prof = design["setpoint"]["profile"]
+        span = prof[-1][0] + (prof[-1][0] - prof[-2][0] if len(prof) > 1 else scenarios.PROFILE_PERIOD_S)
         base = {
             "scenario": None,
             "controller": _SMITH_MODE.get(design["smith"]["mode"], "adaptive-smith"),
             "delay_model": model if model in _DELAY_MODELS else "dfr",
             "delay": None,
             "network": "relay",
-            "duration": scenarios.DEFAULT_DURATION_S,
-            "setpoint": [list(p) for p in scenarios.THESIS_PROFILE],
+            "duration": max(scenarios.DEFAULT_DURATION_S, span),
+            "setpoint": [[float(t), float(r)] for t, r in design["setpoint"]["profile"]],
             "seed": 0,
         }
     for key in ("network", "controller", "delay_model", "delay", "duration", "seed"):

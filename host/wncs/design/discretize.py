@@ -31,6 +31,7 @@ Thesis disagreements established here (see ``tests/test_discretize.py``):
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -264,7 +265,10 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zo
         return DiscreteTF((0.0,) * d + out.num, out.den + (0.0,) * d, ts, method)
     from wncs.design.stability import zoh_delay_equivalent
 
-    tf = control.ss2tf(zoh_delay_equivalent(sysc, ts, float(theta)))
+    with warnings.catch_warnings():
+        # the buffered-input states give exact zero coefficients that come out as round-off; cleaned below
+        warnings.filterwarnings("ignore", message="Badly conditioned filter coefficients")
+        tf = control.ss2tf(zoh_delay_equivalent(sysc, ts, float(theta)))
     num = np.atleast_1d(np.asarray(tf.num[0][0], dtype=float))
     dent = np.atleast_1d(np.asarray(tf.den[0][0], dtype=float))
     scale = max(np.max(np.abs(num)), 1e-300)

@@ -281,6 +281,12 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     slots = int(cfg["sensor"]["slots"])
     integral_threshold = c.get("integral_threshold", u_max)
     y_full = float(gz.dc_gain) * u_max
+    setpoint = setpoint_plan(cfg, y_full, achieved.get("settling_time_s"))
+    rps_per_count = 1.0 / (slots * ts)
+    lowest = min((r for _, r in setpoint["profile"] if r > 0), default=None)
+    if lowest is not None and rps_per_count > 0.1 * lowest:
+        notes.append(f"the encoder resolves {rps_per_count:.3g} rps per count at Ts, coarse for setpoints down to "
+                     f"{lowest:.3g} rps: set [sensor] slots to the encoder's counts per revolution (now {slots})")
     design = {
         "wncs_design": DESIGN_VERSION,
         "project": cfg["project"]["name"],
@@ -302,9 +308,9 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         },
         "delay": {"model": model, "tau": tau_rt, "num": [float(x) for x in dnum], "den": [float(x) for x in dden]},
         "smith": {"mode": cfg["smith"]["mode"], "tau_fixed": float(cfg["smith"]["tau_fixed"])},
-        "sensor": {"slots": slots, "rps_per_count": 1.0 / (slots * ts)},
+        "sensor": {"slots": slots, "rps_per_count": rps_per_count},
         "link": {"baud": int(cfg["link"]["baud"]), "missed_frames_stop": int(cfg["link"]["missed_frames_stop"])},
-        "setpoint": setpoint_plan(cfg, y_full, achieved.get("settling_time_s")),
+        "setpoint": setpoint,
         "margins": margin,
         "notes": notes,
     }

@@ -49,6 +49,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from wncs.design.config import THESIS_POT_FULL_RPS
 from wncs.errors import WncsError
 
 __all__ = [
@@ -61,6 +62,7 @@ __all__ = [
     "ScenarioMetrics",
     "step_profile",
     "setpoint_at",
+    "for_design",
     "list_scenarios",
     "get",
     "sim_config",
@@ -116,6 +118,20 @@ def step_profile(levels=PROFILE_LEVELS, period: float = PROFILE_PERIOD_S, start:
 
 #: The default profile: 0 -> 100 -> 150 -> 60 -> 120 rps, a step every 5 s.
 THESIS_PROFILE = step_profile()
+
+
+def for_design(profile, design: dict) -> list[list[float]]:
+    """A thesis-scale profile (levels within the thesis's 0..200 rps pot) scaled to a design's pot full scale.
+
+    The scenarios' levels are the thesis's (100, 150, 60, 120 rps of a 200 rps
+    pot); for another motor they are the same fractions of *its* pot full scale
+    (``setpoint.pot_full_rps`` of ``design.json``, from its reachable range). For
+    the thesis design the factor is exactly 1 and the profile is unchanged.
+    """
+    from wncs.design.pipeline import pot_full_rps
+
+    k = pot_full_rps(design) / THESIS_POT_FULL_RPS
+    return [[float(t), float(r) * k] for t, r in profile]
 
 
 def setpoint_at(profile, t) -> np.ndarray:
@@ -249,6 +265,7 @@ def sim_config(scenario: Scenario | str, design: dict, board: str = "due", **ove
     bad = set(overrides) - set(kw) - {"reference"}
     if bad:
         raise WncsError(f"unknown scenario override(s) {', '.join(sorted(bad))}")
+    kw["setpoint"] = for_design(kw["setpoint"], design)
     kw.update(overrides)
     return SimConfig(design=design, board=board, **kw)
 

@@ -417,12 +417,14 @@ def _run_scenario(sc, design, board, quick):
     from wncs.sim import scenarios
     from wncs.sim.emulator import simulate
 
-    over = {}
     profile = sc.setpoint
+    over = {}
     if quick:
         period = QUICK_PERIOD_S
         profile = scenarios.step_profile(period=period)
-        over = {"duration": period * len(profile), "setpoint": profile}
+        over = {"duration": period * len(profile)}
+    profile = scenarios.for_design(profile, design)   # the design's reachable range (x1 for the thesis motor)
+    over["setpoint"] = profile
     cfg = scenarios.sim_config(sc, design, board, **over)
     res = simulate(cfg)
     m = scenarios.evaluate(res, design, profile)
