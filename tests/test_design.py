@@ -133,3 +133,140 @@ def test_cli_design_bad_plant_file(run_cli, tmp_path):
     assert_one_line_error(run_cli("design", "-o", "d.json", "--plant", "p.json"), "'num' must be a non-empty list")
     (tmp_path / "p.json").write_text("[1, 2]")
     assert_one_line_error(run_cli("design", "-o", "d.json", "--plant", "p.json"), "is not a JSON object")
+
+
+# --------------------------------------------------------------------------- validation at design time
+
+def _plant(num, den, **kw):
+    return {"num": num, "den": den, "units": {"input": "pwm", "output": "rps"}, **kw}
+
+
+@pytest.mark.parametrize("plant, needle", [
+    (_plant([-1.0], [1.0, 2.0]), "non-positive DC gain"),
+    (_plant([1.0], [1.0, -2.0]), "is not stable"),
+    (_plant([1.0], [1.0, 0.0]), "is not stable"),                       # an integrator: not open-loop stable
+    (_plant([1.0, 0.0, 0.0], [1.0, 2.0]), "non-causal"),
+    (_plant([1.0], [1.0, 2.0], input_delay=-1), "input_delay must be a number of seconds >= 0"),
+    (_plant([1.0], [0.1, 1.1, 1.0], input_delay=0.05), "the firmware's model runs at most order 4"),
+    ({"num": [1.0], "den": [1.0, 2.0], "units": {"input": "pwm", "output": "furlongs"}}, "unknown speed unit"),
+])
+def test_bad_plants_are_refused_in_one_line(run_cli, tmp_path, plant, needle):
+    (tmp_path / "p.json").write_text(json.dumps(plant))
+    assert_one_line_error(run_cli("design", "--plant", "p.json", "-o", "d.json"), needle)
+    assert not (tmp_path / "d.json").exists()
+
+
+@pytest.mark.parametrize("toml, needle", [
+    ("[sampling]\nts = 0.0125\n", "sampling.ts must be a whole number of milliseconds"),
+    ("[sampling]\nts = 0.3\n", "sampling.ts must be a whole number of milliseconds"),
+    ("[delay]\ntau = -1\n", "delay.tau must be a number >= 0"),
+    ("[smith]\ntau_fixed = -0.06\n", "smith.tau_fixed must be a number >= 0"),
+    ("[plant]\ninput_delay = -0.01\n", "plant.input_delay must be a number >= 0"),
+    ("[setpoint]\nprofile = [[0, 500]]\n", "reaches 500 rps but the motor's steady speed at full duty is 272.8"),
+    ("[setpoint]\npot_full_rps = 300\n", "above the speed at full duty"),
+])
+def test_bad_configs_are_refused_in_one_line(run_cli, tmp_path, toml, needle):
+    (tmp_path / "wncs.toml").write_text(toml)
+    assert_one_line_error(run_cli("design", "--config", "wncs.toml", "-o", "d.json"), needle)
+    assert not (tmp_path / "d.json").exists()
+
+
+def test_invalid_utf8_config_is_one_line(run_cli, tmp_path):
+    (tmp_path / "wncs.toml").write_bytes(b"[plant]\nnum = [1.0]\n# \xff\xfe\x00 binary\n")
+    assert_one_line_error(run_cli("design", "--config", "wncs.toml", "-o", "d.json"), "is not UTF-8 text")
+
+
+def test_a_hand_edited_negative_delay_is_refused_by_gen_firmware(run_cli, run_gen_firmware, tmp_path, thesis):
+    bad = json.loads(json.dumps(thesis))
+    bad["delay"]["tau"] = -1.0
+    (tmp_path / "d.json").write_text(json.dumps(bad))
+    res = run_gen_firmware("--design", "d.json", "--board", "uno", "--role", "controller", "-o", "proj")
+    assert_one_line_error(res, "delay.tau = -1.0 must be a delay in seconds")
+    assert not (tmp_path / "proj").exists()
+
+
+# --------------------------------------------------------------------------- units and the plant's source
+
+def test_plant_in_rad_per_s_is_converted(tmp_path):
+    plant = {"num": [2 * np.pi * 4.159], "den": [1.0, 3.888], "units": {"input": "pwm", "output": "rad/s"}}
+    d = build_design(load_config(), plant, "p.json")
+    assert d["plant"]["num"] == pytest.approx([4.159], rel=1e-12)
+    assert "rad/s" in d["plant"]["note"]
+
+
+def test_config_output_units_rpm_is_converted(tmp_path):
+    p = tmp_path / "wncs.toml"
+    p.write_text(f'[plant]\nnum = [{60 * 4.159!r}]\noutput_units = "rpm"\n')
+    d = build_design(load_config(p))
+    assert d["plant"]["num"] == pytest.approx([4.159], rel=1e-12)
+    ref = build_design(load_config())
+    assert d["controller"]["kp"] == pytest.approx(ref["controller"]["kp"], rel=1e-9)
+
+
+def test_plant_file_in_the_config_is_used(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "motor.json").write_text(json.dumps(
+        {"num": [12.05], "den": [1.0, 4.33], "input_delay": 0.02, "units": {"input": "pwm", "output": "rpm"}}))
+    p = tmp_path / "sub" / "wncs.toml"
+    p.write_text('[plant]\nfile = "motor.json"\n')
+    d = build_design(load_config(p))
+    assert d["plant"]["num"] == pytest.approx([12.05 / 60], rel=1e-12)
+    assert d["plant"]["input_delay"] == 0.02
+    assert "motor.json" in d["plant"]["source"]
+    # the dead time is in the loop model (z^-1 more) and so in the predictor's model
+    assert d["plant_discrete"]["num"][:2] == [0.0, 0.0] and len(d["plant_discrete"]["den"]) == 3
+
+
+def test_dead_time_reduces_the_delay_margin_by_itself(tmp_path):
+    """Same gains, 20 ms of plant dead time: the added loop delay the PI survives is 20 ms less."""
+    cfg = load_config()
+    cfg["controller"]["design"] = "gains"
+    d0 = build_design(cfg)
+    cfg["plant"]["input_delay"] = 0.02
+    d1 = build_design(cfg)
+    assert d1["margins"]["delay_margin_s"] == pytest.approx(d0["margins"]["delay_margin_s"] - 0.02, abs=1e-6)
+
+
+def test_margins_converts_an_rpm_plant(run_cli, tmp_path):
+    for name, k, unit in (("rps.json", 1.0, "rps"), ("rpm.json", 60.0, "rpm")):
+        (tmp_path / name).write_text(json.dumps({"num": [k * 4.159], "den": [1.0, 3.888],
+                                                 "units": {"input": "pwm", "output": unit}}))
+    out = [json.loads(run_cli("margins", "--plant", n, "--loop", "pi-discrete", "--json").stdout)
+           for n in ("rps.json", "rpm.json")]
+    assert out[1]["delay_margin_poles_s"] == pytest.approx(out[0]["delay_margin_poles_s"], rel=1e-9)
+    assert out[0]["delay_margin_poles_s"] == pytest.approx(0.196, abs=0.0005)   # thesis gains, errata 23
+
+
+# --------------------------------------------------------------------------- setpoints follow the design
+
+def test_thesis_reproduction_keeps_the_thesis_setpoints(thesis):
+    assert thesis["setpoint"]["profile"] == [[0.0, 100.0], [4.0, 150.0], [8.0, 60.0], [12.0, 120.0]]
+    assert thesis["setpoint"]["pot_full_rps"] == 200.0
+
+
+def test_scenarios_and_simulate_play_the_designs_setpoints(thesis):
+    from types import SimpleNamespace
+
+    from wncs.commands.simulate import resolve
+    from wncs.sim import scenarios
+
+    plant = {"num": [0.2009], "den": [1.0, 4.332], "units": {"input": "pwm", "output": "rps"}}
+    d = build_design(load_config(), plant, "p.json")
+    k = d["setpoint"]["pot_full_rps"] / 200.0
+    cfg = scenarios.sim_config("pi-80", d)
+    assert cfg.setpoint == [[t, r * k] for t, r in scenarios.THESIS_PROFILE]
+    assert scenarios.sim_config("pi-80", thesis).setpoint == scenarios.THESIS_PROFILE     # x1, unchanged
+    args = SimpleNamespace(scenario=None, network=None, controller=None, delay_model=None, delay=None,
+                           duration=None, seed=None, board=None)
+    assert resolve(args, d)["setpoint"] == d["setpoint"]["profile"]
+
+
+def test_generated_pot_full_scale_follows_the_design():
+    from wncs.firmware.codegen import GenOptions, render_project
+
+    plant = {"num": [0.2009], "den": [1.0, 4.332], "units": {"input": "pwm", "output": "rps"}}
+    d = build_design(load_config(), plant, "p.json")
+    files, _, _ = render_project(d, GenOptions(board="uno", role="controller", controller="pi"))
+    header = next(t for rel, t in files.items() if rel.endswith("wncs_design.h"))
+    assert f"potentiometer full scale = {d['setpoint']['pot_full_rps']:g} rps" in header
+    assert d["setpoint"]["pot_full_rps"] == pytest.approx(0.75 * 0.2009 / 4.332 * 255, rel=5e-3)

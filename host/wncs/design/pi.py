@@ -328,6 +328,7 @@ def loop_margins(loop: control.TransferFunction) -> Margins:
         # |L(1)| = inf at the integrator pole; the 'frd' fallback python-control announces is fine here
         warnings.filterwarnings("ignore", message="stability_margins: Falling back", category=UserWarning)
         warnings.filterwarnings("ignore", message="(divide by zero|invalid value) encountered", category=RuntimeWarning)
+        warnings.filterwarnings("ignore", message="Badly conditioned filter coefficients")  # dead-time poles at 0
         gm, pm, _sm, wpc, wgc, _ws = control.stability_margins(loop, returnall=True)
     gm, pm, wpc, wgc = map(np.atleast_1d, (gm, pm, wpc, wgc))
     keep = np.isfinite(wpc) & (wpc > 1e-9 * nyq) & np.isfinite(gm)
@@ -385,11 +386,15 @@ def analyse_gains(plant_dz, gains: PIGains) -> LoopAnalysis:
     """
     g = as_discrete(plant_dz, gains.ts)
     L = gains.tf() * g.as_control()
-    cl = control.feedback(L, 1)
-    n = _horizon(cl, gains.ts)
-    t = np.arange(n) * gains.ts
-    resp = control.forced_response(cl, t, np.ones(n))
-    return LoopAnalysis(loop_margins(L), control.poles(cl), step_metrics(t, np.asarray(resp.outputs).ravel(), 1.0))
+    with warnings.catch_warnings():
+        # a dead time's poles at z = 0 leave round-off coefficients scipy warns about; the poles are exact
+        warnings.filterwarnings("ignore", message="Badly conditioned filter coefficients")
+        cl = control.feedback(L, 1)
+        n = _horizon(cl, gains.ts)
+        t = np.arange(n) * gains.ts
+        resp = control.forced_response(cl, t, np.ones(n))
+        poles = control.poles(cl)
+    return LoopAnalysis(loop_margins(L), poles, step_metrics(t, np.asarray(resp.outputs).ravel(), 1.0))
 
 
 # --------------------------------------------------------------------------- root locus (2.6.3.2)
