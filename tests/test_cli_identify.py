@@ -71,6 +71,26 @@ def test_real_rpm_recording_reports_rps_too(run_cli, tmp_path):
     assert "constant" in res.stdout  # the single-step input is pointed out
 
 
+def test_output_units_are_given_or_the_guess_is_stated(capsys, tmp_path):
+    """A column named only 'speed' holding rpm: without --output-units the rps guess is printed; with it the
+    model is the same as from the 'rpm' column (K = 2.78 rpm/count)."""
+    (tmp_path / "speed.csv").write_text(REAL.read_text().replace("time_ms,pwm,rpm", "time_ms,pwm,speed"))
+    res = _identify_in_process(capsys, tmp_path / "speed.csv", "--order", "1", "-o", tmp_path / "a.json")
+    assert res.rc == 0 and "speed unit rps: assumed" in res.stdout and "--output-units" in res.stdout
+    assert json.loads((tmp_path / "a.json").read_text())["units"]["output"] == "rps"
+    res = _identify_in_process(capsys, tmp_path / "speed.csv", "--order", "1", "--output-units", "rpm",
+                               "-o", tmp_path / "b.json")
+    assert res.rc == 0 and "speed unit rpm: given (--output-units)" in res.stdout
+    b = json.loads((tmp_path / "b.json").read_text())
+    ref = _identify_in_process(capsys, REAL, "--order", "1", "-o", tmp_path / "c.json")
+    assert ref.rc == 0 and "from the column name 'rpm'" in ref.stdout
+    c = json.loads((tmp_path / "c.json").read_text())
+    assert b["units"]["output"] == "rpm" and b["num"] == pytest.approx(c["num"], rel=1e-12)
+    res = _identify_in_process(capsys, tmp_path / "speed.csv", "--order", "1", "--output-units", "rad/s",
+                               "-o", tmp_path / "d.json")
+    assert res.rc == 0 and "in rps:" in res.stdout
+
+
 def test_missing_file_through_the_real_entry_point(run_cli):
     assert_one_line_error(run_cli("identify", "nope.csv"), "nope.csv does not exist")
 
