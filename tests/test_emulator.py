@@ -181,3 +181,44 @@ def test_bad_config(design, build_dir):
         simulate(SimConfig(design, board="mega", build_dir=build_dir))
     with pytest.raises(WncsError, match="duration"):
         simulate(SimConfig(design, duration=-1, build_dir=build_dir))
+
+
+def test_dead_time_motor_is_the_motor_shifted_in_time():
+    """The plant's identified dead time in the emulated motor: the speed is the undelayed motor's, theta later."""
+    from wncs.sim.emulator import DeadTimeMotor, FastMotor
+
+    ref = FastMotor([4.159], [1.0, 3.888])
+    dm = DeadTimeMotor(FastMotor([4.159], [1.0, 3.888]), 0.03)
+    duties = [100.0, 200.0, 50.0]
+    ref_speed, del_speed = [], []
+    for k in range(300):                          # 1 ms events, duty changes every 100 ms
+        if k % 100 == 0:
+            dm.set_duty(duties[k // 100])
+        if k >= 30 and (k - 30) % 100 == 0:
+            ref.set_duty(duties[(k - 30) // 100])
+        ref.advance(0.001)
+        dm.advance(0.001)
+        ref_speed.append(ref.speed)
+        del_speed.append(dm.speed)
+    assert max(map(abs, del_speed[:30])) < 1e-9 and del_speed[60] > 5.0   # nothing for 30 ms, then it moves
+    # the same exact ZOH propagation, split at the change times: equal to round-off
+    assert np.max(np.abs(np.array(del_speed) - np.array(ref_speed))) < 1e-9
+
+
+def test_a_plant_with_dead_time_closes_through_the_generated_predictor(tmp_path):
+    """The real motor with 30 ms of dead time: its tuned design, the generated adaptive Smith predictor
+    (whose model carries the dead time) and the emulated motor (which has it) track the design's own
+    setpoints within 10 % of the eq. 4.16 limit, which is computed with the dead time (measured 1.055;
+    a predictor model without the dead time gives 1.52, a motor without it beats the limit, 0.85)."""
+    from wncs.sim import scenarios
+
+    cfg = load_config()
+    cfg["sensor"]["slots"] = 315
+    plant = {"num": [0.2009], "den": [1.0, 4.332], "input_delay": 0.03, "units": {"input": "pwm", "output": "rps"}}
+    d = build_design(cfg, plant, "real motor + 30 ms")
+    assert len(d["plant_discrete"]["den"]) == 4                 # first order + 1.5 samples
+    res = simulate(SimConfig(design=d, controller="adaptive-smith", delay_model="dfr", network="p2p",
+                             duration=8.0, setpoint=d["setpoint"]["profile"], build_dir=tmp_path))
+    m = scenarios.evaluate(res, d, d["setpoint"]["profile"])
+    assert 0.95 < m.iae_ratio < 1.1
+    assert m.steady_state_error < 0.02

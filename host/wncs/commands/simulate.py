@@ -131,6 +131,20 @@ def resolve(args, design: dict) -> dict:
     return base
 
 
+def _warn_unreachable(design: dict, setpoint) -> None:
+    """One warning line if a setpoint is above the speed the design's motor reaches at full duty."""
+    pd = design["plant_discrete"]
+    den = sum(pd["den"])
+    if den <= 0:
+        return
+    y_full = sum(pd["num"]) / den * float(design["controller"]["u_max"])
+    top = max(r for _, r in setpoint)
+    if top > y_full:
+        print(f"warning: the setpoint reaches {top:g} rps but the motor's steady speed at full duty is "
+              f"{y_full:.4g} rps: the loop cannot follow it (redesign with setpoint.profile = \"auto\")",
+              file=sys.stderr)
+
+
 def _print_list() -> None:
     from wncs.sim import scenarios
 
@@ -190,6 +204,7 @@ def run(args) -> int:
 
     design = load_design(args.design)
     cfg = resolve(args, design)
+    _warn_unreachable(design, cfg["setpoint"])
     from wncs.sim.emulator import SimConfig, simulate
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}

@@ -76,6 +76,7 @@ __all__ = [
     "build_node",
     "Node",
     "FastMotor",
+    "DeadTimeMotor",
     "SimConfig",
     "SimResult",
     "simulate",
@@ -552,6 +553,46 @@ class FastMotor:
 # ============================================================================ simulation
 
 
+class DeadTimeMotor:
+    """A motor whose duty acts ``dead_time`` seconds after it is set (the plant's ``input_delay``).
+
+    Wraps a :class:`FastMotor`: :meth:`set_duty` queues the change, :meth:`advance` splits the step
+    at every queued change that falls inside it (so the ZOH propagation stays exact), everything
+    else (``speed``, ``read_encoder``, ...) is the wrapped motor's.
+    """
+
+    def __init__(self, motor: "FastMotor", dead_time: float):
+        if not (math.isfinite(dead_time) and dead_time >= 0):
+            raise WncsError(f"plant dead time must be a number of seconds >= 0 (got {dead_time!r})")
+        self._m = motor
+        self.dead_time = float(dead_time)
+        self._queue: list = []
+        self._t = 0.0
+
+    def set_duty(self, duty: float) -> None:
+        """The duty the motor will see ``dead_time`` from now."""
+        self._queue.append((self._t + self.dead_time, duty))
+
+    def advance(self, dt: float) -> None:
+        """Propagate ``dt`` seconds, applying each queued duty at its time."""
+        if dt < 0.0:
+            raise WncsError(f"motor step dt must be >= 0 s (got {dt!r})")
+        end = self._t + dt
+        q = self._queue
+        while q and q[0][0] <= end:
+            tc, duty = q.pop(0)
+            if tc > self._t:
+                self._m.advance(tc - self._t)
+                self._t = tc
+            self._m.set_duty(duty)
+        if end > self._t:
+            self._m.advance(end - self._t)
+        self._t = end
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
+
+
 @dataclass
 class SimConfig:
     """What to simulate.
@@ -769,6 +810,8 @@ def simulate(cfg: SimConfig) -> SimResult:
     wall_build = time.perf_counter() - wall0
     motor = FastMotor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
                       noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
+    if float(design["plant"].get("input_delay", 0.0) or 0.0) > 0:
+        motor = DeadTimeMotor(motor, float(design["plant"]["input_delay"]))   # the identified dead time
     nodes = [Node(p) for p in libs]
     try:
         t1 = time.perf_counter()
