@@ -84,8 +84,12 @@ def _profile(v):
 
 
 def _auto_or(check):
+    """``"auto"`` or whatever ``check`` accepts."""
     def inner(v):
-        return None if v == "auto" else (lambda m: m and f'"auto" or {m}')(check(v))
+        if v == "auto":
+            return None
+        need = check(v)
+        return f'"auto" or {need}' if need else None
 
     return inner
 

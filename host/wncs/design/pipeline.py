@@ -100,11 +100,9 @@ def resolve_plant(cfg: dict, plant_json: dict | None = None, plant_where: str | 
         path = Path(pc["file"])
         if not path.is_absolute():
             path = Path(cfg.get("_dir", ".")) / path
-        where = f"{cfg.get('_source', 'wncs.toml')}: plant.file {pc['file']}"
-        pj = read_json(path, "plant file (plant.file)")
+        pj = read_json(path, f"plant file (plant.file of {cfg.get('_source', 'wncs.toml')})")
         num, den, theta, info = _plant_from_json(pj, str(path))
         info["source"] = f"{path} (plant.file of {cfg.get('_source')})"
-        del where
         return num, den, theta, info
     k = per_rps(pc["output_units"], "plant.output_units")
     info = {"source": cfg.get("_source", "built-in defaults")}
