@@ -49,15 +49,18 @@ class ScenarioRun:
     y_bound: np.ndarray
 
 
-def run_scenario(cfg: SimConfig) -> ScenarioRun:
+def run_scenario(cfg: SimConfig, simulator=None) -> ScenarioRun:
     """Simulate ``cfg`` and score it (see the module docstring).
+
+    ``simulator`` runs the loop (default :func:`wncs.sim.cosim.simulate`, the host emulator;
+    :func:`wncs.sim.simavr.simulate_simavr` runs the Uno ELFs on simavr).
 
     Raises
     ------
     WncsError
         Bad configuration (from :func:`wncs.sim.cosim.simulate`) or a run too short to score.
     """
-    res = simulate(cfg)
+    res = (simulator or simulate)(cfg)
     design = cfg.design
     profile = [list(p) for p in (cfg.setpoint if cfg.setpoint is not None else design["setpoint"]["profile"])]
     m = evaluate(res, design, profile)
