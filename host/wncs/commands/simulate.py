@@ -6,7 +6,9 @@ experiments (:mod:`wncs.sim.scenarios`, ``--list`` lists them) and sets the
 defaults; every explicit flag overrides it. Without ``--scenario`` the loop
 is the design's own: its Smith mode (``smith.mode``: none -> pi, classical ->
 smith, adaptive -> adaptive-smith) and delay model, on the relay network,
-over the thesis-like step profile (:data:`wncs.sim.scenarios.THESIS_PROFILE`).
+over the design's own setpoint profile (``setpoint.profile`` of design.json,
+what its sketches play). A scenario's thesis-scale profile is scaled to the
+design's pot full scale (:func:`wncs.sim.scenarios.for_design`).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def register(subparsers) -> None:
                    help="the predictor's delay model (default: the design's delay.model)")
     p.add_argument("--delay", type=float, metavar="S",
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
-    p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20)")
+    p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20, or the design's whole profile if longer)")
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
     p.add_argument("--board", choices=("due", "uno"), help="board of both nodes (default: due; uno with --hil simavr)")
     p.add_argument("--hil", choices=("host", "simavr"), default="host",
@@ -97,16 +99,19 @@ def resolve(args, design: dict) -> dict:
     if sc is not None:
         base = sc.fields()
         base["scenario"] = sc.name
+        base["setpoint"] = scenarios.for_design(base["setpoint"], design)
     else:
         model = design["delay"]["model"]
+        prof = design["setpoint"]["profile"]
+        span = prof[-1][0] + (prof[-1][0] - prof[-2][0] if len(prof) > 1 else scenarios.PROFILE_PERIOD_S)
         base = {
             "scenario": None,
             "controller": _SMITH_MODE.get(design["smith"]["mode"], "adaptive-smith"),
             "delay_model": model if model in _DELAY_MODELS else "dfr",
             "delay": None,
             "network": "relay",
-            "duration": scenarios.DEFAULT_DURATION_S,
-            "setpoint": [list(p) for p in scenarios.THESIS_PROFILE],
+            "duration": max(scenarios.DEFAULT_DURATION_S, span),
+            "setpoint": [[float(t), float(r)] for t, r in design["setpoint"]["profile"]],
             "seed": 0,
         }
     for key in ("network", "controller", "delay_model", "delay", "duration", "seed"):
@@ -134,6 +139,20 @@ def resolve(args, design: dict) -> dict:
     if base["controller"] == "smith" and base["delay"] is None:
         base["delay"] = float(design["smith"]["tau_fixed"])
     return base
+
+
+def _warn_unreachable(design: dict, setpoint) -> None:
+    """One warning line if a setpoint is above the speed the design's motor reaches at full duty."""
+    pd = design["plant_discrete"]
+    den = sum(pd["den"])
+    if den <= 0:
+        return
+    y_full = sum(pd["num"]) / den * float(design["controller"]["u_max"])
+    top = max(r for _, r in setpoint)
+    if top > y_full:
+        print(f"warning: the setpoint reaches {top:g} rps but the motor's steady speed at full duty is "
+              f"{y_full:.4g} rps: the loop cannot follow it (redesign with setpoint.profile = \"auto\")",
+              file=sys.stderr)
 
 
 def _print_list() -> None:
@@ -194,6 +213,7 @@ def run(args) -> int:
 
     design = load_design(args.design)
     cfg = resolve(args, design)
+    _warn_unreachable(design, cfg["setpoint"])
     from wncs.sim.cosim import SimConfig
     from wncs.sim.runner import run_scenario
 
