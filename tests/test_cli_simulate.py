@@ -95,3 +95,33 @@ def test_text_output_has_the_metrics(run_cli):
     assert res.rc == 0, res.stderr
     for word in ("IAE", "bound", "overshoot", "settling", "RTT"):
         assert word in res.stdout
+
+
+def test_plot_of_a_heavy_outage_run(run_cli, tmp_path):
+    """relay+outage=5:2 delivers the queued frames bunched (repeated controller ms): --plot works as --csv does."""
+    res = run_cli("simulate", "--network", "relay+outage=5:2", "--duration", "9", "--plot", "o.png", "--csv", "o.csv")
+    assert res.rc == 0, res.stderr
+    assert (tmp_path / "o.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with open(tmp_path / "o.csv", newline="") as fh:
+        t = [float(r["t_s"]) for r in csv.DictReader(fh)]
+    assert any(b == a for a, b in zip(t, t[1:]))  # the run really has repeated sample times
+
+
+def test_csv_has_no_empty_column_and_duty_ref_is_the_float_reference(run_cli, tmp_path):
+    res = run_cli("simulate", "--duration", "4", "--csv", "o.csv", "--controller", "pi", "--network", "p2p")
+    assert res.rc == 0, res.stderr
+    with open(tmp_path / "o.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    cols = list(rows[0])
+    assert cols == ["t_s", "r_rps", "y_rps", "duty", "duty_ref", "rtt_est_s", "rtt_true_s"]
+    for c in cols:
+        assert all(r[c] != "" for r in rows), c  # every cell filled
+    # the C controller and the float reference agree to one PWM count (the rounding of the fixed-point
+    # output; the design's quantisation report bounds it below 1 count for the thesis gains)
+    assert max(abs(float(r["duty"]) - float(r["duty_ref"])) for r in rows) <= 1.0
+
+
+def test_unwritable_output_fails_before_the_run(run_cli, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    res = run_cli("simulate", "--duration", "1000", "--csv", "afile/o.csv")  # 1000 s would take ~20 s to run
+    assert_one_line_error(res, "--csv", "afile", "not a folder")

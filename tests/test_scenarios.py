@@ -207,3 +207,47 @@ def test_6_dfr_pade_and_exact_delay_models_compared(design):
         assert m.iae_ratio < 1.15, k
     assert abs(ms["dfr"].iae - ms["pade"].iae) < 0.01 * ms["exact"].iae
     assert abs(ms["dfr"].iae - ms["exact"].iae) < 0.05 * ms["exact"].iae
+
+
+# --------------------------------------------------------------------------- issue 8 defects
+
+
+def test_bound_follows_the_profile_as_the_firmware_repeats_it(design):
+    """simulate --duration 60: the C controller repeats the profile; so must the eq. 4.16 bound.
+
+    Before the fix the bound held the last setpoint after the profile's end (ratio 0.267 at 60 s).
+    """
+    from wncs.sim.emulator import SimConfig, simulate
+
+    prof = scenarios.step_profile(period=1.0)       # 4 levels, period 4.001 s (last level 1 s + 1 ms)
+    assert scenarios.profile_period(prof) == pytest.approx(4.001, abs=1e-12)
+    assert scenarios.profile_period([[0.0, 10.0]]) == pytest.approx(0.001, abs=1e-12)
+    res = simulate(SimConfig(design=design, controller="wired", network="wired", duration=13.0, setpoint=prof))
+    # the setpoint the generated C logged at every sample equals the Python mirror (exact: whole rps levels)
+    assert np.array_equal(scenarios.setpoint_at(prof, res.t), res.r)
+    held = scenarios.setpoint_at(prof, res.t, repeat=False)
+    assert not np.array_equal(held, res.r)          # the old rule differs after the first period
+    # the wired loop is the delay-free loop up to encoder quantisation: ratio 1 within 0.15 over three
+    # periods (the 20 s thesis-profile wired run measures 1.0-1.1), where holding the last level gave ~0.3
+    m = scenarios.evaluate(res, design, prof)
+    assert 0.85 < m.iae_ratio < 1.15, m.iae_ratio
+
+
+def test_duplicate_sample_times_from_a_bunched_delivery_are_metrics_not_errors(design):
+    """A heavy outage delivers queued frames in the same millisecond: t repeats, the bound still works."""
+    from wncs.sim.emulator import SimConfig, simulate
+
+    res = simulate(SimConfig(design=design, controller="smith", delay=0.06, network="relay+outage=3:1",
+                             duration=6.0, setpoint=scenarios.step_profile(period=1.5)))
+    dt = np.diff(res.t)
+    assert np.any(dt == 0) and np.all(dt >= 0)      # the emulator's controller clock repeats, never goes back
+    keep = scenarios.distinct_times(res.t)
+    assert np.all(np.diff(res.t[keep]) > 0) and keep[-1]
+    iae, yb = scenarios.iae_bound(res.t, res.r, res.rtt_true, design, scenarios.step_profile(period=1.5))
+    assert yb.shape == res.t.shape and np.all(np.isfinite(yb))
+    # the same IAE as on the de-duplicated samples (equal times carry zero duration): exact
+    iae2, _ = scenarios.iae_bound(res.t[keep], res.r[keep], res.rtt_true[keep], design,
+                                  scenarios.step_profile(period=1.5), float(res.t[0]))
+    assert iae == iae2 and iae > 0
+    with pytest.raises(WncsError, match="non-decreasing"):
+        scenarios.distinct_times([0.0, 0.02, 0.01])

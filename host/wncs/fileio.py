@@ -1,8 +1,16 @@
-"""Atomic file output and small readers shared by the CLI commands.
+"""Atomic file output, output-path checks and the input readers shared by the CLI commands.
 
 Output is written to a temporary file in the destination folder and renamed
 over the target, so an interrupted or failed run never leaves a half-written
-file behind.
+file behind. :func:`check_output_file` rejects an unusable output path before
+anything slow (a recording, a simulation) runs; :func:`claim_folder` is the one
+rule by which ``gen-firmware`` and ``reproduce`` write into a folder: a new or
+empty folder, or one holding their own manifest, never someone else's files.
+
+Every input file (``design.json``, ``plant.json``, ``wncs.toml``, a board file)
+is read by :func:`read_text`, :func:`read_json` or :func:`read_toml`, which
+turn a missing file, a folder, a binary file (invalid UTF-8) and a syntax error
+into one :class:`~wncs.errors.WncsError` line.
 """
 
 from __future__ import annotations
@@ -10,12 +18,24 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import tomllib
 from pathlib import Path
 from typing import Any
 
 from wncs.errors import WncsError
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_savefig", "read_json"]
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "atomic_write_json",
+    "atomic_savefig",
+    "check_output_file",
+    "claim_folder",
+    "write_manifest",
+    "read_text",
+    "read_json",
+    "read_toml",
+]
 
 
 def _umask() -> int:
@@ -81,15 +101,119 @@ def atomic_savefig(fig, path: str | os.PathLike, dpi: int = 100) -> bool:
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def read_json(path: str | os.PathLike, what: str = "file") -> Any:
-    """Read a JSON file, turning every failure into one :class:`WncsError` line."""
+def check_output_file(path: str | os.PathLike, flag: str = "-o", example: str = "out.csv") -> Path:
+    """Check, before any work, that ``path`` can be written as a file.
+
+    Rejects an empty name, an existing folder or other non-regular file, and
+    a folder that cannot be created or written into (tested by creating and
+    removing a temporary file there). Nothing is left behind.
+
+    Returns
+    -------
+    Path
+    """
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise WncsError(f"{flag} needs a file name, such as {example}")
+    p = Path(path)
+    if p.is_dir():
+        raise WncsError(f"{flag} {p} is a folder; give a file name such as {p / example}")
+    if p.exists() and not p.is_file():
+        raise WncsError(f"{flag} {p} exists and is not a regular file; give a file name such as {example}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise WncsError(f"{flag} {p}: {parent} is not a folder; give a writable file path")
+    probe_dir = parent
+    while not probe_dir.exists():  # the folders atomic_write_* would create: probe the nearest existing one
+        probe_dir = probe_dir.parent
+    if not probe_dir.is_dir():
+        raise WncsError(f"{flag} {p}: {probe_dir} is not a folder; give a writable file path")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".wncs-probe-", dir=probe_dir)
+    except OSError as exc:
+        raise WncsError(f"{flag} {p}: cannot write in {probe_dir} ({exc.strerror}); give a writable file path") from None
+    os.close(fd)
+    os.unlink(tmp)
+    return p
+
+
+def claim_folder(out: str | os.PathLike, manifest: str, tool: str, ignore: tuple = ()) -> set[str]:
+    """Check that ``tool`` may write into folder ``out``; return the files its last run wrote there.
+
+    The rule of ``gen-firmware`` and ``reproduce``: the folder is new, empty
+    (apart from the names in ``ignore``), or holds ``manifest`` (written by
+    :func:`write_manifest` on an earlier run of the same tool). A folder of
+    someone else's files is refused, so nothing there is overwritten.
+
+    Returns
+    -------
+    set of str
+        The relative paths listed in the manifest (empty for a new folder).
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise WncsError(f"output {out} exists and is not a folder; choose another -o")
+    if not out.exists():
+        return set()
+    man = out / manifest
+    if man.is_file():
+        try:
+            return set(man.read_text(encoding="utf-8").split())
+        except (OSError, UnicodeDecodeError):
+            raise WncsError(f"cannot read {man}; delete it or choose another -o") from None
+    try:
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in ignore)
+    except OSError as exc:
+        raise WncsError(f"cannot list output folder {out}: {exc.strerror}; choose another -o") from None
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise WncsError(f"output folder {out} is not empty ({shown}) and was not written by {tool}; "
+                        "choose an empty or new folder")
+    return set()
+
+
+def write_manifest(out: str | os.PathLike, manifest: str, files) -> None:
+    """Record the relative paths ``files`` that a tool wrote into ``out`` (see :func:`claim_folder`)."""
+    atomic_write_text(Path(out) / manifest, "".join(f"{f}\n" for f in sorted(files)))
+
+
+def read_text(path: str | os.PathLike, what: str = "file") -> str:
+    """Read a UTF-8 text file, turning every failure into one :class:`WncsError` line.
+
+    A missing file, a folder, an unreadable file and a binary file (bytes that
+    are not UTF-8, or NUL bytes) are each named as such.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise WncsError(f"{what} {path} does not exist; check the path") from None
+    except IsADirectoryError:
+        raise WncsError(f"{what} {path} is a folder; give a file") from None
     except OSError as exc:
         raise WncsError(f"cannot read {what} {path}: {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise WncsError(f"{what} {path} is not a text file (invalid UTF-8 at byte {exc.start}); "
+                        "give the text file itself, not a binary or a file in another encoding") from None
+    if "\x00" in text:
+        raise WncsError(f"{what} {path} is not a text file (it contains NUL bytes); give the text file itself")
+    return text.removeprefix("\ufeff")
+
+
+def read_toml(path: str | os.PathLike, what: str = "file") -> dict:
+    """Read a TOML file (:func:`read_text`, then :mod:`tomllib`); a syntax error is one line."""
+    text = read_text(path, what)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise WncsError(f"{what} {path} is not valid TOML ({exc})") from None
+
+
+def read_json(path: str | os.PathLike, what: str = "file") -> Any:
+    """Read a JSON file (:func:`read_text`, then :func:`json.loads`); every failure is one line."""
+    text = read_text(path, what)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

@@ -62,7 +62,9 @@ def _out_path(value: str | None, flag: str, suffix: str) -> Path | None:
         raise WncsError(f"{flag} {value!r} is a folder or empty; give a file name such as out{suffix}")
     if p.suffix.lower() != suffix:
         raise WncsError(f"{flag} {value!r} must end in {suffix}")
-    return p
+    from wncs.fileio import check_output_file
+
+    return check_output_file(p, flag, f"out{suffix}")  # unwritable: fail now, not after the run
 
 
 def _check_flags(args):
@@ -152,8 +154,8 @@ def _write_csv(path: Path, res) -> None:
         if v is None:
             continue
         a = np.asarray(v, dtype=float)
-        if a.shape != (n,):
-            continue
+        if a.shape != (n,) or not np.any(np.isfinite(a)):
+            continue  # a signal the run does not have is no column (never an empty one)
         data.append(a)
         names.append(name)
     lines = [",".join(names)]
@@ -188,6 +190,9 @@ def run(args) -> int:
     from wncs.sim.emulator import SimConfig, simulate
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
+    # the CSV's duty_ref column and the plot's reference trace come from the float reference controller
+    # run in shadow (wncs.sim.smith.ReferenceController; ~30 ms per 20 s emulated)
+    fields["reference"] = csv_path is not None or plot is not None
     res = simulate(SimConfig(design=design, board=cfg["board"], **fields))
     m = scenarios.evaluate(res, design, cfg["setpoint"])
     sp = cfg["setpoint"]

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from wncs.errors import WncsError
+from wncs.fileio import read_toml
 
 __all__ = ["load_config", "default_config", "SCHEMA", "validate_config"]
 
@@ -175,16 +176,9 @@ def load_config(path: str | Path | None = None) -> dict:
     if path is not None:
         path = Path(path)
         where = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise WncsError(f"config file {path} does not exist; check the path or omit --config for the thesis defaults") from None
-        except OSError as exc:
-            raise WncsError(f"cannot read config file {path}: {exc.strerror}") from None
-        try:
-            user = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise WncsError(f"{path} is not valid TOML: {exc}") from None
+        if not path.exists():
+            raise WncsError(f"config file {path} does not exist; check the path or omit --config for the thesis defaults")
+        user = read_toml(path, "config file")  # binary, invalid UTF-8 or bad TOML: one line
         # validate the user's own keys first so errors name their file
         for section, body in user.items():
             if section not in SCHEMA:

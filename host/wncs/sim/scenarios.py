@@ -61,6 +61,8 @@ __all__ = [
     "ScenarioMetrics",
     "step_profile",
     "setpoint_at",
+    "profile_period",
+    "distinct_times",
     "list_scenarios",
     "get",
     "sim_config",
@@ -118,14 +120,40 @@ def step_profile(levels=PROFILE_LEVELS, period: float = PROFILE_PERIOD_S, start:
 THESIS_PROFILE = step_profile()
 
 
-def setpoint_at(profile, t) -> np.ndarray:
-    """The setpoint (rps) of a profile at times ``t``: the last entry at or before ``t``, 0 before the first."""
+def profile_period(profile) -> float:
+    """The period (s) after which the firmware repeats a setpoint profile.
+
+    The sketches (``templates/roles/_common.j2``, ``wncs_setpoint``) play the
+    profile at whole milliseconds ``T_i = round(1000 t_i)`` and start it again
+    after ``T_last + (T_last - T_prev) + 1`` ms: the last level lasts as long
+    as the step before it (1 ms with a single entry at 0). This mirrors that
+    expression; ``tests/test_scenarios.py`` checks it against the setpoint the
+    generated C controller logs over several periods.
+    """
+    ms = [int(round(float(t) * 1000.0)) for t, _ in profile]
+    prev = ms[-2] if len(ms) > 1 else 0
+    return (ms[-1] + (ms[-1] - prev) + 1) / 1000.0
+
+
+def setpoint_at(profile, t, repeat: bool = True) -> np.ndarray:
+    """The setpoint (rps) of a profile at times ``t``: the last entry at or before ``t``, 0 before the first.
+
+    With ``repeat`` (the default, as the firmware plays it) the profile starts
+    again every :func:`profile_period`; without it the last level is held.
+    """
     p = np.asarray(profile, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
         raise WncsError("a setpoint profile is a list of [time_s, rps] pairs")
     t = np.asarray(t, dtype=float)
-    # a small tolerance: a sample at k*Ts that should be exactly a step time counts as after it
-    idx = np.searchsorted(p[:, 0], t + 1e-9, side="right") - 1
+    if repeat:
+        # in ms as the firmware counts: t mod period, with the firmware's whole-ms step times
+        period_ms = int(round(profile_period(profile) * 1000.0))
+        t_ms = np.mod(np.round(t * 1000.0, 6), period_ms)
+        p_ms = np.array([round(x * 1000.0) for x in p[:, 0]], dtype=float)
+        idx = np.searchsorted(p_ms, t_ms + 1e-6, side="right") - 1
+    else:
+        # a small tolerance: a sample at k*Ts that should be exactly a step time counts as after it
+        idx = np.searchsorted(p[:, 0], t + 1e-9, side="right") - 1
     return np.where(idx >= 0, p[np.clip(idx, 0, None), 1], 0.0)
 
 
@@ -384,7 +412,32 @@ def iae_bound(t, r, rtt_true, design: dict, profile, t_start: float | None = Non
     tf, yf = delay_free_response(design, profile, float(t[-1]) + 1.0, t0=t0)
     tq = t - rtt
     yb = np.where(tq <= t0, 0.0, np.interp(tq, tf, yf))
-    return profile_metrics(t, yb, r).iae, yb
+    keep = distinct_times(t)
+    return profile_metrics(t[keep], yb[keep], np.asarray(r, dtype=float)[keep]).iae, yb
+
+
+def distinct_times(t) -> np.ndarray:
+    """Mask of the samples that stay in force: the last of each group with the same time.
+
+    Two sensor frames can reach the controller in the same millisecond (a
+    bunched delivery after the relay's delay drops or an outage ends: the
+    controller then runs one step per frame at the same ``millis()``), so an
+    emulator result's ``t`` is non-decreasing, not strictly increasing. The
+    duty of the later step is the one in force; the earlier ones last zero
+    time and contribute nothing to an integral over time. The metrics
+    (:func:`wncs.design.metrics.profile_metrics`) need strictly increasing
+    times, so every metric here is taken on these samples.
+
+    Raises
+    ------
+    WncsError
+        If ``t`` decreases anywhere (not a run's time base).
+    """
+    t = np.asarray(t, dtype=float)
+    d = np.diff(t)
+    if np.any(d < 0) or not np.all(np.isfinite(t)):
+        raise WncsError("sample times must be finite and non-decreasing (a run's controller clock)")
+    return np.append(d > 0, True)
 
 
 def rtt_errors(rtt_est, rtt_true, measured=None, ts: float = 0.02) -> tuple[float, float]:
@@ -473,9 +526,8 @@ def evaluate(res, design: dict, profile=None, t_from: float | None = None) -> Sc
     n = t.size
     names = ("t", "r", "y", "duty", "speed_true", "rtt_true", "rtt_est", "duty_ref", "rtt_measured")
     if np.any(np.diff(t) <= 0):
-        # two sensor frames can reach the controller in the same millisecond (a bunched delivery
-        # after the relay's delay drops): keep the later one, whose duty is the one in force
-        last = np.append(np.diff(t) > 0, True)
+        # samples at the same controller millisecond: keep the later one, whose duty is in force
+        last = distinct_times(t)
         sub = {k: np.asarray(getattr(res, k))[last] for k in names
                if getattr(res, k, None) is not None and np.shape(getattr(res, k)) == (n,)}
         if getattr(res, "t_start", None) is not None:
