@@ -77,6 +77,7 @@ def test_failure_leaves_no_half_written_report(tmp_path, monkeypatch):
     out = tmp_path / "rep"
     out.mkdir()
     (out / "README.md").write_text("old report\n")
+    (out / report.MANIFEST).write_text("README.md\n")  # an earlier report of ours
 
     def boom(*a, **k):
         raise WncsError("simulated failure in the Nyquist step")
@@ -85,7 +86,7 @@ def test_failure_leaves_no_half_written_report(tmp_path, monkeypatch):
     with pytest.raises(WncsError, match="simulated failure"):
         report.reproduce(out, quick=True, stream=io.StringIO())
     assert (out / "README.md").read_text() == "old report\n"  # untouched
-    assert sorted(p.name for p in out.iterdir()) == ["README.md"]  # no figures, no staging folder
+    assert sorted(p.name for p in out.iterdir()) == [report.MANIFEST, "README.md"]  # no figures, no staging folder
 
 
 def test_output_that_is_a_file_is_one_line(run_cli, tmp_path):
@@ -110,3 +111,92 @@ def test_progress_bar_on_a_terminal_is_one_updating_line():
     assert out.count("\n") == 1 and out.endswith("\n")  # one line, rewritten in place with \r
     assert out.count("\r\x1b[K") == 4
     assert "[###-------] 2/3 b" in out and "[##########] 3/3 ok" in out
+
+
+# --------------------------------------------------------------------------- issue 8 defects
+
+
+def test_manifest_lists_every_file_of_the_report(quick_report):
+    _, out, _ = quick_report
+    listed = set((out / report.MANIFEST).read_text().split())
+    on_disk = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and p.name != report.MANIFEST}
+    assert listed == on_disk and "README.md" in listed and len(listed) > len(report.QUICK_SCENARIOS)
+
+
+def test_gain_rows_of_a_plant_the_thesis_gains_do_not_cross_over():
+    """A motor 20x weaker than the thesis's: the thesis gains give |L| < 1 (PM inf); the rows say so."""
+    from wncs.design.pipeline import load_design
+
+    d = load_design(None)
+    d = dict(d, plant_discrete=dict(d["plant_discrete"], num=[x / 20.0 for x in d["plant_discrete"]["num"]]))
+    rows = {r[0]: r for r in report.pi_gain_rows(d)}
+    kp = rows["tuner: Kp (2.6.3.1)"]
+    assert kp[2] == "-" and "no gain crossover" in kp[3]
+    assert rows["tuner: Ki (1/s, eq. 2.68)"][2] == "-"
+    assert rows["tuner gains: phase margin (deg)"][2] == "inf"
+
+
+def test_foreign_folder_is_refused_and_left_alone(run_cli, tmp_path):
+    """reproduce -o follows gen-firmware's rule: a non-empty folder without our manifest is not written."""
+    (tmp_path / "theirs").mkdir()
+    (tmp_path / "theirs" / "README.md").write_text("someone's notes\n")
+    res = run_cli("reproduce", "--quick", "-o", "theirs")
+    assert_one_line_error(res, "theirs", "not empty and was not written by wncs reproduce")
+    assert (tmp_path / "theirs" / "README.md").read_text() == "someone's notes\n"
+    assert sorted(p.name for p in (tmp_path / "theirs").iterdir()) == ["README.md"]
+
+
+def test_failed_first_run_leaves_no_folder(tmp_path, monkeypatch):
+    out = tmp_path / "new" / "rep"
+
+    def boom(*a, **k):
+        raise WncsError("simulated failure in the Nyquist step")
+
+    monkeypatch.setattr(stability, "plot_nyquist", boom)
+    with pytest.raises(WncsError, match="simulated failure"):
+        report.reproduce(out, quick=True, stream=io.StringIO())
+    assert not out.exists()
+
+
+def test_rerun_replaces_its_own_report_and_removes_stale_files(tmp_path, monkeypatch):
+    """A second run into its own folder is allowed; files of the last run it no longer writes are removed."""
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "scenario_gone.png").write_bytes(PNG)
+    (out / "README.md").write_text("old report\n")
+    (out / report.MANIFEST).write_text("README.md\nscenario_gone.png\n")
+    monkeypatch.setattr(report, "QUICK_SCENARIOS", ("wired-pi",))  # one scenario: the run stays short
+    res = report.reproduce(out, quick=True, stream=io.StringIO())
+    assert not (out / "scenario_gone.png").exists()
+    assert (out / "README.md").read_text().startswith("# wncs: the thesis reproduced")
+    listed = set((out / report.MANIFEST).read_text().split())
+    assert listed == {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and p.name != report.MANIFEST}
+    assert len(res.metrics) == 1
+
+
+@pytest.fixture(scope="module")
+def real_motor_design(tmp_path_factory):
+    """The real motor's data (tests/data/real-motor) taken through identify and design, as a user does."""
+    from conftest import DATA, _run
+
+    tmp = tmp_path_factory.mktemp("real")
+    res = _run(["-m", "wncs", "identify", str(DATA / "real-motor" / "step_pwm255_20ms.csv"), "-o", "plant.json"],
+               tmp, None, 300)
+    assert res.rc == 0, res.stderr
+    res = _run(["-m", "wncs", "design", "--plant", "plant.json", "-o", "design.json", "-q"], tmp, None, 600)
+    assert res.rc == 0, res.stderr
+    return tmp
+
+
+def test_reproduce_of_the_real_motor_design_completes(real_motor_design):
+    """reproduce --design of a non-thesis design failed with "phase_margin_deg must be a finite number (got inf)"."""
+    from conftest import _run
+
+    res = _run(["-m", "wncs", "reproduce", "--quick", "--design", "design.json", "-o", "rep"], real_motor_design,
+               None, 1200)
+    assert res.rc == 0, res.stderr
+    md = (real_motor_design / "rep" / "README.md").read_text(encoding="utf-8")
+    for name in report.QUICK_SCENARIOS:
+        assert f"| `{name}` |" in md
+    for link in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
+        assert (real_motor_design / "rep" / link).read_bytes()[:8] == PNG, link

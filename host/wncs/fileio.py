@@ -167,7 +167,7 @@ def claim_folder(out: str | os.PathLike, manifest: str, tool: str, ignore: tuple
         raise WncsError(f"cannot list output folder {out}: {exc.strerror}; choose another -o") from None
     if foreign:
         shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
-        raise WncsError(f"output folder {out} is not empty ({shown}) and was not written by {tool}; "
+        raise WncsError(f"output folder {out} is not empty and was not written by {tool} (it holds {shown}); "
                         "choose an empty or new folder")
     return set()
 

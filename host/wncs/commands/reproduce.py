@@ -45,7 +45,10 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise WncsError(f"-o {args.output}: is a file; give a folder")
     from wncs.design.pipeline import load_design
-    from wncs.tools.report import reproduce
+    from wncs.fileio import claim_folder
+    from wncs.tools.report import MANIFEST, reproduce
+
+    claim_folder(out, MANIFEST, "wncs reproduce")  # a foreign folder fails now, before the design is loaded
 
     design = load_design(args.design)
     res = reproduce(out, quick=args.quick, design=design, board=args.board)

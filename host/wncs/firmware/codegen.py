@@ -51,7 +51,7 @@ from wncs import __version__
 from wncs.assets import runtime_dir
 from wncs.firmware.boards import Board, load_board
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text
+from wncs.fileio import atomic_write_text, claim_folder
 
 __all__ = [
     "ROLES",
@@ -504,14 +504,9 @@ def generate(design: dict, opts: GenOptions, outdir, design_source: str = "desig
     if out.exists() and not out.is_dir():
         raise WncsError(f"output {out} exists and is not a folder; choose another -o")
     result = GenResult(out, report=report, command=res.command())
-    old = set()
+    # the one rule for tools that write a folder (shared with `wncs reproduce`)
+    old = claim_folder(out, MANIFEST, "gen-firmware", ignore=(".pio", ".vscode"))
     man = out / MANIFEST
-    if man.is_file():
-        old = set(man.read_text(encoding="utf-8").split())
-    elif out.is_dir() and any(out.iterdir()):
-        foreign = [p.name for p in out.iterdir() if p.name not in (".pio", ".vscode")]
-        if foreign:
-            raise WncsError(f"output folder {out} is not empty and was not written by gen-firmware; choose an empty or new folder")
     for rel, text in sorted(files.items()):
         (result.written if atomic_write_text(out / rel, text) else result.unchanged).append(rel)
     for rel in sorted(old - set(files)):

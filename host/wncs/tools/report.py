@@ -18,7 +18,11 @@ printed and regenerates its figures:
 Everything is rendered into a staging folder inside the output folder; only
 when every step succeeded are the files moved into place (each with
 :func:`os.replace`), ``README.md`` last, so a failed run leaves no
-half-written report (an older report in the folder stays as it was).
+half-written report (an older report in the folder stays as it was; a folder
+the failed run created is removed). The folder must be new, empty or an
+earlier report (its ``.wncs-reproduce`` manifest): the same rule as
+``gen-firmware`` (:func:`wncs.fileio.claim_folder`), so another folder's files
+are never overwritten.
 
 The thesis's printed values (the "thesis" columns) are transcribed from it;
 every "wncs" value is computed here.
@@ -39,7 +43,7 @@ from typing import Callable
 import numpy as np
 
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text
+from wncs.fileio import atomic_write_text, claim_folder, write_manifest
 
 __all__ = [
     "Progress",
@@ -58,9 +62,13 @@ __all__ = [
     "THESIS_TABLE_5_1",
     "QUICK_SCENARIOS",
     "ERRATA_LINK",
+    "MANIFEST",
     "ReproduceResult",
     "reproduce",
 ]
+
+#: The list of files ``reproduce`` wrote into its folder (:func:`wncs.fileio.claim_folder`).
+MANIFEST = ".wncs-reproduce"
 
 #: Relative link from ``DIR/README.md`` to the errata (maintained in docs/).
 ERRATA_LINK = "../docs/thesis-errata.md"
@@ -292,10 +300,16 @@ def pi_gain_rows(design: dict) -> list[tuple]:
     rl_rise = analyse_gains(zoh, rl.gains).step.rise_time
     tg = PIGains(THESIS_GAINS["tuner_kp"], THESIS_GAINS["tuner_ki"], ts)
     m = loop_margins(tg.tf() * zoh.as_control())
-    back = design_tuner(zoh, ts, m.phase_margin_deg, m.crossover_rad_s)
+    # the tuner run back at the thesis gains' own margins: only where they have a gain crossover (on a
+    # plant whose loop gain with them stays below 1, e.g. a motor 20x weaker, PM and crossover are inf)
+    has_pm = math.isfinite(m.phase_margin_deg) and math.isfinite(m.crossover_rad_s)
+    back = design_tuner(zoh, ts, m.phase_margin_deg, m.crossover_rad_s) if has_pm else None
     default = design_tuner(zoh, ts)
     tuner_rise = analyse_gains(zoh, tg).step.rise_time
     g = THESIS_GAINS
+    back_note = (f"tuner at the thesis gains' own PM {fmt(m.phase_margin_deg)} deg / {fmt(m.crossover_rad_s)} rad/s; "
+                 if has_pm else "the thesis gains have no gain crossover on this plant (|L| < 1): nothing to tune "
+                 "back to; ")
     return [
         ("root locus: PI zero Kp/K (eq. 2.63)", g["rl_zero"], fmt(rl.zero), f"ZOH model: {fmt(rlz.zero)}"),
         ("root locus: K (eq. 2.65)", g["rl_K"], fmt(rl.K), f"ZOH model: {fmt(rlz.K)}"),
@@ -303,10 +317,10 @@ def pi_gain_rows(design: dict) -> list[tuple]:
         ("root locus: Ki per sample (eq. 2.66)", g["rl_ki_ts"], fmt(rl.ki_ts),
          f"ZOH model: {fmt(rlz.ki_ts)}; = {fmt(rl.ki)} 1/s continuous"),
         ("root locus: rise time (s, 2.7)", g["rl_rise_s"], fmt(rl_rise, 3), "10-90 %, ZOH model, linear loop"),
-        ("tuner: Kp (2.6.3.1)", g["tuner_kp"], fmt(back.kp),
-         f"tuner at the thesis gains' own PM {fmt(m.phase_margin_deg)} deg / {fmt(m.crossover_rad_s)} rad/s; "
-         f"default target (60 deg, 2/tau): {fmt(default.kp)}"),
-        ("tuner: Ki (1/s, eq. 2.68)", g["tuner_ki"], fmt(back.ki), f"default target: {fmt(default.ki)}"),
+        ("tuner: Kp (2.6.3.1)", g["tuner_kp"], fmt(back.kp if back else None),
+         back_note + f"default target (60 deg, 2/tau): {fmt(default.kp)}"),
+        ("tuner: Ki (1/s, eq. 2.68)", g["tuner_ki"], fmt(back.ki if back else None),
+         f"default target: {fmt(default.ki)}"),
         ("tuner: rise time (s, 2.7)", g["tuner_rise_s"], fmt(tuner_rise, 3), "10-90 %, ZOH model, linear loop"),
         ("tuner gains: phase margin (deg)", "-", fmt(m.phase_margin_deg), f"at {fmt(m.crossover_rad_s)} rad/s"),
         ("tuner gains: gain margin", "-", fmt(m.gain_margin), "at the Nyquist frequency"),
@@ -515,10 +529,22 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise WncsError(f"output folder {outdir} is a file; give a folder with -o")
+    previous = claim_folder(outdir, MANIFEST, "wncs reproduce")  # never write into someone else's folder
+    created = not outdir.exists()
     try:
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise WncsError(f"cannot create output folder {outdir}: {exc.strerror}") from None
+    try:
+        return _reproduce_into(outdir, previous, t_start, quick, design, board, progress, stream)
+    except BaseException:
+        if created:  # a failed first run leaves nothing, not even the folder it made
+            shutil.rmtree(outdir, ignore_errors=True)
+        raise
+
+
+def _reproduce_into(outdir: Path, previous: set, t_start: float, quick, design, board, progress, stream):
+    """The body of :func:`reproduce`, writing into the claimed folder ``outdir``."""
     from wncs import __version__
     from wncs.design.pipeline import load_design, summary
     from wncs.design.stability import plot_nyquist
@@ -616,15 +642,23 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
                " (repository path `docs/thesis-errata.md`).", ""]
         text = "\n".join(md)
 
-        # move into place: figures first, README.md last (each an os.replace)
+        # move into place: the manifest first (so the folder stays ours even if this is interrupted),
+        # then the figures, stale files of the last run removed, README.md last (each an os.replace)
+        rels = sorted(str(src.relative_to(stage)) for src in stage.rglob("*.png")) + ["README.md"]
+        write_manifest(outdir, MANIFEST, previous | set(rels))
         figures = []
-        for src in sorted(stage.rglob("*.png")):
-            dst = outdir / src.relative_to(stage)
+        for rel in rels[:-1]:
+            dst = outdir / rel
             dst.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(src, dst)
+            os.replace(stage / rel, dst)
             figures.append(dst)
+        for rel in sorted(previous - set(rels)):
+            stale = outdir / rel
+            if stale.is_file() and stale.resolve().is_relative_to(outdir.resolve()):
+                stale.unlink()
         readme = outdir / "README.md"
         atomic_write_text(readme, text)
+        write_manifest(outdir, MANIFEST, rels)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     bar.done(f"report written to {outdir / 'README.md'}")
