@@ -7,6 +7,8 @@ against a real pty whose other end is a fake HC-05 or a fake node thread
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from conftest import assert_one_line_error
@@ -148,3 +150,32 @@ def test_capture_of_a_plant_stream_fails_cleanly(run_cli, pty_pair, tmp_path):
     assert res.rc == 2
     assert_one_line_error(res, "no ident lines", "saw role=plant")
     assert not (tmp_path / "ident.csv").exists()
+
+
+def test_hc05_at_prints_ok_only_when_the_module_sent_it(run_cli, pty_pair):
+    with FakeHc05(pty_pair, no_ok_queries=True, raw={"AT+NAME=X": ["+NAME:?"]}):
+        q = run_cli("hc05", "--port", pty_pair.path, "--timeout", "0.3", "at", "AT+VERSION?", timeout=TIMEOUT)
+        s = run_cli("hc05", "--port", pty_pair.path, "--timeout", "0.3", "at", "AT+NAME=X", timeout=TIMEOUT)
+    assert q.rc == 0 and q.stdout.splitlines() == ["+VERSION:2.0-20100601"]   # no OK line: none came
+    assert "no OK from the module within 0.3 s" in q.stderr
+    assert s.rc == 1 and s.stdout.splitlines() == ["+NAME:?"] and "not confirmed" in s.stderr
+
+
+def test_hc05_configure_failing_at_the_pin_is_one_line_naming_the_applied_settings(run_cli, pty_pair):
+    with FakeHc05(pty_pair, errors={"AT+PSWD=1234": "10"}):
+        res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
+                      "--pin", "1234", timeout=TIMEOUT)
+    assert_one_line_error(res, "ERROR:(10)", "already applied: NAME=WNCS-P (reads back WNCS-P), ROLE=0",
+                          "not applied: UART")
+
+
+@pytest.mark.parametrize("cmd", ["log", "capture"])
+def test_output_folder_fails_before_recording(run_cli, pty_pair, tmp_path, cmd):
+    """-o EXISTING_DIR: refused at once, not after --duration of recording (the data would be lost)."""
+    (tmp_path / "adir").mkdir()
+    with FakeNode(pty_pair, stream=True):
+        t0 = time.monotonic()
+        res = run_cli(cmd, "--port", pty_pair.path, "--duration", "30", "-o", "adir", timeout=TIMEOUT)
+        took = time.monotonic() - t0
+    assert_one_line_error(res, "-o adir", "is a folder")
+    assert took < 15  # the interpreter's start-up only; recording would take the 30 s

@@ -93,11 +93,13 @@ class FakeHc05(_Device):
 
     errors: command -> hex error code to answer with; ignore_first: number of
     commands to swallow (board still booting); no_ok_queries: answer queries
-    without the final OK (thesis table 3.3 form); stuck_name: ignore AT+NAME=.
+    without the final OK (thesis table 3.3 form); stuck_name: ignore AT+NAME=; raw: verbatim answers.
     """
 
-    def __init__(self, pty, errors=None, ignore_first=0, no_ok_queries=False, silent=False, stuck_name=False):
+    def __init__(self, pty, errors=None, ignore_first=0, no_ok_queries=False, silent=False, stuck_name=False,
+                 raw=None):
         super().__init__(pty)
+        self.raw = raw or {}  # command -> lines answered verbatim (no OK): a module that garbles or stalls
         self.state = {"NAME": "HC-05", "ROLE": "0", "PSWD": "1234", "UART": "9600,0,0", "CMODE": "1",
                       "BIND": "0:0:0", "ADDR": "98d3:31:fb1234", "VERSION": "2.0-20100601"}
         self.errors = errors or {}
@@ -119,6 +121,8 @@ class FakeHc05(_Device):
             return
         if cmd in self.errors:
             return self.reply(f"ERROR:({self.errors[cmd]})")
+        if cmd in self.raw:
+            return self.reply(*self.raw[cmd])
         if cmd == "AT":
             return self.reply("OK")
         mt = re.fullmatch(r"AT\+([A-Z]+)(\?|=(.*))", cmd)
@@ -456,3 +460,35 @@ def test_monitor_with_nothing_is_an_error(pty_pair):
     with serial.Serial(pty_pair.path, 115200, timeout=0.05) as ser:
         with pytest.raises(WncsError, match="no log lines from .* in 0.[23] s at 115200 baud"):
             S.monitor(ser, duration=0.2)
+
+
+# ----------------------------------------------------------------------------- issue 8 defects
+
+
+def test_configure_failing_at_the_pin_says_what_was_already_applied(pty_pair):
+    """A PIN refused after NAME and ROLE were set: the line names both (read back) and what was not applied."""
+    with FakeHc05(pty_pair, errors={"AT+PSWD=1234": "10"}) as fake, S.Hc05(pty_pair.path) as hc:
+        with pytest.raises(WncsError) as ei:
+            hc.configure(role="master", name="WNCS-C", pin="1234")
+    msg = str(ei.value)
+    assert "\n" not in msg
+    assert "ERROR:(10)" in msg and "AT+PSWD=1234" in msg
+    assert "already applied: NAME=WNCS-C (reads back WNCS-C), ROLE=1 (reads back 1)" in msg
+    assert "not applied: UART, CMODE" in msg
+    assert fake.state["NAME"] == "WNCS-C" and fake.state["ROLE"] == "1"   # really changed on the module
+    assert "AT+UART=115200,0,0" not in fake.commands                      # and nothing after the failure
+
+
+def test_configure_failing_at_the_first_setting_changed_nothing(pty_pair):
+    with FakeHc05(pty_pair, errors={"AT+NAME=WNCS-P": "3"}), S.Hc05(pty_pair.path) as hc:
+        with pytest.raises(WncsError, match=r"nothing was changed; not applied: ROLE, PSWD, UART"):
+            hc.configure(role="slave", name="WNCS-P", pin="1234")
+
+
+def test_at_answer_reports_whether_ok_came(pty_pair):
+    with FakeHc05(pty_pair, no_ok_queries=True, raw={"AT+NAME=X": ["+NAME:?"]}) as fake, \
+            S.Hc05(pty_pair.path, timeout=0.3) as hc:
+        assert hc.at_answer("AT") == S.AtAnswer([], True)
+        assert hc.at_answer("AT+ROLE?") == S.AtAnswer(["+ROLE:0"], False)
+        assert hc.at_answer("AT+NAME=X") == S.AtAnswer(["+NAME:?"], False)
+    assert fake.state["NAME"] == "HC-05"

@@ -2,12 +2,14 @@
 
 ``wncs hc05 --port P configure --role master --name WNCS-C --pin 1234 [--bind ADDR]``
 issues the commands of thesis table 3.3 and verifies them;
-``wncs hc05 --port P at "AT+VERSION?"`` sends one command and prints the answer.
+``wncs hc05 --port P at "AT+VERSION?"`` sends one command and prints the answer, and ``OK`` only
+if the module sent it (without it: a warning on stderr, and exit 1 unless the command is a query).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 __all__ = ["register", "run", "DESCRIPTION"]
 
@@ -69,10 +71,17 @@ def run(args) -> int:
     with Hc05(args.port, baud=args.baud, timeout=args.timeout) as hc:
         if args.hc05_action == "at":
             hc.ping()
-            for line in hc.at(args.command):
+            ans = hc.at_answer(args.command)
+            for line in ans.lines:
                 print(line)
-            print("OK")
-            return 0
+            if ans.ok:
+                print("OK")  # only when the module sent it
+                return 0
+            query = args.command.strip().endswith("?")
+            print(f"wncs: warning: no OK from the module within {args.timeout:g} s after its answer"
+                  + (" (some modules answer queries without one, thesis table 3.3)" if query
+                     else "; the command is not confirmed"), file=sys.stderr)
+            return 0 if query else 1  # a query's answer is its value; an unconfirmed setting is a failure
         got = hc.configure(role=args.role, name=args.name, pin=args.pin, baud=args.uart_baud,
                            cmode=args.cmode, bind=args.bind)
     for k in ("role", "name", "pin", "uart", "cmode", "bind"):

@@ -34,7 +34,7 @@ from typing import Callable, TextIO
 import serial
 
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text
+from wncs.fileio import atomic_write_text, check_output_file
 from wncs.firmware.protocol import LogStream, log_fields
 
 __all__ = [
@@ -44,6 +44,7 @@ __all__ = [
     "HC05_BAUDS",
     "Hc05",
     "Hc05NoAnswer",
+    "AtAnswer",
     "normalise_bt_address",
     "ReadResult",
     "read_log",
@@ -168,6 +169,23 @@ class Hc05NoAnswer(WncsError):
     """The HC-05 (or the passthrough sketch) did not answer in time."""
 
 
+@dataclass
+class AtAnswer:
+    """The answer to one AT command.
+
+    Attributes
+    ----------
+    lines : list of str
+        The lines before ``OK`` (or all lines received before the timeout).
+    ok : bool
+        True if the module ended its answer with ``OK``; False if the
+        timeout ended it (lines came, but no ``OK``).
+    """
+
+    lines: list
+    ok: bool
+
+
 def normalise_bt_address(addr: str) -> tuple[int, str]:
     """Parse a Bluetooth address; return ``(value, hc05_form)``.
 
@@ -222,11 +240,15 @@ class Hc05:
         self.close()
 
     def at(self, cmd: str, timeout: float | None = None) -> list[str]:
-        """Send one AT command; return the answer lines before ``OK``.
+        """Send one AT command; return the answer lines before ``OK`` (see :meth:`at_answer`)."""
+        return self.at_answer(cmd, timeout).lines
+
+    def at_answer(self, cmd: str, timeout: float | None = None) -> "AtAnswer":
+        """Send one AT command; return the answer lines and whether ``OK`` ended them.
 
         A module that answers a query without the final ``OK`` (thesis table
         3.3 shows ``+NAME:<Param>`` alone) is tolerated: the lines received
-        before the timeout are returned.
+        before the timeout are returned with ``ok`` False.
 
         Raises
         ------
@@ -260,7 +282,7 @@ class Hc05:
             if not line:
                 continue
             if line == "OK":
-                return lines
+                return AtAnswer(lines, True)
             mt = re.fullmatch(r"ERROR[:\s]*\(?\s*([0-9A-Fa-f]{1,2})?\s*\)?", line)
             if mt or line.startswith("ERROR"):
                 code = int(mt.group(1), 16) if mt and mt.group(1) else None
@@ -271,7 +293,7 @@ class Hc05:
                 raise WncsError(f"HC-05 on {self.name} answered FAIL to {cmd}; the module refused the command")
             lines.append(line)
         if lines:
-            return lines
+            return AtAnswer(lines, False)
         raise Hc05NoAnswer(f"no answer to {cmd} from {self.name} within {timeout:g} s; hold the HC-05 button while "
                            "powering it (AT mode, thesis 3.9.2), upload the hc05-at sketch and check --baud 38400")
 
@@ -293,6 +315,25 @@ class Hc05:
             if mt:
                 return mt.group(1).strip().strip('"')
         raise WncsError(f"HC-05 on {self.name} gave no +{key}: line to {cmd}; is this an HC-05 in AT mode?")
+
+    def _partial_state(self, applied, skipped) -> str:
+        """What a configure that stopped half-way changed: each applied setting, read back if the module answers."""
+        if not applied:
+            parts = ["nothing was changed"]
+        else:
+            done = []
+            for key, value in applied:
+                try:
+                    back = self.at_answer(f"AT+{key}?", timeout=min(self.timeout, 0.5)).lines
+                    mt = next((re.fullmatch(r"\+\s*%s\s*[:=]\s*(.*)" % key, ln, flags=re.IGNORECASE) for ln in back
+                               if re.fullmatch(r"\+\s*%s\s*[:=]\s*(.*)" % key, ln, flags=re.IGNORECASE)), None)
+                    now = f"reads back {mt.group(1).strip()}" if mt else "no read-back"
+                except WncsError:
+                    now = "no read-back"
+                done.append(f"{key}={value} ({now})")
+            parts = ["already applied: " + ", ".join(done)]
+        parts.append("not applied: " + ", ".join(k for k, _ in skipped) if skipped else "nothing else was pending")
+        return "; ".join(parts) + "; fix the cause and run configure again (it sets every value anew)"
 
     def configure(self, role: str, name: str, pin: str, baud: int = 115200, cmode: int | None = None,
                   bind: str | None = None) -> dict:
@@ -324,6 +365,13 @@ class Hc05:
         dict
             The verified settings, plus ``address`` (``AT+ADDR?``, None if the
             module does not answer it).
+
+        Raises
+        ------
+        WncsError
+            A refused or unanswered setting: the one line names it, the
+            settings already applied before it (each read back from the
+            module where it answers) and the ones not applied.
         """
         if role not in ("master", "slave"):
             raise WncsError(f"HC-05 role {role!r} must be master or slave")
@@ -348,14 +396,16 @@ class Hc05:
             if cmode == 1 and bind is not None:
                 raise WncsError("--bind needs --cmode 0; with cmode 1 the master connects to any slave")
         self.ping()
-        self.at(f"AT+NAME={name}")
-        self.at(f"AT+ROLE={1 if role == 'master' else 0}")
-        self.at(f"AT+PSWD={pin}")
-        self.at(f"AT+UART={baud},0,0")
+        steps = [("NAME", name), ("ROLE", "1" if role == "master" else "0"), ("PSWD", pin), ("UART", f"{baud},0,0")]
         if role == "master":
-            self.at(f"AT+CMODE={cmode}")
+            steps.append(("CMODE", str(cmode)))
             if bind_form is not None:
-                self.at(f"AT+BIND={bind_form}")
+                steps.append(("BIND", bind_form))
+        for i, (key, value) in enumerate(steps):
+            try:
+                self.at(f"AT+{key}={value}")
+            except WncsError as exc:
+                raise WncsError(f"{exc} -- {self._partial_state(steps[:i], steps[i + 1:])}") from None
         got = {"name": self.query("NAME"), "role": self.query("ROLE"), "pin": self.query("PSWD"),
                "uart": self.query("UART")}
         want = {"name": name, "role": "1" if role == "master" else "0", "pin": pin, "uart": f"{baud},0,0"}
@@ -540,9 +590,11 @@ def log_csv(port, path, baud: int = 115200, duration: float | None = None, role:
     Raises
     ------
     WncsError
-        No record received (nothing is written), or the port failed (what was
+        ``path`` cannot be written (checked before the port is opened), no
+        record received (nothing is written), or the port failed (what was
         received is written first).
     """
+    check_output_file(path, "-o", "run.csv")  # before recording: a bad path must not cost the run
     rows: list[list[int]] = []
     state = {"fields": None, "written": 0}
 
@@ -583,6 +635,7 @@ def capture(port, path, baud: int = 115200, duration: float | None = None, slots
     """
     if slots <= 0 or ts <= 0 or duty_max <= 0:
         raise WncsError("capture needs slots > 0, ts > 0 and duty_max > 0")
+    check_output_file(path, "-o", "ident.csv")  # before recording: a bad path must not cost the run
     rows, info = [], {"rows": 0, "missing_samples": 0}
     last = {"sample": None}
 
