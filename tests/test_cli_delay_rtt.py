@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import control
@@ -11,6 +12,7 @@ import pytest
 
 from conftest import assert_one_line_error
 from wncs.design import delay
+from wncs.errors import WncsError
 
 TABLE41 = Path(__file__).resolve().parent / "data" / "table41_events.csv"
 TABLE41_OUT = "sample_ms,estimate_ms\n0,0\n20,20\n40,40\n60,60\n80,74\n100,60\n120,63\n140,50\n160,60\n180,59\n200,60\n"
@@ -118,3 +120,27 @@ def test_rtt_estimate_bad_csv(run_cli, tmp_path, text, needle):
 def test_rtt_estimate_missing_file_and_bad_ts(run_cli):
     assert_one_line_error(run_cli("rtt-estimate", "nope.csv"), "does not exist")
     assert_one_line_error(run_cli("rtt-estimate", TABLE41, "--ts", "0"), "--ts must be")
+
+
+def test_rtt_estimate_of_an_event_far_in_the_future_is_refused_at_once(run_cli, tmp_path):
+    """An event at t = 1e12 ms (5e10 samples of 20 ms) used to hang; now one line, before any replay."""
+    import time
+
+    p = tmp_path / "far.csv"
+    p.write_text("t_ms,event,id\n0,send,1\n1e12,recv,1\n")
+    t0 = time.monotonic()
+    res = run_cli("rtt-estimate", p, "--ts", "0.02")
+    assert time.monotonic() - t0 < 30  # interpreter start-up; the replay would take days
+    assert_one_line_error(res, "5e+10 samples", "t_ms = 1e+12", "milliseconds")
+
+
+def test_rtt_estimate_limit_is_exact():
+    from wncs.design import rtt
+
+    ts = 0.02
+    # an event at MAX * 20 ms needs sample MAX, i.e. MAX + 1 samples: one over the limit, refused
+    # before any replay (the accepted side of the limit is the 10^7-row replay itself, too slow for a test)
+    with pytest.raises(WncsError, match=re.escape(f"spans {rtt.MAX_TRACE_SAMPLES + 1:.3g} samples")):
+        rtt.estimate_trace([(0.0, "send", 1), (rtt.MAX_TRACE_SAMPLES * 20.0, "recv", 1)], ts)
+    small = rtt.estimate_trace([(0.0, "send", 1), (40.0, "recv", 1)], ts)
+    assert small == [(0.0, 0.0), (20.0, 20.0), (40.0, 40.0)]
