@@ -136,3 +136,31 @@ def test_failed_run_leaves_the_old_plant_json(capsys, tmp_path):
     bad = _csv(tmp_path, "a.csv", GOOD.replace("\n100,", "\n70,", 1))
     assert _identify_in_process(capsys, bad, "-o", out).rc == 2
     assert out.read_text() == '{"old": true}\n'
+
+
+# ----------------------------------------------------------------------------- issue 8 defects
+
+
+@pytest.mark.parametrize("sep, decimal", [(";", "."), (";", ","), ("\t", "."), ("\t", ",")])
+def test_semicolon_and_tab_csv_read_as_the_comma_file(capsys, tmp_path, sep, decimal):
+    """A spreadsheet's semicolon (or tab) CSV, with decimal points or commas, gives the comma file's model exactly.
+
+    It used to suggest --time-col: the whole header was taken as one column name.
+    """
+    text = REAL.read_text()
+    other = "\n".join(sep.join(c.replace(".", decimal) for c in line.split(",")) for line in text.splitlines())
+    p = tmp_path / "semi.csv"
+    p.write_text(other + "\n")
+    assert _identify_in_process(capsys, REAL, "--order", "1", "-o", tmp_path / "a.json").rc == 0
+    res = _identify_in_process(capsys, p, "--order", "1", "-o", tmp_path / "b.json")
+    assert res.rc == 0, res.stderr
+    a, b = (json.loads((tmp_path / n).read_text()) for n in ("a.json", "b.json"))
+    assert (a["num"], a["den"]) == (b["num"], b["den"])   # the same numbers parsed: bit-identical fit
+
+
+def test_one_column_header_names_the_separator_problem(capsys, tmp_path):
+    p = tmp_path / "space.csv"
+    p.write_text("time_ms pwm rpm\n" + "".join(f"{20 * k} 255 {k}\n" for k in range(30)))
+    res = _identify_in_process(capsys, p, "-o", tmp_path / "x.json")
+    assert_one_line_error(res, "1 column(s)", "commas, semicolons or tabs")
+    assert "--time-col" not in res.stderr

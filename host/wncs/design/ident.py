@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -160,6 +161,25 @@ def _pick(header, lower, explicit, candidates, contains, what, flag, where):
                     f"(name it with {flag})")
 
 
+#: A number written with a decimal comma (in a semicolon- or tab-separated file).
+_DECIMAL_COMMA = re.compile(r"^([-+]?\d*),(\d+(?:[eE][-+]?\d+)?)$")
+
+
+def _delimiter(text: str) -> str:
+    """The column separator of a CSV text: ``,``, ``;`` or tab (:class:`csv.Sniffer` on its first rows).
+
+    Comment (``#``) and blank lines are skipped; a file the sniffer cannot
+    decide (e.g. a single column) is read as comma-separated.
+    """
+    sample = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")][:20]
+    if not sample:
+        return ","
+    try:
+        return csv.Sniffer().sniff("\n".join(sample), delimiters=",;\t").delimiter
+    except csv.Error:
+        return ","
+
+
 def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
     """Read an experiment from a CSV file (header row; ``#`` lines are comments).
 
@@ -169,6 +189,9 @@ def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
     rps/rpm/speed). ``time_col``, ``input_col``, ``output_col`` override.
     A ``#wncs-log v1 ... fields=...`` header (docs/formats.md) is accepted
     as the header row; a ``_crps`` (centi-rps) output is converted to rps.
+    The separator (comma, semicolon or tab) is detected with
+    :class:`csv.Sniffer`; in a semicolon or tab file a decimal comma
+    (``38,095``) is read as a decimal point, as a spreadsheet writes it.
 
     The time unit comes from the time column's suffix (``_ms`` / ``_s``);
     without one it is detected: a median step > 1 means milliseconds. The
@@ -196,6 +219,7 @@ def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
     except OSError as exc:
         raise WncsError(f"cannot read data file {path}: {exc.strerror}") from None
 
+    delim = _delimiter(text)
     header = None
     rows = []  # (line number, fields)
     for lineno, line in enumerate(text.splitlines(), start=1):
@@ -206,13 +230,20 @@ def load_csv(path, time_col=None, input_col=None, output_col=None) -> Data:
             if header is None and s.startswith("#wncs-log") and "fields=" in s:
                 header = [f.strip() for f in s.split("fields=", 1)[1].split()[0].split(",")]
             continue
-        fields = next(csv.reader(io.StringIO(s)))
+        fields = next(csv.reader(io.StringIO(s), delimiter=delim))
+        if delim != ",":
+            # a semicolon/tab CSV is what a spreadsheet with decimal commas writes: 38,095 is 38.095
+            fields = [_DECIMAL_COMMA.sub(r"\1.\2", f.strip()) for f in fields]
         if header is None:
             header = [f.strip() for f in fields]
         else:
             rows.append((lineno, fields))
     if header is None:
         raise WncsError(f"{where}: the file is empty; expected a header row such as time_ms,pwm,rps")
+    if len(header) < 3 and time_col is None and input_col is None and output_col is None:
+        raise WncsError(f"{where}: the header {','.join(header)!r} has {len(header)} column(s), but time, input and "
+                        "output are needed; separate the columns with commas, semicolons or tabs "
+                        "(e.g. time_ms,pwm,rps)")
     lower = [h.lower() for h in header]
     ti = _pick(header, lower, time_col, _TIME_NAMES, ("time",), "time", "--time-col", where)
     ui = _pick(header, lower, input_col, _INPUT_NAMES, ("pwm", "duty"), "input", "--input-col", where)
