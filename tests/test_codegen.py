@@ -233,3 +233,30 @@ def test_a_board_with_finer_pwm_scales_gains_limits_and_model(monkeypatch, desig
     assert pm["b"][1] / 2 ** pm["frac"] == pytest.approx(design["plant_discrete"]["num"][1] / s, rel=1e-7)
     # the signal format must hold the largest board duty
     assert fx["sig_q"].max_value >= 4095
+
+
+# --------------------------------------------------------------------------- issue 8 defects
+
+
+def test_banners_name_the_design_file_and_the_design(run_gen_firmware, tmp_path):
+    """Headers said "from design.json" (whatever the file) and carried no design name; the regenerate
+    command lacked --design, so following it rebuilt the thesis design."""
+    import json as _json
+
+    from wncs.design.pipeline import load_design
+
+    d = load_design(None)
+    d["project"] = "motor2"
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "m2.json").write_text(_json.dumps(d))
+    res = run_gen_firmware("--board", "due", "--role", "plant", "--design", "sub/m2.json", "-o", "fw")
+    assert res.rc == 0, res.stderr
+    head = (tmp_path / "fw" / "include" / "wncs_design.h").read_text().splitlines()[0]
+    assert "from sub/m2.json (design 'motor2', sha256 " in head and "design.json" not in head
+    assert head.endswith("regenerate: gen-firmware --board due --role plant --design sub/m2.json */")
+    readme = (tmp_path / "fw" / "README.md").read_text()
+    assert "Generated from `sub/m2.json` (design 'motor2', Ts = 20 ms" in readme
+    res = run_gen_firmware("--board", "due", "--role", "plant", "-o", "fw0")
+    assert res.rc == 0, res.stderr
+    head = (tmp_path / "fw0" / "include" / "wncs_design.h").read_text().splitlines()[0]
+    assert "from thesis defaults (design 'thesis-motor', sha256 " in head and "--design" not in head

@@ -115,3 +115,43 @@ def test_cli_design_bad_plant_file(run_cli, tmp_path):
     assert_one_line_error(run_cli("design", "-o", "d.json", "--plant", "p.json"), "'num' must be a non-empty list")
     (tmp_path / "p.json").write_text("[1, 2]")
     assert_one_line_error(run_cli("design", "-o", "d.json", "--plant", "p.json"), "is not a JSON object")
+
+
+# --------------------------------------------------------------------------- issue 8 defects
+
+
+def test_design_is_named_after_its_own_source(tmp_path):
+    """design.json said project 'thesis-motor' for any design: it is named by project.name, else its plant file,
+    else its config file (its folder for wncs.toml); 'thesis-motor' only for the built-in defaults."""
+    plant = {"num": [4.0], "den": [1.0, 4.0]}
+    assert build_design(load_config())["project"] == "thesis-motor"
+    assert build_design(load_config(), plant, str(tmp_path / "motor2.json"))["project"] == "motor2"
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "wncs.toml").write_text('[sampling]\nts = 0.02\n')
+    (tmp_path / "fast.toml").write_text('[sampling]\nts = 0.01\n')
+    (tmp_path / "named.toml").write_text('[project]\nname = "rig-A"\n')
+    assert build_design(load_config(tmp_path / "bench" / "wncs.toml"))["project"] == "bench"
+    assert build_design(load_config(tmp_path / "fast.toml"))["project"] == "fast"
+    assert build_design(load_config(tmp_path / "named.toml"), plant, "motor2.json")["project"] == "rig-A"
+
+
+def test_binary_or_non_utf8_files_are_one_line(run_cli, tmp_path):
+    """A binary file as JSON or TOML was a UnicodeDecodeError traceback in design, gen-firmware, simulate,
+    margins and reproduce; now one line from wncs.fileio's shared reader."""
+    (tmp_path / "bin").write_bytes(b"\x7fELF\x02\x01\x01\x00" + bytes(range(256)))
+    (tmp_path / "latin1.toml").write_bytes("[project]\nname = \"mot\xf6r\"\n".encode("latin-1"))
+    (tmp_path / "nul.json").write_bytes(b'{"a": 1}\x00\x00')
+    cases = [
+        (["design", "--config", "bin", "-o", "d.json"], "config file bin"),
+        (["design", "--config", "latin1.toml", "-o", "d.json"], "config file latin1.toml"),
+        (["design", "--plant", "bin", "-o", "d.json"], "plant file bin"),
+        (["gen-firmware", "--board", "due", "--role", "plant", "--design", "bin", "-o", "fw"], "design file bin"),
+        (["simulate", "--design", "nul.json"], "design file nul.json"),
+        (["margins", "--plant", "bin"], "plant file bin"),
+        (["margins", "--design", "bin"], "design file bin"),
+        (["reproduce", "--design", "bin", "-o", "rep"], "design file bin"),
+    ]
+    for args, needle in cases:
+        res = run_cli(*args)
+        assert_one_line_error(res, needle, "is not a text file")
+    assert not (tmp_path / "d.json").exists() and not (tmp_path / "fw").exists() and not (tmp_path / "rep").exists()

@@ -33,7 +33,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    from wncs.firmware.codegen import GenOptions, generate, precheck
+    from wncs.firmware.codegen import BUILTIN_DESIGN, GenOptions, generate, precheck
     from wncs.design.pipeline import load_design
 
     delay = None
@@ -52,7 +52,7 @@ def run(args) -> int:
     )
     precheck(opts)  # flags first: a typo fails before the design is computed
     design = load_design(args.design)
-    result = generate(design, opts, args.output)
+    result = generate(design, opts, args.output, args.design if args.design is not None else BUILTIN_DESIGN)
     print(result.summary())
     if args.report:
         print(result.report)

@@ -168,7 +168,8 @@ def load_config(path: str | Path | None = None) -> dict:
     -------
     dict
         The merged, validated configuration. ``cfg["_source"]`` names where it
-        came from and ``cfg["_dir"]`` the folder relative paths resolve from.
+        came from, ``cfg["_dir"]`` the folder relative paths resolve from and
+        ``cfg["_named"]`` whether the file set ``project.name``.
     """
     cfg = default_config()
     where = "built-in defaults"
@@ -190,4 +191,7 @@ def load_config(path: str | Path | None = None) -> dict:
     validate_config(cfg, where)
     cfg["_source"] = where
     cfg["_dir"] = str(base)
+    # whether project.name was given by the user (else the design is named after its plant file or
+    # its config file: "thesis-motor" only for the built-in defaults, wncs.design.pipeline.design_name)
+    cfg["_named"] = path is not None and "name" in user.get("project", {})
     return cfg

@@ -27,7 +27,7 @@ from pathlib import Path
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 
-__all__ = ["build_design", "validate_design", "load_design", "summary", "DESIGN_VERSION"]
+__all__ = ["build_design", "design_name", "validate_design", "load_design", "summary", "DESIGN_VERSION"]
 
 DESIGN_VERSION = 1
 
@@ -54,6 +54,25 @@ def _plant_from_json(pj: dict, where: str) -> tuple[list, list, dict]:
     if note:
         info["note"] = note
     return num, list(pj["den"]), info
+
+
+def design_name(cfg: dict, plant_where: str | None = None) -> str:
+    """The design's own name (``design.json`` ``project``, shown in banners and summaries).
+
+    In order: ``project.name`` if the project file sets it; else the stem of
+    the identified plant's file (``motor2.json`` -> ``motor2``); else the
+    project file's name (its folder's for a ``wncs.toml``); ``thesis-motor``
+    (the default of ``project.name``) only for the built-in defaults.
+    """
+    if cfg.get("_named"):
+        return str(cfg["project"]["name"])
+    if plant_where:
+        return Path(plant_where).stem or "plant"
+    src = cfg.get("_source")
+    if src and src != "built-in defaults":
+        p = Path(src)
+        return p.stem if p.stem != "wncs" else (Path(cfg.get("_dir") or p.resolve().parent).name or p.stem)
+    return str(cfg["project"]["name"])
 
 
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
@@ -149,7 +168,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     integral_threshold = c.get("integral_threshold", u_max)
     design = {
         "wncs_design": DESIGN_VERSION,
-        "project": cfg["project"]["name"],
+        "project": design_name(cfg, plant_where if plant_json is not None else None),
         "ts": ts,
         "units": {"input": cfg["plant"]["input_units"], "output": "rps", "time": "s"},
         "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], **pinfo},
