@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 import re
 
 import pytest
@@ -200,3 +201,20 @@ def test_reproduce_of_the_real_motor_design_completes(real_motor_design):
         assert f"| `{name}` |" in md
     for link in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (real_motor_design / "rep" / link).read_bytes()[:8] == PNG, link
+
+
+@pytest.mark.parametrize("board", ["due", "uno"])
+def test_full_length_scenario_18_smith60_relay_2_runs_on_both_boards(board):
+    """The full `wncs reproduce` stopped at scenario 18/31 (smith60-relay-2): "t must be finite and strictly
+    increasing" -- two sensor frames reached the controller in the same millisecond."""
+    import numpy as np
+
+    from wncs.design.pipeline import load_design
+    from wncs.sim import scenarios
+
+    sc = scenarios.get("smith60-relay-2")
+    names = [s.name for s in scenarios.list_scenarios()]
+    assert (5 + names.index("smith60-relay-2") + 1, 6 + len(names)) == (18, 31)   # progress step 18/31
+    res, (m, m2), yb, _ = report._run_scenario(sc, load_design(None), board, quick=False)
+    assert np.any(np.diff(res.t) == 0)                  # the run that broke the metrics
+    assert yb.shape == res.t.shape and m.iae_bound > 0 and math.isfinite(m.iae_ratio) and math.isfinite(m2.iae_ratio)
