@@ -184,7 +184,8 @@ def real_motor_design(tmp_path_factory):
     res = _run(["-m", "wncs", "identify", str(DATA / "real-motor" / "step_pwm255_20ms.csv"), "-o", "plant.json"],
                tmp, None, 300)
     assert res.rc == 0, res.stderr
-    res = _run(["-m", "wncs", "design", "--plant", "plant.json", "-o", "design.json", "-q"], tmp, None, 600)
+    # the timeouts are for a loaded 2-core CI machine (standalone: design 27 s, reproduce --quick 2-5 min)
+    res = _run(["-m", "wncs", "design", "--plant", "plant.json", "-o", "design.json", "-q"], tmp, None, 1800)
     assert res.rc == 0, res.stderr
     return tmp
 
@@ -194,7 +195,7 @@ def test_reproduce_of_the_real_motor_design_completes(real_motor_design):
     from conftest import _run
 
     res = _run(["-m", "wncs", "reproduce", "--quick", "--design", "design.json", "-o", "rep"], real_motor_design,
-               None, 1200)
+               None, 1800)
     assert res.rc == 0, res.stderr
     md = (real_motor_design / "rep" / "README.md").read_text(encoding="utf-8")
     for name in report.QUICK_SCENARIOS:
