@@ -169,7 +169,8 @@ def load_config(path: str | Path | None = None) -> dict:
     dict
         The merged, validated configuration. ``cfg["_source"]`` names where it
         came from, ``cfg["_dir"]`` the folder relative paths resolve from and
-        ``cfg["_named"]`` whether the file set ``project.name``.
+        ``cfg["_named"]`` whether the file set ``project.name``, ``cfg["_file"]``
+        the file (None for the built-in defaults).
     """
     cfg = default_config()
     where = "built-in defaults"
@@ -194,4 +195,5 @@ def load_config(path: str | Path | None = None) -> dict:
     # whether project.name was given by the user (else the design is named after its plant file or
     # its config file: "thesis-motor" only for the built-in defaults, wncs.design.pipeline.design_name)
     cfg["_named"] = path is not None and "name" in user.get("project", {})
+    cfg["_file"] = str(path) if path is not None else None
     return cfg

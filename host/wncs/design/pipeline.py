@@ -68,10 +68,10 @@ def design_name(cfg: dict, plant_where: str | None = None) -> str:
         return str(cfg["project"]["name"])
     if plant_where:
         return Path(plant_where).stem or "plant"
-    src = cfg.get("_source")
-    if src and src != "built-in defaults":
+    src = cfg.get("_file")
+    if src:
         p = Path(src)
-        return p.stem if p.stem != "wncs" else (Path(cfg.get("_dir") or p.resolve().parent).name or p.stem)
+        return p.stem if p.stem != "wncs" else (p.resolve().parent.name or p.stem)
     return str(cfg["project"]["name"])
 
 
