@@ -68,6 +68,7 @@ __all__ = [
     "sim_config",
     "delay_free_response",
     "iae_bound",
+    "bound_speed",
     "rtt_errors",
     "evaluate",
     "METRIC_KEYS",
@@ -407,13 +408,23 @@ def iae_bound(t, r, rtt_true, design: dict, profile, t_start: float | None = Non
     from wncs.design.metrics import profile_metrics
 
     t = np.asarray(t, dtype=float)
+    yb = bound_speed(t, rtt_true, design, profile, t_start)
+    keep = distinct_times(t)  # samples sharing a millisecond last zero time
+    return profile_metrics(t[keep], yb[keep], np.asarray(r, dtype=float)[keep]).iae, yb
+
+
+def bound_speed(t, rtt_true, design: dict, profile, t_start: float | None = None) -> np.ndarray:
+    """The speed of the eq. 4.16 limit at the run's samples: ``y_free(t_k - rtt_true[k])`` (see :func:`iae_bound`).
+
+    Unlike the IAE it needs no strictly increasing ``t`` (two frames may share a millisecond), so
+    plots of any run can show it.
+    """
+    t = np.asarray(t, dtype=float)
     rtt = np.nan_to_num(np.asarray(rtt_true, dtype=float), nan=0.0)
     t0 = float(t[0]) if t_start is None else float(t_start)
     tf, yf = delay_free_response(design, profile, float(t[-1]) + 1.0, t0=t0)
     tq = t - rtt
-    yb = np.where(tq <= t0, 0.0, np.interp(tq, tf, yf))
-    keep = distinct_times(t)
-    return profile_metrics(t[keep], yb[keep], np.asarray(r, dtype=float)[keep]).iae, yb
+    return np.where(tq <= t0, 0.0, np.interp(tq, tf, yf))
 
 
 def distinct_times(t) -> np.ndarray:
