@@ -195,7 +195,7 @@ def read_text(path: str | os.PathLike, what: str = "file") -> str:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise WncsError(f"{what} {path} is not a text file (invalid UTF-8 at byte {exc.start}); "
+        raise WncsError(f"{what} {path} is not a text file (it is not UTF-8 text: invalid UTF-8 at byte {exc.start}); "
                         "give the text file itself, not a binary or a file in another encoding") from None
     if "\x00" in text:
         raise WncsError(f"{what} {path} is not a text file (it contains NUL bytes); give the text file itself")

@@ -62,6 +62,8 @@ __all__ = [
     "zoh_delay_equivalent",
     "closed_loop_spectral_radius",
     "discrete_critical_delay",
+    "modified_z_response",
+    "sampled_delay_margin",
     "nyquist_curve",
     "plot_nyquist",
 ]
@@ -532,6 +534,219 @@ def discrete_critical_delay(plant, controller, ts: float, tau_max: float | None 
             return float(scipy.optimize.brentq(g, lo, hi, xtol=xtol))
         lo = hi
     return math.inf
+
+
+def _plant_matrices(plant):
+    """``(A, B, C, D, expm_int)`` of a continuous SISO plant; ``expm_int(h)`` is :func:`_int_expm` at ``h``.
+
+    With distinct, non-zero eigenvalues (every plant in the design range) ``A = V diag(lam) V^-1``
+    gives ``e^{A h} = V diag(e^{lam h}) V^-1`` and ``int_0^h e^{A eta} d eta B =
+    V diag((e^{lam h} - 1)/lam) V^-1 B`` in closed form, far cheaper than
+    :func:`scipy.linalg.expm` per call; otherwise it falls back to that.
+    """
+    if not isinstance(plant, (control.TransferFunction, control.StateSpace)) or plant.isdtime(strict=True):
+        raise WncsError("plant must be a continuous control.TransferFunction or StateSpace")
+    sys = control.ss(plant)
+    a, b, c, d = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    expm_int = None
+    if a.shape[0]:
+        lam, v = np.linalg.eig(a)
+        if np.linalg.cond(v) < 1e8 and np.all(np.abs(lam) > 1e-9 * max(1.0, float(np.max(np.abs(lam))))):
+            vi = np.linalg.inv(v)
+            vib = vi @ b
+
+            def expm_int(h):
+                e = np.exp(lam * h)
+                return (v * e) @ vi, ((v * ((e - 1.0) / lam)) @ vib)
+
+    if expm_int is None:
+        def expm_int(h):
+            return _int_expm(a, b, h)
+
+    def real(pair):
+        return tuple(np.real_if_close(x, tol=1e6).real if np.iscomplexobj(x) else x for x in pair)
+
+    return a, b, c, d, (lambda h: real(expm_int(h)))
+
+
+def _modified_z(matrices, ts: float, tau: float):
+    """A vectorised evaluator ``w -> G_tau(e^{j w Ts})`` (see :func:`modified_z_response`)."""
+    a, b, c, dd, expm_int = matrices
+    n = a.shape[0]
+    r = tau / ts
+    if abs(r - round(r)) < 1e-9:
+        d, f = int(round(r)), 0.0
+    else:
+        d = int(math.floor(r))
+        f = tau - d * ts
+    if n == 0:
+        return lambda w: np.full(np.shape(w), complex(dd[0, 0])) * np.exp(-1j * np.asarray(w) * ts * (d + (f > 0)))
+    phi, _ = expm_int(ts)
+    e0, g0 = expm_int(ts - f)
+    _, gf = expm_int(f)
+    g1 = e0 @ gf
+    # (zI - Phi)^-1 through the eigen-decomposition Phi = V diag(lam) V^-1 (distinct poles: ZOH of a
+    # plant with distinct poles), else one solve per frequency
+    lam, v = np.linalg.eig(phi)
+    use_eig = np.linalg.cond(v) < 1e8
+    if use_eig:
+        vi = np.linalg.inv(v)
+        cv = (c @ v).ravel()
+        g0v, g1v = (vi @ g0).ravel(), (vi @ g1).ravel()
+
+    def resp(w):
+        w = np.asarray(w, dtype=float)
+        z = np.exp(1j * w * ts)
+        if use_eig:
+            zz = z[..., None]
+            out = np.sum(cv * (g0v + g1v / zz) / (zz - lam), axis=-1)
+        else:
+            m = z[..., None, None] * np.eye(n) - phi
+            rhs = g0 + g1 / z[..., None, None]
+            out = (c @ np.linalg.solve(m, rhs))[..., 0, 0]
+        out = out + dd[0, 0] * (1.0 / z if f > 0 else 1.0)
+        return out * z ** -d
+
+    return resp
+
+
+def modified_z_response(plant, ts: float, tau: float, omega) -> np.ndarray:
+    """Frequency response of the exact ZOH equivalent of ``G(s) e^{-s tau}`` at ``z = e^{j w Ts}``.
+
+    The same model as :func:`zoh_delay_equivalent` (``tau = d Ts + f``), evaluated
+    directly instead of as an ``n + d + 1``-state system::
+
+        G_tau(z) = z^-d [ C (zI - Phi)^-1 (Gamma0 + Gamma1 z^-1) + D z^-(f > 0) ]
+
+    so the cost does not grow with the delay.
+
+    Parameters
+    ----------
+    plant : control.TransferFunction or control.StateSpace
+        Continuous SISO plant.
+    ts, tau : float
+        Sampling time and delay, s (``tau >= 0``).
+    omega : array_like
+        Frequencies, rad/s.
+    """
+    ts = _ts(ts)
+    tau = _gain(tau, "tau")
+    if tau < 0:
+        raise WncsError(f"tau must be >= 0 s (got {tau!r})")
+    return _modified_z(_plant_matrices(plant), ts, tau)(np.atleast_1d(np.asarray(omega, dtype=float)))
+
+
+def _tf_evaluator(sys):
+    num = np.asarray(sys.num[0][0], dtype=float)
+    den = np.asarray(sys.den[0][0], dtype=float)
+    ts = float(sys.dt)
+    return lambda w: np.polyval(num, np.exp(1j * np.asarray(w) * ts)) / np.polyval(den, np.exp(1j * np.asarray(w) * ts))
+
+
+def _pi_loop_phase_margins(matrices, controller_resp, k_int: int, ts: float, tau: float, grid: np.ndarray):
+    """Gain crossovers ``w_i`` of ``C(z) G_tau(z)`` and their unwrapped phase margins (rad)."""
+    g = _modified_z(matrices, ts, tau)
+
+    def resp(w):
+        return controller_resp(w) * g(w)
+
+    r = resp(grid)
+    with np.errstate(divide="ignore"):
+        lm = np.log(np.abs(r))
+    ph = np.unwrap(np.angle(r))
+    base = (np.exp(1j * grid[0] * ts) - 1.0) ** k_int
+    asym = -k_int * math.pi / 2 + (0.0 if (r[0] * base).real >= 0 else -math.pi)
+    ph = ph + 2 * math.pi * np.round((asym - ph[0]) / (2 * math.pi))
+    out = []
+    for i in np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
+        if lm[i + 1] == 0.0:
+            continue
+        wc = grid[i] if lm[i] == 0.0 else scipy.optimize.brentq(
+            lambda x: math.log(abs(complex(resp(x)))), grid[i], grid[i + 1], xtol=1e-12 * grid[i + 1])
+        exact = float(np.angle(resp(wc)))
+        near = float(np.interp(wc, grid, ph))
+        out.append((wc, math.pi + exact + 2 * math.pi * round((near - exact) / (2 * math.pi))))
+    return out
+
+
+def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, xtol: float = 1e-9) -> float:
+    """Extra loop delay (s) at which the sampled PI loop first has a pole on ``|z| = 1``.
+
+    The frequency-domain counterpart of :func:`discrete_critical_delay`, whose
+    cost does not grow with the delay. With the total delay ``tau = d Ts + f``
+    (``0 <= f < Ts``) the open loop is ``C(z) G_f(z) z^-d`` with ``G_f`` the
+    exact modified z-transform (:func:`modified_z_response`). ``z^-d`` has unit
+    magnitude, so the gain crossovers ``w_i(f)`` of ``C G_f`` are those of the
+    delayed loop, and it reaches -1 when the phase margin ``PM_i(f)`` there is
+    used up by ``w_i d Ts``. With ``R(f) = min_i PM_i(f) / (w_i Ts)`` (samples
+    of delay the loop still tolerates) the loop is marginally stable at the
+    smallest ``tau`` with ``h(tau) = R(f) - d = 0``; ``h`` is continuous in
+    ``tau`` (``G_Ts = z^-1 G_0``) and falls by about one per sample, so the root
+    is bracketed by a few steps of ``h Ts`` and refined with
+    :func:`scipy.optimize.brentq`.
+
+    Parameters
+    ----------
+    plant : control.TransferFunction
+        Continuous plant ``G(s)`` without its dead time.
+    controller : control.TransferFunction
+        Discrete controller ``C(z)`` (``dt = ts``).
+    ts : float
+        Sampling time, s.
+    dead_time : float
+        The plant's own input delay (s), already in the loop; the margin is
+        the delay that may be added to it.
+    xtol : float
+        Absolute tolerance on the delay, s.
+
+    Returns
+    -------
+    float
+        The delay margin in s beyond ``dead_time``: ``0.0`` if the loop is
+        unstable with the dead time alone, ``inf`` without a gain crossover
+        (``|L| > 1`` or ``< 1`` everywhere, so no delay reaches -1).
+    """
+    ts = _ts(ts)
+    theta = _gain(dead_time, "dead_time")
+    if theta < 0:
+        raise WncsError(f"dead_time must be >= 0 s (got {theta!r})")
+    nyq = math.pi / ts
+    grid = np.logspace(math.log10(nyq) - 6, math.log10(nyq), 601)
+    grid[-1] = nyq
+    matrices = _plant_matrices(plant)
+    controller = as_loop(controller, "controller")
+    c_resp = _tf_evaluator(controller)
+    k_int = _count_integrators(controller)
+
+    def h(tau):
+        d = int(math.floor(tau / ts + 1e-12))
+        f = max(tau - d * ts, 0.0)
+        pms = _pi_loop_phase_margins(matrices, c_resp, k_int, ts, f, grid)
+        if not pms:
+            return math.inf
+        return min(pm / (w * ts) for w, pm in pms) - d
+
+    if closed_loop_spectral_radius(plant, controller, ts, theta) >= 1.0 - 1e-12:
+        return 0.0          # unstable (or marginal, e.g. a plant zero cancelling the integrator) already
+    h0 = h(theta)
+    if math.isinf(h0):
+        return math.inf
+    if h0 <= 0:
+        return 0.0
+    lo, hlo = theta, h0
+    for _ in range(200):
+        hi = lo + max(0.9 * hlo * ts, 1e-6 * ts) if hlo < 0.5 else lo + 0.45 * ts
+        hhi = h(hi)
+        if hhi <= 0:
+            root = scipy.optimize.brentq(h, lo, hi, xtol=xtol)
+            return float(root - theta)
+        lo, hlo = hi, hhi
+        if hlo > 1.0:   # far away: jump by the linear estimate, keeping half a sample in hand
+            jump = (hlo - 0.5) * ts
+            hj = h(lo + jump)
+            if hj > 0:
+                lo, hlo = lo + jump, hj
+    raise WncsError("the delay margin search did not converge; check the plant and the gains")
 
 
 # ---------------------------------------------------------------------------

@@ -22,7 +22,7 @@ import scipy.signal
 
 from wncs.errors import WncsError
 
-__all__ = ["Motor"]
+__all__ = ["Motor", "DeadTimeMotor"]
 
 
 def _poly(name, p):
@@ -319,3 +319,41 @@ class Motor:
     def __repr__(self):
         return (f"Motor(num={self.num.tolist()}, den={self.den.tolist()}, slots={self.slots}, "
                 f"pwm_max={self.pwm_max}, noise_std={self.noise_std}, deadzone={self.deadzone})")
+
+
+class DeadTimeMotor:
+    """A motor whose duty acts ``dead_time`` seconds after it is set (the plant's ``input_delay``).
+
+    Wraps a :class:`Motor`: :meth:`set_duty` queues the change, :meth:`advance` splits the step
+    at every queued change that falls inside it (so the zero-order-hold propagation stays exact),
+    everything else (``speed``, ``read_encoder``, ...) is the wrapped motor's.
+    """
+
+    def __init__(self, motor: Motor, dead_time: float):
+        self._m = motor
+        self.dead_time = _positive("plant dead time", dead_time, allow_zero=True)
+        self._queue: list = []
+        self._t = 0.0
+
+    def set_duty(self, duty: float) -> None:
+        """The duty the motor will see ``dead_time`` from now."""
+        self._queue.append((self._t + self.dead_time, duty))
+
+    def advance(self, dt: float) -> None:
+        """Propagate ``dt`` seconds (>= 0), applying each queued duty at its time."""
+        if dt < 0.0:
+            raise WncsError(f"motor step dt must be >= 0 s (got {dt!r})")
+        end = self._t + dt
+        q = self._queue
+        while q and q[0][0] <= end:
+            tc, duty = q.pop(0)
+            if tc > self._t:
+                self._m.advance(tc - self._t)
+                self._t = tc
+            self._m.set_duty(duty)
+        if end > self._t:
+            self._m.advance(end - self._t)
+        self._t = end
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
