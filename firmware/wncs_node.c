@@ -1,0 +1,341 @@
+/*
+ * wncs_node.c -- controller, plant and wired node steps, setpoint sources. See wncs_node.h.
+ */
+#include "wncs_node.h"
+
+/* ================================================================== units */
+
+wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)
+{
+#if WNCS_WORD_BITS == 16
+    wncs_acc_t n = (wncs_acc_t)(counts > (uint16_t)WNCS_SIG_MAX ? (uint16_t)WNCS_SIG_MAX : counts);
+#else
+    wncs_acc_t n = (wncs_acc_t)counts;
+#endif
+    return wncs_sig_from_acc(wncs_mul(c->rpc, (wncs_sig_t)n), (uint8_t)(c->rpc_frac - c->sig_frac));
+}
+
+uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
+{
+    if (duty <= 0) {
+        return 0u;
+    }
+    if ((uint16_t)duty >= c->pwm_full) {
+        return c->duty_q12_max;
+    }
+    /* one 32-bit division (issue 10 replaces it) */
+    return (uint16_t)(((uint32_t)duty * c->duty_q12_max + c->pwm_full / 2u) / c->pwm_full);
+}
+
+int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v)
+{
+    return (int32_t)wncs_acc_rshift_round((wncs_acc_t)v * 100, c->sig_frac);
+}
+
+/* ================================================================== setpoint */
+
+uint32_t wncs_urem32(uint32_t x, uint32_t period)
+{
+    uint32_t m = period;
+    uint8_t k = 0u;
+    if (x < period) {
+        return x;
+    }
+    while (m <= (x >> 1)) { /* largest period * 2^k <= x (no overflow: 2 m <= x) */
+        m <<= 1;
+        k++;
+    }
+    for (;;) {
+        if (x >= m) {
+            x -= m;
+        }
+        if (k == 0u) {
+            return x;
+        }
+        m >>= 1;
+        k--;
+    }
+}
+
+void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t t0_ms)
+{
+    uint32_t last = c->profile_ms[c->profile_len - 1u];
+    uint32_t prev = c->profile_len > 1u ? c->profile_ms[c->profile_len - 2u] : 0u;
+    s->c = c;
+    /* the last step lasts as long as the one before it (or its own start time), then it repeats */
+    s->period_ms = last + (last - prev) + 1u;
+    s->cycle_ms = t0_ms;
+    s->i = 0u;
+    s->pot_q10 = 0u;
+    s->serial_acc = -1;
+    s->serial_sp = 0;
+}
+
+void wncs_setpoint_pot(wncs_setpoint_t *s, uint16_t q10)
+{
+    s->pot_q10 = q10;
+}
+
+void wncs_setpoint_serial(wncs_setpoint_t *s, int ch)
+{
+    if (ch == 'S') {
+        s->serial_acc = 0;
+    } else if (ch >= '0' && ch <= '9' && s->serial_acc >= 0 && s->serial_acc < 100000) {
+        s->serial_acc = s->serial_acc * 10 + (ch - '0');
+    } else if ((ch == '\n' || ch == '\r') && s->serial_acc >= 0) {
+        wncs_acc_t v = (wncs_acc_t)s->serial_acc << s->c->sig_frac;
+        s->serial_sp = (wncs_sig_t)(v > s->c->pot_full ? s->c->pot_full : v);
+        s->serial_acc = -1;
+    } else {
+        s->serial_acc = -1;
+    }
+}
+
+/*
+ * The programmed profile, repeated: t = (now - t0) mod period, from profile_ms[i] on the setpoint is
+ * profile_sig[i]. Division-free: the start of the current repetition is kept (cycle_ms), so t is
+ * now - cycle_ms less at most one period between two calls less than a period apart (the
+ * every-frame case); a longer gap (an outage) takes wncs_urem32's shift-and-subtract. For
+ * non-decreasing now this equals the % of the formula exactly; unlike it, it also stays
+ * continuous across the millis() wrap at 2^32 ms.
+ */
+wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms)
+{
+    const wncs_node_config_t *c = s->c;
+    uint32_t t;
+    if (c->setpoint_source == WNCS_SETPOINT_POT) {
+        /* 0..1023 -> 0..pot_full */
+        return (wncs_sig_t)(((wncs_acc_t)s->pot_q10 * c->pot_full + 511) / 1023);
+    }
+    if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
+        return s->serial_sp;
+    }
+    t = now_ms - s->cycle_ms;
+    if (t >= s->period_ms) {
+        t -= s->period_ms;
+        if (t >= s->period_ms) {
+            t = wncs_urem32(t, s->period_ms);
+        }
+        s->cycle_ms = now_ms - t;
+    }
+    if (t < c->profile_ms[s->i]) {
+        s->i = 0u;
+    }
+    while ((uint8_t)(s->i + 1u) < c->profile_len && t >= c->profile_ms[s->i + 1u]) {
+        s->i++;
+    }
+    return t >= c->profile_ms[s->i] ? c->profile_sig[s->i] : 0;
+}
+
+/* ================================================================== controller node */
+
+int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms)
+{
+    int rc = 0;
+    n->c = c;
+    wncs_parser_init(&n->parser);
+    if (c->pi == 0 || wncs_pi_init(&n->pi, c->pi) != 0) {
+        rc = -1;
+    }
+    wncs_rtt_init(&n->rtt, c->ts_ms, c->rtt_max_ms);
+    n->smith = c->smith != 0 ? smith : 0;
+    if (c->smith != 0 && (smith == 0 || wncs_smith_init(smith, c->smith) != 0)) {
+        rc = -1;
+    }
+    wncs_setpoint_init(&n->setpoint, c, now_ms);
+    n->last_rx_ms = 0u;
+    n->seq = 0u;
+    n->last_sample = 0u;
+    n->have_sample = 0u;
+    n->link_up = 0u;
+    n->plant_stopped = 0u;
+    return rc;
+}
+
+uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b)
+{
+    return (uint8_t)(wncs_parser_feed(&n->parser, b) == WNCS_MSG_SENSOR);
+}
+
+/* Start the loop from rest: PI integral, predictor state, no previous sample. */
+static void ctrl_restart(wncs_ctrl_t *n)
+{
+    wncs_pi_reset(&n->pi);
+    if (n->smith != 0) {
+        wncs_smith_reset(n->smith);
+    }
+    n->have_sample = 0u;
+}
+
+void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms, wncs_ctrl_out_t *out)
+{
+    uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
+    wncs_control_t cf;
+    /* restart rules */
+    out->restarted = 0u;
+    if (!n->link_up || (stopped && !n->plant_stopped)) {
+        ctrl_restart(n); /* link back, or the plant has just stopped the motor: start from rest */
+        out->restarted = 1u;
+    } else if (stopped) {
+        wncs_pi_reset(&n->pi); /* the motor stays stopped (e.g. only the downlink is down): no wind-up */
+    }
+    n->plant_stopped = stopped;
+    n->link_up = 1u;
+    n->last_rx_ms = now_ms;
+    /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement, none a vacant sample */
+    if (m->hold_ms < WNCS_HOLD_SATURATED) {
+        (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
+    }
+    out->tau_ms = wncs_rtt_sample(&n->rtt, now_ms);
+    out->y = wncs_speed_from_counts(n->c, m->counts);
+    /* Smith predictor: y_fb = y + yhat - yhat_d */
+    if (n->smith != 0) {
+        if (n->have_sample) {
+            /* uplink frames lost in between: the plant held the last duty, so the model steps on with it */
+            uint8_t lost = (uint8_t)(m->sample - n->last_sample - 1u);
+            if (lost > WNCS_CATCHUP_MAX) {
+                lost = WNCS_CATCHUP_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
+            }
+            while (lost-- > 0u) {
+                (void)wncs_smith_feedback(n->smith, 0);
+            }
+        }
+        if (n->c->adaptive) {
+            /* from the first frame on: before the first echo, vacant sampling makes the estimate the
+               time since the first control frame, a lower bound of the round trip that grows towards it */
+            wncs_smith_set_tau(n->smith, out->tau_ms);
+        }
+        out->y_fb = wncs_smith_feedback(n->smith, out->y);
+    } else {
+        out->y_fb = out->y;
+    }
+    n->last_sample = m->sample;
+    n->have_sample = 1u;
+    /* PI position algorithm (eq. 2.70) -> duty, sent at once as a control frame */
+    out->r = wncs_setpoint_at(&n->setpoint, now_ms);
+    out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb);
+    n->seq = (uint8_t)(n->seq + 1u);
+    cf.seq = n->seq;
+    cf.duty = wncs_duty_q12(n->c, out->duty);
+    out->frame_len = wncs_encode_control(&cf, out->frame);
+    out->sample = m->sample;
+    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    if (n->smith != 0) {
+        wncs_smith_sent(n->smith, out->duty);
+    }
+}
+
+uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, uint32_t now_ms)
+{
+    if (n->link_up && (uint32_t)(now_ms - n->last_rx_ms) > (uint32_t)n->c->missed_frames_stop * n->c->ts_ms) {
+        n->link_up = 0u;              /* outage: restart the loop when frames come back */
+        wncs_parser_init(&n->parser); /* a rebooted plant restarts its sample counter: do not reject it as stale */
+    }
+    return n->link_up;
+}
+
+/* ================================================================== plant node */
+
+void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
+{
+    p->c = c;
+    wncs_parser_init(&p->parser);
+    p->applied_ms = 0u;
+    p->bad_seen = 0u;
+    p->duty_q12 = 0u;
+    p->sample = 0u;
+    p->echo = 0u;
+    p->missed = 255u;
+    p->stopped = 0u;
+    p->controlled = 0u;
+    p->booting = WNCS_BOOT_FRAMES;
+    p->clamped = 0u;
+}
+
+void wncs_plant_on_control(wncs_plant_t *p, const wncs_control_t *m, uint32_t now_ms)
+{
+    p->duty_q12 = m->duty;
+    p->clamped = 0u;
+    if (p->duty_q12 > p->c->duty_q12_max) {
+        p->duty_q12 = p->c->duty_q12_max;
+        p->clamped = 1u;
+    }
+    p->echo = m->seq;
+    p->applied_ms = now_ms;
+    p->missed = 0u;
+    p->stopped = 0u;
+    p->controlled = 1u;
+}
+
+uint8_t wncs_plant_rx(wncs_plant_t *p, uint8_t b, uint32_t now_ms)
+{
+    if (wncs_parser_feed(&p->parser, b) != WNCS_MSG_CONTROL) {
+        return 0u;
+    }
+    wncs_plant_on_control(p, &p->parser.msg.control, now_ms);
+    return 1u;
+}
+
+void wncs_plant_on_tick(wncs_plant_t *p, uint16_t counts, uint32_t now_ms, wncs_plant_out_t *out)
+{
+    uint32_t held = now_ms - p->applied_ms;
+    uint32_t bad = p->parser.counters.bad_crc + p->parser.counters.resync + p->parser.counters.duplicate
+                   + p->parser.counters.stale;
+    wncs_sensor_t *m = &out->msg;
+    out->pwm_write = 0u;
+    if (p->missed < 255u) {
+        p->missed++;
+    }
+    if (p->missed > p->c->missed_frames_stop && p->controlled && !p->stopped) {
+        p->duty_q12 = 0u; /* link watchdog: never run the motor on stale control */
+        out->pwm_write = 1u;
+        p->stopped = 1u;
+        wncs_parser_init(&p->parser); /* a rebooted controller restarts its seq: do not reject it as stale */
+        bad = 0u;                     /* the counters restart with the parser: no spurious LINK_ERRORS */
+        p->bad_seen = 0u;
+    }
+    out->duty_q12 = p->duty_q12;
+    m->sample = p->sample;
+    p->sample = (uint8_t)(p->sample + 1u);
+    m->counts = counts;
+    m->echo = p->echo;
+    m->hold_ms = (uint8_t)(held > 255u ? 255u : held);
+    m->status = (uint8_t)((p->stopped ? WNCS_STATUS_STOPPED : 0u) | (counts == 0xFFFFu ? WNCS_STATUS_ENC_OVERFLOW : 0u)
+                          | (p->clamped ? WNCS_STATUS_DUTY_CLAMPED : 0u) | (bad != p->bad_seen ? WNCS_STATUS_LINK_ERRORS : 0u)
+                          | (p->booting ? WNCS_STATUS_BOOT : 0u));
+    p->bad_seen = bad;
+    if (p->booting) {
+        p->booting--;
+    }
+    out->frame_len = wncs_encode_sensor(m, out->frame);
+}
+
+uint8_t wncs_plant_under_control(const wncs_plant_t *p)
+{
+    return (uint8_t)(p->controlled && !p->stopped);
+}
+
+uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p)
+{
+    return (uint32_t)p->duty_q12 * p->c->pwm_full / p->c->duty_q12_max;
+}
+
+/* ================================================================== wired loop */
+
+int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms)
+{
+    w->c = c;
+    w->sample = 0u;
+    wncs_setpoint_init(&w->setpoint, c, now_ms);
+    return (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0) ? -1 : 0;
+}
+
+void wncs_wired_on_tick(wncs_wired_t *w, uint16_t counts, uint32_t now_ms, wncs_wired_out_t *out)
+{
+    out->sample = w->sample;
+    w->sample = (uint8_t)(w->sample + 1u);
+    out->y = wncs_speed_from_counts(w->c, counts);
+    out->r = wncs_setpoint_at(&w->setpoint, now_ms);
+    out->duty = wncs_pi_step(&w->pi, out->r, out->y);
+    out->duty_q12 = wncs_duty_q12(w->c, out->duty);
+}

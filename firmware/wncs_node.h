@@ -1,0 +1,200 @@
+/*
+ * wncs_node.h -- the logic of the wncs nodes (thesis 3.10, 4.3, 4.8; fig. 3.14, 4.17, 4.24) as
+ * portable C99 over small state structs: no Arduino header, no I/O, no clock of its own.
+ *
+ * A sketch (templates/roles/<role>.cpp.j2) is board glue around these functions: it reads the
+ * link bytes and the sample tick, calls the step with the time (millis()) and the encoder count,
+ * and writes what the step returns (the frame to send, the PWM duty) and the log values.
+ *
+ *   controller node (event driven, one step per accepted sensor frame):
+ *     wncs_ctrl_init / wncs_ctrl_rx (one link byte) / wncs_ctrl_on_sensor (the per-frame step:
+ *     restart rules, RTT estimator, lost-frame catch-up of the predictor, Smith predictor, PI,
+ *     control frame) / wncs_ctrl_on_loop (the link watchdog, once per loop()).
+ *   plant node (clock driven, one step per sample tick; control applied on arrival):
+ *     wncs_plant_init / wncs_plant_rx (one link byte: applies a control frame) /
+ *     wncs_plant_on_tick (sensor frame, link watchdog).
+ *   wired loop (one board, no link): wncs_wired_init / wncs_wired_on_tick.
+ *   setpoint (profile, potentiometer, serial "S<rps>\n" parser): wncs_setpoint_*.
+ *
+ * wncs.sim.smith.ReferenceController is the float mirror of the controller and wired steps (same
+ * rules, same order, same names); tests/test_node_c.py runs both on the same frames.
+ *
+ * One configuration, generated into include/wncs_design.h as `wncs_node_cfg`, serves every role.
+ */
+#ifndef WNCS_NODE_H
+#define WNCS_NODE_H
+
+#include <stdint.h>
+#include "wncs_fixed.h"
+#include "wncs_pi.h"
+#include "wncs_rtt.h"
+#include "wncs_smith.h"
+#include "wncs_protocol.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Setpoint sources (gen-firmware --setpoint). */
+#define WNCS_SETPOINT_PROFILE 0u
+#define WNCS_SETPOINT_POT 1u
+#define WNCS_SETPOINT_SERIAL 2u
+
+/* Largest number of lost uplink frames the predictor steps over (the parser rejects stale ones). */
+#define WNCS_CATCHUP_MAX 31u
+/* Frames flagged BOOT by the plant after a reset. */
+#define WNCS_BOOT_FRAMES 8u
+/* hold_ms of a sensor frame saturates here: such a frame is no RTT measurement. */
+#define WNCS_HOLD_SATURATED 255u
+
+typedef struct {
+    uint16_t ts_ms;                  /* sampling period Ts                                      */
+    uint8_t missed_frames_stop;      /* link watchdog: sample periods without a frame (< 255)    */
+    uint16_t rtt_max_ms;             /* RTT estimate clamp                                      */
+    uint8_t sig_frac;                /* fractional bits of every signal                         */
+    wncs_coef_t rpc;                 /* rps per encoder count, rpc_frac fractional bits          */
+    uint8_t rpc_frac;                /* (>= sig_frac)                                          */
+    uint16_t pwm_full;               /* board PWM full scale (counts)                           */
+    uint16_t duty_q12_max;           /* link duty full scale (Q12 of full PWM: 4095)            */
+    uint8_t setpoint_source;         /* WNCS_SETPOINT_*                                        */
+    uint8_t profile_len;             /* >= 1                                                   */
+    const uint32_t *profile_ms;      /* from profile_ms[i] on the setpoint is profile_sig[i]     */
+    const wncs_sig_t *profile_sig;
+    wncs_sig_t pot_full;             /* setpoint of the full potentiometer / largest serial one */
+    const wncs_pi_config_t *pi;      /* controller and wired; 0 for the other roles              */
+    const wncs_smith_config_t *smith; /* Smith predictor; 0: plain PI                           */
+    uint8_t adaptive;                /* 1: the predictor's delay is the RTT estimate             */
+} wncs_node_config_t;
+
+/* ------------------------------------------------------------------ units */
+
+/* counts -> rps in the signal format: round(counts * rpc / 2^(rpc_frac - sig_frac)), saturating. */
+wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts);
+/* board PWM counts -> link duty (Q12 of full scale), rounded. */
+uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty);
+/* rps x 100 (for the log) from a signal. */
+int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v);
+
+/* ------------------------------------------------------------------ setpoint */
+
+typedef struct {
+    const wncs_node_config_t *c;
+    uint32_t period_ms;              /* the profile repeats with this period                     */
+    uint32_t cycle_ms;               /* millis() at the start of the current repetition          */
+    uint8_t i;                       /* profile step in use                                      */
+    uint16_t pot_q10;                /* last potentiometer reading, 0..1023                      */
+    int32_t serial_acc;              /* digits of "S<rps>" so far; -1: not inside a command      */
+    wncs_sig_t serial_sp;            /* last setpoint received                                   */
+} wncs_setpoint_t;
+
+void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t t0_ms);
+/* A potentiometer reading (0..1023) for the next wncs_setpoint_at (source pot). */
+void wncs_setpoint_pot(wncs_setpoint_t *s, uint16_t q10);
+/* One character of the serial setpoint command "S<whole rps>\n" (source serial); anything else,
+ * and a number of more than 6 digits, abandons the command. */
+void wncs_setpoint_serial(wncs_setpoint_t *s, int ch);
+/* The setpoint at millis() = now_ms (now_ms must not go backwards). */
+wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms);
+/* x mod period without a division (shift and subtract, at most 32 steps; period > 0). */
+uint32_t wncs_urem32(uint32_t x, uint32_t period);
+
+/* ------------------------------------------------------------------ controller node */
+
+typedef struct {
+    const wncs_node_config_t *c;
+    wncs_parser_t parser;
+    wncs_pi_t pi;
+    wncs_rtt_t rtt;
+    wncs_smith_t *smith;             /* 0 without a predictor                                    */
+    wncs_setpoint_t setpoint;
+    uint32_t last_rx_ms;             /* millis() of the last accepted sensor frame               */
+    uint8_t seq;                     /* seq of the last control frame sent                       */
+    uint8_t last_sample;             /* sample counter of the last sensor frame                  */
+    uint8_t have_sample;             /* last_sample is valid (0 after a restart)                 */
+    uint8_t link_up;                 /* frames arrive (0 at start and after an outage)           */
+    uint8_t plant_stopped;           /* the last frame had status STOPPED                        */
+} wncs_ctrl_t;
+
+typedef struct {
+    uint8_t frame[WNCS_CONTROL_FRAME_LEN]; /* the control frame to send                          */
+    uint8_t frame_len;
+    uint8_t sample;                  /* the sensor frame's sample counter                        */
+    uint8_t restarted;               /* 1: PI (and predictor) restarted from rest at this frame   */
+    wncs_sig_t r, y, y_fb;           /* setpoint, measured speed, PI feedback (signal format)    */
+    int16_t duty;                    /* PI output, board PWM counts                              */
+    uint16_t tau_ms;                 /* RTT estimate                                             */
+} wncs_ctrl_out_t;
+
+/* Returns 0, or -1 if the PI or the predictor configuration is invalid (or smith storage is
+ * missing for a predictor configuration). smith: storage for the predictor, 0 without one. */
+int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms);
+/* One received link byte: 1 if it completed an accepted sensor frame (in n->parser.msg.sensor). */
+uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
+/* The per-frame step (thesis 4.3, 4.8, fig. 4.17/4.24) for an accepted sensor frame. */
+void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms, wncs_ctrl_out_t *out);
+/* The link watchdog at the end of every loop(): after missed_frames_stop sample periods without
+ * a frame the link is down (the next frame restarts the loop from rest) and the parser restarts
+ * (a rebooted plant restarts its sample counter). Returns link_up. */
+uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, uint32_t now_ms);
+
+/* ------------------------------------------------------------------ plant node */
+
+typedef struct {
+    const wncs_node_config_t *c;
+    wncs_parser_t parser;
+    uint32_t applied_ms;             /* millis() when the duty in use was applied                */
+    uint32_t bad_seen;               /* parser error count at the last sensor frame              */
+    uint16_t duty_q12;               /* duty in use (Q12 of full PWM)                            */
+    uint8_t sample;                  /* sample counter of the next sensor frame                  */
+    uint8_t echo;                    /* seq of the control frame in use                          */
+    uint8_t missed;                  /* samples since the last control frame (saturating)        */
+    uint8_t stopped;                 /* the watchdog stopped the motor (after control was applied)*/
+    uint8_t controlled;              /* a control frame has been applied since reset              */
+    uint8_t booting;                 /* sensor frames still to flag BOOT                          */
+    uint8_t clamped;                 /* the duty in use was clamped to duty_q12_max               */
+} wncs_plant_t;
+
+typedef struct {
+    uint8_t frame[WNCS_SENSOR_FRAME_LEN]; /* the sensor frame to send                            */
+    uint8_t frame_len;
+    uint8_t pwm_write;               /* 1: write duty_q12 to the PWM (the watchdog stopped it)   */
+    uint16_t duty_q12;
+    wncs_sensor_t msg;               /* what the frame carries                                  */
+} wncs_plant_out_t;
+
+void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c);
+/* One received link byte: 1 if it completed and applied a control frame (write p->duty_q12). */
+uint8_t wncs_plant_rx(wncs_plant_t *p, uint8_t b, uint32_t now_ms);
+/* Apply an accepted control frame: the duty (clamped to duty_q12_max) from now on. */
+void wncs_plant_on_control(wncs_plant_t *p, const wncs_control_t *m, uint32_t now_ms);
+/* The sample tick: watchdog, then the sensor frame of the sample with its encoder counts. */
+void wncs_plant_on_tick(wncs_plant_t *p, uint16_t counts, uint32_t now_ms, wncs_plant_out_t *out);
+/* 1 while under control (a duty applied, not stopped): the LED. */
+uint8_t wncs_plant_under_control(const wncs_plant_t *p);
+/* The duty in use in board PWM counts (for the log; divides). */
+uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p);
+
+/* ------------------------------------------------------------------ wired loop */
+
+typedef struct {
+    const wncs_node_config_t *c;
+    wncs_pi_t pi;
+    wncs_setpoint_t setpoint;
+    uint8_t sample;                  /* sample counter of the next tick                          */
+} wncs_wired_t;
+
+typedef struct {
+    uint8_t sample;
+    wncs_sig_t r, y;                 /* setpoint, measured speed (signal format)                 */
+    int16_t duty;                    /* board PWM counts                                        */
+    uint16_t duty_q12;               /* the duty to write (Q12 of full PWM)                      */
+} wncs_wired_out_t;
+
+int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms);
+void wncs_wired_on_tick(wncs_wired_t *w, uint16_t counts, uint32_t now_ms, wncs_wired_out_t *out);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* WNCS_NODE_H */
