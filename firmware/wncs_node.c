@@ -64,7 +64,8 @@ void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_
     s->c = c;
     /* the last step lasts as long as the one before it (or its own start time), then it repeats */
     s->period_ms = last + (last - prev) + 1u;
-    s->cycle_ms = t0_ms;
+    s->t0_ms = t0_ms;
+    s->base_ms = 0u;
     s->i = 0u;
     s->pot_q10 = 0u;
     s->serial_acc = -1;
@@ -92,17 +93,17 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, int ch)
 }
 
 /*
- * The programmed profile, repeated: t = (now - t0) mod period, from profile_ms[i] on the setpoint is
- * profile_sig[i]. Division-free: the start of the current repetition is kept (cycle_ms), so t is
- * now - cycle_ms less at most one period between two calls less than a period apart (the
- * every-frame case); a longer gap (an outage) takes wncs_urem32's shift-and-subtract. For
- * non-decreasing now this equals the % of the formula exactly; unlike it, it also stays
- * continuous across the millis() wrap at 2^32 ms.
+ * The programmed profile, repeated: t = (now - t0) mod period (32-bit unsigned, as millis()), from
+ * profile_ms[i] on the setpoint is profile_sig[i]. Division-free: the offset of the current
+ * repetition from t0 (base, a multiple of the period) is kept, so between calls less than a period
+ * apart (every frame, every tick) t is d - base less at most one period: one compare, at most one
+ * subtraction. A longer gap (an outage), or d below base (the millis() wrap), takes wncs_urem32's
+ * shift-and-subtract. Either way t equals d % period exactly, for any sequence of times.
  */
 wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms)
 {
     const wncs_node_config_t *c = s->c;
-    uint32_t t;
+    uint32_t d, t;
     if (c->setpoint_source == WNCS_SETPOINT_POT) {
         /* 0..1023 -> 0..pot_full */
         return (wncs_sig_t)(((wncs_acc_t)s->pot_q10 * c->pot_full + 511) / 1023);
@@ -110,13 +111,15 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms)
     if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
         return s->serial_sp;
     }
-    t = now_ms - s->cycle_ms;
-    if (t >= s->period_ms) {
-        t -= s->period_ms;
-        if (t >= s->period_ms) {
-            t = wncs_urem32(t, s->period_ms);
+    d = now_ms - s->t0_ms;
+    t = d - s->base_ms;
+    if (d < s->base_ms || t >= s->period_ms) {
+        if (d >= s->base_ms && t - s->period_ms < s->period_ms) {
+            t -= s->period_ms; /* the next repetition has begun */
+        } else {
+            t = wncs_urem32(d, s->period_ms);
         }
-        s->cycle_ms = now_ms - t;
+        s->base_ms = d - t;
     }
     if (t < c->profile_ms[s->i]) {
         s->i = 0u;

@@ -80,7 +80,8 @@ int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v);
 typedef struct {
     const wncs_node_config_t *c;
     uint32_t period_ms;              /* the profile repeats with this period                     */
-    uint32_t cycle_ms;               /* millis() at the start of the current repetition          */
+    uint32_t t0_ms;                  /* millis() at the start                                    */
+    uint32_t base_ms;                /* offset of the current repetition from t0 (k * period)    */
     uint8_t i;                       /* profile step in use                                      */
     uint16_t pot_q10;                /* last potentiometer reading, 0..1023                      */
     int32_t serial_acc;              /* digits of "S<rps>" so far; -1: not inside a command      */
@@ -93,7 +94,7 @@ void wncs_setpoint_pot(wncs_setpoint_t *s, uint16_t q10);
 /* One character of the serial setpoint command "S<whole rps>\n" (source serial); anything else,
  * and a number of more than 6 digits, abandons the command. */
 void wncs_setpoint_serial(wncs_setpoint_t *s, int ch);
-/* The setpoint at millis() = now_ms (now_ms must not go backwards). */
+/* The setpoint at millis() = now_ms. */
 wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms);
 /* x mod period without a division (shift and subtract, at most 32 steps; period > 0). */
 uint32_t wncs_urem32(uint32_t x, uint32_t period);

@@ -14,15 +14,19 @@ buffer with linear interpolation between neighbouring samples (the FIR
 all-pass, whose state is kept when ``tau`` changes (only the coefficients
 switch), as in ``firmware/wncs_smith.c``.
 
-:class:`ReferenceController` mirrors the event logic of
-``templates/roles/controller.cpp.j2`` (and ``wired.cpp.j2``) in float, sample
-for sample, so that the fixed-point C node run by :mod:`wncs.sim.emulator` can be
-checked against it: the RTT estimator (:class:`wncs.design.rtt.RttEstimator`, run in
-ms as the C does), the predictor's catch-up over lost uplink frames, the
-restart after an outage or a stopped motor, the repeated setpoint profile,
-and the PI position algorithm (:class:`wncs.design.pi.PIController`), all in the
-board's PWM counts (gains and limits x ``pwm_max / 255``, model input gain
-/ that scale, as :func:`wncs.firmware.codegen.fixed_design` does).
+:class:`ReferenceController` mirrors the controller and wired node steps of
+``firmware/wncs_node.c`` (``wncs_ctrl_on_sensor``, ``wncs_ctrl_on_loop``,
+``wncs_wired_on_tick``) in float, sample for sample, with the same rules in
+the same order and the same state names, so that the fixed-point C node run by
+:mod:`wncs.sim.emulator` (and directly by ``tests/test_node_c.py``) can be
+checked against it: the restart rules (link back after an outage, the plant
+has just stopped the motor), the RTT estimator (:class:`wncs.design.rtt.RttEstimator`,
+run in ms as the C does), the predictor's catch-up over lost uplink frames,
+the setpoint (:class:`Setpoint`: ``wncs_setpoint_*``, the repeated profile,
+the potentiometer, the serial ``S<rps>`` command), and the PI position
+algorithm (:class:`wncs.design.pi.PIController`), all in the board's PWM
+counts (gains and limits x ``pwm_max / 255``, model input gain / that scale,
+as :func:`wncs.firmware.codegen.fixed_design` does).
 
 With a perfect model (``Ghat = G``, ``G_d`` = the loop delay) the predictor
 removes the delay from the characteristic equation (thesis eq. 4.16): the
@@ -45,7 +49,10 @@ __all__ = [
     "DELAY_KINDS",
     "REFERENCE_CONTROLLERS",
     "RING",
+    "CATCHUP_MAX",
+    "HOLD_SATURATED",
     "SmithPredictor",
+    "Setpoint",
     "ReferenceController",
 ]
 
@@ -55,6 +62,12 @@ DELAY_KINDS = ("exact", "pade", "dfr")
 REFERENCE_CONTROLLERS = ("pi", "smith", "adaptive-smith", "wired")
 #: Past ``yhat`` kept by the exact delay (``WNCS_SMITH_RING`` of firmware/wncs_smith.h).
 RING = 32
+#: Largest number of lost uplink frames the predictor steps over (``WNCS_CATCHUP_MAX``).
+CATCHUP_MAX = 31
+#: A sensor frame's ``hold_ms`` saturates here; such a frame is no RTT measurement (``WNCS_HOLD_SATURATED``).
+HOLD_SATURATED = 255
+#: Setpoint sources (``WNCS_SETPOINT_*``; ``gen-firmware --setpoint``).
+SETPOINT_SOURCES = ("profile", "pot", "serial")
 
 
 class SmithPredictor:
@@ -180,15 +193,96 @@ def _board_pwm_max(board) -> int:
     return load_board(str(board)).pwm_max
 
 
+class Setpoint:
+    """The setpoint of the controller and wired nodes (``wncs_setpoint_t`` of firmware/wncs_node.c), rps.
+
+    Parameters
+    ----------
+    profile_ms : sequence of int
+        Step times (ms, increasing): from ``profile_ms[i]`` on the setpoint is ``profile_r[i]``.
+    profile_r : sequence of float
+        Step values, rps.
+    t0_ms : int
+        ``millis()`` at the start.
+    source : {'profile', 'pot', 'serial'}
+    full : float
+        Setpoint of the full potentiometer and the largest serial setpoint, rps.
+
+    Notes
+    -----
+    The profile repeats with period ``last + (last - previous) + 1`` ms: ``t = (now - t0) % period``.
+    As the C, the offset of the current repetition (:attr:`base_ms`) is kept, so that the every-frame
+    case needs no division; the value is the same. Unlike the C, times do not wrap at 2^32 ms.
+    """
+
+    def __init__(self, profile_ms, profile_r, t0_ms: int = 0, source: str = "profile", full: float = 200.0):
+        if source not in SETPOINT_SOURCES:
+            raise WncsError(f"unknown setpoint source {source!r}; choose one of {', '.join(SETPOINT_SOURCES)}")
+        self.profile_ms = [int(t) for t in profile_ms]
+        self.profile_r = [float(r) for r in profile_r]
+        if not self.profile_ms or len(self.profile_ms) != len(self.profile_r):
+            raise WncsError("the setpoint profile needs at least one (time, value) step")
+        self.source = source
+        self.full = float(full)
+        last = self.profile_ms[-1]
+        prev = self.profile_ms[-2] if len(self.profile_ms) > 1 else 0
+        self.period_ms = last + (last - prev) + 1
+        self.t0_ms = int(t0_ms)
+        self.base_ms = 0
+        self.i = 0
+        self.pot_q10 = 0
+        self.serial_acc = -1
+        self.serial_sp = 0.0
+
+    def pot(self, q10: int) -> None:
+        """A potentiometer reading, 0..1023 (``wncs_setpoint_pot``)."""
+        self.pot_q10 = int(q10)
+
+    def serial(self, ch: int) -> None:
+        """One character of ``S<whole rps>\\n`` (``wncs_setpoint_serial``); anything else abandons the command."""
+        if ch == ord("S"):
+            self.serial_acc = 0
+        elif ord("0") <= ch <= ord("9") and 0 <= self.serial_acc < 100000:
+            self.serial_acc = self.serial_acc * 10 + (ch - ord("0"))
+        elif ch in (ord("\n"), ord("\r")) and self.serial_acc >= 0:
+            self.serial_sp = min(float(self.serial_acc), self.full)
+            self.serial_acc = -1
+        else:
+            self.serial_acc = -1
+
+    def at(self, now_ms: int) -> float:
+        """The setpoint at ``millis() = now_ms`` (``wncs_setpoint_at``), rps."""
+        if self.source == "pot":
+            return self.pot_q10 * self.full / 1023.0
+        if self.source == "serial":
+            return self.serial_sp
+        d = int(now_ms) - self.t0_ms
+        t = d - self.base_ms
+        if d < self.base_ms or t >= self.period_ms:
+            if d >= self.base_ms and t - self.period_ms < self.period_ms:
+                t -= self.period_ms  # the next repetition has begun
+            else:
+                t = d % self.period_ms  # the C reduces without a division (wncs_urem32): the same value
+            self.base_ms = d - t
+        ms = self.profile_ms
+        if t < ms[self.i]:
+            self.i = 0
+        while self.i + 1 < len(ms) and t >= ms[self.i + 1]:
+            self.i += 1
+        return self.profile_r[self.i] if t >= ms[self.i] else 0.0
+
+    __call__ = at
+
+
 class ReferenceController:
-    """The controller node of ``templates/roles/controller.cpp.j2`` in float.
+    """The controller node of ``firmware/wncs_node.c`` (``wncs_ctrl_*``, ``wncs_wired_*``) in float.
 
     Parameters
     ----------
     design : dict
         ``design.json`` content.
     controller : {'pi', 'smith', 'adaptive-smith', 'wired'}
-        ``wired`` mirrors ``templates/roles/wired.cpp.j2`` (PI on each tick, no link).
+        ``wired`` mirrors ``wncs_wired_on_tick`` (PI on each tick, no link).
     delay_model : {'exact', 'pade', 'dfr'}, optional
         Predictor delay model; default the design's (as ``gen-firmware``).
     delay : float, optional
@@ -199,6 +293,13 @@ class ReferenceController:
 
     Notes
     -----
+    The state has the C's names (``link_up``, ``plant_stopped``, ``have_sample``,
+    ``last_sample``, ``last_rx_ms``, ``seq``, ``setpoint``) and :meth:`on_sensor`,
+    :meth:`on_loop`, :meth:`restart` and :meth:`on_tick` follow ``wncs_ctrl_on_sensor``,
+    ``wncs_ctrl_on_loop``, ``ctrl_restart`` and ``wncs_wired_on_tick`` statement by statement.
+    The link parser (which ``wncs_ctrl_on_loop`` also restarts) is not mirrored: the reference
+    is given the frames the C accepted.
+
     Deliberate differences from the Python building blocks, to mirror the C:
     the RTT estimator runs in integer ms with the clamp ``WNCS_RTT_MAX_MS``
     and is sampled with a strictly increasing counter (``RttEstimator.sample``
@@ -210,8 +311,8 @@ class ReferenceController:
     """
 
     def __init__(self, design: dict, controller: str = "adaptive-smith", delay_model: str | None = None,
-                 delay: float | None = None, board="due"):
-        from wncs.firmware.codegen import MODEL_FULL_SCALE, TABLE_MAX_MS, GenOptions, resolve_options
+                 delay: float | None = None, board="due", setpoint: str = "profile"):
+        from wncs.firmware.codegen import MODEL_FULL_SCALE, POT_FULL_RPS, TABLE_MAX_MS, GenOptions, resolve_options
 
         if controller not in REFERENCE_CONTROLLERS:
             raise WncsError(f"unknown controller {controller!r}; choose one of {', '.join(REFERENCE_CONTROLLERS)}")
@@ -239,10 +340,9 @@ class ReferenceController:
         self.missed_frames_stop = int(design["link"]["missed_frames_stop"])
         self.rtt_max_ms = TABLE_MAX_MS
         prof = design["setpoint"]["profile"]
-        self._prof_ms = [int(round(float(t) * 1000)) for t, _ in prof]
-        self._prof_r = [float(r) for _, r in prof]
-        last = self._prof_ms[-1]
-        self._period = last + (last - (self._prof_ms[-2] if len(prof) > 1 else 0)) + 1
+        self._profile = ([int(round(float(t) * 1000)) for t, _ in prof], [float(r) for _, r in prof])
+        self._setpoint_source = setpoint
+        self._pot_full = POT_FULL_RPS
         self.smith = None
         if controller in ("smith", "adaptive-smith"):
             pd = design["plant_discrete"]
@@ -253,59 +353,76 @@ class ReferenceController:
             self.smith = SmithPredictor((num, [float(x) for x in pd["den"]]), self.delay_model, tau0, ts,
                                         tau_max=tau_max)
         self.adaptive = controller == "adaptive-smith"
-        self.t0_ms = 0
-        self._new_rtt()
+        self.init(0)
+
+    # ------------------------------------------------------------------ wncs_ctrl_init / wncs_wired_init
+    def init(self, now_ms: int = 0) -> None:
+        """Everything at rest, the setpoint profile starting at ``now_ms`` (``wncs_ctrl_init``)."""
+        self.pi.reset()
+        if self.smith is not None:
+            self.smith.reset()
+        self.rtt = RttEstimator(self.ts_ms, max_estimate=self.rtt_max_ms)
+        self.setpoint = Setpoint(*self._profile, t0_ms=now_ms, source=self._setpoint_source, full=self._pot_full)
+        self.last_rx_ms = 0
         self.seq = 0
+        self.last_sample = 0
+        self.have_sample = False
         self.link_up = False
         self.plant_stopped = False
-        self.last_rx_ms = 0
-        self.have_sample = False
-        self.last_sample = 0
+        self.sample = 0          # the wired loop's sample counter
         self.last = {}
 
+    @property
+    def t0_ms(self) -> int:
+        """``millis()`` at the start of the setpoint profile."""
+        return self.setpoint.t0_ms
+
     # ------------------------------------------------------------------ pieces
-    def _new_rtt(self) -> None:
-        self.rtt = RttEstimator(self.ts_ms, max_estimate=self.rtt_max_ms)
-
-    def setpoint(self, now_ms: int) -> float:
-        """The programmed profile, repeated (``wncs_setpoint`` of ``_common.j2``), rps."""
-        t = (int(now_ms) - self.t0_ms) % self._period
-        i = bisect.bisect_right(self._prof_ms, t) - 1
-        return self._prof_r[i] if i >= 0 else 0.0
-
-    def _restart(self) -> None:
+    def restart(self) -> None:
+        """Start the loop from rest: PI integral, predictor state, no previous sample (``ctrl_restart``)."""
         self.pi.reset()
         if self.smith is not None:
             self.smith.reset()
         self.have_sample = False
 
-    def on_loop(self, now_ms: int) -> None:
-        """The watchdog at the end of ``loop()``: link down after ``missed_frames_stop`` silent samples."""
+    def on_loop(self, now_ms: int) -> bool:
+        """The link watchdog at the end of ``loop()`` (``wncs_ctrl_on_loop``); returns ``link_up``.
+
+        After ``missed_frames_stop`` sample periods without a frame the link is down, and the next
+        frame restarts the loop from rest.
+        """
         if self.link_up and (int(now_ms) - self.last_rx_ms) > self.missed_frames_stop * self.ts_ms:
             self.link_up = False
+        return self.link_up
 
     def on_sensor(self, sample: int, counts: int, echo: int, hold_ms: int, status: int, now_ms: int) -> int:
-        """One accepted sensor frame at ``millis() = now_ms``; returns the duty (board PWM counts).
+        """One accepted sensor frame at ``millis() = now_ms`` (``wncs_ctrl_on_sensor``); the duty (board counts).
 
         Also fills :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before
-        rounding, board counts), ``tau_ms``, ``duty``.
+        rounding, board counts), ``tau_ms``, ``duty``, ``restarted``.
         """
         now_ms = int(now_ms)
         stopped = bool(status & 0x01)
+        # restart rules
+        restarted = False
         if not self.link_up or (stopped and not self.plant_stopped):
-            self._restart()
+            self.restart()  # link back, or the plant has just stopped the motor: start from rest
+            restarted = True
         elif stopped:
-            self.pi.reset()  # the motor stays stopped: no wind-up (controller.cpp.j2)
+            self.pi.reset()  # the motor stays stopped (e.g. only the downlink is down): no wind-up
         self.plant_stopped = stopped
         self.link_up = True
         self.last_rx_ms = now_ms
-        if hold_ms < 255:  # a saturated hold is no measurement (controller.cpp.j2)
+        # RTT estimator
+        if hold_ms < HOLD_SATURATED:  # a saturated hold is no measurement
             self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
         tau_ms = int(self.rtt.sample(float(now_ms)))
         y = counts * self.rps_per_count
+        # Smith predictor
         if self.smith is not None:
             if self.have_sample:
-                lost = min((sample - self.last_sample - 1) & 0xFF, 31)
+                # uplink frames lost in between: the plant held the last duty, so the model steps on with it
+                lost = min((sample - self.last_sample - 1) & 0xFF, CATCHUP_MAX)
                 for _ in range(lost):
                     self.smith.feedback(0.0)
             if self.adaptive:
@@ -315,21 +432,23 @@ class ReferenceController:
             y_fb = y
         self.last_sample = sample & 0xFF
         self.have_sample = True
-        r = self.setpoint(now_ms)
+        # PI position algorithm -> duty, sent at once
+        r = self.setpoint.at(now_ms)
         u, duty = self.pi.step(r, y_fb)
         duty = int(duty)
         self.seq = (self.seq + 1) & 0xFF
         self.rtt.on_send(self.seq, float(now_ms))
         if self.smith is not None:
             self.smith.sent(duty)
-        self.last = {"r": r, "y": y, "y_fb": y_fb, "u": u, "tau_ms": tau_ms, "duty": duty}
+        self.last = {"r": r, "y": y, "y_fb": y_fb, "u": u, "tau_ms": tau_ms, "duty": duty, "restarted": restarted}
         return duty
 
     def on_tick(self, counts: int, now_ms: int) -> int:
-        """The wired loop (``wired.cpp.j2``): one tick with its encoder count; returns the duty (board counts)."""
+        """The wired loop (``wncs_wired_on_tick``): one tick with its encoder count; the duty (board counts)."""
+        self.sample = (self.sample + 1) & 0xFF
         y = counts * self.rps_per_count
-        r = self.setpoint(now_ms)
+        r = self.setpoint.at(now_ms)
         u, duty = self.pi.step(r, y)
         duty = int(duty)
-        self.last = {"r": r, "y": y, "y_fb": y, "u": u, "tau_ms": 0, "duty": duty}
+        self.last = {"r": r, "y": y, "y_fb": y, "u": u, "tau_ms": 0, "duty": duty, "restarted": False}
         return duty
