@@ -67,14 +67,15 @@ void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_
     s->t0_ms = t0_ms;
     s->base_ms = 0u;
     s->i = 0u;
-    s->pot_q10 = 0u;
+    s->pot_sp = 0;
     s->serial_acc = -1;
     s->serial_sp = 0;
 }
 
 void wncs_setpoint_pot(wncs_setpoint_t *s, uint16_t q10)
 {
-    s->pot_q10 = q10;
+    /* 0..1023 -> 0..pot_full, rounded (one division per reading, outside wncs_setpoint_at) */
+    s->pot_sp = (wncs_sig_t)(((wncs_acc_t)q10 * s->c->pot_full + 511) / 1023);
 }
 
 void wncs_setpoint_serial(wncs_setpoint_t *s, int ch)
@@ -105,8 +106,7 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms)
     const wncs_node_config_t *c = s->c;
     uint32_t d, t;
     if (c->setpoint_source == WNCS_SETPOINT_POT) {
-        /* 0..1023 -> 0..pot_full */
-        return (wncs_sig_t)(((wncs_acc_t)s->pot_q10 * c->pot_full + 511) / 1023);
+        return s->pot_sp;
     }
     if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
         return s->serial_sp;

@@ -83,7 +83,7 @@ typedef struct {
     uint32_t t0_ms;                  /* millis() at the start                                    */
     uint32_t base_ms;                /* offset of the current repetition from t0 (k * period)    */
     uint8_t i;                       /* profile step in use                                      */
-    uint16_t pot_q10;                /* last potentiometer reading, 0..1023                      */
+    wncs_sig_t pot_sp;               /* setpoint of the last potentiometer reading               */
     int32_t serial_acc;              /* digits of "S<rps>" so far; -1: not inside a command      */
     wncs_sig_t serial_sp;            /* last setpoint received                                   */
 } wncs_setpoint_t;

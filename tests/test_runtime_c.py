@@ -33,6 +33,8 @@ from wncs.firmware.fixedpoint import (
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
 RUNTIME = ["wncs_fixed.c", "wncs_df1.c", "wncs_pi.c", "wncs_rtt.c", "wncs_smith.c"]
+#: cross-compiled too (they include the generated protocol header; tests/test_node_c.py runs them on the host)
+CROSS = RUNTIME + ["wncs_node.c"]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 
 TS = 0.02
@@ -607,14 +609,24 @@ def test_smith_feedback_saturates(lib):
 FORBIDDEN_AVR = re.compile(r"^__\w*(sf|df)\d$|^__(fix|float)\w*$|di\d$|^__\w*sidi\w*$")
 
 
+@pytest.fixture(scope="module")
+def proto_dir(tmp_path_factory):
+    """A folder with the generated link protocol header (wncs_node.c includes it)."""
+    from wncs.firmware.protocol import render_c
+
+    d = tmp_path_factory.mktemp("proto")
+    (d / "wncs_protocol.h").write_text(render_c())
+    return d
+
+
 @pytest.mark.toolchain
-@pytest.mark.parametrize("src", RUNTIME)
-def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path):
+@pytest.mark.parametrize("src", CROSS)
+def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path, proto_dir):
     if not (shutil.which("avr-gcc") and shutil.which("avr-nm")):
         pytest.skip("avr-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / (src + ".o")
     cmd = ["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-DWNCS_WORD_BITS=16", "-c", str(FW / src), "-o", str(obj)]
+           "-DWNCS_WORD_BITS=16", f"-I{proto_dir}", "-c", str(FW / src), "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     und = subprocess.run(["avr-nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout.split()
@@ -626,6 +638,24 @@ def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path):
         assert "__mulhisi3" in syms and "__mulsi3" not in syms
 
 
+@pytest.mark.toolchain
+def test_avr_setpoint_profile_calls_no_division(tmp_path, proto_dir):
+    """The setpoint profile (wncs_setpoint_at, wncs_urem32) calls no division helper on the ATmega328P,
+    which has no divide instruction; the node's other functions still do (duty -> Q12: issue 10)."""
+    if not (shutil.which("avr-gcc") and shutil.which("avr-objdump")):
+        pytest.skip("avr-gcc not installed (scripts/setup.sh)")
+    obj = tmp_path / "wncs_node.o"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-ffunction-sections", "-DWNCS_WORD_BITS=16",
+                    f"-I{proto_dir}", "-c", str(FW / "wncs_node.c"), "-o", str(obj)], check=True)
+    dump = subprocess.run(["avr-objdump", "-dr", str(obj)], capture_output=True, text=True, check=True).stdout
+    sections = dict(re.findall(r"Disassembly of section \.text\.(\w+):\n(.*?)(?=Disassembly of section|\Z)", dump, re.S))
+    div = re.compile(r"__u?divmod[hsq]i4")
+    for fn in ("wncs_setpoint_at", "wncs_urem32"):
+        assert fn in sections, sorted(sections)
+        assert not div.search(sections[fn]), f"{fn} calls a division helper"
+    assert div.search(sections["wncs_duty_q12"])  # the check sees a division where there is one
+
+
 def test_forbidden_pattern_catches_float_helpers():
     for s in ("__addsf3", "__mulsf3", "__divsf3", "__fixsfsi", "__floatsisf", "__muldi3", "__umulsidi3",
               "__mulsidi3", "__divdi3", "__adddf3"):
@@ -635,13 +665,13 @@ def test_forbidden_pattern_catches_float_helpers():
 
 
 @pytest.mark.toolchain
-@pytest.mark.parametrize("src", RUNTIME)
-def test_arm_objects_build_without_float(src, tmp_path):
+@pytest.mark.parametrize("src", CROSS)
+def test_arm_objects_build_without_float(src, tmp_path, proto_dir):
     if not shutil.which("arm-none-eabi-gcc"):
         pytest.skip("arm-none-eabi-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / (src + ".o")
     cmd = ["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-Os", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-DWNCS_WORD_BITS=32", "-c", str(FW / src), "-o", str(obj)]
+           "-DWNCS_WORD_BITS=32", f"-I{proto_dir}", "-c", str(FW / src), "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     nm = shutil.which("arm-none-eabi-nm")

@@ -30,6 +30,8 @@ __all__ = [
     "build_avr_project",
     "project_defines",
     "compile_arm_sources",
+    "arm_warnings",
+    "WARN_FLAGS",
     "toolchain_available",
     "UNO_FLASH_BYTES",
     "UNO_SRAM_BYTES",
@@ -49,6 +51,31 @@ _AVR_C = ["-std=gnu11", "-fno-fat-lto-objects"]
 _AVR_CXX = ["-std=gnu++11", "-fpermissive", "-fno-exceptions", "-fno-threadsafe-statics", "-Wno-error=narrowing"]
 
 
+#: The warnings the generated code is held to (issue 7: 0 warnings with -Wall -Wextra; -Wshadow catches a
+#: parameter shadowing the Arduino cores' ``byte`` typedef).
+WARN_FLAGS = ("-Wall", "-Wextra", "-Wshadow")
+
+_DIAG = re.compile(r"^(?P<file>[^:\n]+):(?P<line>\d+):(?:(?P<col>\d+):)? warning: (?P<msg>.*)$", re.M)
+
+
+def _own_warnings(stderr: str, roots) -> list[str]:
+    """The ``file:line:col: warning: ...`` lines of gcc's output whose file lies under one of ``roots``.
+
+    Warnings located in the Arduino core, its libraries or the toolchain's headers are not the
+    project's and are dropped (the core is compiled as it ships).
+    """
+    roots = [Path(r).resolve() for r in roots]
+    out = []
+    for m in _DIAG.finditer(stderr):
+        try:
+            f = Path(m.group("file")).resolve()
+        except (OSError, RuntimeError):
+            continue
+        if any(f == r or r in f.parents for r in roots):
+            out.append(m.group(0).strip())
+    return out
+
+
 def toolchain_available(tool: str) -> bool:
     """True if ``tool`` (e.g. ``avr-gcc``) is on PATH."""
     return shutil.which(tool) is not None
@@ -63,6 +90,8 @@ class AvrBuild:
     text: int
     data: int
     bss: int
+    #: warnings located in the project's own files (only collected with ``warn_flags``)
+    warnings: tuple = ()
 
     @property
     def flash(self) -> int:
@@ -131,7 +160,8 @@ def _core_archive(build_root: Path, variant: str, defines) -> Path:
     return archive
 
 
-def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, libraries=("SoftwareSerial",)) -> AvrBuild:
+def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, libraries=("SoftwareSerial",),
+                      warn_flags=None) -> AvrBuild:
     """Compile and link a generated Uno project (``src/``, ``lib/*/``, ``include/``).
 
     Parameters
@@ -142,6 +172,11 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
         Where objects go; the compiled core is cached there across projects.
     libraries : sequence of str
         Arduino libraries of the core to add (their ``src`` folders).
+    warn_flags : sequence of str, optional
+        Compile the project's own sources (``src/``, ``lib/*/``) with these warning flags instead of
+        the Arduino recipe's ``-w``, and collect the warnings located in the project's files
+        (:attr:`AvrBuild.warnings`). The core and its libraries are compiled as they ship (``-w``):
+        their warnings are not the project's.
 
     Returns
     -------
@@ -166,26 +201,37 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
     archive = _core_archive(build_root, variant, defines)
     out = build_root / ("proj-" + hashlib.sha1(str(project.resolve()).encode()).hexdigest()[:10])
     out.mkdir(parents=True, exist_ok=True)
-    sources = sorted((project / "src").glob("*.c*"))
-    for d in lib_dirs + core_libs:
-        sources += sorted(d.glob("*.c*"))
+    own = sorted((project / "src").glob("*.c*"))
+    for d in lib_dirs:
+        own += sorted(d.glob("*.c*"))
+    sources = own + [src for d in core_libs for src in sorted(d.glob("*.c*"))]
+    own_set = set(own)
     objs = []
+    warnings = []
     for src in sources:
         obj = out / (src.parent.name + "_" + src.name + ".o")
+        flags = list(_AVR_COMMON)
+        if warn_flags is not None and src in own_set:
+            flags = [f for f in flags if f != "-w"] + list(warn_flags)
         if src.suffix == ".c":
-            cmd = ["avr-gcc", *_AVR_COMMON, *_AVR_C, *inc, "-c", str(src), "-o", str(obj)]
+            cmd = ["avr-gcc", *flags, *_AVR_C, *inc, "-c", str(src), "-o", str(obj)]
         else:
-            cmd = ["avr-g++", *_AVR_COMMON, *_AVR_CXX, *inc, "-c", str(src), "-o", str(obj)]
-        _run(cmd, f"avr-gcc {src.name}")
+            cmd = ["avr-g++", *flags, *_AVR_CXX, *inc, "-c", str(src), "-o", str(obj)]
+        proc = _run(cmd, f"avr-gcc {src.name}")
+        if warn_flags is not None:
+            warnings += _own_warnings(proc.stderr, [project])
         objs.append(str(obj))
     elf = out / "firmware.elf"
-    _run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-flto", "-fuse-linker-plugin", "-Wl,--gc-sections",
-          "-o", str(elf), *objs, str(archive), "-lm"], "avr-gcc link")
+    proc = _run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-flto", "-fuse-linker-plugin", "-Wl,--gc-sections",
+                 *(list(warn_flags) if warn_flags is not None else ["-w"]),
+                 "-o", str(elf), *objs, str(archive), "-lm"], "avr-gcc link")
+    if warn_flags is not None:
+        warnings += _own_warnings(proc.stderr, [project])  # link-time (LTO) diagnostics
     hexf = out / "firmware.hex"
     _run(["avr-objcopy", "-O", "ihex", "-R", ".eeprom", str(elf), str(hexf)], "avr-objcopy")
     size = _run(["avr-size", "-A", str(elf)], "avr-size").stdout
     sec = {m.group(1): int(m.group(2)) for m in re.finditer(r"^\.(\w+)\s+(\d+)", size, re.M)}
-    return AvrBuild(elf, hexf, sec.get("text", 0), sec.get("data", 0), sec.get("bss", 0))
+    return AvrBuild(elf, hexf, sec.get("text", 0), sec.get("data", 0), sec.get("bss", 0), tuple(dict.fromkeys(warnings)))
 
 
 def compile_arm_sources(sources, include_dirs, out_dir, defines=("WNCS_WORD_BITS=32",)) -> list[Path]:
@@ -206,3 +252,33 @@ def compile_arm_sources(sources, include_dirs, out_dir, defines=("WNCS_WORD_BITS
               *[f"-D{d}" for d in defines], *inc, "-c", str(src), "-o", str(obj)], f"arm-none-eabi-gcc {src.name}")
         objs.append(obj)
     return objs
+
+
+_ARM = ["-mcpu=cortex-m3", "-mthumb", "-Os"]
+
+
+def arm_warnings(sources, include_dirs, out_dir, defines=("WNCS_WORD_BITS=32",), warn_flags=WARN_FLAGS,
+                 roots=None) -> list[str]:
+    """Compile C and C++ sources for the Due's Cortex-M3 and return the warnings in the project's files.
+
+    ``.c`` files are compiled as C99 with ``arm-none-eabi-gcc``, ``.cpp`` files as GNU C++11 (the
+    Arduino SAM recipe's dialect) with ``arm-none-eabi-g++``; a compile error raises
+    :class:`WncsError`. Only warnings located under ``roots`` (default: the folders of the sources
+    and ``include_dirs``) are returned, so that a stand-in for the Arduino core does not count.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    inc = [f"-I{d}" for d in include_dirs]
+    roots = list(roots) if roots is not None else sorted({Path(s).parent for s in sources} | {Path(d) for d in include_dirs})
+    found = []
+    for src in sources:
+        src = Path(src)
+        obj = out / (src.stem + src.suffix.replace(".", "_") + ".o")
+        if src.suffix == ".cpp":
+            cmd = ["arm-none-eabi-g++", *_ARM, "-std=gnu++11", "-fno-exceptions", "-fno-rtti"]
+        else:
+            cmd = ["arm-none-eabi-gcc", *_ARM, "-std=c99"]
+        proc = _run([*cmd, *warn_flags, *[f"-D{d}" for d in defines], *inc, "-c", str(src), "-o", str(obj)],
+                    f"arm-none-eabi-gcc {src.name}")
+        found += _own_warnings(proc.stderr, roots)
+    return list(dict.fromkeys(found))

@@ -230,13 +230,13 @@ class Setpoint:
         self.t0_ms = int(t0_ms)
         self.base_ms = 0
         self.i = 0
-        self.pot_q10 = 0
+        self.pot_sp = 0.0
         self.serial_acc = -1
         self.serial_sp = 0.0
 
     def pot(self, q10: int) -> None:
         """A potentiometer reading, 0..1023 (``wncs_setpoint_pot``)."""
-        self.pot_q10 = int(q10)
+        self.pot_sp = int(q10) * self.full / 1023.0
 
     def serial(self, ch: int) -> None:
         """One character of ``S<whole rps>\\n`` (``wncs_setpoint_serial``); anything else abandons the command."""
@@ -253,7 +253,7 @@ class Setpoint:
     def at(self, now_ms: int) -> float:
         """The setpoint at ``millis() = now_ms`` (``wncs_setpoint_at``), rps."""
         if self.source == "pot":
-            return self.pot_q10 * self.full / 1023.0
+            return self.pot_sp
         if self.source == "serial":
             return self.serial_sp
         d = int(now_ms) - self.t0_ms
