@@ -131,7 +131,7 @@ def test_reference_setpoint_profile_repeats(design):
     ref = ReferenceController(design, "pi", board="due")
     prof = design["setpoint"]["profile"]
     last_ms = int(round(prof[-1][0] * 1000))
-    period = last_ms + (last_ms - int(round(prof[-2][0] * 1000))) + 1  # as _common.j2: last + (last - prev) + 1 ms
+    period = last_ms + (last_ms - int(round(prof[-2][0] * 1000))) + 1  # as wncs_setpoint_init (firmware/wncs_node.c): last + (last - prev) + 1 ms
     assert ref.setpoint(0) == prof[0][1]
     assert ref.setpoint(last_ms) == prof[-1][1]
     assert ref.setpoint(period) == prof[0][1]
@@ -139,7 +139,7 @@ def test_reference_setpoint_profile_repeats(design):
 
 
 def test_reference_watchdog_restarts_the_loop(design):
-    """After missed_frames_stop * Ts of silence the next frame restarts PI and predictor (controller.cpp.j2)."""
+    """After missed_frames_stop * Ts of silence the next frame restarts PI and predictor (wncs_ctrl_on_loop, firmware/wncs_node.c)."""
     ref = ReferenceController(design, "adaptive-smith", board="uno")
     for k in range(10):
         ref.on_sensor(k, 0, 0, 0, 0, 20 * (k + 1))
