@@ -14,6 +14,7 @@ from __future__ import annotations
 import ctypes
 import random
 import subprocess
+import zlib
 
 import pytest
 
@@ -529,7 +530,7 @@ def test_reference_controller_mirrors_the_node(build, design, board, variant):
     assert lib.dll.h_ctrl_init(0) == 0
     opts = golden.VARIANTS[name]
     ref = ReferenceController(design, opts.controller, opts.delay_model, None, board=board)
-    rng = random.Random(hash(name) & 0xFFFF)
+    rng = random.Random(zlib.crc32(name.encode()))  # stable across processes (str hash is salted)
     echo_q = []
     worst = 0.0
     restarts = 0
