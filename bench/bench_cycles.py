@@ -80,9 +80,9 @@ void setup() {
     /* the node: what the generated loop() runs per sensor frame, less the serial ports and the log */
     wncs_ctrl_out_t o;
     for (uint8_t i = 0; i < n; i++) {
-      if (wncs_ctrl_rx(&node, frame[i])) wncs_ctrl_on_sensor(&node, &node.parser.msg.sensor, now, &o);
+      if (wncs_ctrl_rx(&node, frame[i])) wncs_ctrl_on_sensor(&node, &wncs_node_cfg, &node.parser.msg.sensor, now, &o);
     }
-    (void)wncs_ctrl_on_loop(&node, now);
+    (void)wncs_ctrl_on_loop(&node, &wncs_node_cfg, now);
     t6 = TCNT1;
     interrupts();
     (void)type; (void)tau;

@@ -61,7 +61,6 @@ void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_
 {
     uint32_t last = c->profile_ms[c->profile_len - 1u];
     uint32_t prev = c->profile_len > 1u ? c->profile_ms[c->profile_len - 2u] : 0u;
-    s->c = c;
     /* the last step lasts as long as the one before it (or its own start time), then it repeats */
     s->period_ms = last + (last - prev) + 1u;
     s->t0_ms = t0_ms;
@@ -72,21 +71,21 @@ void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_
     s->serial_sp = 0;
 }
 
-void wncs_setpoint_pot(wncs_setpoint_t *s, uint16_t q10)
+void wncs_setpoint_pot(wncs_setpoint_t *s, const wncs_node_config_t *c, uint16_t q10)
 {
     /* 0..1023 -> 0..pot_full, rounded (one division per reading, outside wncs_setpoint_at) */
-    s->pot_sp = (wncs_sig_t)(((wncs_acc_t)q10 * s->c->pot_full + 511) / 1023);
+    s->pot_sp = (wncs_sig_t)(((wncs_acc_t)q10 * c->pot_full + 511) / 1023);
 }
 
-void wncs_setpoint_serial(wncs_setpoint_t *s, int ch)
+void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int ch)
 {
     if (ch == 'S') {
         s->serial_acc = 0;
     } else if (ch >= '0' && ch <= '9' && s->serial_acc >= 0 && s->serial_acc < 100000) {
         s->serial_acc = s->serial_acc * 10 + (ch - '0');
     } else if ((ch == '\n' || ch == '\r') && s->serial_acc >= 0) {
-        wncs_acc_t v = (wncs_acc_t)s->serial_acc << s->c->sig_frac;
-        s->serial_sp = (wncs_sig_t)(v > s->c->pot_full ? s->c->pot_full : v);
+        wncs_acc_t v = (wncs_acc_t)s->serial_acc << c->sig_frac;
+        s->serial_sp = (wncs_sig_t)(v > c->pot_full ? c->pot_full : v);
         s->serial_acc = -1;
     } else {
         s->serial_acc = -1;
@@ -101,9 +100,8 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, int ch)
  * subtraction. A longer gap (an outage), or d below base (the millis() wrap), takes wncs_urem32's
  * shift-and-subtract. Either way t equals d % period exactly, for any sequence of times.
  */
-wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms)
+wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
 {
-    const wncs_node_config_t *c = s->c;
     uint32_t d, t;
     if (c->setpoint_source == WNCS_SETPOINT_POT) {
         return s->pot_sp;
@@ -135,7 +133,6 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms)
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms)
 {
     int rc = 0;
-    n->c = c;
     wncs_parser_init(&n->parser);
     if (c->pi == 0 || wncs_pi_init(&n->pi, c->pi) != 0) {
         rc = -1;
@@ -170,7 +167,8 @@ static void ctrl_restart(wncs_ctrl_t *n)
     n->have_sample = 0u;
 }
 
-void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms, wncs_ctrl_out_t *out)
+void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
+                         wncs_ctrl_out_t *out)
 {
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
     wncs_control_t cf;
@@ -190,7 +188,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
     }
     out->tau_ms = wncs_rtt_sample(&n->rtt, now_ms);
-    out->y = wncs_speed_from_counts(n->c, m->counts);
+    out->y = wncs_speed_from_counts(c, m->counts);
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (n->smith != 0) {
         if (n->have_sample) {
@@ -203,7 +201,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms
                 (void)wncs_smith_feedback(n->smith, 0);
             }
         }
-        if (n->c->adaptive) {
+        if (c->adaptive) {
             /* from the first frame on: before the first echo, vacant sampling makes the estimate the
                time since the first control frame, a lower bound of the round trip that grows towards it */
             wncs_smith_set_tau(n->smith, out->tau_ms);
@@ -215,11 +213,11 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms
     n->last_sample = m->sample;
     n->have_sample = 1u;
     /* PI position algorithm (eq. 2.70) -> duty, sent at once as a control frame */
-    out->r = wncs_setpoint_at(&n->setpoint, now_ms);
+    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
     out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb);
     n->seq = (uint8_t)(n->seq + 1u);
     cf.seq = n->seq;
-    cf.duty = wncs_duty_q12(n->c, out->duty);
+    cf.duty = wncs_duty_q12(c, out->duty);
     out->frame_len = wncs_encode_control(&cf, out->frame);
     out->sample = m->sample;
     wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
@@ -228,9 +226,9 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms
     }
 }
 
-uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, uint32_t now_ms)
+uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms)
 {
-    if (n->link_up && (uint32_t)(now_ms - n->last_rx_ms) > (uint32_t)n->c->missed_frames_stop * n->c->ts_ms) {
+    if (n->link_up && (uint32_t)(now_ms - n->last_rx_ms) > (uint32_t)c->missed_frames_stop * c->ts_ms) {
         n->link_up = 0u;              /* outage: restart the loop when frames come back */
         wncs_parser_init(&n->parser); /* a rebooted plant restarts its sample counter: do not reject it as stale */
     }
@@ -241,7 +239,7 @@ uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, uint32_t now_ms)
 
 void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
 {
-    p->c = c;
+    (void)c; /* nothing to take from it yet; the signature matches the other roles' */
     wncs_parser_init(&p->parser);
     p->applied_ms = 0u;
     p->bad_seen = 0u;
@@ -255,12 +253,12 @@ void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
     p->clamped = 0u;
 }
 
-void wncs_plant_on_control(wncs_plant_t *p, const wncs_control_t *m, uint32_t now_ms)
+void wncs_plant_on_control(wncs_plant_t *p, const wncs_node_config_t *c, const wncs_control_t *m, uint32_t now_ms)
 {
     p->duty_q12 = m->duty;
     p->clamped = 0u;
-    if (p->duty_q12 > p->c->duty_q12_max) {
-        p->duty_q12 = p->c->duty_q12_max;
+    if (p->duty_q12 > c->duty_q12_max) {
+        p->duty_q12 = c->duty_q12_max;
         p->clamped = 1u;
     }
     p->echo = m->seq;
@@ -270,16 +268,17 @@ void wncs_plant_on_control(wncs_plant_t *p, const wncs_control_t *m, uint32_t no
     p->controlled = 1u;
 }
 
-uint8_t wncs_plant_rx(wncs_plant_t *p, uint8_t b, uint32_t now_ms)
+uint8_t wncs_plant_rx(wncs_plant_t *p, const wncs_node_config_t *c, uint8_t b, uint32_t now_ms)
 {
     if (wncs_parser_feed(&p->parser, b) != WNCS_MSG_CONTROL) {
         return 0u;
     }
-    wncs_plant_on_control(p, &p->parser.msg.control, now_ms);
+    wncs_plant_on_control(p, c, &p->parser.msg.control, now_ms);
     return 1u;
 }
 
-void wncs_plant_on_tick(wncs_plant_t *p, uint16_t counts, uint32_t now_ms, wncs_plant_out_t *out)
+void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,
+                        wncs_plant_out_t *out)
 {
     uint32_t held = now_ms - p->applied_ms;
     uint32_t bad = p->parser.counters.bad_crc + p->parser.counters.resync + p->parser.counters.duplicate
@@ -289,7 +288,7 @@ void wncs_plant_on_tick(wncs_plant_t *p, uint16_t counts, uint32_t now_ms, wncs_
     if (p->missed < 255u) {
         p->missed++;
     }
-    if (p->missed > p->c->missed_frames_stop && p->controlled && !p->stopped) {
+    if (p->missed > c->missed_frames_stop && p->controlled && !p->stopped) {
         p->duty_q12 = 0u; /* link watchdog: never run the motor on stale control */
         out->pwm_write = 1u;
         p->stopped = 1u;
@@ -318,27 +317,27 @@ uint8_t wncs_plant_under_control(const wncs_plant_t *p)
     return (uint8_t)(p->controlled && !p->stopped);
 }
 
-uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p)
+uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p, const wncs_node_config_t *c)
 {
-    return (uint32_t)p->duty_q12 * p->c->pwm_full / p->c->duty_q12_max;
+    return (uint32_t)p->duty_q12 * c->pwm_full / c->duty_q12_max;
 }
 
 /* ================================================================== wired loop */
 
 int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms)
 {
-    w->c = c;
     w->sample = 0u;
     wncs_setpoint_init(&w->setpoint, c, now_ms);
     return (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0) ? -1 : 0;
 }
 
-void wncs_wired_on_tick(wncs_wired_t *w, uint16_t counts, uint32_t now_ms, wncs_wired_out_t *out)
+void wncs_wired_on_tick(wncs_wired_t *w, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,
+                        wncs_wired_out_t *out)
 {
     out->sample = w->sample;
     w->sample = (uint8_t)(w->sample + 1u);
-    out->y = wncs_speed_from_counts(w->c, counts);
-    out->r = wncs_setpoint_at(&w->setpoint, now_ms);
+    out->y = wncs_speed_from_counts(c, counts);
+    out->r = wncs_setpoint_at(&w->setpoint, c, now_ms);
     out->duty = wncs_pi_step(&w->pi, out->r, out->y);
-    out->duty_q12 = wncs_duty_q12(w->c, out->duty);
+    out->duty_q12 = wncs_duty_q12(c, out->duty);
 }

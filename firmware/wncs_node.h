@@ -19,7 +19,9 @@
  * wncs.sim.smith.ReferenceController is the float mirror of the controller and wired steps (same
  * rules, same order, same names); tests/test_node_c.py runs both on the same frames.
  *
- * One configuration, generated into include/wncs_design.h as `wncs_node_cfg`, serves every role.
+ * One configuration, generated into include/wncs_design.h as `wncs_node_cfg`, serves every role. It is
+ * passed to every call (the same one each time) and not kept in the state structs: the state is
+ * only what changes.
  */
 #ifndef WNCS_NODE_H
 #define WNCS_NODE_H
@@ -78,7 +80,6 @@ int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v);
 /* ------------------------------------------------------------------ setpoint */
 
 typedef struct {
-    const wncs_node_config_t *c;
     uint32_t period_ms;              /* the profile repeats with this period                     */
     uint32_t t0_ms;                  /* millis() at the start                                    */
     uint32_t base_ms;                /* offset of the current repetition from t0 (k * period)    */
@@ -90,19 +91,18 @@ typedef struct {
 
 void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t t0_ms);
 /* A potentiometer reading (0..1023) for the next wncs_setpoint_at (source pot). */
-void wncs_setpoint_pot(wncs_setpoint_t *s, uint16_t q10);
+void wncs_setpoint_pot(wncs_setpoint_t *s, const wncs_node_config_t *c, uint16_t q10);
 /* One character of the serial setpoint command "S<whole rps>\n" (source serial); anything else,
  * and a number of more than 6 digits, abandons the command. */
-void wncs_setpoint_serial(wncs_setpoint_t *s, int ch);
+void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int ch);
 /* The setpoint at millis() = now_ms. */
-wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, uint32_t now_ms);
+wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms);
 /* x mod period without a division (shift and subtract, at most 32 steps; period > 0). */
 uint32_t wncs_urem32(uint32_t x, uint32_t period);
 
 /* ------------------------------------------------------------------ controller node */
 
 typedef struct {
-    const wncs_node_config_t *c;
     wncs_parser_t parser;
     wncs_pi_t pi;
     wncs_rtt_t rtt;
@@ -132,16 +132,16 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
 /* One received link byte: 1 if it completed an accepted sensor frame (in n->parser.msg.sensor). */
 uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
 /* The per-frame step (thesis 4.3, 4.8, fig. 4.17/4.24) for an accepted sensor frame. */
-void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_sensor_t *m, uint32_t now_ms, wncs_ctrl_out_t *out);
+void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
+                         wncs_ctrl_out_t *out);
 /* The link watchdog at the end of every loop(): after missed_frames_stop sample periods without
  * a frame the link is down (the next frame restarts the loop from rest) and the parser restarts
  * (a rebooted plant restarts its sample counter). Returns link_up. */
-uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, uint32_t now_ms);
+uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms);
 
 /* ------------------------------------------------------------------ plant node */
 
 typedef struct {
-    const wncs_node_config_t *c;
     wncs_parser_t parser;
     uint32_t applied_ms;             /* millis() when the duty in use was applied                */
     uint32_t bad_seen;               /* parser error count at the last sensor frame              */
@@ -165,20 +165,20 @@ typedef struct {
 
 void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c);
 /* One received link byte: 1 if it completed and applied a control frame (write p->duty_q12). */
-uint8_t wncs_plant_rx(wncs_plant_t *p, uint8_t b, uint32_t now_ms);
+uint8_t wncs_plant_rx(wncs_plant_t *p, const wncs_node_config_t *c, uint8_t b, uint32_t now_ms);
 /* Apply an accepted control frame: the duty (clamped to duty_q12_max) from now on. */
-void wncs_plant_on_control(wncs_plant_t *p, const wncs_control_t *m, uint32_t now_ms);
+void wncs_plant_on_control(wncs_plant_t *p, const wncs_node_config_t *c, const wncs_control_t *m, uint32_t now_ms);
 /* The sample tick: watchdog, then the sensor frame of the sample with its encoder counts. */
-void wncs_plant_on_tick(wncs_plant_t *p, uint16_t counts, uint32_t now_ms, wncs_plant_out_t *out);
+void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,
+                        wncs_plant_out_t *out);
 /* 1 while under control (a duty applied, not stopped): the LED. */
 uint8_t wncs_plant_under_control(const wncs_plant_t *p);
 /* The duty in use in board PWM counts (for the log; divides). */
-uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p);
+uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p, const wncs_node_config_t *c);
 
 /* ------------------------------------------------------------------ wired loop */
 
 typedef struct {
-    const wncs_node_config_t *c;
     wncs_pi_t pi;
     wncs_setpoint_t setpoint;
     uint8_t sample;                  /* sample counter of the next tick                          */
@@ -192,7 +192,8 @@ typedef struct {
 } wncs_wired_out_t;
 
 int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms);
-void wncs_wired_on_tick(wncs_wired_t *w, uint16_t counts, uint32_t now_ms, wncs_wired_out_t *out);
+void wncs_wired_on_tick(wncs_wired_t *w, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,
+                        wncs_wired_out_t *out);
 
 #ifdef __cplusplus
 }

@@ -53,9 +53,9 @@ int h_sp_config(int source, const uint32_t *ms, const int64_t *sig, int len, int
     return 0;
 }
 void h_sp_init(uint32_t t0) { wncs_setpoint_init(&sp, &cfg, t0); }
-int64_t h_sp_at(uint32_t now) { return (int64_t)wncs_setpoint_at(&sp, now); }
-void h_sp_serial(int ch) { wncs_setpoint_serial(&sp, ch); }
-void h_sp_pot(uint16_t q10) { wncs_setpoint_pot(&sp, q10); }
+int64_t h_sp_at(uint32_t now) { return (int64_t)wncs_setpoint_at(&sp, &cfg, now); }
+void h_sp_serial(int ch) { wncs_setpoint_serial(&sp, &cfg, ch); }
+void h_sp_pot(uint16_t q10) { wncs_setpoint_pot(&sp, &cfg, q10); }
 
 /* ------------------------------------------------------------------ controller */
 int h_ctrl_init(uint32_t now)
@@ -93,7 +93,7 @@ void h_ctrl_sensor(int sample, int counts, int echo, int hold, int status, uint3
     m.echo = (uint8_t)echo;
     m.hold_ms = (uint8_t)hold;
     m.status = (uint8_t)status;
-    wncs_ctrl_on_sensor(&ctrl, &m, now, &ctrl_out);
+    wncs_ctrl_on_sensor(&ctrl, &cfg, &m, now, &ctrl_out);
     ctrl_report(out);
 }
 
@@ -103,7 +103,7 @@ int h_ctrl_rx(const uint8_t *buf, int n, uint32_t now, int64_t *out, int cap)
     int i, steps = 0;
     for (i = 0; i < n; i++) {
         if (wncs_ctrl_rx(&ctrl, buf[i])) {
-            wncs_ctrl_on_sensor(&ctrl, &ctrl.parser.msg.sensor, now, &ctrl_out);
+            wncs_ctrl_on_sensor(&ctrl, &cfg, &ctrl.parser.msg.sensor, now, &ctrl_out);
             if (steps < cap) ctrl_report(out + 10 * steps);
             steps++;
         }
@@ -111,7 +111,7 @@ int h_ctrl_rx(const uint8_t *buf, int n, uint32_t now, int64_t *out, int cap)
     return steps;
 }
 
-int h_ctrl_loop(uint32_t now) { return wncs_ctrl_on_loop(&ctrl, now); }
+int h_ctrl_loop(uint32_t now) { return wncs_ctrl_on_loop(&ctrl, &cfg, now); }
 
 int h_ctrl_frame(uint8_t *buf)
 {
@@ -151,7 +151,7 @@ void h_plant_init(void)
 int h_plant_rx(const uint8_t *buf, int n, uint32_t now)
 {
     int i, applied = 0;
-    for (i = 0; i < n; i++) applied += wncs_plant_rx(&plant, buf[i], now);
+    for (i = 0; i < n; i++) applied += wncs_plant_rx(&plant, &cfg, buf[i], now);
     return applied;
 }
 
@@ -159,7 +159,7 @@ int h_plant_rx(const uint8_t *buf, int n, uint32_t now)
 void h_plant_tick(int counts, uint32_t now, int64_t *out)
 {
     wncs_sensor_t m;
-    wncs_plant_on_tick(&plant, (uint16_t)counts, now, &plant_out);
+    wncs_plant_on_tick(&plant, &cfg, (uint16_t)counts, now, &plant_out);
     out[0] = plant_out.msg.sample;
     out[1] = plant_out.msg.counts;
     out[2] = plant_out.msg.echo;
@@ -188,7 +188,7 @@ void h_plant_state(int64_t *out)
     out[4] = plant.booting;
     out[5] = plant.clamped;
     out[6] = wncs_plant_under_control(&plant);
-    out[7] = (int64_t)wncs_plant_pwm_counts(&plant);
+    out[7] = (int64_t)wncs_plant_pwm_counts(&plant, &cfg);
 }
 
 /* ------------------------------------------------------------------ wired */
@@ -201,7 +201,7 @@ int h_wired_init(uint32_t now)
 void h_wired_tick(int counts, uint32_t now, int64_t *out)
 {
     wncs_wired_out_t o;
-    wncs_wired_on_tick(&wired, (uint16_t)counts, now, &o);
+    wncs_wired_on_tick(&wired, &cfg, (uint16_t)counts, now, &o);
     out[0] = o.sample;
     out[1] = o.r;
     out[2] = o.y;
