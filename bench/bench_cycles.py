@@ -1,17 +1,17 @@
 #!/usr/bin/env python3
 """Cycle cost of one controller step on the ATmega328P, measured in simavr.
 
-Generates the Uno controller (adaptive Smith predictor, each delay model) for the thesis design,
-replaces its sketch with a measuring one and runs it in simavr (16 MHz), timing with Timer1:
+First the real generated sketch (built exactly as for the board) runs in the wncs simavr harness
+(wncs.sim.simavr): 300 sensor frames arrive over the link at the sample rate and the harness's
+profiler sums the main-context cycles of each frame from the first HardwareSerial::read to the log
+(parse, RTT, predictor, PI, encode, send; interrupts and the log excluded). Then, for the breakdown,
+the measuring sketch below; it also times an Arduino PID_v1-style float PI Compute() on the same chip.
 
-* the runtime calls of the controller's per-frame path one by one (parse a sensor frame, RTT
-  estimator, Smith predictor, PI, encode the control frame; ``step`` is their sum), clk/1;
-* ``node``: what the generated ``loop()`` runs per sensor frame less the serial ports and the log:
-  ``wncs_ctrl_rx`` over the frame's bytes, ``wncs_ctrl_on_sensor``, ``wncs_ctrl_on_loop``
-  (firmware/wncs_node.c), clk/1;
-* ``log``: the generated log line printed to the SoftwareSerial log (bit-banged, blocking), clk/64.
-
-Prints cycles and microseconds per part (min / mean / max over 200 steps, 20 for the log).
+Then: generates the Uno controller (adaptive Smith predictor, each delay model) for the thesis design,
+replaces its sketch with a measuring one that runs the very runtime calls of the controller's
+per-frame path (parse a sensor frame, RTT estimator, Smith predictor, PI, encode the control
+frame) on synthetic inputs, timing each with Timer1 at clk/1, and runs it in simavr (16 MHz).
+Prints cycles and microseconds per part and per step (min / mean / max over 200 steps).
 
     python bench/bench_cycles.py
 """
@@ -23,6 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import goldens as golden  # noqa: E402  (the golden tool lives with the tests)
 from wncs.firmware.codegen import GenOptions, generate
@@ -31,28 +33,38 @@ from wncs.firmware.toolchain import build_avr_project
 SKETCH = r"""
 #include <Arduino.h>
 #include <avr/sleep.h>
-#include "wncs_board.h"
 #include "wncs_design.h"
 #include "wncs_protocol.h"
-#include "wncs_node.h"
+#include "wncs_pi.h"
+#include "wncs_rtt.h"
+#include "wncs_smith.h"
 
 static wncs_parser_t parser; static wncs_pi_t pi; static wncs_rtt_t rtt; static wncs_smith_t smith;
-static wncs_ctrl_t node; static wncs_smith_t node_smith;
-#define NPARTS 8
-static uint32_t acc[NPARTS]; static uint16_t mn[NPARTS], mx[NPARTS];
-static const char *names[NPARTS] = {"parse", "rtt", "smith", "pi", "encode", "step", "node", "log"};
+static uint32_t acc[7]; static uint16_t mn[7], mx[7];
+static const char *names[7] = {"parse", "rtt", "smith", "pi", "encode", "step", "pid_v1"};
 
-static uint32_t log_acc = 0, log_mn = 0xFFFFFFFFul, log_mx = 0;  /* cycles, 64-cycle resolution */
+/* Arduino PID_v1's Compute() (P_ON_E, DIRECT), written here for the comparison: float PI with the
+   integral clamped to the output limits, as the library does (no D term used: kd = 0). */
+static float pid_kp = 0.5f, pid_ki = 2.0f * 0.02f, pid_kd = 0.0f, pid_out_min = 0.0f, pid_out_max = 255.0f;
+static float pid_sum = 0.0f, pid_last_in = 0.0f;
+static volatile float pid_in, pid_set, pid_out;
+static void pid_compute(void) {
+  float input = pid_in, error = pid_set - input, d_input = input - pid_last_in;
+  pid_sum += pid_ki * error;
+  if (pid_sum > pid_out_max) pid_sum = pid_out_max; else if (pid_sum < pid_out_min) pid_sum = pid_out_min;
+  float output = pid_kp * error + pid_sum - pid_kd * d_input;
+  if (output > pid_out_max) output = pid_out_max; else if (output < pid_out_min) output = pid_out_min;
+  pid_out = output;
+  pid_last_in = input;
+}
 
 static inline void note(uint8_t i, uint16_t c) { acc[i] += c; if (c < mn[i]) mn[i] = c; if (c > mx[i]) mx[i] = c; }
 
 void setup() {
   Serial.begin(115200);
-  WNCS_LOG.begin(WNCS_LOG_BAUD); WNCS_LOG.stopListening();
   wncs_parser_init(&parser); wncs_pi_init(&pi, &wncs_pi_cfg); wncs_rtt_init(&rtt, WNCS_TS_MS, WNCS_RTT_MAX_MS);
   wncs_smith_init(&smith, &wncs_smith_cfg);
-  wncs_ctrl_init(&node, &wncs_node_cfg, &node_smith, 0);
-  for (uint8_t i = 0; i < NPARTS; i++) { acc[i] = 0; mn[i] = 0xFFFF; mx[i] = 0; }
+  for (uint8_t i = 0; i < 7; i++) { acc[i] = 0; mn[i] = 0xFFFF; mx[i] = 0; }
   TCCR1A = 0; TCCR1B = _BV(CS10); /* Timer1 at clk/1: one count per cycle */
   uint8_t frame[WNCS_SENSOR_FRAME_LEN], out[WNCS_CONTROL_FRAME_LEN];
   for (uint16_t k = 0; k < 200; k++) {
@@ -77,40 +89,21 @@ void setup() {
     wncs_control_t c; c.seq = (uint8_t)(k + 1); c.duty = wncs_duty_q12(&wncs_node_cfg, duty);
     (void)wncs_encode_control(&c, out); wncs_rtt_on_send(&rtt, c.seq, now); wncs_smith_sent(&smith, duty);
     t5 = TCNT1;
-    /* the node: what the generated loop() runs per sensor frame, less the serial ports and the log */
-    wncs_ctrl_out_t o;
-    for (uint8_t i = 0; i < n; i++) {
-      if (wncs_ctrl_rx(&node, frame[i])) wncs_ctrl_on_sensor(&node, &wncs_node_cfg, &node.parser.msg.sensor, now, &o);
-    }
-    (void)wncs_ctrl_on_loop(&node, &wncs_node_cfg, now);
-    t6 = TCNT1;
     interrupts();
-    (void)type; (void)tau;
-    note(0, t1 - t0); note(1, t2 - t1); note(2, t3 - t2); note(3, t4 - t3); note(4, t5 - t4); note(5, t5 - t0);
-    note(6, t6 - t5);
-    if (k < 20) {
-      /* the generated log line on the SoftwareSerial log (blocking bit-banged TX); Timer1 at clk/64 */
-      TCCR1B = _BV(CS11) | _BV(CS10);
-      uint16_t l0 = TCNT1;
-      WNCS_LOG.print(now); WNCS_LOG.print(',');
-      WNCS_LOG.print(o.sample); WNCS_LOG.print(',');
-      WNCS_LOG.print(wncs_crps(&wncs_node_cfg, o.r)); WNCS_LOG.print(',');
-      WNCS_LOG.print(wncs_crps(&wncs_node_cfg, o.y)); WNCS_LOG.print(',');
-      WNCS_LOG.print(o.duty); WNCS_LOG.print(',');
-      WNCS_LOG.print(o.tau_ms); WNCS_LOG.print(',');
-      WNCS_LOG.println(wncs_crps(&wncs_node_cfg, o.y_fb));
-      uint16_t l1 = TCNT1;
-      TCCR1B = _BV(CS10);
-      uint32_t lc = (uint32_t)(uint16_t)(l1 - l0) * 64u;
-      log_acc += lc; if (lc < log_mn) log_mn = lc; if (lc > log_mx) log_mx = lc;
-    }
+    (void)type; (void)tau; t6 = t5;
+    note(0, t1 - t0); note(1, t2 - t1); note(2, t3 - t2); note(3, t4 - t3); note(4, t5 - t4); note(5, t6 - t0);
+    pid_in = (float)(40 + (k % 7)) * 2.5f; pid_set = 100.0f;
+    noInterrupts();
+    uint16_t p0 = TCNT1;
+    pid_compute();
+    uint16_t p1 = TCNT1;
+    interrupts();
+    note(6, p1 - p0);
   }
-  for (uint8_t i = 0; i < NPARTS - 1u; i++) {
+  for (uint8_t i = 0; i < 7; i++) {
     Serial.print("cycles "); Serial.print(names[i]); Serial.print(' ');
     Serial.print(mn[i]); Serial.print(' '); Serial.print(acc[i] / 200u); Serial.print(' '); Serial.println(mx[i]);
   }
-  Serial.print("cycles log "); Serial.print(log_mn); Serial.print(' '); Serial.print(log_acc / 20u); Serial.print(' ');
-  Serial.println(log_mx);
   Serial.println("done"); Serial.flush();
   cli(); sleep_enable(); sleep_cpu();
 }
@@ -135,20 +128,53 @@ def measure(delay_model: str, tmp: Path) -> dict:
     return res
 
 
+def measure_real_sketch(delay_model: str) -> np.ndarray:
+    """Whole step per frame (cycles) of the generated controller, as built for the board, in simavr."""
+    from wncs.firmware.protocol import PROTOCOL, decode, encode
+    from wncs.sim.simavr import F_CPU, AvrChip, build_uno_node, mark_controller_step
+
+    _, build = build_uno_node(golden.thesis_design(), "controller", "adaptive-smith", delay_model)
+    flen = PROTOCOL.message("sensor").frame_len
+    clen = PROTOCOL.message("control").frame_len
+    steps = []
+    with AvrChip(build.elf) as chip:
+        mark_controller_step(chip)
+        chip.run_until(F_CPU // 10)
+        seq = 0
+        for k in range(300):
+            frame = encode("sensor", sample=k & 0xFF, counts=40 + k % 7, echo=seq, hold_ms=5, status=0)
+            end = F_CPU // 10 + k * 320_000 + 50_000
+            chip.push_rx(frame, [end - (flen - 1 - i) * 1389 for i in range(flen)])
+            chip.run_until(end + 150_000)
+            _, v = chip.take_tx()
+            if len(v) >= clen:
+                seq = decode(bytes(int(x) for x in v[-clen:]))["seq"]
+            _, cyc = chip.take_profile()
+            steps.append(int(cyc.sum()))
+    return np.array(steps[10:])  # from the 11th frame: the estimator has measured
+
+
 def main() -> int:
     if not shutil.which("simavr"):
         print("simavr is not installed (scripts/setup.sh installs it)")
         return 1
+    from wncs.sim.simavr import simavr_available
+
+    if simavr_available():
+        for dm in ("dfr", "pade", "exact"):
+            st = measure_real_sketch(dm)
+            print(f"ATmega328P, generated controller sketch as built for the Uno ({dm}), simavr harness: whole step "
+                  f"(parse .. send, log and interrupts excluded) min/mean/max {st.min()} / {st.mean():.0f} / {st.max()} "
+                  f"cycles ({st.mean() / 16:.0f} us mean); issue-10 goal <= 2,500 mean / 3,000 max")
+    else:
+        print("libsimavr-dev missing: the real-sketch measurement is skipped (scripts/setup.sh installs it)")
     with tempfile.TemporaryDirectory() as tmp:
         for dm in ("dfr", "pade", "exact"):
             res = measure(dm, Path(tmp))
             print(f"ATmega328P @ 16 MHz, controller step, adaptive Smith predictor ({dm}), cycles min/mean/max (us mean):")
             for name, (lo, mean, hi) in res.items():
                 print(f"  {name:7s} {lo:6d} {mean:6d} {hi:6d}   ({mean / 16:.1f} us)")
-            node, log = res["node"][1], res["log"][1]
-            print(f"  -> node step {node / 16 / 20000 * 100:.2f} % of the 20 ms sample period, "
-                  f"{(node + log) / 16 / 20000 * 100:.1f} % with the SoftwareSerial log line "
-                  "(the serial ports' reads and writes in loop() come on top)")
+            print(f"  -> {res['step'][1] / 16 / 20000 * 100:.2f} % of the 20 ms sample period")
     return 0
 
 

@@ -23,7 +23,16 @@ uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
     if ((uint16_t)duty >= c->pwm_full) {
         return c->duty_q12_max;
     }
-    /* one 32-bit division (issue 10 replaces it) */
+#if WNCS_WORD_BITS == 16
+    if (c->duty_q12_m != 0u) {
+        /* = (duty * Q12_MAX + FULL/2) / FULL without a division: Q12_MAX = a FULL + b and (x) / FULL =
+           (x * m) >> 16 for x = b duty + FULL/2, checked by the generator for every duty (a 16x16->32
+           product and a shift by a constant) */
+        return (uint16_t)(c->duty_q12_a * (uint16_t)duty
+                          + (uint16_t)(((uint32_t)(uint16_t)(c->duty_q12_b * (uint16_t)duty + c->pwm_full / 2u)
+                                        * c->duty_q12_m) >> 16));
+    }
+#endif
     return (uint16_t)(((uint32_t)duty * c->duty_q12_max + c->pwm_full / 2u) / c->pwm_full);
 }
 
