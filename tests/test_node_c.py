@@ -22,7 +22,8 @@ from conftest import ROOT
 import goldens as golden
 from wncs.firmware import protocol
 from wncs.firmware.boards import load_board
-from wncs.firmware.codegen import MODEL_FULL_SCALE, POT_FULL_RPS
+from wncs.design.pipeline import pot_full_rps
+from wncs.firmware.codegen import MODEL_FULL_SCALE
 from wncs.sim.smith import CATCHUP_MAX, ReferenceController, Setpoint
 
 CFLAGS = ["-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared", "-fPIC"]
@@ -234,10 +235,12 @@ def test_setpoint_python_mirror_matches_c(build, design, board):
 
 
 @pytest.mark.parametrize("board", BOARDS)
-def test_serial_setpoint_parser_survives_garbage(build, board):
+def test_serial_setpoint_parser_survives_garbage(build, design, board):
     """'S<rps>\\n' sets the setpoint (whole rps, clamped to 200); anything else abandons the command; random
     garbage never yields a value outside 0..200 rps, and the C equals the Python mirror byte for byte."""
     lib = build(f"{board}-wired")
+    POT_FULL_RPS = pot_full_rps(design)
+    assert POT_FULL_RPS == 200.0  # the thesis design's 0..200 rps (3.10)
     full = round(POT_FULL_RPS * 2**lib.sig_frac)
     lib.sp_config(SOURCES["serial"], [0], [0], full)
     lib.dll.h_sp_init(0)
@@ -273,8 +276,10 @@ def test_serial_setpoint_parser_survives_garbage(build, board):
 
 
 @pytest.mark.parametrize("board", BOARDS)
-def test_pot_setpoint_maps_0_1023_to_0_200_rps(build, board):
+def test_pot_setpoint_maps_0_1023_to_0_200_rps(build, design, board):
     lib = build(f"{board}-wired")
+    POT_FULL_RPS = pot_full_rps(design)
+    assert POT_FULL_RPS == 200.0  # the thesis design's 0..200 rps (3.10)
     full = round(POT_FULL_RPS * 2**lib.sig_frac)
     lib.sp_config(SOURCES["pot"], [0], [0], full)
     lib.dll.h_sp_init(0)

@@ -312,7 +312,8 @@ class ReferenceController:
 
     def __init__(self, design: dict, controller: str = "adaptive-smith", delay_model: str | None = None,
                  delay: float | None = None, board="due", setpoint: str = "profile"):
-        from wncs.firmware.codegen import MODEL_FULL_SCALE, POT_FULL_RPS, TABLE_MAX_MS, GenOptions, resolve_options
+        from wncs.design.pipeline import pot_full_rps
+        from wncs.firmware.codegen import MODEL_FULL_SCALE, TABLE_MAX_MS, GenOptions, resolve_options
 
         if controller not in REFERENCE_CONTROLLERS:
             raise WncsError(f"unknown controller {controller!r}; choose one of {', '.join(REFERENCE_CONTROLLERS)}")
@@ -342,7 +343,7 @@ class ReferenceController:
         prof = design["setpoint"]["profile"]
         self._profile = ([int(round(float(t) * 1000)) for t, _ in prof], [float(r) for _, r in prof])
         self._setpoint_source = setpoint
-        self._pot_full = POT_FULL_RPS
+        self._pot_full = pot_full_rps(design)
         self.smith = None
         if controller in ("smith", "adaptive-smith"):
             pd = design["plant_discrete"]
