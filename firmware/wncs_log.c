@@ -7,7 +7,10 @@
 #  define READ_U32(p) (*(p))
 #endif
 
-enum { ST_IDLE = 0, ST_HEADER, ST_HEADER_LF, ST_FIELD, ST_DIGITS, ST_CR, ST_LF };
+enum { ST_IDLE = 0, ST_HEADER, ST_FIELD, ST_DIGITS, ST_LF };
+
+/* the "header" of an empty line (in flash like every header): the line is just "\r\n" */
+static const char k_empty[1] WNCS_PROGMEM = "";
 
 static const uint32_t k_pow10[10] WNCS_PROGMEM = {
     1000000000ul, 100000000ul, 10000000ul, 1000000ul, 100000ul, 10000ul, 1000ul, 100ul, 10ul, 1ul
@@ -15,16 +18,9 @@ static const uint32_t k_pow10[10] WNCS_PROGMEM = {
 
 void wncs_log_init(wncs_log_t *l)
 {
-    uint8_t i;
-    for (i = 0u; i < WNCS_LOG_MAX_FIELDS; i++) {
-        l->v[i] = 0;
-    }
-    l->header = 0;
-    l->nd = 0u;
-    l->id = 0u;
+    /* idle, nothing dropped; the rest is written before it is read (v, n, field, header by
+       wncs_log_line; digits, nd, id by format_field) */
     l->dropped = 0u;
-    l->n = 0u;
-    l->field = 0u;
     l->state = ST_IDLE;
 }
 
@@ -50,8 +46,11 @@ uint8_t wncs_log_line(wncs_log_t *l, const char *header, const int32_t *v, uint8
     }
     l->n = n;
     l->field = 0u;
+    if (header == 0 && n == 0u) {
+        header = k_empty;
+    }
     l->header = header;
-    l->state = header != 0 ? ST_HEADER : (n > 0u ? ST_FIELD : ST_CR);
+    l->state = header != 0 ? ST_HEADER : ST_FIELD;
     return 1u;
 }
 
@@ -90,11 +89,8 @@ int wncs_log_next(wncs_log_t *l)
             l->header++;
             return (unsigned char)c;
         }
-        l->state = ST_HEADER_LF;
+        l->state = ST_LF;
         return '\r';
-    case ST_HEADER_LF:
-        l->state = l->n > 0u ? ST_FIELD : ST_IDLE;
-        return '\n';
     case ST_FIELD:
         format_field(l);
         l->state = ST_DIGITS;
@@ -110,11 +106,8 @@ int wncs_log_next(wncs_log_t *l)
         }
         l->state = ST_LF;
         return '\r';
-    case ST_CR:
-        l->state = ST_LF;
-        return '\r';
-    case ST_LF:
-        l->state = ST_IDLE;
+    case ST_LF: /* after the header (fields follow, if any) or after the last field */
+        l->state = l->field < l->n ? ST_FIELD : ST_IDLE;
         return '\n';
     default:
         return -1;

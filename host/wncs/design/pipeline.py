@@ -28,7 +28,7 @@ from wncs.design.config import THESIS_POT_FULL_RPS
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 
-__all__ = ["build_design", "validate_design", "load_design", "thesis_design", "summary", "resolve_plant",
+__all__ = ["build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
@@ -181,6 +181,26 @@ def _link(cfg: dict, ts: float) -> dict:
     return {"baud": int(link["baud"]), "missed_frames_stop": n, "failsafe_s": n * ts}
 
 
+def design_name(cfg: dict, plant_where: str | None = None) -> str:
+    """The design's own name (``design.json`` ``project``, shown in banners and summaries).
+
+    In order: ``project.name`` if the project file sets it; else the stem of
+    the identified plant's file (``--plant`` or ``[plant] file``: ``motor2.json``
+    -> ``motor2``); else the
+    project file's name (its folder's for a ``wncs.toml``); ``thesis-motor``
+    (the default of ``project.name``) only for the built-in defaults.
+    """
+    if cfg.get("_named"):
+        return str(cfg["project"]["name"])
+    if plant_where:
+        return Path(plant_where).stem or "plant"
+    src = cfg.get("_file")
+    if src:
+        p = Path(src)
+        return p.stem if p.stem != "wncs" else (p.resolve().parent.name or p.stem)
+    return str(cfg["project"]["name"])
+
+
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
     """Run the design pipeline.
 
@@ -304,7 +324,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
                      f"{lowest:.3g} rps: set [sensor] slots to the encoder's counts per revolution (now {slots})")
     design = {
         "wncs_design": DESIGN_VERSION,
-        "project": cfg["project"]["name"],
+        "project": design_name(cfg, plant_where if plant_json is not None else (cfg["plant"].get("file") or None)),
         "ts": ts,
         "units": {"input": cfg["plant"]["input_units"], "output": "rps", "time": "s"},
         "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], "input_delay": theta, **pinfo},
