@@ -1,12 +1,13 @@
 """The files wncs ships beside its Python code: Jinja2 templates, the C runtime and the board files.
 
 They live in the project's top-level ``templates/``, ``firmware/`` and ``boards/`` folders (the
-design card's layout) and are installed as the package data of three resource packages, mapped in
+design card's layout) and are installed as the package data of four resource packages, mapped in
 ``pyproject.toml``::
 
     wncs.assets.templates  <-  templates/
     wncs.assets.runtime    <-  firmware/
     wncs.assets.boards     <-  boards/
+    wncs.assets.mpy        <-  firmware/mpy/
 
 so a wheel or a non-editable install is a complete tool, and an editable install reads the source
 tree itself. Everything finds them through the import system here; nothing else in wncs
@@ -20,7 +21,7 @@ from functools import lru_cache
 import importlib.util
 from pathlib import Path
 
-__all__ = ["templates_dir", "runtime_dir", "host_layer_dir", "boards_dir"]
+__all__ = ["templates_dir", "runtime_dir", "host_layer_dir", "boards_dir", "mpy_runtime_dir", "mpy_host_dir"]
 
 
 @lru_cache(maxsize=None)
@@ -32,7 +33,7 @@ def _package_dir(name: str) -> Path:
     """
     spec = importlib.util.find_spec(f"wncs.assets.{name}")
     if spec is None:  # a source checkout on PYTHONPATH, not installed: the folders beside host/
-        folder = {"templates": "templates", "runtime": "firmware", "boards": "boards"}[name]
+        folder = {"templates": "templates", "runtime": "firmware", "boards": "boards", "mpy": "firmware/mpy"}[name]
         return Path(__file__).resolve().parents[3] / folder
     # the resource folders hold no Python, so they are namespace packages: their one search location
     # is the folder (resources.files() would give a MultiplexedPath, not a path the compilers can use)
@@ -58,3 +59,13 @@ def host_layer_dir() -> Path:
 def boards_dir() -> Path:
     """The board files that ship with wncs (``boards/``)."""
     return _package_dir("boards")
+
+
+def mpy_runtime_dir() -> Path:
+    """The MicroPython runtime (``firmware/mpy/``): the modules a MicroPython project gets in ``lib/``."""
+    return _package_dir("mpy")
+
+
+def mpy_host_dir() -> Path:
+    """The emulator's MicroPython host layer (``firmware/mpy/host/``: the ``machine`` shim and the driver)."""
+    return mpy_runtime_dir() / "host"

@@ -15,20 +15,35 @@ from pathlib import Path
 from wncs.assets import boards_dir
 from wncs.errors import WncsError
 
-__all__ = ["Board", "load_board", "board_names"]
+__all__ = ["Board", "KINDS", "MPY_ARCHS", "load_board", "board_names"]
 
-_REQUIRED = {
-    "board": ("name", "title", "mcu", "f_cpu", "word_bits", "flash_bytes", "sram_bytes", "template", "io_volts",
-              "max_link_baud"),
-    "platformio": ("platform", "board", "framework"),
+#: Target kinds: ``c`` (a PlatformIO project of the C runtime, the default) and ``micropython``
+#: (a MicroPython project of the MicroPython runtime, ``board.kind = "micropython"``).
+KINDS = ("c", "micropython")
+
+_COMMON = {
+    "board": ("name", "title", "mcu", "f_cpu", "word_bits", "flash_bytes", "sram_bytes", "io_volts", "max_link_baud"),
     "pins": ("pwm", "dir_a", "dir_b", "encoder", "pot", "led"),
     "pwm": ("bits",),
     "link": ("port",),
     "log": ("port", "baud"),
     "at": ("port",),
     "tick": ("source",),
-    "toolchain": ("cc", "cflags"),
 }
+
+#: kind -> section -> keys every board file of that kind must have.
+_REQUIRED = {
+    "c": {**_COMMON, "board": _COMMON["board"] + ("template",), "platformio": ("platform", "board", "framework"),
+          "toolchain": ("cc", "cflags")},
+    "micropython": {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period"),
+                    "pwm": ("bits", "output", "frequency_hz"), "encoder": ("method", "edge", "hard", "pull"),
+                    "link": ("port", "uart", "tx_pin", "rx_pin", "rxbuf"), "at": ("port", "uart"),
+                    "tick": ("source", "timer_id")},
+}
+
+#: mpy-cross -march values a MicroPython board may name.
+MPY_ARCHS = ("x86", "x64", "armv6", "armv6m", "armv7m", "armv7em", "armv7emsp", "armv7emdp", "xtensa", "xtensawin",
+             "rv32imc", "rv64imc")
 
 
 @dataclass(frozen=True)
@@ -40,6 +55,11 @@ class Board:
     path: Path
     #: How the user named it (``uno`` or ``./myboard.toml``): what a regenerate command repeats.
     spec: str = ""
+
+    @property
+    def kind(self) -> str:
+        """``c`` (PlatformIO project) or ``micropython`` (MicroPython project)."""
+        return str(self.data["board"].get("kind", "c"))
 
     @property
     def word_bits(self) -> int:
@@ -91,10 +111,28 @@ def load_board(name: str) -> Board:
         raise WncsError(f"{path}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise WncsError(f"{path}: not valid TOML: {exc}") from None
-    for section, keys in _REQUIRED.items():
+    kind = data.get("board", {}).get("kind", "c") if isinstance(data.get("board"), dict) else "c"
+    if kind not in KINDS:
+        raise WncsError(f"{path}: board.kind must be one of {', '.join(KINDS)} (got {kind!r})")
+    for section, keys in _REQUIRED[kind].items():
         for key in keys:
-            if key not in data.get(section, {}):
-                raise WncsError(f"{path}: missing key {section}.{key}")
+            if not isinstance(data.get(section), dict) or key not in data[section]:
+                raise WncsError(f"{path}: missing key {section}.{key} (needed by a board of kind {kind})")
+    if kind == "micropython":
+        mp = data["micropython"]
+        if mp["arch"] not in MPY_ARCHS:
+            raise WncsError(f"{path}: micropython.arch must be an mpy-cross -march value ({', '.join(MPY_ARCHS)})")
+        period = mp["ms_period"]
+        if not isinstance(period, int) or period < 1 << 16 or period & (period - 1):
+            raise WncsError(f"{path}: micropython.ms_period must be the power of two at which time.ticks_ms() wraps (2^30 on rp2/esp32)")
+        if data["pwm"]["output"] != "duty_u16":
+            raise WncsError(f"{path}: pwm.output must be \"duty_u16\" (machine.PWM.duty_u16)")
+        if data["encoder"]["method"] != "pin_irq" or data["encoder"]["edge"] not in ("rising", "falling"):
+            raise WncsError(f"{path}: encoder.method must be \"pin_irq\" and encoder.edge \"rising\" or \"falling\"")
+        if data["encoder"]["pull"] not in ("none", "up", "down"):
+            raise WncsError(f"{path}: encoder.pull must be \"none\", \"up\" or \"down\"")
+        if data["log"]["port"] != "usb-repl":
+            raise WncsError(f"{path}: log.port of a MicroPython board must be \"usb-repl\" (print() on the REPL)")
     if data["board"]["word_bits"] not in (16, 32):
         raise WncsError(f"{path}: board.word_bits must be 16 or 32")
     if not 8 <= int(data["pwm"]["bits"]) <= 16:

@@ -413,6 +413,11 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
 
     res = resolve_options(design, opts)
     board = res.board
+    if board.kind == "micropython":
+        from wncs.firmware.mpy import render_mpy_project
+
+        files, report = render_mpy_project(design, res, design_source)
+        return files, report, res
     fx = fixed_design(design, res)
     env = _env()
     digest = _design_digest(design)

@@ -296,6 +296,8 @@ class Node:
         if lib.wncs_host_frame_record_size() != _FRAME_DTYPE.itemsize:
             raise WncsError(f"{library}: frame record layout mismatch; delete the build folder {library.parent}")
         self.pwm_max = int(lib.wncs_host_pwm_max())
+        #: full scale of the duties the node computes (its log): the board's PWM counts
+        self.duty_max = self.pwm_max
         self.word_bits = int(lib.wncs_host_word_bits())
         self._tx = ctypes.create_string_buffer(_TX_CAP)
         self._lens = (ctypes.c_uint16 * _LENS_CAP)()
@@ -561,7 +563,11 @@ class SimConfig:
     design : dict
         ``design.json`` content.
     board : str
-        Board the node sources are generated for (``due``, ``uno``); both nodes.
+        Board the node sources are generated for (``due``, ``uno``, ``pico``, ``esp32`` or a board
+        file); both nodes unless ``controller_board`` / ``plant_board`` say otherwise. A
+        MicroPython board's node runs in the MicroPython VM (:class:`wncs.sim.mpy_node.MpyNode`).
+    controller_board, plant_board : str or None
+        The board of one node (mixed pairs: a MicroPython controller with an Uno plant).
     controller : {'pi', 'smith', 'adaptive-smith', 'wired'}
     delay_model : {'exact', 'pade', 'dfr'} or None
         Predictor delay model (default the design's).
@@ -588,6 +594,8 @@ class SimConfig:
     design: dict
     board: str = "due"
     controller: str = "adaptive-smith"
+    controller_board: str | None = None
+    plant_board: str | None = None
     delay_model: str | None = None
     delay: float | None = None
     network: str = "p2p"
@@ -669,6 +677,9 @@ def _check_config(cfg: SimConfig) -> None:
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
         raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
     load_board(cfg.board)  # one line naming the known boards, or the bad board file
+    for b in (cfg.controller_board, cfg.plant_board):
+        if b is not None:
+            load_board(b)
     if cfg.controller not in EMULATED_CONTROLLERS:
         raise WncsError(f"unknown controller '{cfg.controller}'; choose one of {', '.join(EMULATED_CONTROLLERS)}")
     d = cfg.duration
@@ -757,20 +768,28 @@ def simulate(cfg: SimConfig) -> SimResult:
     ts = float(design["ts"])
     ts_ms = int(round(ts * 1000))
     smith = cfg.controller in ("smith", "adaptive-smith")
+    cboard = cfg.controller_board or cfg.board
+    pboard = cfg.plant_board or cfg.board
     if wired:
-        src = generate_sources(design, cfg.board, "wired", "pi", build_dir=bdir)
-        libs = [build_node(src, bdir)]
+        srcs = [(cboard, generate_sources(design, cboard, "wired", "pi", build_dir=bdir))]
     else:
-        psrc = generate_sources(design, cfg.board, "plant", build_dir=bdir)
-        csrc = generate_sources(design, cfg.board, "controller", cfg.controller,
-                                cfg.delay_model if smith else None,
-                                cfg.delay if cfg.controller == "smith" else None, build_dir=bdir)
-        libs = [build_node(psrc, bdir), build_node(csrc, bdir)]
+        srcs = [(pboard, generate_sources(design, pboard, "plant", build_dir=bdir)),
+                (cboard, generate_sources(design, cboard, "controller", cfg.controller,
+                                          cfg.delay_model if smith else None,
+                                          cfg.delay if cfg.controller == "smith" else None, build_dir=bdir))]
+    libs = [(b, src if load_board(b).kind == "micropython" else build_node(src, bdir)) for b, src in srcs]
     wall_build = time.perf_counter() - wall0
     motor = FastMotor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
                       noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
-    nodes = [Node(p) for p in libs]
+    nodes = []
     try:
+        for b, p in libs:
+            if load_board(b).kind == "micropython":
+                from wncs.sim.mpy_node import MpyNode
+
+                nodes.append(MpyNode(p))
+            else:
+                nodes.append(Node(p))
         t1 = time.perf_counter()
         if wired:
             raw = _run_wired(nodes[0], motor, cfg, ts_ms)
@@ -782,7 +801,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         for n in nodes:
             n.close()
     res.meta.update({
-        "board": cfg.board, "controller": cfg.controller, "duration_s": float(cfg.duration),
+        "board": cfg.board, "controller_board": cboard, "plant_board": pboard, "controller": cfg.controller, "duration_s": float(cfg.duration),
         "wall_build_s": wall_build, "wall_run_s": wall_run,
         "realtime_factor": float(cfg.duration) / wall_run if wall_run > 0 else math.inf,
         "wall_total_s": time.perf_counter() - wall0,
@@ -791,8 +810,8 @@ def simulate(cfg: SimConfig) -> SimResult:
 
 
 def _run_wired(node: Node, motor: FastMotor, cfg: SimConfig, ts_ms: int) -> dict:
-    pwm_max = node.pwm_max
-    scale = 255.0 / pwm_max
+    pwm_max = node.duty_max
+    scale = 255.0 / node.pwm_max
     node.setup(0)
     t_end = int(round(cfg.duration * 1000))
     tick_speed, tick_counts = [], []
@@ -823,8 +842,8 @@ def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, desi
 
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
-    pwm_max = plant.pwm_max
-    scale = 255.0 / pwm_max
+    pwm_max = ctrl.duty_max          # the controller's duties (its log) are in its control counts
+    scale = 255.0 / plant.pwm_max    # the plant's PWM counts -> model counts
     plant.capture(_LOG_PORT, False)
     plant.setup(0)
     ctrl.setup(0)
@@ -931,7 +950,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         if cfg.reference:
             from wncs.sim.smith import ReferenceController
 
-            ref = ReferenceController(design, "wired", board=cfg.board)
+            ref = ReferenceController(design, "wired", board=cfg.controller_board or cfg.board)
             counts = raw["tick_counts"]
             out = []
             for kk, tm in zip(k.tolist(), t_ms.tolist()):
@@ -981,7 +1000,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         from wncs.sim.smith import ReferenceController
 
         ref = ReferenceController(design, cfg.controller, cfg.delay_model if cfg.controller != "pi" else None,
-                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.board)
+                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.controller_board or cfg.board)
         loop_ms = raw["ctrl_loop_ms"]
         loops = fr["loop"].tolist()
         prev = 0

@@ -1,0 +1,201 @@
+# SPDX-License-Identifier: MIT
+"""A small ``machine`` shim for the MicroPython unix port: what the generated wncs_board.py uses.
+
+The emulator (wncs_emu.py) puts this folder first on sys.path, so ``import machine`` in the
+generated board layer finds these classes instead of the chip's. Pins remember their IRQ
+handler, the PWM its duty_u16, the UARTs are byte FIFOs (RX pushed by the emulator, TX
+collected per write call), the Timer keeps its callback for the emulator to call every Ts,
+ADC.read_u16 returns what the emulator set. Nothing allocates after construction, so the
+allocation check of the node's step measures the node.
+"""
+
+__all__ = ["Pin", "PWM", "UART", "Timer", "ADC", "disable_irq", "enable_irq", "idle", "reset", "freq"]
+
+_pins = {}
+_uarts = {}
+_timers = []
+_analog = {}
+
+
+def disable_irq():
+    return 0
+
+
+def enable_irq(state):
+    return None
+
+
+def idle():
+    return None
+
+
+def reset():
+    raise SystemExit("machine.reset()")
+
+
+def freq(*args):
+    return 125000000
+
+
+class Pin:
+    IN = 0
+    OUT = 1
+    OPEN_DRAIN = 2
+    PULL_UP = 1
+    PULL_DOWN = 2
+    IRQ_RISING = 1
+    IRQ_FALLING = 2
+
+    def __init__(self, ident, mode=-1, pull=-1, value=None):
+        self.ident = ident
+        self.mode = mode
+        self.v = 0 if value is None else value
+        self.handler = None
+        self.trigger = 0
+        self.hard = False
+        _pins[ident] = self
+
+    def irq(self, handler=None, trigger=1, hard=False):
+        self.handler = handler
+        self.trigger = trigger
+        self.hard = hard
+
+    def value(self, v=None):
+        if v is None:
+            return self.v
+        self.v = 1 if v else 0
+
+    def on(self):
+        self.v = 1
+
+    def off(self):
+        self.v = 0
+
+
+class PWM:
+    def __init__(self, pin, freq=1000, duty_u16=0):
+        self.pin = pin
+        self.f = freq
+        self.duty = duty_u16
+        self.writes = 0
+
+    def duty_u16(self, v=None):
+        if v is None:
+            return self.duty
+        if not 0 <= v <= 65535:
+            raise ValueError("duty_u16 must be 0..65535")
+        self.duty = v
+        self.writes += 1
+
+    def freq(self, f=None):
+        if f is None:
+            return self.f
+        self.f = f
+
+    def deinit(self):
+        self.duty = 0
+
+
+class UART:
+    RX_CAP = 4096
+    TX_CAP = 16384
+    MAX_CHUNKS = 256
+
+    def __init__(self, ident, baudrate=9600, **kw):
+        self.ident = ident
+        self.baudrate = baudrate
+        self.rx = bytearray(UART.RX_CAP)
+        self.rx_head = 0
+        self.rx_tail = 0
+        self.tx = bytearray(UART.TX_CAP)
+        self.tx_len = 0
+        self.ends = [0] * UART.MAX_CHUNKS
+        self.n_chunks = 0
+        _uarts[ident] = self
+
+    def init(self, baudrate=9600, **kw):
+        self.baudrate = baudrate
+
+    # -- the emulator's side
+    def push(self, data):
+        """RX bytes arrive (emulator)."""
+        n = self.rx_tail - self.rx_head
+        if self.rx_head:
+            for i in range(n):
+                self.rx[i] = self.rx[self.rx_head + i]
+            self.rx_head = 0
+            self.rx_tail = n
+        for b in data:
+            if self.rx_tail < UART.RX_CAP:
+                self.rx[self.rx_tail] = b
+                self.rx_tail += 1
+
+    def take(self):
+        """(tx bytes, chunk end offsets) written since the last take (emulator)."""
+        out = bytes(self.tx[:self.tx_len])
+        ends = self.ends[:self.n_chunks]
+        self.tx_len = 0
+        self.n_chunks = 0
+        return out, ends
+
+    # -- the node's side
+    def any(self):
+        return self.rx_tail - self.rx_head
+
+    def readinto(self, buf, nbytes=-1):
+        n = self.rx_tail - self.rx_head
+        if n <= 0:
+            return None
+        m = len(buf) if nbytes < 0 else nbytes
+        if n > m:
+            n = m
+        h = self.rx_head
+        rx = self.rx
+        for i in range(n):
+            buf[i] = rx[h + i]
+        self.rx_head = h + n
+        if self.rx_head == self.rx_tail:
+            self.rx_head = 0
+            self.rx_tail = 0
+        return n
+
+    def write(self, data):
+        t = self.tx_len
+        tx = self.tx
+        for b in data:
+            if t < UART.TX_CAP:
+                tx[t] = b
+                t += 1
+        self.tx_len = t
+        if self.n_chunks < UART.MAX_CHUNKS:
+            self.ends[self.n_chunks] = t
+            self.n_chunks += 1
+        return len(data)
+
+
+class Timer:
+    PERIODIC = 1
+    ONE_SHOT = 0
+
+    def __init__(self, ident=-1, **kw):
+        self.ident = ident
+        self.callback = None
+        self.period = 0
+        _timers.append(self)
+        if kw:
+            self.init(**kw)
+
+    def init(self, mode=1, period=-1, freq=-1, callback=None):
+        self.period = period
+        self.callback = callback
+
+    def deinit(self):
+        self.callback = None
+
+
+class ADC:
+    def __init__(self, pin):
+        self.pin = pin.ident if isinstance(pin, Pin) else pin
+
+    def read_u16(self):
+        return _analog.get(self.pin, 0)

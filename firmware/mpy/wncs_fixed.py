@@ -1,0 +1,147 @@
+# SPDX-License-Identifier: MIT
+"""wncs_fixed -- saturating fixed-point primitives, bit-exact with firmware/wncs_fixed.h.
+
+The MicroPython twin of the C runtime's ``wncs_fixed.h`` (and of
+``wncs.firmware.fixedpoint.FixedArith``): a value of a Q format with F
+fractional bits is the integer round(v * 2^F); a coefficient x signal product
+is exact in the accumulator (2W bits); every add, subtract, shift and
+narrowing that would leave its C type saturates to the type's limit and
+counts one event in ``sat_events``; rounding is half away from zero, on the
+magnitude (``rshift_round``).
+
+Python integers are exact, so each C overflow test ("a > MAX - b") is the
+same as comparing the exact result with the limit, which is what is done
+here. Only integers: no float anywhere. Runs under CPython (the tests' model)
+and under MicroPython, where every value below 2^62 (unix port) or 2^30
+(32-bit ports: rp2, esp32) is a small int that needs no heap.
+
+``configure(word_bits)`` selects W (32: the Due's runtime, the default; 16:
+the Uno's).
+"""
+
+__all__ = ["configure", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
+           "sig_add", "sig_sub", "rshift_round", "shl_sat", "align", "sig_from_acc"]
+
+WORD_BITS = 32
+SIG_MAX = 0x7FFFFFFF
+SIG_MIN = -0x80000000
+ACC_MAX = 0x7FFFFFFFFFFFFFFF
+ACC_MIN = -0x8000000000000000
+SATCOUNT_MAX = 0xFFFFFFFF
+sat_events = 0
+
+
+def configure(word_bits):
+    """Word size W of the runtime: 32 (int32 signals, int64 accumulator) or 16 (int16 / int32)."""
+    global WORD_BITS, SIG_MAX, SIG_MIN, ACC_MAX, ACC_MIN, SATCOUNT_MAX
+    if word_bits not in (16, 32):
+        raise ValueError("word_bits must be 16 or 32")
+    WORD_BITS = word_bits
+    SIG_MAX = (1 << (word_bits - 1)) - 1
+    SIG_MIN = -(1 << (word_bits - 1))
+    ACC_MAX = (1 << (2 * word_bits - 1)) - 1
+    ACC_MIN = -(1 << (2 * word_bits - 1))
+    SATCOUNT_MAX = (1 << word_bits) - 1
+
+
+def sat_note():
+    """Count one saturation event (the counter itself saturates)."""
+    global sat_events
+    if sat_events < SATCOUNT_MAX:
+        sat_events += 1
+
+
+def sat_events_get():
+    """Saturation events since the last reset."""
+    return sat_events
+
+
+def sat_events_reset():
+    """Clear the saturation-event counter."""
+    global sat_events
+    sat_events = 0
+
+
+def acc_add(a, b):
+    """Saturating a + b in the accumulator (wncs_acc_add)."""
+    s = a + b
+    if s > ACC_MAX:
+        sat_note()
+        return ACC_MAX
+    if s < ACC_MIN:
+        sat_note()
+        return ACC_MIN
+    return s
+
+
+def acc_sub(a, b):
+    """Saturating a - b in the accumulator (wncs_acc_sub)."""
+    s = a - b
+    if s > ACC_MAX:
+        sat_note()
+        return ACC_MAX
+    if s < ACC_MIN:
+        sat_note()
+        return ACC_MIN
+    return s
+
+
+def sig_sat(v):
+    """Narrow an accumulator value to a signal, saturating (wncs_sig_sat)."""
+    if v > SIG_MAX:
+        sat_note()
+        return SIG_MAX
+    if v < SIG_MIN:
+        sat_note()
+        return SIG_MIN
+    return v
+
+
+def sig_add(a, b):
+    """Saturating signal a + b (wncs_sig_add)."""
+    return sig_sat(a + b)
+
+
+def sig_sub(a, b):
+    """Saturating signal a - b (wncs_sig_sub)."""
+    return sig_sat(a - b)
+
+
+def rshift_round(v, n):
+    """v / 2^n rounded half away from zero (wncs_acc_rshift_round): q = (|v| >> n) + bit n-1 of |v|."""
+    if n == 0:
+        return v
+    if v >= 0:
+        return (v >> n) + ((v >> (n - 1)) & 1)
+    m = -v
+    return -((m >> n) + ((m >> (n - 1)) & 1))
+
+
+def shl_sat(v, n):
+    """v * 2^n, saturating (wncs_acc_shl_sat).
+
+    C tests v against ACC_MAX >> n before shifting; for integers
+    v > floor(MAX / 2^n) exactly when v * 2^n > MAX (and v < -2^(2W-1-n) exactly
+    when v * 2^n < MIN), so the exact product is compared instead (no big
+    temporary for the limit).
+    """
+    r = v << n
+    if r > ACC_MAX:
+        sat_note()
+        return ACC_MAX
+    if r < ACC_MIN:
+        sat_note()
+        return ACC_MIN
+    return r
+
+
+def align(v, frm, to):
+    """Move v from `frm` to `to` fractional bits (rounding right shift or saturating left shift)."""
+    if frm >= to:
+        return rshift_round(v, frm - to)
+    return shl_sat(v, to - frm)
+
+
+def sig_from_acc(v, n):
+    """sat(round_half_away(v / 2^n)) (wncs_sig_from_acc)."""
+    return sig_sat(rshift_round(v, n))

@@ -1,0 +1,456 @@
+# SPDX-License-Identifier: MIT
+"""wncs_node -- the node logic of every role, for MicroPython; the twin of the C role sketches.
+
+Hardware-free: each node class is given the board layer (``wncs_board``: millis, tick, PWM, link
+UART, LED) and the design constants (``wncs_design``), so the same code runs on the chip, under
+the MicroPython unix port in the emulator, and under CPython in the tests. Behaviour, order of
+operations and integer arithmetic follow the C sketches line for line:
+
+``ControllerNode``  event driven (thesis 3.10, 4.3, 4.8): per sensor frame RTT estimator,
+                    Smith predictor (if any), PI, control frame; link watchdog.
+``PlantNode``       clock driven (thesis 3.10, fig. 3.14): per tick a sensor frame; each control
+                    frame applied on arrival; the motor stopped when control stops coming.
+``WiredNode``       encoder, PI and PWM on one board (thesis fig. 2.17).
+``IdentNode``       random 'potentiometer' duty and logged counts (thesis 2.4.5).
+``EchoMaster`` / ``EchoSlave``  the network test of thesis 3.10.1.
+
+Per frame nothing is allocated (frames are encoded into preallocated bytearrays, state lives in
+attributes) as long as the integers stay small ints; the log line is written with ``print``
+(the USB REPL). No float anywhere.
+"""
+
+import wncs_fixed
+import wncs_protocol as P
+from wncs_fixed import rshift_round, sig_from_acc
+from wncs_pi import PI
+from wncs_rtt import RTT
+
+__all__ = ["speed_from_counts", "crps", "duty_q12", "Setpoint", "ControllerNode", "PlantNode", "WiredNode",
+           "IdentNode", "EchoMaster", "EchoSlave"]
+
+
+def speed_from_counts(d, counts):
+    """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC))."""
+    if wncs_fixed.WORD_BITS == 16 and counts > wncs_fixed.SIG_MAX:
+        counts = wncs_fixed.SIG_MAX
+    return sig_from_acc(d.RPC * counts, d.RPC_FRAC - d.SIG_FRAC)
+
+
+def crps(d, v):
+    """A signal in rps x 100 (for the log), rounded half away from zero."""
+    return rshift_round(v * 100, d.SIG_FRAC)
+
+
+def duty_q12(d, duty):
+    """Board PWM counts -> link duty (Q12 of full scale), rounded."""
+    if duty <= 0:
+        return 0
+    if duty >= d.PWM_FULL:
+        return d.DUTY_Q12_MAX
+    return (duty * d.DUTY_Q12_MAX + d.PWM_FULL // 2) // d.PWM_FULL
+
+
+class Setpoint:
+    """The setpoint source of the loop roles: 'profile' (repeated), 'pot' (0..200 rps) or 'serial' ("S<rps>")."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.d = d
+        self.source = d.SETPOINT
+        self.i = 0
+        self.t0 = 0
+        self.serial_sp = 0
+        self.serial_acc = -1
+        ms = d.PROFILE_MS
+        n = len(ms)
+        self.period = ms[n - 1] + (ms[n - 1] - (ms[n - 2] if n > 1 else 0)) + 1
+
+    def start(self, now):
+        """The profile's time origin (millis() at setup)."""
+        self.t0 = now
+
+    def value(self, now):
+        """The setpoint at millis() = now, signal format."""
+        d = self.d
+        if self.source == "profile":
+            ms = d.PROFILE_MS
+            n = len(ms)
+            t = ((now - self.t0) & (self.board.MS_PERIOD - 1)) % self.period
+            i = self.i
+            if t < ms[i]:
+                i = 0
+            while i + 1 < n and t >= ms[i + 1]:
+                i += 1
+            self.i = i
+            return d.PROFILE_SIG[i] if t >= ms[i] else 0
+        if self.source == "pot":
+            return (self.board.pot_read_q10() * d.POT_FULL + 511) // 1023
+        while True:
+            ch = self.board.usb_read_byte()
+            if ch < 0:
+                break
+            if ch == 0x53:  # 'S'
+                self.serial_acc = 0
+            elif 0x30 <= ch <= 0x39 and 0 <= self.serial_acc < 100000:
+                self.serial_acc = self.serial_acc * 10 + (ch - 0x30)
+            elif (ch == 10 or ch == 13) and self.serial_acc >= 0:
+                v = self.serial_acc << d.SIG_FRAC
+                self.serial_sp = d.POT_FULL if v > d.POT_FULL else v
+                self.serial_acc = -1
+            else:
+                self.serial_acc = -1
+        return self.serial_sp
+
+
+class ControllerNode:
+    """The controller node (controller.cpp.j2): ``setup()`` once, then ``loop()`` forever."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.d = d
+        self.parser = P.Parser()
+        self.pi = PI(d.PI_CFG)
+        self.rtt = RTT(d.TS_MS, d.RTT_MAX_MS, board.MS_PERIOD)
+        self.smith = None
+        if d.CONTROLLER != "pi":
+            from wncs_smith import Smith
+
+            self.smith = Smith(d.SMITH_KIND, d.SIG_FRAC, d.PLANT_B, d.PLANT_A, d.PLANT_FRAC, d.TS_MS,
+                               d.DELAY_TABLE, d.TABLE_STEP_MS, d.TABLE_FRAC, d.TAU_MS)
+        self.adaptive = d.ADAPTIVE if self.smith is not None else 0
+        self.setpoint = Setpoint(board, d)
+        self.frame = bytearray(P.CONTROL_FRAME_LEN)
+        self.rx = bytearray(64)
+        self.seq = 0
+        self.last_sample = 0
+        self.have_sample = 0
+        self.last_rx_ms = 0
+        self.link_up = 0
+        self.plant_stopped = 0
+        self.mask = board.MS_PERIOD - 1
+        self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
+        self.log = board.LOG
+        # the last sample, for the log and the tests
+        self.r = self.y = self.y_fb = self.duty = self.tau_ms = 0
+
+    def setup(self):
+        """setup(): board, link, log header, estimator, start of the profile."""
+        b = self.board
+        b.init(0, 0)
+        if self.log:
+            print(self.d.LOG_HEADER)
+        self.parser.init()
+        self.pi.reset()
+        self.rtt.init()
+        if self.smith is not None:
+            self.smith.reset()
+        self.setpoint.start(b.millis())
+
+    def restart_loop(self):
+        """Link back, or the plant stopped: start from rest (PI and predictor reset)."""
+        self.pi.reset()
+        if self.smith is not None:
+            self.smith.reset()
+        self.have_sample = 0
+
+    def on_sensor(self, sample, counts, echo, hold_ms, status, now):
+        """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty."""
+        d = self.d
+        stopped = status & P.STATUS_STOPPED
+        if not self.link_up or (stopped and not self.plant_stopped):
+            self.restart_loop()
+        elif stopped:
+            self.pi.reset()
+        self.plant_stopped = 1 if stopped else 0
+        self.link_up = 1
+        self.last_rx_ms = now
+        if hold_ms < 255:
+            self.rtt.on_recv(echo, now, hold_ms)
+        tau_ms = self.rtt.sample(now)
+        y = speed_from_counts(d, counts)
+        smith = self.smith
+        if smith is not None:
+            if self.have_sample:
+                lost = (sample - self.last_sample - 1) & 0xFF
+                if lost > 31:
+                    lost = 31
+                while lost > 0:
+                    smith.feedback(0)
+                    lost -= 1
+            if self.adaptive:
+                smith.set_tau(tau_ms)
+            y_fb = smith.feedback(y)
+        else:
+            y_fb = y
+        self.last_sample = sample
+        self.have_sample = 1
+        r = self.setpoint.value(now)
+        duty = self.pi.step(r, y_fb)
+        self.seq = (self.seq + 1) & 0xFF
+        P.encode_control(self.frame, self.seq, duty_q12(d, duty))
+        self.board.link_write(self.frame)
+        self.rtt.on_send(self.seq, now)
+        if smith is not None:
+            smith.sent(duty)
+        self.r = r
+        self.y = y
+        self.y_fb = y_fb
+        self.duty = duty
+        self.tau_ms = tau_ms
+        if self.log:
+            if sample == 0:
+                print(d.LOG_HEADER)
+            print(now, sample, crps(d, r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
+        return duty
+
+    def loop(self):
+        """loop(): drain the link, one control step per accepted sensor frame, then the link watchdog."""
+        b = self.board
+        p = self.parser
+        rx = self.rx
+        n = b.link_readinto(rx)
+        while n > 0:
+            for i in range(n):
+                if p.feed(rx[i]) == P.MSG_SENSOR:
+                    self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms,
+                                   p.sensor_status, b.millis())
+            n = b.link_readinto(rx)
+        if self.link_up and ((b.millis() - self.last_rx_ms) & self.mask) > self.watchdog_ms:
+            self.link_up = 0
+            p.init()
+            b.led(0)
+        elif self.link_up:
+            b.led(1)
+
+
+class PlantNode:
+    """The plant node (plant.cpp.j2)."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.d = d
+        self.parser = P.Parser()
+        self.frame = bytearray(P.SENSOR_FRAME_LEN)
+        self.rx = bytearray(64)
+        self.sample = 0
+        self.echo = 0
+        self.missed = 255
+        self.stopped = 0
+        self.controlled = 0
+        self.booting = 8
+        self.clamped = 0
+        self.applied_ms = 0
+        self.bad_seen = 0
+        self.duty_q12 = 0
+        self.mask = board.MS_PERIOD - 1
+        self.log = board.LOG
+
+    def setup(self):
+        """setup(): board with encoder and tick, link, log header."""
+        self.board.init(1, 1)
+        if self.log:
+            print(self.d.LOG_HEADER)
+        self.parser.init()
+
+    def apply(self, seq, duty, now):
+        """A control frame: duty (Q12) to the PWM at once."""
+        q = duty
+        self.clamped = 0
+        if q > self.d.DUTY_Q12_MAX:
+            q = self.d.DUTY_Q12_MAX
+            self.clamped = 1
+        self.duty_q12 = q
+        self.board.pwm_write_q12(q)
+        self.echo = seq
+        self.applied_ms = now
+        self.missed = 0
+        self.stopped = 0
+        self.controlled = 1
+
+    def on_tick(self, counts, now):
+        """One tick Ts: watchdog, then the sensor frame of the sample."""
+        d = self.d
+        c = self.parser.counters
+        held = (now - self.applied_ms) & self.mask
+        bad = c[P.C_BAD_CRC] + c[P.C_RESYNC] + c[P.C_DUPLICATE] + c[P.C_STALE]
+        if self.missed < 255:
+            self.missed += 1
+        if self.missed > d.MISSED_FRAMES_STOP and self.controlled and not self.stopped:
+            self.board.pwm_write_q12(0)
+            self.duty_q12 = 0
+            self.stopped = 1
+            self.parser.init()
+            bad = 0
+            self.bad_seen = 0
+        s = self.sample
+        self.sample = (s + 1) & 0xFF
+        status = ((P.STATUS_STOPPED if self.stopped else 0) | (P.STATUS_ENC_OVERFLOW if counts == 0xFFFF else 0)
+                  | (P.STATUS_DUTY_CLAMPED if self.clamped else 0) | (P.STATUS_LINK_ERRORS if bad != self.bad_seen else 0)
+                  | (P.STATUS_BOOT if self.booting else 0))
+        self.bad_seen = bad
+        if self.booting:
+            self.booting -= 1
+        P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status)
+        self.board.link_write(self.frame)
+        if self.log:
+            if s == 0:
+                print(d.LOG_HEADER)
+            print(now, s, counts, self.duty_q12 * d.PWM_FULL // d.DUTY_Q12_MAX, self.missed, sep=",")
+
+    def loop(self):
+        """loop(): the tick, then the link (each control frame applied on arrival), then the LED."""
+        b = self.board
+        p = self.parser
+        counts = b.tick_take()
+        if counts >= 0:
+            self.on_tick(counts, b.millis())
+        rx = self.rx
+        n = b.link_readinto(rx)
+        while n > 0:
+            for i in range(n):
+                if p.feed(rx[i]) == P.MSG_CONTROL:
+                    self.apply(p.control_seq, p.control_duty, b.millis())
+            n = b.link_readinto(rx)
+        b.led(1 if (self.controlled and not self.stopped) else 0)
+
+
+class WiredNode:
+    """The single-board loop (wired.cpp.j2)."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.d = d
+        self.pi = PI(d.PI_CFG)
+        self.setpoint = Setpoint(board, d)
+        self.sample = 0
+
+    def setup(self):
+        """setup(): board with encoder and tick, log header, profile start."""
+        self.board.init(1, 1)
+        print(self.d.LOG_HEADER)
+        self.pi.reset()
+        self.setpoint.start(self.board.millis())
+
+    def loop(self):
+        """loop(): on each tick encoder -> PI -> PWM, and the log line."""
+        b = self.board
+        d = self.d
+        counts = b.tick_take()
+        if counts >= 0:
+            now = b.millis()
+            y = speed_from_counts(d, counts)
+            r = self.setpoint.value(now)
+            duty = self.pi.step(r, y)
+            b.pwm_write_q12(duty_q12(d, duty))
+            s = self.sample
+            if s == 0:
+                print(d.LOG_HEADER)
+            self.sample = (s + 1) & 0xFF
+            print(now, s, crps(d, r), crps(d, y), duty, sep=",")
+
+
+class IdentNode:
+    """The identification-data node (ident.cpp.j2): xorshift32 'potentiometer', duty and counts logged."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.d = d
+        self.rng = 2463534242
+        self.hold = 0
+        self.level = 0
+        self.duty = 0
+        self.sample = 0
+
+    def xorshift32(self):
+        """The C generator, modulo 2^32."""
+        x = self.rng
+        x ^= (x << 13) & 0xFFFFFFFF
+        x ^= x >> 17
+        x ^= (x << 5) & 0xFFFFFFFF
+        self.rng = x
+        return x
+
+    def setup(self):
+        """setup(): board with encoder and tick, log header."""
+        self.board.init(1, 1)
+        print(self.d.LOG_HEADER)
+
+    def loop(self):
+        """loop(): per tick, log the sample just ended, then the next duty."""
+        b = self.board
+        d = self.d
+        counts = b.tick_take()
+        if counts >= 0:
+            now = b.millis()
+            s = self.sample
+            if s == 0:
+                print(d.LOG_HEADER)
+            self.sample = (s + 1) & 0xFF
+            print(now, s, self.duty, counts, sep=",")
+            if self.hold == 0:
+                self.level = self.xorshift32() >> 24
+                self.hold = 200 // d.TS_MS + self.xorshift32() % (1800 // d.TS_MS + 1)
+            self.hold -= 1
+            self.duty = self.level
+            b.pwm_write_q12((self.duty * d.DUTY_Q12_MAX + 127) // 255)
+
+
+class EchoMaster:
+    """Network test node 1 (echo_master.cpp.j2): 1..150 every Ts, each echo logged with its round trip."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.d = d
+        self.sent_ms = [0] * 151
+        self.next_value = 1
+        self.last_sent = 0
+        self.one = bytearray(1)
+        self.rx = bytearray(64)
+
+    def setup(self):
+        """setup(): tick, link, log header."""
+        self.board.init(0, 1)
+        print(self.d.LOG_HEADER)
+
+    def loop(self):
+        """loop(): send on the tick, log what comes back."""
+        b = self.board
+        if b.tick_take() >= 0:
+            now = b.millis()
+            v = self.next_value
+            self.sent_ms[v] = now
+            self.one[0] = v
+            b.link_write(self.one)
+            self.last_sent = v
+            self.next_value = 1 if v >= 150 else v + 1
+        rx = self.rx
+        n = b.link_readinto(rx)
+        while n > 0:
+            for i in range(n):
+                v = rx[i]
+                now = b.millis()
+                if 1 <= v <= 150 and self.sent_ms[v] != 0:
+                    print(now, self.last_sent, v, (now - self.sent_ms[v]) & (b.MS_PERIOD - 1), sep=",")
+                else:
+                    print(now, self.last_sent, v, -1, sep=",")
+            n = b.link_readinto(rx)
+
+
+class EchoSlave:
+    """Network test node 2 (echo_slave.cpp.j2): echoes every byte."""
+
+    def __init__(self, board, d):
+        self.board = board
+        self.rx = bytearray(64)
+
+    def setup(self):
+        """setup(): link only."""
+        self.board.init(0, 0)
+
+    def loop(self):
+        """loop(): write back what was read."""
+        b = self.board
+        n = b.link_readinto(self.rx)
+        while n > 0:
+            b.link_write_n(self.rx, n)
+            n = b.link_readinto(self.rx)
