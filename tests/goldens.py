@@ -22,7 +22,7 @@ from pathlib import Path
 from wncs.firmware.codegen import GenOptions, render_project
 from wncs.fileio import atomic_write_text
 
-__all__ = ["GOLDEN_DIR", "VARIANTS", "render_variant", "golden_files", "regenerate"]
+__all__ = ["GOLDEN_DIR", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant", "golden_files", "regenerate"]
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 SUFFIX = ".golden"
@@ -38,9 +38,9 @@ _CONTROLLER_VARIANTS = (
 )
 
 
-def _variants():
+def _variants(boards=("due", "uno")):
     out = {}
-    for board in ("due", "uno"):
+    for board in boards:
         for role in _OTHER_ROLES:
             out[f"{board}-{role}"] = GenOptions(board=board, role=role)
         for ctl, dm in _CONTROLLER_VARIANTS:
@@ -49,8 +49,12 @@ def _variants():
     return out
 
 
-#: variant name -> the gen-firmware options it stands for.
+#: variant name -> the gen-firmware options it stands for (C boards: PlatformIO projects).
 VARIANTS = _variants()
+#: the same for the MicroPython boards (MicroPython projects; their lib/ holds the runtime copies
+#: and the generated wncs_protocol.py, stored once as tests/golden/protocol/wncs_protocol.py.golden).
+MPY_VARIANTS = _variants(("pico", "esp32"))
+ALL_VARIANTS = {**VARIANTS, **MPY_VARIANTS}
 
 
 def thesis_design() -> dict:
@@ -62,7 +66,7 @@ def thesis_design() -> dict:
 
 def render_variant(name: str, design: dict | None = None) -> dict:
     """Render one golden variant: relative path -> text (every file of the project)."""
-    files, _, _ = render_project(design or thesis_design(), VARIANTS[name], design_source="thesis defaults")
+    files, _, _ = render_project(design or thesis_design(), ALL_VARIANTS[name], design_source="thesis defaults")
     return files
 
 
@@ -76,21 +80,24 @@ def regenerate(root: Path = GOLDEN_DIR) -> int:
     design = thesis_design()
     changed = 0
     keep = set()
-    for name in VARIANTS:
+    for name in ALL_VARIANTS:
         files = render_variant(name, design)
         for rel, text in golden_files(files).items():
             path = root / name / (rel + SUFFIX)
             keep.add(path)
             changed += atomic_write_text(path, text)
-        proto = root / "protocol" / ("wncs_protocol.h" + SUFFIX)
+        if name in MPY_VARIANTS:
+            proto, text = root / "protocol" / ("wncs_protocol.py" + SUFFIX), files["lib/wncs_protocol.py"]
+        else:
+            proto, text = root / "protocol" / ("wncs_protocol.h" + SUFFIX), files["lib/wncs/wncs_protocol.h"]
         keep.add(proto)
-        changed += atomic_write_text(proto, files["lib/wncs/wncs_protocol.h"])
+        changed += atomic_write_text(proto, text)
     for path in root.rglob("*" + SUFFIX):
         if path not in keep and path.parent.name != "numeric":
             path.unlink()
             changed += 1
     for d in sorted(root.iterdir()) if root.is_dir() else []:
-        if d.is_dir() and d.name not in VARIANTS and d.name not in ("protocol", "numeric"):
+        if d.is_dir() and d.name not in ALL_VARIANTS and d.name not in ("protocol", "numeric"):
             shutil.rmtree(d)
     return changed
 

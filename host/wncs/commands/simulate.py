@@ -46,7 +46,12 @@ def register(subparsers) -> None:
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
     p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20)")
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
-    p.add_argument("--board", choices=("due", "uno"), help="board of both nodes (default: due)")
+    p.add_argument("--board", metavar="BOARD",
+                   help="board of both nodes: due, uno, pico, esp32 (MicroPython, run in the MicroPython VM) or a "
+                        "board file (default: due)")
+    p.add_argument("--controller-board", dest="controller_board", metavar="BOARD",
+                   help="board of the controller node only (mixed pairs, e.g. --controller-board pico --board uno)")
+    p.add_argument("--plant-board", dest="plant_board", metavar="BOARD", help="board of the plant node only")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
@@ -76,6 +81,12 @@ def _check_flags(args):
         raise WncsError(f"--delay must be a round-trip delay in seconds in [0, 10] (got {args.delay!r})")
     if args.seed is not None and args.seed < 0:
         raise WncsError(f"--seed must be >= 0 (got {args.seed})")
+    from wncs.firmware.boards import load_board
+
+    for flag in ("board", "controller_board", "plant_board"):
+        v = getattr(args, flag, None)
+        if v is not None:
+            load_board(v)  # one line naming the known boards
     return sc
 
 
@@ -111,6 +122,8 @@ def resolve(args, design: dict) -> dict:
         if v is not None:
             base[key] = v
     base["board"] = args.board or "due"
+    base["controller_board"] = getattr(args, "controller_board", None)
+    base["plant_board"] = getattr(args, "plant_board", None)
     if args.delay is not None and base["controller"] != "smith":
         raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller smith "
                         f"(the controller is {base['controller']})")
@@ -188,7 +201,8 @@ def run(args) -> int:
     from wncs.sim.emulator import SimConfig, simulate
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
-    res = simulate(SimConfig(design=design, board=cfg["board"], **fields))
+    res = simulate(SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
+                             plant_board=cfg["plant_board"], **fields))
     m = scenarios.evaluate(res, design, cfg["setpoint"])
     sp = cfg["setpoint"]
     m2 = None
@@ -208,7 +222,8 @@ def run(args) -> int:
         _write_csv(csv_path, res)
     out = {"scenario": cfg["scenario"], "network": cfg["network"], "controller": cfg["controller"],
            "delay_model": cfg["delay_model"], "delay": cfg["delay"], "duration": cfg["duration"],
-           "seed": cfg["seed"], "board": cfg["board"], **m.to_dict()}
+           "seed": cfg["seed"], "board": cfg["board"], "controller_board": cfg["controller_board"] or cfg["board"],
+           "plant_board": cfg["plant_board"] or cfg["board"], **m.to_dict()}
     d2 = m2.to_dict() if m2 is not None else {}
     for k in ("iae", "iae_bound", "iae_ratio", "overshoot_percent"):
         out[f"{k}_after_first_step"] = d2.get(k)
@@ -227,7 +242,9 @@ def run(args) -> int:
     print(f"scenario {cfg['scenario'] or '(none)'}: controller {cfg['controller']}"
           + (f", delay model {cfg['delay_model']}" if "smith" in cfg["controller"] else "")
           + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"] == "smith" else "")
-          + f", network {cfg['network']}, {cfg['duration']:g} s, board {cfg['board']}, seed {cfg['seed']}")
+          + f", network {cfg['network']}, {cfg['duration']:g} s, board {out['controller_board']}"
+          + (f" (plant {out['plant_board']})" if out["plant_board"] != out["controller_board"] else "")
+          + f", seed {cfg['seed']}")
     d = m.to_dict()
     print(f"  IAE {fmtv(d['iae'], ' rps s')}   bound (eq. 4.16) {fmtv(d['iae_bound'], ' rps s')}"
           f"   ratio {fmtv(d['iae_ratio'], '', '{:.3f}')}")
