@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 import sysconfig
+import tomllib
 import venv
 from pathlib import Path
 
@@ -59,18 +60,22 @@ def installed(tmp_path_factory):
 def test_wheel_holds_templates_runtime_and_boards(installed):
     vbin, env, work = installed
     out = _run([str(vbin / "python"), "-c",
-                "import wncs, json; from wncs.assets import templates_dir, runtime_dir, boards_dir;"
-                "print(json.dumps([wncs.__file__, str(templates_dir()), str(runtime_dir()), str(boards_dir())]))"],
+                "import wncs, json; from wncs.assets import templates_dir, runtime_dir, boards_dir, mpy_runtime_dir;"
+                "print(json.dumps([wncs.__file__, str(templates_dir()), str(runtime_dir()), str(boards_dir()),"
+                " str(mpy_runtime_dir())]))"],
                work, env).stdout
     paths = json.loads(out)
     venv_root = str(vbin.parent)
     for p in paths:
         assert p.startswith(venv_root), f"{p} is not inside the fresh venv: the wheel is not self-contained"
-    tdir, rdir, bdir = map(Path, paths[1:])
+    tdir, rdir, bdir, mdir = map(Path, paths[1:])
     assert (tdir / "roles" / "controller.cpp.j2").is_file()
     assert (tdir / "protocol" / "wncs_protocol.h.j2").is_file()
     assert {p.name for p in rdir.glob("wncs_*.c")} >= {"wncs_pi.c", "wncs_rtt.c", "wncs_smith.c", "wncs_df1.c"}
     assert (rdir / "host" / "wncs_host.cpp").is_file()
+    assert sorted(p.name for p in mdir.glob("*.py")) == sorted(p.name for p in (ROOT / "firmware" / "mpy").glob("*.py"))
+    assert {p.name for p in (mdir / "host").glob("*.py")} == {"machine.py", "time.py", "wncs_emu.py"}
+    assert (tdir / "mpy" / "main.py.j2").is_file()
     assert sorted(p.name for p in bdir.glob("*.toml")) == sorted(p.name for p in (ROOT / "boards").glob("*.toml"))
 
 
@@ -84,8 +89,11 @@ def test_installed_tool_designs_generates_and_simulates(installed):
             out = work / f"fw-{board}-{role}"
             _run([str(vbin / "gen-firmware"), "--board", board, "--role", role, "--design", "design.json", "-o", str(out)],
                  work, env)
-            assert (out / "platformio.ini").is_file() and (out / "src" / "main.cpp").is_file()
-            assert (out / "lib" / "wncs").is_dir()
+            if tomllib.loads((ROOT / "boards" / f"{board}.toml").read_text())["board"].get("kind") == "micropython":
+                assert (out / "main.py").is_file() and (out / "lib" / "wncs_node.py").is_file()
+            else:
+                assert (out / "platformio.ini").is_file() and (out / "src" / "main.cpp").is_file()
+                assert (out / "lib" / "wncs").is_dir()
     res = _run([str(vbin / "wncs"), "simulate", "--design", "design.json", "--duration", "2", "--json"], work, env)
     metrics = json.loads(res.stdout)
     assert metrics["iae"] > 0 and metrics["controller"]

@@ -86,7 +86,10 @@ def _check_flags(args):
     for flag in ("board", "controller_board", "plant_board"):
         v = getattr(args, flag, None)
         if v is not None:
-            load_board(v)  # one line naming the known boards
+            try:
+                load_board(v)
+            except WncsError as exc:  # one line naming the flag and the known boards
+                raise WncsError(f"--{flag.replace('_', '-')}: {exc}") from None
     return sc
 
 
