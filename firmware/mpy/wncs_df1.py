@@ -10,6 +10,17 @@ The history lives in preallocated lists: ``step`` allocates nothing.
 
 from wncs_fixed import acc_add, acc_sub, sig_from_acc
 
+try:
+    import micropython
+except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    class micropython:  # noqa: N801
+        """Stand-in for MicroPython's module: ``native`` is the identity."""
+
+        @staticmethod
+        def native(f):
+            return f
+
+
 __all__ = ["DF1"]
 
 
@@ -38,6 +49,7 @@ class DF1:
             self.x[i] = 0
             self.y[i] = 0
 
+    @micropython.native
     def push(self, x, y):
         """Shift (x, y) into the history without evaluating (a bypassed block stays consistent)."""
         n = self.order
@@ -53,6 +65,7 @@ class DF1:
         hx[0] = x
         hy[0] = y
 
+    @micropython.native
     def step(self, x):
         """One sample of eq. 4.26; returns y[k] and shifts x[k], y[k] into the history."""
         b = self.b

@@ -19,6 +19,17 @@ and under MicroPython, where every value below 2^62 (unix port) or 2^30
 the Uno's).
 """
 
+try:
+    import micropython
+except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    class micropython:  # noqa: N801
+        """Stand-in for MicroPython's module: ``native`` is the identity."""
+
+        @staticmethod
+        def native(f):
+            return f
+
+
 __all__ = ["configure", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
            "sig_add", "sig_sub", "rshift_round", "shl_sat", "align", "sig_from_acc"]
 
@@ -44,6 +55,7 @@ def configure(word_bits):
     SATCOUNT_MAX = (1 << word_bits) - 1
 
 
+@micropython.native
 def sat_note():
     """Count one saturation event (the counter itself saturates)."""
     global sat_events
@@ -62,6 +74,7 @@ def sat_events_reset():
     sat_events = 0
 
 
+@micropython.native
 def acc_add(a, b):
     """Saturating a + b in the accumulator (wncs_acc_add)."""
     s = a + b
@@ -74,6 +87,7 @@ def acc_add(a, b):
     return s
 
 
+@micropython.native
 def acc_sub(a, b):
     """Saturating a - b in the accumulator (wncs_acc_sub)."""
     s = a - b
@@ -86,6 +100,7 @@ def acc_sub(a, b):
     return s
 
 
+@micropython.native
 def sig_sat(v):
     """Narrow an accumulator value to a signal, saturating (wncs_sig_sat)."""
     if v > SIG_MAX:
@@ -97,16 +112,19 @@ def sig_sat(v):
     return v
 
 
+@micropython.native
 def sig_add(a, b):
     """Saturating signal a + b (wncs_sig_add)."""
     return sig_sat(a + b)
 
 
+@micropython.native
 def sig_sub(a, b):
     """Saturating signal a - b (wncs_sig_sub)."""
     return sig_sat(a - b)
 
 
+@micropython.native
 def rshift_round(v, n):
     """v / 2^n rounded half away from zero (wncs_acc_rshift_round): q = (|v| >> n) + bit n-1 of |v|."""
     if n == 0:
@@ -117,6 +135,7 @@ def rshift_round(v, n):
     return -((m >> n) + ((m >> (n - 1)) & 1))
 
 
+@micropython.native
 def shl_sat(v, n):
     """v * 2^n, saturating (wncs_acc_shl_sat).
 
@@ -135,6 +154,7 @@ def shl_sat(v, n):
     return r
 
 
+@micropython.native
 def align(v, frm, to):
     """Move v from `frm` to `to` fractional bits (rounding right shift or saturating left shift)."""
     if frm >= to:
@@ -142,6 +162,7 @@ def align(v, frm, to):
     return shl_sat(v, to - frm)
 
 
+@micropython.native
 def sig_from_acc(v, n):
     """sat(round_half_away(v / 2^n)) (wncs_sig_from_acc)."""
     return sig_sat(rshift_round(v, n))

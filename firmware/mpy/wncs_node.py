@@ -25,10 +25,22 @@ from wncs_fixed import rshift_round, sig_from_acc
 from wncs_pi import PI
 from wncs_rtt import RTT
 
+try:
+    import micropython
+except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    class micropython:  # noqa: N801
+        """Stand-in for MicroPython's module: ``native`` is the identity."""
+
+        @staticmethod
+        def native(f):
+            return f
+
+
 __all__ = ["speed_from_counts", "crps", "duty_q12", "Setpoint", "ControllerNode", "PlantNode", "WiredNode",
            "IdentNode", "EchoMaster", "EchoSlave"]
 
 
+@micropython.native
 def speed_from_counts(d, counts):
     """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC))."""
     if wncs_fixed.WORD_BITS == 16 and counts > wncs_fixed.SIG_MAX:
@@ -36,11 +48,13 @@ def speed_from_counts(d, counts):
     return sig_from_acc(d.RPC * counts, d.RPC_FRAC - d.SIG_FRAC)
 
 
+@micropython.native
 def crps(d, v):
     """A signal in rps x 100 (for the log), rounded half away from zero."""
     return rshift_round(v * 100, d.SIG_FRAC)
 
 
+@micropython.native
 def duty_q12(d, duty):
     """Board PWM counts -> link duty (Q12 of full scale), rounded."""
     if duty <= 0:
@@ -69,6 +83,7 @@ class Setpoint:
         """The profile's time origin (millis() at setup)."""
         self.t0 = now
 
+    @micropython.native
     def value(self, now):
         """The setpoint at millis() = now, signal format."""
         d = self.d
@@ -153,6 +168,7 @@ class ControllerNode:
             self.smith.reset()
         self.have_sample = 0
 
+    @micropython.native
     def on_sensor(self, sample, counts, echo, hold_ms, status, now):
         """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty."""
         d = self.d
@@ -203,6 +219,7 @@ class ControllerNode:
             print(now, sample, crps(d, r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
         return duty
 
+    @micropython.native
     def loop(self):
         """loop(): drain the link, one control step per accepted sensor frame, then the link watchdog."""
         b = self.board
@@ -252,6 +269,7 @@ class PlantNode:
             print(self.d.LOG_HEADER)
         self.parser.init()
 
+    @micropython.native
     def apply(self, seq, duty, now):
         """A control frame: duty (Q12) to the PWM at once."""
         q = duty
@@ -267,6 +285,7 @@ class PlantNode:
         self.stopped = 0
         self.controlled = 1
 
+    @micropython.native
     def on_tick(self, counts, now):
         """One tick Ts: watchdog, then the sensor frame of the sample."""
         d = self.d
@@ -297,6 +316,7 @@ class PlantNode:
                 print(d.LOG_HEADER)
             print(now, s, counts, self.duty_q12 * d.PWM_FULL // d.DUTY_Q12_MAX, self.missed, sep=",")
 
+    @micropython.native
     def loop(self):
         """loop(): the tick, then the link (each control frame applied on arrival), then the LED."""
         b = self.board
@@ -331,6 +351,7 @@ class WiredNode:
         self.pi.reset()
         self.setpoint.start(self.board.millis())
 
+    @micropython.native
     def loop(self):
         """loop(): on each tick encoder -> PI -> PWM, and the log line."""
         b = self.board
@@ -375,6 +396,7 @@ class IdentNode:
         self.board.init(1, 1)
         print(self.d.LOG_HEADER)
 
+    @micropython.native
     def loop(self):
         """loop(): per tick, log the sample just ended, then the next duty."""
         b = self.board
@@ -412,6 +434,7 @@ class EchoMaster:
         self.board.init(0, 1)
         print(self.d.LOG_HEADER)
 
+    @micropython.native
     def loop(self):
         """loop(): send on the tick, log what comes back."""
         b = self.board
@@ -447,6 +470,7 @@ class EchoSlave:
         """setup(): link only."""
         self.board.init(0, 0)
 
+    @micropython.native
     def loop(self):
         """loop(): write back what was read."""
         b = self.board

@@ -12,6 +12,17 @@ Integers only; ``step`` allocates nothing while its values stay small ints.
 
 from wncs_fixed import acc_add, acc_sub, align, rshift_round, shl_sat, sig_from_acc, sig_sub
 
+try:
+    import micropython
+except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    class micropython:  # noqa: N801
+        """Stand-in for MicroPython's module: ``native`` is the identity."""
+
+        @staticmethod
+        def native(f):
+            return f
+
+
 __all__ = ["AW_NONE", "AW_THESIS", "AW_CLAMP", "AW_BACKCALC", "PI"]
 
 AW_NONE = 0
@@ -40,6 +51,7 @@ class PI:
         """I = 0 (thesis step 2)."""
         self.integ = 0
 
+    @micropython.native
     def _clamp(self, u):
         if u > self.umax_i:
             return self.umax_i
@@ -47,6 +59,7 @@ class PI:
             return self.umin_i
         return u
 
+    @micropython.native
     def step(self, r, y_fb):
         """One sample of eq. 2.70: the duty in board PWM counts (wncs_pi_step)."""
         i_frac = self.i_frac

@@ -13,6 +13,17 @@ modulo that and a difference of half the period or more counts as negative. Both
 a message is outstanding for less than 2^29 ms (6 days).
 """
 
+try:
+    import micropython
+except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    class micropython:  # noqa: N801
+        """Stand-in for MicroPython's module: ``native`` is the identity."""
+
+        @staticmethod
+        def native(f):
+            return f
+
+
 __all__ = ["RING", "RTT"]
 
 RING = 32
@@ -41,6 +52,7 @@ class RTT:
         self.fresh = 0
         self.started = 0
 
+    @micropython.native
     def on_send(self, ident, t_ms):
         """Record the send time of message ``ident`` (its slot ident mod 32 is overwritten)."""
         s = ident & (RING - 1)
@@ -48,6 +60,7 @@ class RTT:
         self.id[s] = ident
         self.valid |= 1 << s
 
+    @micropython.native
     def on_recv(self, ident, t_ms, hold_ms):
         """Message ``ident`` came back at t_ms having been held hold_ms: 1 if accepted, else 0."""
         s = ident & (RING - 1)
@@ -63,6 +76,7 @@ class RTT:
         self.fresh = 1
         return 1
 
+    @micropython.native
     def sample(self, t_ms):
         """The estimate t_m at a sample instant (thesis 4.2 rules)."""
         if self.fresh:

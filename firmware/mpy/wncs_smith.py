@@ -16,6 +16,17 @@ import wncs_fixed
 from wncs_df1 import DF1
 from wncs_fixed import shl_sat, sig_from_acc, sig_sat
 
+try:
+    import micropython
+except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    class micropython:  # noqa: N801
+        """Stand-in for MicroPython's module: ``native`` is the identity."""
+
+        @staticmethod
+        def native(f):
+            return f
+
+
 __all__ = ["EXACT", "PADE", "DFR", "RING", "Smith"]
 
 EXACT = 0
@@ -94,6 +105,7 @@ class Smith:
         b[1] = c1
         self.delay.set_coeffs(b, a)
 
+    @micropython.native
     def set_tau(self, tau_ms):
         """The delay tau_m in ms (eq. 4.13/4.19/4.20); nothing to do if unchanged."""
         if tau_ms == self.tau_ms:
@@ -115,6 +127,7 @@ class Smith:
             if e != 0:
                 self._load_entry(e)
 
+    @micropython.native
     def feedback(self, y_meas):
         """Advance Ghat with the duty sent at k-1, delay it, return y_fb[k] (fig. 4.17)."""
         yh = self.plant.step(self.u_prev)
@@ -134,6 +147,7 @@ class Smith:
         self.yhat_d = yd
         return sig_sat(y_meas + yh - yd)
 
+    @micropython.native
     def sent(self, duty):
         """Record the duty sent at sample k (board counts); it drives Ghat at k+1."""
         self.u_prev = sig_sat(shl_sat(duty, self.sig_frac))

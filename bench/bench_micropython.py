@@ -1,0 +1,240 @@
+"""Time per controller step: the MicroPython node in the MicroPython unix port against the C node on the host.
+
+Prints, in one run, for each controller variant (``--controllers``, default pi and adaptive-smith/dfr):
+
+1. the C node (the generated Due project, ``src/main.cpp`` + ``lib/wncs``, built for the host by the
+   emulator with ``-O2``): ``wncs_host_step`` called from a small C driver in a loop over the same
+   sensor frames (parser, RTT estimator, predictor, PI, control frame, log line formatted and
+   discarded), timed with ``clock_gettime``; ns per step;
+2. the MicroPython node (the generated pico project, unchanged, ``machine`` shim of
+   ``firmware/mpy/host``) in the ``micropython`` VM: ``main.loop()`` fed one sensor frame per call,
+   the node's clock advanced 20 ms per frame, timed with ``time.ticks_us()`` inside the VM, with its log line printed (to /dev/null) and with
+   the log off; us per step;
+3. the ratio MicroPython / C, the node's memory after import and ``setup()`` (``gc.mem_alloc()``
+   and ``micropython.mem_info()``), and the heap growth over all the steps (gc disabled).
+
+What the figures mean on the chip is in bench/README.md: only ratios and host figures are measured
+here. Run: ``python bench/bench_micropython.py [--steps 5000] [--repeat 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+__all__ = ["sensor_frames", "bench_c", "bench_mpy", "main"]
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_C_DRIVER = r"""
+#include <dlfcn.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+typedef void (*setup_f)(uint32_t);
+typedef void (*bind_f)(uint8_t *, uint32_t, uint16_t *, uint32_t, uint32_t *);
+typedef uint32_t (*step_f)(uint32_t, const uint8_t *, uint32_t, int32_t);
+typedef void (*capture_f)(int, int);
+int main(int argc, char **argv)
+{
+    void *h = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!h) { fprintf(stderr, "%s\n", dlerror()); return 1; }
+    FILE *f = fopen(argv[2], "rb");
+    int len = atoi(argv[3]), repeat = atoi(argv[4]);
+    static uint8_t frames[1 << 20], tx[1 << 14];
+    static uint16_t lens[256];
+    static uint32_t pwm[3];
+    size_t n = fread(frames, 1, sizeof frames, f) / (size_t)len;
+    ((bind_f)dlsym(h, "wncs_host_bind"))(tx, sizeof tx, lens, 256, pwm);
+    ((capture_f)dlsym(h, "wncs_host_capture"))(0, 0);
+    ((setup_f)dlsym(h, "wncs_host_setup"))(0);
+    step_f step = (step_f)dlsym(h, "wncs_host_step");
+    double best = 1e30;
+    uint32_t now = 0;
+    for (int r = 0; r < repeat; r++) {
+        struct timespec a, b;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        for (size_t k = 0; k < n; k++) {
+            now += 20u;
+            step(now, frames + k * (size_t)len, (uint32_t)len, -1);
+        }
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        double ns = ((double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec)) / (double)n;
+        if (ns < best) best = ns;
+    }
+    printf("%.1f\n", best);
+    return 0;
+}
+"""
+
+_MPY_SCRIPT = r"""
+import sys
+sys.path.insert(1, PROJECT + "/lib")
+sys.path.insert(1, PROJECT)
+import gc, micropython, time
+import machine
+import main, wncs_board
+
+
+NOW = [0]
+
+
+def bench_millis():
+    return NOW[0]
+
+
+def one_pass(frames, u):
+    total = 0
+    for fr in frames:
+        NOW[0] += 20
+        u.push(fr)
+        u.tx_len = 0
+        u.n_chunks = 0
+        t0 = time.ticks_us()
+        main.loop()
+        total += time.ticks_diff(time.ticks_us(), t0)
+    return total / len(frames)
+
+
+def growth(frames, u):
+    gc.collect()
+    gc.disable()
+    grown = 0
+    for fr in frames:
+        NOW[0] += 20
+        u.push(fr)
+        u.tx_len = 0
+        u.n_chunks = 0
+        a = gc.mem_alloc()
+        main.loop()
+        grown += gc.mem_alloc() - a
+    gc.enable()
+    return grown
+
+
+def run():
+    wncs_board.millis = bench_millis  # the node's clock: 20 ms per sensor frame, as on the link
+    main.setup()
+    gc.collect()
+    node_alloc = gc.mem_alloc()
+    micropython.mem_info()
+    data = open(FRAMES, "rb").read()
+    frames = [data[k * LEN:(k + 1) * LEN] for k in range(len(data) // LEN)]
+    u = machine._uarts[wncs_board.LINK_UART]
+    node = main.node
+    bare = log = 1e9
+    for r in range(REPEAT):  # interleaved, best of each: the machine is shared
+        node.log = 0
+        bare = min(bare, one_pass(frames, u))
+        node.log = 1
+        log = min(log, one_pass(frames, u))
+    grown = growth(frames, u)
+    out = open(RESULT, "w")
+    out.write("%.3f %.3f %d %d %d\n" % (log, bare, grown, node_alloc, gc.mem_free()))
+    out.close()
+
+
+run()
+"""
+
+
+def sensor_frames(n: int) -> bytes:
+    """n sensor frames as a plant sends them (sample k, a speed ramp, echo of the last control seq, 5 ms hold)."""
+    from wncs.firmware.protocol import encode
+
+    out = bytearray()
+    for k in range(n):
+        counts = 20 + (k * 7) % 80
+        out += encode("sensor", sample=k & 0xFF, counts=counts, echo=k & 0xFF, hold_ms=5, status=16 if k < 8 else 0)
+    return bytes(out)
+
+
+def _projects(design, controller, delay_model, tmp: Path):
+    from wncs.firmware.codegen import GenOptions, generate
+    from wncs.sim.emulator import build_node
+
+    c = tmp / f"due-{controller}"
+    m = tmp / f"pico-{controller}"
+    generate(design, GenOptions(board="due", role="controller", controller=controller, delay_model=delay_model), c)
+    generate(design, GenOptions(board="pico", role="controller", controller=controller, delay_model=delay_model), m)
+    return build_node(c), m
+
+
+def bench_c(so: Path, frames: Path, frame_len: int, repeat: int, tmp: Path) -> float:
+    """ns per step of the C node (best of ``repeat`` passes over the frames)."""
+    src = tmp / "cdrv.c"
+    exe = tmp / "cdrv"
+    src.write_text(_C_DRIVER)
+    subprocess.run(["gcc", "-O2", "-o", str(exe), str(src), "-ldl"], check=True)
+    r = subprocess.run([str(exe), str(so), str(frames), str(frame_len), str(repeat)], capture_output=True, text=True,
+                       check=True)
+    return float(r.stdout.strip())
+
+
+def bench_mpy(project: Path, frames: Path, frame_len: int, repeat: int, tmp: Path) -> dict:
+    """us per step of the MicroPython node (with and without its log line), heap growth, memory."""
+    from wncs.assets import mpy_host_dir
+    from wncs.sim.mpy_node import micropython_command
+
+    run = tmp / f"mpy-{project.name}"
+    run.mkdir()
+    shutil.copy(mpy_host_dir() / "machine.py", run / "machine.py")  # the real time module: ticks_us is the clock
+    result = run / "result.txt"
+    script = run / "bench.py"
+    script.write_text(f"PROJECT = {str(project)!r}\nFRAMES = {str(frames)!r}\nRESULT = {str(result)!r}\n"
+                      f"LEN = {frame_len}\nREPEAT = {repeat}\n" + textwrap.dedent(_MPY_SCRIPT))
+    with open(run / "stdout.txt", "w") as so:
+        subprocess.run([micropython_command(), str(script)], stdout=so, stderr=subprocess.PIPE, check=True)
+    log_us, bare_us, grown, alloc, free = result.read_text().split()
+    lines = (run / "stdout.txt").read_text().splitlines()
+    mem = [ln for ln in lines if ln.startswith(("stack:", "GC:", " No.", "mem:")) or "max new split" in ln
+           or ln.startswith(" 1-blocks")]
+    return {"us_log": float(log_us), "us_bare": float(bare_us), "heap_growth": int(grown), "mem_alloc": int(alloc),
+            "mem_free": int(free), "mem_info": mem}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=5000, help="sensor frames per pass (default 5000)")
+    ap.add_argument("--repeat", type=int, default=3, help="passes; the best is reported (default 3)")
+    ap.add_argument("--controllers", default="pi,adaptive-smith:dfr,smith:exact",
+                    help="comma-separated controller[:delay model] list")
+    args = ap.parse_args(argv)
+    from wncs.design.pipeline import load_design
+    from wncs.firmware.protocol import frame_len
+
+    design = load_design(None)
+    flen = frame_len("sensor")
+    with tempfile.TemporaryDirectory(prefix="wncs-bench-mpy-") as t:
+        tmp = Path(t)
+        frames = tmp / "frames.bin"
+        frames.write_bytes(sensor_frames(args.steps))
+        print(f"controller step per sensor frame, {args.steps} frames, best of {args.repeat}"
+              f" (host: {sys.platform}, MicroPython unix port)")
+        print(f"{'controller':<22} {'C node ns':>10} {'MPy us':>9} {'MPy us':>9} {'ratio':>7} {'ratio':>7} {'heap':>6}")
+        print(f"{'':<22} {'(log)':>10} {'(log)':>9} {'(no log)':>9} {'(log)':>7} {'(nolog)':>7} {'grew':>6}")
+        mems = []
+        for item in args.controllers.split(","):
+            ctl, _, dm = item.partition(":")
+            so, proj = _projects(design, ctl, dm or None, tmp)
+            c_ns = bench_c(so, frames, flen, args.repeat, tmp)
+            m = bench_mpy(proj, frames, flen, args.repeat, tmp)
+            print(f"{item:<22} {c_ns:>10.0f} {m['us_log']:>9.1f} {m['us_bare']:>9.1f} {m['us_log'] * 1000 / c_ns:>7.0f}"
+                  f" {m['us_bare'] * 1000 / c_ns:>7.0f} {m['heap_growth']:>5d}B")
+            mems.append((item, m))
+        for item, m in mems:
+            print(f"\n{item}: after import and setup() gc.mem_alloc() = {m['mem_alloc']} B (the node's modules, "
+                  "bytecode and state, 64-bit port); micropython.mem_info() then:")
+            for ln in m["mem_info"]:
+                print("   " + ln)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
