@@ -10,6 +10,7 @@ Prints, in one run, for each controller variant (``--controllers``, default pi a
    ``firmware/mpy/host``) in the ``micropython`` VM: ``main.loop()`` fed one sensor frame per call,
    the node's clock advanced 20 ms per frame, timed with ``time.ticks_us()`` inside the VM, with its log line printed (to /dev/null) and with
    the log off; us per step;
+   and the same project with its ``@micropython.native`` decorators removed (plain bytecode);
 3. the ratio MicroPython / C, the node's memory after import and ``setup()`` (``gc.mem_alloc()``
    and ``micropython.mem_info()``), and the heap growth over all the steps (gc disabled).
 
@@ -166,6 +167,15 @@ def _projects(design, controller, delay_model, tmp: Path):
     return build_node(c), m
 
 
+def _bytecode_copy(project: Path, tmp: Path) -> Path:
+    """The project with every ``@micropython.native`` removed: what the native emitter buys."""
+    out = tmp / (project.name + "-bytecode")
+    shutil.copytree(project, out)
+    for p in out.rglob("*.py"):
+        p.write_text("".join(ln for ln in p.read_text().splitlines(True) if ln.strip() != "@micropython.native"))
+    return out
+
+
 def bench_c(so: Path, frames: Path, frame_len: int, repeat: int, tmp: Path) -> float:
     """ns per step of the C node (best of ``repeat`` passes over the frames)."""
     src = tmp / "cdrv.c"
@@ -217,17 +227,20 @@ def main(argv=None) -> int:
         frames.write_bytes(sensor_frames(args.steps))
         print(f"controller step per sensor frame, {args.steps} frames, best of {args.repeat}"
               f" (host: {sys.platform}, MicroPython unix port)")
-        print(f"{'controller':<22} {'C node ns':>10} {'MPy us':>9} {'MPy us':>9} {'ratio':>7} {'ratio':>7} {'heap':>6}")
-        print(f"{'':<22} {'(log)':>10} {'(log)':>9} {'(no log)':>9} {'(log)':>7} {'(nolog)':>7} {'grew':>6}")
+        print(f"{'controller':<29} {'C node ns':>10} {'MPy us':>9} {'MPy us':>9} {'ratio':>7} {'ratio':>7} {'heap':>6}")
+        print(f"{'':<29} {'(log)':>10} {'(log)':>9} {'(no log)':>9} {'(log)':>7} {'(nolog)':>7} {'grew':>6}")
         mems = []
         for item in args.controllers.split(","):
             ctl, _, dm = item.partition(":")
             so, proj = _projects(design, ctl, dm or None, tmp)
             c_ns = bench_c(so, frames, flen, args.repeat, tmp)
-            m = bench_mpy(proj, frames, flen, args.repeat, tmp)
-            print(f"{item:<22} {c_ns:>10.0f} {m['us_log']:>9.1f} {m['us_bare']:>9.1f} {m['us_log'] * 1000 / c_ns:>7.0f}"
-                  f" {m['us_bare'] * 1000 / c_ns:>7.0f} {m['heap_growth']:>5d}B")
-            mems.append((item, m))
+            byte = _bytecode_copy(proj, tmp)
+            for label, p in ((item, proj), (item + " bytecode", byte)):
+                m = bench_mpy(p, frames, flen, args.repeat, tmp)
+                print(f"{label:<29} {c_ns:>10.0f} {m['us_log']:>9.1f} {m['us_bare']:>9.1f}"
+                      f" {m['us_log'] * 1000 / c_ns:>7.0f} {m['us_bare'] * 1000 / c_ns:>7.0f} {m['heap_growth']:>5d}B")
+                if p is proj:
+                    mems.append((item, m))
         for item, m in mems:
             print(f"\n{item}: after import and setup() gc.mem_alloc() = {m['mem_alloc']} B (the node's modules, "
                   "bytecode and state, 64-bit port); micropython.mem_info() then:")
