@@ -342,3 +342,98 @@ def test_simulate_cli_with_pico(tmp_path):
     r = subprocess.run([sys.executable, "-m", "wncs", "simulate", "--controller-board", "pico", "--board", "nope"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode != 0 and "unknown board 'nope'" in r.stderr and "Traceback" not in r.stderr
+
+
+@needs_vm
+def test_micropython_nodes_survive_garbage_loss_and_outage_like_the_c_nodes(design):
+    """Bit errors, byte drops, loss and outages on the link: the MicroPython controller with the Due's C
+    plant sends exactly the Due C controller's duties (the parser, watchdog and restart logic are the
+    same), and a MicroPython plant stops the motor on an outage (status STOPPED) as the C plant does."""
+    from wncs.sim import scenarios
+    from wncs.sim.emulator import simulate
+
+    net = "relay+ber=2e-4+bytedrop=0.01+loss=0.05+outage=0.2:0.5:drop"
+    runs = {}
+    for name, kw in {"due": dict(board="due"), "mpy-ctl": dict(board="due", controller_board="pico"),
+                     "mpy": dict(board="pico")}.items():
+        cfg = scenarios.sim_config("adaptive-dfr-relay", design, board=kw.pop("board"), duration=15.0, network=net, seed=3)
+        for k, v in kw.items():
+            setattr(cfg, k, v)
+        runs[name] = simulate(cfg)
+    due, ctl, mpy = runs["due"], runs["mpy-ctl"], runs["mpy"]
+    assert due.counters["bits_flipped"] > 0 and due.counters["frames_lost"] > 0 and due.counters["stopped_samples"] > 0
+    assert due.counters["parser_errors"] > 0
+    np.testing.assert_array_equal(ctl.duty_board, due.duty_board)
+    assert ctl.counters["stopped_samples"] == due.counters["stopped_samples"]
+    assert mpy.counters["stopped_samples"] > 0
+    assert np.all(mpy.duty_board >= 0) and np.all(mpy.duty_board <= 255)
+
+
+def _drive_pair(c_node, m_node, ticks, rx_every=None):
+    """The same events into a C node and a MicroPython node: (link bytes, PWM q12) per event of each."""
+    outs = ([], [])
+    c_node.setup(0)
+    m_node.setup(0)
+    for k in range(1, ticks + 1):
+        rx = rx_every(k) if rx_every else None
+        for i, n in enumerate((c_node, m_node)):
+            chunks = n.step(20 * k, rx, (k * 37) % 90)
+            outs[i].append((b"".join(chunks), n.pwm()[0]))
+    return outs
+
+
+@needs_vm
+@pytest.mark.parametrize("role", ["ident", "echo-master", "echo-slave", "wired", "plant"])
+def test_every_role_behaves_as_the_c_sketch(role, design):
+    """Each role's MicroPython node against the Due's C sketch, driven by the same ticks (encoder counts)
+    and link bytes: the same link bytes and the same PWM duty (Q12) after every event, and the same log
+    lines (the plant's log is the one difference: it has none on the C boards' link port)."""
+    from wncs.sim.emulator import Node, build_node, generate_sources
+    from wncs.sim.mpy_node import MpyNode
+
+    c = Node(build_node(generate_sources(design, "due", role)))
+    m = MpyNode(generate_sources(design, "pico", role))
+    ctrl = lambda k: protocol.encode("control", seq=k & 0xFF, duty=(k * 97) % 4096) if k % 3 else b"\xa5\x00garbage"  # noqa: E731
+    echo = lambda k: bytes([k % 151]) if k % 2 else None  # noqa: E731
+    try:
+        outs = _drive_pair(c, m, 400, {"plant": ctrl, "echo-master": echo, "echo-slave": echo}.get(role))
+        assert outs[0] == outs[1]
+        if role != "plant":
+            assert m.pop(0).decode().replace("\r\n", "\n") == c.pop(0).decode().replace("\r\n", "\n")
+        assert any(o[0] or o[1] for o in outs[1])  # the role did something
+    finally:
+        c.close()
+        m.close()
+
+
+def test_setpoint_sources_follow_the_c_formulas(rt, design):
+    """pot: (q10 * POT_FULL + 511) // 1023; serial: "S<rps>\\n" whole rps, clamped to 200 rps; garbage resets."""
+    files, _, _ = render_project(design, GenOptions(board="pico", role="controller", controller="pi", setpoint="pot"))
+    d = types.ModuleType("wncs_design")
+    exec(files["wncs_design.py"], d.__dict__)
+
+    class Board:
+        MS_PERIOD = 1 << 30
+        q10 = 0
+        typed = b""
+
+        def pot_read_q10(self):
+            return self.q10
+
+        def usb_read_byte(self):
+            if not self.typed:
+                return -1
+            c, self.typed = self.typed[0], self.typed[1:]
+            return c
+
+    b = Board()
+    sp = rt.wncs_node.Setpoint(b, d)
+    for q in (0, 1, 511, 1023):
+        b.q10 = q
+        assert sp.value(0) == (q * d.POT_FULL + 511) // 1023
+    d.SETPOINT = "serial"
+    sp = rt.wncs_node.Setpoint(b, d)
+    b.typed = b"S120\n"
+    assert sp.value(0) == 120 << d.SIG_FRAC
+    b.typed = b"S9x5\nS999\r"
+    assert sp.value(0) == d.POT_FULL  # "S9x5" is dropped, 999 rps clamps to the 200 rps full scale
