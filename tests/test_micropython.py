@@ -151,7 +151,7 @@ def test_board_files_validate_per_kind(tmp_path):
     pico = load_board("pico")
     assert pico.kind == "micropython" and pico.word_bits == 32 and pico.pwm_max == 255
     assert load_board("due").kind == "c"
-    text = (mpy_runtime_dir().parents[1] / "boards" / "pico.toml").read_text() if (mpy_runtime_dir().parents[1] / "boards" / "pico.toml").is_file() else pico.path.read_text()
+    text = pico.path.read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace('arch = "armv6m"', 'arch = "z80"'))
     with pytest.raises(WncsError, match="micropython.arch"):

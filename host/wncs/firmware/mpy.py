@@ -140,9 +140,10 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
     for name in RUNTIME_MODULES:
         files[f"lib/{name}"] = (rt / name).read_text(encoding="utf-8")
     wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]))
-    notes = list(notes) + [
-        f"Every I/O pin of the {board['board']['mcu'].upper()} is 3.3 V only: the HC-020K's 5 V D0 goes through a divider.",
-    ] if res.role in ("plant", "wired", "ident") else list(notes)
+    label = str(board["pins"].get("label", "{}"))
+    mcu = str(board["board"]["mcu"]).upper()
+    wiring = [(sig, label.format(pin) if isinstance(pin, int) else pin, to.replace("the Due's pins", f"the {mcu}'s pins"))
+              for sig, pin, to in wiring]
     controller_line = None
     if res.controller:
         if res.controller == "pi":
