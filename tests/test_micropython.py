@@ -437,3 +437,39 @@ def test_setpoint_sources_follow_the_c_formulas(rt, design):
     assert sp.value(0) == 120 << d.SIG_FRAC
     b.typed = b"S9x5\nS999\r"
     assert sp.value(0) == d.POT_FULL  # "S9x5" is dropped, 999 rps clamps to the 200 rps full scale
+
+
+@needs_vm
+@pytest.mark.parametrize("board", MPY_BOARDS)
+def test_hc05_passthrough_in_the_vm(board, design, tmp_path):
+    """hc05-at: a line typed on the REPL goes to the HC-05 UART with CR LF, its answer comes back on the REPL."""
+    from wncs.assets import mpy_host_dir
+    from wncs.sim.mpy_node import micropython_command
+
+    proj = tmp_path / "at"
+    generate(design, GenOptions(board=board, role="hc05-at"), proj)
+    uart = load_board(board)["at"]["uart"]
+    script = tmp_path / "run_at.py"
+    script.write_text(f"""
+import sys
+sys.path.insert(0, {str(proj / 'lib')!r})
+sys.path.insert(0, {str(proj)!r})
+sys.path.insert(0, {str(mpy_host_dir())!r})
+import machine, main, wncs_board
+typed = list(b"AT+NAME?\\n")
+wncs_board.usb_read_byte = lambda: typed.pop(0) if typed else -1
+main.setup()
+u = machine._uarts[{uart}]
+assert u.baudrate == 38400
+for _ in range(3):
+    main.loop()
+data, ends = u.take()
+u.push(b"+NAME:wncs\\r\\nOK\\r\\n")
+main.loop()
+print("|" + repr(data) + "|")
+""")
+    r = subprocess.run([micropython_command(), str(script)], capture_output=True, timeout=60)
+    out = r.stdout.decode("ascii", "replace")  # bytes: keep the HC-05's CR LF as sent
+    assert r.returncode == 0, out + r.stderr.decode("ascii", "replace")
+    assert "|b'AT+NAME?\\r\\n'|" in out
+    assert "+NAME:wncs\r\nOK\r\n" in out
