@@ -133,12 +133,15 @@ def test_protocol_module_matches_the_python_codec(rt):
     assert ref.counters["bad_crc"] > 0 and ref.counters["stale"] + ref.counters["duplicate"] > 0
 
 
-def test_runtime_has_no_float(rt):
-    """No float literal, float() or true division in the runtime and the generated modules."""
+def test_runtime_has_no_float(rt, design):
+    """No float literal, float() or true division in the runtime and in every generated module."""
     import ast
 
     sources = {p.name: p.read_text() for p in mpy_runtime_dir().glob("wncs_*.py")}
     sources["wncs_protocol.py"] = render_protocol()
+    for name, opts in golden.MPY_VARIANTS.items():
+        files, _, _ = render_project(design, opts)
+        sources.update({f"{name}/{rel}": t for rel, t in files.items() if rel.endswith(".py") and "/" not in rel})
     for name, text in sources.items():
         for node in ast.walk(ast.parse(text)):
             assert not (isinstance(node, ast.Constant) and isinstance(node.value, float)), name
