@@ -476,3 +476,28 @@ print("|" + repr(data) + "|")
     assert r.returncode == 0, out + r.stderr.decode("ascii", "replace")
     assert "|b'AT+NAME?\\r\\n'|" in out
     assert "+NAME:wncs\r\nOK\r\n" in out
+
+
+@needs_vm
+def test_the_only_difference_of_micropython_plants_is_their_pwm_resolution(design, monkeypatch):
+    """Explains every differing frame of the pico/pico run: give the MicroPython plant's motor the Due's
+    8-bit conversion of the same link duty (Q12 -> round(q12 * 255 / 4095)) instead of duty_u16, and
+    both MicroPython nodes send the Due C nodes' duties frame for frame."""
+    import wncs.sim.mpy_node as mpy_node
+
+    init, step = mpy_node.MpyNode.__init__, mpy_node.MpyNode._step
+
+    def init8(self, project):
+        init(self, project)
+        self.pwm_max = 255
+
+    def step8(self, *args):
+        n = step(self, *args)
+        self._pwm[1] = (self._pwm[0] * 255 + 2047) // 4095  # firmware/host/wncs_host.cpp's conversion
+        return n
+
+    due, _ = _run(design, "adaptive-dfr-relay", 12.0, board="due")
+    monkeypatch.setattr(mpy_node.MpyNode, "__init__", init8)
+    monkeypatch.setattr(mpy_node.MpyNode, "_step", step8)
+    mpy, _ = _run(design, "adaptive-dfr-relay", 12.0, board="pico")
+    np.testing.assert_array_equal(mpy.duty_board, due.duty_board)
