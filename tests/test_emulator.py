@@ -7,14 +7,15 @@ float reference (wncs.sim.smith.ReferenceController) run on exactly the same fra
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
 from wncs.design.config import load_config
 from wncs.design.pipeline import build_design
-from wncs.sim.emulator import FastMotor, Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
+from wncs.sim.emulator import Node, SimConfig, build_node, generate_sources, host_compiler_available, simulate
 from wncs.errors import WncsError
-from wncs.sim.plant import Motor
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
@@ -34,27 +35,6 @@ def build_dir(tmp_path_factory):
 def _sim(design, build_dir, **kw):
     kw.setdefault("reference", True)
     return simulate(SimConfig(design, build_dir=build_dir, **kw))
-
-
-def test_fast_motor_matches_plant_motor():
-    """FastMotor (closed-form modal ZOH) = wncs.sim.plant.Motor (expm ZOH) for integer duties, any dt.
-
-    Tolerance 1e-9 rps / 1e-9 rev: both exact, differing only by float round-off over 200 steps.
-    """
-    rng = np.random.default_rng(1)
-    for num, den in (([4.159], [1.0, 3.888]), ([50.0], [1.0, 12.0, 20.0])):
-        fast, ref = FastMotor(num, den), Motor(num, den)
-        counts_f = counts_r = 0
-        for _ in range(200):
-            duty, dt = int(rng.integers(0, 256)), float(rng.uniform(1e-4, 0.03))
-            fast.set_duty(duty)
-            fast.advance(dt)
-            ref.advance(duty, dt)
-            assert fast.speed == pytest.approx(ref.speed, abs=1e-9)
-            assert fast.theta == pytest.approx(ref.angle, abs=1e-9)
-            counts_f += fast.read_encoder()
-            counts_r += ref.read_encoder()
-        assert counts_f == counts_r and counts_f > 100
 
 
 def test_build_is_cached_and_nodes_are_independent(design, build_dir):
@@ -78,6 +58,21 @@ def test_build_is_cached_and_nodes_are_independent(design, build_dir):
 def test_build_rejects_a_non_project(tmp_path, build_dir):
     with pytest.raises(WncsError, match="gen-firmware"):
         build_node(tmp_path, build_dir)
+
+
+def test_build_takes_the_board_from_the_manifest(design, tmp_path, build_dir):
+    """No manifest, no build (the headers are not parsed); the manifest's PWM full scale reaches the node."""
+    src = generate_sources(design, "uno", "plant", build_dir=build_dir)
+    proj = tmp_path / "proj"
+    shutil.copytree(src, proj)
+    (proj / "wncs-project.json").unlink()
+    with pytest.raises(WncsError, match="wncs-project.json not found.*regenerate"):
+        build_node(proj, build_dir)
+    node = Node(build_node(src, build_dir))
+    try:
+        assert (node.pwm_max, node.word_bits) == (255, 16)
+    finally:
+        node.close()
 
 
 @pytest.mark.parametrize("board", ["due", "uno"])

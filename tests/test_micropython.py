@@ -189,13 +189,18 @@ def test_gen_firmware_micropython_is_idempotent_with_manifest(tmp_path, design):
     out = tmp_path / "p"
     r1 = generate(design, GenOptions(board="pico", role="plant"), out)
     assert "main.py" in r1.written and "lib/wncs_node.py" in r1.written and (out / ".wncs-manifest").is_file()
+    from wncs.firmware.manifest import load_manifest
+
+    man = load_manifest(out)  # the same manifest as the C projects: board, role, link, log columns
+    assert man["board"]["name"] == "pico" and man["board"]["pwm_max"] == 255 and man["role"] == "plant"
+    assert man["link"] == {"port": "UART0", "baud": 115200} and man["log"]["port"] == "usb-repl"
     r2 = generate(design, GenOptions(board="pico", role="plant"), out)
     assert r2.written == [] and set(r2.unchanged) == set(r1.written)
     r3 = generate(design, GenOptions(board="pico", role="echo-slave"), out)
     assert "wncs_design.py" in r3.written and r3.removed == []
     for rel in r1.written:
         if not rel.startswith("lib/wncs_") or rel == "lib/wncs_protocol.py":
-            assert "do not edit" in (out / rel).read_text().splitlines()[0], rel
+            assert "do not edit" in "\n".join((out / rel).read_text().splitlines()[:3]), rel  # JSON: "generated"
 
 
 @pytest.mark.parametrize("board", MPY_BOARDS)

@@ -17,8 +17,9 @@ writes it with the same idempotence and manifest rules. What is generated for on
 ``lib/``
     The MicroPython runtime (a copy of ``firmware/mpy/``, :func:`wncs.assets.mpy_runtime_dir`)
     and the link protocol module generated from :data:`wncs.firmware.protocol.PROTOCOL`.
-``README.md``, ``wncs-report.txt``
-    Wiring, mpremote deploy steps; the quantisation report.
+``README.md``, ``wncs-report.txt``, ``wncs-project.json``
+    Wiring, mpremote deploy steps; the quantisation report; the manifest
+    (:mod:`wncs.firmware.manifest`: board, role, variant, Ts, link and log columns).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from __future__ import annotations
 from wncs import __version__
 from wncs.assets import mpy_runtime_dir
 from wncs.errors import WncsError
+from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.codegen import (
     DUTY_Q12_MAX,
     MODEL_FULL_SCALE,
@@ -164,4 +166,14 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
         notes=notes,
     )
     files["wncs-report.txt"] = "# " + banner_line + "\n" + fx["report_text"]
+    link_role = res.role in ("plant", "controller", "echo-master", "echo-slave")
+    log_baud = int(board["log"]["baud"])
+    files[PROJECT_FILE] = render_manifest(build_manifest(
+        banner=banner_line, version=__version__, digest=digest, design_source=design_source, command=res.command(),
+        board=board, role=res.role, controller=res.controller, delay_model=res.delay_model, delay=res.delay,
+        setpoint=res.setpoint, ts_ms=fx["ts_ms"], slots=fx["slots"], rps_per_count=fx["rps_per_count"],
+        link_port=board["link"]["port"] if link_role else None,
+        link_baud=int(design["link"]["baud"]) if link_role else None,
+        log_port=board["log"]["port"] if ctx["log_header"] else None, log_baud=log_baud,
+        monitor_baud=38400 if res.role == "hc05-at" else log_baud))
     return files, fx["report_text"]

@@ -179,9 +179,9 @@ class MpyNode:
     def frames(self) -> np.ndarray:
         """CRC-valid frames pushed to the node (structured array as :meth:`wncs.sim.emulator.Node.frames`)."""
         from wncs.firmware.protocol import PROTOCOL, encode
-        from wncs.sim.emulator import _FRAME_DTYPE
+        from wncs.sim.node import FRAME_DTYPE
 
-        arr = np.zeros(len(self._frames), dtype=_FRAME_DTYPE)
+        arr = np.zeros(len(self._frames), dtype=FRAME_DTYPE)
         for i, (t, loop, msg) in enumerate(self._frames):
             m = PROTOCOL.message(msg.name)
             raw = encode(msg.name, **msg)
