@@ -48,10 +48,14 @@ def register(subparsers) -> None:
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
     p.add_argument("--board", metavar="BOARD",
                    help="board of both nodes: due, uno, pico, esp32 (MicroPython, run in the MicroPython VM) or a "
-                        "board file (default: due)")
+                        "board file (default: due; uno with --hil simavr)")
     p.add_argument("--controller-board", dest="controller_board", metavar="BOARD",
                    help="board of the controller node only (mixed pairs, e.g. --controller-board pico --board uno)")
     p.add_argument("--plant-board", dest="plant_board", metavar="BOARD", help="board of the plant node only")
+    p.add_argument("--hil", choices=("host", "simavr"), default="host",
+                   help="where the firmware runs: host (the generated C compiled for this machine, board layer "
+                        "replaced, or a MicroPython board's project in the MicroPython VM; default) or simavr (both "
+                        "Uno ELFs as built for the board, on simavr's ATmega328P)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
@@ -124,9 +128,16 @@ def resolve(args, design: dict) -> dict:
         v = getattr(args, key)
         if v is not None:
             base[key] = v
-    base["board"] = args.board or "due"
+    hil = getattr(args, "hil", "host")
+    base["board"] = args.board or ("uno" if hil == "simavr" else "due")
     base["controller_board"] = getattr(args, "controller_board", None)
     base["plant_board"] = getattr(args, "plant_board", None)
+    if hil == "simavr":
+        if base["board"] != "uno" or base["controller_board"] not in (None, "uno") or base["plant_board"] not in (None, "uno"):
+            raise WncsError(f"--hil simavr simulates the Uno's ATmega328P; use --board uno (got --board {base['board']})")
+        if base["controller"] == "wired":
+            raise WncsError("--hil simavr runs the plant and controller nodes over the link; "
+                            "choose --controller pi, smith or adaptive-smith")
     if args.delay is not None and base["controller"] != "smith":
         raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller smith "
                         f"(the controller is {base['controller']})")
@@ -204,8 +215,14 @@ def run(args) -> int:
     from wncs.sim.runner import run_scenario
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
-    run_ = run_scenario(SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
-                                  plant_board=cfg["plant_board"], **fields))
+    sim_cfg = SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
+                        plant_board=cfg["plant_board"], **fields)
+    if args.hil == "simavr":
+        from wncs.sim.simavr import simulate_simavr
+
+        run_ = run_scenario(sim_cfg, simulate_simavr)
+    else:
+        run_ = run_scenario(sim_cfg)
     res, m, m2 = run_.result, run_.metrics, run_.metrics_after_first_step
     if plot is not None:
         from wncs.tools.report import plot_result
@@ -219,7 +236,7 @@ def run(args) -> int:
     out = {"scenario": cfg["scenario"], "network": cfg["network"], "controller": cfg["controller"],
            "delay_model": cfg["delay_model"], "delay": cfg["delay"], "duration": cfg["duration"],
            "seed": cfg["seed"], "board": cfg["board"], "controller_board": cfg["controller_board"] or cfg["board"],
-           "plant_board": cfg["plant_board"] or cfg["board"], **m.to_dict()}
+           "plant_board": cfg["plant_board"] or cfg["board"], "hil": args.hil, **m.to_dict()}
     d2 = m2.to_dict() if m2 is not None else {}
     for k in ("iae", "iae_bound", "iae_ratio", "overshoot_percent"):
         out[f"{k}_after_first_step"] = d2.get(k)
@@ -240,7 +257,8 @@ def run(args) -> int:
           + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"] == "smith" else "")
           + f", network {cfg['network']}, {cfg['duration']:g} s, board {out['controller_board']}"
           + (f" (plant {out['plant_board']})" if out["plant_board"] != out["controller_board"] else "")
-          + f", seed {cfg['seed']}")
+          + f", seed {cfg['seed']}"
+          + (", on simavr (ATmega328P)" if args.hil == "simavr" else ""))
     d = m.to_dict()
     print(f"  IAE {fmtv(d['iae'], ' rps s')}   bound (eq. 4.16) {fmtv(d['iae_bound'], ' rps s')}"
           f"   ratio {fmtv(d['iae_ratio'], '', '{:.3f}')}")
