@@ -141,7 +141,7 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
     rt = mpy_runtime_dir()
     for name in RUNTIME_MODULES:
         files[f"lib/{name}"] = (rt / name).read_text(encoding="utf-8")
-    wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]))
+    wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]), fx["pot_full_rps"])
     label = str(board["pins"].get("label", "{}"))
     mcu = str(board["board"]["mcu"]).upper()
     wiring = [(sig, label.format(pin) if isinstance(pin, int) else pin, to.replace("the Due's pins", f"the {mcu}'s pins"))

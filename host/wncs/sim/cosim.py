@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.manifest import load_manifest, log_spec_of
-from wncs.sim.motor import Motor
+from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.node import LOG_PORT, Node
 from wncs.sim.nodebuild import build_node, generate_sources
@@ -166,6 +166,8 @@ def simulate(cfg: SimConfig) -> SimResult:
     wall_build = time.perf_counter() - wall0
     motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
                       noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
+    if float(design["plant"].get("input_delay", 0.0) or 0.0) > 0:
+        motor = DeadTimeMotor(motor, float(design["plant"]["input_delay"]))   # the identified dead time
     nodes = []
     try:
         for b, p in libs:

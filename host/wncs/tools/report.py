@@ -421,7 +421,8 @@ def _run_scenario(sc, design, board, quick):
     if quick:
         period = QUICK_PERIOD_S
         profile = scenarios.step_profile(period=period)
-        over = {"duration": period * len(profile), "setpoint": profile}
+        # thesis-scale levels, scaled to the design's reachable range (x1 for the thesis motor)
+        over = {"duration": period * len(profile), "setpoint": scenarios.for_design(profile, design)}
     run = run_scenario(scenarios.sim_config(sc, design, board, **over))
     m2 = run.metrics_after_first_step or run.metrics
     return run.result, (run.metrics, m2), run.y_bound, run.profile
