@@ -81,12 +81,12 @@ void setup() {
     uint16_t tau = wncs_rtt_sample(&rtt, now);
     t2 = TCNT1;
     wncs_smith_set_tau(&smith, (uint16_t)(200u + (k % 50u) * 4u));
-    wncs_sig_t y = wncs_speed_from_counts(parser.msg.sensor.counts);
+    wncs_sig_t y = wncs_speed_from_counts(&wncs_node_cfg, parser.msg.sensor.counts);
     wncs_sig_t fb = wncs_smith_feedback(&smith, y);
     t3 = TCNT1;
     int16_t duty = wncs_pi_step(&pi, wncs_profile_sig[0], fb);
     t4 = TCNT1;
-    wncs_control_t c; c.seq = (uint8_t)(k + 1); c.duty = wncs_duty_q12(duty);
+    wncs_control_t c; c.seq = (uint8_t)(k + 1); c.duty = wncs_duty_q12(&wncs_node_cfg, duty);
     (void)wncs_encode_control(&c, out); wncs_rtt_on_send(&rtt, c.seq, now); wncs_smith_sent(&smith, duty);
     t5 = TCNT1;
     interrupts();

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from wncs.errors import WncsError
+from wncs.fileio import read_toml
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
            "validate_config"]
@@ -201,7 +202,9 @@ def load_config(path: str | Path | None = None) -> dict:
     -------
     dict
         The merged, validated configuration. ``cfg["_source"]`` names where it
-        came from and ``cfg["_dir"]`` the folder relative paths resolve from.
+        came from, ``cfg["_dir"]`` the folder relative paths resolve from and
+        ``cfg["_named"]`` whether the file set ``project.name``, ``cfg["_file"]``
+        the file (None for the built-in defaults).
     """
     cfg = default_config()
     where = "built-in defaults"
@@ -209,20 +212,9 @@ def load_config(path: str | Path | None = None) -> dict:
     if path is not None:
         path = Path(path)
         where = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise WncsError(f"config file {path} does not exist; check the path or omit --config for the thesis defaults") from None
-        except IsADirectoryError:
-            raise WncsError(f"config file {path} is a folder; give a wncs.toml file") from None
-        except UnicodeDecodeError as exc:
-            raise WncsError(f"config file {path} is not UTF-8 text (byte {exc.start}); give a TOML text file") from None
-        except OSError as exc:
-            raise WncsError(f"cannot read config file {path}: {exc.strerror}") from None
-        try:
-            user = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise WncsError(f"{path} is not valid TOML: {exc}") from None
+        if not path.exists():
+            raise WncsError(f"config file {path} does not exist; check the path or omit --config for the thesis defaults")
+        user = read_toml(path, "config file")  # binary, invalid UTF-8 or bad TOML: one line
         # validate the user's own keys first so errors name their file
         for section, body in user.items():
             if section not in SCHEMA:
@@ -234,6 +226,10 @@ def load_config(path: str | Path | None = None) -> dict:
     validate_config(cfg, where)
     cfg["_source"] = where
     cfg["_dir"] = str(base)
+    # whether project.name was given by the user (else the design is named after its plant file or
+    # its config file: "thesis-motor" only for the built-in defaults, wncs.design.pipeline.design_name)
+    cfg["_named"] = path is not None and "name" in user.get("project", {})
+    cfg["_file"] = str(path) if path is not None else None
     return cfg
 
 
