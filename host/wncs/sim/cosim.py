@@ -59,7 +59,11 @@ class SimConfig:
     design : dict
         ``design.json`` content.
     board : str
-        Board the node sources are generated for (``due``, ``uno``); both nodes.
+        Board the node sources are generated for (``due``, ``uno``, ``pico``, ``esp32`` or a board
+        file); both nodes unless ``controller_board`` / ``plant_board`` say otherwise. A
+        MicroPython board's node runs in the MicroPython VM (:class:`wncs.sim.mpy_node.MpyNode`).
+    controller_board, plant_board : str or None
+        The board of one node (mixed pairs: a MicroPython controller with an Uno plant).
     controller : {'pi', 'smith', 'adaptive-smith', 'wired'}
     delay_model : {'exact', 'pade', 'dfr'} or None
         Predictor delay model (default the design's).
@@ -86,6 +90,8 @@ class SimConfig:
     design: dict
     board: str = "due"
     controller: str = "adaptive-smith"
+    controller_board: str | None = None
+    plant_board: str | None = None
     delay_model: str | None = None
     delay: float | None = None
     network: str = "p2p"
@@ -103,6 +109,9 @@ def _check_config(cfg: SimConfig) -> None:
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
         raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
     load_board(cfg.board)  # one line naming the known boards, or the bad board file
+    for b in (cfg.controller_board, cfg.plant_board):
+        if b is not None:
+            load_board(b)
     if cfg.controller not in EMULATED_CONTROLLERS:
         raise WncsError(f"unknown controller '{cfg.controller}'; choose one of {', '.join(EMULATED_CONTROLLERS)}")
     d = cfg.duration
@@ -140,23 +149,34 @@ def simulate(cfg: SimConfig) -> SimResult:
     ts = float(design["ts"])
     ts_ms = int(round(ts * 1000))
     smith = cfg.controller in ("smith", "adaptive-smith")
+    cboard = cfg.controller_board or cfg.board
+    pboard = cfg.plant_board or cfg.board
     if wired:
-        src = generate_sources(design, cfg.board, "wired", "pi", build_dir=bdir)
-        libs = [build_node(src, bdir)]
+        src = generate_sources(design, cboard, "wired", "pi", build_dir=bdir)
+        srcs = [(cboard, src)]
     else:
-        psrc = generate_sources(design, cfg.board, "plant", build_dir=bdir)
-        src = generate_sources(design, cfg.board, "controller", cfg.controller,
+        psrc = generate_sources(design, pboard, "plant", build_dir=bdir)
+        src = generate_sources(design, cboard, "controller", cfg.controller,
                                cfg.delay_model if smith else None,
                                cfg.delay if cfg.controller == "smith" else None, build_dir=bdir)
-        libs = [build_node(psrc, bdir), build_node(src, bdir)]
+        srcs = [(pboard, psrc), (cboard, src)]
+    # a MicroPython project runs as it is (MpyNode); a C project is built for the host
+    libs = [(b, p if load_board(b).kind == "micropython" else build_node(p, bdir)) for b, p in srcs]
     log_spec = log_spec_of(load_manifest(src))  # the logging node's columns, by name
     wall_build = time.perf_counter() - wall0
     motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
                       noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
     if float(design["plant"].get("input_delay", 0.0) or 0.0) > 0:
         motor = DeadTimeMotor(motor, float(design["plant"]["input_delay"]))   # the identified dead time
-    nodes = [Node(p) for p in libs]
+    nodes = []
     try:
+        for b, p in libs:
+            if load_board(b).kind == "micropython":
+                from wncs.sim.mpy_node import MpyNode
+
+                nodes.append(MpyNode(p))
+            else:
+                nodes.append(Node(p))
         t1 = time.perf_counter()
         if wired:
             raw = _run_wired(nodes[0], motor, cfg, ts_ms)
@@ -168,7 +188,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         for n in nodes:
             n.close()
     res.meta.update({
-        "board": cfg.board, "controller": cfg.controller, "duration_s": float(cfg.duration),
+        "board": cfg.board, "controller_board": cboard, "plant_board": pboard, "controller": cfg.controller, "duration_s": float(cfg.duration),
         "wall_build_s": wall_build, "wall_run_s": wall_run,
         "realtime_factor": float(cfg.duration) / wall_run if wall_run > 0 else math.inf,
         "wall_total_s": time.perf_counter() - wall0,
@@ -177,8 +197,8 @@ def simulate(cfg: SimConfig) -> SimResult:
 
 
 def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
-    pwm_max = node.pwm_max
-    scale = 255.0 / pwm_max
+    pwm_max = node.duty_max          # the node's duties (its log) are in its control counts
+    scale = 255.0 / node.pwm_max     # its PWM counts -> model counts
     node.setup(0)
     t_end = int(round(cfg.duration * 1000))
     tick_speed, tick_counts = [], []
@@ -207,8 +227,8 @@ def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
 def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
-    pwm_max = plant.pwm_max
-    scale = 255.0 / pwm_max
+    pwm_max = ctrl.duty_max          # the controller's duties (its log) are in its control counts
+    scale = 255.0 / plant.pwm_max    # the plant's PWM counts -> model counts
     plant.capture(LOG_PORT, False)
     plant.setup(0)
     ctrl.setup(0)

@@ -228,7 +228,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         duty_ref = np.full(n, nan)
         u_ref = np.full(n, nan)
         if cfg.reference:
-            ref = ReferenceController(design, "wired", board=cfg.board)
+            ref = ReferenceController(design, "wired", board=cfg.controller_board or cfg.board)
             counts = raw["tick_counts"]
             out = []
             for kk, tm in zip(k.tolist(), t_ms.tolist()):
@@ -274,7 +274,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     fb_ref = np.full(n, nan)
     if cfg.reference:
         ref = ReferenceController(design, cfg.controller, cfg.delay_model if cfg.controller != "pi" else None,
-                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.board)
+                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.controller_board or cfg.board)
         loop_ms = raw["ctrl_loop_ms"]
         loops = fr["loop"].tolist()
         prev = 0
