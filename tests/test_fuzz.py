@@ -1,4 +1,4 @@
-"""Fuzzing in CI (issue 9): libFuzzer with ASan + UBSan on the C frame parser and the plant's gate.
+"""Fuzzing in CI (issue 9): libFuzzer with ASan + UBSan on the C frame parser, the plant's gate and the node steps.
 
 The targets (tests/fuzz/*.c) check their invariants with abort(); a crash, a sanitizer report or a
 violated invariant makes libFuzzer exit non-zero with the input that caused it. Each run is bounded
@@ -17,6 +17,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
+import goldens as golden
 
 from wncs.firmware import protocol as P
 
@@ -93,6 +95,30 @@ def test_fuzz_freshness_gate(fuzz_dir):
                     "-o", str(binary)], check=True, capture_output=True)
     corpus = fuzz_dir / "corpus-fresh"
     corpus.mkdir()
+    _run(binary, corpus)
+
+
+@pytest.mark.parametrize("variant", ["uno-controller-adaptive-smith-dfr", "due-controller-adaptive-smith-dfr"])
+def test_fuzz_node_steps(fuzz_dir, variant):
+    """The controller and plant steps of firmware/wncs_node.c on garbage link bytes (tests/fuzz/fuzz_node.c),
+    with a generated project's node configuration at its word size (16 bits: Uno, 32: Due)."""
+    proj = fuzz_dir / variant
+    for rel, text in golden.render_variant(variant).items():
+        f = proj / rel
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(text)
+    lib = proj / "lib" / "wncs"
+    binary = fuzz_dir / f"fuzz_node_{variant}"
+    word = 16 if variant.startswith("uno") else 32
+    res = subprocess.run(["clang", *FLAGS, f"-DWNCS_WORD_BITS={word}", "-I", str(proj / "include"), "-I", str(lib),
+                          str(FUZZ / "fuzz_node.c"), *map(str, sorted(lib.glob("*.c"))), "-o", str(binary)],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-3000:]
+    corpus = fuzz_dir / f"corpus-{variant}"
+    corpus.mkdir()
+    rng = random.Random(11)
+    for i in range(32):
+        (corpus / f"seed{i:02d}").write_bytes(bytes([rng.randrange(256)]) + _valid_stream(rng))
     _run(binary, corpus)
 
 
