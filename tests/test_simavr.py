@@ -111,9 +111,11 @@ def test_tick_is_exactly_20_ms(plant_elf, harness):
     with AvrChip(plant_elf, harness) as chip:
         chip.run_until(F_CPU)  # 1 s
         n, _, _, first, last = chip.isr_stats()[7]  # TIMER2_COMPA
-        # the compare match is exact; the ISR is entered when the current instruction ends, so an
-        # entry is late by at most the longest instruction (5 cycles): no drift over the second
-        assert abs((last - first) - (n - 1) * 16_000) <= 5, "Timer2 compare interrupts are not 1 ms apart"
+        # the compare match is exact; the ISR is entered when the current instruction ends, or when
+        # loop() leaves an interrupts-off section (millis(): in, cli, 4 lds, out = 11 cycles; the
+        # tick's 16-bit read is shorter), so an entry is late by at most 11 + 5 (the longest
+        # instruction) cycles; a drift above 1 ppm (16 cycles in the second's 16 M) would show
+        assert abs((last - first) - (n - 1) * 16_000) <= 16, "Timer2 compare interrupts are not 1 ms apart"
         assert n in (999, 1000)
         c, v = chip.take_tx()
         flen = PROTOCOL.message("sensor").frame_len
@@ -256,7 +258,9 @@ def test_controller_step_within_budget(ctrl_node, harness):
     # added ~500 to the ~5,700 before: the control frame's answer byte (one more CRC byte and UART
     # write) and the deferred log line's store (<= 261 cycles, bench/bench_log.py), which replaced
     # ~4 ms of blocking prints; with the log the step stays far below issue 9's 1 ms (16,000 cycles).
-    budget = 6_500
+    # With the node logic in firmware/wncs_node.c (its configuration read at run time, ~235 cycles,
+    # bench/README.md; the log's three wncs_crps shift by the configured sig_frac) the max is 6,602.
+    budget = 6_800
     with AvrChip(build.elf, harness) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)
