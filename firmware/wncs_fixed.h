@@ -31,6 +31,7 @@
 #define WNCS_FIXED_H
 
 #include <stdint.h>
+#include "wncs_variants.h" /* WNCS_DUTY_Q12_MAX */
 
 #ifndef WNCS_WORD_BITS
 #  if defined(__AVR__)
@@ -203,6 +204,18 @@ static inline wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
 static inline wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
 {
     return wncs_sig_sat(wncs_acc_rshift_round(v, n));
+}
+
+/*
+ * wncs_q12_to_counts -- link duty (Q12 fraction of full scale, clamped to
+ * 0..WNCS_DUTY_Q12_MAX) -> PWM counts of a board with full scale pwm_max,
+ * rounded half up: (q * pwm_max + WNCS_DUTY_Q12_MAX/2) / WNCS_DUTY_Q12_MAX.
+ * The one conversion of every board layer and the host emulator.
+ */
+static inline uint16_t wncs_q12_to_counts(uint16_t duty_q12, uint16_t pwm_max)
+{
+    if (duty_q12 > WNCS_DUTY_Q12_MAX) duty_q12 = WNCS_DUTY_Q12_MAX;
+    return (uint16_t)(((uint32_t)duty_q12 * pwm_max + WNCS_DUTY_Q12_MAX / 2u) / WNCS_DUTY_Q12_MAX);
 }
 
 #ifdef __cplusplus

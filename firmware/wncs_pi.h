@@ -27,15 +27,11 @@
 #define WNCS_PI_H
 
 #include "wncs_fixed.h"
+#include "wncs_variants.h" /* WNCS_AW_NONE / _THESIS / _CLAMP / _BACKCALC */
 
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-#define WNCS_AW_NONE 0u
-#define WNCS_AW_THESIS 1u
-#define WNCS_AW_CLAMP 2u
-#define WNCS_AW_BACKCALC 3u
 
 typedef struct {
     wncs_coef_t kp;        /* PWM counts per rps, kp_frac fractional bits            */

@@ -25,7 +25,7 @@ void wncs_rtt_init(wncs_rtt_t *r, uint16_t ts_ms, uint16_t max_ms)
 
 /*
  * wncs_rtt_on_send -- record t_1 (the send stamp of eq. 4.2) of message id; the
- * id's slot (id mod 32) is overwritten, which makes the id sent 32 messages
+ * id's slot (id mod WNCS_RTT_RING) is overwritten, which makes the id sent WNCS_RTT_RING messages
  * earlier stale.
  */
 void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)

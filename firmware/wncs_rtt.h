@@ -15,20 +15,24 @@
  * Times are uint32_t milliseconds; every difference is taken modulo 2^32, so the
  * estimator is unaffected by the millis() wrap (49.7 days) as long as a message
  * is outstanding for less than 2^31 ms.  Ids are uint8_t sequence numbers; the
- * send times of the last WNCS_RTT_RING (32) ids are kept in a ring indexed by
- * id mod 32; a slot is freed by its reply, so a second reply is ignored, and an
- * id older than 32 sends is stale (its slot holds a newer id).
+ * send times of the last WNCS_RTT_RING ids (wncs_variants.h, generated from
+ * wncs/registry.py) are kept in a ring indexed by id mod WNCS_RTT_RING; a slot is
+ * freed by its reply, so a second reply is ignored, and an id older than
+ * WNCS_RTT_RING sends is stale (its slot holds a newer id).
  */
 #ifndef WNCS_RTT_H
 #define WNCS_RTT_H
 
 #include <stdint.h>
+#include "wncs_variants.h"
+
+#if (WNCS_RTT_RING & (WNCS_RTT_RING - 1u)) != 0u || WNCS_RTT_RING < 2u || WNCS_RTT_RING > 32u
+#error "WNCS_RTT_RING must be a power of two in 2..32 (one bit of the uint32_t valid mask per slot)"
+#endif
 
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-#define WNCS_RTT_RING 32u
 
 typedef struct {
     uint32_t t_send[WNCS_RTT_RING]; /* send time of the id in each slot          */

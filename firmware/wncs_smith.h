@@ -35,10 +35,8 @@
 
 #include "wncs_fixed.h"
 #include "wncs_df1.h"
+#include "wncs_variants.h" /* WNCS_SMITH_RING, WNCS_SMITH_EXACT / _PADE / _DFR */
 
-#ifndef WNCS_SMITH_RING
-#define WNCS_SMITH_RING 32u /* power of two; yhat history for the exact delay */
-#endif
 #if (WNCS_SMITH_RING & (WNCS_SMITH_RING - 1u)) != 0u || WNCS_SMITH_RING < 4u || WNCS_SMITH_RING > 256u
 #error "WNCS_SMITH_RING must be a power of two in 4..256"
 #endif
@@ -49,10 +47,6 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-#define WNCS_SMITH_EXACT 0u
-#define WNCS_SMITH_PADE 1u
-#define WNCS_SMITH_DFR 2u
 
 typedef struct {
     uint8_t kind;                /* WNCS_SMITH_EXACT / _PADE / _DFR                        */

@@ -10,7 +10,7 @@ code is stale. Regenerate after an intended change with::
 
 The runtime copies in ``lib/wncs/`` are not stored per project: the test
 checks they equal ``firmware/`` byte for byte, and the generated protocol
-header is stored once (``tests/golden/protocol/``).
+and variant headers are stored once (``tests/golden/protocol/``).
 """
 
 from __future__ import annotations
@@ -22,10 +22,12 @@ from pathlib import Path
 from wncs.firmware.codegen import GenOptions, render_project
 from wncs.fileio import atomic_write_text
 
-__all__ = ["GOLDEN_DIR", "VARIANTS", "render_variant", "golden_files", "regenerate"]
+__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "VARIANTS", "render_variant", "golden_files", "regenerate"]
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 SUFFIX = ".golden"
+#: The generated headers of ``lib/wncs/`` (the rest of it is a copy of ``firmware/``).
+GENERATED_LIB_HEADERS = ("wncs_protocol.h", "wncs_variants.h")
 
 _OTHER_ROLES = ("plant", "wired", "echo-master", "echo-slave", "ident", "hc05-at")
 _CONTROLLER_VARIANTS = (
@@ -82,9 +84,10 @@ def regenerate(root: Path = GOLDEN_DIR) -> int:
             path = root / name / (rel + SUFFIX)
             keep.add(path)
             changed += atomic_write_text(path, text)
-        proto = root / "protocol" / ("wncs_protocol.h" + SUFFIX)
-        keep.add(proto)
-        changed += atomic_write_text(proto, files["lib/wncs/wncs_protocol.h"])
+        for header in GENERATED_LIB_HEADERS:
+            path = root / "protocol" / (header + SUFFIX)
+            keep.add(path)
+            changed += atomic_write_text(path, files[f"lib/wncs/{header}"])
     for path in root.rglob("*" + SUFFIX):
         if path not in keep and path.parent.name != "numeric":
             path.unlink()

@@ -60,20 +60,23 @@ def test_golden_project_is_current(name, rendered):
         assert text == want, f"{name}/{rel} differs from its golden file: run python tests/goldens.py if intended"
 
 
-def test_runtime_copies_and_protocol_header_are_current(rendered):
-    proto = (golden.GOLDEN_DIR / "protocol" / ("wncs_protocol.h" + golden.SUFFIX)).read_text(encoding="utf-8")
+def test_runtime_copies_and_generated_headers_are_current(rendered):
+    headers = {h: (golden.GOLDEN_DIR / "protocol" / (h + golden.SUFFIX)).read_text(encoding="utf-8")
+               for h in golden.GENERATED_LIB_HEADERS}
     runtime = {p.name: p.read_text(encoding="utf-8") for p in (ROOT / "firmware").glob("wncs_*.[ch]")}
     assert runtime, "no runtime sources in firmware/"
+    assert not set(headers) & set(runtime), "a generated header has a hand-written copy in firmware/"
     for name, files in rendered.items():
         libs = {rel.split("/")[-1]: t for rel, t in files.items() if rel.startswith("lib/wncs/")}
-        assert libs.pop("wncs_protocol.h") == proto, name
+        for h, text in headers.items():
+            assert libs.pop(h) == text, f"{name}: lib/wncs/{h} differs from its golden file"
         assert libs == runtime, f"{name}: lib/wncs is not a copy of firmware/"
 
 
 def test_every_generated_file_has_the_banner(rendered):
     for name, files in rendered.items():
         for rel, text in files.items():
-            if rel.startswith("lib/wncs/wncs_") and rel != "lib/wncs/wncs_protocol.h":
+            if rel.startswith("lib/wncs/wncs_") and rel.split("/")[-1] not in golden.GENERATED_LIB_HEADERS:
                 continue  # runtime copies (sources, not generated)
             head = "\n".join(text.splitlines()[:3])
             assert "do not edit" in head, f"{name}/{rel} has no 'generated, do not edit' banner"

@@ -3,7 +3,9 @@
 The runtime is compiled with the host gcc for both word sizes
 (-DWNCS_WORD_BITS=16 models the Uno, 32 the Due) into a shared library driven
 through ctypes (tests/c/harness.c hides struct layouts behind opaque buffers),
-and cross-compiled for the ATmega328P and the Cortex-M3.
+and cross-compiled for the ATmega328P and the Cortex-M3. Every build gets the
+generated ``wncs_variants.h`` (wncs.firmware.variants, from the registry), as a
+generated project's ``lib/wncs/`` does.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from wncs.firmware import variants
 from wncs.firmware.fixedpoint import (
-    PI_MODES,
     FixedDF1,
     FixedPI,
     allpass_table,
@@ -29,6 +31,9 @@ from wncs.firmware.fixedpoint import (
     quantisation_report,
     round_shift,
 )
+from wncs.registry import AntiWindup
+
+PI_MODES = AntiWindup.values()
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -113,9 +118,17 @@ class Lib:
         return np.array(y[:], dtype=np.int64)
 
 
+def _generated_include(out: Path) -> Path:
+    """A folder holding the generated ``wncs_variants.h`` (the runtime includes it)."""
+    out.mkdir(parents=True, exist_ok=True)
+    variants.write_c(out / variants.HEADER)
+    return out
+
+
 def _build(out: Path, word_bits: int) -> Path:
     so = out / f"libwncs{word_bits}.so"
-    cmd = ["gcc", *CFLAGS, "-O2", "-shared", "-fPIC", f"-DWNCS_WORD_BITS={word_bits}", f"-I{FW}",
+    gen = _generated_include(out / "generated")
+    cmd = ["gcc", *CFLAGS, "-O2", "-shared", "-fPIC", f"-DWNCS_WORD_BITS={word_bits}", f"-I{FW}", f"-I{gen}",
            *[str(FW / f) for f in RUNTIME], str(ROOT / "tests" / "c" / "harness.c"), "-o", str(so)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
@@ -614,7 +627,7 @@ def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path):
         pytest.skip("avr-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / (src + ".o")
     cmd = ["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-DWNCS_WORD_BITS=16", "-c", str(FW / src), "-o", str(obj)]
+           "-DWNCS_WORD_BITS=16", f"-I{_generated_include(tmp_path / 'generated')}", "-c", str(FW / src), "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     und = subprocess.run(["avr-nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout.split()
@@ -641,7 +654,7 @@ def test_arm_objects_build_without_float(src, tmp_path):
         pytest.skip("arm-none-eabi-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / (src + ".o")
     cmd = ["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-Os", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-DWNCS_WORD_BITS=32", "-c", str(FW / src), "-o", str(obj)]
+           "-DWNCS_WORD_BITS=32", f"-I{_generated_include(tmp_path / 'generated')}", "-c", str(FW / src), "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     nm = shutil.which("arm-none-eabi-nm")

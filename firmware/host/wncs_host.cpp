@@ -247,10 +247,10 @@ uint8_t wncs_host_tick_take(uint16_t *counts)
 
 void wncs_host_pwm_write_q12(uint16_t duty_q12)
 {
-    if (duty_q12 > 4095u) duty_q12 = 4095u;
+    if (duty_q12 > WNCS_DUTY_Q12_MAX) duty_q12 = WNCS_DUTY_Q12_MAX;
     host.pwm_q12 = duty_q12;
-    /* the board's own conversion (templates/boards/<board>.h.j2) */
-    host.pwm_counts = (uint16_t)(((uint32_t)duty_q12 * (uint32_t)(WNCS_HOST_PWM_MAX) + 2047u) / 4095u);
+    /* the boards' own conversion (templates/boards/<board>.h.j2) */
+    host.pwm_counts = wncs_q12_to_counts(duty_q12, (uint16_t)(WNCS_HOST_PWM_MAX));
     host.pwm_writes++;
 }
 } /* extern "C" */

@@ -49,15 +49,31 @@ import numpy as np
 
 from wncs import __version__
 from wncs.assets import runtime_dir
-from wncs.firmware.boards import Board, load_board
+from wncs.design import delay as delay_mod
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
+from wncs.firmware import protocol, variants
+from wncs.firmware.boards import Board, load_board
+from wncs.firmware.fixedpoint import FixedPI, allpass_table, choose_q, quantisation_report, quantise_coeffs
+from wncs.firmware.templating import environment
+from wncs.registry import (
+    FIRMWARE_CONTROLLERS,
+    FIRMWARE_DELAY_MODELS,
+    LOOP_ROLES,
+    MODEL_FULL_SCALE,
+    POT_FULL_RPS,
+    PREDICTOR_CONTROLLERS,
+    SMITH_RING,
+    TABLE_MAX_MS,
+    AntiWindup,
+    ControllerKind,
+    DelayModel,
+    Role,
+    SetpointSource,
+    SmithMode,
+)
 
 __all__ = [
-    "ROLES",
-    "CONTROLLERS",
-    "DELAY_MODELS",
-    "SETPOINT_SOURCES",
     "GenOptions",
     "Resolved",
     "precheck",
@@ -66,43 +82,10 @@ __all__ = [
     "render_project",
     "generate",
     "GenResult",
-    "MODEL_FULL_SCALE",
-    "DUTY_Q12_MAX",
-    "TABLE_MAX_MS",
 ]
-
-ROLES = ("plant", "controller", "wired", "echo-master", "echo-slave", "ident", "hc05-at")
-CONTROLLERS = ("pi", "smith", "adaptive-smith")
-DELAY_MODELS = ("exact", "pade", "dfr")
-SETPOINT_SOURCES = ("profile", "pot", "serial")
-
-#: Full scale of the design's input unit (8-bit PWM counts, thesis 2.7).
-MODEL_FULL_SCALE = 255
-#: Full scale of the duty on the link (Q12 fraction of full PWM).
-DUTY_Q12_MAX = 4095
-#: Largest delay of the adaptive predictor's table (1 ms steps) and RTT clamp.
-TABLE_MAX_MS = 511
-#: Potentiometer full scale as a setpoint (the thesis's 0..200 rps range, 3.10).
-POT_FULL_RPS = 200.0
 
 FIRMWARE = runtime_dir()
 MANIFEST = ".wncs-manifest"
-
-_ROLE_TEXT = {
-    "plant": "Clock-driven plant node (thesis 3.10, fig. 3.14): every Ts it sends the encoder count, the echo of the "
-    "last control frame applied and its status; it applies each control duty on arrival and stops the motor when "
-    "control frames stop coming.",
-    "controller": "Event-driven controller node (thesis 3.10, 4.3, 4.8): on each sensor frame it runs the RTT "
-    "estimator, the Smith predictor (if any) and the PI, and answers with a control frame.",
-    "wired": "Single-board loop (thesis fig. 2.17): encoder, PI and PWM on one board, no network.",
-    "echo-master": "Network test, node 1 (thesis 3.10.1, fig. 3.17): sends 1..150 clock-driven every Ts and logs what "
-    "comes back with its round-trip time.",
-    "echo-slave": "Network test, node 2 (thesis fig. 3.17): echoes every byte it receives, event-driven.",
-    "ident": "Identification-data node (thesis 2.4.5): plays a random 'potentiometer' duty sequence and logs duty and "
-    "encoder counts every Ts, for `wncs capture` and `wncs identify`.",
-    "hc05-at": "HC-05 AT-command passthrough (thesis 3.9.2, table 3.3) at 38400 baud for `wncs hc05`.",
-}
-
 
 @dataclass
 class GenOptions:
@@ -118,14 +101,14 @@ class GenOptions:
 
 @dataclass
 class Resolved:
-    """Validated options with every default filled in."""
+    """Validated options with every default filled in (registry members, not bare strings)."""
 
     board: Board
-    role: str
-    controller: str | None
-    delay_model: str | None
+    role: Role
+    controller: ControllerKind | None
+    delay_model: DelayModel | None
     delay: float | None
-    setpoint: str | None
+    setpoint: SetpointSource | None
 
     def command(self) -> str:
         """The canonical command line that regenerates the project (for banners)."""
@@ -141,22 +124,31 @@ class Resolved:
         return " ".join(parts)
 
 
+def _firmware_delay_model(value, flag: bool) -> DelayModel:
+    """A delay model the firmware realises; ``flag``: it came from ``--delay-model`` (else the design)."""
+    choices = ", ".join(FIRMWARE_DELAY_MODELS)
+    if value in FIRMWARE_DELAY_MODELS:
+        return DelayModel(value)
+    if flag:
+        raise WncsError(f"unknown --delay-model '{value}'; the firmware realises {choices}")
+    raise WncsError(f"the design's delay model '{value}' has no firmware realisation; "
+                    f"pass --delay-model {'|'.join(FIRMWARE_DELAY_MODELS)}")
+
+
 def precheck(opts: GenOptions) -> Board:
     """The checks that need no design (board, role, flag combinations): run first, so a typo fails fast."""
     board = load_board(opts.board)
-    if opts.role not in ROLES:
-        raise WncsError(f"unknown role '{opts.role}'; choose one of {', '.join(ROLES)}")
-    loop_role = opts.role in ("controller", "wired")
-    if opts.controller is not None and not loop_role:
-        raise WncsError(f"--controller applies to --role controller or wired, not {opts.role}")
-    if opts.controller is not None and opts.controller not in CONTROLLERS:
-        raise WncsError(f"unknown controller '{opts.controller}'; choose one of {', '.join(CONTROLLERS)}")
-    if opts.setpoint is not None and not loop_role:
-        raise WncsError(f"--setpoint applies to --role controller or wired, not {opts.role}")
-    if opts.setpoint is not None and opts.setpoint not in SETPOINT_SOURCES:
-        raise WncsError(f"unknown setpoint source '{opts.setpoint}'; choose one of {', '.join(SETPOINT_SOURCES)}")
-    if opts.delay_model is not None and opts.delay_model not in DELAY_MODELS:
-        raise WncsError(f"unknown --delay-model '{opts.delay_model}'; the firmware realises {', '.join(DELAY_MODELS)}")
+    role = Role.parse(opts.role, "role")
+    if opts.controller is not None and not role.loop:
+        raise WncsError(f"--controller applies to --role {' or '.join(LOOP_ROLES)}, not {role}")
+    if opts.controller is not None:
+        ControllerKind.parse(opts.controller, "controller", FIRMWARE_CONTROLLERS)
+    if opts.setpoint is not None and not role.loop:
+        raise WncsError(f"--setpoint applies to --role {' or '.join(LOOP_ROLES)}, not {role}")
+    if opts.setpoint is not None:
+        SetpointSource.parse(opts.setpoint, "setpoint source")
+    if opts.delay_model is not None:
+        _firmware_delay_model(opts.delay_model, flag=True)
     return board
 
 
@@ -169,34 +161,38 @@ def resolve_options(design: dict, opts: GenOptions) -> Resolved:
         One line naming the bad flag or combination.
     """
     board = precheck(opts)
-    loop_role = opts.role in ("controller", "wired")
+    role = Role(opts.role)
     controller = delay_model = delay = setpoint = None
-    if loop_role:
-        setpoint = opts.setpoint or "profile"
-        default = {"none": "pi", "classical": "smith", "adaptive": "adaptive-smith"}[design["smith"]["mode"]]
-        controller = opts.controller or ("pi" if opts.role == "wired" else default)
-        if opts.role == "wired" and controller != "pi":
-            raise WncsError("the wired loop has no network delay to predict: use --controller pi (or --role controller)")
-    if opts.delay_model is not None and controller not in ("smith", "adaptive-smith"):
-        raise WncsError("--delay-model applies to --controller smith or adaptive-smith")
-    if opts.delay is not None and controller != "smith":
-        raise WncsError("--delay sets the classical predictor's fixed delay: use it with --controller smith "
-                        "(adaptive-smith measures the delay online)")
-    if controller in ("smith", "adaptive-smith"):
-        delay_model = opts.delay_model or design["delay"]["model"]
-        if delay_model not in DELAY_MODELS:
-            if opts.delay_model is not None:
-                raise WncsError(f"unknown --delay-model '{delay_model}'; the firmware realises {', '.join(DELAY_MODELS)}")
-            raise WncsError(f"the design's delay model '{delay_model}' has no firmware realisation; "
-                            f"pass --delay-model {'|'.join(DELAY_MODELS)}")
+    if role.loop:
+        setpoint = SetpointSource(opts.setpoint or SetpointSource.PROFILE)
+        if opts.controller is not None:
+            controller = ControllerKind(opts.controller)
+        elif role is Role.WIRED:
+            controller = ControllerKind.PI
+        else:
+            controller = SmithMode(design["smith"]["mode"]).controller
+        if role is Role.WIRED and controller is not ControllerKind.PI:
+            raise WncsError(f"the wired loop has no network delay to predict: use --controller {ControllerKind.PI} "
+                            f"(or --role {Role.CONTROLLER})")
+    predictor = controller is not None and controller.predictor
+    if opts.delay_model is not None and not predictor:
+        raise WncsError(f"--delay-model applies to --controller {' or '.join(PREDICTOR_CONTROLLERS)}")
+    if opts.delay is not None and not (predictor and controller.fixed_delay):
+        raise WncsError(f"--delay sets the classical predictor's fixed delay: use it with --controller "
+                        f"{ControllerKind.SMITH} ({ControllerKind.ADAPTIVE_SMITH} measures the delay online)")
+    if predictor:
+        if opts.delay_model is not None:
+            delay_model = _firmware_delay_model(opts.delay_model, flag=True)
+        else:
+            delay_model = _firmware_delay_model(design["delay"]["model"], flag=False)
     if int(design["link"]["baud"]) > int(board["board"]["max_link_baud"]):
         raise WncsError(f"link baud {design['link']['baud']} is too fast for the {board.name}'s UART "
                         f"(max {board['board']['max_link_baud']}); set [link] baud lower in wncs.toml")
-    if controller == "smith":
+    if predictor and controller.fixed_delay:
         delay = design["smith"]["tau_fixed"] if opts.delay is None else opts.delay
         if not (isinstance(delay, (int, float)) and math.isfinite(delay) and 0 <= delay <= TABLE_MAX_MS / 1000):
             raise WncsError(f"--delay must be between 0 and {TABLE_MAX_MS / 1000:g} s (got {delay!r})")
-    return Resolved(board, opts.role, controller, delay_model, delay, setpoint)
+    return Resolved(board, role, controller, delay_model, delay, setpoint)
 
 
 # --------------------------------------------------------------------------- fixed point
@@ -209,9 +205,6 @@ def fixed_design(design: dict, res: Resolved) -> dict:
         Template context: formats, integer coefficients, tables and the
         quantisation report lines.
     """
-    from wncs.design import delay as delay_mod
-    from wncs.firmware.fixedpoint import FixedPI, allpass_table, choose_q, quantisation_report, quantise_coeffs
-
     board = res.board
     word = board.word_bits
     pwm_max = board.pwm_max
@@ -270,6 +263,7 @@ def fixed_design(design: dict, res: Resolved) -> dict:
                              backcalc_gain=c["backcalc_gain"])
     pic = fpi.config()
     ctx["pi"] = pic
+    ctx["pi_mode"] = AntiWindup(c["anti_windup"])
     ctx["pi_float"] = {"kp": kp, "ki_ts": ki_ts, "kb": float(c["backcalc_gain"])}
     report.append(
         f"PI: kp = {kp:.6g} -> {pic['kp']}/2^{pic['kp_frac']} (error {abs(pic['kp'] / 2 ** pic['kp_frac'] - kp):.3g}),"
@@ -278,7 +272,7 @@ def fixed_design(design: dict, res: Resolved) -> dict:
     )
 
     # the predictor's model Ghat(z) in board counts: input gain / s
-    if res.controller in ("smith", "adaptive-smith"):
+    if res.controller.predictor:
         bs = [x / s for x in b]
         ints, q = quantise_coeffs(bs + a[1:], word)
         n = len(a) - 1
@@ -295,7 +289,7 @@ def fixed_design(design: dict, res: Resolved) -> dict:
         report += ["  " + line for line in qr.lines()]
         kind = res.delay_model
         ctx["delay_kind"] = kind
-        if kind in ("pade", "dfr"):
+        if kind.series:
             dens = [delay_mod.discrete(kind, ms / 1000.0, ts)[1] for ms in range(TABLE_MAX_MS + 1)]
             dens = [np.pad(np.asarray(d, float), (0, 3 - len(d))) for d in dens]
             tab, tq = allpass_table(dens, word)
@@ -307,21 +301,16 @@ def fixed_design(design: dict, res: Resolved) -> dict:
                 f" {2 * (TABLE_MAX_MS + 1) * word // 8} bytes of flash, max coefficient error {float(errs.max()):.3g}"
             )
         else:
-            report.append(f"delay model exact: ring buffer of 32 samples (tau <= {31 * ts_ms - 1} ms), linear interpolation")
-        tau = res.delay if res.controller == "smith" else float(design["delay"]["tau"])
+            report.append(f"delay model {kind}: ring buffer of {SMITH_RING} samples "
+                          f"(tau <= {(SMITH_RING - 1) * ts_ms - 1} ms), linear interpolation")
+        tau = res.delay if res.controller.fixed_delay else float(design["delay"]["tau"])
         ctx["tau_ms"] = int(round(tau * 1000))
-        ctx["adaptive"] = res.controller == "adaptive-smith"
+        ctx["adaptive"] = res.controller.adaptive
     ctx["report_text"] = "\n".join(report) + "\n"
     return ctx
 
 
 # --------------------------------------------------------------------------- rendering
-def _env():
-    from wncs.firmware.templating import environment
-
-    return environment()
-
-
 def _canonical(v):
     """Floats to 9 significant digits, so the digest ignores last-bit differences between platforms."""
     if isinstance(v, float):
@@ -344,7 +333,7 @@ def _wiring(board: Board, role: str, baud: int) -> tuple[list, list]:
     rows, notes = [], []
     five_volt = float(board["board"]["io_volts"]) >= 4.5
     to_hc05 = "HC-05 RXD (through a 1k/2k divider: the HC-05 is a 3.3 V part)" if five_volt else "HC-05 RXD (direct: both 3.3 V)"
-    motor = role in ("plant", "wired", "ident")
+    motor = role.motor
     if motor:
         rows += [
             ("PWM (speed)", p["pwm"], "L293D EN1 (pin 1); a 10k pull-down keeps the motor off while the board resets"),
@@ -353,7 +342,7 @@ def _wiring(board: Board, role: str, baud: int) -> tuple[list, list]:
             ("encoder", p["encoder"], "HC-020K D0 (20-slot disc)" if five_volt else
              "HC-020K D0 through a 10k/20k divider (the module outputs 5 V; the Due's pins are 3.3 V only)"),
         ]
-    if role in ("plant", "controller", "echo-master", "echo-slave"):
+    if role.link:
         rows += [
             (f"link TX ({link['port']})", link.get("tx_pin", "TX"), to_hc05),
             (f"link RX ({link['port']})", link.get("rx_pin", "RX"), "HC-05 TXD"),
@@ -362,18 +351,18 @@ def _wiring(board: Board, role: str, baud: int) -> tuple[list, list]:
                      "one module master, the other slave, bound to each other (thesis 3.9.3).")
         if board.name == "uno":
             notes.append("The Uno's only hardware UART carries the link: unplug the HC-05 from pins 0/1 while uploading.")
-    if role == "hc05-at":
+    if role is Role.HC05_AT:
         at = board["at"]
         if at["port"] == "soft":
             rows += [("to HC-05 RXD", at["soft_tx_pin"], to_hc05), ("from HC-05 TXD", at["soft_rx_pin"], "HC-05 TXD")]
         else:
             rows += [(f"{at['port']} TX", link.get("tx_pin", "TX"), to_hc05), (f"{at['port']} RX", link.get("rx_pin", "RX"), "HC-05 TXD")]
         rows.append(("HC-05 EN/KEY", "3.3V", "hold high (or the button pressed) at power-up for AT mode (thesis 3.9.2)"))
-    if role in ("controller", "echo-master") and board["log"]["port"] == "soft":
+    if _log_port(board, role)[1]:
         rows.append(("log TX (SoftwareSerial)", board["log"]["soft_tx_pin"], "RX of a USB-serial adapter (3.3/5 V TTL), for `wncs monitor`"))
-    if role in ("controller", "wired"):
+    if role.loop:
         vref = "5 V" if five_volt else "3.3 V (not 5 V)"
-        rows.append(("setpoint pot", p["pot"], f"wiper, pot between {vref} and GND (-> 0..{POT_FULL_RPS:g} rps) with --setpoint pot"))
+        rows.append(("setpoint pot", p["pot"], f"wiper, pot between {vref} and GND (-> 0..{POT_FULL_RPS:g} rps) with --setpoint {SetpointSource.POT}"))
     if motor:
         rows.append(("motor supply", "-", "L293D VCC2 (pin 8) from the motor supply; L293D VCC1 (pin 16) from 5 V"))
     if rows:
@@ -385,12 +374,12 @@ def _log_port(board: Board, role: str) -> tuple[str | None, bool]:
     """(log port expression, uses SoftwareSerial) for a role on a board."""
     log = board["log"]["port"]
     link = board["link"]["port"]
-    if role in ("wired", "ident"):
+    if role.motor and not role.link:  # wired, ident: the USB serial port is free
         return "Serial", False
-    if role in ("echo-slave", "hc05-at"):
+    if role not in protocol.LOG_ROLES:  # echo-slave, hc05-at: no log stream
         return None, False
     if log == "soft":
-        if role == "plant":  # SoftwareSerial would block the encoder interrupt (thesis 3.11.1)
+        if role is Role.PLANT:  # SoftwareSerial would block the encoder interrupt (thesis 3.11.1)
             return None, False
         return "soft", True
     if log == link:
@@ -409,25 +398,25 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         The quantisation report.
     resolved : Resolved
     """
-    from wncs.firmware import protocol
-
     res = resolve_options(design, opts)
     board = res.board
     fx = fixed_design(design, res)
-    env = _env()
+    env = environment()
     digest = _design_digest(design)
     banner_line = f"generated by wncs {__version__} from {design_source} (sha256 {digest}), do not edit; regenerate: {res.command()}"
     banner_c = "/* " + banner_line + " */"
     log_port, soft_log = _log_port(board, res.role)
-    uses_soft_at = res.role == "hc05-at" and board["at"]["port"] == "soft"
+    uses_soft_at = res.role is Role.HC05_AT and board["at"]["port"] == "soft"
     ctx = {
         "banner_line": banner_line,
         "banner_c": banner_c,
         "board": board.data,
         "board_pwm_max": board.pwm_max,
         "role": res.role,
-        "role_macro": res.role.upper().replace("-", "_"),
+        "role_macro": res.role.macro,
         "controller": res.controller,
+        "ControllerKind": ControllerKind,
+        "SetpointSource": SetpointSource,
         "setpoint": res.setpoint,
         "design": design,
         "fx": fx,
@@ -438,7 +427,6 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         "uses_soft_log": soft_log,
         "uses_soft_at": uses_soft_at,
         "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else None,
-        "duty_q12_max": DUTY_Q12_MAX,
         "model_full_scale": MODEL_FULL_SCALE,
     }
     # the board template wants the port symbol
@@ -446,12 +434,13 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
     files = {}
     files["include/wncs_board.h"] = env.get_template(f"boards/{board['board']['template']}.h.j2").render(**bctx)
     files["include/wncs_design.h"] = env.get_template("design/wncs_design.h.j2").render(**ctx)
-    files["src/main.cpp"] = env.get_template(f"roles/{res.role.replace('-', '_')}.cpp.j2").render(**ctx)
+    files["src/main.cpp"] = env.get_template(f"roles/{res.role.template}.cpp.j2").render(**ctx)
     for src in sorted(FIRMWARE.glob("wncs_*.[ch]")):
         files[f"lib/wncs/{src.name}"] = src.read_text(encoding="utf-8")
     files["lib/wncs/wncs_protocol.h"] = protocol.render_c()
+    files[f"lib/wncs/{variants.HEADER}"] = variants.render_c()
     wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]))
-    if res.role == "hc05-at":
+    if res.role is Role.HC05_AT:
         log_baud = 38400  # the passthrough's USB side (hc05_at.cpp.j2)
     else:
         log_baud = board["log"]["baud"] if log_port else None
@@ -460,16 +449,16 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
     )
     controller_line = None
     if res.controller:
-        if res.controller == "pi":
+        if not res.controller.predictor:
             controller_line = "discrete PI"
-        elif res.controller == "smith":
+        elif res.controller.fixed_delay:
             controller_line = f"classical Smith predictor ({res.delay_model}, fixed delay {res.delay * 1000:g} ms) + PI"
         else:
             controller_line = f"adaptive Smith predictor ({res.delay_model}, delay from the RTT estimator) + PI"
     log_line = (f"{ctx['log_header']} at {log_baud} baud" + (f" on SoftwareSerial TX pin {board['log']['soft_tx_pin']}" if soft_log else "")) if ctx["log_header"] and log_port else "no log stream on this node"
     files["README.md"] = env.get_template("project/README.md.j2").render(
         **ctx,
-        role_description=_ROLE_TEXT[res.role],
+        role_description=res.role.description,
         design_source=design_source,
         design_summary_line=f"Ts = {fx['ts_ms']} ms, kp = {design['controller']['kp']:g}, ki = {design['controller']['ki']:g}",
         controller_line=controller_line,
