@@ -12,6 +12,10 @@ from scipy.integrate import simpson
 from wncs.design import delay
 from wncs.errors import WncsError
 from wncs.design.thesis import THESIS_TABLE_4_3, THESIS_TABLE_4_3_RANKING
+from wncs.registry import SERIES_DELAY_MODELS, DelayModel
+
+KINDS = DelayModel.values()
+SERIES_KINDS = tuple(m.value for m in SERIES_DELAY_MODELS)
 
 TAUS = (0.0, 0.001, 0.013, 0.02, 0.04, 0.06, 0.08, 0.12, 0.24, 0.3, 1.0, 2.7)
 TSS = (0.02, 0.01, 0.005)
@@ -71,7 +75,7 @@ def test_table42_printed_pade_constant_is_rounded_one_twelfth():
     assert abs(num[2] - 0.0833) < 5e-5  # Table 4.2 prints 4 decimals
 
 
-@pytest.mark.parametrize("kind", delay.SERIES_KINDS)
+@pytest.mark.parametrize("kind", SERIES_KINDS)
 def test_continuous_unit_dc_gain_and_stability(kind):
     g = delay.continuous(kind, 0.08)
     assert control.dcgain(g) == pytest.approx(1.0, abs=1e-12)
@@ -127,7 +131,7 @@ def test_discrete_series_equal_python_control_tustin(kind):
         np.testing.assert_allclose(ours[1], ref[1], rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("kind", delay.KINDS)
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("ts", TSS)
 def test_every_discrete_model_has_unit_dc_gain(kind, ts):
     for tau in TAUS:
@@ -140,7 +144,7 @@ def test_every_discrete_model_has_unit_dc_gain(kind, ts):
         assert abs(num.sum() - den.sum()) <= 8 * np.finfo(float).eps * scale
 
 
-@pytest.mark.parametrize("kind", delay.KINDS)
+@pytest.mark.parametrize("kind", KINDS)
 def test_tau_zero_is_identity(kind):
     num, den = delay.discrete(kind, 0.0, 0.02)
     assert num[0] == 1.0 and not num[1:].any() and den[0] == 1.0 and not den[1:].any()
@@ -264,7 +268,7 @@ def _ise_grid(kind, tau, horizon, per_tau=400):
     return simpson(y[: k + 1] ** 2, x=t[: k + 1]) + simpson((y[k:] - 1) ** 2, x=t[k:])
 
 
-@pytest.mark.parametrize("kind", delay.SERIES_KINDS)
+@pytest.mark.parametrize("kind", SERIES_KINDS)
 def test_ise_exact_equals_fine_grid(kind):
     assert delay.step_ise(kind, 1.0, 20.0) == pytest.approx(_ise_grid(kind, 1.0, 20.0), rel=1e-6)
 
@@ -307,7 +311,7 @@ def test_ise_is_proportional_to_tau():
 
 def test_ise_ranking_differs_from_thesis():
     ours = delay.ise_table(taus=(1.0,))
-    stable = [k for k in delay.SERIES_KINDS if k != "marshall"]
+    stable = [k for k in SERIES_KINDS if k != "marshall"]
     ranking = sorted(stable, key=lambda k: ours[k][0])
     assert ranking == ["product", "dfr", "paynter", "pade", "laguerre"]
     assert ranking != THESIS_RANKING

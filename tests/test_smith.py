@@ -14,7 +14,8 @@ from wncs.design.discretize import c2d
 from wncs.errors import WncsError
 from wncs.design.pi import PIController, PIGains
 from wncs.sim.plant import THESIS_DEN, THESIS_NUM
-from wncs.sim.smith import RING, ReferenceController, SmithPredictor
+from wncs.registry import SMITH_RING as RING
+from wncs.sim.smith import ReferenceController, SmithPredictor
 
 TS = 0.02
 G = c2d(THESIS_NUM, THESIS_DEN, TS, "zoh")  # thesis eq. 2.26 discretised (ZOH): 0.0800 z^-1 / (1 - 0.9252 z^-1)

@@ -11,6 +11,7 @@ import scipy.signal
 
 from wncs.design.thesis import THESIS_TABLE_5_1
 from wncs.design import stability as st
+from wncs.design.pi import PIGains
 from wncs.errors import WncsError
 
 K, A = 4.159, 3.888          # thesis eq. 5.14: G(s)H(s) = 4.159/(s + 3.888)
@@ -59,7 +60,7 @@ def test_table_5_1_row_0_6_s_is_off_in_the_thesis(plant):
 
 def test_zero_delay_margin_matches_python_control(plant):
     loops = [plant, st.pi_continuous(KP, KI) * plant,
-             st.pi_discrete(KP, KI, TS) * control.sample_system(plant, TS, "zoh")]
+             PIGains(KP, KI, TS).tf() * control.sample_system(plant, TS, "zoh")]
     for loop in loops:
         _, pm_ref, _, _, wc_ref, _ = control.stability_margins(loop)
         wc, _ = st.gain_crossovers(loop)
@@ -103,7 +104,7 @@ def test_pi_loop_continuous_delay_margin(plant):
 
 
 def test_pi_loop_discrete_integer_sample_delays(plant):
-    loop = st.pi_discrete(KP, KI, TS) * control.sample_system(plant, TS, "zoh")
+    loop = PIGains(KP, KI, TS).tf() * control.sample_system(plant, TS, "zoh")
     dm = st.delay_margin(loop)
     assert dm.samples == 10
     for d, stable in ((dm.samples - 1, True), (dm.samples, False)):
@@ -113,7 +114,8 @@ def test_pi_loop_discrete_integer_sample_delays(plant):
 
 
 def test_pi_discrete_form():
-    c = st.pi_discrete(KP, KI, TS)
+    """The one discrete PI transfer function (PIGains.tf) that the stability analysis uses."""
+    c = PIGains(KP, KI, TS).tf()
     # C(z) = kp + ki*Ts/(1 - z^-1): at z = -1, kp + ki*Ts/2; 1e-12: double rounding
     assert complex(c(-1.0)).real == pytest.approx(KP + KI * TS / 2, abs=1e-12)
     assert c.dt == TS
@@ -160,11 +162,11 @@ def test_zoh_delay_equivalent_fractional_delay_matches_continuous_simulation(pla
 
 @pytest.fixture(scope="module")
 def critical_delay(plant):
-    return st.discrete_critical_delay(plant, st.pi_discrete(KP, KI, TS), TS)
+    return st.discrete_critical_delay(plant, PIGains(KP, KI, TS).tf(), TS)
 
 
 def test_closed_loop_spectral_radius_matches_python_control(plant):
-    c = st.pi_discrete(KP, KI, TS)
+    c = PIGains(KP, KI, TS).tf()
     for tau in (0.0, 0.05, 0.13):
         g = st.zoh_delay_equivalent(plant, TS, tau)
         ref = np.max(np.abs(control.feedback(control.series(c, g), 1).poles()))
@@ -173,7 +175,7 @@ def test_closed_loop_spectral_radius_matches_python_control(plant):
 
 
 def test_discrete_critical_delay_of_the_thesis_pi_loop(plant, critical_delay):
-    c = st.pi_discrete(KP, KI, TS)
+    c = PIGains(KP, KI, TS).tf()
     tc = critical_delay
     assert st.closed_loop_spectral_radius(plant, c, TS, tc - 1e-4) < 1
     assert st.closed_loop_spectral_radius(plant, c, TS, tc + 1e-4) > 1
@@ -190,7 +192,7 @@ def test_linear_pi_loop_is_unstable_well_before_400_ms(plant, critical_delay):
     tc = critical_delay
     tcont = st.delay_margin(st.pi_continuous(KP, KI) * plant).delay_s
     assert tc < tcont < 0.24
-    assert st.closed_loop_spectral_radius(plant, st.pi_discrete(KP, KI, TS), TS, 0.24) > 1
+    assert st.closed_loop_spectral_radius(plant, PIGains(KP, KI, TS).tf(), TS, 0.24) > 1
 
 
 def test_plot_nyquist_files_and_curves(plant, tmp_path):
@@ -215,7 +217,7 @@ def test_plot_nyquist_files_and_curves(plant, tmp_path):
 
 
 def test_plot_nyquist_discrete_loop(plant, tmp_path):
-    loop = st.pi_discrete(KP, KI, TS) * control.sample_system(plant, TS, "zoh")
+    loop = PIGains(KP, KI, TS).tf() * control.sample_system(plant, TS, "zoh")
     res = st.plot_nyquist(loop, [0.1], tmp_path)
     assert res.files[0].read_bytes()[:4] == b"\x89PNG"
     assert res.curves[0].omega[-1] == pytest.approx(math.pi / TS, rel=1e-12)
@@ -227,7 +229,7 @@ def test_plot_nyquist_discrete_loop(plant, tmp_path):
     lambda g: st.phase_margin_vs_delay("not a loop", [0.0]),
     lambda g: st.zoh_delay_equivalent(g, TS, -1.0),
     lambda g: st.zoh_delay_equivalent(g, 0.0, 0.1),
-    lambda g: st.pi_discrete(KP, float("nan"), TS),
+    lambda g: PIGains(KP, float("nan"), TS),
 ])
 def test_bad_inputs_are_one_line_errors(plant, call):
     with pytest.raises(WncsError) as exc:

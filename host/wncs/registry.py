@@ -32,6 +32,7 @@ __all__ = [
     "Role",
     "SetpointSource",
     "NetworkPreset",
+    "OpenLoop",
     "FIRMWARE_CONTROLLERS",
     "EMULATED_CONTROLLERS",
     "PREDICTOR_CONTROLLERS",
@@ -46,6 +47,7 @@ __all__ = [
     "TABLE_MAX_MS",
     "HOLD_SATURATED_MS",
     "POT_FULL_RPS",
+    "names",
     "c_defines",
 ]
 
@@ -281,6 +283,14 @@ class NetworkPreset(Variant):
     RELAY = "relay", "two intermediate relay nodes (160-400 ms round trip, varying)", "4.8.1, fig. 4.20-4.23"
 
 
+class OpenLoop(Variant):
+    """The open loops ``wncs margins --loop`` analyses against delay (thesis chapter 5)."""
+
+    PLANT = "plant", "the plant G(s) alone", "eq. 5.14, Table 5.1"
+    PI = "pi", "the continuous PI loop (kp + ki/s) G(s)", "5"
+    PI_DISCRETE = "pi-discrete", "the loop that runs: C(z) G_zoh(z), C = kp + ki Ts/(1 - z^-1)", "eq. 2.58, 5"
+
+
 # --------------------------------------------------------------------------- shared sizes
 #: Outstanding message ids the RTT estimator remembers (C ``WNCS_RTT_RING``; docs/formats.md
 #: "ring of the last 32 ids"). A power of two (the slot is ``id mod RTT_RING``), at most 32 (the
@@ -306,6 +316,11 @@ POT_FULL_RPS = 200.0
 for _n, _lo, _hi, _v in (("RTT_RING", 2, 32, RTT_RING), ("SMITH_RING", 4, 256, SMITH_RING)):
     if _v & (_v - 1) or not _lo <= _v <= _hi:  # pragma: no cover - a wrong edit of this file
         raise AssertionError(f"{_n} = {_v} must be a power of two in {_lo}..{_hi}")
+
+
+def names(variants) -> tuple[str, ...]:
+    """Plain strings of some variants (for argparse ``choices``, whose error message shows their repr)."""
+    return tuple(v.value for v in variants)
 
 
 def c_defines() -> list[tuple[str, str, str]]:

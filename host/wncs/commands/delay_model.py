@@ -6,6 +6,7 @@ import json
 
 from wncs.design import delay
 from wncs.errors import WncsError
+from wncs.registry import DelayModel
 
 __all__ = ["register", "run", "difference_equation"]
 
@@ -17,7 +18,7 @@ DESCRIPTION = (
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("delay-model", help="discrete delay model G_d(z) for a delay tau", description=DESCRIPTION)
-    p.add_argument("--kind", required=True, type=str.lower, choices=delay.KINDS, help="delay model (Table 4.2, or exact)")
+    p.add_argument("--kind", required=True, type=str.lower, choices=DelayModel.values(), help="delay model (Table 4.2, or exact)")
     p.add_argument("--order", type=int, choices=(1, 2), default=None, help="Pade order (pade only; default 2)")
     p.add_argument("--tau", required=True, type=float, metavar="S", help="round-trip delay in s (>= 0)")
     p.add_argument("--ts", type=float, default=None, metavar="S", help="sampling period in s (default: the project's sampling.ts, 0.02)")
@@ -59,14 +60,14 @@ def run(args) -> int:
         raise WncsError(f"--tau must be a finite number of seconds >= 0 (got {args.tau!r})")
     if not (ts > 0 and ts < float("inf")):
         raise WncsError(f"--ts must be a finite number of seconds > 0 (got {ts!r})")
-    if args.order is not None and args.kind != "pade":
-        raise WncsError(f"--order applies only to --kind pade (got --kind {args.kind}); omit --order")
+    if args.order is not None and args.kind != DelayModel.PADE:
+        raise WncsError(f"--order applies only to --kind {DelayModel.PADE} (got --kind {args.kind}); omit --order")
     num, den = delay.discrete(args.kind, args.tau, ts, args.order)
     if args.json:
         print(json.dumps({"num": [float(x) for x in num], "den": [float(x) for x in den]}))
         return 0
-    what = "ring buffer, linear interpolation" if args.kind == "exact" else "Tustin"
-    name = args.kind + (f" order {args.order or 2}" if args.kind == "pade" else "")
+    what = "ring buffer, linear interpolation" if args.kind == DelayModel.EXACT else "Tustin"
+    name = args.kind + (f" order {args.order or 2}" if args.kind == DelayModel.PADE else "")
     print(f"# G_d(z) for {name}, tau = {args.tau:g} s, ts = {ts:g} s ({what}); u = input, y = delayed output")
     print(difference_equation(num, den))
     return 0

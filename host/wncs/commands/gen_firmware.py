@@ -1,9 +1,17 @@
-"""``gen-firmware`` / ``wncs gen-firmware``: write a complete PlatformIO project for one node."""
+"""``gen-firmware`` / ``wncs gen-firmware``: write a complete PlatformIO project for one node.
+
+The variant flags are not argparse ``choices``: :func:`wncs.firmware.codegen.precheck` rejects a
+bad value with a message that says what the firmware realises (``--delay-model marshall``: "the
+firmware realises exact, pade, dfr"); the help lists the registry's names.
+"""
 
 from __future__ import annotations
 
-
 from wncs.errors import WncsError
+from wncs.firmware.boards import board_names
+from wncs.registry import FIRMWARE_CONTROLLERS, FIRMWARE_DELAY_MODELS, LOOP_ROLES, Role, SetpointSource
+
+__all__ = ["DESCRIPTION", "add_arguments", "register", "run"]
 
 DESCRIPTION = (
     "Render a design into a complete PlatformIO project (fixed-point C difference equations, "
@@ -11,17 +19,18 @@ DESCRIPTION = (
 )
 
 
-def add_arguments(p):
-    from wncs.firmware.codegen import CONTROLLERS, DELAY_MODELS, ROLES, SETPOINT_SOURCES
-    from wncs.firmware.boards import board_names
+def _names(variants) -> str:
+    return ", ".join(variants)
 
+
+def add_arguments(p):
     p.add_argument("--board", required=True, metavar="BOARD", help=f"target board: {', '.join(board_names())}, or the path of your own board file (BOARD.toml)")
-    p.add_argument("--role", required=True, help=f"node role: {', '.join(ROLES)}")
+    p.add_argument("--role", required=True, help=f"node role: {_names(Role)}")
     p.add_argument("--design", metavar="design.json", help="design from `wncs design` (default: the thesis motor's built-in design)")
-    p.add_argument("--controller", help=f"{', '.join(CONTROLLERS)} (roles controller, wired; default: from the design)")
-    p.add_argument("--delay-model", dest="delay_model", help=f"{', '.join(DELAY_MODELS)} (Smith predictor roles; default: from the design)")
+    p.add_argument("--controller", help=f"{_names(FIRMWARE_CONTROLLERS)} (roles {_names(LOOP_ROLES)}; default: from the design)")
+    p.add_argument("--delay-model", dest="delay_model", help=f"{_names(FIRMWARE_DELAY_MODELS)} (Smith predictor roles; default: from the design)")
     p.add_argument("--delay", type=str, help="classical Smith predictor's fixed delay in s (default: smith.tau_fixed of the design)")
-    p.add_argument("--setpoint", help=f"setpoint source: {', '.join(SETPOINT_SOURCES)} (default: profile)")
+    p.add_argument("--setpoint", help=f"setpoint source: {_names(SetpointSource)} (default: {SetpointSource.PROFILE})")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="project folder to write (created; unchanged files are not rewritten)")
     p.add_argument("--report", action="store_true", help="print the fixed-point quantisation report (always stored in the project)")
 
@@ -33,8 +42,10 @@ def register(sub):
 
 
 def run(args) -> int:
-    from wncs.firmware.codegen import GenOptions, generate, precheck
+    # deferred: codegen and the design pipeline pull in scipy and python-control, which `wncs --help`
+    # (it registers every command) does not need: see the measured figures in CONTRIBUTING.md
     from wncs.design.pipeline import load_design
+    from wncs.firmware.codegen import GenOptions, generate, precheck
 
     delay = None
     if args.delay is not None:

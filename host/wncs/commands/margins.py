@@ -22,13 +22,13 @@ from pathlib import Path
 from wncs.design.config import load_config
 from wncs.errors import WncsError
 from wncs.fileio import read_json
+from wncs.registry import OpenLoop, names
 
 __all__ = ["register", "run", "parse_delays", "TABLE_5_1_DELAYS"]
 
 #: Delays of thesis Table 5.1 (s).
 TABLE_5_1_DELAYS = (0.0, 0.04, 0.12, 0.18, 0.24, 0.3, 0.4, 0.6, 1.0, 2.0)
 
-LOOPS = ("plant", "pi", "pi-discrete")
 
 
 def register(subparsers) -> None:
@@ -42,7 +42,8 @@ def register(subparsers) -> None:
     p.add_argument("--design", metavar="design.json", help="design file (plant, ts, controller kp/ki)")
     p.add_argument("--config", metavar="wncs.toml", help="project config (default: built-in thesis motor)")
     p.add_argument("--delays", metavar="S,S,...", help="delays in s, comma separated (default: those of Table 5.1)")
-    p.add_argument("--loop", choices=LOOPS, default="plant", help="open loop analysed (default: plant)")
+    p.add_argument("--loop", choices=names(OpenLoop), default=OpenLoop.PLANT.value,
+                   help=f"open loop analysed (default: {OpenLoop.PLANT})")
     p.add_argument("--plot", metavar="DIR", help="write Nyquist/polar PNGs (fig. 5.1-5.11) to DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
@@ -104,7 +105,7 @@ def _design_value(design, section, key, path, positive=False):
 
 def _sources(args):
     """((num, den), kp, ki, ts, description) from the flags, with one-line errors."""
-    need_gains = args.loop != "plant"
+    need_gains = args.loop != OpenLoop.PLANT
     plant = kp = ki = ts = None
     src = []
     design = None
@@ -116,7 +117,7 @@ def _sources(args):
         plant = _plant_from(read_json(args.plant, "plant file"), f"plant file {args.plant}")
         src.append(f"plant from {args.plant}")
     elif design is not None:
-        if "plant" not in design:
+        if design.get("plant") is None:
             raise WncsError(f"design file {args.design}: missing object plant; re-run wncs design")
         plant = _plant_from(design["plant"], f"design file {args.design}: plant")
         src.append(f"plant from {args.design}")
@@ -155,21 +156,22 @@ def run(args) -> int:
     import control  # imported late: slow, and not needed to reject bad input
 
     from wncs.design import stability as st
+    from wncs.design.pi import PIGains
 
     plant = control.tf(num, den)
-    if args.loop == "plant":
+    if args.loop == OpenLoop.PLANT:
         loop, label = plant, "G(s)"
-    elif args.loop == "pi":
+    elif args.loop == OpenLoop.PI:
         loop, label = st.pi_continuous(kp, ki) * plant, "C(s)G(s), C = kp + ki/s"
     else:
-        loop = st.pi_discrete(kp, ki, ts) * control.sample_system(plant, ts, method="zoh")
+        loop = PIGains(kp, ki, ts).tf() * control.sample_system(plant, ts, method="zoh")
         label = f"C(z)G_zoh(z), C = kp + ki Ts/(1 - z^-1), Ts = {ts:g} s"
     pms = st.phase_margin_vs_delay(loop, delays)
     dm = st.delay_margin(loop)
     rows = [{"delay": d, "phase_margin_deg": _finite_or_none(pm)} for d, pm in zip(delays, pms)]
     exact = None
-    if args.loop == "pi-discrete":
-        exact = st.discrete_critical_delay(plant, st.pi_discrete(kp, ki, ts), ts)
+    if args.loop == OpenLoop.PI_DISCRETE:
+        exact = st.discrete_critical_delay(plant, PIGains(kp, ki, ts).tf(), ts)
     plots = None
     if args.plot:
         plots = st.plot_nyquist(loop, delays, Path(args.plot), name="L")

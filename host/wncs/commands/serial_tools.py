@@ -14,6 +14,7 @@ import argparse
 import sys
 
 from wncs.firmware.protocol import LOG_ROLES
+from wncs.registry import MODEL_FULL_SCALE, names
 
 __all__ = ["register", "run_monitor", "run_log", "run_capture"]
 
@@ -47,7 +48,7 @@ def _common(p, role=True) -> None:
     p.add_argument("--duration", type=_number(0.0, "a number of seconds > 0"),
                    help="seconds to read (default: until Ctrl-C)")
     if role:
-        p.add_argument("--role", choices=sorted(LOG_ROLES),
+        p.add_argument("--role", choices=sorted(names(LOG_ROLES)),
                        help="expected node role (default: from the node's #wncs-log header line)")
 
 
@@ -76,8 +77,8 @@ def register(subparsers) -> None:
     c.add_argument("--slots", type=_count, default=20, help="encoder slots per revolution (default 20)")
     c.add_argument("--ts", type=_number(0.0, "a sampling period in seconds > 0"), default=0.02,
                    help="sampling period in s (default 0.02)")
-    c.add_argument("--duty-max", dest="duty_max", type=_count, default=255,
-                   help="board PWM full scale; duty is rescaled to 0..255 (default 255)")
+    c.add_argument("--duty-max", dest="duty_max", type=_count, default=MODEL_FULL_SCALE,
+                   help=f"board PWM full scale; duty is rescaled to 0..{MODEL_FULL_SCALE} (default {MODEL_FULL_SCALE})")
     c.set_defaults(func=run_capture)
 
 

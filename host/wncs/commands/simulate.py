@@ -17,17 +17,28 @@ import sys
 from pathlib import Path
 
 from wncs.errors import WncsError
+from wncs.firmware.boards import board_names
+from wncs.registry import (
+    EMULATED_CONTROLLERS,
+    FIRMWARE_DELAY_MODELS,
+    PREDICTOR_CONTROLLERS,
+    ControllerKind,
+    DelayModel,
+    NetworkPreset,
+    SmithMode,
+    names,
+)
 
-__all__ = ["register", "run", "resolve", "DESCRIPTION", "CONTROLLER_CHOICES"]
+__all__ = ["register", "run", "resolve", "DESCRIPTION"]
 
 DESCRIPTION = ("Co-simulate the generated controller and plant nodes over a network model and print the "
                "loop's metrics (IAE, overshoot, RTT estimator error, the eq. 4.16 bound).")
 
-#: Controllers accepted by --controller (``wired``: PI on one board, no link).
-CONTROLLER_CHOICES = ("pi", "smith", "adaptive-smith", "wired")
-_DELAY_MODELS = ("exact", "pade", "dfr")
 _MAX_DURATION = 3600.0
-_SMITH_MODE = {"none": "pi", "classical": "smith", "adaptive": "adaptive-smith"}
+#: The network without --network or --scenario.
+_DEFAULT_NETWORK = NetworkPreset.RELAY
+#: The predictor's delay model when the design's has no firmware realisation.
+_FALLBACK_DELAY_MODEL = DelayModel.DFR
 
 
 def register(subparsers) -> None:
@@ -37,16 +48,17 @@ def register(subparsers) -> None:
     p.add_argument("--scenario", metavar="NAME", help="a thesis experiment (see --list); explicit flags override it")
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
     p.add_argument("--network", metavar="PRESET|FILE",
-                   help="wired, p2p, relay, fixed:S or a trace CSV, with +loss=P etc. (default: relay)")
-    p.add_argument("--controller", choices=CONTROLLER_CHOICES,
-                   help="pi, smith (classical), adaptive-smith or wired (default: the design's smith.mode)")
-    p.add_argument("--delay-model", choices=_DELAY_MODELS, dest="delay_model",
+                   help=f"{', '.join(NetworkPreset)}, fixed:S or a trace CSV, with +loss=P etc. "
+                        f"(default: {_DEFAULT_NETWORK})")
+    p.add_argument("--controller", choices=names(EMULATED_CONTROLLERS),
+                   help=f"{', '.join(EMULATED_CONTROLLERS)} (default: the design's smith.mode)")
+    p.add_argument("--delay-model", choices=names(FIRMWARE_DELAY_MODELS), dest="delay_model",
                    help="the predictor's delay model (default: the design's delay.model)")
     p.add_argument("--delay", type=float, metavar="S",
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
     p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20)")
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
-    p.add_argument("--board", choices=("due", "uno"), help="board of both nodes (default: due)")
+    p.add_argument("--board", choices=board_names(), help="board of both nodes (default: due)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
@@ -98,10 +110,10 @@ def resolve(args, design: dict) -> dict:
         model = design["delay"]["model"]
         base = {
             "scenario": None,
-            "controller": _SMITH_MODE.get(design["smith"]["mode"], "adaptive-smith"),
-            "delay_model": model if model in _DELAY_MODELS else "dfr",
+            "controller": SmithMode(design["smith"]["mode"]).controller,
+            "delay_model": DelayModel(model) if model in FIRMWARE_DELAY_MODELS else _FALLBACK_DELAY_MODEL,
             "delay": None,
-            "network": "relay",
+            "network": _DEFAULT_NETWORK,
             "duration": scenarios.DEFAULT_DURATION_S,
             "setpoint": [list(p) for p in scenarios.THESIS_PROFILE],
             "seed": 0,
@@ -111,17 +123,20 @@ def resolve(args, design: dict) -> dict:
         if v is not None:
             base[key] = v
     base["board"] = args.board or "due"
-    if args.delay is not None and base["controller"] != "smith":
-        raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller smith "
-                        f"(the controller is {base['controller']})")
-    if args.delay_model is not None and base["controller"] not in ("smith", "adaptive-smith"):
-        raise WncsError(f"--delay-model applies to the Smith predictors; it needs --controller smith or adaptive-smith "
-                        f"(the controller is {base['controller']})")
-    if base["controller"] == "wired":
-        if args.network is not None and base["network"] != "wired":
-            raise WncsError("--controller wired runs without a link; drop --network or choose pi, smith or adaptive-smith")
-        base["network"] = "wired"
-    if base["controller"] == "smith" and base["delay"] is None:
+    kind = base["controller"] = ControllerKind(base["controller"])
+    if args.delay is not None and not kind.fixed_delay:
+        raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller {ControllerKind.SMITH} "
+                        f"(the controller is {kind})")
+    if args.delay_model is not None and not kind.predictor:
+        raise WncsError(f"--delay-model applies to the Smith predictors; it needs --controller "
+                        f"{' or '.join(PREDICTOR_CONTROLLERS)} (the controller is {kind})")
+    if kind is ControllerKind.WIRED:
+        if args.network is not None and base["network"] != NetworkPreset.WIRED:
+            others = [k for k in EMULATED_CONTROLLERS if k is not ControllerKind.WIRED]
+            raise WncsError(f"--controller {kind} runs without a link; drop --network or choose "
+                            f"{', '.join(others[:-1])} or {others[-1]}")
+        base["network"] = NetworkPreset.WIRED
+    if kind.fixed_delay and base["delay"] is None:
         base["delay"] = float(design["smith"]["tau_fixed"])
     return base
 
@@ -129,7 +144,7 @@ def resolve(args, design: dict) -> dict:
 def _print_list() -> None:
     from wncs.sim import scenarios
 
-    rows = [(s.name, s.controller, s.delay_model if "smith" in s.controller else "-",
+    rows = [(s.name, s.controller, s.delay_model if ControllerKind(s.controller).predictor else "-",
              "-" if s.delay is None else f"{s.delay * 1000:g} ms", s.network, s.figure or "-", s.title)
             for s in scenarios.list_scenarios()]
     head = ("scenario", "controller", "model", "fixed", "network", "fig.", "description")
@@ -179,7 +194,7 @@ def run(args) -> int:
     from wncs.sim.network import network_from_spec
 
     sc = _check_flags(args)  # cheap checks first: a typo should not wait for the design to load
-    net = args.network or (sc.network if sc is not None else "relay")
+    net = args.network or (sc.network if sc is not None else _DEFAULT_NETWORK)
     network_from_spec(net, seed=0)  # validate the spec (one-line error) before anything runs
     from wncs.design.pipeline import load_design
 
@@ -201,7 +216,7 @@ def run(args) -> int:
         _, yb = scenarios.iae_bound(res.t, res.r, rtt if rtt is not None else [0.0] * len(res.t), design,
                                     cfg["setpoint"])
         title = (f"{cfg['scenario'] or 'simulate'}: {cfg['controller']}"
-                 + (f" ({cfg['delay_model']})" if "smith" in cfg["controller"] else "")
+                 + (f" ({cfg['delay_model']})" if cfg["controller"].predictor else "")
                  + f", network {cfg['network']}")
         plot_result(res, plot, title, m, yb)
     if csv_path is not None:
@@ -225,8 +240,8 @@ def run(args) -> int:
         return 0
     fmtv = lambda v, u="", f="{:.4g}": "n/a" if v is None else f.format(v) + u  # noqa: E731
     print(f"scenario {cfg['scenario'] or '(none)'}: controller {cfg['controller']}"
-          + (f", delay model {cfg['delay_model']}" if "smith" in cfg["controller"] else "")
-          + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"] == "smith" else "")
+          + (f", delay model {cfg['delay_model']}" if cfg["controller"].predictor else "")
+          + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"].fixed_delay else "")
           + f", network {cfg['network']}, {cfg['duration']:g} s, board {cfg['board']}, seed {cfg['seed']}")
     d = m.to_dict()
     print(f"  IAE {fmtv(d['iae'], ' rps s')}   bound (eq. 4.16) {fmtv(d['iae_bound'], ' rps s')}"

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from wncs.errors import WncsError
+from wncs.registry import AntiWindup, DelayModel, SmithMode
 
 __all__ = ["load_config", "default_config", "SCHEMA", "validate_config"]
 
@@ -90,7 +91,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "design": (_choice("gains", "root-locus", "tuner"), True),
         "kp": (_num(0), True),
         "ki": (_num(0), True),
-        "anti_windup": (_choice("none", "thesis", "clamp", "backcalc"), True),
+        "anti_windup": (_choice(*AntiWindup.values()), True),
         "backcalc_gain": (_num(0, 1), True),
         "integral_threshold": (_num(), False),
         "zeta": (_num(0, 1, lo_open=True, hi_open=True), True),
@@ -100,11 +101,11 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "discretization": (_choice("zoh", "tustin", "euler", "backward", "matched"), True),
     },
     "delay": {
-        "model": (_choice("exact", "pade", "dfr", "marshall", "product", "laguerre", "paynter"), True),
+        "model": (_choice(*DelayModel.values()), True),
         "tau": (_num(0, 10), True),
     },
     "smith": {
-        "mode": (_choice("none", "classical", "adaptive"), True),
+        "mode": (_choice(*SmithMode.values()), True),
         "tau_fixed": (_num(0, 10), True),
     },
     "link": {

@@ -35,10 +35,9 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.polynomial import polynomial as P
 from wncs.errors import WncsError
+from wncs.registry import SERIES_DELAY_MODELS, DelayModel
 
 __all__ = [
-    "KINDS",
-    "SERIES_KINDS",
     "THESIS_ISE_HORIZON",
     "THESIS_ISE_TAUS",
     "series",
@@ -50,10 +49,6 @@ __all__ = [
     "ise_table",
 ]
 
-#: Every delay model ``discrete`` understands (``exact`` is the ring buffer).
-KINDS = ("exact", "pade", "dfr", "marshall", "product", "laguerre", "paynter")
-#: The rational series of Table 4.2.
-SERIES_KINDS = ("pade", "marshall", "product", "laguerre", "paynter", "dfr")
 #: Delays of Table 4.3 (s).
 THESIS_ISE_TAUS = (0.04, 0.12, 0.24, 0.30, 1.0)
 #: Simulation horizon (s) of Table 4.3, inferred from its Marshall row: the
@@ -68,10 +63,10 @@ MAX_EXACT_SAMPLES = 100_000
 
 # --------------------------------------------------------------------------- checks
 def _kind(kind: str, order) -> tuple[str, int]:
-    if not isinstance(kind, str) or kind.lower() not in KINDS:
-        raise WncsError(f"unknown delay model {kind!r}; use one of {', '.join(KINDS)}")
-    kind = kind.lower()
-    if kind == "pade":
+    if not isinstance(kind, str) or kind.lower() not in DelayModel.values():
+        raise WncsError(f"unknown delay model {kind!r}; use one of {', '.join(DelayModel)}")
+    kind = DelayModel(kind.lower())
+    if kind == DelayModel.PADE:
         order = 2 if order is None else order
         if order not in (1, 2):
             raise WncsError(f"Pade order must be 1 or 2 (got {order!r})")
@@ -100,27 +95,27 @@ def _exp_taylor(order: int, scale: float) -> Polynomial:
 
 @lru_cache(maxsize=None)
 def _series(kind: str, order: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    if kind == "pade":
+    if kind == DelayModel.PADE:
         import scipy.interpolate  # scipy imported lazily: `wncs --help` stays fast
 
         # [n/n] Pade approximant of the Taylor series of exp(-x) (Table 4.2, row 1).
         taylor = [(-1.0) ** k / math.factorial(k) for k in range(2 * order + 1)]
         p, q = scipy.interpolate.pade(taylor, order, order)
         num, den = p.coeffs[::-1], q.coeffs[::-1]  # poly1d is descending; we use ascending
-    elif kind == "product":
+    elif kind == DelayModel.PRODUCT:
         # e^{-x} = e^{-x/2} / e^{x/2}, each half its 2nd-order Taylor polynomial (Table 4.2).
         num, den = _exp_taylor(2, -0.5).coef, _exp_taylor(2, 0.5).coef
-    elif kind == "laguerre":
+    elif kind == DelayModel.LAGUERRE:
         # Two cascaded first-order Pade sections of tau/2 (Table 4.2): [(1 - x/4)/(1 + x/4)]^2.
-        n1, d1 = _series("pade", 1)
+        n1, d1 = _series(DelayModel.PADE, 1)
         half = Polynomial([0.0, 0.5])
         num = (Polynomial(n1)(half) ** 2).coef
         den = (Polynomial(d1)(half) ** 2).coef
-    elif kind == "marshall":  # published constants, Table 4.2
+    elif kind == DelayModel.MARSHALL:  # published constants, Table 4.2
         num, den = [1.0, 0.0, -0.0625], [1.0, 0.0, 0.0625]
-    elif kind == "paynter":  # published constants, Table 4.2
+    elif kind == DelayModel.PAYNTER:  # published constants, Table 4.2
         num, den = [1.0], [1.0, 1.0, 0.405]
-    elif kind == "dfr":  # published constants (direct frequency response fit), Table 4.2
+    elif kind == DelayModel.DFR:  # published constants (direct frequency response fit), Table 4.2
         num, den = [1.0, -0.49, 0.0954], [1.0, 0.49, 0.0954]
     else:  # pragma: no cover - guarded by _kind
         raise AssertionError(kind)
@@ -150,7 +145,7 @@ def series(kind: str, order: int | None = None) -> tuple[np.ndarray, np.ndarray]
         Ascending powers of ``x``; ``den[0] = 1``.
     """
     kind, order = _kind(kind, order)
-    if kind == "exact":
+    if kind == DelayModel.EXACT:
         raise WncsError("the exact delay is not a rational series; use discrete('exact', tau, ts) or a series kind")
     num, den = _series(kind, order)
     return np.array(num), np.array(den)
@@ -162,7 +157,7 @@ def continuous(kind: str, tau: float, order: int | None = None):
     Parameters
     ----------
     kind : str
-        A series of :data:`SERIES_KINDS`.
+        A series of :data:`wncs.registry.SERIES_DELAY_MODELS`.
     tau : float
         Delay (s), >= 0; ``tau = 0`` gives the identity.
     order : {1, 2}, optional
@@ -224,7 +219,7 @@ def tustin_polynomials(kind: str, order: int | None = None) -> tuple[np.ndarray,
     Parameters
     ----------
     kind : str
-        A series of :data:`SERIES_KINDS`.
+        A series of :data:`wncs.registry.SERIES_DELAY_MODELS`.
     order : {1, 2}, optional
         Pade order.
 
@@ -272,7 +267,7 @@ def discrete(kind: str, tau: float, ts: float, order: int | None = None) -> tupl
     Parameters
     ----------
     kind : str
-        One of :data:`KINDS`.
+        A :class:`wncs.registry.DelayModel` (or its name).
     tau : float
         Delay (s), >= 0. ``tau = 0`` returns the identity (``num = [1, 0, ...]``,
         same length as for ``tau > 0``; the Tustin form would otherwise keep
@@ -290,7 +285,7 @@ def discrete(kind: str, tau: float, ts: float, order: int | None = None) -> tupl
     kind, order = _kind(kind, order)
     tau = _seconds(tau, "tau", allow_zero=True)
     ts = _seconds(ts, "ts", allow_zero=False)
-    if kind == "exact":
+    if kind == DelayModel.EXACT:
         return _exact_discrete(tau, ts)
     pn, pd = tustin_polynomials(kind, order)
     if tau == 0:
@@ -330,7 +325,7 @@ def step_ise(kind: str, tau: float, horizon: float = THESIS_ISE_HORIZON, order: 
     Parameters
     ----------
     kind : str
-        A series of :data:`SERIES_KINDS`.
+        A series of :data:`wncs.registry.SERIES_DELAY_MODELS`.
     tau : float
         Delay (s), >= 0.
     horizon : float
@@ -381,7 +376,7 @@ def step_ise(kind: str, tau: float, horizon: float = THESIS_ISE_HORIZON, order: 
 
 
 def ise_table(
-    taus=THESIS_ISE_TAUS, horizon: float = THESIS_ISE_HORIZON, kinds=SERIES_KINDS
+    taus=THESIS_ISE_TAUS, horizon: float = THESIS_ISE_HORIZON, kinds=SERIES_DELAY_MODELS
 ) -> dict[str, tuple[float, ...]]:
     """Table 4.3 recomputed: ISE of each series for each delay.
 

@@ -32,11 +32,11 @@ import numpy as np
 import scipy.optimize
 
 from wncs.design.discretize import DiscreteTF, as_discrete
-from wncs.errors import WncsError
 from wncs.design.metrics import StepMetrics, step_metrics
+from wncs.errors import WncsError
+from wncs.registry import AntiWindup
 
 __all__ = [
-    "ANTI_WINDUP",
     "PIGains",
     "IdealPI",
     "PIController",
@@ -54,9 +54,6 @@ __all__ = [
     "tuner_crossover_range",
     "plant_time_constant",
 ]
-
-ANTI_WINDUP = ("thesis", "none", "clamp", "backcalc")
-
 
 def _finite(v, what: str, lo: float | None = None, lo_open: bool = False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
@@ -197,7 +194,8 @@ class PIController:
     u_min, u_max : float
         Actuator limits, PWM counts (``u_min < u_max``; infinite limits are
         allowed for a linear reference loop).
-    anti_windup : {'thesis', 'none', 'clamp', 'backcalc'}
+    anti_windup : AntiWindup or str
+        One of :class:`wncs.registry.AntiWindup`:
         ``thesis``: step 8 (on saturation high, ``I = integral_threshold``)
         plus its mirror at ``u_min`` (not in the thesis); ``clamp``:
         conditional integration; ``backcalc``: back-calculation with
@@ -215,7 +213,7 @@ class PIController:
         gains: PIGains,
         u_min: float,
         u_max: float,
-        anti_windup: str = "thesis",
+        anti_windup: str = AntiWindup.THESIS,
         integral_threshold: float | None = None,
         backcalc_gain: float = 1.0,
     ):
@@ -226,8 +224,9 @@ class PIController:
                 raise WncsError(f"actuator limit {name} must be a number (got {v!r})")
         if not u_min < u_max:
             raise WncsError(f"actuator limits must satisfy u_min < u_max (got {u_min}, {u_max})")
-        if anti_windup not in ANTI_WINDUP:
-            raise WncsError(f"anti_windup must be one of {', '.join(ANTI_WINDUP)} (got {anti_windup!r})")
+        if anti_windup not in AntiWindup.values():
+            raise WncsError(f"anti_windup must be one of {', '.join(AntiWindup)} (got {anti_windup!r})")
+        anti_windup = AntiWindup(anti_windup)
         if integral_threshold is None:
             integral_threshold = u_max
         elif isinstance(integral_threshold, bool) or not isinstance(integral_threshold, (int, float, np.floating, np.integer)) or math.isnan(integral_threshold):
@@ -259,10 +258,10 @@ class PIController:
         I_new = self.I + self.ki_ts * e
         u_raw = self.kp * e + I_new
         mode = self.anti_windup
-        if mode == "none":
+        if mode is AntiWindup.NONE:
             self.I = I_new
             u = self._clamp(u_raw)
-        elif mode == "thesis":
+        elif mode is AntiWindup.THESIS:
             self.I = I_new
             if u_raw > self.u_max:
                 u = self.u_max
@@ -272,7 +271,7 @@ class PIController:
                 self.I = self.u_min
             else:
                 u = u_raw
-        elif mode == "clamp":
+        elif mode is AntiWindup.CLAMP:
             if (u_raw > self.u_max and e > 0) or (u_raw < self.u_min and e < 0):
                 u = self._clamp(self.kp * e + self.I)
             else:

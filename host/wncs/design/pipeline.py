@@ -24,12 +24,27 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import control
+
+from wncs.design import delay as delay_mod
+from wncs.design import pi as pi_mod
+from wncs.design import stability
+from wncs.design.config import load_config
+from wncs.design.discretize import c2d
+from wncs.design.metrics import simulate_loop
 from wncs.errors import WncsError
 from wncs.fileio import read_json
+from wncs.registry import AntiWindup, DelayModel, SmithMode
 
 __all__ = ["build_design", "validate_design", "load_design", "summary", "DESIGN_VERSION"]
 
 DESIGN_VERSION = 1
+
+
+def _alternatives(variants) -> str:
+    """``a, b or c``: a registry enum's names for an error message."""
+    names = list(variants)
+    return ", ".join(names[:-1]) + " or " + names[-1]
 
 
 def _finite_or_none(v):
@@ -73,14 +88,6 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     dict
         The ``design.json`` content (docs/formats.md).
     """
-    import control
-
-    from wncs.design import delay as delay_mod
-    from wncs.design import pi as pi_mod
-    from wncs.design import stability
-    from wncs.design.discretize import c2d
-    from wncs.design.metrics import simulate_loop
-
     ts = float(cfg["sampling"]["ts"])
     if plant_json is not None:
         num, den, pinfo = _plant_from_json(plant_json, plant_where or "plant.json")
@@ -139,7 +146,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         "phase_margin_deg": achieved["phase_margin_deg"],
         "crossover_rad_s": achieved["crossover_rad_s"],
         "delay_margin_s": _finite_or_none(stability.discrete_critical_delay(
-            plant_c, stability.pi_discrete(kp, ki, ts), ts)),
+            plant_c, gains.tf(), ts)),
         "delay_margin_pm_estimate_s": _finite_or_none(dm.delay_s),
         "note": "loop delay (round trip) at which the PI loop without a predictor becomes unstable "
                 "(exact sampled-data analysis, wncs.design.stability.discrete_critical_delay)",
@@ -216,11 +223,11 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
         raise WncsError(f"{where}: controller.kp and controller.ki must be >= 0")
     if abs(c["ki_ts"] - c["ki"] * d["ts"]) > 1e-9 * max(1.0, abs(c["ki_ts"])):
         raise WncsError(f"{where}: controller.ki_ts must equal controller.ki * ts")
-    if c["anti_windup"] not in ("none", "thesis", "clamp", "backcalc"):
-        raise WncsError(f"{where}: controller.anti_windup must be none, thesis, clamp or backcalc")
-    if d["smith"]["mode"] not in ("none", "classical", "adaptive"):
-        raise WncsError(f"{where}: smith.mode must be none, classical or adaptive")
-    if d["delay"]["model"] not in ("exact", "pade", "dfr", "marshall", "product", "laguerre", "paynter"):
+    if c["anti_windup"] not in AntiWindup.values():
+        raise WncsError(f"{where}: controller.anti_windup must be {_alternatives(AntiWindup)}")
+    if d["smith"]["mode"] not in SmithMode.values():
+        raise WncsError(f"{where}: smith.mode must be {_alternatives(SmithMode)}")
+    if d["delay"]["model"] not in DelayModel.values():
         raise WncsError(f"{where}: delay.model {d['delay']['model']!r} is not a known delay model")
     prof = d.get("setpoint", {}).get("profile")
     if not (isinstance(prof, list) and prof and all(isinstance(p, list) and len(p) == 2 for p in prof)):
@@ -231,8 +238,6 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
 def load_design(path: str | Path | None) -> dict:
     """Read and validate ``design.json``; ``None`` builds the thesis motor's design."""
     if path is None:
-        from wncs.design.config import load_config
-
         return build_design(load_config())
     return validate_design(read_json(path, "design file"), str(path))
 

@@ -58,7 +58,6 @@ __all__ = [
     "phase_margin_vs_delay",
     "delay_margin",
     "pi_continuous",
-    "pi_discrete",
     "zoh_delay_equivalent",
     "closed_loop_spectral_radius",
     "discrete_critical_delay",
@@ -373,18 +372,6 @@ def pi_continuous(kp: float, ki: float) -> control.TransferFunction:
     return control.tf([_gain(kp, "kp"), _gain(ki, "ki")], [1.0, 0.0])
 
 
-def pi_discrete(kp: float, ki: float, ts: float) -> control.TransferFunction:
-    """Backward-Euler PI ``C(z) = kp + ki Ts/(1 - z^-1)`` (thesis eq. 2.58/2.70).
-
-    The thesis writes ``K_I/(1 - z^-1)`` with ``K_I`` "multiplied by the
-    sampling time during implementation" (2.6.3.1), i.e. ``ki_ts = ki Ts``::
-
-        C(z) = ((kp + ki Ts) z - kp) / (z - 1)
-    """
-    kp, ki, ts = _gain(kp, "kp"), _gain(ki, "ki"), _ts(ts)
-    return control.tf([kp + ki * ts, -kp], [1.0, -1.0], ts)
-
-
 def _int_expm(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """``(e^{A h}, int_0^h e^{A eta} d eta B)`` from one augmented matrix exponential."""
     n, m = b.shape
@@ -484,7 +471,7 @@ def closed_loop_spectral_radius(plant, controller, ts: float, tau: float) -> flo
     plant : control.TransferFunction
         Continuous plant ``G(s)``.
     controller : control.TransferFunction
-        Discrete controller ``C(z)`` with ``dt = ts`` (e.g. :func:`pi_discrete`).
+        Discrete controller ``C(z)`` with ``dt = ts`` (e.g. :meth:`wncs.design.pi.PIGains.tf`).
     ts, tau : float
         Sampling time and loop delay in s.
     """

@@ -4,6 +4,8 @@ These are data, not derived quantities: what the thesis printed (with its mispri
 docs/thesis-errata.md). wncs computes every one of them itself and compares.
 """
 
+from wncs.registry import DelayModel
+
 __all__ = [
     "THESIS_TABLE_4_1",
     "THESIS_TABLE_4_3",
@@ -23,16 +25,16 @@ THESIS_TABLE_4_1 = (
 )
 #: Table 4.3 as printed (ISE at tau = 0.04, 0.12, 0.24, 0.30, 1 s; the last column, the average, is recomputed).
 THESIS_TABLE_4_3 = {
-    "pade": (0.0057, 0.0172, 0.0345, 0.0431, 0.1437),
-    "marshall": (43.9888, 41.6051, 41.1387, 40.9687, 41.8798),
-    "product": (0.0054, 0.0161, 0.0321, 0.0402, 0.1339),
-    "laguerre": (0.0068, 0.0203, 0.0406, 0.0507, 0.169),
-    "paynter": (0.0058, 0.0174, 0.0347, 0.0434, 0.1447),
-    "dfr": (0.0053, 0.016, 0.0319, 0.0399, 0.1331),
+    DelayModel.PADE: (0.0057, 0.0172, 0.0345, 0.0431, 0.1437),
+    DelayModel.MARSHALL: (43.9888, 41.6051, 41.1387, 40.9687, 41.8798),
+    DelayModel.PRODUCT: (0.0054, 0.0161, 0.0321, 0.0402, 0.1339),
+    DelayModel.LAGUERRE: (0.0068, 0.0203, 0.0406, 0.0507, 0.169),
+    DelayModel.PAYNTER: (0.0058, 0.0174, 0.0347, 0.0434, 0.1447),
+    DelayModel.DFR: (0.0053, 0.016, 0.0319, 0.0399, 0.1331),
 }
 #: Table 4.3's "AverageISE" column as printed.
-THESIS_TABLE_4_3_AVERAGE = {"pade": 0.0592, "marshall": 41.321, "product": 0.05516, "laguerre": 0.06964,
-                            "paynter": 0.05962, "dfr": 0.05482}
+THESIS_TABLE_4_3_AVERAGE = {DelayModel.PADE: 0.0592, DelayModel.MARSHALL: 41.321, DelayModel.PRODUCT: 0.05516,
+                            DelayModel.LAGUERRE: 0.06964, DelayModel.PAYNTER: 0.05962, DelayModel.DFR: 0.05482}
 #: Table 5.1 as printed: (delay s, phase margin deg) of G(s) = 4.159/(s + 3.888).
 THESIS_TABLE_5_1 = ((0.0, 159.19), (0.04, 156.68), (0.12, 148.73), (0.18, 144.83), (0.24, 139.30),
                     (0.30, 134.02), (0.40, 126.31), (0.60, 106.0), (1.0, 74.53), (2.0, -10.11))
@@ -45,4 +47,4 @@ THESIS_EQ_2_44 = ((0.0, 0.0831), (1.0, -0.92))
 THESIS_RL_TARGET = (0.94, 0.1)
 
 #: The ranking the thesis states after Table 4.3 (best first).
-THESIS_TABLE_4_3_RANKING = ("dfr", "product", "pade", "paynter", "laguerre")
+THESIS_TABLE_4_3_RANKING = (DelayModel.DFR, DelayModel.PRODUCT, DelayModel.PADE, DelayModel.PAYNTER, DelayModel.LAGUERRE)

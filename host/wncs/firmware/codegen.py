@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +49,7 @@ import numpy as np
 from wncs import __version__
 from wncs.assets import runtime_dir
 from wncs.design import delay as delay_mod
+from wncs.design.loop import firmware_delay_model, resolve_loop
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
 from wncs.firmware import protocol, variants
@@ -58,11 +58,9 @@ from wncs.firmware.fixedpoint import FixedPI, allpass_table, choose_q, quantisat
 from wncs.firmware.templating import environment
 from wncs.registry import (
     FIRMWARE_CONTROLLERS,
-    FIRMWARE_DELAY_MODELS,
     LOOP_ROLES,
     MODEL_FULL_SCALE,
     POT_FULL_RPS,
-    PREDICTOR_CONTROLLERS,
     SMITH_RING,
     TABLE_MAX_MS,
     AntiWindup,
@@ -70,7 +68,6 @@ from wncs.registry import (
     DelayModel,
     Role,
     SetpointSource,
-    SmithMode,
 )
 
 __all__ = [
@@ -124,17 +121,6 @@ class Resolved:
         return " ".join(parts)
 
 
-def _firmware_delay_model(value, flag: bool) -> DelayModel:
-    """A delay model the firmware realises; ``flag``: it came from ``--delay-model`` (else the design)."""
-    choices = ", ".join(FIRMWARE_DELAY_MODELS)
-    if value in FIRMWARE_DELAY_MODELS:
-        return DelayModel(value)
-    if flag:
-        raise WncsError(f"unknown --delay-model '{value}'; the firmware realises {choices}")
-    raise WncsError(f"the design's delay model '{value}' has no firmware realisation; "
-                    f"pass --delay-model {'|'.join(FIRMWARE_DELAY_MODELS)}")
-
-
 def precheck(opts: GenOptions) -> Board:
     """The checks that need no design (board, role, flag combinations): run first, so a typo fails fast."""
     board = load_board(opts.board)
@@ -148,7 +134,7 @@ def precheck(opts: GenOptions) -> Board:
     if opts.setpoint is not None:
         SetpointSource.parse(opts.setpoint, "setpoint source")
     if opts.delay_model is not None:
-        _firmware_delay_model(opts.delay_model, flag=True)
+        firmware_delay_model(opts.delay_model, flag=True)
     return board
 
 
@@ -162,37 +148,12 @@ def resolve_options(design: dict, opts: GenOptions) -> Resolved:
     """
     board = precheck(opts)
     role = Role(opts.role)
-    controller = delay_model = delay = setpoint = None
-    if role.loop:
-        setpoint = SetpointSource(opts.setpoint or SetpointSource.PROFILE)
-        if opts.controller is not None:
-            controller = ControllerKind(opts.controller)
-        elif role is Role.WIRED:
-            controller = ControllerKind.PI
-        else:
-            controller = SmithMode(design["smith"]["mode"]).controller
-        if role is Role.WIRED and controller is not ControllerKind.PI:
-            raise WncsError(f"the wired loop has no network delay to predict: use --controller {ControllerKind.PI} "
-                            f"(or --role {Role.CONTROLLER})")
-    predictor = controller is not None and controller.predictor
-    if opts.delay_model is not None and not predictor:
-        raise WncsError(f"--delay-model applies to --controller {' or '.join(PREDICTOR_CONTROLLERS)}")
-    if opts.delay is not None and not (predictor and controller.fixed_delay):
-        raise WncsError(f"--delay sets the classical predictor's fixed delay: use it with --controller "
-                        f"{ControllerKind.SMITH} ({ControllerKind.ADAPTIVE_SMITH} measures the delay online)")
-    if predictor:
-        if opts.delay_model is not None:
-            delay_model = _firmware_delay_model(opts.delay_model, flag=True)
-        else:
-            delay_model = _firmware_delay_model(design["delay"]["model"], flag=False)
+    loop = resolve_loop(design, role, opts.controller, opts.delay_model, opts.delay)
+    setpoint = SetpointSource(opts.setpoint or SetpointSource.PROFILE) if role.loop else None
     if int(design["link"]["baud"]) > int(board["board"]["max_link_baud"]):
         raise WncsError(f"link baud {design['link']['baud']} is too fast for the {board.name}'s UART "
                         f"(max {board['board']['max_link_baud']}); set [link] baud lower in wncs.toml")
-    if predictor and controller.fixed_delay:
-        delay = design["smith"]["tau_fixed"] if opts.delay is None else opts.delay
-        if not (isinstance(delay, (int, float)) and math.isfinite(delay) and 0 <= delay <= TABLE_MAX_MS / 1000):
-            raise WncsError(f"--delay must be between 0 and {TABLE_MAX_MS / 1000:g} s (got {delay!r})")
-    return Resolved(board, role, controller, delay_model, delay, setpoint)
+    return Resolved(board, role, loop.controller, loop.delay_model, loop.delay, setpoint)
 
 
 # --------------------------------------------------------------------------- fixed point

@@ -32,10 +32,10 @@ import numpy as np
 import scipy.signal
 
 from wncs.errors import WncsError
+from wncs.registry import MODEL_FULL_SCALE, AntiWindup
 
 __all__ = [
     "WORD_BITS",
-    "PI_MODES",
     "QFormat",
     "choose_q",
     "quantise_coeffs",
@@ -50,8 +50,6 @@ __all__ = [
 
 #: Word sizes the C runtime supports (``WNCS_WORD_BITS``).
 WORD_BITS = (16, 32)
-#: Anti-windup modes in the order of the C ``WNCS_AW_*`` values (docs/formats.md).
-PI_MODES = ("none", "thesis", "clamp", "backcalc")
 
 
 def _check_word(word_bits) -> int:
@@ -570,8 +568,8 @@ class FixedPI:
     """Bit-exact model of ``wncs_pi`` (thesis eq. 2.70, docs/formats.md).
 
     Parameters are the fields of the C ``wncs_pi_config_t`` (all integers);
-    :meth:`from_float` chooses them from the float design.  ``mode`` is a name
-    of :data:`PI_MODES` or its index.
+    :meth:`from_float` chooses them from the float design.  ``mode`` is an
+    :class:`wncs.registry.AntiWindup` (or its name) or its C id (``AntiWindup.c_id``).
     """
 
     def __init__(self, kp: int, ki_ts: int, kb: int, kp_frac: int, ki_frac: int, kb_frac: int,
@@ -579,9 +577,10 @@ class FixedPI:
                  word_bits: int):
         self.ar = FixedArith(word_bits)
         self.word_bits = self.ar.word_bits
-        if mode not in PI_MODES and mode not in range(len(PI_MODES)):
-            raise WncsError(f"FixedPI: anti-windup mode must be one of {', '.join(PI_MODES)} (got {mode!r})")
-        self.mode = PI_MODES.index(mode) if isinstance(mode, str) else int(mode)
+        modes = list(AntiWindup)
+        if mode not in AntiWindup.values() and mode not in range(len(modes)):
+            raise WncsError(f"FixedPI: anti-windup mode must be one of {', '.join(AntiWindup)} (got {mode!r})")
+        self.mode = AntiWindup(mode).c_id if isinstance(mode, str) else int(mode)
         lim = 2 * self.word_bits - 2
         if u_min > u_max or i_frac < sig_frac or i_frac > lim or max(kp_frac, ki_frac, kb_frac) + sig_frac > lim:
             raise WncsError("FixedPI: inconsistent limits or fractional bits (need u_min <= u_max, sig_frac <= i_frac)")
@@ -604,7 +603,7 @@ class FixedPI:
 
     @classmethod
     def from_float(cls, kp: float, ki_ts: float, word_bits: int, sig_frac: int, *, u_min: float = 0,
-                   u_max: float = 255, mode: str = "thesis", integral_threshold: float | None = None,
+                   u_max: float = MODEL_FULL_SCALE, mode: str = AntiWindup.THESIS, integral_threshold: float | None = None,
                    backcalc_gain: float = 1.0, integral_headroom: float = 8.0) -> "FixedPI":
         """Choose the fixed-point PI for a float design.
 
@@ -649,8 +648,8 @@ class FixedPI:
         i_new = ar.acc_add(self.integ, ar.align(self.ki_ts * e, self.ki_frac + self.sig_frac, self.i_frac))
         p = ar.align(self.kp * e, self.kp_frac + self.sig_frac, self.i_frac)
         u_raw = ar.acc_add(p, i_new)
-        mode = PI_MODES[self.mode]
-        if mode == "thesis":
+        mode = list(AntiWindup)[self.mode]
+        if mode is AntiWindup.THESIS:
             self.integ = i_new
             if u_raw > self.umax_i:
                 u, self.integ = self.umax_i, self.thr_i
@@ -658,13 +657,13 @@ class FixedPI:
                 u, self.integ = self.umin_i, self.umin_i
             else:
                 u = u_raw
-        elif mode == "clamp":
+        elif mode is AntiWindup.CLAMP:
             if (u_raw > self.umax_i and e > 0) or (u_raw < self.umin_i and e < 0):
                 u = self._clamp(ar.acc_add(p, self.integ))
             else:
                 self.integ = i_new
                 u = self._clamp(u_raw)
-        elif mode == "backcalc":
+        elif mode is AntiWindup.BACKCALC:
             u = self._clamp(u_raw)
             d = ar.sig_from_acc(ar.acc_sub(u, u_raw), self.i_frac - self.sig_frac)
             self.integ = ar.acc_add(i_new, ar.align(self.kb * d, self.kb_frac + self.sig_frac, self.i_frac))

@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
 from wncs.errors import WncsError
+from wncs.registry import Role
 
 __all__ = [
     "Field",
@@ -534,7 +535,7 @@ def _c_context(protocol: Protocol) -> dict:
                      "crc_extra": protocol.crc_extra(m), "seq_field": m.seq_field})
     max_id = max(m.id for m in protocol.messages)
     return {"p": protocol, "messages": msgs, "counters": COUNTERS, "max_id": max_id,
-            "log_roles": [(r.upper().replace("-", "_"), log_header(r)) for r in LOG_ROLES]}
+            "log_roles": [(r.macro, log_header(r)) for r in LOG_ROLES]}
 
 
 def render_c(protocol: Protocol = PROTOCOL) -> str:
@@ -575,11 +576,11 @@ LOG_VERSION = 1
 
 #: role -> field names, in column order (docs/formats.md, "Log lines").
 LOG_ROLES = {
-    "controller": ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps"),
-    "plant": ("t_ms", "sample", "counts", "duty", "missed"),
-    "wired": ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty"),
-    "ident": ("t_ms", "sample", "duty", "counts"),
-    "echo-master": ("t_ms", "sent", "received", "rtt_ms"),
+    Role.CONTROLLER: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps"),
+    Role.PLANT: ("t_ms", "sample", "counts", "duty", "missed"),
+    Role.WIRED: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty"),
+    Role.IDENT: ("t_ms", "sample", "duty", "counts"),
+    Role.ECHO_MASTER: ("t_ms", "sent", "received", "rtt_ms"),
 }
 
 _HEADER_RE = re.compile(r"^#wncs-log v(\d+) role=([a-z][a-z0-9-]*) fields=([a-z0-9_,]+)$")

@@ -47,6 +47,7 @@ the C duty.
 
 from __future__ import annotations
 
+import _ctypes
 import cmath
 import ctypes
 import hashlib
@@ -62,14 +63,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import scipy.signal
 
 from wncs.assets import host_layer_dir
-from wncs.firmware.boards import load_board
 from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
+from wncs.firmware.boards import load_board
+from wncs.firmware.codegen import GenOptions, render_project
+from wncs.firmware.protocol import COUNTERS, PROTOCOL, log_fields, parse_log_header
+from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, ControllerKind, NetworkPreset, Role
+from wncs.sim.network import network_from_spec
+from wncs.sim.plant import Motor
+from wncs.sim.smith import ReferenceController
 
 __all__ = [
     "HOST_DIR",
-    "EMULATED_CONTROLLERS",
     "default_build_dir",
     "host_compiler_available",
     "generate_sources",
@@ -83,8 +91,6 @@ __all__ = [
 
 #: The host layer (Arduino shim, host board layer, hooks).
 HOST_DIR = host_layer_dir()
-#: Controller variants :func:`simulate` runs (``wired``: the single-board loop).
-EMULATED_CONTROLLERS = ("pi", "smith", "adaptive-smith", "wired")
 
 _ABI = 2
 _LOG_PORT, _LINK_PORT = 0, 1
@@ -137,9 +143,6 @@ def generate_sources(design: dict, board: str, role: str, controller: str | None
     Path
         The project folder (``src/``, ``include/``, ``lib/wncs/``, ...).
     """
-    from wncs.firmware.codegen import GenOptions, render_project
-    from wncs.fileio import atomic_write_text
-
     key = (hashlib.sha256(json.dumps(design, sort_keys=True).encode()).hexdigest(), board, role, controller,
            delay_model, delay, str(build_dir or default_build_dir()))
     hit = _RENDERED.get(key)
@@ -375,8 +378,6 @@ class Node:
 
     def counters(self) -> dict:
         """The link decoder's counters (``wncs.firmware.protocol.COUNTERS``; duplicate/stale are not judged: 0)."""
-        from wncs.firmware.protocol import COUNTERS
-
         arr = (ctypes.c_uint32 * 7)()
         self._lib.wncs_host_counters(arr)
         return dict(zip(COUNTERS, map(int, arr)))
@@ -401,8 +402,6 @@ class Node:
         lib, self._lib = getattr(self, "_lib", None), None
         if lib is not None:
             try:
-                import _ctypes
-
                 _ctypes.dlclose(lib._handle)
             except Exception:  # pragma: no cover - best effort
                 pass
@@ -445,11 +444,7 @@ class FastMotor:
     seed : int, optional
     """
 
-    def __init__(self, num, den, slots=20, noise_std=0.0, deadzone=0.0, pwm_max=255, seed=None):
-        import scipy.signal
-
-        from wncs.sim.plant import Motor
-
+    def __init__(self, num, den, slots=20, noise_std=0.0, deadzone=0.0, pwm_max=MODEL_FULL_SCALE, seed=None):
         ref = Motor(num, den, slots=slots, pwm_max=int(pwm_max), noise_std=noise_std, deadzone=deadzone)
         self.slots = ref.slots
         self.noise_std = ref.noise_std
@@ -587,10 +582,10 @@ class SimConfig:
 
     design: dict
     board: str = "due"
-    controller: str = "adaptive-smith"
+    controller: str = ControllerKind.ADAPTIVE_SMITH
     delay_model: str | None = None
     delay: float | None = None
-    network: str = "p2p"
+    network: str = NetworkPreset.P2P
     duration: float = 20.0
     setpoint: list | None = None
     seed: int = 0
@@ -669,8 +664,7 @@ def _check_config(cfg: SimConfig) -> None:
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
         raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
     load_board(cfg.board)  # one line naming the known boards, or the bad board file
-    if cfg.controller not in EMULATED_CONTROLLERS:
-        raise WncsError(f"unknown controller '{cfg.controller}'; choose one of {', '.join(EMULATED_CONTROLLERS)}")
+    ControllerKind.parse(cfg.controller, "controller", EMULATED_CONTROLLERS)
     d = cfg.duration
     if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0 or d > 1e6:
         raise WncsError(f"duration must be a number of seconds in (0, 1e6] (got {d!r})")
@@ -688,8 +682,6 @@ def _check_config(cfg: SimConfig) -> None:
 
 
 def _decode(frames: np.ndarray, name: str) -> dict:
-    from wncs.firmware.protocol import PROTOCOL
-
     m = PROTOCOL.message(name)
     sel = frames[frames["id"] == m.id]
     out = {"t_ms": sel["t_ms"].astype(np.int64), "loop": sel["loop"].astype(np.int64)}
@@ -703,8 +695,6 @@ def _decode(frames: np.ndarray, name: str) -> dict:
 
 
 def _parse_log(text: str, role: str) -> np.ndarray:
-    from wncs.firmware.protocol import log_fields, parse_log_header
-
     fields = log_fields(role)
     rows = []
     for line in text.splitlines():
@@ -753,18 +743,18 @@ def simulate(cfg: SimConfig) -> SimResult:
         design["setpoint"] = dict(design.get("setpoint", {}), profile=[[float(t), float(r)] for t, r in cfg.setpoint])
     wall0 = time.perf_counter()
     bdir = cfg.build_dir
-    wired = cfg.controller == "wired"
+    kind = ControllerKind(cfg.controller)
+    wired = kind is ControllerKind.WIRED
     ts = float(design["ts"])
     ts_ms = int(round(ts * 1000))
-    smith = cfg.controller in ("smith", "adaptive-smith")
     if wired:
-        src = generate_sources(design, cfg.board, "wired", "pi", build_dir=bdir)
+        src = generate_sources(design, cfg.board, Role.WIRED, ControllerKind.PI, build_dir=bdir)
         libs = [build_node(src, bdir)]
     else:
-        psrc = generate_sources(design, cfg.board, "plant", build_dir=bdir)
-        csrc = generate_sources(design, cfg.board, "controller", cfg.controller,
-                                cfg.delay_model if smith else None,
-                                cfg.delay if cfg.controller == "smith" else None, build_dir=bdir)
+        psrc = generate_sources(design, cfg.board, Role.PLANT, build_dir=bdir)
+        csrc = generate_sources(design, cfg.board, Role.CONTROLLER, kind,
+                                cfg.delay_model if kind.predictor else None,
+                                cfg.delay if kind.fixed_delay else None, build_dir=bdir)
         libs = [build_node(psrc, bdir), build_node(csrc, bdir)]
     wall_build = time.perf_counter() - wall0
     motor = FastMotor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
@@ -792,7 +782,7 @@ def simulate(cfg: SimConfig) -> SimResult:
 
 def _run_wired(node: Node, motor: FastMotor, cfg: SimConfig, ts_ms: int) -> dict:
     pwm_max = node.pwm_max
-    scale = 255.0 / pwm_max
+    scale = MODEL_FULL_SCALE / pwm_max
     node.setup(0)
     t_end = int(round(cfg.duration * 1000))
     tick_speed, tick_counts = [], []
@@ -814,17 +804,15 @@ def _run_wired(node: Node, motor: FastMotor, cfg: SimConfig, ts_ms: int) -> dict
         tr_v.append(motor.speed)
         tr_u.append(motor.u)
         k += ts_ms
-    return {"wired": True, "tick_speed": tick_speed, "tick_counts": tick_counts, "trace": (tr_t, tr_v, tr_u),
+    return {"single_board": True, "tick_speed": tick_speed, "tick_counts": tick_counts, "trace": (tr_t, tr_v, tr_u),
             "log": node.pop(_LOG_PORT).decode("ascii", "replace"), "pwm_max": pwm_max}
 
 
 def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
-    from wncs.sim.network import network_from_spec
-
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
     pwm_max = plant.pwm_max
-    scale = 255.0 / pwm_max
+    scale = MODEL_FULL_SCALE / pwm_max
     plant.capture(_LOG_PORT, False)
     plant.setup(0)
     ctrl.setup(0)
@@ -907,20 +895,20 @@ def _run_network(plant: Node, ctrl: Node, motor: FastMotor, cfg: SimConfig, desi
                     down_send(tt, chunk)
                 da = down_next()
             k += ts_ms
-    return {"wired": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
+    return {"single_board": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
             "trace": (tr_t, tr_v, tr_u), "log": ctrl.pop(_LOG_PORT).decode("ascii", "replace"),
             "pwm_max": pwm_max}
 
 
 def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) -> SimResult:
     pwm_max = raw["pwm_max"]
-    scale = 255.0 / pwm_max
+    scale = MODEL_FULL_SCALE / pwm_max
     tick_speed = np.asarray(raw["tick_speed"], dtype=float)
     tr = raw["trace"]
     trace = (np.asarray(tr[0], float), np.asarray(tr[1], float), np.asarray(tr[2], float))
     nan = np.nan
-    if raw["wired"]:
-        log = _parse_log(raw["log"], "wired")   # t_ms, sample, setpoint_crps, speed_crps, duty
+    if raw["single_board"]:
+        log = _parse_log(raw["log"], Role.WIRED)   # t_ms, sample, setpoint_crps, speed_crps, duty
         n = len(log)
         t_ms = log[:, 0]
         k = (t_ms // ts_ms) - 1
@@ -929,9 +917,7 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
         duty_ref = np.full(n, nan)
         u_ref = np.full(n, nan)
         if cfg.reference:
-            from wncs.sim.smith import ReferenceController
-
-            ref = ReferenceController(design, "wired", board=cfg.board)
+            ref = ReferenceController(design, ControllerKind.WIRED, board=cfg.board)
             counts = raw["tick_counts"]
             out = []
             for kk, tm in zip(k.tolist(), t_ms.tolist()):
@@ -949,11 +935,9 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
             meta={"network": "wired (single board)", "pwm_max": pwm_max, "ts": ts_ms / 1000.0},
         )
 
-    from wncs.firmware.protocol import PROTOCOL
-
     plant, ctrl = nodes
     net = raw["net"]
-    log = _parse_log(raw["log"], "controller")  # t_ms, sample, setpoint_crps, speed_crps, duty, rtt_ms, fb_crps
+    log = _parse_log(raw["log"], Role.CONTROLLER)  # t_ms, sample, setpoint_crps, speed_crps, duty, rtt_ms, fb_crps
     n = len(log)
     frames = _decode(ctrl.frames(), "sensor")
     idx = _match(log[:, 1], frames["sample"])
@@ -978,10 +962,9 @@ def _assemble(raw: dict, cfg: SimConfig, design: dict, nodes: list, ts_ms: int) 
     u_ref = np.full(n, nan)
     fb_ref = np.full(n, nan)
     if cfg.reference:
-        from wncs.sim.smith import ReferenceController
-
-        ref = ReferenceController(design, cfg.controller, cfg.delay_model if cfg.controller != "pi" else None,
-                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.board)
+        kind = ControllerKind(cfg.controller)
+        ref = ReferenceController(design, kind, cfg.delay_model if kind.predictor else None,
+                                  cfg.delay if kind.fixed_delay else None, board=cfg.board)
         loop_ms = raw["ctrl_loop_ms"]
         loops = fr["loop"].tolist()
         prev = 0

@@ -62,6 +62,7 @@ from typing import Sequence
 import numpy as np
 
 from wncs.errors import WncsError
+from wncs.registry import NetworkPreset
 
 __all__ = [
     "DelayModel",
@@ -90,7 +91,7 @@ __all__ = [
 BITS_PER_BYTE = 10
 
 #: Preset names accepted by :func:`network_from_spec` (besides a trace path).
-PRESETS = ("wired", "p2p", "relay", "fixed:S", "PATH.csv")
+PRESETS = (*NetworkPreset.values(), "fixed:S", "PATH.csv")
 
 #: Modifiers accepted by :func:`network_from_spec`, appended with ``+``.
 MODIFIERS = ("loss=P", "ber=P", "bytedrop=P", "outage=RATE:MEAN_S[:hold|drop]")
@@ -876,11 +877,11 @@ def network_from_spec(spec: str, seed=0, baud: float = 115200) -> Network:
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     preset_ss, up_ss, down_ss, outage_ss = ss.spawn(4)
     options = _parse_modifiers(mods, spec)
-    if base == "wired":
+    if base == NetworkPreset.WIRED:
         up, down, desc = _preset_wired(preset_ss)
-    elif base == "p2p":
+    elif base == NetworkPreset.P2P:
         up, down, desc = _preset_p2p(preset_ss)
-    elif base == "relay":
+    elif base == NetworkPreset.RELAY:
         up, down, desc = _preset_relay(preset_ss)
     elif base.startswith("fixed:"):
         up, down, desc = _preset_fixed(base[len("fixed:"):], spec)

@@ -49,14 +49,16 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from wncs.design.discretize import DiscreteTF
+from wncs.design.metrics import profile_metrics, simulate_loop
+from wncs.design.pi import PIController, PIGains
 from wncs.errors import WncsError
+from wncs.registry import ControllerKind, DelayModel, NetworkPreset, SmithMode
 
 __all__ = [
     "THESIS_PROFILE",
     "PROFILE_PERIOD_S",
     "DEFAULT_DURATION_S",
-    "CONTROLLERS",
-    "DELAY_MODELS",
     "Scenario",
     "ScenarioMetrics",
     "step_profile",
@@ -78,10 +80,8 @@ PROFILE_PERIOD_S = 5.0
 #: Default scenario length (one period per level).
 DEFAULT_DURATION_S = PROFILE_PERIOD_S * len(PROFILE_LEVELS)
 
-#: Controllers a scenario may name (SimConfig.controller).
-CONTROLLERS = ("wired", "pi", "smith", "adaptive-smith")
-#: Delay models of the predictor (SimConfig.delay_model).
-DELAY_MODELS = ("exact", "pade", "dfr")
+#: Report family of the classical predictor fixed at the thesis's 60 ms (fig. 4.19-4.23).
+_CLASSICAL_60 = f"{SmithMode.CLASSICAL}-60"
 
 
 def step_profile(levels=PROFILE_LEVELS, period: float = PROFILE_PERIOD_S, start: float = 0.0) -> list[list[float]]:
@@ -140,9 +140,11 @@ class Scenario:
         One line, for plots and tables.
     figure : str
         The thesis figure(s) it reproduces ("" if none).
-    controller : {'wired', 'pi', 'smith', 'adaptive-smith'}
-    delay_model : {'exact', 'pade', 'dfr'}
-        The predictor's delay model (ignored by ``pi`` and ``wired``).
+    controller : ControllerKind
+        One of :data:`wncs.registry.EMULATED_CONTROLLERS`.
+    delay_model : DelayModel
+        The predictor's delay model, one of :data:`wncs.registry.FIRMWARE_DELAY_MODELS` (ignored by
+        ``pi`` and ``wired``).
     delay : float or None
         Classical predictor's fixed delay (s); None = the design's ``smith.tau_fixed``.
     network : str
@@ -160,10 +162,10 @@ class Scenario:
     name: str
     title: str
     figure: str
-    controller: str
-    delay_model: str = "exact"
+    controller: ControllerKind
+    delay_model: DelayModel = DelayModel.EXACT
     delay: float | None = None
-    network: str = "wired"
+    network: str = NetworkPreset.WIRED
     duration: float = DEFAULT_DURATION_S
     setpoint: list = field(default_factory=lambda: [list(p) for p in THESIS_PROFILE])
     seed: int = 0
@@ -185,13 +187,16 @@ class Scenario:
 
 def _net(rtt_ms: int) -> str:
     # the point-to-point link is 80 ms by itself; the larger delays were added in software (thesis 3.11)
-    return "p2p" if rtt_ms == 80 else f"fixed:{rtt_ms / 1000:g}"
+    return NetworkPreset.P2P if rtt_ms == 80 else f"fixed:{rtt_ms / 1000:g}"
 
 
 def _build() -> dict[str, Scenario]:
+    wired, pi, smith, adaptive = (ControllerKind.WIRED, ControllerKind.PI, ControllerKind.SMITH,
+                                  ControllerKind.ADAPTIVE_SMITH)
+    exact, relay = DelayModel.EXACT, NetworkPreset.RELAY
     sc: list[Scenario] = [
-        Scenario("wired-pi", "PI controller, wired (no link)", "2.26", "wired", network="wired", group="wired",
-                 nominal_rtt_s=0.0),
+        Scenario(f"{wired}-{pi}", "PI controller, wired (no link)", "2.26", wired, network=NetworkPreset.WIRED,
+                 group=wired, nominal_rtt_s=0.0),
     ]
     pi_figs = {80: "3.19", 240: "3.20", 300: "3.21", 400: "3.22"}
     sm_figs = {80: "4.29", 240: "4.30", 300: "4.31", 400: "4.32"}
@@ -199,27 +204,27 @@ def _build() -> dict[str, Scenario]:
     pade_figs = {240: "4.36", 300: "4.37", 400: "4.38"}
     for ms in (80, 240, 300, 400):
         where = "point-to-point link" if ms == 80 else "fixed round trip"
-        sc.append(Scenario(f"pi-{ms}", f"PI alone, {where} {ms} ms", pi_figs[ms], "pi", network=_net(ms),
-                           group="pi", nominal_rtt_s=ms / 1000))
-    sc.append(Scenario("pi-relay", "PI alone, relay network (160-400 ms)", "", "pi", network="relay", group="pi"))
+        sc.append(Scenario(f"{pi}-{ms}", f"PI alone, {where} {ms} ms", pi_figs[ms], pi, network=_net(ms),
+                           group=pi, nominal_rtt_s=ms / 1000))
+    sc.append(Scenario(f"{pi}-{relay}", "PI alone, relay network (160-400 ms)", "", pi, network=relay, group=pi))
     for ms in (80, 240, 300, 400):
-        sc.append(Scenario(f"smith-{ms}", f"classical Smith (delay {ms} ms, exact), round trip {ms} ms", sm_figs[ms],
-                           "smith", "exact", ms / 1000, _net(ms), group="classical", nominal_rtt_s=ms / 1000))
-    sc.append(Scenario("smith60-p2p", "classical Smith fixed at 60 ms, point-to-point link (80 ms)", "4.19",
-                       "smith", "exact", 0.06, "p2p", group="classical-60", nominal_rtt_s=0.08))
-    sc.append(Scenario("smith60-relay-1", "classical Smith fixed at 60 ms, relay network (1st run)", "4.20-4.21",
-                       "smith", "exact", 0.06, "relay", seed=0, group="classical-60"))
-    sc.append(Scenario("smith60-relay-2", "classical Smith fixed at 60 ms, relay network (2nd run)", "4.22-4.23",
-                       "smith", "exact", 0.06, "relay", seed=1, group="classical-60"))
-    for model, figs, relay_fig in (("dfr", dfr_figs, "4.27-4.28"), ("pade", pade_figs, "4.25-4.26"),
-                                   ("exact", {}, "")):
-        label = {"dfr": "DFR", "pade": "Pade", "exact": "exact delay"}[model]
+        sc.append(Scenario(f"{smith}-{ms}", f"classical Smith (delay {ms} ms, exact), round trip {ms} ms", sm_figs[ms],
+                           smith, exact, ms / 1000, _net(ms), group=SmithMode.CLASSICAL, nominal_rtt_s=ms / 1000))
+    sc.append(Scenario(f"{smith}60-{NetworkPreset.P2P}", "classical Smith fixed at 60 ms, point-to-point link (80 ms)",
+                       "4.19", smith, exact, 0.06, NetworkPreset.P2P, group=_CLASSICAL_60, nominal_rtt_s=0.08))
+    sc.append(Scenario(f"{smith}60-{relay}-1", "classical Smith fixed at 60 ms, relay network (1st run)", "4.20-4.21",
+                       smith, exact, 0.06, relay, seed=0, group=_CLASSICAL_60))
+    sc.append(Scenario(f"{smith}60-{relay}-2", "classical Smith fixed at 60 ms, relay network (2nd run)", "4.22-4.23",
+                       smith, exact, 0.06, relay, seed=1, group=_CLASSICAL_60))
+    for model, figs, relay_fig, label in ((DelayModel.DFR, dfr_figs, "4.27-4.28", "DFR"),
+                                          (DelayModel.PADE, pade_figs, "4.25-4.26", "Pade"),
+                                          (exact, {}, "", "exact delay")):
         for ms in (240, 300, 400):
-            sc.append(Scenario(f"adaptive-{model}-{ms}", f"adaptive Smith ({label}), fixed round trip {ms} ms",
-                               figs.get(ms, ""), "adaptive-smith", model, None, _net(ms), group="adaptive",
+            sc.append(Scenario(f"{SmithMode.ADAPTIVE}-{model}-{ms}", f"adaptive Smith ({label}), fixed round trip {ms} ms",
+                               figs.get(ms, ""), adaptive, model, None, _net(ms), group=SmithMode.ADAPTIVE,
                                nominal_rtt_s=ms / 1000))
-        sc.append(Scenario(f"adaptive-{model}-relay", f"adaptive Smith ({label}), relay network (160-400 ms)",
-                           relay_fig, "adaptive-smith", model, None, "relay", group="adaptive"))
+        sc.append(Scenario(f"{SmithMode.ADAPTIVE}-{model}-{relay}", f"adaptive Smith ({label}), relay network (160-400 ms)",
+                           relay_fig, adaptive, model, None, relay, group=SmithMode.ADAPTIVE))
     return {s.name: s for s in sc}
 
 
@@ -334,10 +339,6 @@ def delay_free_response(design: dict, profile, duration: float, ts: float | None
     t, y : numpy.ndarray
         Sample times ``t0 + k Ts`` (s) up to ``duration`` and the plant output (rps).
     """
-    from wncs.design.discretize import DiscreteTF
-    from wncs.design.metrics import simulate_loop
-    from wncs.design.pi import PIController, PIGains
-
     ts = float(design["ts"]) if ts is None else float(ts)
     pd = design["plant_discrete"]
     g = DiscreteTF(tuple(pd["num"]), tuple(pd["den"]), ts)
@@ -376,8 +377,6 @@ def iae_bound(t, r, rtt_true, design: dict, profile, t_start: float | None = Non
     iae : float
     y_bound : numpy.ndarray
     """
-    from wncs.design.metrics import profile_metrics
-
     t = np.asarray(t, dtype=float)
     rtt = np.nan_to_num(np.asarray(rtt_true, dtype=float), nan=0.0)
     t0 = float(t[0]) if t_start is None else float(t_start)
@@ -465,8 +464,6 @@ def evaluate(res, design: dict, profile=None, t_from: float | None = None) -> Sc
         delay-free loop still runs from ``t = 0``). RTT errors then count
         from ``t_from`` too.
     """
-    from wncs.design.metrics import profile_metrics
-
     t = _arr(res, "t")
     if t is None or t.ndim != 1 or t.size < 2:
         raise WncsError("the result has fewer than 2 samples; simulate for longer (--duration)")

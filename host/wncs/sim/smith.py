@@ -21,8 +21,9 @@ checked against it: the RTT estimator (:class:`wncs.design.rtt.RttEstimator`, ru
 ms as the C does), the predictor's catch-up over lost uplink frames, the
 restart after an outage or a stopped motor, the repeated setpoint profile,
 and the PI position algorithm (:class:`wncs.design.pi.PIController`), all in the
-board's PWM counts (gains and limits x ``pwm_max / 255``, model input gain
-/ that scale, as :func:`wncs.firmware.codegen.fixed_design` does).
+board's PWM counts (gains and limits x ``pwm_max / MODEL_FULL_SCALE``, model input gain
+/ that scale, as :func:`wncs.firmware.codegen.fixed_design` does). The variant (controller, delay
+model, fixed delay) is resolved by :func:`wncs.design.loop.resolve_loop`, as ``gen-firmware`` does.
 
 With a perfect model (``Ghat = G``, ``G_d`` = the loop delay) the predictor
 removes the delay from the characteristic equation (thesis eq. 4.16): the
@@ -37,24 +38,28 @@ import math
 
 from wncs.design import delay as delay_mod
 from wncs.design.discretize import as_discrete
-from wncs.errors import WncsError
+from wncs.design.loop import resolve_loop
 from wncs.design.pi import PIController, PIGains
 from wncs.design.rtt import RttEstimator
+from wncs.errors import WncsError
+from wncs.firmware.boards import load_board
+from wncs.registry import (
+    EMULATED_CONTROLLERS,
+    FIRMWARE_DELAY_MODELS,
+    HOLD_SATURATED_MS,
+    LOST_FRAMES_MAX,
+    MODEL_FULL_SCALE,
+    SMITH_RING,
+    TABLE_MAX_MS,
+    ControllerKind,
+    DelayModel,
+    Role,
+)
 
 __all__ = [
-    "DELAY_KINDS",
-    "REFERENCE_CONTROLLERS",
-    "RING",
     "SmithPredictor",
     "ReferenceController",
 ]
-
-#: Delay realisations of the predictor (the C runtime's WNCS_SMITH_EXACT / _PADE / _DFR).
-DELAY_KINDS = ("exact", "pade", "dfr")
-#: Controller variants :class:`ReferenceController` mirrors.
-REFERENCE_CONTROLLERS = ("pi", "smith", "adaptive-smith", "wired")
-#: Past ``yhat`` kept by the exact delay (``WNCS_SMITH_RING`` of firmware/wncs_smith.h).
-RING = 32
 
 
 class SmithPredictor:
@@ -66,16 +71,16 @@ class SmithPredictor:
         The model ``Ghat(z)`` (coefficients of ``z^0, z^-1, ...``); must be
         strictly proper (``b0 = 0``, as every ZOH model), so that ``y_fb[k]``
         exists before ``u[k]`` is computed.
-    kind : {'exact', 'pade', 'dfr'}
-        Delay model ``G_d``.
+    kind : DelayModel or str
+        Delay model ``G_d``, one of :data:`wncs.registry.FIRMWARE_DELAY_MODELS`.
     tau : float
         Initial delay (s), >= 0.
     ts : float, optional
         Sampling period (s); needed for a ``(num, den)`` pair.
     tau_max : float, optional
         Largest delay used (s); larger values are clamped. For ``exact`` the
-        ring of :data:`RING` samples bounds it anyway at
-        ``(RING - 1) ts - 1 ms`` (the C's clamp, in its 1 ms resolution).
+        ring of :data:`wncs.registry.SMITH_RING` samples bounds it anyway at
+        ``(SMITH_RING - 1) ts - 1 ms`` (the C's clamp, in its 1 ms resolution).
 
     Notes
     -----
@@ -86,11 +91,10 @@ class SmithPredictor:
     exactly as ``wncs_smith_feedback`` does.
     """
 
-    def __init__(self, plant_dz, kind: str = "exact", tau: float = 0.0, ts: float | None = None,
+    def __init__(self, plant_dz, kind: str = DelayModel.EXACT, tau: float = 0.0, ts: float | None = None,
                  tau_max: float | None = None):
         g = as_discrete(plant_dz, ts)
-        if kind not in DELAY_KINDS:
-            raise WncsError(f"unknown Smith predictor delay model {kind!r}; choose one of {', '.join(DELAY_KINDS)}")
+        kind = DelayModel.parse(kind, "Smith predictor delay model", FIRMWARE_DELAY_MODELS)
         b, a = list(g.num), list(g.den)
         if abs(b[0]) > 1e-12 * max(1.0, max(abs(x) for x in b)):
             raise WncsError("the Smith predictor's plant model must be strictly proper (b0 = 0), as a ZOH model is")
@@ -99,8 +103,8 @@ class SmithPredictor:
         self._b = [float(x) for x in b[1:]]          # b1..bn
         self._a = [float(x) for x in a[1:]]          # a1..an
         self.order = len(self._a)
-        ring_max = (RING - 1) * self.ts - 1e-3
-        if kind == "exact":
+        ring_max = (SMITH_RING - 1) * self.ts - 1e-3
+        if kind is DelayModel.EXACT:
             tau_max = ring_max if tau_max is None else min(float(tau_max), ring_max)
         self.tau_max = math.inf if tau_max is None else float(tau_max)
         self.tau = math.nan
@@ -114,7 +118,7 @@ class SmithPredictor:
         n = self.order
         self._u = [0.0] * n          # u[k-1] .. u[k-n] fed to Ghat
         self._y = [0.0] * n          # yhat[k-1] .. yhat[k-n]
-        self._ring = [0.0] * RING    # yhat[k], yhat[k-1], ... (exact)
+        self._ring = [0.0] * SMITH_RING  # yhat[k], yhat[k-1], ... (exact)
         self._dx = [0.0, 0.0]        # pade/dfr: yhat[k-1], yhat[k-2]
         self._dy = [0.0, 0.0]        # pade/dfr: yhat_d[k-1], yhat_d[k-2]
         self.u_prev = 0.0
@@ -147,7 +151,7 @@ class SmithPredictor:
         if self.order:
             y.insert(0, yh)
             y.pop()
-        if self.kind == "exact":
+        if self.kind is DelayModel.EXACT:
             ring = self._ring
             ring.insert(0, yh)
             ring.pop()
@@ -175,8 +179,6 @@ def _board_pwm_max(board) -> int:
         if board < 1:
             raise WncsError(f"board PWM full scale must be >= 1 (got {board!r})")
         return int(board)
-    from wncs.firmware.boards import load_board
-
     return load_board(str(board)).pwm_max
 
 
@@ -187,9 +189,10 @@ class ReferenceController:
     ----------
     design : dict
         ``design.json`` content.
-    controller : {'pi', 'smith', 'adaptive-smith', 'wired'}
-        ``wired`` mirrors ``templates/roles/wired.cpp.j2`` (PI on each tick, no link).
-    delay_model : {'exact', 'pade', 'dfr'}, optional
+    controller : ControllerKind or str
+        One of :data:`wncs.registry.EMULATED_CONTROLLERS`; ``wired`` mirrors
+        ``templates/roles/wired.cpp.j2`` (PI on each tick, no link).
+    delay_model : DelayModel or str, optional
         Predictor delay model; default the design's (as ``gen-firmware``).
     delay : float, optional
         Fixed delay of the classical predictor (s); default ``smith.tau_fixed``.
@@ -209,18 +212,13 @@ class ReferenceController:
     (exact).
     """
 
-    def __init__(self, design: dict, controller: str = "adaptive-smith", delay_model: str | None = None,
+    def __init__(self, design: dict, controller: str = ControllerKind.ADAPTIVE_SMITH, delay_model: str | None = None,
                  delay: float | None = None, board="due"):
-        from wncs.firmware.codegen import MODEL_FULL_SCALE, TABLE_MAX_MS, GenOptions, resolve_options
-
-        if controller not in REFERENCE_CONTROLLERS:
-            raise WncsError(f"unknown controller {controller!r}; choose one of {', '.join(REFERENCE_CONTROLLERS)}")
+        controller = ControllerKind.parse(controller, "controller", EMULATED_CONTROLLERS)
         self.pwm_max = _board_pwm_max(board)
-        board_name = board if isinstance(board, str) else "due"
-        wired = controller == "wired"
-        res = resolve_options(design, GenOptions(board=board_name, role="wired" if wired else "controller",
-                                                 controller="pi" if wired else controller,
-                                                 delay_model=delay_model, delay=delay))
+        wired = controller is ControllerKind.WIRED
+        res = resolve_loop(design, Role.WIRED if wired else Role.CONTROLLER,
+                           ControllerKind.PI if wired else controller, delay_model, delay)
         self.controller = controller
         self.delay_model = res.delay_model
         self.delay = res.delay
@@ -244,15 +242,15 @@ class ReferenceController:
         last = self._prof_ms[-1]
         self._period = last + (last - (self._prof_ms[-2] if len(prof) > 1 else 0)) + 1
         self.smith = None
-        if controller in ("smith", "adaptive-smith"):
+        if controller.predictor:
             pd = design["plant_discrete"]
             num = [float(x) / s for x in pd["num"]]
-            tau_max = None if self.delay_model == "exact" else TABLE_MAX_MS / 1000.0
-            tau0 = res.delay if controller == "smith" else float(design["delay"]["tau"])
+            tau_max = TABLE_MAX_MS / 1000.0 if self.delay_model.series else None
+            tau0 = res.delay if controller.fixed_delay else float(design["delay"]["tau"])
             tau0 = round(tau0 * 1000) / 1000.0    # the C's whole milliseconds
             self.smith = SmithPredictor((num, [float(x) for x in pd["den"]]), self.delay_model, tau0, ts,
                                         tau_max=tau_max)
-        self.adaptive = controller == "adaptive-smith"
+        self.adaptive = controller.adaptive
         self.t0_ms = 0
         self._new_rtt()
         self.seq = 0
@@ -299,13 +297,13 @@ class ReferenceController:
         self.plant_stopped = stopped
         self.link_up = True
         self.last_rx_ms = now_ms
-        if hold_ms < 255:  # a saturated hold is no measurement (controller.cpp.j2)
+        if hold_ms < HOLD_SATURATED_MS:  # a saturated hold is no measurement (controller.cpp.j2)
             self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
         tau_ms = int(self.rtt.sample(float(now_ms)))
         y = counts * self.rps_per_count
         if self.smith is not None:
             if self.have_sample:
-                lost = min((sample - self.last_sample - 1) & 0xFF, 31)
+                lost = min((sample - self.last_sample - 1) & 0xFF, LOST_FRAMES_MAX)
                 for _ in range(lost):
                     self.smith.feedback(0.0)
             if self.adaptive:

@@ -36,10 +36,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import control
 import numpy as np
+from matplotlib.figure import Figure
 
+from wncs import __version__
+from wncs.design import delay
+from wncs.design import stability as st
+from wncs.design.discretize import DiscreteTF
+from wncs.design.pi import PIGains, analyse_gains, design_root_locus, design_tuner, loop_margins
+from wncs.design.pipeline import load_design, summary
+from wncs.design.rtt import estimate_trace
+from wncs.design.stability import phase_margin_vs_delay, plot_nyquist
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text
+from wncs.fileio import atomic_savefig, atomic_write_text
+from wncs.registry import SERIES_DELAY_MODELS, ControllerKind, NetworkPreset
+from wncs.sim import scenarios
+from wncs.sim.emulator import simulate
 
 __all__ = [
     "Progress",
@@ -95,7 +108,6 @@ class Progress:
     width : int
         Bar width in characters.
     """
-
     def __init__(self, total: int, stream=None, width: int = 28):
         self.total = max(int(total), 1)
         self.stream = sys.stderr if stream is None else stream
@@ -132,8 +144,6 @@ class Progress:
 
 def save_figure(fig, path) -> Path:
     """Render ``fig`` to PNG at ``path`` atomically (:func:`wncs.fileio.atomic_savefig`)."""
-    from wncs.fileio import atomic_savefig
-
     path = Path(path)
     atomic_savefig(fig, path, dpi=100)
     return path
@@ -168,8 +178,6 @@ def plot_result(res, path, title: str, metrics=None, bound=None) -> Path:
     bound : array_like, optional
         The eq. 4.16 bound ``y_b`` at ``res.t``.
     """
-    from matplotlib.figure import Figure
-
     t = _get(res, "t")
     rtt_est, rtt_true = _get(res, "rtt_est"), _get(res, "rtt_true")
     has_link = rtt_est is not None and np.any(np.isfinite(rtt_est)) and np.nanmax(np.abs(rtt_est)) > 0
@@ -221,12 +229,9 @@ def plot_delay_steps(path, taus=(0.04, 0.12, 0.24, 0.30, 1.0), kinds=None, horiz
     One panel per delay; each series is :func:`wncs.design.delay.continuous`
     simulated by :func:`control.step_response` on a grid of ``tau/200``.
     """
-    import control
-    from matplotlib.figure import Figure
 
-    from wncs.design import delay
 
-    kinds = delay.SERIES_KINDS if kinds is None else kinds
+    kinds = SERIES_DELAY_MODELS if kinds is None else kinds
     fig = Figure(figsize=(11, 2.4 * math.ceil(len(taus) / 2) + 0.5))
     axes = np.atleast_1d(fig.subplots(math.ceil(len(taus) / 2), 2)).ravel()
     for ax, tau in zip(axes, taus):
@@ -280,9 +285,6 @@ def pi_gain_rows(design: dict) -> list[tuple]:
     correct ZOH model; the tuner is run at the margins the thesis gains
     achieve (which must return 1.69 / 7.44) and at its default target.
     """
-    from wncs.design.discretize import DiscreteTF
-    from wncs.design.pi import PIGains, analyse_gains, design_root_locus, design_tuner, loop_margins
-
     ts = float(design["ts"])
     zoh = DiscreteTF(tuple(design["plant_discrete"]["num"]), tuple(design["plant_discrete"]["den"]), ts)
     thesis_model = DiscreteTF(THESIS_EQ_2_44[0], THESIS_EQ_2_44[1], ts)
@@ -319,8 +321,6 @@ def table_4_1(ts: float = 0.02) -> list[tuple]:
     Events: each byte is sent at its row's ``t_1``; a byte reappears in the
     "Received data" column at that row's ``t_2`` (0 = nothing came back).
     """
-    from wncs.design.rtt import estimate_trace
-
     sent = {row[0]: row[1] for row in THESIS_TABLE_4_1}
     events = [(t1, "send", b) for b, t1, *_ in THESIS_TABLE_4_1]
     events += [(t2, "recv", rb) for _, _, t2, rb, _, _ in THESIS_TABLE_4_1 if rb and rb in sent]
@@ -331,26 +331,20 @@ def table_4_1(ts: float = 0.02) -> list[tuple]:
 
 def table_4_3() -> list[tuple]:
     """Table 4.3 recomputed: (series, [(thesis, wncs) per tau], (thesis avg, wncs avg))."""
-    from wncs.design import delay
-
     got = delay.ise_table()
     rows = []
-    for k in delay.SERIES_KINDS:
+    for k in SERIES_DELAY_MODELS:
         vals = got[k]
         rows.append((k, list(zip(THESIS_TABLE_4_3[k], vals)), (THESIS_TABLE_4_3_AVERAGE[k], float(np.mean(vals)))))
     return rows
 
 
 def _plant_tf(design: dict):
-    import control
-
     return control.tf(design["plant"]["num"], design["plant"]["den"])
 
 
 def table_5_1(design: dict) -> list[tuple]:
     """Table 5.1 recomputed with eq. 5.16: (delay s, thesis PM, wncs PM) of the plant ``G(s)``."""
-    from wncs.design.stability import phase_margin_vs_delay
-
     delays = [d for d, _ in THESIS_TABLE_5_1]
     pm = phase_margin_vs_delay(_plant_tf(design), delays)
     return [(d, th, float(p)) for (d, th), p in zip(THESIS_TABLE_5_1, pm)]
@@ -358,24 +352,21 @@ def table_5_1(design: dict) -> list[tuple]:
 
 def margin_rows(design: dict) -> list[tuple]:
     """Delay margins: (loop, phase margin deg, crossover rad/s, delay margin s, how)."""
-    from wncs.design import stability as st
-
     ts = float(design["ts"])
     c = design["controller"]
     plant = _plant_tf(design)
-    import control
 
     zoh = control.sample_system(plant, ts, method="zoh")
     loops = [
         ("G(s) (thesis ch. 5)", plant),
         ("(kp + ki/s) G(s)", st.pi_continuous(c["kp"], c["ki"]) * plant),
-        ("C(z) G_zoh(z), the loop that runs", st.pi_discrete(c["kp"], c["ki"], ts) * zoh),
+        ("C(z) G_zoh(z), the loop that runs", PIGains(c["kp"], c["ki"], ts).tf() * zoh),
     ]
     rows = []
     for name, loop in loops:
         dm = st.delay_margin(loop)
         rows.append((name, dm.phase_margin_deg, dm.crossover_rad_s, dm.delay_s, "eq. 5.16: PM / w_gc"))
-    exact = st.discrete_critical_delay(plant, st.pi_discrete(c["kp"], c["ki"], ts), ts)
+    exact = st.discrete_critical_delay(plant, PIGains(c["kp"], c["ki"], ts).tf(), ts)
     rows.append(("C(z) with ZOH[G(s) e^(-s tau)]", math.nan, math.nan, exact,
                  "exact sampled-data: a closed-loop pole reaches the unit circle"))
     return rows
@@ -405,8 +396,6 @@ class ReproduceResult:
 
 
 def _scenario_list(quick: bool):
-    from wncs.sim import scenarios
-
     if quick:
         return [scenarios.get(n) for n in QUICK_SCENARIOS]
     return scenarios.list_scenarios()
@@ -414,9 +403,6 @@ def _scenario_list(quick: bool):
 
 def _run_scenario(sc, design, board, quick):
     """Simulate one scenario (shortened with --quick); returns (result, metrics, bound, profile)."""
-    from wncs.sim import scenarios
-    from wncs.sim.emulator import simulate
-
     over = {}
     profile = sc.setpoint
     if quick:
@@ -450,7 +436,7 @@ def _scenario_section(results, quick) -> list[str]:
             "delayed by the true round trip), ratio = IAE / bound.", ""]
     rows = []
     for name, (sc, res, m, fig, m2) in results.items():
-        rows.append((f"`{name}`", sc.figure or "-", sc.controller, sc.delay_model if "smith" in sc.controller else "-",
+        rows.append((f"`{name}`", sc.figure or "-", sc.controller, sc.delay_model if ControllerKind(sc.controller).predictor else "-",
                      sc.network, fmt(m.iae), fmt(m.iae_bound), fmt(m.iae_ratio, 3), fmt(m2.iae_ratio, 3),
                      fmt(m.overshoot_percent, 3), fmt(m.settling_time_s, 3), fmt(m.steady_state_error, 3),
                      fmt(m.control_effort, 3), f"{fmt(m.rtt_error_mean_ms, 3)} / {fmt(m.rtt_error_max_ms, 3)}"))
@@ -464,14 +450,15 @@ def _scenario_section(results, quick) -> list[str]:
     by = {n: v[4] for n, v in results.items()}
     cols = [("PI", "pi-{}"), ("classical Smith", "smith-{}"), ("adaptive DFR", "adaptive-dfr-{}"),
             ("adaptive Pade", "adaptive-pade-{}"), ("adaptive exact", "adaptive-exact-{}")]
-    keys = ["80", "240", "300", "400", "relay"]
+    relay = NetworkPreset.RELAY
+    keys = ["80", "240", "300", "400", relay]
     comp = []
     for k in keys:
         cells = [by.get(tmpl.format(k)) for _, tmpl in cols]
-        if k == "relay":
-            cells[1] = by.get("smith60-relay-1")
+        if k == relay:
+            cells[1] = by.get(f"{ControllerKind.SMITH}60-{relay}-1")
         if sum(c is not None for c in cells) >= 2:
-            comp.append([("relay network" if k == "relay" else f"{k} ms")]
+            comp.append([("relay network" if k == relay else f"{k} ms")]
                         + [f"{fmt(c.iae)} ({fmt(c.iae_ratio, 3)}x)" if c is not None else "-" for c in cells])
     if comp:
         out += ["### PI vs classical vs adaptive Smith; DFR vs Pade vs exact", "",
@@ -519,9 +506,6 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise WncsError(f"cannot create output folder {outdir}: {exc.strerror}") from None
-    from wncs import __version__
-    from wncs.design.pipeline import load_design, summary
-    from wncs.design.stability import plot_nyquist
 
     if design is None:
         design = load_design(None)

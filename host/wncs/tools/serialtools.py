@@ -36,6 +36,7 @@ import serial
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
 from wncs.firmware.protocol import LogStream, log_fields
+from wncs.registry import MODEL_FULL_SCALE, Role
 
 __all__ = [
     "open_port",
@@ -567,7 +568,7 @@ def log_csv(port, path, baud: int = 115200, duration: float | None = None, role:
 
 
 def capture(port, path, baud: int = 115200, duration: float | None = None, slots: int = 20, ts: float = 0.02,
-            duty_max: int = 255) -> tuple[ReadResult, dict]:
+            duty_max: int = MODEL_FULL_SCALE) -> tuple[ReadResult, dict]:
     """Record an ``ident`` stream to ``path`` as ``time_ms,pwm,rps`` for ``wncs identify``.
 
     ``rps = counts / slots / ts`` (2.5 rps per count at 20 slots, 20 ms,
@@ -590,12 +591,12 @@ def capture(port, path, baud: int = 115200, duration: float | None = None, slots
         if last["sample"] is not None and rec["sample"] > last["sample"] + 1:
             info["missing_samples"] += rec["sample"] - last["sample"] - 1
         last["sample"] = rec["sample"]
-        pwm = rec["duty"] if duty_max == 255 else round(rec["duty"] * 255.0 / duty_max, 3)
+        pwm = rec["duty"] if duty_max == MODEL_FULL_SCALE else round(rec["duty"] * MODEL_FULL_SCALE / duty_max, 3)
         rows.append([rec["t_ms"], pwm, f"{rec['counts'] / slots / ts:.6g}"])
 
-    res = read_log(port, baud, duration, "ident", raw=True, on_record=add)
+    res = read_log(port, baud, duration, Role.IDENT, raw=True, on_record=add)
     if not rows:
-        raise _no_records(port, baud, res, need="ident")
+        raise _no_records(port, baud, res, need=Role.IDENT)
     atomic_write_text(path, _csv(["time_ms", "pwm", "rps"], rows))
     info["rows"] = len(rows)
     return res, info
