@@ -12,6 +12,7 @@ import importlib
 import sys
 
 from wncs import __version__
+from wncs.commands import gen_firmware
 from wncs.errors import WncsError
 
 __all__ = ["main", "gen_firmware_main", "COMMANDS"]
@@ -73,8 +74,6 @@ def main(argv=None) -> int:
 
 def gen_firmware_main(argv=None) -> int:
     """Entry point of ``gen-firmware`` (the same as ``wncs gen-firmware``)."""
-    from wncs.commands import gen_firmware
-
     parser = _Parser(prog="gen-firmware", description=gen_firmware.DESCRIPTION)
     gen_firmware.add_arguments(parser)
     parser.set_defaults(func=gen_firmware.run)

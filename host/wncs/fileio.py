@@ -7,6 +7,7 @@ file behind.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -74,8 +75,6 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> bool:
 
 def atomic_savefig(fig, path: str | os.PathLike, dpi: int = 100) -> bool:
     """Render a matplotlib figure to PNG in memory, then write it atomically."""
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return atomic_write_bytes(path, buf.getvalue())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from wncs.design import delay
+from wncs.design.config import load_config
 from wncs.errors import WncsError
 from wncs.registry import DelayModel
 
@@ -53,8 +53,6 @@ def difference_equation(num, den) -> str:
 def run(args) -> int:
     ts = args.ts
     if ts is None:
-        from wncs.design.config import load_config
-
         ts = load_config()["sampling"]["ts"]
     if not (args.tau >= 0 and args.tau < float("inf")):
         raise WncsError(f"--tau must be a finite number of seconds >= 0 (got {args.tau!r})")
@@ -62,6 +60,8 @@ def run(args) -> int:
         raise WncsError(f"--ts must be a finite number of seconds > 0 (got {ts!r})")
     if args.order is not None and args.kind != DelayModel.PADE:
         raise WncsError(f"--order applies only to --kind {DelayModel.PADE} (got --kind {args.kind}); omit --order")
+    from wncs.design import delay  # deferred: scipy, 0.7-1.5 s measured, not needed by `wncs --help`
+
     num, den = delay.discrete(args.kind, args.tau, ts, args.order)
     if args.json:
         print(json.dumps({"num": [float(x) for x in num], "den": [float(x) for x in den]}))

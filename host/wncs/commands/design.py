@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from wncs.design.config import load_config
+from wncs.design.pipeline import build_design, summary
+from wncs.errors import WncsError
+from wncs.fileio import atomic_write_json, read_json
+
 
 def register(sub):
     p = sub.add_parser(
@@ -18,15 +23,9 @@ def register(sub):
 
 
 def run(args) -> int:
-    from wncs.design.config import load_config
-    from wncs.design.pipeline import build_design, summary
-    from wncs.fileio import atomic_write_json, read_json
-
     cfg = load_config(args.config)
     plant = read_json(args.plant, "plant file") if args.plant else None
     if plant is not None and not isinstance(plant, dict):
-        from wncs.errors import WncsError
-
         raise WncsError(f"plant file {args.plant} is not a JSON object; write one with `wncs identify`")
     design = build_design(cfg, plant, args.plant)
     atomic_write_json(args.output, design)

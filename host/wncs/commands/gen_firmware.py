@@ -7,6 +7,7 @@ firmware realises exact, pade, dfr"); the help lists the registry's names.
 
 from __future__ import annotations
 
+from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
 from wncs.firmware.boards import board_names
 from wncs.registry import FIRMWARE_CONTROLLERS, FIRMWARE_DELAY_MODELS, LOOP_ROLES, Role, SetpointSource
@@ -42,9 +43,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    # deferred: codegen and the design pipeline pull in scipy and python-control, which `wncs --help`
-    # (it registers every command) does not need: see the measured figures in CONTRIBUTING.md
-    from wncs.design.pipeline import load_design
+    # deferred: codegen pulls in scipy (0.7-1.5 s measured), which `wncs --help` (it registers every command) does not need
     from wncs.firmware.codegen import GenOptions, generate, precheck
 
     delay = None

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from wncs.tools.serialtools import Hc05
+
 __all__ = ["register", "run", "DESCRIPTION"]
 
 DESCRIPTION = (
@@ -64,8 +66,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Run ``wncs hc05``; 0 on success (errors raise :class:`~wncs.errors.WncsError`)."""
-    from wncs.tools.serialtools import Hc05
-
     with Hc05(args.port, baud=args.baud, timeout=args.timeout) as hc:
         if args.hc05_action == "at":
             hc.ping()

@@ -153,7 +153,8 @@ def run(args) -> int:
     delays = parse_delays(args.delays) if args.delays is not None else list(TABLE_5_1_DELAYS)
     (num, den), kp, ki, ts, source = _sources(args)
 
-    import control  # imported late: slow, and not needed to reject bad input
+    # deferred: python-control (1-5 s measured) is not needed by `wncs --help` nor to reject bad input
+    import control
 
     from wncs.design import stability as st
     from wncs.design.pi import PIGains

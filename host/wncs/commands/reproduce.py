@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
 
 __all__ = ["register", "run", "DESCRIPTION"]
@@ -44,7 +45,7 @@ def run(args) -> int:
         raise WncsError("-o needs a folder name")
     if out.exists() and not out.is_dir():
         raise WncsError(f"-o {args.output}: is a file; give a folder")
-    from wncs.design.pipeline import load_design
+    # deferred: the report pulls in matplotlib, python-control and the emulator (2-4 s measured), not needed by `wncs --help`
     from wncs.tools.report import reproduce
 
     design = load_design(args.design)

@@ -7,6 +7,7 @@ import io
 import sys
 from pathlib import Path
 
+from wncs.design.config import load_config
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
 from wncs.design.rtt import EVENTS, estimate_trace
@@ -97,8 +98,6 @@ def read_events(path) -> list[tuple]:
 def run(args) -> int:
     ts = args.ts
     if ts is None:
-        from wncs.design.config import load_config
-
         ts = load_config()["sampling"]["ts"]
     if not ts > 0 or ts == float("inf"):
         raise WncsError(f"--ts must be a finite number > 0 s (got {args.ts!r})")

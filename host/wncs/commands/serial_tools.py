@@ -15,6 +15,7 @@ import sys
 
 from wncs.firmware.protocol import LOG_ROLES
 from wncs.registry import MODEL_FULL_SCALE, names
+from wncs.tools.serialtools import capture, log_csv, monitor
 
 __all__ = ["register", "run_monitor", "run_log", "run_capture"]
 
@@ -84,8 +85,6 @@ def register(subparsers) -> None:
 
 def run_monitor(args) -> int:
     """``wncs monitor``."""
-    from wncs.tools.serialtools import monitor
-
     res = monitor(args.port, args.baud, args.duration, args.role)
     print(f"monitor: {res.summary()}", file=sys.stderr)
     return 0
@@ -93,8 +92,6 @@ def run_monitor(args) -> int:
 
 def run_log(args) -> int:
     """``wncs log``."""
-    from wncs.tools.serialtools import log_csv
-
     res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every)
     print(f"log: wrote {res.stream.records} rows to {args.output}; {res.summary()}", file=sys.stderr)
     return 0
@@ -102,8 +99,6 @@ def run_log(args) -> int:
 
 def run_capture(args) -> int:
     """``wncs capture``."""
-    from wncs.tools.serialtools import capture
-
     res, info = capture(args.port, args.output, args.baud, args.duration, args.slots, args.ts, args.duty_max)
     print(f"capture: wrote {info['rows']} rows to {args.output} (missing samples {info['missing_samples']}); "
           f"{res.summary()}", file=sys.stderr)

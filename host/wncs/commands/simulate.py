@@ -16,7 +16,11 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
 from wncs.firmware.boards import board_names
 from wncs.registry import (
     EMULATED_CONTROLLERS,
@@ -28,6 +32,7 @@ from wncs.registry import (
     SmithMode,
     names,
 )
+from wncs.sim.network import network_from_spec
 
 __all__ = ["register", "run", "resolve", "DESCRIPTION"]
 
@@ -39,6 +44,14 @@ _MAX_DURATION = 3600.0
 _DEFAULT_NETWORK = NetworkPreset.RELAY
 #: The predictor's delay model when the design's has no firmware realisation.
 _FALLBACK_DELAY_MODEL = DelayModel.DFR
+
+
+def _scenarios():
+    """:mod:`wncs.sim.scenarios`, imported on first use: with the emulator and python-control behind it, it
+    adds 2-4 s (measured) that `wncs --help`, which registers every command, does not need."""
+    from wncs.sim import scenarios
+
+    return scenarios
 
 
 def register(subparsers) -> None:
@@ -78,9 +91,8 @@ def _out_path(value: str | None, flag: str, suffix: str) -> Path | None:
 
 
 def _check_flags(args):
-    """Reject bad flag values before anything slow is imported; returns the scenario or None."""
-    from wncs.sim import scenarios
-
+    """Reject bad flag values before anything slow runs; returns the scenario or None."""
+    scenarios = _scenarios()
     sc = scenarios.get(args.scenario) if args.scenario is not None else None
     if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= _MAX_DURATION):
         raise WncsError(f"--duration must be a number of seconds in (0, {_MAX_DURATION:g}] (got {args.duration!r})")
@@ -100,8 +112,7 @@ def resolve(args, design: dict) -> dict:
         ``scenario`` (name or None), ``controller``, ``delay_model``,
         ``delay``, ``network``, ``duration``, ``setpoint``, ``seed``, ``board``.
     """
-    from wncs.sim import scenarios
-
+    scenarios = _scenarios()
     sc = _check_flags(args)
     if sc is not None:
         base = sc.fields()
@@ -142,11 +153,9 @@ def resolve(args, design: dict) -> dict:
 
 
 def _print_list() -> None:
-    from wncs.sim import scenarios
-
     rows = [(s.name, s.controller, s.delay_model if ControllerKind(s.controller).predictor else "-",
              "-" if s.delay is None else f"{s.delay * 1000:g} ms", s.network, s.figure or "-", s.title)
-            for s in scenarios.list_scenarios()]
+            for s in _scenarios().list_scenarios()]
     head = ("scenario", "controller", "model", "fixed", "network", "fig.", "description")
     w = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head) - 1)]
     for r in [head, *rows]:
@@ -154,10 +163,6 @@ def _print_list() -> None:
 
 
 def _write_csv(path: Path, res) -> None:
-    import numpy as np
-
-    from wncs.fileio import atomic_write_text
-
     cols = [("t_s", "t"), ("r_rps", "r"), ("y_rps", "y"), ("duty", "duty"), ("duty_ref", "duty_ref"),
             ("rtt_est_s", "rtt_est"), ("rtt_true_s", "rtt_true")]
     n = len(res.t)
@@ -190,19 +195,15 @@ def run(args) -> int:
         return 0
     plot = _out_path(args.plot, "--plot", ".png")
     csv_path = _out_path(args.csv, "--csv", ".csv")
-    from wncs.sim import scenarios
-    from wncs.sim.network import network_from_spec
-
+    scenarios = _scenarios()
     sc = _check_flags(args)  # cheap checks first: a typo should not wait for the design to load
     net = args.network or (sc.network if sc is not None else _DEFAULT_NETWORK)
     network_from_spec(net, seed=0)  # validate the spec (one-line error) before anything runs
-    from wncs.design.pipeline import load_design
-
     design = load_design(args.design)
     cfg = resolve(args, design)
-    from wncs.sim.emulator import SimConfig, simulate
-
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
+    from wncs.sim.emulator import SimConfig, simulate  # deferred with the scenarios (see _scenarios)
+
     res = simulate(SimConfig(design=design, board=cfg["board"], **fields))
     m = scenarios.evaluate(res, design, cfg["setpoint"])
     sp = cfg["setpoint"]
@@ -210,7 +211,7 @@ def run(args) -> int:
     if len(sp) > 1 and sp[1][0] < cfg["duration"] - 2 * float(design["ts"]):
         m2 = scenarios.evaluate(res, design, sp, t_from=sp[1][0])
     if plot is not None:
-        from wncs.tools.report import plot_result
+        from wncs.tools.report import plot_result  # deferred: matplotlib, only with --plot (0.3-0.9 s measured)
 
         rtt = getattr(res, "rtt_true", None)
         _, yb = scenarios.iae_bound(res.t, res.r, rtt if rtt is not None else [0.0] * len(res.t), design,

@@ -32,8 +32,12 @@ import math
 from functools import lru_cache
 
 import numpy as np
+import scipy.interpolate
+import scipy.linalg
+import scipy.signal
 from numpy.polynomial import Polynomial
 from numpy.polynomial import polynomial as P
+
 from wncs.errors import WncsError
 from wncs.registry import SERIES_DELAY_MODELS, DelayModel
 
@@ -96,8 +100,6 @@ def _exp_taylor(order: int, scale: float) -> Polynomial:
 @lru_cache(maxsize=None)
 def _series(kind: str, order: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if kind == DelayModel.PADE:
-        import scipy.interpolate  # scipy imported lazily: `wncs --help` stays fast
-
         # [n/n] Pade approximant of the Taylor series of exp(-x) (Table 4.2, row 1).
         taylor = [(-1.0) ** k / math.factorial(k) for k in range(2 * order + 1)]
         p, q = scipy.interpolate.pade(taylor, order, order)
@@ -168,7 +170,7 @@ def continuous(kind: str, tau: float, order: int | None = None):
     control.TransferFunction
         Substitutes ``x = s*tau`` into :func:`series`.
     """
-    import control
+    import control  # deferred: python-control adds 1-5 s; gen-firmware imports this module and never needs it
 
     num, den = series(kind, order)
     tau = _seconds(tau, "tau", allow_zero=True)
@@ -301,8 +303,6 @@ def discrete(kind: str, tau: float, ts: float, order: int | None = None) -> tupl
 # --------------------------------------------------------------------------- ISE (Table 4.3)
 def _vanloan_gram(f: np.ndarray, c: np.ndarray, h: float) -> np.ndarray:
     """``int_0^h e^{F' s} c' c e^{F s} ds`` by Van Loan's block exponential."""
-    import scipy.linalg
-
     n = f.shape[0]
     m = np.zeros((2 * n, 2 * n))
     m[:n, :n] = -f.T
@@ -343,9 +343,6 @@ def step_ise(kind: str, tau: float, horizon: float = THESIS_ISE_HORIZON, order: 
     horizon = _seconds(horizon, "horizon", allow_zero=False)
     if tau == 0:
         return 0.0
-    import scipy.linalg
-    import scipy.signal
-
     a, b, c, d = scipy.signal.tf2ss(num[::-1], den[::-1])
     n = a.shape[0]
     f = np.zeros((n + 1, n + 1))

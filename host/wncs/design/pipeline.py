@@ -24,14 +24,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import control
-
-from wncs.design import delay as delay_mod
-from wncs.design import pi as pi_mod
-from wncs.design import stability
 from wncs.design.config import load_config
-from wncs.design.discretize import c2d
-from wncs.design.metrics import simulate_loop
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import AntiWindup, DelayModel, SmithMode
@@ -88,6 +81,16 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     dict
         The ``design.json`` content (docs/formats.md).
     """
+    # deferred: python-control and scipy add 1-5 s (measured); gen-firmware and simulate load a
+    # design file through this module and need neither
+    import control
+
+    from wncs.design import delay as delay_mod
+    from wncs.design import pi as pi_mod
+    from wncs.design import stability
+    from wncs.design.discretize import c2d
+    from wncs.design.metrics import simulate_loop
+
     ts = float(cfg["sampling"]["ts"])
     if plant_json is not None:
         num, den, pinfo = _plant_from_json(plant_json, plant_where or "plant.json")

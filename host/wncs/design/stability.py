@@ -637,7 +637,8 @@ def plot_nyquist(loop, delays: Sequence[float], outdir, name: str = "L") -> Nyqu
     -------
     NyquistPlots
     """
-    # the object-oriented API renders through Agg without touching pyplot state
+    # the object-oriented API renders through Agg without touching pyplot state; deferred: matplotlib adds
+    # 0.3-0.9 s (measured) to `wncs design` and `wncs margins`, which plot only when asked
     from matplotlib.figure import Figure
 
     loop = as_loop(loop)

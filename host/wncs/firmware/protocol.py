@@ -63,6 +63,8 @@ from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
 from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
+from wncs.firmware.templating import TEMPLATES_DIR, get_template  # TEMPLATES_DIR: re-exported
 from wncs.registry import Role
 
 __all__ = [
@@ -97,8 +99,6 @@ CTYPES = {"uint8_t": 1, "uint16_t": 2, "uint32_t": 4}
 #: Parser counters, in the order of the C struct ``wncs_counters_t``.
 COUNTERS = ("frames", "bad_header", "bad_crc", "resync", "skipped", "duplicate", "stale")
 
-#: Folder of the Jinja2 templates (repository ``templates/``).
-from wncs.firmware.templating import TEMPLATES_DIR  # noqa: E402  (re-exported)
 
 _IDENT = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -550,22 +550,11 @@ def render_c(protocol: Protocol = PROTOCOL) -> str:
     ``wncs_counters_t``, ``wncs_parser_t``, ``wncs_parser_init``,
     ``wncs_parser_feed``, ``wncs_seq_fresh``.
     """
-    import jinja2
-
-    from wncs.firmware.templating import environment
-
-    try:
-        tpl = environment().get_template("protocol/wncs_protocol.h.j2")
-    except jinja2.TemplateNotFound:
-        raise WncsError(f"template protocol/wncs_protocol.h.j2 not found under {TEMPLATES_DIR}; "
-                        "run wncs from its source tree") from None
-    return tpl.render(**_c_context(protocol))
+    return get_template("protocol/wncs_protocol.h.j2").render(**_c_context(protocol))
 
 
 def write_c(path, protocol: Protocol = PROTOCOL) -> bool:
     """Write :func:`render_c` to ``path`` atomically; True if the file changed."""
-    from wncs.fileio import atomic_write_text
-
     return atomic_write_text(path, render_c(protocol))
 
 

@@ -9,8 +9,9 @@ from __future__ import annotations
 from functools import lru_cache
 
 from wncs.assets import templates_dir
+from wncs.errors import WncsError
 
-__all__ = ["TEMPLATES_DIR", "environment", "c_int"]
+__all__ = ["TEMPLATES_DIR", "environment", "get_template", "c_int"]
 
 #: The top-level ``templates/`` folder.
 TEMPLATES_DIR = templates_dir()
@@ -25,6 +26,8 @@ def c_int(v) -> str:
 @lru_cache(maxsize=1)
 def environment():
     """The shared :class:`jinja2.Environment` (created once per process)."""
+    # deferred: jinja2 adds 20-45 ms (measured) to `wncs --help`, which imports this module through
+    # wncs.firmware.protocol (the log roles of `wncs monitor --role`) and renders nothing
     import jinja2
 
     env = jinja2.Environment(
@@ -36,3 +39,12 @@ def environment():
     )
     env.filters["c_int"] = c_int
     return env
+
+
+def get_template(name: str):
+    """The template ``name`` (a path under ``templates/``); a one-line :class:`WncsError` if it is missing."""
+    try:
+        return environment().get_template(name)
+    except LookupError:  # jinja2.TemplateNotFound is a LookupError
+        raise WncsError(f"template {name} not found under {TEMPLATES_DIR}: the wncs installation is incomplete; "
+                        "reinstall wncs") from None

@@ -14,6 +14,7 @@ core.
 
 from __future__ import annotations
 
+import configparser
 import hashlib
 import os
 import re
@@ -86,8 +87,6 @@ def _run(cmd, what):
 
 def project_defines(project: Path) -> list[str]:
     """The ``-D`` flags of a generated project's ``platformio.ini`` (what ``pio run`` would pass)."""
-    import configparser
-
     ini = configparser.ConfigParser()
     try:
         ini.read(project / "platformio.ini", encoding="utf-8")

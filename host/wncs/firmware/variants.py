@@ -10,7 +10,7 @@ protocol. Every generated project carries it in ``lib/wncs/``, and the runtime's
 from __future__ import annotations
 
 from wncs.fileio import atomic_write_text
-from wncs.firmware.templating import environment
+from wncs.firmware.templating import get_template
 from wncs.registry import c_defines
 
 __all__ = ["HEADER", "render_c", "write_c"]
@@ -23,7 +23,7 @@ def render_c() -> str:
     """The text of ``wncs_variants.h`` (C99, defines only)."""
     rows = c_defines()
     pad = max(len(n) + len(v) for n, v, _ in rows) + 2
-    return environment().get_template("runtime/wncs_variants.h.j2").render(defines=rows, pad=pad)
+    return get_template("runtime/wncs_variants.h.j2").render(defines=rows, pad=pad)
 
 
 def write_c(path) -> bool:

@@ -54,6 +54,7 @@ from wncs.design.metrics import profile_metrics, simulate_loop
 from wncs.design.pi import PIController, PIGains
 from wncs.errors import WncsError
 from wncs.registry import ControllerKind, DelayModel, NetworkPreset, SmithMode
+from wncs.sim.emulator import SimConfig
 
 __all__ = [
     "THESIS_PROFILE",
@@ -247,8 +248,6 @@ def get(name: str) -> Scenario:
 
 def sim_config(scenario: Scenario | str, design: dict, board: str = "due", **overrides):
     """A :class:`wncs.sim.emulator.SimConfig` for a scenario; keyword overrides replace its fields."""
-    from wncs.sim.emulator import SimConfig
-
     sc = get(scenario) if isinstance(scenario, str) else scenario
     kw = sc.fields()
     bad = set(overrides) - set(kw) - {"reference"}
