@@ -47,7 +47,6 @@ from wncs.design.discretize import DiscreteTF
 from wncs.design.pi import PIGains, analyse_gains, design_root_locus, design_tuner, loop_margins
 from wncs.design.pipeline import load_design, summary
 from wncs.design.rtt import estimate_trace
-from wncs.design.stability import phase_margin_vs_delay, plot_nyquist
 from wncs.errors import WncsError
 from wncs.fileio import atomic_savefig, atomic_write_text
 from wncs.registry import SERIES_DELAY_MODELS, ControllerKind, NetworkPreset
@@ -346,7 +345,7 @@ def _plant_tf(design: dict):
 def table_5_1(design: dict) -> list[tuple]:
     """Table 5.1 recomputed with eq. 5.16: (delay s, thesis PM, wncs PM) of the plant ``G(s)``."""
     delays = [d for d, _ in THESIS_TABLE_5_1]
-    pm = phase_margin_vs_delay(_plant_tf(design), delays)
+    pm = st.phase_margin_vs_delay(_plant_tf(design), delays)
     return [(d, th, float(p)) for (d, th), p in zip(THESIS_TABLE_5_1, pm)]
 
 
@@ -527,7 +526,7 @@ def reproduce(outdir, quick: bool = False, design: dict | None = None, board: st
         t51 = table_5_1(design)
         margins = margin_rows(design)
         bar.step("Nyquist/polar plots (fig. 5.1-5.11)")
-        nyq = plot_nyquist(_plant_tf(design), nyq_delays, stage / "nyquist", name="G")
+        nyq = st.plot_nyquist(_plant_tf(design), nyq_delays, stage / "nyquist", name="G")
         results = {}
         for sc in scen:
             bar.step(f"scenario {sc.name}")
