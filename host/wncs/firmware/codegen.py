@@ -375,8 +375,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = "design.
         "role": res.role,
         "role_macro": res.role.macro,
         "controller": res.controller,
-        "ControllerKind": ControllerKind,
-        "SetpointSource": SetpointSource,
+        "SetpointSource": SetpointSource,  # the templates compare the setpoint against its members
         "setpoint": res.setpoint,
         "design": design,
         "fx": fx,
