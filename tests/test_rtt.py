@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from wncs.errors import WncsError
-from wncs.design.rtt import RING_SIZE, RttEstimator, estimate_eq42, estimate_trace
+from wncs.design.rtt import RttEstimator, estimate_eq42, estimate_trace
+from wncs.registry import RTT_RING as RING_SIZE
 
 TABLE41 = Path(__file__).resolve().parent / "data" / "table41_events.csv"
 #: Table 4.1 columns, transcribed.

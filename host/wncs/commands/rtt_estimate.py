@@ -11,6 +11,7 @@ from wncs.design.config import load_config
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
 from wncs.design.rtt import EVENTS, estimate_trace
+from wncs.registry import RTT_RING
 
 __all__ = ["register", "run", "read_events"]
 
@@ -28,7 +29,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("rtt-estimate", help="delay estimate t_m from a send/recv trace", description=DESCRIPTION)
     p.add_argument("events", metavar="EVENTS.csv", help="trace with columns t_ms,event,id[,hold_ms]")
     p.add_argument("--ts", type=float, default=None, metavar="S", help="sampling period in s (default: the project's sampling.ts, 0.02)")
-    p.add_argument("--max-estimate", type=float, default=None, metavar="S", help="bound of the estimate in s (default 32 samples)")
+    p.add_argument("--max-estimate", type=float, default=None, metavar="S", help=f"bound of the estimate in s (default {RTT_RING} samples)")
     p.add_argument("-o", "--output", default=None, help="write the CSV here (atomically) instead of stdout")
     p.set_defaults(func=run)
 

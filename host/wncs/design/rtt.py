@@ -23,11 +23,9 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from wncs.errors import WncsError
+from wncs.registry import RTT_RING
 
-__all__ = ["RING_SIZE", "RttEstimator", "estimate_eq42", "estimate_trace", "EVENTS"]
-
-#: Outstanding message ids remembered (docs/formats.md: "ring of the last 32 ids").
-RING_SIZE = 32
+__all__ = ["RttEstimator", "estimate_eq42", "estimate_trace", "EVENTS"]
 #: Event names of a trace.
 EVENTS = ("send", "recv")
 
@@ -54,9 +52,9 @@ class RttEstimator:
         Sampling period, > 0.
     max_estimate : float, optional
         Upper bound of the estimate (vacant sampling would otherwise grow it
-        without bound during a link outage). Default ``RING_SIZE * ts``: the
-        estimator remembers only the last 32 send stamps, i.e. about 32
-        samples of history at one message per sample.
+        without bound during a link outage). Default ``RTT_RING * ts``: the
+        estimator remembers only the last ``RTT_RING`` (:mod:`wncs.registry`, 32) send
+        stamps, i.e. that many samples of history at one message per sample.
     initial : float
         Estimate before the first measurement (0 in the thesis, Table 4.1).
 
@@ -79,12 +77,12 @@ class RttEstimator:
         self.ts = _finite(ts, "ts")
         if self.ts <= 0:
             raise WncsError(f"ts must be > 0 (got {ts!r}); give the sampling period")
-        self.max_estimate = RING_SIZE * self.ts if max_estimate is None else _finite(max_estimate, "max_estimate")
+        self.max_estimate = RTT_RING * self.ts if max_estimate is None else _finite(max_estimate, "max_estimate")
         if self.max_estimate < 0:
             raise WncsError(f"max_estimate must be >= 0 (got {max_estimate!r})")
         initial = _finite(initial, "initial")
         self.estimate = min(max(initial, 0.0), self.max_estimate)
-        self._ring: deque[tuple[object, float]] = deque(maxlen=RING_SIZE)
+        self._ring: deque[tuple[object, float]] = deque(maxlen=RTT_RING)
         self._latest: tuple[float, float] | None = None  # (arrival time, measurement) in this sample
         self._first = True
         self._last_sample: float | None = None
@@ -106,7 +104,7 @@ class RttEstimator:
         bool
             True if it gave a measurement ``t - t_send(id) - hold``; False if
             ``id`` is unknown or stale (never sent, pushed out of the ring of
-            the last :data:`RING_SIZE` ids, or already received) or the
+            the last :data:`RTT_RING` ids, or already received) or the
             measurement would be negative -- it is then ignored.
         """
         t = _finite(t, "receive time")
@@ -185,7 +183,7 @@ def estimate_trace(
     ts : float
         Sampling period (s).
     max_estimate : float, optional
-        Bound of the estimate (s); default ``RING_SIZE * ts``.
+        Bound of the estimate (s); default ``RTT_RING * ts``.
     warn : callable, optional
         Called once with a one-line summary if receives of unknown or stale
         ids were ignored (docs/formats.md: they are ignored, not errors).
