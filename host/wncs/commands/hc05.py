@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import argparse
 
-from wncs.tools.serialtools import Hc05
-
 __all__ = ["register", "run", "DESCRIPTION"]
 
 DESCRIPTION = (
@@ -66,6 +64,8 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Run ``wncs hc05``; 0 on success (errors raise :class:`~wncs.errors.WncsError`)."""
+    from wncs.tools.serialtools import Hc05  # deferred: pyserial and the tools, 15-65 ms on `wncs --help` (measured)
+
     with Hc05(args.port, baud=args.baud, timeout=args.timeout) as hc:
         if args.hc05_action == "at":
             hc.ping()

@@ -22,7 +22,6 @@ from wncs.errors import WncsError
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest
 from wncs.firmware.logformat import LOG_ROLES
 from wncs.registry import MODEL_FULL_SCALE, Role, names
-from wncs.tools.serialtools import capture, log_csv, monitor
 
 __all__ = ["register", "run_monitor", "run_log", "run_capture", "from_project"]
 
@@ -128,6 +127,8 @@ def from_project(args, keys) -> None:
 
 def run_monitor(args) -> int:
     """``wncs monitor``."""
+    from wncs.tools.serialtools import monitor  # deferred: pyserial and the tools, 15-65 ms on `wncs --help` (measured)
+
     from_project(args, ("baud", "role"))
     res = monitor(args.port, args.baud, args.duration, args.role)
     print(f"monitor: {res.summary()}", file=sys.stderr)
@@ -136,6 +137,8 @@ def run_monitor(args) -> int:
 
 def run_log(args) -> int:
     """``wncs log``."""
+    from wncs.tools.serialtools import log_csv  # deferred: see run_monitor
+
     from_project(args, ("baud", "role"))
     res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every)
     print(f"log: wrote {res.stream.records} rows to {args.output}; {res.summary()}", file=sys.stderr)
@@ -144,6 +147,8 @@ def run_log(args) -> int:
 
 def run_capture(args) -> int:
     """``wncs capture``."""
+    from wncs.tools.serialtools import capture  # deferred: see run_monitor
+
     from_project(args, ("baud", "slots", "ts", "duty_max"))
     if getattr(args, "project", None) is not None and load_manifest(args.project)["role"] != Role.IDENT:
         raise WncsError(f"capture records the ident sketch's stream; {args.project} is not an ident project "
