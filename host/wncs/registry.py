@@ -55,7 +55,9 @@ __all__ = [
 class Variant(StrEnum):
     """Base of the registry's enums: ``Member = value, description, thesis[, extra...]``.
 
-    ``extra`` holds the per-enum attributes (exposed by properties of each subclass).
+    ``thesis`` is the section, equation or figure of the thesis the variant comes from, ``""`` for the
+    variants wncs adds (the clamp and back-calculation anti-windup, the serial setpoint). ``extra``
+    holds the per-enum attributes (exposed by properties of each subclass).
     """
 
     def __new__(cls, value: str, description: str = "", thesis: str = "", *extra):
