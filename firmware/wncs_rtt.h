@@ -24,6 +24,7 @@
 #define WNCS_RTT_H
 
 #include <stdint.h>
+#include "wncs_fixed.h"
 #include "wncs_variants.h"
 
 #if (WNCS_RTT_RING & (WNCS_RTT_RING - 1u)) != 0u || WNCS_RTT_RING < 2u || WNCS_RTT_RING > 32u
