@@ -33,6 +33,7 @@ __all__ = [
     "SetpointSource",
     "NetworkPreset",
     "OpenLoop",
+    "GainsChoice",
     "FIRMWARE_CONTROLLERS",
     "EMULATED_CONTROLLERS",
     "PREDICTOR_CONTROLLERS",
@@ -46,7 +47,6 @@ __all__ = [
     "MODEL_FULL_SCALE",
     "TABLE_MAX_MS",
     "HOLD_SATURATED_MS",
-    "POT_FULL_RPS",
     "names",
     "c_defines",
 ]
@@ -273,7 +273,7 @@ class SetpointSource(Variant):
     """Where a loop node's setpoint comes from (``--setpoint``)."""
 
     PROFILE = "profile", "the design's programmed setpoint profile, repeated", "3.10"
-    POT = "pot", "a potentiometer on the analogue pin (0..POT_FULL_RPS rps)", "3.10"
+    POT = "pot", "a potentiometer on the analogue pin (0..setpoint.pot_full_rps of the design)", "3.10"
     SERIAL = "serial", "'S<rps>' lines on the log port", ""
 
 
@@ -291,6 +291,14 @@ class OpenLoop(Variant):
     PLANT = "plant", "the plant G(s) alone", "eq. 5.14, Table 5.1"
     PI = "pi", "the continuous PI loop (kp + ki/s) G(s)", "5"
     PI_DISCRETE = "pi-discrete", "the loop that runs: C(z) G_zoh(z), C = kp + ki Ts/(1 - z^-1)", "eq. 2.58, 5"
+
+
+class GainsChoice(Variant):
+    """Where ``wncs design --gains`` takes the PI gains from."""
+
+    TUNER = "tuner", "the crossover/phase-margin tuner", "2.6.3.1"
+    ROOT_LOCUS = "root-locus", "the root-locus design", "2.6.3.2"
+    THESIS = "thesis", "the thesis's published tuner gains", "2.7"
 
 
 # --------------------------------------------------------------------------- shared sizes
@@ -312,8 +320,6 @@ MODEL_FULL_SCALE = (1 << 8) - 1
 TABLE_MAX_MS = (1 << 9) - 1
 #: ``hold_ms`` of a sensor frame saturates here (8 bits) and then is no measurement.
 HOLD_SATURATED_MS = (1 << 8) - 1
-#: Potentiometer full scale as a setpoint (the thesis's 0..200 rps range, 3.10).
-POT_FULL_RPS = 200.0
 
 for _n, _lo, _hi, _v in (("RTT_RING", 2, 32, RTT_RING), ("SMITH_RING", 4, 256, SMITH_RING)):
     if _v & (_v - 1) or not _lo <= _v <= _hi:  # pragma: no cover - a wrong edit of this file
