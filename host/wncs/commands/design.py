@@ -22,7 +22,6 @@ __all__ = ["register", "run"]
 
 
 def register(sub):
-
     p = sub.add_parser(
         "design",
         help="design the discrete PI, delay model and Smith predictor; write design.json",
