@@ -44,7 +44,7 @@ def register(sub):
 
 def run(args) -> int:
     # deferred: codegen pulls in scipy (0.7-1.5 s measured), which `wncs --help` (it registers every command) does not need
-    from wncs.firmware.codegen import GenOptions, generate, precheck
+    from wncs.firmware.codegen import BUILTIN_DESIGN, GenOptions, generate, precheck
 
     delay = None
     if args.delay is not None:
@@ -62,7 +62,7 @@ def run(args) -> int:
     )
     precheck(opts)  # flags first: a typo fails before the design is computed
     design = load_design(args.design)
-    result = generate(design, opts, args.output)
+    result = generate(design, opts, args.output, args.design if args.design is not None else BUILTIN_DESIGN)
     print(result.summary())
     if args.report:
         print(result.report)

@@ -45,8 +45,11 @@ def run(args) -> int:
         raise WncsError("-o needs a folder name")
     if out.exists() and not out.is_dir():
         raise WncsError(f"-o {args.output}: is a file; give a folder")
+    from wncs.fileio import claim_folder
     # deferred: the report pulls in matplotlib, python-control and the emulator (2-4 s measured), not needed by `wncs --help`
-    from wncs.tools.report import reproduce
+    from wncs.tools.report import MANIFEST, reproduce
+
+    claim_folder(out, MANIFEST, "wncs reproduce")  # a foreign folder fails now, before the design is loaded
 
     design = load_design(args.design)
     res = reproduce(out, quick=args.quick, design=design, board=args.board)

@@ -92,7 +92,9 @@ def _out_path(value: str | None, flag: str, suffix: str) -> Path | None:
         raise WncsError(f"{flag} {value!r} is a folder or empty; give a file name such as out{suffix}")
     if p.suffix.lower() != suffix:
         raise WncsError(f"{flag} {value!r} must end in {suffix}")
-    return p
+    from wncs.fileio import check_output_file
+
+    return check_output_file(p, flag, f"out{suffix}")  # unwritable: fail now, not after the run
 
 
 def _check_flags(args):
@@ -201,8 +203,8 @@ def _write_csv(path: Path, res) -> None:
         if v is None:
             continue
         a = np.asarray(v, dtype=float)
-        if a.shape != (n,):
-            continue
+        if a.shape != (n,) or not np.any(np.isfinite(a)):
+            continue  # a signal the run does not have is no column (never an empty one)
         data.append(a)
         names.append(name)
     lines = [",".join(names)]
@@ -236,6 +238,9 @@ def run(args) -> int:
     from wncs.sim.runner import run_scenario
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
+    # the CSV's duty_ref column and the plot's reference trace come from the float reference controller
+    # run in shadow (wncs.sim.smith.ReferenceController; ~30 ms per 20 s emulated; the host emulator only)
+    fields["reference"] = csv_path is not None or plot is not None
     sim_cfg = SimConfig(design=design, board=cfg["board"], **fields)
     if args.hil == "simavr":
         from wncs.sim.simavr import simulate_simavr  # deferred: only with --hil simavr

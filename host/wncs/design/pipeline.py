@@ -29,7 +29,7 @@ from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import AntiWindup, DelayModel, SmithMode
 
-__all__ = ["build_design", "validate_design", "load_design", "thesis_design", "summary", "resolve_plant",
+__all__ = ["build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
@@ -175,6 +175,26 @@ def setpoint_plan(cfg: dict, y_full: float, settling_s: float | None) -> dict:
             "pot_full_rps": float(pot), "pot_full_source": pot_src, "reachable_rps": float(y_full)}
 
 
+def design_name(cfg: dict, plant_where: str | None = None) -> str:
+    """The design's own name (``design.json`` ``project``, shown in banners and summaries).
+
+    In order: ``project.name`` if the project file sets it; else the stem of
+    the identified plant's file (``--plant`` or ``[plant] file``: ``motor2.json``
+    -> ``motor2``); else the
+    project file's name (its folder's for a ``wncs.toml``); ``thesis-motor``
+    (the default of ``project.name``) only for the built-in defaults.
+    """
+    if cfg.get("_named"):
+        return str(cfg["project"]["name"])
+    if plant_where:
+        return Path(plant_where).stem or "plant"
+    src = cfg.get("_file")
+    if src:
+        p = Path(src)
+        return p.stem if p.stem != "wncs" else (p.resolve().parent.name or p.stem)
+    return str(cfg["project"]["name"])
+
+
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
     """Run the design pipeline.
 
@@ -300,7 +320,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
                      f"{lowest:.3g} rps: set [sensor] slots to the encoder's counts per revolution (now {slots})")
     design = {
         "wncs_design": DESIGN_VERSION,
-        "project": cfg["project"]["name"],
+        "project": design_name(cfg, plant_where if plant_json is not None else (cfg["plant"].get("file") or None)),
         "ts": ts,
         "units": {"input": cfg["plant"]["input_units"], "output": "rps", "time": "s"},
         "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], "input_delay": theta, **pinfo},
