@@ -193,7 +193,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement, none a vacant sample */
-    if (m->hold_ms < WNCS_HOLD_SATURATED) {
+    if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
     }
     out->tau_ms = wncs_rtt_sample(&n->rtt, now_ms);
@@ -203,8 +203,8 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         if (n->have_sample) {
             /* uplink frames lost in between: the plant held the last duty, so the model steps on with it */
             uint8_t lost = (uint8_t)(m->sample - n->last_sample - 1u);
-            if (lost > WNCS_CATCHUP_MAX) {
-                lost = WNCS_CATCHUP_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
+            if (lost > WNCS_LOST_FRAMES_MAX) {
+                lost = WNCS_LOST_FRAMES_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
             }
             while (lost-- > 0u) {
                 (void)wncs_smith_feedback(n->smith, 0);
@@ -310,7 +310,7 @@ void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t c
     p->sample = (uint8_t)(p->sample + 1u);
     m->counts = counts;
     m->echo = p->echo;
-    m->hold_ms = (uint8_t)(held > 255u ? 255u : held);
+    m->hold_ms = (uint8_t)(held > WNCS_HOLD_SATURATED_MS ? WNCS_HOLD_SATURATED_MS : held);
     m->status = (uint8_t)((p->stopped ? WNCS_STATUS_STOPPED : 0u) | (counts == 0xFFFFu ? WNCS_STATUS_ENC_OVERFLOW : 0u)
                           | (p->clamped ? WNCS_STATUS_DUTY_CLAMPED : 0u) | (bad != p->bad_seen ? WNCS_STATUS_LINK_ERRORS : 0u)
                           | (p->booting ? WNCS_STATUS_BOOT : 0u));

@@ -37,17 +37,11 @@
 extern "C" {
 #endif
 
-/* Setpoint sources (gen-firmware --setpoint). */
-#define WNCS_SETPOINT_PROFILE 0u
-#define WNCS_SETPOINT_POT 1u
-#define WNCS_SETPOINT_SERIAL 2u
+/* Setpoint sources (WNCS_SETPOINT_*), the catch-up bound (WNCS_LOST_FRAMES_MAX) and the saturated
+   hold (WNCS_HOLD_SATURATED_MS) come from the generated wncs_variants.h (wncs.registry). */
 
-/* Largest number of lost uplink frames the predictor steps over (the parser rejects stale ones). */
-#define WNCS_CATCHUP_MAX 31u
 /* Frames flagged BOOT by the plant after a reset. */
 #define WNCS_BOOT_FRAMES 8u
-/* hold_ms of a sensor frame saturates here: such a frame is no RTT measurement. */
-#define WNCS_HOLD_SATURATED 255u
 
 typedef struct {
     uint16_t ts_ms;                  /* sampling period Ts                                      */

@@ -24,7 +24,8 @@ from wncs.firmware import protocol
 from wncs.firmware.boards import load_board
 from wncs.design.pipeline import pot_full_rps
 from wncs.firmware.codegen import MODEL_FULL_SCALE
-from wncs.sim.smith import CATCHUP_MAX, ReferenceController, Setpoint
+from wncs.registry import LOST_FRAMES_MAX as CATCHUP_MAX
+from wncs.sim.smith import ReferenceController, Setpoint
 
 CFLAGS = ["-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared", "-fPIC"]
 STOPPED = protocol.PROTOCOL.bit("sensor", "status", "stopped")

@@ -629,6 +629,7 @@ def proto_dir(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("proto")
     (d / "wncs_protocol.h").write_text(render_c())
+    variants.write_c(d / variants.HEADER)  # and the registry's header, which the runtime includes
     return d
 
 

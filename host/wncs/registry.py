@@ -344,4 +344,5 @@ def c_defines() -> list[tuple[str, str, str]]:
     ]
     rows += [(m.c_name, f"{m.c_id}u", f"delay model '{m.value}' (thesis {m.thesis})") for m in FIRMWARE_DELAY_MODELS]
     rows += [(m.c_name, f"{m.c_id}u", f"anti-windup '{m.value}'") for m in AntiWindup]
+    rows += [(f"WNCS_SETPOINT_{m.name}", f"{i}u", f"setpoint source '{m.value}'") for i, m in enumerate(SetpointSource)]
     return rows
