@@ -34,6 +34,8 @@ __all__ = [
     "NetworkPreset",
     "OpenLoop",
     "GainsChoice",
+    "BoardKind",
+    "EncoderPull",
     "FIRMWARE_CONTROLLERS",
     "EMULATED_CONTROLLERS",
     "PREDICTOR_CONTROLLERS",
@@ -291,6 +293,21 @@ class OpenLoop(Variant):
     PLANT = "plant", "the plant G(s) alone", "eq. 5.14, Table 5.1"
     PI = "pi", "the continuous PI loop (kp + ki/s) G(s)", "5"
     PI_DISCRETE = "pi-discrete", "the loop that runs: C(z) G_zoh(z), C = kp + ki Ts/(1 - z^-1)", "eq. 2.58, 5"
+
+
+class BoardKind(Variant):
+    """What a board file targets (``board.kind``): generated C (PlatformIO) or MicroPython."""
+
+    C = "c", "fixed-point C99 runtime + Arduino sketch, built by PlatformIO", "2.2.1"
+    MICROPYTHON = "micropython", "the same integer node logic as MicroPython modules (rp2, esp32 ports)", ""
+
+
+class EncoderPull(Variant):
+    """The pull resistor of a MicroPython board's encoder input (``encoder.pull``, machine.Pin)."""
+
+    NONE = "none", "no pull resistor (the HC-020K drives the line)", ""
+    UP = "up", "machine.Pin.PULL_UP", ""
+    DOWN = "down", "machine.Pin.PULL_DOWN", ""
 
 
 class GainsChoice(Variant):

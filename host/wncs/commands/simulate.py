@@ -73,10 +73,16 @@ def register(subparsers) -> None:
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
     p.add_argument("--duration", type=float, metavar="S", help="emulated seconds (default 20, or the design's whole profile if longer)")
     p.add_argument("--design", metavar="design.json", help="design file (default: the thesis motor's design)")
-    p.add_argument("--board", choices=board_names(), help="board of both nodes (default: due; uno with --hil simavr)")
+    p.add_argument("--board", metavar="BOARD",
+                   help="board of both nodes: due, uno, pico, esp32 (MicroPython, run in the MicroPython VM) or a "
+                        "board file (default: due; uno with --hil simavr)")
+    p.add_argument("--controller-board", dest="controller_board", metavar="BOARD",
+                   help="board of the controller node only (mixed pairs, e.g. --controller-board pico --board uno)")
+    p.add_argument("--plant-board", dest="plant_board", metavar="BOARD", help="board of the plant node only")
     p.add_argument("--hil", choices=("host", "simavr"), default="host",
                    help="where the firmware runs: host (the generated C compiled for this machine, board layer "
-                        "replaced; default) or simavr (both Uno ELFs as built for the board, on simavr's ATmega328P)")
+                        "replaced, or a MicroPython board's project in the MicroPython VM; default) or simavr (both "
+                        "Uno ELFs as built for the board, on simavr's ATmega328P)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
@@ -107,6 +113,15 @@ def _check_flags(args):
         raise WncsError(f"--delay must be a round-trip delay in seconds in [0, 10] (got {args.delay!r})")
     if args.seed is not None and args.seed < 0:
         raise WncsError(f"--seed must be >= 0 (got {args.seed})")
+    from wncs.firmware.boards import load_board
+
+    for flag in ("board", "controller_board", "plant_board"):
+        v = getattr(args, flag, None)
+        if v is not None:
+            try:
+                load_board(v)
+            except WncsError as exc:  # one line naming the flag and the known boards
+                raise WncsError(f"--{flag.replace('_', '-')}: {exc}") from None
     return sc
 
 
@@ -146,8 +161,10 @@ def resolve(args, design: dict) -> dict:
     hil = getattr(args, "hil", "host")
     base["board"] = args.board or ("uno" if hil == "simavr" else "due")
     kind = base["controller"] = ControllerKind(base["controller"])
+    base["controller_board"] = getattr(args, "controller_board", None)
+    base["plant_board"] = getattr(args, "plant_board", None)
     if hil == "simavr":
-        if base["board"] != "uno":
+        if base["board"] != "uno" or base["controller_board"] not in (None, "uno") or base["plant_board"] not in (None, "uno"):
             raise WncsError(f"--hil simavr simulates the Uno's ATmega328P; use --board uno (got --board {base['board']})")
         if kind is ControllerKind.WIRED:
             raise WncsError(f"--hil simavr runs the plant and controller nodes over the link; "
@@ -241,7 +258,8 @@ def run(args) -> int:
     # the CSV's duty_ref column and the plot's reference trace come from the float reference controller
     # run in shadow (wncs.sim.smith.ReferenceController; ~30 ms per 20 s emulated; the host emulator only)
     fields["reference"] = csv_path is not None or plot is not None
-    sim_cfg = SimConfig(design=design, board=cfg["board"], **fields)
+    sim_cfg = SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
+                        plant_board=cfg["plant_board"], **fields)
     if args.hil == "simavr":
         from wncs.sim.simavr import simulate_simavr  # deferred: only with --hil simavr
 
@@ -260,7 +278,8 @@ def run(args) -> int:
         _write_csv(csv_path, res)
     out = {"scenario": cfg["scenario"], "network": cfg["network"], "controller": cfg["controller"],
            "delay_model": cfg["delay_model"], "delay": cfg["delay"], "duration": cfg["duration"],
-           "seed": cfg["seed"], "board": cfg["board"], "hil": args.hil, **m.to_dict()}
+           "seed": cfg["seed"], "board": cfg["board"], "controller_board": cfg["controller_board"] or cfg["board"],
+           "plant_board": cfg["plant_board"] or cfg["board"], "hil": args.hil, **m.to_dict()}
     d2 = m2.to_dict() if m2 is not None else {}
     for k in ("iae", "iae_bound", "iae_ratio", "overshoot_percent"):
         out[f"{k}_after_first_step"] = d2.get(k)
@@ -279,7 +298,9 @@ def run(args) -> int:
     print(f"scenario {cfg['scenario'] or '(none)'}: controller {cfg['controller']}"
           + (f", delay model {cfg['delay_model']}" if cfg["controller"].predictor else "")
           + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"].fixed_delay else "")
-          + f", network {cfg['network']}, {cfg['duration']:g} s, board {cfg['board']}, seed {cfg['seed']}"
+          + f", network {cfg['network']}, {cfg['duration']:g} s, board {out['controller_board']}"
+          + (f" (plant {out['plant_board']})" if out["plant_board"] != out["controller_board"] else "")
+          + f", seed {cfg['seed']}"
           + (", on simavr (ATmega328P)" if args.hil == "simavr" else ""))
     d = m.to_dict()
     print(f"  IAE {fmtv(d['iae'], ' rps s')}   bound (eq. 4.16) {fmtv(d['iae_bound'], ' rps s')}"

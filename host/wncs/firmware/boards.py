@@ -14,21 +14,37 @@ from pathlib import Path
 
 from wncs.assets import boards_dir
 from wncs.errors import WncsError
+from wncs.registry import BoardKind, EncoderPull
 
-__all__ = ["Board", "load_board", "board_names"]
+__all__ = ["Board", "KINDS", "MPY_ARCHS", "load_board", "board_names"]
 
-_REQUIRED = {
-    "board": ("name", "title", "mcu", "f_cpu", "word_bits", "flash_bytes", "sram_bytes", "template", "io_volts",
-              "max_link_baud"),
-    "platformio": ("platform", "board", "framework"),
+#: Target kinds (:class:`wncs.registry.BoardKind`): ``c`` (a PlatformIO project of the C runtime,
+#: the default) and ``micropython`` (a MicroPython project, ``board.kind = "micropython"``).
+KINDS = tuple(BoardKind)
+
+_COMMON = {
+    "board": ("name", "title", "mcu", "f_cpu", "word_bits", "flash_bytes", "sram_bytes", "io_volts", "max_link_baud"),
     "pins": ("pwm", "dir_a", "dir_b", "encoder", "pot", "led"),
     "pwm": ("bits",),
     "link": ("port",),
     "log": ("port", "baud"),
     "at": ("port",),
     "tick": ("source",),
-    "toolchain": ("cc", "cflags"),
 }
+
+#: kind -> section -> keys every board file of that kind must have.
+_REQUIRED = {
+    BoardKind.C: {**_COMMON, "board": _COMMON["board"] + ("template",), "platformio": ("platform", "board", "framework"),
+          "toolchain": ("cc", "cflags")},
+    BoardKind.MICROPYTHON: {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period"),
+                    "pwm": ("bits", "output", "frequency_hz"), "encoder": ("method", "edge", "hard", "pull"),
+                    "link": ("port", "uart", "tx_pin", "rx_pin", "rxbuf"), "at": ("port", "uart"),
+                    "tick": ("source", "timer_id")},
+}
+
+#: mpy-cross -march values a MicroPython board may name.
+MPY_ARCHS = ("x86", "x64", "armv6", "armv6m", "armv7m", "armv7em", "armv7emsp", "armv7emdp", "xtensa", "xtensawin",
+             "rv32imc", "rv64imc")
 
 
 @dataclass(frozen=True)
@@ -40,6 +56,11 @@ class Board:
     path: Path
     #: How the user named it (``uno`` or ``./myboard.toml``): what a regenerate command repeats.
     spec: str = ""
+
+    @property
+    def kind(self) -> BoardKind:
+        """``c`` (PlatformIO project) or ``micropython`` (MicroPython project)."""
+        return BoardKind(self.data["board"].get("kind", BoardKind.C))
 
     @property
     def word_bits(self) -> int:
@@ -91,10 +112,26 @@ def load_board(name: str) -> Board:
         raise WncsError(f"{path}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise WncsError(f"{path}: not valid TOML: {exc}") from None
-    for section, keys in _REQUIRED.items():
+    kind = data.get("board", {}).get("kind", BoardKind.C) if isinstance(data.get("board"), dict) else BoardKind.C
+    kind = BoardKind.parse(kind, f"board.kind in {path}")
+    for section, keys in _REQUIRED[kind].items():
         for key in keys:
-            if key not in data.get(section, {}):
-                raise WncsError(f"{path}: missing key {section}.{key}")
+            if not isinstance(data.get(section), dict) or key not in data[section]:
+                raise WncsError(f"{path}: missing key {section}.{key} (needed by a board of kind {kind})")
+    if kind is BoardKind.MICROPYTHON:
+        mp = data["micropython"]
+        if mp["arch"] not in MPY_ARCHS:
+            raise WncsError(f"{path}: micropython.arch must be an mpy-cross -march value ({', '.join(MPY_ARCHS)})")
+        period = mp["ms_period"]
+        if not isinstance(period, int) or period < 1 << 16 or period & (period - 1):
+            raise WncsError(f"{path}: micropython.ms_period must be the power of two at which time.ticks_ms() wraps (2^30 on rp2/esp32)")
+        if data["pwm"]["output"] != "duty_u16":
+            raise WncsError(f"{path}: pwm.output must be \"duty_u16\" (machine.PWM.duty_u16)")
+        if data["encoder"]["method"] != "pin_irq" or data["encoder"]["edge"] not in ("rising", "falling"):
+            raise WncsError(f"{path}: encoder.method must be \"pin_irq\" and encoder.edge \"rising\" or \"falling\"")
+        EncoderPull.parse(data["encoder"]["pull"], f"encoder.pull in {path}")
+        if data["log"]["port"] != "usb-repl":
+            raise WncsError(f"{path}: log.port of a MicroPython board must be \"usb-repl\" (print() on the REPL)")
     if data["board"]["word_bits"] not in (16, 32):
         raise WncsError(f"{path}: board.word_bits must be 16 or 32")
     if not 8 <= int(data["pwm"]["bits"]) <= 16:

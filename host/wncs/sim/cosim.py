@@ -41,7 +41,7 @@ from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.node import LOG_PORT, Node
 from wncs.sim.nodebuild import build_node, generate_sources
-from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, ControllerKind, NetworkPreset, Role
+from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, BoardKind, ControllerKind, NetworkPreset, Role
 from wncs.sim.simresult import SimResult, assemble
 
 __all__ = ["EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]  # EMULATED_CONTROLLERS: re-exported
@@ -57,7 +57,11 @@ class SimConfig:
     design : dict
         ``design.json`` content.
     board : str
-        Board the node sources are generated for (``due``, ``uno``); both nodes.
+        Board the node sources are generated for (``due``, ``uno``, ``pico``, ``esp32`` or a board
+        file); both nodes unless ``controller_board`` / ``plant_board`` say otherwise. A
+        MicroPython board's node runs in the MicroPython VM (:class:`wncs.sim.mpy_node.MpyNode`).
+    controller_board, plant_board : str or None
+        The board of one node (mixed pairs: a MicroPython controller with an Uno plant).
     controller : ControllerKind or str
         One of :data:`wncs.registry.EMULATED_CONTROLLERS` (``wired``: the single-board loop).
     delay_model : DelayModel or str or None
@@ -85,6 +89,8 @@ class SimConfig:
     design: dict
     board: str = "due"
     controller: str = ControllerKind.ADAPTIVE_SMITH
+    controller_board: str | None = None
+    plant_board: str | None = None
     delay_model: str | None = None
     delay: float | None = None
     network: str = NetworkPreset.P2P
@@ -102,6 +108,9 @@ def _check_config(cfg: SimConfig) -> None:
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
         raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
     load_board(cfg.board)  # one line naming the known boards, or the bad board file
+    for b in (cfg.controller_board, cfg.plant_board):
+        if b is not None:
+            load_board(b)
     ControllerKind.parse(cfg.controller, "controller", EMULATED_CONTROLLERS)
     d = cfg.duration
     if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0 or d > 1e6:
@@ -138,23 +147,34 @@ def simulate(cfg: SimConfig) -> SimResult:
     wired = kind is ControllerKind.WIRED
     ts = float(design["ts"])
     ts_ms = int(round(ts * 1000))
+    cboard = cfg.controller_board or cfg.board
+    pboard = cfg.plant_board or cfg.board
     if wired:
-        src = generate_sources(design, cfg.board, Role.WIRED, ControllerKind.PI, build_dir=bdir)
-        libs = [build_node(src, bdir)]
+        src = generate_sources(design, cboard, Role.WIRED, ControllerKind.PI, build_dir=bdir)
+        srcs = [(cboard, src)]
     else:
-        psrc = generate_sources(design, cfg.board, Role.PLANT, build_dir=bdir)
-        src = generate_sources(design, cfg.board, Role.CONTROLLER, kind,
+        psrc = generate_sources(design, pboard, Role.PLANT, build_dir=bdir)
+        src = generate_sources(design, cboard, Role.CONTROLLER, kind,
                                cfg.delay_model if kind.predictor else None,
                                cfg.delay if kind.fixed_delay else None, build_dir=bdir)
-        libs = [build_node(psrc, bdir), build_node(src, bdir)]
+        srcs = [(pboard, psrc), (cboard, src)]
+    # a MicroPython project runs as it is (MpyNode); a C project is built for the host
+    libs = [(b, p if load_board(b).kind == BoardKind.MICROPYTHON else build_node(p, bdir)) for b, p in srcs]
     log_spec = log_spec_of(load_manifest(src))  # the logging node's columns, by name
     wall_build = time.perf_counter() - wall0
     motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
                       noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
     if float(design["plant"].get("input_delay", 0.0) or 0.0) > 0:
         motor = DeadTimeMotor(motor, float(design["plant"]["input_delay"]))   # the identified dead time
-    nodes = [Node(p) for p in libs]
+    nodes = []
     try:
+        for b, p in libs:
+            if load_board(b).kind == "micropython":
+                from wncs.sim.mpy_node import MpyNode
+
+                nodes.append(MpyNode(p))
+            else:
+                nodes.append(Node(p))
         t1 = time.perf_counter()
         if wired:
             raw = _run_wired(nodes[0], motor, cfg, ts_ms)
@@ -166,7 +186,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         for n in nodes:
             n.close()
     res.meta.update({
-        "board": cfg.board, "controller": cfg.controller, "duration_s": float(cfg.duration),
+        "board": cfg.board, "controller_board": cboard, "plant_board": pboard, "controller": cfg.controller, "duration_s": float(cfg.duration),
         "wall_build_s": wall_build, "wall_run_s": wall_run,
         "realtime_factor": float(cfg.duration) / wall_run if wall_run > 0 else math.inf,
         "wall_total_s": time.perf_counter() - wall0,
@@ -175,8 +195,8 @@ def simulate(cfg: SimConfig) -> SimResult:
 
 
 def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
-    pwm_max = node.pwm_max
-    scale = MODEL_FULL_SCALE / pwm_max
+    pwm_max = node.duty_max          # the node's duties (its log) are in its control counts
+    scale = MODEL_FULL_SCALE / node.pwm_max     # its PWM counts -> model counts
     node.setup(0)
     t_end = int(round(cfg.duration * 1000))
     tick_speed, tick_counts = [], []
@@ -205,8 +225,8 @@ def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
 def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
-    pwm_max = plant.pwm_max
-    scale = MODEL_FULL_SCALE / pwm_max
+    pwm_max = ctrl.duty_max          # the controller's duties (its log) are in its control counts
+    scale = MODEL_FULL_SCALE / plant.pwm_max    # the plant's PWM counts -> model counts
     plant.capture(LOG_PORT, False)
     plant.setup(0)
     ctrl.setup(0)

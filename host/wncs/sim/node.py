@@ -77,6 +77,8 @@ class Node:
         if lib.wncs_host_frame_record_size() != FRAME_DTYPE.itemsize:
             raise WncsError(f"{library}: frame record layout mismatch; delete the build folder {library.parent}")
         self.pwm_max = int(lib.wncs_host_pwm_max())
+        #: full scale of the duties the node computes (its log): the board's PWM counts
+        self.duty_max = self.pwm_max
         self.word_bits = int(lib.wncs_host_word_bits())
         self._tx = ctypes.create_string_buffer(_TX_CAP)
         self._lens = (ctypes.c_uint16 * _LENS_CAP)()

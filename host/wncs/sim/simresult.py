@@ -181,7 +181,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         duty_ref = np.full(n, nan)
         u_ref = np.full(n, nan)
         if cfg.reference:
-            ref = ReferenceController(design, ControllerKind.WIRED, board=cfg.board)
+            ref = ReferenceController(design, ControllerKind.WIRED, board=cfg.controller_board or cfg.board)
             counts = raw["tick_counts"]
             out = []
             for kk, tm in zip(k.tolist(), t_ms.tolist()):
@@ -228,7 +228,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     if cfg.reference:
         kind = ControllerKind(cfg.controller)
         ref = ReferenceController(design, kind, cfg.delay_model if kind.predictor else None,
-                                  cfg.delay if kind.fixed_delay else None, board=cfg.board)
+                                  cfg.delay if kind.fixed_delay else None, board=cfg.controller_board or cfg.board)
         loop_ms = raw["ctrl_loop_ms"]
         loops = fr["loop"].tolist()
         prev = 0
