@@ -21,6 +21,7 @@ import pytest
 
 import goldens as golden
 from wncs.assets import mpy_runtime_dir
+from wncs.registry import c_defines
 from wncs.errors import WncsError
 from wncs.firmware import protocol
 from wncs.firmware.boards import load_board
@@ -176,7 +177,9 @@ def test_micropython_design_constants_are_the_dues(design):
     pico, _, _ = render_project(design, GenOptions(board="pico", **opts))
     h, py = due["include/wncs_design.h"], pico["wncs_design.py"]
     cfg = re.search(r"wncs_pi_cfg = \{(.*?)\};", h, re.S).group(1)
-    c_ints = [int(x) for x in re.findall(r"(-?\d+)u?(?=[,\s/])", re.sub(r"/\*.*?\*/", "", cfg))]
+    names = {n: v.rstrip("u") for n, v, _ in c_defines()}  # the registry's ids (WNCS_AW_THESIS ...) as numbers
+    cfg = re.sub(r"\bWNCS_\w+\b", lambda m: names.get(m.group(0), m.group(0)), re.sub(r"/\*.*?\*/", "", cfg))
+    c_ints = [int(x) for x in re.findall(r"(-?\d+)u?(?=[,\s/])", cfg)]
     ns = {}
     exec(py, ns)
     assert list(ns["PI_CFG"]) == c_ints
