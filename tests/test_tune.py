@@ -15,7 +15,7 @@ import pytest
 
 from wncs.design import stability as st
 from wncs.design.discretize import c2d
-from wncs.design.pi import loop_margins
+from wncs.design.pi import PIGains, loop_margins
 from wncs.design.pipeline import build_design
 from wncs.design.config import load_config
 from wncs.design.tune import slowest_time_constant
@@ -25,7 +25,7 @@ K_THESIS = 4.159 / 3.888     # rps per PWM count
 
 
 def test_sampled_delay_margin_matches_the_exact_method_on_the_thesis_loop():
-    c = st.pi_discrete(1.69, 7.44, 0.02)
+    c = PIGains(1.69, 7.44, 0.02).tf()
     fast = st.sampled_delay_margin(THESIS, c, 0.02)
     exact = st.discrete_critical_delay(THESIS, c, 0.02)
     assert exact == pytest.approx(0.196, abs=0.0005)          # errata 23
@@ -38,7 +38,7 @@ def test_sampled_delay_margin_matches_the_exact_method_on_the_thesis_loop():
     ([4.0], [0.25, 1.0, 1.0], 1.0, 3.0, 0.04),               # repeated pole (no eigen-decomposition shortcut)
 ])
 def test_sampled_delay_margin_with_dead_time_matches_the_exact_method(num, den, kp, ki, theta):
-    plant, c = control.tf(num, den), st.pi_discrete(kp, ki, 0.02)
+    plant, c = control.tf(num, den), PIGains(kp, ki, 0.02).tf()
     fast = st.sampled_delay_margin(plant, c, 0.02, dead_time=theta)
     exact = st.discrete_critical_delay(plant, c, 0.02) - theta
     assert fast == pytest.approx(exact, abs=1e-6)
@@ -96,7 +96,7 @@ def test_tuned_design_meets_the_targets_over_the_range(kf, taus, theta, num, den
     assert d["margins"]["delay_margin_s"] > 0.08
     # independently: the closed-loop poles of the exact sampled loop with dead time + 80 ms round trip
     pc = control.tf(num, den)
-    ctl = st.pi_discrete(c["kp"], c["ki"], d["ts"])
+    ctl = PIGains(c["kp"], c["ki"], d["ts"]).tf()
     assert st.closed_loop_spectral_radius(pc, ctl, d["ts"], theta + 0.08) < 1.0
     # and the PM is python-control's on the design's own discrete model
     gz = control.tf(d["plant_discrete"]["num"], d["plant_discrete"]["den"], d["ts"])

@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 
 import goldens as golden
-from wncs.firmware.codegen import MOTOR_ROLES, WATCHDOG_MS, generate
+from wncs.firmware.codegen import WATCHDOG_MS, generate
+from wncs.registry import Role
 from wncs.firmware.toolchain import build_avr_project, toolchain_available
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,7 +70,7 @@ def test_watchdog_timeout_is_one_the_boards_have():
     assert WATCHDOG_MS == 250
     wdv = WATCHDOG_MS * 256 // 1000
     assert wdv == 64 and 0 < wdv <= 0xFFF and wdv * 1000 / 256 == WATCHDOG_MS
-    assert set(MOTOR_ROLES) == {"plant", "wired", "ident"}
+    assert {r for r in Role if r.motor} == {Role.PLANT, Role.WIRED, Role.IDENT}  # the roles that arm it
 
 
 @needs_avr

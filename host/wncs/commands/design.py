@@ -11,15 +11,17 @@ design that ``gen-firmware`` would refuse is never written.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+from wncs.design.config import GAINS_CHOICES, apply_gains_choice, load_config
+from wncs.design.pipeline import build_design, summary
 from wncs.errors import WncsError
+from wncs.fileio import atomic_write_json, read_json
 
 __all__ = ["register", "run"]
 
 
 def register(sub):
-    from wncs.design.config import GAINS_CHOICES
-
     p = sub.add_parser(
         "design",
         help="design the discrete PI, delay model and Smith predictor; write design.json",
@@ -41,8 +43,6 @@ def register(sub):
 
 
 def _apply_flags(cfg: dict, args) -> dict:
-    from wncs.design.config import apply_gains_choice
-
     apply_gains_choice(cfg, args.gains)
     if args.phase_margin is not None:
         if not (math.isfinite(args.phase_margin) and 1 <= args.phase_margin <= 89):
@@ -59,12 +59,7 @@ def _apply_flags(cfg: dict, args) -> dict:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from wncs.design.config import load_config
-    from wncs.design.pipeline import build_design, summary
-    from wncs.fileio import atomic_write_json, read_json
-    from wncs.firmware.codegen import check_design
+    from wncs.firmware.codegen import check_design  # deferred: scipy, 0.7-1.5 s measured, not needed by `wncs --help`
 
     out = Path(args.output)
     if out.is_dir():

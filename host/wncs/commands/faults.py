@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from wncs.errors import WncsError
+from wncs.registry import FIRMWARE_CONTROLLERS, FIRMWARE_DELAY_MODELS, ControllerKind, DelayModel, NetworkPreset, names
 
 __all__ = ["register", "run", "DESCRIPTION"]
 
@@ -25,9 +26,10 @@ def register(subparsers) -> None:
                               description=DESCRIPTION)
     p.add_argument("--axes", default="loss,ber,outage,spikes", metavar="A,B",
                    help="which faults to sweep: loss, ber, outage, spikes (default all)")
-    p.add_argument("--network", default="p2p", metavar="PRESET", help="base network (default p2p)")
-    p.add_argument("--controller", default="adaptive-smith", choices=("pi", "smith", "adaptive-smith"))
-    p.add_argument("--delay-model", default="dfr", choices=("exact", "pade", "dfr"), dest="delay_model")
+    p.add_argument("--network", default=NetworkPreset.P2P.value, metavar="PRESET",
+                   help=f"base network (default {NetworkPreset.P2P})")
+    p.add_argument("--controller", default=ControllerKind.ADAPTIVE_SMITH.value, choices=names(FIRMWARE_CONTROLLERS))
+    p.add_argument("--delay-model", default=DelayModel.DFR.value, choices=names(FIRMWARE_DELAY_MODELS), dest="delay_model")
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="emulated seconds per run (default 20)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="first seed (default 0)")
     p.add_argument("--seeds", type=int, default=2, metavar="K", help="runs per point, seeds N..N+K-1 (default 2)")
@@ -68,7 +70,7 @@ def run(args) -> int:
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     points = faults.run_sweep(design, axes, base=args.network, seeds=seeds, duration=args.duration, board=args.board,
                               controller=args.controller, delay_model=args.delay_model)
-    title = (f"{args.controller}" + (f" ({args.delay_model})" if "smith" in args.controller else "")
+    title = (f"{args.controller}" + (f" ({args.delay_model})" if ControllerKind(args.controller).predictor else "")
              + f" on {args.network}, {args.duration:g} s, seeds {seeds[0]}..{seeds[-1]}")
     if plot is not None:
         faults.plot_sweep(points, plot, title)

@@ -27,13 +27,13 @@ from pathlib import Path
 from wncs.design.config import load_config
 from wncs.errors import WncsError
 from wncs.fileio import read_json
+from wncs.registry import OpenLoop, names
 
 __all__ = ["register", "run", "parse_delays", "TABLE_5_1_DELAYS"]
 
 #: Delays of thesis Table 5.1 (s).
 TABLE_5_1_DELAYS = (0.0, 0.04, 0.12, 0.18, 0.24, 0.3, 0.4, 0.6, 1.0, 2.0)
 
-LOOPS = ("plant", "pi", "pi-discrete")
 
 
 def register(subparsers) -> None:
@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     p.add_argument("--design", metavar="design.json", help="design file (plant, ts, controller kp/ki)")
     p.add_argument("--config", metavar="wncs.toml", help="project config (default: built-in thesis motor)")
     p.add_argument("--delays", metavar="S,S,...", help="delays in s, comma separated (default: those of Table 5.1)")
-    p.add_argument("--loop", choices=LOOPS, default="plant", help="open loop analysed (default: plant)")
+    p.add_argument("--loop", choices=names(OpenLoop), default=OpenLoop.PLANT.value,
+                   help=f"open loop analysed (default: {OpenLoop.PLANT})")
     p.add_argument("--plot", metavar="DIR", help="write Nyquist/polar PNGs (fig. 5.1-5.11) to DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
@@ -118,7 +119,7 @@ def _design_value(design, section, key, path, positive=False):
 
 def _sources(args):
     """((num, den), kp, ki, ts, description) from the flags, with one-line errors."""
-    need_gains = args.loop != "plant"
+    need_gains = args.loop != OpenLoop.PLANT
     plant = kp = ki = ts = None
     src = []
     design = None
@@ -130,7 +131,7 @@ def _sources(args):
         plant = _plant_from(read_json(args.plant, "plant file"), f"plant file {args.plant}")
         src.append(f"plant from {args.plant}")
     elif design is not None:
-        if "plant" not in design:
+        if design.get("plant") is None:
             raise WncsError(f"design file {args.design}: missing object plant; re-run wncs design")
         plant = _plant_from(design["plant"], f"design file {args.design}: plant", converted=True)
         src.append(f"plant from {args.design}")
@@ -169,33 +170,35 @@ def run(args) -> int:
     delays = parse_delays(args.delays) if args.delays is not None else list(TABLE_5_1_DELAYS)
     (num, den, theta), kp, ki, ts, source = _sources(args)
 
-    import control  # imported late: slow, and not needed to reject bad input
+    # deferred: python-control (1-5 s measured) is not needed by `wncs --help` nor to reject bad input
+    import control
 
     from wncs.design import stability as st
     from wncs.design.discretize import c2d
+    from wncs.design.pi import PIGains
 
     plant = control.tf(num, den)
-    if args.loop == "plant":
+    if args.loop == OpenLoop.PLANT:
         loop, label = plant, "G(s)"
-    elif args.loop == "pi":
+    elif args.loop == OpenLoop.PI:
         loop, label = st.pi_continuous(kp, ki) * plant, "C(s)G(s), C = kp + ki/s"
     else:
-        loop = st.pi_discrete(kp, ki, ts) * c2d(num, den, ts, "zoh", input_delay=theta).as_control()
+        loop = PIGains(kp, ki, ts).tf() * c2d(num, den, ts, "zoh", input_delay=theta).as_control()
         label = f"C(z)G_zoh(z), C = kp + ki Ts/(1 - z^-1), Ts = {ts:g} s"
-    if theta and args.loop != "pi-discrete":
+    if theta and args.loop != OpenLoop.PI_DISCRETE:
         label += f", with the plant's dead time {theta * 1000:g} ms"
     elif theta:
         label += f", G_zoh with the plant's dead time {theta * 1000:g} ms"
     # a continuous loop's dead time is a delay like the added one: shift by it
-    shift = theta if args.loop != "pi-discrete" else 0.0
+    shift = theta if args.loop != OpenLoop.PI_DISCRETE else 0.0
     pms = st.phase_margin_vs_delay(loop, [d + shift for d in delays])
     dm = st.delay_margin(loop)
     if shift:
         dm = dataclasses.replace(dm, delay_s=max(dm.delay_s - shift, 0.0))
     rows = [{"delay": d, "phase_margin_deg": _finite_or_none(pm)} for d, pm in zip(delays, pms)]
     exact = None
-    if args.loop == "pi-discrete":
-        exact = st.sampled_delay_margin(plant, st.pi_discrete(kp, ki, ts), ts, dead_time=theta)
+    if args.loop == OpenLoop.PI_DISCRETE:
+        exact = st.sampled_delay_margin(plant, PIGains(kp, ki, ts).tf(), ts, dead_time=theta)
     plots = None
     if args.plot:
         plots = st.plot_nyquist(loop, delays, Path(args.plot), name="L")

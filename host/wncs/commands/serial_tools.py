@@ -21,11 +21,12 @@ import sys
 from wncs.errors import WncsError
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest
 from wncs.firmware.logformat import LOG_ROLES
+from wncs.registry import MODEL_FULL_SCALE, Role, names
 
 __all__ = ["register", "run_monitor", "run_log", "run_capture", "from_project"]
 
 #: Defaults of the flags a manifest can supply.
-_DEFAULTS = {"baud": 115200, "role": None, "slots": 20, "ts": 0.02, "duty_max": 255}
+_DEFAULTS = {"baud": 115200, "role": None, "slots": 20, "ts": 0.02, "duty_max": MODEL_FULL_SCALE}
 
 
 def _number(lo_open: float, what: str, allow_zero: bool = False):
@@ -60,7 +61,7 @@ def _common(p, role=True) -> None:
     p.add_argument("--duration", type=_number(0.0, "a number of seconds > 0"),
                    help="seconds to read (default: until Ctrl-C)")
     if role:
-        p.add_argument("--role", choices=sorted(LOG_ROLES),
+        p.add_argument("--role", choices=sorted(names(LOG_ROLES)),
                        help="expected node role (default: from the node's #wncs-log header line)")
 
 
@@ -90,7 +91,8 @@ def register(subparsers) -> None:
     c.add_argument("--ts", type=_number(0.0, "a sampling period in seconds > 0"),
                    help="sampling period in s (default: the project's, else 0.02)")
     c.add_argument("--duty-max", dest="duty_max", type=_count,
-                   help="board PWM full scale; duty is rescaled to 0..255 (default: the project's, else 255)")
+                   help=f"board PWM full scale; duty is rescaled to 0..{MODEL_FULL_SCALE} "
+                        f"(default: the project's, else {MODEL_FULL_SCALE})")
     c.set_defaults(func=run_capture)
 
 
@@ -125,7 +127,7 @@ def from_project(args, keys) -> None:
 
 def run_monitor(args) -> int:
     """``wncs monitor``."""
-    from wncs.tools.serialtools import monitor
+    from wncs.tools.serialtools import monitor  # deferred: pyserial and the tools, 15-65 ms on `wncs --help` (measured)
 
     from_project(args, ("baud", "role"))
     res = monitor(args.port, args.baud, args.duration, args.role)
@@ -135,7 +137,7 @@ def run_monitor(args) -> int:
 
 def run_log(args) -> int:
     """``wncs log``."""
-    from wncs.tools.serialtools import log_csv
+    from wncs.tools.serialtools import log_csv  # deferred: see run_monitor
 
     from_project(args, ("baud", "role"))
     res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every)
@@ -145,12 +147,12 @@ def run_log(args) -> int:
 
 def run_capture(args) -> int:
     """``wncs capture``."""
-    from wncs.tools.serialtools import capture
+    from wncs.tools.serialtools import capture  # deferred: see run_monitor
 
     from_project(args, ("baud", "slots", "ts", "duty_max"))
-    if getattr(args, "project", None) is not None and load_manifest(args.project)["role"] != "ident":
+    if getattr(args, "project", None) is not None and load_manifest(args.project)["role"] != Role.IDENT:
         raise WncsError(f"capture records the ident sketch's stream; {args.project} is not an ident project "
-                        f"(generate one with gen-firmware --role ident)")
+                        f"(generate one with gen-firmware --role {Role.IDENT})")
     res, info = capture(args.port, args.output, args.baud, args.duration, args.slots, args.ts, args.duty_max)
     print(f"capture: wrote {info['rows']} rows to {args.output} (missing samples {info['missing_samples']}); "
           f"{res.summary()}", file=sys.stderr)

@@ -18,18 +18,42 @@ import math
 import sys
 from pathlib import Path
 
-from wncs.errors import WncsError
+import numpy as np
 
-__all__ = ["register", "run", "resolve", "DESCRIPTION", "CONTROLLER_CHOICES"]
+from wncs.design.pipeline import load_design
+from wncs.errors import WncsError
+from wncs.fileio import atomic_write_text
+from wncs.firmware.boards import board_names
+from wncs.registry import (
+    EMULATED_CONTROLLERS,
+    FIRMWARE_CONTROLLERS,
+    FIRMWARE_DELAY_MODELS,
+    PREDICTOR_CONTROLLERS,
+    ControllerKind,
+    DelayModel,
+    NetworkPreset,
+    SmithMode,
+    names,
+)
+
+__all__ = ["register", "run", "resolve", "DESCRIPTION"]
 
 DESCRIPTION = ("Co-simulate the generated controller and plant nodes over a network model and print the "
                "loop's metrics (IAE, overshoot, RTT estimator error, the eq. 4.16 bound).")
 
-#: Controllers accepted by --controller (``wired``: PI on one board, no link).
-CONTROLLER_CHOICES = ("pi", "smith", "adaptive-smith", "wired")
-_DELAY_MODELS = ("exact", "pade", "dfr")
 _MAX_DURATION = 3600.0
-_SMITH_MODE = {"none": "pi", "classical": "smith", "adaptive": "adaptive-smith"}
+#: The network without --network or --scenario.
+_DEFAULT_NETWORK = NetworkPreset.RELAY
+#: The predictor's delay model when the design's has no firmware realisation.
+_FALLBACK_DELAY_MODEL = DelayModel.DFR
+
+
+def _scenarios():
+    """:mod:`wncs.sim.scenarios`, imported on first use: with the emulator and python-control behind it, it
+    adds 2-4 s (measured) that `wncs --help`, which registers every command, does not need."""
+    from wncs.sim import scenarios
+
+    return scenarios
 
 
 def register(subparsers) -> None:
@@ -39,10 +63,11 @@ def register(subparsers) -> None:
     p.add_argument("--scenario", metavar="NAME", help="a thesis experiment (see --list); explicit flags override it")
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
     p.add_argument("--network", metavar="PRESET|FILE",
-                   help="wired, p2p, relay, fixed:S or a trace CSV, with +loss=P etc. (default: relay)")
-    p.add_argument("--controller", choices=CONTROLLER_CHOICES,
-                   help="pi, smith (classical), adaptive-smith or wired (default: the design's smith.mode)")
-    p.add_argument("--delay-model", choices=_DELAY_MODELS, dest="delay_model",
+                   help=f"{', '.join(NetworkPreset)}, fixed:S or a trace CSV, with +loss=P etc. "
+                        f"(default: {_DEFAULT_NETWORK})")
+    p.add_argument("--controller", choices=names(EMULATED_CONTROLLERS),
+                   help=f"{', '.join(EMULATED_CONTROLLERS)} (default: the design's smith.mode)")
+    p.add_argument("--delay-model", choices=names(FIRMWARE_DELAY_MODELS), dest="delay_model",
                    help="the predictor's delay model (default: the design's delay.model)")
     p.add_argument("--delay", type=float, metavar="S",
                    help="classical predictor's fixed round-trip delay in s (default: the design's smith.tau_fixed)")
@@ -79,9 +104,8 @@ def _out_path(value: str | None, flag: str, suffix: str) -> Path | None:
 
 
 def _check_flags(args):
-    """Reject bad flag values before anything slow is imported; returns the scenario or None."""
-    from wncs.sim import scenarios
-
+    """Reject bad flag values before anything slow runs; returns the scenario or None."""
+    scenarios = _scenarios()
     sc = scenarios.get(args.scenario) if args.scenario is not None else None
     if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= _MAX_DURATION):
         raise WncsError(f"--duration must be a number of seconds in (0, {_MAX_DURATION:g}] (got {args.duration!r})")
@@ -110,8 +134,7 @@ def resolve(args, design: dict) -> dict:
         ``scenario`` (name or None), ``controller``, ``delay_model``,
         ``delay``, ``network``, ``duration``, ``setpoint``, ``seed``, ``board``.
     """
-    from wncs.sim import scenarios
-
+    scenarios = _scenarios()
     sc = _check_flags(args)
     if sc is not None:
         base = sc.fields()
@@ -123,10 +146,10 @@ def resolve(args, design: dict) -> dict:
         span = prof[-1][0] + (prof[-1][0] - prof[-2][0] if len(prof) > 1 else scenarios.PROFILE_PERIOD_S)
         base = {
             "scenario": None,
-            "controller": _SMITH_MODE.get(design["smith"]["mode"], "adaptive-smith"),
-            "delay_model": model if model in _DELAY_MODELS else "dfr",
+            "controller": SmithMode(design["smith"]["mode"]).controller,
+            "delay_model": DelayModel(model) if model in FIRMWARE_DELAY_MODELS else _FALLBACK_DELAY_MODEL,
             "delay": None,
-            "network": "relay",
+            "network": _DEFAULT_NETWORK,
             "duration": max(scenarios.DEFAULT_DURATION_S, span),
             "setpoint": [[float(t), float(r)] for t, r in design["setpoint"]["profile"]],
             "seed": 0,
@@ -137,25 +160,28 @@ def resolve(args, design: dict) -> dict:
             base[key] = v
     hil = getattr(args, "hil", "host")
     base["board"] = args.board or ("uno" if hil == "simavr" else "due")
+    kind = base["controller"] = ControllerKind(base["controller"])
     base["controller_board"] = getattr(args, "controller_board", None)
     base["plant_board"] = getattr(args, "plant_board", None)
     if hil == "simavr":
         if base["board"] != "uno" or base["controller_board"] not in (None, "uno") or base["plant_board"] not in (None, "uno"):
             raise WncsError(f"--hil simavr simulates the Uno's ATmega328P; use --board uno (got --board {base['board']})")
-        if base["controller"] == "wired":
-            raise WncsError("--hil simavr runs the plant and controller nodes over the link; "
-                            "choose --controller pi, smith or adaptive-smith")
-    if args.delay is not None and base["controller"] != "smith":
-        raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller smith "
-                        f"(the controller is {base['controller']})")
-    if args.delay_model is not None and base["controller"] not in ("smith", "adaptive-smith"):
-        raise WncsError(f"--delay-model applies to the Smith predictors; it needs --controller smith or adaptive-smith "
-                        f"(the controller is {base['controller']})")
-    if base["controller"] == "wired":
-        if args.network is not None and base["network"] != "wired":
-            raise WncsError("--controller wired runs without a link; drop --network or choose pi, smith or adaptive-smith")
-        base["network"] = "wired"
-    if base["controller"] == "smith" and base["delay"] is None:
+        if kind is ControllerKind.WIRED:
+            raise WncsError(f"--hil simavr runs the plant and controller nodes over the link; "
+                            f"choose --controller {', '.join(FIRMWARE_CONTROLLERS[:-1])} or {FIRMWARE_CONTROLLERS[-1]}")
+    if args.delay is not None and not kind.fixed_delay:
+        raise WncsError(f"--delay is the classical predictor's fixed delay; it needs --controller {ControllerKind.SMITH} "
+                        f"(the controller is {kind})")
+    if args.delay_model is not None and not kind.predictor:
+        raise WncsError(f"--delay-model applies to the Smith predictors; it needs --controller "
+                        f"{' or '.join(PREDICTOR_CONTROLLERS)} (the controller is {kind})")
+    if kind is ControllerKind.WIRED:
+        if args.network is not None and base["network"] != NetworkPreset.WIRED:
+            others = [k for k in EMULATED_CONTROLLERS if k is not ControllerKind.WIRED]
+            raise WncsError(f"--controller {kind} runs without a link; drop --network or choose "
+                            f"{', '.join(others[:-1])} or {others[-1]}")
+        base["network"] = NetworkPreset.WIRED
+    if kind.fixed_delay and base["delay"] is None:
         base["delay"] = float(design["smith"]["tau_fixed"])
     return base
 
@@ -175,11 +201,9 @@ def _warn_unreachable(design: dict, setpoint) -> None:
 
 
 def _print_list() -> None:
-    from wncs.sim import scenarios
-
-    rows = [(s.name, s.controller, s.delay_model if "smith" in s.controller else "-",
+    rows = [(s.name, s.controller, s.delay_model if ControllerKind(s.controller).predictor else "-",
              "-" if s.delay is None else f"{s.delay * 1000:g} ms", s.network, s.figure or "-", s.title)
-            for s in scenarios.list_scenarios()]
+            for s in _scenarios().list_scenarios()]
     head = ("scenario", "controller", "model", "fixed", "network", "fig.", "description")
     w = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head) - 1)]
     for r in [head, *rows]:
@@ -187,10 +211,6 @@ def _print_list() -> None:
 
 
 def _write_csv(path: Path, res) -> None:
-    import numpy as np
-
-    from wncs.fileio import atomic_write_text
-
     cols = [("t_s", "t"), ("r_rps", "r"), ("y_rps", "y"), ("duty", "duty"), ("duty_ref", "duty_ref"),
             ("rtt_est_s", "rtt_est"), ("rtt_true_s", "rtt_true")]
     n = len(res.t)
@@ -223,17 +243,15 @@ def run(args) -> int:
         return 0
     plot = _out_path(args.plot, "--plot", ".png")
     csv_path = _out_path(args.csv, "--csv", ".csv")
-    from wncs.sim.network import network_from_spec
+    from wncs.sim.network import network_from_spec  # deferred: 10-50 ms on `wncs --help` (measured)
 
     sc = _check_flags(args)  # cheap checks first: a typo should not wait for the design to load
-    net = args.network or (sc.network if sc is not None else "relay")
+    net = args.network or (sc.network if sc is not None else _DEFAULT_NETWORK)
     network_from_spec(net, seed=0)  # validate the spec (one-line error) before anything runs
-    from wncs.design.pipeline import load_design
-
     design = load_design(args.design)
     cfg = resolve(args, design)
     _warn_unreachable(design, cfg["setpoint"])
-    from wncs.sim.cosim import SimConfig
+    from wncs.sim.cosim import SimConfig  # deferred with the scenarios (see _scenarios)
     from wncs.sim.runner import run_scenario
 
     fields = {k: cfg[k] for k in ("controller", "delay_model", "delay", "network", "duration", "setpoint", "seed")}
@@ -243,17 +261,17 @@ def run(args) -> int:
     sim_cfg = SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
                         plant_board=cfg["plant_board"], **fields)
     if args.hil == "simavr":
-        from wncs.sim.simavr import simulate_simavr
+        from wncs.sim.simavr import simulate_simavr  # deferred: only with --hil simavr
 
         run_ = run_scenario(sim_cfg, simulate_simavr)
     else:
         run_ = run_scenario(sim_cfg)
     res, m, m2 = run_.result, run_.metrics, run_.metrics_after_first_step
     if plot is not None:
-        from wncs.tools.report import plot_result
+        from wncs.tools.report import plot_result  # deferred: matplotlib, only with --plot (0.3-0.9 s measured)
 
         title = (f"{cfg['scenario'] or 'simulate'}: {cfg['controller']}"
-                 + (f" ({cfg['delay_model']})" if "smith" in cfg["controller"] else "")
+                 + (f" ({cfg['delay_model']})" if cfg["controller"].predictor else "")
                  + f", network {cfg['network']}")
         plot_result(res, plot, title, m, run_.y_bound)
     if csv_path is not None:
@@ -278,8 +296,8 @@ def run(args) -> int:
         return 0
     fmtv = lambda v, u="", f="{:.4g}": "n/a" if v is None else f.format(v) + u  # noqa: E731
     print(f"scenario {cfg['scenario'] or '(none)'}: controller {cfg['controller']}"
-          + (f", delay model {cfg['delay_model']}" if "smith" in cfg["controller"] else "")
-          + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"] == "smith" else "")
+          + (f", delay model {cfg['delay_model']}" if cfg["controller"].predictor else "")
+          + (f", fixed delay {cfg['delay'] * 1000:g} ms" if cfg["controller"].fixed_delay else "")
           + f", network {cfg['network']}, {cfg['duration']:g} s, board {out['controller_board']}"
           + (f" (plant {out['plant_board']})" if out["plant_board"] != out["controller_board"] else "")
           + f", seed {cfg['seed']}"

@@ -17,12 +17,13 @@ from typing import Any, Callable
 
 from wncs.errors import WncsError
 from wncs.fileio import read_toml
+from wncs.registry import AntiWindup, DelayModel, GainsChoice, SmithMode
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
            "validate_config"]
 
 #: ``wncs design --gains``: the tuner (default), the thesis's root locus, or the thesis's own gains.
-GAINS_CHOICES = ("tuner", "root-locus", "thesis")
+GAINS_CHOICES = GainsChoice.values()
 
 #: The thesis's setpoint profile (rps) as played by the thesis-motor design and its sketches.
 THESIS_SETPOINT_PROFILE = [[0.0, 100.0], [4.0, 150.0], [8.0, 60.0], [12.0, 120.0]]
@@ -124,7 +125,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "design": (_choice("gains", "root-locus", "tuner"), True),
         "kp": (_num(0), True),
         "ki": (_num(0), True),
-        "anti_windup": (_choice("none", "thesis", "clamp", "backcalc"), True),
+        "anti_windup": (_choice(*AntiWindup.values()), True),
         "backcalc_gain": (_num(0, 1), True),
         "integral_threshold": (_num(), False),
         "zeta": (_num(0, 1, lo_open=True, hi_open=True), True),
@@ -135,11 +136,11 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "discretization": (_choice("zoh", "tustin", "euler", "backward", "matched"), True),
     },
     "delay": {
-        "model": (_choice("exact", "pade", "dfr", "marshall", "product", "laguerre", "paynter"), True),
+        "model": (_choice(*DelayModel.values()), True),
         "tau": (_num(0, 10), True),
     },
     "smith": {
-        "mode": (_choice("none", "classical", "adaptive"), True),
+        "mode": (_choice(*SmithMode.values()), True),
         "tau_fixed": (_num(0, 10), True),
     },
     "link": {
@@ -252,7 +253,7 @@ def apply_gains_choice(cfg: dict, choice: str | None) -> dict:
     if choice not in GAINS_CHOICES:
         raise WncsError(f"--gains must be one of {', '.join(GAINS_CHOICES)} (got {choice!r})")
     c = cfg["controller"]
-    if choice == "thesis":
+    if choice == GainsChoice.THESIS:
         c.update(design="gains", kp=THESIS_GAINS["tuner_kp"], ki=THESIS_GAINS["tuner_ki"])
     else:
         c["design"] = choice

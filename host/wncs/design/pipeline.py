@@ -24,14 +24,21 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from wncs.design.config import THESIS_POT_FULL_RPS
+from wncs.design.config import THESIS_POT_FULL_RPS, thesis_config
 from wncs.errors import WncsError
 from wncs.fileio import read_json
+from wncs.registry import AntiWindup, DelayModel, SmithMode
 
 __all__ = ["build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
+
+
+def _alternatives(variants) -> str:
+    """``a, b or c``: a registry enum's names for an error message."""
+    names = list(variants)
+    return ", ".join(names[:-1]) + " or " + names[-1]
 
 
 def _finite_or_none(v):
@@ -111,8 +118,12 @@ def resolve_plant(cfg: dict, plant_json: dict | None = None, plant_where: str | 
     return [x / k for x in pc["num"]], list(pc["den"]), float(pc.get("input_delay", 0.0)), info
 
 
-def check_plant(num, den, where: str = "plant") -> None:
-    """A plant wncs can design for, or one line saying why not: causal, stable, positive DC gain."""
+def check_plant(num, den, where: str | None = None) -> None:
+    """A plant wncs can design for, or one line saying why not: causal, stable, positive DC gain.
+
+    ``where`` names the plant in the message (default: plant).
+    """
+    where = where or "plant"
     import numpy as np
 
     n = np.trim_zeros(np.asarray(num, float), "f")
@@ -224,6 +235,8 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         One line for a plant or target wncs cannot realise (non-positive gain,
         unstable or non-causal plant, a model order the firmware cannot run).
     """
+    # deferred: python-control and scipy add 1-5 s (measured); gen-firmware and simulate load a
+    # design file through this module and need neither
     import control
 
     from wncs.design import delay as delay_mod
@@ -298,7 +311,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     dnum, dden = delay_mod.discrete(model, tau_rt, ts)
     plant_c = control.tf(num, den)
     dm_est = stability.delay_margin(gains.tf() * gz.as_control())
-    dm = stability.sampled_delay_margin(plant_c, stability.pi_discrete(kp, ki, ts), ts, dead_time=theta)
+    dm = stability.sampled_delay_margin(plant_c, gains.tf(), ts, dead_time=theta)
     if dm <= tau_rt:
         notes.append(f"the PI loop without a predictor goes unstable at {dm * 1000:.0f} ms of loop delay, "
                      f"within the {tau_rt * 1000:g} ms round trip (delay.tau): only a Smith predictor keeps it stable")
@@ -406,11 +419,11 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
         raise WncsError(f"{where}: controller.kp and controller.ki must be >= 0")
     if abs(c["ki_ts"] - c["ki"] * d["ts"]) > 1e-9 * max(1.0, abs(c["ki_ts"])):
         raise WncsError(f"{where}: controller.ki_ts must equal controller.ki * ts")
-    if c["anti_windup"] not in ("none", "thesis", "clamp", "backcalc"):
-        raise WncsError(f"{where}: controller.anti_windup must be none, thesis, clamp or backcalc")
-    if d["smith"]["mode"] not in ("none", "classical", "adaptive"):
-        raise WncsError(f"{where}: smith.mode must be none, classical or adaptive")
-    if d["delay"]["model"] not in ("exact", "pade", "dfr", "marshall", "product", "laguerre", "paynter"):
+    if c["anti_windup"] not in AntiWindup.values():
+        raise WncsError(f"{where}: controller.anti_windup must be {_alternatives(AntiWindup)}")
+    if d["smith"]["mode"] not in SmithMode.values():
+        raise WncsError(f"{where}: smith.mode must be {_alternatives(SmithMode)}")
+    if d["delay"]["model"] not in DelayModel.values():
         raise WncsError(f"{where}: delay.model {d['delay']['model']!r} is not a known delay model")
     prof = d.get("setpoint", {}).get("profile")
     if not (isinstance(prof, list) and prof and all(isinstance(p, list) and len(p) == 2 and _nums(p) for p in prof)):
@@ -430,8 +443,6 @@ def pot_full_rps(d: dict) -> float:
 
 def thesis_design() -> dict:
     """The thesis reproduction's design: the thesis motor with the thesis's gains (:func:`thesis_config`)."""
-    from wncs.design.config import thesis_config
-
     return build_design(thesis_config())
 
 

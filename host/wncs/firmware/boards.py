@@ -14,12 +14,13 @@ from pathlib import Path
 
 from wncs.assets import boards_dir
 from wncs.errors import WncsError
+from wncs.registry import BoardKind, EncoderPull
 
 __all__ = ["Board", "KINDS", "MPY_ARCHS", "load_board", "board_names"]
 
-#: Target kinds: ``c`` (a PlatformIO project of the C runtime, the default) and ``micropython``
-#: (a MicroPython project of the MicroPython runtime, ``board.kind = "micropython"``).
-KINDS = ("c", "micropython")
+#: Target kinds (:class:`wncs.registry.BoardKind`): ``c`` (a PlatformIO project of the C runtime,
+#: the default) and ``micropython`` (a MicroPython project, ``board.kind = "micropython"``).
+KINDS = tuple(BoardKind)
 
 _COMMON = {
     "board": ("name", "title", "mcu", "f_cpu", "word_bits", "flash_bytes", "sram_bytes", "io_volts", "max_link_baud"),
@@ -33,9 +34,9 @@ _COMMON = {
 
 #: kind -> section -> keys every board file of that kind must have.
 _REQUIRED = {
-    "c": {**_COMMON, "board": _COMMON["board"] + ("template",), "platformio": ("platform", "board", "framework"),
+    BoardKind.C: {**_COMMON, "board": _COMMON["board"] + ("template",), "platformio": ("platform", "board", "framework"),
           "toolchain": ("cc", "cflags")},
-    "micropython": {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period"),
+    BoardKind.MICROPYTHON: {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period"),
                     "pwm": ("bits", "output", "frequency_hz"), "encoder": ("method", "edge", "hard", "pull"),
                     "link": ("port", "uart", "tx_pin", "rx_pin", "rxbuf"), "at": ("port", "uart"),
                     "tick": ("source", "timer_id")},
@@ -57,9 +58,9 @@ class Board:
     spec: str = ""
 
     @property
-    def kind(self) -> str:
+    def kind(self) -> BoardKind:
         """``c`` (PlatformIO project) or ``micropython`` (MicroPython project)."""
-        return str(self.data["board"].get("kind", "c"))
+        return BoardKind(self.data["board"].get("kind", BoardKind.C))
 
     @property
     def word_bits(self) -> int:
@@ -111,14 +112,13 @@ def load_board(name: str) -> Board:
         raise WncsError(f"{path}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise WncsError(f"{path}: not valid TOML: {exc}") from None
-    kind = data.get("board", {}).get("kind", "c") if isinstance(data.get("board"), dict) else "c"
-    if kind not in KINDS:
-        raise WncsError(f"{path}: board.kind must be one of {', '.join(KINDS)} (got {kind!r})")
+    kind = data.get("board", {}).get("kind", BoardKind.C) if isinstance(data.get("board"), dict) else BoardKind.C
+    kind = BoardKind.parse(kind, f"board.kind in {path}")
     for section, keys in _REQUIRED[kind].items():
         for key in keys:
             if not isinstance(data.get(section), dict) or key not in data[section]:
                 raise WncsError(f"{path}: missing key {section}.{key} (needed by a board of kind {kind})")
-    if kind == "micropython":
+    if kind is BoardKind.MICROPYTHON:
         mp = data["micropython"]
         if mp["arch"] not in MPY_ARCHS:
             raise WncsError(f"{path}: micropython.arch must be an mpy-cross -march value ({', '.join(MPY_ARCHS)})")
@@ -129,8 +129,7 @@ def load_board(name: str) -> Board:
             raise WncsError(f"{path}: pwm.output must be \"duty_u16\" (machine.PWM.duty_u16)")
         if data["encoder"]["method"] != "pin_irq" or data["encoder"]["edge"] not in ("rising", "falling"):
             raise WncsError(f"{path}: encoder.method must be \"pin_irq\" and encoder.edge \"rising\" or \"falling\"")
-        if data["encoder"]["pull"] not in ("none", "up", "down"):
-            raise WncsError(f"{path}: encoder.pull must be \"none\", \"up\" or \"down\"")
+        EncoderPull.parse(data["encoder"]["pull"], f"encoder.pull in {path}")
         if data["log"]["port"] != "usb-repl":
             raise WncsError(f"{path}: log.port of a MicroPython board must be \"usb-repl\" (print() on the REPL)")
     if data["board"]["word_bits"] not in (16, 32):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from wncs.errors import WncsError
+from wncs.registry import Role
 
 __all__ = [
     "LOG_VERSION",
@@ -107,11 +108,11 @@ LOG_FIELD_DEFS = {f.name: f for f in (
 #: role -> its log columns, in column order (docs/formats.md, "Log lines"): the one definition the
 #: C print statements (:func:`log_print_c`) and every reader (:func:`parse_log_line`, the emulator) use.
 LOG_ROLES = {
-    "controller": ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps"),
-    "plant": ("t_ms", "sample", "counts", "duty", "missed"),
-    "wired": ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty"),
-    "ident": ("t_ms", "sample", "duty", "counts"),
-    "echo-master": ("t_ms", "sent", "received", "rtt_ms"),
+    Role.CONTROLLER: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps"),
+    Role.PLANT: ("t_ms", "sample", "counts", "duty", "missed"),
+    Role.WIRED: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty"),
+    Role.IDENT: ("t_ms", "sample", "duty", "counts"),
+    Role.ECHO_MASTER: ("t_ms", "sent", "received", "rtt_ms"),
 }
 
 
@@ -143,7 +144,7 @@ def log_print_c(role: str, values: Mapping[str, str], port: str = "WNCS_LOG", in
     extra = [n for n in values if n not in names]
     if missing or extra:
         raise WncsError(f"log line of role {role}: template gives {', '.join(extra) or 'no extra'} columns and misses "
-                        f"{', '.join(missing) or 'none'}; the columns are {', '.join(names)}")
+                        f"{', '.join(missing) or 'nothing'}; the columns are {', '.join(names)}")
     out = []
     for i, n in enumerate(names):
         if i + 1 < len(names):
@@ -165,7 +166,7 @@ def log_store_c(role: str, values: Mapping[str, str], array: str = "v", indent: 
     extra = [n for n in values if n not in names]
     if missing or extra:
         raise WncsError(f"log line of role {role}: template gives {', '.join(extra) or 'no extra'} columns and misses "
-                        f"{', '.join(missing) or 'none'}; the columns are {', '.join(names)}")
+                        f"{', '.join(missing) or 'nothing'}; the columns are {', '.join(names)}")
     out = [f"{indent}int32_t {array}[{len(names)}];"]
     out += [f"{indent}{array}[{i}] = (int32_t)({values[n]}); /* {n} */" for i, n in enumerate(names)]
     return "\n".join(out)

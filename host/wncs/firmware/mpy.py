@@ -28,15 +28,8 @@ from wncs import __version__
 from wncs.assets import mpy_runtime_dir
 from wncs.errors import WncsError
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
-from wncs.firmware.codegen import (
-    DUTY_Q12_MAX,
-    MODEL_FULL_SCALE,
-    Resolved,
-    _ROLE_TEXT,
-    _design_digest,
-    _wiring,
-    fixed_design,
-)
+from wncs.firmware.codegen import Resolved, _design_digest, _wiring, fixed_design
+from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, ControllerKind, Role
 
 __all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "render_protocol", "render_mpy_project", "py_literal"]
 
@@ -45,12 +38,12 @@ RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", 
 
 #: role -> node class of ``wncs_node`` (hc05-at is a passthrough in main.py).
 NODE_CLASSES = {
-    "controller": "ControllerNode",
-    "plant": "PlantNode",
-    "wired": "WiredNode",
-    "ident": "IdentNode",
-    "echo-master": "EchoMaster",
-    "echo-slave": "EchoSlave",
+    Role.CONTROLLER: "ControllerNode",
+    Role.PLANT: "PlantNode",
+    Role.WIRED: "WiredNode",
+    Role.IDENT: "IdentNode",
+    Role.ECHO_MASTER: "EchoMaster",
+    Role.ECHO_SLAVE: "EchoSlave",
 }
 
 
@@ -121,7 +114,7 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
         "banner_py": banner_py,
         "board": board.data,
         "role": res.role,
-        "role_text": _ROLE_TEXT[res.role],
+        "role_text": res.role.description,
         "node_class": NODE_CLASSES.get(res.role, ""),
         "controller": res.controller,
         "setpoint": res.setpoint,
@@ -148,16 +141,16 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
               for sig, pin, to in wiring]
     controller_line = None
     if res.controller:
-        if res.controller == "pi":
+        if res.controller is ControllerKind.PI:
             controller_line = "discrete PI"
-        elif res.controller == "smith":
+        elif res.controller is ControllerKind.SMITH:
             controller_line = f"classical Smith predictor ({res.delay_model}, fixed delay {res.delay * 1000:g} ms) + PI"
         else:
             controller_line = f"adaptive Smith predictor ({res.delay_model}, delay from the RTT estimator) + PI"
     log_line = f"{ctx['log_header']}, print() on the REPL" if ctx["log_header"] else "no log stream on this node"
     files["README.md"] = env.get_template("mpy/README.md.j2").render(
         **ctx,
-        role_description=_ROLE_TEXT[res.role],
+        role_description=res.role.description,
         design_source=design_source,
         design_summary_line=f"Ts = {fx['ts_ms']} ms, kp = {design['controller']['kp']:g}, ki = {design['controller']['ki']:g}",
         controller_line=controller_line,
@@ -166,7 +159,7 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
         notes=notes,
     )
     files["wncs-report.txt"] = "# " + banner_line + "\n" + fx["report_text"]
-    link_role = res.role in ("plant", "controller", "echo-master", "echo-slave")
+    link_role = res.role.link
     log_baud = int(board["log"]["baud"])
     files[PROJECT_FILE] = render_manifest(build_manifest(
         banner=banner_line, version=__version__, digest=digest, design_source=design_source, command=res.command(),
@@ -175,5 +168,5 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
         link_port=board["link"]["port"] if link_role else None,
         link_baud=int(design["link"]["baud"]) if link_role else None,
         log_port=board["log"]["port"] if ctx["log_header"] else None, log_baud=log_baud,
-        monitor_baud=38400 if res.role == "hc05-at" else log_baud))
+        monitor_baud=38400 if res.role is Role.HC05_AT else log_baud))
     return files, fx["report_text"]

@@ -41,12 +41,10 @@ from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.node import LOG_PORT, Node
 from wncs.sim.nodebuild import build_node, generate_sources
+from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, BoardKind, ControllerKind, NetworkPreset, Role
 from wncs.sim.simresult import SimResult, assemble
 
-__all__ = ["EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]
-
-#: Controller variants :func:`simulate` runs (``wired``: the single-board loop).
-EMULATED_CONTROLLERS = ("pi", "smith", "adaptive-smith", "wired")
+__all__ = ["EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]  # EMULATED_CONTROLLERS: re-exported
 
 
 @dataclass
@@ -64,8 +62,9 @@ class SimConfig:
         MicroPython board's node runs in the MicroPython VM (:class:`wncs.sim.mpy_node.MpyNode`).
     controller_board, plant_board : str or None
         The board of one node (mixed pairs: a MicroPython controller with an Uno plant).
-    controller : {'pi', 'smith', 'adaptive-smith', 'wired'}
-    delay_model : {'exact', 'pade', 'dfr'} or None
+    controller : ControllerKind or str
+        One of :data:`wncs.registry.EMULATED_CONTROLLERS` (``wired``: the single-board loop).
+    delay_model : DelayModel or str or None
         Predictor delay model (default the design's).
     delay : float or None
         Classical predictor's fixed delay (s; default ``smith.tau_fixed``).
@@ -89,12 +88,12 @@ class SimConfig:
 
     design: dict
     board: str = "due"
-    controller: str = "adaptive-smith"
+    controller: str = ControllerKind.ADAPTIVE_SMITH
     controller_board: str | None = None
     plant_board: str | None = None
     delay_model: str | None = None
     delay: float | None = None
-    network: str = "p2p"
+    network: str = NetworkPreset.P2P
     duration: float = 20.0
     setpoint: list | None = None
     seed: int = 0
@@ -112,8 +111,7 @@ def _check_config(cfg: SimConfig) -> None:
     for b in (cfg.controller_board, cfg.plant_board):
         if b is not None:
             load_board(b)
-    if cfg.controller not in EMULATED_CONTROLLERS:
-        raise WncsError(f"unknown controller '{cfg.controller}'; choose one of {', '.join(EMULATED_CONTROLLERS)}")
+    ControllerKind.parse(cfg.controller, "controller", EMULATED_CONTROLLERS)
     d = cfg.duration
     if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0 or d > 1e6:
         raise WncsError(f"duration must be a number of seconds in (0, 1e6] (got {d!r})")
@@ -145,23 +143,23 @@ def simulate(cfg: SimConfig) -> SimResult:
         design["setpoint"] = dict(design.get("setpoint", {}), profile=[[float(t), float(r)] for t, r in cfg.setpoint])
     wall0 = time.perf_counter()
     bdir = cfg.build_dir
-    wired = cfg.controller == "wired"
+    kind = ControllerKind(cfg.controller)
+    wired = kind is ControllerKind.WIRED
     ts = float(design["ts"])
     ts_ms = int(round(ts * 1000))
-    smith = cfg.controller in ("smith", "adaptive-smith")
     cboard = cfg.controller_board or cfg.board
     pboard = cfg.plant_board or cfg.board
     if wired:
-        src = generate_sources(design, cboard, "wired", "pi", build_dir=bdir)
+        src = generate_sources(design, cboard, Role.WIRED, ControllerKind.PI, build_dir=bdir)
         srcs = [(cboard, src)]
     else:
-        psrc = generate_sources(design, pboard, "plant", build_dir=bdir)
-        src = generate_sources(design, cboard, "controller", cfg.controller,
-                               cfg.delay_model if smith else None,
-                               cfg.delay if cfg.controller == "smith" else None, build_dir=bdir)
+        psrc = generate_sources(design, pboard, Role.PLANT, build_dir=bdir)
+        src = generate_sources(design, cboard, Role.CONTROLLER, kind,
+                               cfg.delay_model if kind.predictor else None,
+                               cfg.delay if kind.fixed_delay else None, build_dir=bdir)
         srcs = [(pboard, psrc), (cboard, src)]
     # a MicroPython project runs as it is (MpyNode); a C project is built for the host
-    libs = [(b, p if load_board(b).kind == "micropython" else build_node(p, bdir)) for b, p in srcs]
+    libs = [(b, p if load_board(b).kind == BoardKind.MICROPYTHON else build_node(p, bdir)) for b, p in srcs]
     log_spec = log_spec_of(load_manifest(src))  # the logging node's columns, by name
     wall_build = time.perf_counter() - wall0
     motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
@@ -198,7 +196,7 @@ def simulate(cfg: SimConfig) -> SimResult:
 
 def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
     pwm_max = node.duty_max          # the node's duties (its log) are in its control counts
-    scale = 255.0 / node.pwm_max     # its PWM counts -> model counts
+    scale = MODEL_FULL_SCALE / node.pwm_max     # its PWM counts -> model counts
     node.setup(0)
     t_end = int(round(cfg.duration * 1000))
     tick_speed, tick_counts = [], []
@@ -220,7 +218,7 @@ def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
         tr_v.append(motor.speed)
         tr_u.append(motor.u)
         k += ts_ms
-    return {"wired": True, "tick_speed": tick_speed, "tick_counts": tick_counts, "trace": (tr_t, tr_v, tr_u),
+    return {"single_board": True, "tick_speed": tick_speed, "tick_counts": tick_counts, "trace": (tr_t, tr_v, tr_u),
             "log": node.pop(LOG_PORT).decode("ascii", "replace"), "pwm_max": pwm_max}
 
 
@@ -228,7 +226,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
     pwm_max = ctrl.duty_max          # the controller's duties (its log) are in its control counts
-    scale = 255.0 / plant.pwm_max    # the plant's PWM counts -> model counts
+    scale = MODEL_FULL_SCALE / plant.pwm_max    # the plant's PWM counts -> model counts
     plant.capture(LOG_PORT, False)
     plant.setup(0)
     ctrl.setup(0)
@@ -313,6 +311,6 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
                     down_send(tt, chunk)
                 da = down_next()
             k += ts_ms
-    return {"wired": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
+    return {"single_board": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
             "trace": (tr_t, tr_v, tr_u), "applied": applied, "log": ctrl.pop(LOG_PORT).decode("ascii", "replace"),
             "pwm_max": pwm_max}

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from wncs.errors import WncsError
+from wncs.registry import ControllerKind, DelayModel, NetworkPreset
 
 __all__ = ["AXES", "FaultPoint", "axis_spec", "run_sweep", "format_table", "plot_sweep"]
 
@@ -74,8 +75,8 @@ def axis_spec(base: str, axis: str, value: float) -> str:
     raise WncsError(f"unknown fault axis {axis!r}; choose one of {', '.join(AXES)}")
 
 
-def run_sweep(design: dict, axes=tuple(AXES), base: str = "p2p", seeds=(0, 1), duration: float = 20.0,
-              board: str = "due", controller: str = "adaptive-smith", delay_model: str = "dfr",
+def run_sweep(design: dict, axes=tuple(AXES), base: str = NetworkPreset.P2P, seeds=(0, 1), duration: float = 20.0,
+              board: str = "due", controller: str = ControllerKind.ADAPTIVE_SMITH, delay_model: str = DelayModel.DFR,
               setpoint=None, values: dict | None = None, progress=None) -> list[FaultPoint]:
     """Run the sweep; one :class:`FaultPoint` per axis value, in order."""
     from wncs.sim import scenarios

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.signal
 
 from wncs.errors import WncsError
+from wncs.registry import MODEL_FULL_SCALE
 
 __all__ = ["Motor", "DeadTimeMotor"]
 
@@ -105,7 +106,7 @@ class Motor:
         Seed of the noise generator (``numpy.random.default_rng``).
     """
 
-    def __init__(self, num, den, ts=0.02, slots=20, pwm_max=255, noise_std=0.0, deadzone=0.0, seed=None):
+    def __init__(self, num, den, ts=0.02, slots=20, pwm_max=MODEL_FULL_SCALE, noise_std=0.0, deadzone=0.0, seed=None):
         num = _poly("numerator", num)
         den = _poly("denominator", den)
         if num.size > den.size:

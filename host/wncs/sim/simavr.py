@@ -34,7 +34,6 @@ simavr's limits met on the way, and what the harness does about them, are in
 
 from __future__ import annotations
 
-import copy
 import ctypes
 import hashlib
 import math
@@ -42,6 +41,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -51,6 +51,16 @@ import numpy as np
 
 from wncs.assets import runtime_dir
 from wncs.errors import WncsError
+from wncs.firmware.boards import load_board
+from wncs.firmware.manifest import load_manifest, log_spec_of
+from wncs.firmware.protocol import PROTOCOL
+from wncs.firmware.toolchain import build_avr_project, toolchain_available
+from wncs.registry import FIRMWARE_CONTROLLERS, ControllerKind, Role
+from wncs.sim.cosim import _check_config
+from wncs.sim.motor import Motor
+from wncs.sim.network import network_from_spec
+from wncs.sim.nodebuild import default_build_dir, generate_sources
+from wncs.sim.simresult import SimResult, parse_log
 
 __all__ = [
     "HARNESS_SOURCE",
@@ -99,8 +109,6 @@ def simavr_available() -> bool:
 
 
 def _default_build_dir() -> Path:
-    from wncs.sim.nodebuild import default_build_dir
-
     return default_build_dir()
 
 
@@ -361,8 +369,6 @@ class AvrChip:
 
 def _quiet(fn):
     """Call ``fn`` with the process's stdout (fd 1) sent to /dev/null (libsimavr's printf chatter)."""
-    import sys
-
     sys.stdout.flush()
     saved = os.dup(1)
     null = os.open(os.devnull, os.O_WRONLY)
@@ -384,9 +390,6 @@ def build_uno_node(design: dict, role: str, controller: str | None = None, delay
 
     Cached: the ELF is rebuilt only when the generated files change.
     """
-    from wncs.firmware.toolchain import build_avr_project, toolchain_available
-    from wncs.sim.nodebuild import generate_sources
-
     if not toolchain_available("avr-gcc"):
         raise WncsError("the simavr co-simulation needs avr-gcc and the Arduino AVR core; run scripts/setup.sh")
     bdir = Path(build_dir or _default_build_dir())
@@ -506,18 +509,13 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
         As the host emulator's, ``meta["hil"] = "simavr"``; ``counters["simavr"]`` has the
         harness's counters of both chips (overruns, late bytes, interrupt cycles).
     """
-    from wncs.firmware.boards import load_board
-    from wncs.firmware.manifest import load_manifest, log_spec_of
-    from wncs.sim.cosim import _check_config
-    from wncs.sim.motor import Motor
-    from wncs.sim.network import network_from_spec
-
     _check_config(cfg)
     if cfg.board != "uno":
         raise WncsError(f"--hil simavr simulates the Uno's ATmega328P; use --board uno (got {cfg.board!r})")
-    if cfg.controller == "wired":
-        raise WncsError("--hil simavr runs the networked loop (plant and controller nodes); "
-                        "choose --controller pi, smith or adaptive-smith")
+    kind = ControllerKind.parse(cfg.controller, "controller")
+    if kind is ControllerKind.WIRED:
+        raise WncsError(f"--hil simavr runs the networked loop (plant and controller nodes); "
+                        f"choose --controller {', '.join(FIRMWARE_CONTROLLERS[:-1])} or {FIRMWARE_CONTROLLERS[-1]}")
     if cfg.motor_noise:
         raise WncsError("--hil simavr has no encoder noise model; leave motor_noise at 0")
     board = load_board("uno")
@@ -527,10 +525,9 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
     if cfg.setpoint is not None:
         design["setpoint"] = dict(design.get("setpoint", {}), profile=[[float(t), float(r)] for t, r in cfg.setpoint])
     wall0 = time.perf_counter()
-    smith = cfg.controller in ("smith", "adaptive-smith")
-    _, pbuild = build_uno_node(design, "plant", build_dir=cfg.build_dir)
-    cproj, cbuild = build_uno_node(design, "controller", cfg.controller, cfg.delay_model if smith else None,
-                                   cfg.delay if cfg.controller == "smith" else None, build_dir=cfg.build_dir)
+    _, pbuild = build_uno_node(design, Role.PLANT, build_dir=cfg.build_dir)
+    cproj, cbuild = build_uno_node(design, Role.CONTROLLER, kind, cfg.delay_model if kind.predictor else None,
+                                   cfg.delay if kind.fixed_delay else None, build_dir=cfg.build_dir)
     log_spec = log_spec_of(load_manifest(cproj))  # the controller's log columns, by name
     lib = build_harness(cfg.build_dir)
     wall_build = time.perf_counter() - wall0
@@ -610,10 +607,7 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
 
 
 def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
-    from wncs.firmware.protocol import PROTOCOL
-    from wncs.sim.simresult import SimResult, parse_log
-
-    log, val = parse_log(raw["log"], log_spec, "controller")  # columns by name, and in their units
+    log, val = parse_log(raw["log"], log_spec, Role.CONTROLLER)  # columns by name, and in their units
     up_log, down_log = net.uplink.log, net.downlink.log
     n = min(len(log["t_ms"]), len(down_log))
     log = {k: v[:n] for k, v in log.items()}

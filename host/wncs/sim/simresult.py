@@ -20,6 +20,7 @@ import numpy as np
 from wncs.errors import WncsError
 from wncs.firmware.logformat import parse_log_header
 from wncs.firmware.protocol import PROTOCOL
+from wncs.registry import MODEL_FULL_SCALE, ControllerKind, Role
 from wncs.sim.smith import ReferenceController
 
 __all__ = ["SimResult", "assemble", "parse_log", "decode_frames"]
@@ -213,13 +214,13 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     """The :class:`SimResult` of a run (``cfg``: its :class:`wncs.sim.cosim.SimConfig`; ``log_spec``: the
     log columns of the logging node's manifest)."""
     pwm_max = raw["pwm_max"]
-    scale = 255.0 / pwm_max
+    scale = MODEL_FULL_SCALE / pwm_max
     tick_speed = np.asarray(raw["tick_speed"], dtype=float)
     tr = raw["trace"]
     trace = (np.asarray(tr[0], float), np.asarray(tr[1], float), np.asarray(tr[2], float))
     nan = np.nan
-    if raw["wired"]:
-        log, val = parse_log(raw["log"], log_spec, "wired")
+    if raw["single_board"]:
+        log, val = parse_log(raw["log"], log_spec, Role.WIRED)
         t_ms = log["t_ms"]
         n = len(t_ms)
         k = (t_ms // ts_ms) - 1
@@ -228,7 +229,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         duty_ref = np.full(n, nan)
         u_ref = np.full(n, nan)
         if cfg.reference:
-            ref = ReferenceController(design, "wired", board=cfg.controller_board or cfg.board)
+            ref = ReferenceController(design, ControllerKind.WIRED, board=cfg.controller_board or cfg.board)
             counts = raw["tick_counts"]
             out = []
             for kk, tm in zip(k.tolist(), t_ms.tolist()):
@@ -248,7 +249,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
 
     plant, ctrl = nodes
     net = raw["net"]
-    log, val = parse_log(raw["log"], log_spec, "controller")
+    log, val = parse_log(raw["log"], log_spec, Role.CONTROLLER)
     t_ms = log["t_ms"]
     n = len(t_ms)
     frames = decode_frames(ctrl.frames(), "sensor")
@@ -273,8 +274,9 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     u_ref = np.full(n, nan)
     fb_ref = np.full(n, nan)
     if cfg.reference:
-        ref = ReferenceController(design, cfg.controller, cfg.delay_model if cfg.controller != "pi" else None,
-                                  cfg.delay if cfg.controller == "smith" else None, board=cfg.controller_board or cfg.board)
+        kind = ControllerKind(cfg.controller)
+        ref = ReferenceController(design, kind, cfg.delay_model if kind.predictor else None,
+                                  cfg.delay if kind.fixed_delay else None, board=cfg.controller_board or cfg.board)
         loop_ms = raw["ctrl_loop_ms"]
         loops = fr["loop"].tolist()
         prev = 0
