@@ -43,6 +43,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Run the sweep and print it."""
     from wncs.sim import faults
+    from wncs.tools import faultplot
     from wncs.sim.network import network_from_spec
 
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
@@ -73,7 +74,7 @@ def run(args) -> int:
     title = (f"{args.controller}" + (f" ({args.delay_model})" if ControllerKind(args.controller).predictor else "")
              + f" on {args.network}, {args.duration:g} s, seeds {seeds[0]}..{seeds[-1]}")
     if plot is not None:
-        faults.plot_sweep(points, plot, title)
+        faultplot.plot_sweep(points, plot, title)
     if args.json:
         print(json.dumps({"title": title, "points": [p.to_dict() for p in points]}))
         return 0

@@ -30,7 +30,7 @@ import numpy as np
 from wncs.errors import WncsError
 from wncs.registry import ControllerKind, DelayModel, NetworkPreset
 
-__all__ = ["AXES", "FaultPoint", "axis_spec", "run_sweep", "format_table", "plot_sweep"]
+__all__ = ["AXES", "FaultPoint", "axis_spec", "run_sweep", "format_table"]
 
 #: axis -> (default values, unit, label)
 AXES = {
@@ -114,32 +114,3 @@ def format_table(points: list[FaultPoint]) -> str:
              f"{p.wrong:.1f}", f"{p.stopped_s:.2f}", p.network) for p in points]
     w = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(r)).rstrip() for r in [head, *rows])
-
-
-def plot_sweep(points: list[FaultPoint], path, title: str):
-    """IAE ratio, motor stops and wrong actuations against each swept fault, one column per axis."""
-    from matplotlib.figure import Figure
-
-    from wncs.tools.report import save_figure
-
-    axes = [a for a in AXES if any(p.axis == a for p in points)]
-    if not axes:
-        raise WncsError("nothing to plot: the sweep is empty")
-    fig = Figure(figsize=(3.2 * len(axes), 6.4))
-    grid = fig.subplots(3, len(axes), squeeze=False, sharex="col")
-    for j, a in enumerate(axes):
-        pts = [p for p in points if p.axis == a]
-        x = [p.value for p in pts]
-        for i, (key, label) in enumerate((("iae_ratio", "IAE ratio (eq. 4.16 bound)"),
-                                          ("motor_stops", "motor stops"), ("wrong", "wrong actuations"))):
-            ax = grid[i][j]
-            ax.plot(x, [getattr(p, key) for p in pts], "o-")
-            if a == "ber" and all(v > 0 for v in x):
-                ax.set_xscale("log")
-            if j == 0:
-                ax.set_ylabel(label)
-            ax.grid(True, alpha=0.3)
-        grid[2][j].set_xlabel(AXES[a][2] + (f" ({AXES[a][1]})" if AXES[a][1] else ""))
-    fig.suptitle(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
