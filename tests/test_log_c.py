@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from wncs.firmware import variants
+
 FW = Path(__file__).resolve().parents[1] / "firmware"
 
 DRIVER = r"""
@@ -51,8 +53,10 @@ def driver(tmp_path_factory):
         pytest.skip("needs gcc")
     d = tmp_path_factory.mktemp("log")
     (d / "drv.c").write_text(DRIVER)
+    variants.write_c(d / variants.HEADER)  # the registry's header, which wncs_fixed.h includes
     exe = d / "drv"
     subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DWNCS_WORD_BITS=16", "-I", str(FW),
+                    "-I", str(d),
                     str(d / "drv.c"), str(FW / "wncs_log.c"), str(FW / "wncs_fixed.c"), "-o", str(exe)], check=True)
     return exe
 
