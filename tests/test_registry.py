@@ -24,7 +24,7 @@ PKG = ROOT / "host" / "wncs"
 FW = ROOT / "firmware"
 
 ENUMS = [R.ControllerKind, R.DelayModel, R.AntiWindup, R.SmithMode, R.Role, R.SetpointSource, R.NetworkPreset,
-         R.OpenLoop]
+         R.OpenLoop, R.BoardKind, R.EncoderPull]
 #: Every name a user types for a variant.
 VARIANT_NAMES = {m.value for e in ENUMS for m in e}
 #: Variant names that are also the names of data fields: design.json / wncs.toml sections and keys
@@ -34,7 +34,8 @@ VARIANT_NAMES = {m.value for e in ENUMS for m in e}
 #: they are flagged only where they act as a variant: in a comparison (``==``, ``!=``, ``in``, also
 #: inside the tuple compared against) and as a parameter default. Every other variant name is
 #: flagged wherever it appears.
-FIELD_NAMES = {"plant", "controller", "smith", "pi", "profile", "pot", "adaptive", "thesis"}
+FIELD_NAMES = {"plant", "controller", "smith", "pi", "profile", "pot", "adaptive", "thesis",
+               "micropython"}  # also the [micropython] section of a board file and the VM command
 
 
 def _docstring_nodes(tree: ast.AST) -> set[int]:

@@ -25,6 +25,7 @@ import math
 from pathlib import Path
 
 from wncs.design.config import load_config
+from wncs.design.pipeline import _plant_from_json, resolve_plant
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import OpenLoop, names
@@ -88,8 +89,6 @@ def _poly(obj, key, where):
 
 def _plant_from(obj, where, converted=False):
     """``(num, den, input_delay)`` in rps; ``converted``: already in rps (a design's plant)."""
-    from wncs.design.pipeline import _plant_from_json
-
     if not isinstance(obj, dict):
         raise WncsError(f"{where} must be a JSON object with keys num and den")
     num, den = _poly(obj, "num", where), _poly(obj, "den", where)
@@ -143,8 +142,6 @@ def _sources(args):
     if plant is None or (need_gains and kp is None):
         cfg = load_config(args.config)
         if plant is None:
-            from wncs.design.pipeline import resolve_plant
-
             num, den, theta, info = resolve_plant(cfg)
             plant = (num, den, theta)
             src.append(f"plant from {info['source']}")

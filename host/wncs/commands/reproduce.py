@@ -13,6 +13,7 @@ from pathlib import Path
 
 from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
+from wncs.fileio import claim_folder
 
 __all__ = ["register", "run", "DESCRIPTION"]
 
@@ -45,7 +46,6 @@ def run(args) -> int:
         raise WncsError("-o needs a folder name")
     if out.exists() and not out.is_dir():
         raise WncsError(f"-o {args.output}: is a file; give a folder")
-    from wncs.fileio import claim_folder
     # deferred: the report pulls in matplotlib, python-control and the emulator (2-4 s measured), not needed by `wncs --help`
     from wncs.tools.report import MANIFEST, reproduce
 

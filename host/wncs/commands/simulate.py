@@ -22,8 +22,8 @@ import numpy as np
 
 from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text
-from wncs.firmware.boards import board_names
+from wncs.fileio import atomic_write_text, check_output_file
+from wncs.firmware.boards import load_board
 from wncs.registry import (
     EMULATED_CONTROLLERS,
     FIRMWARE_CONTROLLERS,
@@ -98,7 +98,6 @@ def _out_path(value: str | None, flag: str, suffix: str) -> Path | None:
         raise WncsError(f"{flag} {value!r} is a folder or empty; give a file name such as out{suffix}")
     if p.suffix.lower() != suffix:
         raise WncsError(f"{flag} {value!r} must end in {suffix}")
-    from wncs.fileio import check_output_file
 
     return check_output_file(p, flag, f"out{suffix}")  # unwritable: fail now, not after the run
 
@@ -113,7 +112,6 @@ def _check_flags(args):
         raise WncsError(f"--delay must be a round-trip delay in seconds in [0, 10] (got {args.delay!r})")
     if args.seed is not None and args.seed < 0:
         raise WncsError(f"--seed must be >= 0 (got {args.seed})")
-    from wncs.firmware.boards import load_board
 
     for flag in ("board", "controller_board", "plant_board"):
         v = getattr(args, flag, None)

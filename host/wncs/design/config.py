@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 from wncs.errors import WncsError
 from wncs.fileio import read_toml
+from wncs.design.thesis import THESIS_GAINS
 from wncs.registry import AntiWindup, DelayModel, GainsChoice, SmithMode
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
@@ -237,8 +238,6 @@ def load_config(path: str | Path | None = None) -> dict:
 def apply_gains_choice(cfg: dict, choice: str | None) -> dict:
     """``--gains``: ``tuner`` / ``root-locus`` set ``controller.design``; ``thesis`` the thesis's
     implemented gains (Kp = 1.69, Ki = 7.44 1/s, 2.6.3.1) as ``design = "gains"``."""
-    from wncs.design.thesis import THESIS_GAINS
-
     if choice is None:
         return cfg
     if choice not in GAINS_CHOICES:

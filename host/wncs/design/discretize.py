@@ -263,7 +263,7 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zo
     if abs(r - round(r)) < 1e-9:
         d = int(round(r))
         return DiscreteTF((0.0,) * d + out.num, out.den + (0.0,) * d, ts, method)
-    from wncs.design.stability import zoh_delay_equivalent
+    from wncs.design.stability import zoh_delay_equivalent  # deferred: stability imports this module (a cycle)
 
     with warnings.catch_warnings():
         # the buffered-input states give exact zero coefficients that come out as round-off; cleaned below

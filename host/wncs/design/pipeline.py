@@ -24,7 +24,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from wncs.design.config import THESIS_POT_FULL_RPS, thesis_config
+from wncs.design.units import per_rps
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import AntiWindup, DelayModel, SmithMode
@@ -64,7 +67,6 @@ def _nums(v):
 
 def _plant_from_json(pj: dict, where: str) -> tuple[list, list, float, dict]:
     """``(num, den, input_delay, info)`` of a ``plant.json`` (``wncs identify``), output converted to rps."""
-    from wncs.design.units import per_rps
 
     if not isinstance(pj, dict):
         raise WncsError(f"{where}: not a plant (expected a JSON object); write one with `wncs identify`")
@@ -97,8 +99,6 @@ def resolve_plant(cfg: dict, plant_json: dict | None = None, plant_where: str | 
 
     Returns ``(num, den, input_delay, info)`` in PWM counts -> rps, s.
     """
-    from wncs.design.units import per_rps
-    from wncs.fileio import read_json
 
     pc = cfg["plant"]
     if plant_json is not None:
@@ -124,7 +124,6 @@ def check_plant(num, den, where: str | None = None) -> None:
     ``where`` names the plant in the message (default: plant).
     """
     where = where or "plant"
-    import numpy as np
 
     n = np.trim_zeros(np.asarray(num, float), "f")
     d = np.trim_zeros(np.asarray(den, float), "f")

@@ -63,6 +63,7 @@ from wncs.firmware.fixedpoint import FixedPI, allpass_table, choose_q, quantisat
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.templating import get_template
 from wncs.registry import (
+    BoardKind,
     DUTY_Q12_MAX,
     FIRMWARE_CONTROLLERS,
     FIRMWARE_DELAY_MODELS,
@@ -435,8 +436,8 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
     """
     res = resolve_options(design, opts)
     board = res.board
-    if board.kind == "micropython":
-        from wncs.firmware.mpy import render_mpy_project
+    if board.kind is BoardKind.MICROPYTHON:
+        from wncs.firmware.mpy import render_mpy_project  # deferred: wncs.firmware.mpy imports this module (a cycle)
 
         files, report = render_mpy_project(design, res, design_source)
         return files, report, res

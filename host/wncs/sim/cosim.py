@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.manifest import load_manifest, log_spec_of
+from wncs.sim.mpy_node import MpyNode
 from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.node import LOG_PORT, Node
@@ -169,8 +170,7 @@ def simulate(cfg: SimConfig) -> SimResult:
     nodes = []
     try:
         for b, p in libs:
-            if load_board(b).kind == "micropython":
-                from wncs.sim.mpy_node import MpyNode
+            if load_board(b).kind is BoardKind.MICROPYTHON:
 
                 nodes.append(MpyNode(p))
             else:

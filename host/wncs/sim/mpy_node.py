@@ -26,6 +26,8 @@ import numpy as np
 
 from wncs.assets import mpy_host_dir
 from wncs.errors import WncsError
+from wncs.firmware.protocol import PROTOCOL, Parser, encode
+from wncs.sim.node import FRAME_DTYPE
 
 __all__ = ["micropython_command", "MpyNode"]
 
@@ -53,7 +55,6 @@ class MpyNode:
     """
 
     def __init__(self, project):
-        from wncs.firmware.protocol import PROTOCOL, Parser
 
         project = Path(project)
         if not (project / "main.py").is_file() or not (project / "wncs_board.py").is_file():
@@ -178,8 +179,6 @@ class MpyNode:
 
     def frames(self) -> np.ndarray:
         """CRC-valid frames pushed to the node (structured array as :meth:`wncs.sim.emulator.Node.frames`)."""
-        from wncs.firmware.protocol import PROTOCOL, encode
-        from wncs.sim.node import FRAME_DTYPE
 
         arr = np.zeros(len(self._frames), dtype=FRAME_DTYPE)
         for i, (t, loop, msg) in enumerate(self._frames):

@@ -53,6 +53,7 @@ from wncs.design.config import THESIS_POT_FULL_RPS
 from wncs.design.discretize import DiscreteTF
 from wncs.design.metrics import profile_metrics, simulate_loop
 from wncs.design.pi import PIController, PIGains
+from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.registry import ControllerKind, DelayModel, NetworkPreset, SmithMode
 from wncs.sim.cosim import SimConfig
@@ -132,7 +133,6 @@ def for_design(profile, design: dict) -> list[list[float]]:
     (``setpoint.pot_full_rps`` of ``design.json``, from its reachable range). For
     the thesis design the factor is exactly 1 and the profile is unchanged.
     """
-    from wncs.design.pipeline import pot_full_rps
 
     k = pot_full_rps(design) / THESIS_POT_FULL_RPS
     return [[float(t), float(r) * k] for t, r in profile]

@@ -37,7 +37,6 @@ closed loop is the delay-free loop followed by the delay
 
 from __future__ import annotations
 
-import bisect
 import math
 
 from wncs.design import delay as delay_mod

@@ -1,0 +1,279 @@
+"""Identification data: a logged experiment read into :class:`Data` (thesis 2.4.5).
+
+:func:`load_csv` reads a CSV of time, PWM duty and encoder speed (``wncs capture`` writes one; any CSV
+with recognisable column names does): it detects the separator (comma, semicolon, tab) and decimal
+commas, the time unit (ms or s) and the output unit (from ``output_units`` or, as a stated fallback,
+the column name), checks that the sampling is even, and records every unit, so that the model comes
+out in engineering units. :func:`make_data` wraps arrays. The fitting is :mod:`wncs.design.ident`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from wncs.design.units import per_rps
+from wncs.errors import WncsError
+
+__all__ = ["Data", "load_csv", "make_data", "MIN_SAMPLES", "UNEVEN_TOLERANCE"]
+
+#: Fewest samples accepted by :func:`load_csv`.
+MIN_SAMPLES = 20
+#: A time step differing from the median step by more than this fraction is "uneven".
+UNEVEN_TOLERANCE = 0.10
+
+# ---------------------------------------------------------------------------
+# data
+# ---------------------------------------------------------------------------
+
+_TIME_NAMES = ("time_ms", "t_ms", "time_s", "t_s", "timestamp_ms", "millis", "ms", "time", "t", "timestamp")
+_INPUT_NAMES = ("pwm", "duty", "u", "input", "pwm_duty", "duty_pwm", "volts", "voltage", "v")
+_OUTPUT_NAMES = ("rps", "rpm", "speed", "speed_rps", "speed_rpm", "speed_crps", "y", "output", "omega")
+_OUTPUT_SCALE = {"rpm": ("rpm", 1.0), "crps": ("rps", 0.01), "rps": ("rps", 1.0)}
+
+
+@dataclass
+class Data:
+    """One logged experiment, uniformly sampled.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Sample times in s (as logged, converted from ms if needed).
+    u : numpy.ndarray
+        Plant input (PWM counts, or volts if the column says so).
+    y : numpy.ndarray
+        Measured speed (rps or rpm, see ``units``).
+    ts : float
+        Sampling period, the median time step (s).
+    names : dict
+        Column used for ``"time"``, ``"input"``, ``"output"``.
+    units : dict
+        ``{"input": "pwm"|"volts", "output": "rps"|"rpm", "time": "s"}``.
+    time_unit_detected : str
+        ``"ms"`` or ``"s"``: the unit of the time column in the file.
+    source : str
+        File name (or a description for in-memory data).
+    time_unit_reason : str
+        How the time unit was decided (column-name suffix or median step).
+    output_unit_reason : str
+        How the speed unit was decided (``--output-units``, the column name, or assumed).
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    ts: float
+    names: dict = field(default_factory=dict)
+    units: dict = field(default_factory=lambda: {"input": "pwm", "output": "rps", "time": "s"})
+    time_unit_detected: str = "s"
+    source: str = "<array>"
+    time_unit_reason: str = "given in s"
+    output_unit_reason: str = "given"
+
+    def __len__(self):
+        return int(self.y.size)
+
+
+def make_data(t, u, y, output_unit="rps", input_unit="pwm", source="<array>"):
+    """Build :class:`Data` from arrays (time in s), with the checks of :func:`load_csv`."""
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if not (t.ndim == u.ndim == y.ndim == 1 and t.size == u.size == y.size):
+        raise WncsError(f"{source}: t, u and y must be 1-D arrays of the same length")
+    for name, a in (("time", t), ("input", u), ("output", y)):
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise WncsError(f"{source}: {name} sample {bad[0]} is not a finite number")
+    ts = _check_time(t, source, lambda i: f"sample {i}", "s")
+    return Data(t, u, y, ts, {"time": "t", "input": "u", "output": "y"},
+                {"input": input_unit, "output": output_unit, "time": "s"}, "s", source, "given in s")
+
+
+def _check_time(t, where, row_name, unit):
+    if t.size < MIN_SAMPLES:
+        raise WncsError(f"{where}: only {t.size} samples; identification needs at least {MIN_SAMPLES} "
+                        "(record a longer experiment)")
+    d = np.diff(t)
+    bad = np.flatnonzero(d <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        raise WncsError(f"{where}: time stamps are not increasing at {row_name(i)} "
+                        f"({t[i]:g} {unit} after {t[i - 1]:g} {unit}); sort the rows or remove duplicates")
+    med = float(np.median(d))
+    bad = np.flatnonzero(np.abs(d - med) > UNEVEN_TOLERANCE * med)
+    if bad.size:
+        i = bad[0] + 1
+        raise WncsError(f"{where}: uneven sampling at {row_name(i)}: step {d[i - 1]:g} {unit} vs median "
+                        f"{med:g} {unit} (more than {UNEVEN_TOLERANCE:.0%} off); cut out the gap or resample")
+    return med
+
+
+def _pick(header, lower, explicit, candidates, contains, what, flag, where):
+    avail = ", ".join(header)
+    if explicit is not None:
+        if explicit in header:
+            return header.index(explicit)
+        if explicit.strip().lower() in lower:
+            return lower.index(explicit.strip().lower())
+        raise WncsError(f"{where}: no {what} column {explicit!r}; available columns: {avail}")
+    for c in candidates:
+        if c in lower:
+            return lower.index(c)
+    for i, name in enumerate(lower):
+        if any(s in name for s in contains):
+            return i
+    raise WncsError(f"{where}: cannot find the {what} column; available columns: {avail} "
+                    f"(name it with {flag})")
+
+
+#: A number written with a decimal comma (in a semicolon- or tab-separated file).
+_DECIMAL_COMMA = re.compile(r"^([-+]?\d*),(\d+(?:[eE][-+]?\d+)?)$")
+
+
+def _delimiter(text: str) -> str:
+    """The column separator of a CSV text: ``,``, ``;`` or tab (:class:`csv.Sniffer` on its first rows).
+
+    Comment (``#``) and blank lines are skipped; a file the sniffer cannot
+    decide (e.g. a single column) is read as comma-separated.
+    """
+    sample = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")][:20]
+    if not sample:
+        return ","
+    try:
+        return csv.Sniffer().sniff("\n".join(sample), delimiters=",;\t").delimiter
+    except csv.Error:
+        return ","
+
+
+def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=None) -> Data:
+    """Read an experiment from a CSV file (header row; ``#`` lines are comments).
+
+    Columns are found by name (case-insensitive): time ``time_ms, t_ms,
+    time_s, t_s, time, t, ...``; input ``pwm, duty, u, input, ...``; output
+    ``rps, rpm, speed, y, output, ...`` (or names containing pwm/duty,
+    rps/rpm/speed). ``time_col``, ``input_col``, ``output_col`` override.
+    A ``#wncs-log v1 ... fields=...`` header (docs/formats.md) is accepted
+    as the header row; a ``_crps`` (centi-rps) output is converted to rps.
+    The separator (comma, semicolon or tab) is detected with
+    :class:`csv.Sniffer`; in a semicolon or tab file a decimal comma
+    (``38,095``) is read as a decimal point, as a spreadsheet writes it.
+
+    The time unit comes from the time column's suffix (``_ms`` / ``_s``);
+    without one it is detected: a median step > 1 means milliseconds. The
+    decision is recorded in ``time_unit_detected`` and ``time_unit_reason``.
+    The output unit is ``output_units`` (``rps``, ``rpm`` or ``rad/s``) when
+    given; only without it is it taken from the column name (rpm if the name
+    says rpm, else rps), and ``output_unit_reason`` says which.
+
+    Raises
+    ------
+    WncsError
+        Missing file; missing or unknown column (lists the available ones);
+        a non-numeric or NaN value (with its line number); time stamps that
+        do not increase or are uneven (a step more than 10 % off the median,
+        with its line number); fewer than 20 samples.
+    """
+    path = Path(path)
+    where = str(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise WncsError(f"data file {path} does not exist; check the path") from None
+    except IsADirectoryError:
+        raise WncsError(f"data file {path} is a directory; give a CSV file") from None
+    except UnicodeDecodeError:
+        raise WncsError(f"data file {path} is not a text (UTF-8) CSV file") from None
+    except OSError as exc:
+        raise WncsError(f"cannot read data file {path}: {exc.strerror}") from None
+
+    delim = _delimiter(text)
+    header = None
+    rows = []  # (line number, fields)
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            if header is None and s.startswith("#wncs-log") and "fields=" in s:
+                header = [f.strip() for f in s.split("fields=", 1)[1].split()[0].split(",")]
+            continue
+        fields = next(csv.reader(io.StringIO(s), delimiter=delim))
+        if delim != ",":
+            # a semicolon/tab CSV is what a spreadsheet with decimal commas writes: 38,095 is 38.095
+            fields = [_DECIMAL_COMMA.sub(r"\1.\2", f.strip()) for f in fields]
+        if header is None:
+            header = [f.strip() for f in fields]
+        else:
+            rows.append((lineno, fields))
+    if header is None:
+        raise WncsError(f"{where}: the file is empty; expected a header row such as time_ms,pwm,rps")
+    if len(header) < 3 and time_col is None and input_col is None and output_col is None:
+        raise WncsError(f"{where}: the header {','.join(header)!r} has {len(header)} column(s), but time, input and "
+                        "output are needed; separate the columns with commas, semicolons or tabs "
+                        "(e.g. time_ms,pwm,rps)")
+    lower = [h.lower() for h in header]
+    ti = _pick(header, lower, time_col, _TIME_NAMES, ("time",), "time", "--time-col", where)
+    ui = _pick(header, lower, input_col, _INPUT_NAMES, ("pwm", "duty"), "input", "--input-col", where)
+    yi = _pick(header, lower, output_col, _OUTPUT_NAMES, ("rps", "rpm", "speed"), "output", "--output-col", where)
+    if len({ti, ui, yi}) < 3:
+        raise WncsError(f"{where}: the time, input and output columns must differ "
+                        f"(got {header[ti]!r}, {header[ui]!r}, {header[yi]!r}); name them with "
+                        "--time-col/--input-col/--output-col")
+    cols = (ti, ui, yi)
+    vals = np.empty((len(rows), 3))
+    for r, (lineno, fields) in enumerate(rows):
+        if len(fields) != len(header):
+            raise WncsError(f"{where}: line {lineno} has {len(fields)} fields but the header has "
+                            f"{len(header)}; fix or delete that row")
+        for j, c in enumerate(cols):
+            cell = fields[c].strip()
+            try:
+                v = float(cell)
+            except ValueError:
+                raise WncsError(f"{where}: line {lineno}, column {header[c]!r}: {cell!r} is not a number; "
+                                "fix or delete that row") from None
+            if not math.isfinite(v):
+                raise WncsError(f"{where}: line {lineno}, column {header[c]!r} is {cell!r} (not a finite "
+                                "number); fix or delete that row")
+            vals[r, j] = v
+    linenos = [ln for ln, _ in rows]
+    tname = lower[ti]
+    t_raw = vals[:, 0]
+    if tname.endswith("_ms") or tname in ("ms", "millis"):
+        unit, reason = "ms", f"from the column name {header[ti]!r}"
+    elif tname.endswith("_s"):
+        unit, reason = "s", f"from the column name {header[ti]!r}"
+    else:
+        med = float(np.median(np.diff(t_raw))) if t_raw.size > 1 else 0.0
+        unit = "ms" if med > 1 else "s"
+        reason = f"detected: median step {med:g} {'> 1, so ms' if unit == 'ms' else '<= 1, so s'}"
+    _check_time(t_raw, where, lambda i: f"line {linenos[i]}", unit)
+    k = 1000.0 if unit == "ms" else 1.0
+    t = t_raw / k
+    ts = float(np.median(np.diff(t_raw))) / k
+    yname = lower[yi]
+    out_unit, scale = "rps", 1.0
+    out_reason = f"assumed: the column name {header[yi]!r} names no unit; give --output-units if it is not rps"
+    if output_units is not None:
+
+        per_rps(output_units, "--output-units")
+        out_unit, out_reason = output_units, "given (--output-units)"
+    else:
+        for key, (un, sc) in _OUTPUT_SCALE.items():  # crps before rps
+            if key in yname:
+                out_unit, scale = un, sc
+                out_reason = f"from the column name {header[yi]!r}; give --output-units to override"
+                break
+    uname = lower[ui]
+    in_unit = "volts" if ("volt" in uname or uname == "v") else "pwm"
+    return Data(t, vals[:, 1].copy(), vals[:, 2] * scale, ts,
+                {"time": header[ti], "input": header[ui], "output": header[yi]},
+                {"input": in_unit, "output": out_unit, "time": "s"}, unit, path.name, reason, out_reason)
