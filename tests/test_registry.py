@@ -24,7 +24,7 @@ PKG = ROOT / "host" / "wncs"
 FW = ROOT / "firmware"
 
 ENUMS = [R.ControllerKind, R.DelayModel, R.AntiWindup, R.SmithMode, R.Role, R.SetpointSource, R.NetworkPreset,
-         R.OpenLoop, R.BoardKind, R.EncoderPull]
+         R.OpenLoop, R.BoardKind, R.EncoderPull, R.LinkDirection]
 #: Every name a user types for a variant.
 VARIANT_NAMES = {m.value for e in ENUMS for m in e}
 #: Variant names that are also the names of data fields: design.json / wncs.toml sections and keys

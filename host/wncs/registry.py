@@ -36,6 +36,7 @@ __all__ = [
     "GainsChoice",
     "BoardKind",
     "EncoderPull",
+    "LinkDirection",
     "FIRMWARE_CONTROLLERS",
     "EMULATED_CONTROLLERS",
     "PREDICTOR_CONTROLLERS",
@@ -308,6 +309,14 @@ class EncoderPull(Variant):
     NONE = "none", "no pull resistor (the HC-020K drives the line)", ""
     UP = "up", "machine.Pin.PULL_UP", ""
     DOWN = "down", "machine.Pin.PULL_DOWN", ""
+
+
+class LinkDirection(Variant):
+    """Which way a scheduled link fault acts (``+blackout=START:LEN[:hold|drop][:up|down|both]``)."""
+
+    UP = "up", "plant -> controller (sensor frames)", ""
+    DOWN = "down", "controller -> plant (control frames)", ""
+    BOTH = "both", "both directions", ""
 
 
 class GainsChoice(Variant):

@@ -73,7 +73,7 @@ from typing import Sequence
 import numpy as np
 
 from wncs.errors import WncsError
-from wncs.registry import NetworkPreset
+from wncs.registry import LinkDirection, NetworkPreset
 
 __all__ = [
     "DelayModel",
@@ -895,15 +895,15 @@ _PROB_MODS = ("loss", "ber", "bytedrop", "dup", "reorder")
 def _parse_blackout(value: str, spec: str) -> tuple[float, float, str, str]:
     """``START:LEN[:hold|drop][:up|down|both]`` -> (start, end, mode, direction)."""
     parts = [x.strip() for x in value.split(":")]
-    mode, direction = "hold", "both"
+    mode, direction = "hold", LinkDirection.BOTH
     try:
         if not 2 <= len(parts) <= 4:
             raise ValueError
         for extra in parts[2:]:
             if extra in ("hold", "drop"):
                 mode = extra
-            elif extra in ("up", "down", "both"):
-                direction = extra
+            elif extra in tuple(LinkDirection):
+                direction = LinkDirection(extra)
             else:
                 raise ValueError
         start, length = float(parts[0]), float(parts[1])
@@ -1033,14 +1033,14 @@ def network_from_spec(spec: str, seed=0, baud: float = 115200) -> Network:
     def outage_for(direction: str) -> Outage:
         # the same seed gives both directions the same random schedule (one radio outage hits both)
         return Outage(rate, mean, mode, _rng(outage_ss),
-                      blackouts=[(a, b, m) for a, b, m, d in blackouts if d in (direction, "both")])
+                      blackouts=[(a, b, m) for a, b, m, d in blackouts if d in (direction, LinkDirection.BOTH)])
 
     if "outage" not in options and not blackouts:
         out_up = out_down = None
-    elif all(d == "both" for *_x, d in blackouts):
-        out_up = out_down = outage_for("both")
+    elif all(d == LinkDirection.BOTH for *_x, d in blackouts):
+        out_up = out_down = outage_for(LinkDirection.BOTH)
     else:
-        out_up, out_down = outage_for("up"), outage_for("down")
+        out_up, out_down = outage_for(LinkDirection.UP), outage_for(LinkDirection.DOWN)
     common = dict(baud=baud, loss=options.get("loss", 0.0), ber=options.get("ber", 0.0),
                   byte_drop=options.get("bytedrop", 0.0), dup=options.get("dup", 0.0),
                   reorder=options.get("reorder", 0.0))
