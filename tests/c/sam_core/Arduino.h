@@ -108,4 +108,10 @@ extern USARTClass Serial1;
 extern USARTClass Serial2;
 extern USARTClass Serial3;
 
+/* cores/arduino/watchdog.h (C++ linkage, as in the core) */
+void watchdogEnable(uint32_t timeout);
+void watchdogDisable(void);
+void watchdogReset(void);
+void watchdogSetup(void);
+
 #endif
