@@ -9,19 +9,10 @@ times wncs.design.ident.tfest for the 1st- and 2nd-order models and ARX(1,1,1) l
 """
 
 import sys
-import time
 
+from timing import best
 from wncs.design.ident import arx, make_data, tfest
 from wncs.sim.plant import thesis_like_datasets
-
-
-def best(fn, n=5):
-    out = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return min(out)
 
 
 def main() -> int:

@@ -12,40 +12,15 @@ for the thesis's first-order motor and a second-order one (eq. 2.22).
 """
 
 import sys
-import time
+from pathlib import Path
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
+from timing import best
 from wncs.sim.motor import Motor
 
-
-def _expm_stepper(num, den):
-    A, B, C, D = scipy.signal.tf2ss(num, den)
-    n = A.shape[0]
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n] = A
-    M[n, :n] = C[0]
-    M[:n, n + 1] = B[:, 0]
-    M[n, n + 1] = D[0, 0] if D.size else 0.0
-    z = np.zeros(n + 1)
-
-    def step(u, dt):
-        nonlocal z
-        E = scipy.linalg.expm(M * dt)
-        z = E[: n + 1, : n + 1] @ z + E[: n + 1, n + 1] * u
-
-    return step
-
-
-def best(fn, n=5):
-    out = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return min(out)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from motor_reference import ExpmMotor  # noqa: E402  (the reference lives with the tests)
 
 
 def main() -> int:
@@ -62,11 +37,11 @@ def main() -> int:
                 m.set_duty(u)
                 m.advance(dt)
 
-        ref = _expm_stepper(num, den)
+        ref = ExpmMotor(num, den)
 
         def expm():
             for u, dt in zip(duties, dts):
-                ref(u, dt)
+                ref.step(u, dt)
 
         tm, te = best(modal) / steps, best(expm) / steps
         print(f"{label}: modal Motor {tm * 1e6:.2f} us/step, expm state space {te * 1e6:.1f} us/step, "

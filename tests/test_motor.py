@@ -1,8 +1,7 @@
 """wncs.sim.motor.Motor (closed-form modal ZOH) against an independent state-space reference.
 
-The reference is the textbook discretisation: ``scipy.signal.tf2ss`` of the plant, the shaft
-angle appended as an integrator of the output, and the zero-order hold over each step from
-``scipy.linalg.expm`` of the augmented matrix ``[[A, 0, B], [C, 0, D], [0, 0, 0]] dt``. Both are
+The reference is the textbook discretisation (tests/motor_reference.py: state space, the shaft
+angle appended, expm of the augmented matrix over each step). Both are
 exact; they differ only by float round-off (speeds up to ~300 rps, angles up to ~50 rev over a
 run), hence the 1e-9 tolerance, which is ~1e4 times the round-off seen and far below one encoder
 slot (0.05 rev) or the 2.5 rps encoder resolution.
@@ -10,36 +9,11 @@ slot (0.05 rev) or the 2.5 rps encoder resolution.
 
 import numpy as np
 import pytest
-import scipy.linalg
-import scipy.signal
 
 from wncs.errors import WncsError
 from wncs.sim.motor import Motor
 
-
-class ExpmMotor:
-    """State-space reference: z = [x; theta], z+ = Phi z + Gamma u per step (expm, no cache)."""
-
-    def __init__(self, num, den):
-        A, B, C, D = scipy.signal.tf2ss(num, den)
-        n = A.shape[0]
-        M = np.zeros((n + 2, n + 2))
-        M[:n, :n] = A
-        M[n, :n] = C[0]
-        M[:n, n + 1] = B[:, 0]
-        M[n, n + 1] = D[0, 0] if D.size else 0.0
-        self.M, self.n, self.C, self.D = M, n, C[0], float(D[0, 0]) if D.size else 0.0
-        self.z = np.zeros(n + 1)
-        self.u = 0.0
-
-    def step(self, u, dt):
-        E = scipy.linalg.expm(self.M * dt)
-        self.z = E[: self.n + 1, : self.n + 1] @ self.z + E[: self.n + 1, self.n + 1] * u
-        self.u = u
-
-    @property
-    def speed(self):
-        return float(self.C @ self.z[: self.n] + self.D * self.u)
+from motor_reference import ExpmMotor
 
 
 @pytest.mark.parametrize("num, den", [
