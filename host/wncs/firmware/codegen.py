@@ -168,6 +168,16 @@ class Resolved:
             parts.append(f"--setpoint {self.setpoint}")
         return " ".join(parts)
 
+    def controller_line(self) -> str | None:
+        """The controller in one line for the project README (None for roles without a loop)."""
+        if not self.controller:
+            return None
+        if not self.controller.predictor:
+            return "discrete PI"
+        if self.controller.fixed_delay:
+            return f"classical Smith predictor ({self.delay_model}, fixed delay {self.delay * 1000:g} ms) + PI"
+        return f"adaptive Smith predictor ({self.delay_model}, delay from the RTT estimator) + PI"
+
 
 def precheck(opts: GenOptions) -> Board:
     """The checks that need no design (board, role, flag combinations): run first, so a typo fails fast."""
@@ -503,14 +513,6 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
     files["platformio.ini"] = get_template("project/platformio.ini.j2").render(
         **ctx, monitor_baud=log_baud or 115200, lib_deps=[]
     )
-    controller_line = None
-    if res.controller:
-        if not res.controller.predictor:
-            controller_line = "discrete PI"
-        elif res.controller.fixed_delay:
-            controller_line = f"classical Smith predictor ({res.delay_model}, fixed delay {res.delay * 1000:g} ms) + PI"
-        else:
-            controller_line = f"adaptive Smith predictor ({res.delay_model}, delay from the RTT estimator) + PI"
     log_line = (f"{ctx['log_header']} at {log_baud} baud" + (f" on SoftwareSerial TX pin {board['log']['soft_tx_pin']}" if soft_log else "")) if ctx["log_header"] and log_port else "no log stream on this node"
     files["README.md"] = get_template("project/README.md.j2").render(
         **ctx,
@@ -518,7 +520,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
         design_source=design_source,
         design_summary_line=(f"design '{name}', Ts = {fx['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
                              f"ki = {design['controller']['ki']:g}"),
-        controller_line=controller_line,
+        controller_line=res.controller_line(),
         log_line=log_line,
         wiring=wiring,
         notes=notes,

@@ -31,7 +31,7 @@ from wncs.firmware import protocol
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.codegen import Resolved, _design_digest, _wiring, fixed_design
 from wncs.firmware.templating import environment
-from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, ControllerKind, Role
+from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, Role
 
 __all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "render_protocol", "render_mpy_project", "py_literal"]
 
@@ -138,21 +138,13 @@ def render_mpy_project(design: dict, res: Resolved, design_source: str = "design
     mcu = str(board["board"]["mcu"]).upper()
     wiring = [(sig, label.format(pin) if isinstance(pin, int) else pin, to.replace("the Due's pins", f"the {mcu}'s pins"))
               for sig, pin, to in wiring]
-    controller_line = None
-    if res.controller:
-        if res.controller is ControllerKind.PI:
-            controller_line = "discrete PI"
-        elif res.controller is ControllerKind.SMITH:
-            controller_line = f"classical Smith predictor ({res.delay_model}, fixed delay {res.delay * 1000:g} ms) + PI"
-        else:
-            controller_line = f"adaptive Smith predictor ({res.delay_model}, delay from the RTT estimator) + PI"
     log_line = f"{ctx['log_header']}, print() on the REPL" if ctx["log_header"] else "no log stream on this node"
     files["README.md"] = env.get_template("mpy/README.md.j2").render(
         **ctx,
         role_description=res.role.description,
         design_source=design_source,
         design_summary_line=f"Ts = {fx['ts_ms']} ms, kp = {design['controller']['kp']:g}, ki = {design['controller']['ki']:g}",
-        controller_line=controller_line,
+        controller_line=res.controller_line(),
         log_line=log_line,
         wiring=wiring,
         notes=notes,
