@@ -384,6 +384,15 @@ def _int_expm(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.nd
     return e[:n, :n], e[:n, n:]
 
 
+def _split_delay(tau: float, ts: float) -> tuple[int, float]:
+    """tau = d Ts + f with d whole samples and 0 <= f < Ts (f = 0 within 1e-9 of a whole sample)."""
+    r = tau / ts
+    if abs(r - round(r)) < 1e-9:
+        return int(round(r)), 0.0
+    d = int(math.floor(r))
+    return d, tau - d * ts
+
+
 def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpace:
     """Exact ZOH equivalent of ``G(s) e^{-s tau}`` for any ``tau >= 0``.
 
@@ -426,12 +435,7 @@ def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpa
     sys = control.ss(plant)
     a, b, c, dd = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
     n = a.shape[0]
-    r = tau / ts
-    if abs(r - round(r)) < 1e-9:
-        d, f = int(round(r)), 0.0
-    else:
-        d = int(math.floor(r))
-        f = tau - d * ts
+    d, f = _split_delay(tau, ts)
     phi, _ = _int_expm(a, b, ts)
     e0, g0 = _int_expm(a, b, ts - f)
     _, gf = _int_expm(a, b, f)
@@ -560,12 +564,7 @@ def _modified_z(matrices, ts: float, tau: float):
     """A vectorised evaluator ``w -> G_tau(e^{j w Ts})`` (see :func:`modified_z_response`)."""
     a, b, c, dd, expm_int = matrices
     n = a.shape[0]
-    r = tau / ts
-    if abs(r - round(r)) < 1e-9:
-        d, f = int(round(r)), 0.0
-    else:
-        d = int(math.floor(r))
-        f = tau - d * ts
+    d, f = _split_delay(tau, ts)
     if n == 0:
         return lambda w: np.full(np.shape(w), complex(dd[0, 0])) * np.exp(-1j * np.asarray(w) * ts * (d + (f > 0)))
     phi, _ = expm_int(ts)
