@@ -43,13 +43,30 @@ def test_table_output_and_plots(run_cli, tmp_path):
     assert (tmp_path / "figs" / "polar_overlay.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_pi_discrete_loop_from_config(run_cli):
-    out = _json(run_cli("margins", "--loop", "pi-discrete", "--delays", "0,0.1", "--json"))
+def test_pi_discrete_loop_from_config(run_cli, tmp_path):
+    # the config gives the gains (controller.design = "gains": the thesis's implemented Kp, Ki)
+    (tmp_path / "wncs.toml").write_text('[controller]\ndesign = "gains"\nkp = 1.69\nki = 7.44\n')
+    out = _json(run_cli("margins", "--config", "wncs.toml", "--loop", "pi-discrete", "--delays", "0,0.1", "--json"))
     assert out["loop"] == "pi-discrete"
     # the exact (pole) margin and the PM/w_gc estimate agree within Ts/10 (see test_stability)
     assert out["delay_margin_poles_s"] == pytest.approx(0.1960, abs=1e-3)
     assert out["delay_margin_s"] == pytest.approx(out["delay_margin_poles_s"], abs=0.002)
     assert out["rows"][0]["phase_margin_deg"] > out["rows"][1]["phase_margin_deg"] > 0
+
+
+def test_default_config_analyses_the_gains_wncs_design_chooses(run_cli):
+    """Built-in defaults (controller.design = "tuner"): the loop's gains are the tuner's, not the
+    config's controller.kp/ki (which the tuner does not use): PM 60 deg at the tuner's crossover."""
+    from wncs.design.config import load_config
+    from wncs.design.pipeline import build_design
+
+    achieved = build_design(load_config())["controller"]["achieved"]
+    res = run_cli("margins", "--loop", "pi-discrete", "--delays", "0", "--json")
+    out = _json(res)
+    assert out["crossover_rad_s"] == pytest.approx(achieved["crossover_rad_s"], rel=1e-6)
+    assert out["rows"][0]["phase_margin_deg"] == pytest.approx(achieved["phase_margin_deg"], abs=1e-6)
+    text = run_cli("margins", "--loop", "pi-discrete", "--delays", "0").stdout
+    assert "gains designed by the tuner rule" in text
 
 
 def test_plant_and_design_files(run_cli, tmp_path):

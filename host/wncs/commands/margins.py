@@ -12,7 +12,9 @@ The plant comes from ``--plant plant.json`` (keys ``num``, ``den``, its
 ``units.output`` converted to rps as ``wncs design`` does), else from
 ``--design design.json`` (``plant.num``/``plant.den``), else from the project
 config (``[plant] file`` or ``num``/``den`` in ``output_units``). Gains and
-``Ts`` come from the design file if given, else the config. The plant's dead
+``Ts`` come from the design file if given, else the config: its ``controller.kp``/``ki``
+with ``controller.design = "gains"``, else the gains ``wncs design`` chooses for it (the
+tuner or the root locus, run for the plant analysed). The plant's dead
 time (``input_delay``) is part of every loop: the delays in the table and the
 delay margin are the *added* loop delay, beyond it.
 """
@@ -25,7 +27,7 @@ import math
 from pathlib import Path
 
 from wncs.design.config import load_config
-from wncs.design.pipeline import _plant_from_json, resolve_plant
+from wncs.design.pipeline import _plant_from_json, build_design, resolve_plant
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import OpenLoop, names
@@ -146,9 +148,17 @@ def _sources(args):
             plant = (num, den, theta)
             src.append(f"plant from {info['source']}")
         if need_gains and kp is None:
-            kp, ki = float(cfg["controller"]["kp"]), float(cfg["controller"]["ki"])
             ts = float(cfg["sampling"]["ts"])
-            src.append(f"gains from {cfg['_source']}")
+            if cfg["controller"]["design"] == "gains":
+                kp, ki = float(cfg["controller"]["kp"]), float(cfg["controller"]["ki"])
+                src.append(f"gains from {cfg['_source']}")
+            else:
+                # the gains wncs design would choose for this config (tuner or root locus), for the
+                # plant analysed here: the config's controller.kp/ki are not used by those designs
+                pj = read_json(args.plant, "plant file") if args.plant else None
+                d = build_design(cfg, pj, args.plant)
+                kp, ki = float(d["controller"]["kp"]), float(d["controller"]["ki"])
+                src.append(f"gains designed by the {cfg['controller']['design']} rule for {cfg['_source']}")
     return plant, kp, ki, ts, "; ".join(src)
 
 
