@@ -231,7 +231,9 @@ def test_margins_converts_an_rpm_plant(run_cli, tmp_path):
     for name, k, unit in (("rps.json", 1.0, "rps"), ("rpm.json", 60.0, "rpm")):
         (tmp_path / name).write_text(json.dumps({"num": [k * 4.159], "den": [1.0, 3.888],
                                                  "units": {"input": "pwm", "output": unit}}))
-    out = [json.loads(run_cli("margins", "--plant", n, "--loop", "pi-discrete", "--json").stdout)
+    (tmp_path / "gains.toml").write_text('[controller]\ndesign = "gains"\nkp = 1.69\nki = 7.44\n')
+    out = [json.loads(run_cli("margins", "--plant", n, "--config", "gains.toml", "--loop", "pi-discrete",
+                              "--json").stdout)
            for n in ("rps.json", "rpm.json")]
     assert out[1]["delay_margin_poles_s"] == pytest.approx(out[0]["delay_margin_poles_s"], rel=1e-9)
     assert out[0]["delay_margin_poles_s"] == pytest.approx(0.196, abs=0.0005)   # thesis gains, errata 23
