@@ -64,16 +64,7 @@ void wncs_df1_reset(wncs_df1_t *f)
  */
 void wncs_df1_push(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y)
 {
-    uint8_t i;
-    if (f->order == 0u) {
-        return;
-    }
-    for (i = (uint8_t)(f->order - 1u); i > 0u; --i) {
-        f->x[i] = f->x[i - 1u];
-        f->y[i] = f->y[i - 1u];
-    }
-    f->x[0] = x;
-    f->y[0] = y;
+    wncs_df1_push_k(f, x, y, f->order);
 }
 
 /*
@@ -85,16 +76,5 @@ void wncs_df1_push(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y)
  */
 wncs_sig_t wncs_df1_step(wncs_df1_t *f, wncs_sig_t x)
 {
-    uint8_t i;
-    wncs_sig_t y;
-    wncs_acc_t acc = wncs_mul(f->b[0], x);
-    for (i = 0; i < f->order; ++i) {
-        acc = wncs_acc_add(acc, wncs_mul(f->b[i + 1u], f->x[i]));
-    }
-    for (i = 0; i < f->order; ++i) {
-        acc = wncs_acc_sub(acc, wncs_mul(f->a[i], f->y[i]));
-    }
-    y = wncs_sig_from_acc(acc, f->coef_frac);
-    wncs_df1_push(f, x, y);
-    return y;
+    return wncs_df1_step_k(f, x, f->order, f->coef_frac); /* the written-out form (wncs_df1.h) */
 }

@@ -43,6 +43,42 @@ void wncs_df1_reset(wncs_df1_t *f);
 wncs_sig_t wncs_df1_step(wncs_df1_t *f, wncs_sig_t x);
 void wncs_df1_push(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y);
 
+/*
+ * wncs_df1_push_k / wncs_df1_step_k -- wncs_df1_push / wncs_df1_step for an order n and a coefficient
+ * format frac given by the caller (f->order and f->coef_frac must equal them). Written out for each
+ * i < WNCS_DF1_MAX_ORDER rather than as a loop: with n and frac compile-time constants (wncs_consts.h:
+ * the Smith predictor's model order and formats) the inlined copy is straight-line code of the known
+ * order with a rounding shift by a constant (issue 10). The same products, sums and rounding in the
+ * same order as the loop (thesis eq. 4.26), so the same integers.
+ */
+WNCS_INLINE void wncs_df1_push_k(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y, uint8_t n)
+{
+#if WNCS_DF1_MAX_ORDER > 4
+#error "wncs_df1_push_k / wncs_df1_step_k are written out for orders up to 4"
+#endif
+    if (n > 3u) { f->x[3] = f->x[2]; f->y[3] = f->y[2]; }
+    if (n > 2u) { f->x[2] = f->x[1]; f->y[2] = f->y[1]; }
+    if (n > 1u) { f->x[1] = f->x[0]; f->y[1] = f->y[0]; }
+    if (n > 0u) { f->x[0] = x; f->y[0] = y; }
+}
+
+WNCS_INLINE wncs_sig_t wncs_df1_step_k(wncs_df1_t *f, wncs_sig_t x, uint8_t n, uint8_t frac)
+{
+    wncs_sig_t y;
+    wncs_acc_t acc = wncs_mul(f->b[0], x);
+    if (n > 0u) { acc = wncs_acc_add(acc, wncs_mul(f->b[1], f->x[0])); }
+    if (n > 1u) { acc = wncs_acc_add(acc, wncs_mul(f->b[2], f->x[1])); }
+    if (n > 2u) { acc = wncs_acc_add(acc, wncs_mul(f->b[3], f->x[2])); }
+    if (n > 3u) { acc = wncs_acc_add(acc, wncs_mul(f->b[4], f->x[3])); }
+    if (n > 0u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[0], f->y[0])); }
+    if (n > 1u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[1], f->y[1])); }
+    if (n > 2u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[2], f->y[2])); }
+    if (n > 3u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[3], f->y[3])); }
+    y = wncs_sig_from_acc(acc, frac);
+    wncs_df1_push_k(f, x, y, n);
+    return y;
+}
+
 #ifdef __cplusplus
 }
 #endif

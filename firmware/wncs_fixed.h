@@ -32,6 +32,7 @@
 
 #include <stdint.h>
 #include "wncs_variants.h" /* WNCS_DUTY_Q12_MAX */
+#include "wncs_consts.h"   /* the design's compile-time constants in a generated project (WNCS_K_*), else none */
 
 #ifndef WNCS_WORD_BITS
 #  if defined(__AVR__)
@@ -83,6 +84,17 @@ typedef uint32_t wncs_satcount_t;
 #  define WNCS_READ_COEF(p) (*(p))
 #endif
 
+/*
+ * WNCS_INLINE -- the primitives below are always inlined (GCC, Clang): with a constant shift count or
+ * format (wncs_consts.h) the inlined copy folds to byte moves and constant shifts, which an out-of-line
+ * copy taking the count at run time cannot (issue 10; -Os would otherwise keep one shared copy).
+ */
+#if defined(__GNUC__)
+#  define WNCS_INLINE static inline __attribute__((always_inline))
+#else
+#  define WNCS_INLINE static inline
+#endif
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -98,7 +110,7 @@ void wncs_sat_events_reset(void);
  * wncs_sat_note -- record one saturation event (the counter itself saturates,
  * it never wraps back to 0).
  */
-static inline void wncs_sat_note(void)
+WNCS_INLINE void wncs_sat_note(void)
 {
     if (wncs_sat_events < WNCS_SATCOUNT_MAX) {
         wncs_sat_events = (wncs_satcount_t)(wncs_sat_events + 1u);
@@ -111,7 +123,7 @@ static inline void wncs_sat_note(void)
  * overflows the 2W-bit accumulator.  The terms b_i x[k-i], a_i y[k-i] of the
  * difference equations (thesis eq. 4.26) and kp e, ki_ts e of eq. 2.70.
  */
-static inline wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
+WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
 {
     return (wncs_acc_t)c * (wncs_acc_t)x;
 }
@@ -119,7 +131,7 @@ static inline wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
 /*
  * wncs_acc_add -- saturating a + b in the accumulator type.
  */
-static inline wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
+WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
     if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); return WNCS_ACC_MAX; }
     if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); return WNCS_ACC_MIN; }
@@ -129,7 +141,7 @@ static inline wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 /*
  * wncs_acc_sub -- saturating a - b in the accumulator type.
  */
-static inline wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
+WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
     if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); return WNCS_ACC_MAX; }
     if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); return WNCS_ACC_MIN; }
@@ -139,7 +151,7 @@ static inline wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 /*
  * wncs_sig_sat -- narrow an accumulator value to a signal, saturating.
  */
-static inline wncs_sig_t wncs_sig_sat(wncs_acc_t v)
+WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
 {
     if (v > WNCS_SIG_MAX) { wncs_sat_note(); return WNCS_SIG_MAX; }
     if (v < WNCS_SIG_MIN) { wncs_sat_note(); return WNCS_SIG_MIN; }
@@ -147,12 +159,12 @@ static inline wncs_sig_t wncs_sig_sat(wncs_acc_t v)
 }
 
 /* Saturating signal add / sub (computed exactly in the accumulator, then narrowed). */
-static inline wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
+WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 {
     return wncs_sig_sat((wncs_acc_t)a + (wncs_acc_t)b);
 }
 
-static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
+WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 {
     return wncs_sig_sat((wncs_acc_t)a - (wncs_acc_t)b);
 }
@@ -165,29 +177,48 @@ static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
  * constant shifts are register moves and a few single-bit steps (< 40 cycles for any n), with no
  * data-dependent loop (issue 10).
  */
-static inline wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+/* Keeps gcc from merging the steps below back into one shift by n: avr-gcc -Os emits a constant
+   32-bit shift by 13 as a loop of 13 single-bit steps (~80 cycles); the steps by 16 and 8 are
+   register moves. */
+#  define WNCS_SHIFT_STEP(m) __asm__("" : "+r"(m))
+#else
+#  define WNCS_SHIFT_STEP(m) ((void)0)
+#endif
+
+WNCS_INLINE wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
 {
 #if !defined(__AVR__) || WNCS_WORD_BITS != 16
     return m >> n; /* a barrel shifter (Cortex-M3, the host): the plain shift is the fast one */
 #else
-    if (n & 16u) { m >>= 16; }
-    if (n & 8u) { m >>= 8; }
-    if (n & 4u) { m >>= 4; }
-    if (n & 2u) { m >>= 2; }
+#  if defined(__GNUC__)
+    if (__builtin_constant_p(m) && __builtin_constant_p(n)) {
+        return m >> n; /* folded by the compiler */
+    }
+#  endif
+    if (n & 16u) { m >>= 16; WNCS_SHIFT_STEP(m); }
+    if (n & 8u) { m >>= 8; WNCS_SHIFT_STEP(m); }
+    if (n & 4u) { m >>= 4; WNCS_SHIFT_STEP(m); }
+    if (n & 2u) { m >>= 2; WNCS_SHIFT_STEP(m); }
     if (n & 1u) { m >>= 1; }
     return m;
 #endif
 }
 
-static inline wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
+WNCS_INLINE wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
 {
 #if !defined(__AVR__) || WNCS_WORD_BITS != 16
     return m << n;
 #else
-    if (n & 16u) { m <<= 16; }
-    if (n & 8u) { m <<= 8; }
-    if (n & 4u) { m <<= 4; }
-    if (n & 2u) { m <<= 2; }
+#  if defined(__GNUC__)
+    if (__builtin_constant_p(m) && __builtin_constant_p(n)) {
+        return m << n;
+    }
+#  endif
+    if (n & 16u) { m <<= 16; WNCS_SHIFT_STEP(m); }
+    if (n & 8u) { m <<= 8; WNCS_SHIFT_STEP(m); }
+    if (n & 4u) { m <<= 4; WNCS_SHIFT_STEP(m); }
+    if (n & 2u) { m <<= 2; WNCS_SHIFT_STEP(m); }
     if (n & 1u) { m <<= 1; }
     return m;
 #endif
@@ -200,7 +231,7 @@ static inline wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
  * for n >= 1, so the result never overflows.  Error <= 1/2 of the new LSB.
  * Computed as r = |v| >> (n-1), q = (r >> 1) + (r & 1) (the same q).
  */
-static inline wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
+WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 {
     wncs_uacc_t m, r, q;
     if (n == 0u) {
@@ -217,7 +248,7 @@ static inline wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
  * Limits are checked before the shift; the shift itself is done on the
  * unsigned representation (a left shift of a negative int is undefined in C99).
  */
-static inline wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
+WNCS_INLINE wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
 {
     wncs_acc_t lim = (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)WNCS_ACC_MAX, n); /* 2^(2W-1-n) - 1 */
     if (v > lim) { wncs_sat_note(); return WNCS_ACC_MAX; }
@@ -229,7 +260,7 @@ static inline wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
  * wncs_acc_align -- move v from `from` to `to` fractional bits (rounding right
  * shift or saturating left shift).
  */
-static inline wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
+WNCS_INLINE wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
 {
     return (from >= to) ? wncs_acc_rshift_round(v, (uint8_t)(from - to))
                         : wncs_acc_shl_sat(v, (uint8_t)(to - from));
@@ -239,7 +270,7 @@ static inline wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
  * wncs_sig_from_acc -- saturating store of an accumulator with n extra fractional
  * bits into a signal: sat(round_half_away(v / 2^n)).
  */
-static inline wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
+WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
 {
     return wncs_sig_sat(wncs_acc_rshift_round(v, n));
 }
@@ -250,7 +281,7 @@ static inline wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
  * rounded half up: (q * pwm_max + WNCS_DUTY_Q12_MAX/2) / WNCS_DUTY_Q12_MAX.
  * The one conversion of every board layer and the host emulator.
  */
-static inline uint16_t wncs_q12_to_counts(uint16_t duty_q12, uint16_t pwm_max)
+WNCS_INLINE uint16_t wncs_q12_to_counts(uint16_t duty_q12, uint16_t pwm_max)
 {
     if (duty_q12 > WNCS_DUTY_Q12_MAX) duty_q12 = WNCS_DUTY_Q12_MAX;
     return (uint16_t)(((uint32_t)duty_q12 * pwm_max + WNCS_DUTY_Q12_MAX / 2u) / WNCS_DUTY_Q12_MAX);

@@ -5,6 +5,29 @@
 
 /* ================================================================== units */
 
+/* The unit helpers read the encoder scale, the signal format and the duty split from the generated
+   project's compile-time constants (wncs_consts.h) when it has them: shifts by constants (issue 10). */
+#if defined(WNCS_K_RPC)
+#  define NODE_RPC ((wncs_coef_t)WNCS_K_RPC)
+#  define NODE_RPC_SHIFT ((uint8_t)(WNCS_K_RPC_FRAC - WNCS_K_SIG_FRAC))
+#  define NODE_SIG_FRAC WNCS_K_SIG_FRAC
+#  define NODE_PWM_FULL WNCS_K_PWM_FULL
+#else
+#  define NODE_RPC (c->rpc)
+#  define NODE_RPC_SHIFT ((uint8_t)(c->rpc_frac - c->sig_frac))
+#  define NODE_SIG_FRAC (c->sig_frac)
+#  define NODE_PWM_FULL (c->pwm_full)
+#endif
+#if defined(WNCS_K_DUTY_Q12_M)
+#  define NODE_Q12_A WNCS_K_DUTY_Q12_A
+#  define NODE_Q12_B WNCS_K_DUTY_Q12_B
+#  define NODE_Q12_M WNCS_K_DUTY_Q12_M
+#else
+#  define NODE_Q12_A (c->duty_q12_a)
+#  define NODE_Q12_B (c->duty_q12_b)
+#  define NODE_Q12_M (c->duty_q12_m)
+#endif
+
 wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)
 {
 #if WNCS_WORD_BITS == 16
@@ -12,7 +35,8 @@ wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)
 #else
     wncs_acc_t n = (wncs_acc_t)counts;
 #endif
-    return wncs_sig_from_acc(wncs_mul(c->rpc, (wncs_sig_t)n), (uint8_t)(c->rpc_frac - c->sig_frac));
+    (void)c;
+    return wncs_sig_from_acc(wncs_mul(NODE_RPC, (wncs_sig_t)n), NODE_RPC_SHIFT);
 }
 
 uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
@@ -20,17 +44,17 @@ uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
     if (duty <= 0) {
         return 0u;
     }
-    if ((uint16_t)duty >= c->pwm_full) {
+    if ((uint16_t)duty >= NODE_PWM_FULL) {
         return c->duty_q12_max;
     }
 #if WNCS_WORD_BITS == 16
-    if (c->duty_q12_m != 0u) {
+    if (NODE_Q12_M != 0u) {
         /* = (duty * Q12_MAX + FULL/2) / FULL without a division: Q12_MAX = a FULL + b and (x) / FULL =
            (x * m) >> 16 for x = b duty + FULL/2, checked by the generator for every duty (a 16x16->32
            product and a shift by a constant) */
-        return (uint16_t)(c->duty_q12_a * (uint16_t)duty
-                          + (uint16_t)(((uint32_t)(uint16_t)(c->duty_q12_b * (uint16_t)duty + c->pwm_full / 2u)
-                                        * c->duty_q12_m) >> 16));
+        return (uint16_t)(NODE_Q12_A * (uint16_t)duty
+                          + (uint16_t)(((uint32_t)(uint16_t)(NODE_Q12_B * (uint16_t)duty + NODE_PWM_FULL / 2u)
+                                        * (uint16_t)NODE_Q12_M) >> 16));
     }
 #endif
     return (uint16_t)(((uint32_t)duty * c->duty_q12_max + c->pwm_full / 2u) / c->pwm_full);
@@ -38,7 +62,8 @@ uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
 
 int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v)
 {
-    return (int32_t)wncs_acc_rshift_round((wncs_acc_t)v * 100, c->sig_frac);
+    (void)c;
+    return (int32_t)wncs_acc_rshift_round((wncs_acc_t)v * 100, NODE_SIG_FRAC);
 }
 
 /* ================================================================== setpoint */
@@ -139,9 +164,27 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uin
 
 /* ================================================================== controller node */
 
+/* 1 if the configuration agrees with the generated project's compile-time constants (or there are none). */
+static int node_consts_ok(const wncs_node_config_t *c)
+{
+#if defined(WNCS_K_RPC)
+    if (c->rpc != WNCS_K_RPC || c->rpc_frac != WNCS_K_RPC_FRAC || c->sig_frac != WNCS_K_SIG_FRAC
+        || c->pwm_full != WNCS_K_PWM_FULL) {
+        return 0;
+    }
+#endif
+#if defined(WNCS_K_DUTY_Q12_M)
+    if (c->duty_q12_a != WNCS_K_DUTY_Q12_A || c->duty_q12_b != WNCS_K_DUTY_Q12_B || c->duty_q12_m != WNCS_K_DUTY_Q12_M) {
+        return 0;
+    }
+#endif
+    (void)c;
+    return 1;
+}
+
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms)
 {
-    int rc = 0;
+    int rc = node_consts_ok(c) ? 0 : -1;
     wncs_parser_init(&n->parser);
     if (c->pi == 0 || wncs_pi_init(&n->pi, c->pi) != 0) {
         rc = -1;
@@ -349,7 +392,7 @@ int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_m
 {
     w->sample = 0u;
     wncs_setpoint_init(&w->setpoint, c, now_ms);
-    return (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0) ? -1 : 0;
+    return (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0 || !node_consts_ok(c)) ? -1 : 0;
 }
 
 void wncs_wired_on_tick(wncs_wired_t *w, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,

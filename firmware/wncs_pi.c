@@ -5,10 +5,37 @@
 #include "wncs_pi.h"
 
 /*
+ * The numbers the step reads: the compile-time constants of a generated project (wncs_consts.h,
+ * WNCS_K_PI_*) or the configuration copied at init. With constants every alignment below is a shift by a
+ * constant and the limits in i_frac are constants (issue 10); the arithmetic is the same.
+ */
+#if defined(WNCS_K_PI)
+#  define PI_K(field, k) (k)
+#  define PI_LIM(field, k) ((wncs_acc_t)(k) * ((wncs_acc_t)1 << WNCS_K_PI_I_FRAC))
+#else
+#  define PI_K(field, k) (c->field)
+#  define PI_LIM(field, k) (pi->field)
+#endif
+#define PI_KP PI_K(kp, WNCS_K_PI_KP)
+#define PI_KI_TS PI_K(ki_ts, WNCS_K_PI_KI_TS)
+#define PI_KB PI_K(kb, WNCS_K_PI_KB)
+#define PI_KP_FRAC PI_K(kp_frac, WNCS_K_PI_KP_FRAC)
+#define PI_KI_FRAC PI_K(ki_frac, WNCS_K_PI_KI_FRAC)
+#define PI_KB_FRAC PI_K(kb_frac, WNCS_K_PI_KB_FRAC)
+#define PI_SIG_FRAC PI_K(sig_frac, WNCS_K_PI_SIG_FRAC)
+#define PI_I_FRAC PI_K(i_frac, WNCS_K_PI_I_FRAC)
+#define PI_MODE PI_K(mode, WNCS_K_PI_MODE)
+#define PI_U_MIN PI_K(u_min, WNCS_K_PI_U_MIN)
+#define PI_U_MAX PI_K(u_max, WNCS_K_PI_U_MAX)
+#define PI_UMIN_I PI_LIM(umin_i, WNCS_K_PI_U_MIN)
+#define PI_UMAX_I PI_LIM(umax_i, WNCS_K_PI_U_MAX)
+#define PI_THR_I PI_LIM(thr_i, WNCS_K_PI_THRESHOLD)
+
+/*
  * wncs_pi_init -- copy the configuration, convert the limits to i_frac and clear I.
  * Returns -1 (and leaves *pi unusable) if the mode is unknown, u_min > u_max,
- * i_frac < sig_frac, a fraction is too wide for the accumulator, or a limit
- * does not fit in i_frac.
+ * i_frac < sig_frac, a fraction is too wide for the accumulator, a limit
+ * does not fit in i_frac, or (a generated project) cfg differs from the constants WNCS_K_PI_*.
  */
 int wncs_pi_init(wncs_pi_t *pi, const wncs_pi_config_t *cfg)
 {
@@ -26,6 +53,14 @@ int wncs_pi_init(wncs_pi_t *pi, const wncs_pi_config_t *cfg)
         || (wncs_acc_t)cfg->threshold > room || (wncs_acc_t)cfg->threshold < -room) {
         return -1;
     }
+#if defined(WNCS_K_PI)
+    if (cfg->kp != WNCS_K_PI_KP || cfg->ki_ts != WNCS_K_PI_KI_TS || cfg->kb != WNCS_K_PI_KB
+        || cfg->kp_frac != WNCS_K_PI_KP_FRAC || cfg->ki_frac != WNCS_K_PI_KI_FRAC || cfg->kb_frac != WNCS_K_PI_KB_FRAC
+        || cfg->sig_frac != WNCS_K_PI_SIG_FRAC || cfg->i_frac != WNCS_K_PI_I_FRAC || cfg->mode != WNCS_K_PI_MODE
+        || cfg->u_min != WNCS_K_PI_U_MIN || cfg->u_max != WNCS_K_PI_U_MAX || cfg->threshold != WNCS_K_PI_THRESHOLD) {
+        return -1;
+    }
+#endif
     pi->umin_i = wncs_acc_shl_sat((wncs_acc_t)cfg->u_min, cfg->i_frac);
     pi->umax_i = wncs_acc_shl_sat((wncs_acc_t)cfg->u_max, cfg->i_frac);
     pi->thr_i = wncs_acc_shl_sat((wncs_acc_t)cfg->threshold, cfg->i_frac);
@@ -42,13 +77,14 @@ void wncs_pi_reset(wncs_pi_t *pi)
 }
 
 /* clamp(u) to [u_min, u_max] in i_frac. */
-static wncs_acc_t pi_clamp(const wncs_pi_t *pi, wncs_acc_t u)
+static inline wncs_acc_t pi_clamp(const wncs_pi_t *pi, wncs_acc_t u)
 {
-    if (u > pi->umax_i) {
-        return pi->umax_i;
+    (void)pi;
+    if (u > PI_UMAX_I) {
+        return PI_UMAX_I;
     }
-    if (u < pi->umin_i) {
-        return pi->umin_i;
+    if (u < PI_UMIN_I) {
+        return PI_UMIN_I;
     }
     return u;
 }
@@ -66,30 +102,31 @@ static wncs_acc_t pi_clamp(const wncs_pi_t *pi, wncs_acc_t u)
 int16_t wncs_pi_step(wncs_pi_t *pi, wncs_sig_t r, wncs_sig_t y_fb)
 {
     const wncs_pi_config_t *c = &pi->c;
+    (void)c; /* unused with the constants */
     wncs_sig_t e = wncs_sig_sub(r, y_fb);
     wncs_acc_t i_new = wncs_acc_add(
-        pi->integ, wncs_acc_align(wncs_mul(c->ki_ts, e), (uint8_t)(c->ki_frac + c->sig_frac), c->i_frac));
-    wncs_acc_t p = wncs_acc_align(wncs_mul(c->kp, e), (uint8_t)(c->kp_frac + c->sig_frac), c->i_frac);
+        pi->integ, wncs_acc_align(wncs_mul(PI_KI_TS, e), (uint8_t)(PI_KI_FRAC + PI_SIG_FRAC), PI_I_FRAC));
+    wncs_acc_t p = wncs_acc_align(wncs_mul(PI_KP, e), (uint8_t)(PI_KP_FRAC + PI_SIG_FRAC), PI_I_FRAC);
     wncs_acc_t u_raw = wncs_acc_add(p, i_new);
     wncs_acc_t u;
     wncs_acc_t d;
     wncs_acc_t duty;
 
-    switch (c->mode) {
+    switch (PI_MODE) {
     case WNCS_AW_THESIS:
         pi->integ = i_new;
-        if (u_raw > pi->umax_i) {
-            u = pi->umax_i;
-            pi->integ = pi->thr_i;
-        } else if (u_raw < pi->umin_i) {
-            u = pi->umin_i;
-            pi->integ = pi->umin_i;
+        if (u_raw > PI_UMAX_I) {
+            u = PI_UMAX_I;
+            pi->integ = PI_THR_I;
+        } else if (u_raw < PI_UMIN_I) {
+            u = PI_UMIN_I;
+            pi->integ = PI_UMIN_I;
         } else {
             u = u_raw;
         }
         break;
     case WNCS_AW_CLAMP:
-        if ((u_raw > pi->umax_i && e > 0) || (u_raw < pi->umin_i && e < 0)) {
+        if ((u_raw > PI_UMAX_I && e > 0) || (u_raw < PI_UMIN_I && e < 0)) {
             u = pi_clamp(pi, wncs_acc_add(p, pi->integ));
         } else {
             pi->integ = i_new;
@@ -98,21 +135,21 @@ int16_t wncs_pi_step(wncs_pi_t *pi, wncs_sig_t r, wncs_sig_t y_fb)
         break;
     case WNCS_AW_BACKCALC:
         u = pi_clamp(pi, u_raw);
-        d = wncs_sig_from_acc(wncs_acc_sub(u, u_raw), (uint8_t)(c->i_frac - c->sig_frac));
+        d = wncs_sig_from_acc(wncs_acc_sub(u, u_raw), (uint8_t)(PI_I_FRAC - PI_SIG_FRAC));
         pi->integ = wncs_acc_add(
-            i_new, wncs_acc_align(wncs_mul(c->kb, (wncs_sig_t)d), (uint8_t)(c->kb_frac + c->sig_frac),
-                                  c->i_frac));
+            i_new, wncs_acc_align(wncs_mul(PI_KB, (wncs_sig_t)d), (uint8_t)(PI_KB_FRAC + PI_SIG_FRAC),
+                                  PI_I_FRAC));
         break;
     default: /* WNCS_AW_NONE */
         pi->integ = i_new;
         u = pi_clamp(pi, u_raw);
         break;
     }
-    duty = wncs_acc_rshift_round(u, c->i_frac);
-    if (duty > c->u_max) {
-        duty = c->u_max;
-    } else if (duty < c->u_min) {
-        duty = c->u_min;
+    duty = wncs_acc_rshift_round(u, PI_I_FRAC);
+    if (duty > PI_U_MAX) {
+        duty = PI_U_MAX;
+    } else if (duty < PI_U_MIN) {
+        duty = PI_U_MIN;
     }
     return (int16_t)duty;
 }

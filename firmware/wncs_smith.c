@@ -3,18 +3,48 @@
  */
 #include "wncs_smith.h"
 
+/*
+ * The numbers the per-frame functions read: the compile-time constants of a generated project
+ * (wncs_consts.h, WNCS_K_SMITH) or the state set at init. With constants the model is straight-line code
+ * of its order with constant shifts, and the exact delay's split of tau into whole samples and a
+ * weight needs no division (a reciprocal and a weight table, both proven exact by the generator,
+ * wncs.firmware.codegen.exact_split / exact_weights); the arithmetic is the same (issue 10).
+ */
+#if defined(WNCS_K_SMITH)
+#  define SM_KIND WNCS_K_SMITH_KIND
+#  define SM_SIG_FRAC WNCS_K_SIG_FRAC
+#  define SM_PLANT_ORDER WNCS_K_PLANT_ORDER
+#  define SM_PLANT_FRAC WNCS_K_PLANT_FRAC
+#  define SM_TS_MS WNCS_K_TS_MS
+#  if defined(WNCS_K_TABLE_FRAC)
+#    define SM_DELAY_FRAC WNCS_K_TABLE_FRAC
+#    define SM_TABLE_LEN WNCS_K_TABLE_LEN
+#  else
+#    define SM_DELAY_FRAC 0u
+#    define SM_TABLE_LEN (s->table_len)
+static const wncs_coef_t smith_weights[WNCS_K_TS_MS] WNCS_PROGMEM = WNCS_K_SMITH_WEIGHTS;
+#  endif
+#else
+#  define SM_KIND (s->kind)
+#  define SM_SIG_FRAC (s->sig_frac)
+#  define SM_PLANT_ORDER (s->plant.order)
+#  define SM_PLANT_FRAC (s->plant.coef_frac)
+#  define SM_TS_MS (s->ts_ms)
+#  define SM_DELAY_FRAC (s->delay.coef_frac)
+#  define SM_TABLE_LEN (s->table_len)
+#endif
+
 /* Load table entry `e` ({c1, c2}) into the all-pass: b = {c2, c1, 1}, a = {c1, c2}. */
 static void smith_load_entry(wncs_smith_t *s, uint16_t e)
 {
-    wncs_coef_t b[3];
-    wncs_coef_t a[2];
-    const wncs_coef_t *p = s->table + 2u * (uint32_t)e;
-    a[0] = WNCS_READ_COEF(p);
-    a[1] = WNCS_READ_COEF(p + 1);
-    b[0] = a[1];
-    b[1] = a[0];
-    b[2] = (wncs_coef_t)wncs_uacc_shl(1u, s->delay.coef_frac); /* 1.0, checked at init */
-    wncs_df1_set_coeffs(&s->delay, b, a);
+    const wncs_coef_t *p = s->table + 2u * e;
+    wncs_coef_t c1 = WNCS_READ_COEF(p);
+    wncs_coef_t c2 = WNCS_READ_COEF(p + 1);
+    s->delay.a[0] = c1;
+    s->delay.a[1] = c2;
+    s->delay.b[0] = c2;
+    s->delay.b[1] = c1;
+    s->delay.b[2] = (wncs_coef_t)wncs_uacc_shl(1u, SM_DELAY_FRAC); /* 1.0, checked at init */
 }
 
 /*
@@ -55,6 +85,16 @@ int wncs_smith_init(wncs_smith_t *s, const wncs_smith_config_t *cfg)
     if (wncs_df1_init(&s->delay, 2u, zero, zero, cfg->kind == WNCS_SMITH_EXACT ? 0u : cfg->table_frac) != 0) {
         return -1;
     }
+#if defined(WNCS_K_SMITH)
+    if (cfg->kind != WNCS_K_SMITH_KIND || cfg->sig_frac != WNCS_K_SIG_FRAC || cfg->plant_order != WNCS_K_PLANT_ORDER
+        || cfg->plant_frac != WNCS_K_PLANT_FRAC || cfg->ts_ms != WNCS_K_TS_MS
+#  if defined(WNCS_K_TABLE_FRAC)
+        || cfg->table_frac != WNCS_K_TABLE_FRAC || cfg->table_len != WNCS_K_TABLE_LEN
+#  endif
+    ) {
+        return -1;
+    }
+#endif
     s->entry = 0xFFFFu;
     wncs_smith_reset(s);
     s->tau_ms = 0xFFFFu;
@@ -95,24 +135,31 @@ void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
         return;
     }
     s->tau_ms = tau_ms;
-    if (s->kind == WNCS_SMITH_EXACT) {
+    if (SM_KIND == WNCS_SMITH_EXACT) {
         uint16_t rem;
-        tmax = (uint32_t)(WNCS_SMITH_RING - 1u) * s->ts_ms - 1u;
+        tmax = (uint32_t)(WNCS_SMITH_RING - 1u) * SM_TS_MS - 1u;
         if (tau_ms > tmax) {
             tau_ms = (uint16_t)tmax;
         }
-        s->n_int = (uint8_t)(tau_ms / s->ts_ms);
-        rem = (uint16_t)(tau_ms % s->ts_ms);
-#if WNCS_WORD_BITS == 16
-        s->w_frac = (wncs_coef_t)((((uint32_t)rem << WNCS_SMITH_INTERP_FRAC) + s->ts_ms / 2u) / s->ts_ms);
+#if defined(WNCS_K_SMITH_RECIP_M)
+        /* n = tau div Ts as (tau M) >> S, a 16x16->32 product: exact for every tau <= tmax (codegen.exact_split) */
+        s->n_int = (uint8_t)(((uint32_t)tau_ms * (uint16_t)WNCS_K_SMITH_RECIP_M) >> WNCS_K_SMITH_RECIP_S);
+        rem = (uint16_t)(tau_ms - (uint16_t)s->n_int * SM_TS_MS);
+        s->w_frac = WNCS_READ_COEF(&smith_weights[rem]); /* = the division below, for every rem */
 #else
-        s->w_frac = (wncs_coef_t)((((uint64_t)rem << WNCS_SMITH_INTERP_FRAC) + s->ts_ms / 2u) / s->ts_ms);
+        s->n_int = (uint8_t)(tau_ms / SM_TS_MS);
+        rem = (uint16_t)(tau_ms % SM_TS_MS);
+#  if WNCS_WORD_BITS == 16
+        s->w_frac = (wncs_coef_t)((((uint32_t)rem << WNCS_SMITH_INTERP_FRAC) + SM_TS_MS / 2u) / SM_TS_MS);
+#  else
+        s->w_frac = (wncs_coef_t)((((uint64_t)rem << WNCS_SMITH_INTERP_FRAC) + SM_TS_MS / 2u) / SM_TS_MS);
+#  endif
 #endif
         return;
     }
     e = tau_ms; /* step 1 ms (checked at init): round(tau / step) = tau */
-    if (e >= s->table_len) {
-        e = (uint32_t)s->table_len - 1u;
+    if (e >= SM_TABLE_LEN) {
+        e = (uint32_t)SM_TABLE_LEN - 1u;
     }
     if (e != s->entry) {
         s->entry = (uint16_t)e;
@@ -128,11 +175,11 @@ void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
  */
 wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
 {
-    wncs_sig_t yh = wncs_df1_step(&s->plant, s->u_prev);
+    wncs_sig_t yh = wncs_df1_step_k(&s->plant, s->u_prev, SM_PLANT_ORDER, SM_PLANT_FRAC);
     wncs_sig_t yd;
     s->head = (uint8_t)((s->head + 1u) & (WNCS_SMITH_RING - 1u));
     s->ring[s->head] = yh;
-    if (s->kind == WNCS_SMITH_EXACT) {
+    if (SM_KIND == WNCS_SMITH_EXACT) {
         const wncs_coef_t one = (wncs_coef_t)((wncs_uacc_t)1u << WNCS_SMITH_INTERP_FRAC);
         wncs_sig_t y0 = s->ring[(uint8_t)(s->head - s->n_int) & (WNCS_SMITH_RING - 1u)];
         wncs_sig_t y1 = s->ring[(uint8_t)(s->head - s->n_int - 1u) & (WNCS_SMITH_RING - 1u)];
@@ -141,9 +188,9 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
                                WNCS_SMITH_INTERP_FRAC);
     } else if (s->entry == 0u) {
         yd = yh;
-        wncs_df1_push(&s->delay, yh, yd);
+        wncs_df1_push_k(&s->delay, yh, yd, 2u);
     } else {
-        yd = wncs_df1_step(&s->delay, yh);
+        yd = wncs_df1_step_k(&s->delay, yh, 2u, SM_DELAY_FRAC);
     }
     s->yhat = yh;
     s->yhat_d = yd;
@@ -157,5 +204,5 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
  */
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty)
 {
-    s->u_prev = wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, s->sig_frac));
+    s->u_prev = wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, SM_SIG_FRAC));
 }

@@ -89,7 +89,51 @@ __all__ = [
     "generate",
     "GenResult",
     "duty_q12_split",
+    "exact_split",
+    "exact_weights",
 ]
+
+
+def exact_weights(ts_ms: int, word_bits: int) -> list[int]:
+    """Interpolation weights of the exact delay for every remainder (issue 10: no division per frame).
+
+    ``wncs_smith_set_tau`` (firmware/wncs_smith.c) splits tau into n = tau div Ts whole samples and
+    rem = tau mod Ts ms and weighs the two ring entries with f = round(rem 2^F / Ts), F = word_bits - 2,
+    computed as ((rem << F) + Ts div 2) div Ts. This is that integer for rem = 0 .. Ts-1, computed
+    exactly (Python integers), so the table the generated runtime indexes by rem gives the very same f
+    as the division it replaces (tests/test_codegen.py compares them with the C division).
+
+    Parameters
+    ----------
+    ts_ms : int
+        Sampling period Ts, ms (1..255).
+    word_bits : int
+        16 or 32.
+    """
+    frac = word_bits - 2
+    return [((r << frac) + ts_ms // 2) // ts_ms for r in range(ts_ms)]
+
+
+def exact_split(ts_ms: int, tau_max_ms: int) -> tuple[int, int]:
+    """Reciprocal (M, S) with (tau M) >> S == tau div Ts for every 0 <= tau <= tau_max_ms.
+
+    The exact delay's split of tau into whole samples without a division on the per-frame path
+    (issue 10): M < 2^16 so that tau M is a 16x16->32 product on AVR. The smallest S is taken,
+    M = ceil(2^S / Ts), and the identity is checked for every tau of the range (at most 65,536 values).
+
+    Raises
+    ------
+    WncsError
+        If no S <= 31 gives an exact 16-bit reciprocal (not reached for 1 <= Ts <= 255 and a 16-bit tau).
+    """
+    taus = np.arange(tau_max_ms + 1, dtype=np.uint64)
+    for shift in range(32):
+        m = -(-(1 << shift) // ts_ms)
+        if m >= 1 << 16:
+            break
+        if np.array_equal((taus * np.uint64(m)) >> np.uint64(shift), taus // np.uint64(ts_ms)):
+            return m, shift
+    raise WncsError(f"no exact 16-bit reciprocal of Ts = {ts_ms} ms for tau <= {tau_max_ms} ms")
 
 
 def duty_q12_split(pwm_full: int, q12_max: int = None) -> tuple[int, int, int] | None:
@@ -312,6 +356,8 @@ def fixed_design(design: dict, res: Resolved) -> dict:
                 f" {2 * (TABLE_MAX_MS + 1) * word // 8} bytes of flash, max coefficient error {float(errs.max()):.3g}"
             )
         else:
+            ctx["exact_weights"] = exact_weights(ts_ms, word)
+            ctx["exact_split"] = exact_split(ts_ms, (SMITH_RING - 1) * ts_ms - 1)
             report.append(f"delay model {kind}: ring buffer of {SMITH_RING} samples "
                           f"(tau <= {(SMITH_RING - 1) * ts_ms - 1} ms), linear interpolation")
         tau = res.delay if res.controller.fixed_delay else float(design["delay"]["tau"])
@@ -494,6 +540,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
     for src in sorted(FIRMWARE.glob("wncs_*.[ch]")):
         files[f"lib/wncs/{src.name}"] = src.read_text(encoding="utf-8")
     files["lib/wncs/wncs_protocol.h"] = protocol.render_c()
+    files["lib/wncs/wncs_consts.h"] = get_template("runtime/wncs_consts.h.j2").render(**ctx)  # replaces the default
     files[f"lib/wncs/{variants.HEADER}"] = variants.render_c()
     wiring, notes = _wiring(board, res.role, int(design["link"]["baud"]), pot_full_rps(design))
     if res.role is Role.HC05_AT:

@@ -666,14 +666,17 @@ def mark_controller_step(chip: AvrChip) -> None:
 
     Each interval starts when the main context enters ``HardwareSerial::read`` (a link byte is
     taken) and stops at the next ``HardwareSerial::available`` (back to polling) or the first entry
-    into ``Print::print``/``Print::println``/``SoftwareSerial`` (the log line begins; the link's
-    ``Print::write`` of the control frame is part of the step). The intervals of a frame's bytes
+    into the log's code: ``wncs_crps`` (its first column's conversion), ``wncs_log_line`` (the store),
+    ``Print::print``/``Print::println``/``SoftwareSerial`` (the link's ``write`` of the control frame
+    is part of the step). Where LTO inlines ``wncs_crps`` its cycles count as the step's (an
+    overestimate). The intervals of a frame's bytes
     sum to its whole step: parse (every byte), RTT, predictor, PI, encode and send, interrupts
     excluded.
     """
     starts = [a for n, (a, _) in chip.symbols.items() if n.startswith("HardwareSerial::read(")]
     stops = [a for n, (a, _) in chip.symbols.items()
-             if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::"))]
+             if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::", "wncs_crps",
+                              "wncs_log_line"))]
     if not starts or not stops:
         raise WncsError(f"{chip.elf.name}: no HardwareSerial::read/available symbols to profile the step with")
     for a in starts:
