@@ -10,7 +10,9 @@ code is stale. Regenerate after an intended change with::
 
 The runtime copies in ``lib/wncs/`` are not stored per project: the test
 checks they equal ``firmware/`` byte for byte, and the generated protocol
-and variant headers are stored once (``tests/golden/protocol/``).
+and variant headers are stored once (``tests/golden/protocol/``). The design's
+compile-time constants ``lib/wncs/wncs_consts.h`` differ per project: each golden
+project stores its own (it replaces the runtime's empty default, issue 10).
 """
 
 from __future__ import annotations
@@ -22,13 +24,15 @@ from pathlib import Path
 from wncs.firmware.codegen import GenOptions, render_project
 from wncs.fileio import atomic_write_text
 
-__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant",
+__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "PROJECT_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant",
            "golden_files", "regenerate"]
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 SUFFIX = ".golden"
 #: The generated headers of ``lib/wncs/`` (the rest of it is a copy of ``firmware/``).
 GENERATED_LIB_HEADERS = ("wncs_protocol.h", "wncs_variants.h")
+#: Generated headers of ``lib/wncs/`` that replace a runtime default and differ per project.
+PROJECT_LIB_HEADERS = ("wncs_consts.h",)
 
 _OTHER_ROLES = ("plant", "wired", "echo-master", "echo-slave", "ident", "hc05-at")
 _CONTROLLER_VARIANTS = (
@@ -75,7 +79,8 @@ def render_variant(name: str, design: dict | None = None) -> dict:
 
 def golden_files(files: dict) -> dict:
     """The files a golden project stores (generated ones; not the runtime copies, not the protocol header)."""
-    return {rel: text for rel, text in files.items() if not rel.startswith("lib/")}
+    own = {f"lib/wncs/{h}" for h in PROJECT_LIB_HEADERS}
+    return {rel: text for rel, text in files.items() if not rel.startswith("lib/") or rel in own}
 
 
 def regenerate(root: Path = GOLDEN_DIR) -> int:

@@ -66,10 +66,15 @@ def test_runtime_copies_and_generated_headers_are_current(rendered):
     runtime = {p.name: p.read_text(encoding="utf-8") for p in (ROOT / "firmware").glob("wncs_*.[ch]")}
     assert runtime, "no runtime sources in firmware/"
     assert not set(headers) & set(runtime), "a generated header has a hand-written copy in firmware/"
+    # the design's constants replace the runtime's default (which defines none: the runtime tests' path)
+    for h in golden.PROJECT_LIB_HEADERS:
+        assert "#define WNCS_K_" not in runtime.pop(h), f"firmware/{h} must define no constant"
     for name, files in rendered.items():
         libs = {rel.split("/")[-1]: t for rel, t in files.items() if rel.startswith("lib/wncs/")}
         for h, text in headers.items():
             assert libs.pop(h) == text, f"{name}: lib/wncs/{h} differs from its golden file"
+        for h in golden.PROJECT_LIB_HEADERS:
+            assert "do not edit" in libs.pop(h).splitlines()[0], f"{name}: lib/wncs/{h} is not the generated one"
         assert libs == runtime, f"{name}: lib/wncs is not a copy of firmware/"
 
 
