@@ -125,7 +125,36 @@ WNCS_INLINE void wncs_sat_note(void)
  */
 WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
 {
+#if defined(__AVR__) && defined(__AVR_HAVE_MUL__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    /* Signed 16x16->32 in four hardware multiplies (Atmel AVR201 muls16x16_32), inline: avr-gcc calls
+       __mulhisi3 (-> __umulhisi3 and sign fix-ups, ~40 cycles with the call and its fixed registers);
+       this is ~20. mulsu's result sign (C) extends the cross products into the top byte. The same
+       product (tests/test_simavr.py::test_wncs_mul_on_the_avr_is_the_exact_product). */
+    int32_t r;
+    uint8_t z;
+    __asm__("clr   %[z]"          "\n\t"
+            "muls  %B[a], %B[b]"  "\n\t" /* ah * bh (signed)   */
+            "movw  %C[r], r0"     "\n\t"
+            "mul   %A[a], %A[b]"  "\n\t" /* al * bl (unsigned) */
+            "movw  %A[r], r0"     "\n\t"
+            "mulsu %B[a], %A[b]"  "\n\t" /* ah * bl            */
+            "sbc   %D[r], %[z]"   "\n\t"
+            "add   %B[r], r0"     "\n\t"
+            "adc   %C[r], r1"     "\n\t"
+            "adc   %D[r], %[z]"   "\n\t"
+            "mulsu %B[b], %A[a]"  "\n\t" /* bh * al            */
+            "sbc   %D[r], %[z]"   "\n\t"
+            "add   %B[r], r0"     "\n\t"
+            "adc   %C[r], r1"     "\n\t"
+            "adc   %D[r], %[z]"   "\n\t"
+            "clr   __zero_reg__"
+            : [r] "=&r"(r), [z] "=&r"(z)
+            : [a] "a"(c), [b] "a"(x)
+            : "r0");
+    return r;
+#else
     return (wncs_acc_t)c * (wncs_acc_t)x;
+#endif
 }
 
 /*
@@ -179,8 +208,8 @@ WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
  */
 #if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
 /* Keeps gcc from merging the steps below back into one shift by n: avr-gcc -Os emits a constant
-   32-bit shift by 13 as a loop of 13 single-bit steps (~80 cycles); the steps by 16 and 8 are
-   register moves. */
+   32-bit shift by 13 as a loop of 13 single-bit steps (~80 cycles, and a shift by 4 or 2 as a loop
+   too); the steps by 16 and 8 are register moves, a single-bit step is 4 instructions. */
 #  define WNCS_SHIFT_STEP(m) __asm__("" : "+r"(m))
 #else
 #  define WNCS_SHIFT_STEP(m) ((void)0)
@@ -198,8 +227,8 @@ WNCS_INLINE wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
 #  endif
     if (n & 16u) { m >>= 16; WNCS_SHIFT_STEP(m); }
     if (n & 8u) { m >>= 8; WNCS_SHIFT_STEP(m); }
-    if (n & 4u) { m >>= 4; WNCS_SHIFT_STEP(m); }
-    if (n & 2u) { m >>= 2; WNCS_SHIFT_STEP(m); }
+    if (n & 4u) { m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); }
+    if (n & 2u) { m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); }
     if (n & 1u) { m >>= 1; }
     return m;
 #endif
@@ -217,8 +246,8 @@ WNCS_INLINE wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
 #  endif
     if (n & 16u) { m <<= 16; WNCS_SHIFT_STEP(m); }
     if (n & 8u) { m <<= 8; WNCS_SHIFT_STEP(m); }
-    if (n & 4u) { m <<= 4; WNCS_SHIFT_STEP(m); }
-    if (n & 2u) { m <<= 2; WNCS_SHIFT_STEP(m); }
+    if (n & 4u) { m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); }
+    if (n & 2u) { m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); }
     if (n & 1u) { m <<= 1; }
     return m;
 #endif

@@ -160,7 +160,7 @@ def _core_archive(build_root: Path, variant: str, defines) -> Path:
 
 
 def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, libraries=("SoftwareSerial",),
-                      warn_flags=None) -> AvrBuild:
+                      warn_flags=None, debug: bool = False) -> AvrBuild:
     """Compile and link a generated Uno project (``src/``, ``lib/*/``, ``include/``).
 
     Parameters
@@ -176,6 +176,10 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
         the Arduino recipe's ``-w``, and collect the warnings located in the project's files
         (:attr:`AvrBuild.warnings`). The core and its libraries are compiled as they ship (``-w``):
         their warnings are not the project's.
+    debug : bool
+        Add DWARF line and inlining information (``-g`` for the project's sources and the LTO link):
+        the same machine code (gcc's ``-g`` does not change code generation; bench/bench_cycles.py checks
+        the ``.text`` bytes), for attributing profiled cycles to source functions.
 
     Returns
     -------
@@ -210,6 +214,8 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
     for src in sources:
         obj = out / (src.parent.name + "_" + src.name + ".o")
         flags = list(_AVR_COMMON)
+        if debug and src in own_set:
+            flags = [f for f in flags if f != "-g0"] + ["-g"]
         if warn_flags is not None and src in own_set:
             flags = [f for f in flags if f != "-w"] + list(warn_flags)
         if src.suffix == ".c":
@@ -222,6 +228,7 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
         objs.append(str(obj))
     elf = out / "firmware.elf"
     proc = _run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-flto", "-fuse-linker-plugin", "-Wl,--gc-sections",
+                 *(["-g"] if debug else []),
                  *(list(warn_flags) if warn_flags is not None else ["-w"]),
                  "-o", str(elf), *objs, str(archive), "-lm"], "avr-gcc link")
     if warn_flags is not None:
