@@ -76,5 +76,5 @@ void wncs_df1_push(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y)
  */
 wncs_sig_t wncs_df1_step(wncs_df1_t *f, wncs_sig_t x)
 {
-    return wncs_df1_step_k(f, x, f->order, f->coef_frac); /* the written-out form (wncs_df1.h) */
+    return wncs_df1_step_k(f, x, f->order, f->coef_frac, 0u); /* the written-out form (wncs_df1.h) */
 }

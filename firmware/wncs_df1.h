@@ -62,14 +62,16 @@ WNCS_INLINE void wncs_df1_push_k(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y, uint
     if (n > 0u) { f->x[0] = x; f->y[0] = y; }
 }
 
-WNCS_INLINE wncs_sig_t wncs_df1_step_k(wncs_df1_t *f, wncs_sig_t x, uint8_t n, uint8_t frac)
+WNCS_INLINE wncs_sig_t wncs_df1_step_k(wncs_df1_t *f, wncs_sig_t x, uint8_t n, uint8_t frac, uint8_t bn_zero)
 {
+    /* bn_zero: the caller knows b_n = 0 (the Smith predictor's model, a strictly proper Ghat fed u[k-1]);
+       its term b_n x[k-n] = 0 then adds nothing (a saturating add of 0 is the identity) and is left out */
     wncs_sig_t y;
     wncs_acc_t acc = wncs_mul(f->b[0], x);
-    if (n > 0u) { acc = wncs_acc_add(acc, wncs_mul(f->b[1], f->x[0])); }
-    if (n > 1u) { acc = wncs_acc_add(acc, wncs_mul(f->b[2], f->x[1])); }
-    if (n > 2u) { acc = wncs_acc_add(acc, wncs_mul(f->b[3], f->x[2])); }
-    if (n > 3u) { acc = wncs_acc_add(acc, wncs_mul(f->b[4], f->x[3])); }
+    if (n > 0u && !(bn_zero && n == 1u)) { acc = wncs_acc_add(acc, wncs_mul(f->b[1], f->x[0])); }
+    if (n > 1u && !(bn_zero && n == 2u)) { acc = wncs_acc_add(acc, wncs_mul(f->b[2], f->x[1])); }
+    if (n > 2u && !(bn_zero && n == 3u)) { acc = wncs_acc_add(acc, wncs_mul(f->b[3], f->x[2])); }
+    if (n > 3u && !(bn_zero && n == 4u)) { acc = wncs_acc_add(acc, wncs_mul(f->b[4], f->x[3])); }
     if (n > 0u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[0], f->y[0])); }
     if (n > 1u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[1], f->y[1])); }
     if (n > 2u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[2], f->y[2])); }

@@ -258,17 +258,18 @@ WNCS_INLINE wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
  *   q = floor(|v| / 2^n) + bit_{n-1}(|v|),  result = sign(v) * q.
  * |v| is taken in the unsigned type (well defined for WNCS_ACC_MIN); q <= 2^(2W-2)
  * for n >= 1, so the result never overflows.  Error <= 1/2 of the new LSB.
- * Computed as r = |v| >> (n-1), q = (r >> 1) + (r & 1) (the same q).
+ * Computed as q = (|v| + 2^(n-1)) >> n: floor((m + 2^(n-1)) / 2^n) = floor(m / 2^n) + [m mod 2^n >= 2^(n-1)]
+ * = floor(m / 2^n) + bit_{n-1}(m), the same q in one shift (m <= 2^(2W-1), so m + 2^(n-1) < 2^(2W) does
+ * not wrap for n < 2W).
  */
 WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 {
-    wncs_uacc_t m, r, q;
+    wncs_uacc_t m, q;
     if (n == 0u) {
         return v;
     }
     m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
-    r = wncs_uacc_shr(m, (uint8_t)(n - 1u));
-    q = (r >> 1) + (r & 1u);
+    q = wncs_uacc_shr(m + wncs_uacc_shl(1u, (uint8_t)(n - 1u)), n);
     return (v >= 0) ? (wncs_acc_t)q : -(wncs_acc_t)q;
 }
 

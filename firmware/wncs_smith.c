@@ -175,7 +175,7 @@ void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
  */
 wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
 {
-    wncs_sig_t yh = wncs_df1_step_k(&s->plant, s->u_prev, SM_PLANT_ORDER, SM_PLANT_FRAC);
+    wncs_sig_t yh = wncs_df1_step_k(&s->plant, s->u_prev, SM_PLANT_ORDER, SM_PLANT_FRAC, 1u); /* b_n = 0 (init) */
     wncs_sig_t yd;
     s->head = (uint8_t)((s->head + 1u) & (WNCS_SMITH_RING - 1u));
     s->ring[s->head] = yh;
@@ -190,7 +190,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
         yd = yh;
         wncs_df1_push_k(&s->delay, yh, yd, 2u);
     } else {
-        yd = wncs_df1_step_k(&s->delay, yh, 2u, SM_DELAY_FRAC);
+        yd = wncs_df1_step_k(&s->delay, yh, 2u, SM_DELAY_FRAC, 0u);
     }
     s->yhat = yh;
     s->yhat_d = yd;

@@ -647,9 +647,11 @@ def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path, proto_dir):
     syms = [s for s in und if s != "U"]
     bad = [s for s in syms if FORBIDDEN_AVR.search(s)]
     assert not bad, f"{src}: float / 64-bit helpers on the AVR: {bad}"
-    # the filter and controller multiply 16x16->32 only (__mulhisi3 / __umulhisi3)
+    # the filter and controller multiply 16x16->32 only: wncs_mul's inline hardware multiplies (muls, mulsu;
+    # firmware/wncs_fixed.h), no libgcc 32x32 helper
     if src in ("wncs_df1.c", "wncs_pi.c"):
-        assert "__mulhisi3" in syms and "__mulsi3" not in syms
+        dis = subprocess.run(["avr-objdump", "-d", str(obj)], capture_output=True, text=True, check=True).stdout
+        assert "__mulsi3" not in syms and "\tmuls\t" in dis and "\tmulsu\t" in dis
 
 
 @pytest.mark.toolchain

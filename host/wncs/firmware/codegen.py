@@ -530,6 +530,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
         "log_store": lambda values, indent="  ": logformat.log_store_c(res.role, values, indent=indent),
         "duty_q12_split": duty_q12_split(fx["pwm_max"]) if fx.get("word_bits") == 16 else None,
         "model_full_scale": MODEL_FULL_SCALE,
+        "control_frame_len": protocol.PROTOCOL.message("control").frame_len,
     }
     # the board template wants the port symbol
     bctx = dict(ctx, log_port=None if soft_log else log_port)
