@@ -106,16 +106,36 @@ extern volatile wncs_satcount_t wncs_sat_events;
 wncs_satcount_t wncs_sat_events_get(void);
 void wncs_sat_events_reset(void);
 
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+/* Keeps gcc from merging the steps below back into one shift by n: avr-gcc -Os emits a constant
+   32-bit shift by 13 as a loop of 13 single-bit steps (~80 cycles, and a shift by 4 or 2 as a loop
+   too); the steps by 16 and 8 are register moves, a single-bit step is 4 instructions. */
+#  define WNCS_SHIFT_STEP(m) __asm__("" : "+r"(m))
+#else
+#  define WNCS_SHIFT_STEP(m) ((void)0)
+#endif
+
 /*
- * wncs_sat_note -- record one saturation event (the counter itself saturates,
- * it never wraps back to 0).
+ * WNCS_OPAQUE -- the saturating primitives below end with it on AVR: their paths (saturated to a constant,
+ * or not) merge into one value the compiler may not look through, so it does not copy everything after
+ * each saturation check once per outcome (jump threading; on the Smith predictor's step that tripled the
+ * code, ~3 KB of flash). It emits no instruction.
  */
-WNCS_INLINE void wncs_sat_note(void)
-{
-    if (wncs_sat_events < WNCS_SATCOUNT_MAX) {
-        wncs_sat_events = (wncs_satcount_t)(wncs_sat_events + 1u);
-    }
-}
+#if defined(__AVR__) && defined(__GNUC__)
+#  define WNCS_OPAQUE(v) __asm__("" : "+r"(v))
+#else
+#  define WNCS_OPAQUE(v) ((void)0)
+#endif
+
+/*
+ * wncs_sat_note -- record one saturation event (the counter itself saturates, it never wraps back to 0).
+ * Out of line (wncs_fixed.c): it runs only when a value saturates, and each inline copy of the volatile
+ * counter's update would cost ~30 bytes at every saturation check (issue 10: the Uno's flash).
+ */
+#if defined(__GNUC__)
+__attribute__((cold))
+#endif
+void wncs_sat_note(void);
 
 /*
  * wncs_mul -- coefficient x signal product, exact in the accumulator type
@@ -162,9 +182,12 @@ WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
  */
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
-    if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); return WNCS_ACC_MAX; }
-    if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); return WNCS_ACC_MIN; }
-    return a + b;
+    wncs_acc_t s;
+    if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
+    else if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    else { s = a + b; }
+    WNCS_OPAQUE(s);
+    return s;
 }
 
 /*
@@ -172,9 +195,12 @@ WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
  */
 WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
-    if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); return WNCS_ACC_MAX; }
-    if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); return WNCS_ACC_MIN; }
-    return a - b;
+    wncs_acc_t s;
+    if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
+    else if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    else { s = a - b; }
+    WNCS_OPAQUE(s);
+    return s;
 }
 
 /*
@@ -182,9 +208,12 @@ WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
  */
 WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
 {
-    if (v > WNCS_SIG_MAX) { wncs_sat_note(); return WNCS_SIG_MAX; }
-    if (v < WNCS_SIG_MIN) { wncs_sat_note(); return WNCS_SIG_MIN; }
-    return (wncs_sig_t)v;
+    wncs_sig_t s;
+    if (v > WNCS_SIG_MAX) { wncs_sat_note(); s = WNCS_SIG_MAX; }
+    else if (v < WNCS_SIG_MIN) { wncs_sat_note(); s = WNCS_SIG_MIN; }
+    else { s = (wncs_sig_t)v; }
+    WNCS_OPAQUE(s);
+    return s;
 }
 
 /* Saturating signal add / sub (computed exactly in the accumulator, then narrowed). */
@@ -206,13 +235,11 @@ WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
  * constant shifts are register moves and a few single-bit steps (< 40 cycles for any n), with no
  * data-dependent loop (issue 10).
  */
-#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
-/* Keeps gcc from merging the steps below back into one shift by n: avr-gcc -Os emits a constant
-   32-bit shift by 13 as a loop of 13 single-bit steps (~80 cycles, and a shift by 4 or 2 as a loop
-   too); the steps by 16 and 8 are register moves, a single-bit step is 4 instructions. */
-#  define WNCS_SHIFT_STEP(m) __asm__("" : "+r"(m))
-#else
-#  define WNCS_SHIFT_STEP(m) ((void)0)
+#if defined(__AVR__) && WNCS_WORD_BITS == 16
+/* The chains by the bits of n; wncs_uacc_shr/shl inline them for a compile-time n (then only the steps of
+   its set bits remain) and call these (wncs_fixed.c, one copy each) for a run-time n (the init functions). */
+wncs_uacc_t wncs_uacc_shr_rt(wncs_uacc_t m, uint8_t n); /* wncs_fixed.c */
+wncs_uacc_t wncs_uacc_shl_rt(wncs_uacc_t m, uint8_t n);
 #endif
 
 WNCS_INLINE wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
@@ -220,11 +247,12 @@ WNCS_INLINE wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
 #if !defined(__AVR__) || WNCS_WORD_BITS != 16
     return m >> n; /* a barrel shifter (Cortex-M3, the host): the plain shift is the fast one */
 #else
-#  if defined(__GNUC__)
-    if (__builtin_constant_p(m) && __builtin_constant_p(n)) {
+    if (!__builtin_constant_p(n)) {
+        return wncs_uacc_shr_rt(m, n);
+    }
+    if (__builtin_constant_p(m)) {
         return m >> n; /* folded by the compiler */
     }
-#  endif
     if (n & 16u) { m >>= 16; WNCS_SHIFT_STEP(m); }
     if (n & 8u) { m >>= 8; WNCS_SHIFT_STEP(m); }
     if (n & 4u) { m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); }
@@ -239,11 +267,12 @@ WNCS_INLINE wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
 #if !defined(__AVR__) || WNCS_WORD_BITS != 16
     return m << n;
 #else
-#  if defined(__GNUC__)
-    if (__builtin_constant_p(m) && __builtin_constant_p(n)) {
+    if (!__builtin_constant_p(n)) {
+        return wncs_uacc_shl_rt(m, n);
+    }
+    if (__builtin_constant_p(m)) {
         return m << n;
     }
-#  endif
     if (n & 16u) { m <<= 16; WNCS_SHIFT_STEP(m); }
     if (n & 8u) { m <<= 8; WNCS_SHIFT_STEP(m); }
     if (n & 4u) { m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); }

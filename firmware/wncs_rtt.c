@@ -3,6 +3,25 @@
  */
 #include "wncs_rtt.h"
 
+/* 1 << s for a slot s < 32 without a shift by a run-time count (AVR: a loop of ~7 cycles per bit): the
+   bit within its byte from a table, moved to its byte by constant steps (byte moves). */
+static inline uint32_t rtt_bit(uint8_t s)
+{
+    static const uint8_t bit8[8] WNCS_PROGMEM = {1u, 2u, 4u, 8u, 16u, 32u, 64u, 128u};
+#if defined(__AVR__) && !defined(WNCS_NO_PROGMEM)
+    uint32_t m = pgm_read_byte(&bit8[s & 7u]);
+#else
+    uint32_t m = bit8[s & 7u];
+#endif
+    if (s & 8u) {
+        m <<= 8;
+    }
+    if (s & 16u) {
+        m <<= 16;
+    }
+    return m;
+}
+
 /*
  * wncs_rtt_init -- estimate 0 (thesis Table 4.1, t_m = 0 at 0 ms), no outstanding
  * ids, vacant samples grow the estimate by ts_ms, clamp at max_ms.
@@ -33,7 +52,7 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
     r->t_send[s] = t_ms;
     r->id[s] = id;
-    r->valid |= (uint32_t)wncs_uacc_shl(1u, s); /* 1 << s without a shift loop (wncs_fixed.h) */
+    r->valid |= rtt_bit(s);
 }
 
 /*
@@ -47,7 +66,7 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
 int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
 {
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
-    uint32_t bit = (uint32_t)wncs_uacc_shl(1u, s);
+    uint32_t bit = rtt_bit(s);
     uint32_t dt;
     if ((r->valid & bit) == 0u || r->id[s] != id) {
         return 0;

@@ -260,7 +260,7 @@ def test_controller_step_within_budget(ctrl_node, harness):
     # ~4 ms of blocking prints; with the log the step stays far below issue 9's 1 ms (16,000 cycles).
     # With the node logic in firmware/wncs_node.c (its configuration read at run time, ~235 cycles,
     # bench/README.md; the log's three wncs_crps shift by the configured sig_frac) the max is 6,602.
-    budget = 6_800
+    budget = 3_000
     with AvrChip(build.elf, harness) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)
@@ -359,88 +359,66 @@ def test_cli_hil_simavr_needs_the_uno(run_cli):
 
 # ---------------------------------------------------------------------------- hot path (issue 10)
 
-#: libgcc helpers the controller's per-frame path must not reach: division, 32x32 multiplies
+#: libgcc helpers the controller's per-frame path must not reach: division, 32x32 multiplies, run-time shifts
 FORBIDDEN = ("__udivmodsi4", "__divmodsi4", "__udivmodhi4", "__divmodhi4", "__udivmodqi4", "__divmodqi4",
-             "__mulsi3", "__muldi3", "__ashlsi3", "__ashrsi3", "__lshrsi3")
-_SHIFT_BODY = {"lsl", "lsr", "rol", "ror", "asr", "dec", "subi", "sbci"}
+             "__mulsi3", "__muldi3", "__muluhisi3", "__mulshisi3", "__ashlsi3", "__ashrsi3", "__lshrsi3")
+#: The root of the hot path: the sketch's frame handler (templates/roles/controller.cpp.j2), kept out of line
+#: so that it is a function of the ELF; everything a link byte and a sensor frame run is reached from it.
+HOT_ROOT = "wncs_link_poll"
+#: Not followed: the log (excluded from the step by the issue; its store is wncs_log_line, its printing Print
+#: and SoftwareSerial, sent by log_pump outside the frame handler).
+HOT_EXCLUDED = ("Print::", "SoftwareSerial::", "wncs_log_")
+
+PLANTED = r"""
+#include <stdint.h>
+volatile uint32_t g32a = 123456789ul, g32b = 1234ul;
+volatile int16_t g16a = -1234, g16b = 321;
+volatile uint8_t gn = 5;
+volatile int32_t out;
+__attribute__((noinline)) void root_clean(void) {
+  out = (int32_t)g16a * g16b;     /* 16x16->32: allowed */
+  out = (int32_t)(g32a >> 13);    /* constant shifts (a counted loop with an ldi count at -Os): allowed */
+  out = (int32_t)(g32a << 3);
+}
+__attribute__((noinline)) static void helper_div(void) { out = (int32_t)(g32a / g32b); }
+__attribute__((noinline)) void root_div(void) { helper_div(); }            /* reached through a callee */
+__attribute__((noinline)) void root_mul32(void) { out = (int32_t)g32a * (int32_t)g32b; }
+__attribute__((noinline)) void root_shr(void) { out = (int32_t)(g32a >> gn); }
+__attribute__((noinline)) void root_shl(void) { out = (int32_t)(g32a << gn); }
+int main(void) { root_clean(); root_div(); root_mul32(); root_shr(); root_shl(); for (;;) {} }
+"""
 
 
-def _disassemble(elf):
-    """name -> [(address, mnemonic, operands)] of every function in an AVR ELF (avr-objdump -d -C)."""
-    import re
+def test_hot_path_check_catches_each_planted_construct(tmp_path):
+    """The call-graph check (tests/avr_hotpath.py) can fail: a small program built by avr-gcc -Os for the
+    ATmega328P plants a division (behind a callee), a 32x32 multiply and run-time shifts right and left
+    (avr-gcc's inline shift loops); each root is flagged with exactly its construct, the clean one with none."""
+    import avr_hotpath as hp
 
-    dis = subprocess.run(["avr-objdump", "-d", "-C", str(elf)], capture_output=True, text=True, check=True).stdout
-    funcs, cur = {}, None
-    for line in dis.splitlines():
-        m = re.match(r"^([0-9a-f]+) <(.+)>:$", line)
-        if m:
-            cur = m.group(2)
-            funcs[cur] = []
-            continue
-        m = re.match(r"^\s+([0-9a-f]+):\t(?:[0-9a-f]{2} )+\s*\t(\S+)\s*(.*)$", line)
-        if cur and m:
-            funcs[cur].append((int(m.group(1), 16), m.group(2), m.group(3)))
-    return funcs
+    src, elf = tmp_path / "planted.c", tmp_path / "planted.elf"
+    src.write_text(PLANTED)
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-o", str(elf), str(src)], check=True)
+    kinds = {r: sorted({f.kind for f in hp.check(elf, r)[1]})
+             for r in ("root_clean", "root_div", "root_mul32", "root_shr", "root_shl")}
+    assert kinds == {"root_clean": [], "root_div": ["division"], "root_mul32": ["32x32 multiply"],
+                     "root_shr": ["run-time shift"], "root_shl": ["run-time shift"]}
+    assert "helper_div" in hp.check(elf, "root_div")[0]
 
 
-def _callees(funcs, name):
-    import re
+@pytest.mark.parametrize("controller,delay_model", [("adaptive-smith", "dfr"), ("adaptive-smith", "pade"),
+                                                    ("adaptive-smith", "exact"), ("smith", "exact"), ("pi", None)])
+def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(design, harness, controller, delay_model):
+    """Issue 10 on the ELF built for the board: from the frame handler (HOT_ROOT: parse every byte, RTT,
+    predictor, PI, encode, send; the log left out) no division, no 32x32 multiply, no shift by a run-time
+    count (helper or inline loop) and no indirect call is reachable (tests/avr_hotpath.py, which
+    test_hot_path_check_catches_each_planted_construct shows can fail). Then, on simavr, 200 frames with
+    tau changes, outages and saturation never enter a forbidden helper anywhere in the firmware."""
+    import avr_hotpath as hp
 
-    out = set()
-    for _, op, args in funcs[name]:
-        if op in ("call", "rcall", "jmp", "rjmp"):
-            m = re.search(r"<([^>+]+)>", args)
-            if m and m.group(1) != name:
-                out.add(m.group(1))
-    return out
-
-
-def _runtime_count_shift_loops(ins):
-    """Backward branches over a body of shifts whose count register is not loaded with a constant
-    (ldi) right before the loop: a shift by a run-time count (~7 cycles per bit on AVR)."""
-    import re
-
-    found = []
-    for i, (a, op, args) in enumerate(ins):
-        m = re.match(r"\.(-\d+)", args) if op.startswith("br") else None
-        if not m:
-            continue
-        tgt = a + 2 + int(m.group(1))
-        body = [(o, x) for (aa, o, x) in ins if tgt <= aa < a]
-        if not body or not all(o in _SHIFT_BODY for o, _ in body) or not any(o in ("lsl", "lsr", "asr", "rol", "ror")
-                                                                           for o, _ in body):
-            continue
-        counter = next((x.split(",")[0].strip() for o, x in body if o == "dec"), None)
-        before = [(o, x) for (aa, o, x) in ins if tgt - 6 <= aa < tgt]
-        if counter is None or not any(o == "ldi" and x.split(",")[0].strip() == counter for o, x in before):
-            found.append(hex(a))
-    return found
-
-
-@pytest.mark.parametrize("delay_model", ["dfr", "pade"])
-def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(design, harness, delay_model):
-    """Issue 10 on the ELF built for the board: from main() (setup, loop and the inlined frame handler;
-    the log's Print/SoftwareSerial code left out) no division or 32x32 helper is reachable except the
-    exact-delay branch of wncs_smith_set_tau (a run-time kind, never taken by a table predictor: the
-    dynamic check below), and no reachable function shifts by a run-time count in a loop. Then, on
-    simavr, 200 frames with tau changes, outages and saturation never enter a forbidden helper."""
-    _, build = build_uno_node(design, "controller", "adaptive-smith", delay_model)
-    funcs = _disassemble(build.elf)
-    seen, todo = set(), ["main"]
-    while todo:
-        f = todo.pop()
-        if f in seen or f not in funcs or f.startswith(("Print::", "SoftwareSerial::")):
-            continue
-        seen.add(f)
-        todo += sorted(_callees(funcs, f))
-    callers = {h: sorted(f for f in seen if h in _callees(funcs, f)) for h in FORBIDDEN}
-    for h, fs in callers.items():
-        fs = [f for f in fs if not f.startswith("wncs_smith_set_tau") and not f.startswith("__")]
-        assert not fs, f"{h} is called from {fs} on the controller's path"
-    assert not any(h in seen for h in ("__mulsi3", "__muldi3")), "a 32x32 multiply is reachable"
-    loops = {f: _runtime_count_shift_loops(funcs[f]) for f in seen if not f.startswith("__")}
-    loops = {f: v for f, v in loops.items() if v}
-    assert not loops, f"shift loops with a run-time count: {loops}"
+    _, build = build_uno_node(design, "controller", controller, delay_model)
+    seen, found = hp.check(build.elf, HOT_ROOT, HOT_EXCLUDED)
+    assert any(f.startswith("HardwareSerial::read") for f in seen), "the check did not reach the link reads"
+    assert not found, "on the controller's per-frame path: " + "; ".join(map(str, found))
     # dynamic: the profiled frame steps never enter a forbidden helper
     flen = PROTOCOL.message("sensor").frame_len
     with AvrChip(build.elf, harness) as chip:
