@@ -3,23 +3,17 @@
  */
 #include "wncs_rtt.h"
 
-/* 1 << s for a slot s < 32 without a shift by a run-time count (AVR: a loop of ~7 cycles per bit): the
-   bit within its byte from a table, moved to its byte by constant steps (byte moves). */
-static inline uint32_t rtt_bit(uint8_t s)
+/* The slot's bit in the valid mask, one byte at a time (8-bit operations; no shift by a run-time count,
+   which is a loop of ~7 cycles per bit on AVR). */
+static const uint8_t rtt_bit8[8] WNCS_PROGMEM = {1u, 2u, 4u, 8u, 16u, 32u, 64u, 128u};
+
+static inline uint8_t rtt_bit(uint8_t s)
 {
-    static const uint8_t bit8[8] WNCS_PROGMEM = {1u, 2u, 4u, 8u, 16u, 32u, 64u, 128u};
 #if defined(__AVR__) && !defined(WNCS_NO_PROGMEM)
-    uint32_t m = pgm_read_byte(&bit8[s & 7u]);
+    return pgm_read_byte(&rtt_bit8[s & 7u]);
 #else
-    uint32_t m = bit8[s & 7u];
+    return rtt_bit8[s & 7u];
 #endif
-    if (s & 8u) {
-        m <<= 8;
-    }
-    if (s & 16u) {
-        m <<= 16;
-    }
-    return m;
 }
 
 /*
@@ -33,7 +27,9 @@ void wncs_rtt_init(wncs_rtt_t *r, uint16_t ts_ms, uint16_t max_ms)
         r->t_send[i] = 0u;
         r->id[i] = 0u;
     }
-    r->valid = 0u;
+    for (i = 0; i < (uint8_t)sizeof r->valid; ++i) {
+        r->valid[i] = 0u;
+    }
     r->ts_ms = ts_ms;
     r->max_ms = max_ms;
     r->estimate_ms = 0u;
@@ -52,7 +48,7 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
     r->t_send[s] = t_ms;
     r->id[s] = id;
-    r->valid |= rtt_bit(s);
+    r->valid[s >> 3] = (uint8_t)(r->valid[s >> 3] | rtt_bit(s));
 }
 
 /*
@@ -66,16 +62,16 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
 int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
 {
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
-    uint32_t bit = rtt_bit(s);
+    uint8_t bit = rtt_bit(s);
     uint32_t dt;
-    if ((r->valid & bit) == 0u || r->id[s] != id) {
+    if ((r->valid[s >> 3] & bit) == 0u || r->id[s] != id) {
         return 0;
     }
     dt = t_ms - r->t_send[s];               /* wrap-safe: unsigned modulo 2^32 */
     if (dt >= 0x80000000u || dt < (uint32_t)hold_ms) {
         return 0;                           /* reply "before" the send: bogus   */
     }
-    r->valid &= ~bit;
+    r->valid[s >> 3] = (uint8_t)(r->valid[s >> 3] & (uint8_t)~bit);
     dt -= hold_ms;
     r->last_ms = (dt > r->max_ms) ? r->max_ms : (uint16_t)dt;
     r->fresh = 1u;
