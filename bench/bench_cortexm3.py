@@ -2,11 +2,14 @@
 """The controller step on the Due's Cortex-M3: Thumb-2 instruction count, run in unicorn.
 
 Generates the Due controller (adaptive Smith predictor, each delay model) for the thesis design,
-compiles its runtime (``lib/wncs``, 32-bit words) and a small driver with ``arm-none-eabi-gcc
--mcpu=cortex-m3 -mthumb -Os`` into a bare-metal image, and runs the driver's per-frame step (the
-very calls of bench/bench_cycles.py's measuring sketch: parse a sensor frame, RTT estimator, Smith
-predictor, PI, duty -> Q12, encode the control frame) in unicorn's Cortex-M3 on synthetic
-inputs, counting the instructions executed per step (min / mean / max over 200 steps).
+compiles its runtime (``lib/wncs`` with the design's constants ``wncs_consts.h``, 32-bit words) and a small
+driver with ``arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -Os`` into a bare-metal image, and runs the driver's
+per-frame step in unicorn's Cortex-M3: what the sketch's frame handler runs for a sensor frame without the
+Arduino serial calls and the log (the SAM core is not packaged in Debian) -- every byte into the node's
+parser (wncs_ctrl_rx), then the node step wncs_ctrl_on_sensor (restart rules, RTT estimator, Smith
+predictor, PI, duty -> Q12, control frame). Inputs: sensor frame k with 40 + k mod 7 counts, echoing the
+last control frame, held 5 ms (bench_cycles.py's real-sketch inputs); instructions per step (min / mean /
+max over steps 10..199). Also for the plain PI controller.
 
 unicorn models instructions, not the SAM3X8E's pipeline or flash wait states: the time printed is
 the instruction count at one instruction per cycle of 84 MHz, a lower bound (loads, taken branches
@@ -36,46 +39,50 @@ DRIVER = r"""
 #include <stdint.h>
 #include <stddef.h>
 #include "wncs_design.h"
-#include "wncs_protocol.h"
-#include "wncs_pi.h"
-#include "wncs_rtt.h"
-#include "wncs_smith.h"
+#include "wncs_node.h"
 
 /* freestanding: what the compiler may call for struct copies */
 void *memcpy(void *d, const void *s, size_t n) { uint8_t *a = d; const uint8_t *b = s; while (n--) *a++ = *b++; return d; }
 void *memset(void *d, int c, size_t n) { uint8_t *a = d; while (n--) *a++ = (uint8_t)c; return d; }
 
-static wncs_parser_t parser; static wncs_pi_t pi; static wncs_rtt_t rtt; static wncs_smith_t smith;
-static uint8_t frame[WNCS_SENSOR_FRAME_LEN], out[WNCS_CONTROL_FRAME_LEN];
+static wncs_ctrl_t node;
+#if BENCH_SMITH
+static wncs_smith_t smith;
+#endif
+static uint8_t frame[WNCS_SENSOR_FRAME_LEN];
 static uint8_t frame_len;
+uint8_t out[WNCS_CONTROL_FRAME_LEN];
 volatile uint32_t bench_sink;
 
 void bench_init(void) {
-  wncs_parser_init(&parser); wncs_pi_init(&pi, &wncs_pi_cfg); wncs_rtt_init(&rtt, WNCS_TS_MS, WNCS_RTT_MAX_MS);
-  wncs_smith_init(&smith, &wncs_smith_cfg);
+#if BENCH_SMITH
+  bench_sink = (uint32_t)wncs_ctrl_init(&node, &wncs_node_cfg, &smith, 0u);
+#else
+  bench_sink = (uint32_t)wncs_ctrl_init(&node, &wncs_node_cfg, 0, 0u);
+#endif
 }
 
-/* the input of step k (not measured) */
+/* the input of step k (not measured): sensor frame k echoing the last control frame, held 5 ms (the
+   inputs of bench_cycles.py's real-sketch run) */
 void bench_prepare(uint32_t k) {
-  wncs_sensor_t m; m.sample = (uint8_t)k; m.counts = (uint16_t)(40 + (k % 7)); m.echo = (uint8_t)(k > 12 ? k - 12 : 0);
+  wncs_sensor_t m; m.sample = (uint8_t)k; m.counts = (uint16_t)(40 + (k % 7)); m.echo = node.seq;
   m.hold_ms = 5; m.status = 0;
   frame_len = wncs_encode_sensor(&m, frame);
 }
 
-/* the measured step: as bench_cycles.py's sketch */
+/* the measured step: what the sketch's frame handler (templates/roles/controller.cpp.j2, wncs_link_poll) runs
+   for a sensor frame without the Arduino serial calls and the log: every byte into the node's parser, then
+   the node step (restart rules, RTT, predictor, PI, duty -> Q12, control frame) */
 void bench_step(uint32_t k) {
+  wncs_ctrl_out_t o;
   uint32_t now = 20u * k + 3u;
-  uint8_t type = 0, i;
-  for (i = 0; i < frame_len; i++) type = wncs_parser_feed(&parser, frame[i]);
-  wncs_rtt_on_recv(&rtt, parser.msg.sensor.echo, now, parser.msg.sensor.hold_ms);
-  uint16_t tau = wncs_rtt_sample(&rtt, now);
-  wncs_smith_set_tau(&smith, (uint16_t)(200u + (k % 50u) * 4u));
-  wncs_sig_t y = wncs_speed_from_counts(parser.msg.sensor.counts);
-  wncs_sig_t fb = wncs_smith_feedback(&smith, y);
-  int16_t duty = wncs_pi_step(&pi, wncs_profile_sig[0], fb);
-  wncs_control_t c; c.seq = (uint8_t)(k + 1); c.duty = wncs_duty_q12(duty);
-  (void)wncs_encode_control(&c, out); wncs_rtt_on_send(&rtt, c.seq, now); wncs_smith_sent(&smith, duty);
-  bench_sink = (uint32_t)type + tau + out[3];
+  uint8_t i, got = 0u;
+  for (i = 0; i < frame_len; i++) got = wncs_ctrl_rx(&node, frame[i]);
+  if (got) {
+    wncs_ctrl_on_sensor(&node, &wncs_node_cfg, &node.parser.msg.sensor, now, &o);
+    for (i = 0; i < o.frame_len; i++) out[i] = o.frame[i];
+  }
+  bench_sink = got;
 }
 """
 
@@ -89,14 +96,17 @@ SECTIONS {
 """
 
 
-def build(delay_model: str, tmp: Path) -> tuple[Path, dict]:
-    """The bare-metal image of the driver and the Due runtime; (binary, symbol -> address)."""
-    proj = tmp / f"due-{delay_model}"
-    generate(golden.thesis_design(), GenOptions(board="due", role="controller", controller="adaptive-smith",
+def build(delay_model: str | None, tmp: Path) -> tuple[Path, dict]:
+    """The bare-metal image of the driver and the Due runtime (adaptive Smith predictor with delay_model, or the
+    plain PI for None); (binary, symbol -> address)."""
+    name = delay_model or "pi"
+    proj = tmp / f"due-{name}"
+    generate(golden.thesis_design(), GenOptions(board="due", role="controller",
+                                                controller="adaptive-smith" if delay_model else "pi",
                                                 delay_model=delay_model), proj)
-    (tmp / "driver.c").write_text(DRIVER)
+    (tmp / "driver.c").write_text(f"#define BENCH_SMITH {1 if delay_model else 0}\n" + DRIVER)
     (tmp / "link.ld").write_text(LINKER)
-    elf = tmp / f"bench-{delay_model}.elf"
+    elf = tmp / f"bench-{name}.elf"
     srcs = [str(tmp / "driver.c")] + sorted(str(p) for p in (proj / "lib" / "wncs").glob("*.c"))
     subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-Os", "-std=c99", "-DWNCS_WORD_BITS=32",
                     "-ffreestanding", "-nostdlib", "-ffunction-sections", "-fdata-sections", "-Wl,--gc-sections",
@@ -110,7 +120,7 @@ def build(delay_model: str, tmp: Path) -> tuple[Path, dict]:
     return binary, syms
 
 
-def measure(delay_model: str, tmp: Path, steps: int = 200) -> list[int]:
+def measure(delay_model: str | None, tmp: Path, steps: int = 200) -> list[int]:
     """Instructions executed by each bench_step call."""
     from unicorn import UC_ARCH_ARM, UC_HOOK_CODE, UC_MODE_MCLASS, UC_MODE_THUMB, Uc
     from unicorn.arm_const import UC_ARM_REG_LR, UC_ARM_REG_R0, UC_ARM_REG_SP
@@ -131,11 +141,13 @@ def measure(delay_model: str, tmp: Path, steps: int = 200) -> list[int]:
         return count[0]
 
     call("bench_init")
+    if uc.mem_read(syms["bench_sink"], 1) != b"\x00":
+        raise SystemExit("wncs_ctrl_init refused the generated configuration")
     out = []
     for k in range(steps):
         call("bench_prepare", k)
         out.append(call("bench_step", k))
-        frame = bytes(uc.mem_read(syms["out"], 7))
+        frame = bytes(uc.mem_read(syms["out"], 8))
         if frame[0] != 0xA5 or frame[2] != (k + 1) & 0xFF:  # SYNC, seq: the step really ran
             raise SystemExit(f"step {k}: the control frame {frame.hex()} is not what the driver encoded")
     return out
@@ -151,10 +163,11 @@ def main() -> int:
         print("arm-none-eabi-gcc is not installed (scripts/setup.sh installs it)")
         return 1
     with tempfile.TemporaryDirectory() as tmp:
-        for dm in ("dfr", "pade", "exact"):
-            n = measure(dm, Path(tmp))
+        for dm in ("dfr", "pade", "exact", None):
+            n = measure(dm, Path(tmp))[10:]  # from the 11th frame: the estimator has measured
             mean = sum(n) / len(n)
-            print(f"Cortex-M3 (Due), controller step, adaptive Smith predictor ({dm}), Thumb-2 instructions "
+            what = f"adaptive Smith predictor ({dm})" if dm else "plain PI"
+            print(f"Cortex-M3 (Due), controller node step (parse + wncs_ctrl_on_sensor), {what}, Thumb-2 instructions "
                   f"min/mean/max {min(n)} / {mean:.0f} / {max(n)}  (>= {mean / F_CPU * 1e6:.1f} us at 84 MHz)")
     return 0
 

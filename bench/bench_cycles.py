@@ -39,7 +39,10 @@ SKETCH = r"""
 #include "wncs_rtt.h"
 #include "wncs_smith.h"
 
-static wncs_parser_t parser; static wncs_pi_t pi; static wncs_rtt_t rtt; static wncs_smith_t smith;
+static wncs_parser_t parser; static wncs_pi_t pi; static wncs_rtt_t rtt;
+#if BENCH_SMITH
+static wncs_smith_t smith;
+#endif
 static uint32_t acc[7]; static uint16_t mn[7], mx[7];
 static const char *names[7] = {"parse", "rtt", "smith", "pi", "encode", "step", "pid_v1"};
 
@@ -63,7 +66,9 @@ static inline void note(uint8_t i, uint16_t c) { acc[i] += c; if (c < mn[i]) mn[
 void setup() {
   Serial.begin(115200);
   wncs_parser_init(&parser); wncs_pi_init(&pi, &wncs_pi_cfg); wncs_rtt_init(&rtt, WNCS_TS_MS, WNCS_RTT_MAX_MS);
+#if BENCH_SMITH
   wncs_smith_init(&smith, &wncs_smith_cfg);
+#endif
   for (uint8_t i = 0; i < 7; i++) { acc[i] = 0; mn[i] = 0xFFFF; mx[i] = 0; }
   TCCR1A = 0; TCCR1B = _BV(CS10); /* Timer1 at clk/1: one count per cycle */
   uint8_t frame[WNCS_SENSOR_FRAME_LEN], out[WNCS_CONTROL_FRAME_LEN];
@@ -80,14 +85,21 @@ void setup() {
     wncs_rtt_on_recv(&rtt, parser.msg.sensor.echo, now, parser.msg.sensor.hold_ms);
     uint16_t tau = wncs_rtt_sample(&rtt, now);
     t2 = TCNT1;
-    wncs_smith_set_tau(&smith, (uint16_t)(200u + (k % 50u) * 4u));
     wncs_sig_t y = wncs_speed_from_counts(&wncs_node_cfg, parser.msg.sensor.counts);
+#if BENCH_SMITH
+    wncs_smith_set_tau(&smith, (uint16_t)(200u + (k % 50u) * 4u));
     wncs_sig_t fb = wncs_smith_feedback(&smith, y);
+#else
+    wncs_sig_t fb = y;
+#endif
     t3 = TCNT1;
     int16_t duty = wncs_pi_step(&pi, wncs_profile_sig[0], fb);
     t4 = TCNT1;
     wncs_control_t c; c.seq = (uint8_t)(k + 1); c.duty = wncs_duty_q12(&wncs_node_cfg, duty);
-    (void)wncs_encode_control(&c, out); wncs_rtt_on_send(&rtt, c.seq, now); wncs_smith_sent(&smith, duty);
+    (void)wncs_encode_control(&c, out); wncs_rtt_on_send(&rtt, c.seq, now);
+#if BENCH_SMITH
+    wncs_smith_sent(&smith, duty);
+#endif
     t5 = TCNT1;
     interrupts();
     (void)type; (void)tau; t6 = t5;
@@ -111,11 +123,14 @@ void loop() {}
 """
 
 
-def measure(delay_model: str, tmp: Path) -> dict:
-    proj = tmp / f"uno-{delay_model}"
-    generate(golden.thesis_design(), GenOptions(board="uno", role="controller", controller="adaptive-smith",
+def measure(delay_model: str | None, tmp: Path) -> dict:
+    """The measuring sketch on the generated Uno controller (adaptive Smith predictor with delay_model, or the
+    plain PI for None): cycles per part and per step, and PID_v1's Compute()."""
+    proj = tmp / f"uno-{delay_model or 'pi'}"
+    generate(golden.thesis_design(), GenOptions(board="uno", role="controller",
+                                                controller="adaptive-smith" if delay_model else "pi",
                                                 delay_model=delay_model), proj)
-    (proj / "src" / "main.cpp").write_text(SKETCH)
+    (proj / "src" / "main.cpp").write_text(f"#define BENCH_SMITH {1 if delay_model else 0}\n" + SKETCH)
     build = build_avr_project(proj, tmp / "build")
     run = subprocess.run(["simavr", "-m", "atmega328p", "-f", "16000000", str(build.elf)],
                          capture_output=True, text=True, timeout=120)
@@ -128,20 +143,76 @@ def measure(delay_model: str, tmp: Path) -> dict:
     return res
 
 
-def measure_real_sketch(delay_model: str) -> np.ndarray:
-    """Whole step per frame (cycles) of the generated controller, as built for the board, in simavr."""
+#: Source files whose instructions are the control law (RTT estimator, Smith predictor, PI) in the line table.
+LAW_FILES = ("wncs_rtt.c", "wncs_smith.c", "wncs_pi.c", "wncs_df1.c", "wncs_df1.h")
+#: Files of inlined primitives: their instructions count for the code they were inlined into.
+SHARED_FILES = ("wncs_fixed.h",)
+
+
+def _line_files(elf: Path, addrs) -> dict[int, str]:
+    """Byte address -> source file name of the instruction (DWARF line table, avr-addr2line)."""
+    addrs = list(addrs)
+    out = subprocess.run(["avr-addr2line", "-e", str(elf)] + [hex(a) for a in addrs],
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    return {a: line.split(":")[0].split("/")[-1] for a, line in zip(addrs, out)}
+
+
+def _law_cycles(elf: Path, symbols: dict, hist: np.ndarray) -> float:
+    """Cycles of the profiled intervals spent in the control law (RTT + Smith predictor + PI).
+
+    Each instruction counts for the source file its line-table entry names: the control law's files
+    (LAW_FILES), or, for a primitive of wncs_fixed.h inlined somewhere, the file of the nearest
+    instruction before it (by address, in the same function) that is not a primitive's. LTO inlines the
+    control law into the frame handler; the line table is the only record of where it went.
+    """
+    words = np.flatnonzero(hist)
+    files = _line_files(elf, (int(w) * 2 for w in words))
+    spans = sorted((a, a + sz) for a, sz in symbols.values() if sz)
+    law, last = 0, {}
+    for w in words:
+        a = int(w) * 2
+        fn = next((s for s in spans if s[0] <= a < s[1]), None)
+        f = files[a]
+        if f in SHARED_FILES:
+            f = last.get(fn, f)
+        else:
+            last[fn] = f
+        if f in LAW_FILES:
+            law += int(hist[w])
+    return float(law)
+
+
+def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 300) -> tuple[np.ndarray, float]:
+    """Whole step per frame (cycles) of the generated controller, as built for the board, in simavr, and the
+    mean control-law share (cycles per frame, see _law_cycles).
+
+    The share comes from a second build of the same project with DWARF line information (``-g``): gcc's
+    code does not depend on ``-g``, and the two ``.text`` sections are checked to be byte-identical, so the
+    measured program is the board's.
+    """
     from wncs.firmware.protocol import PROTOCOL, decode, encode
     from wncs.sim.simavr import F_CPU, AvrChip, build_uno_node, mark_controller_step
 
-    _, build = build_uno_node(golden.thesis_design(), "controller", "adaptive-smith", delay_model)
+    proj, build = build_uno_node(golden.thesis_design(), "controller", controller, delay_model)
+    dbg = build_avr_project(proj, Path(tempfile.gettempdir()) / "wncs-bench-cycles-debug", debug=True)
+
+    def text(elf):
+        return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
+                              capture_output=True, check=True).stdout
+
+    if text(dbg.elf) != text(build.elf):
+        raise SystemExit("the -g build differs from the board's build: no control-law share")
     flen = PROTOCOL.message("sensor").frame_len
     clen = PROTOCOL.message("control").frame_len
     steps = []
-    with AvrChip(build.elf) as chip:
+    skip = 10  # from the 11th frame: the estimator has measured
+    with AvrChip(dbg.elf) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)
         seq = 0
-        for k in range(300):
+        for k in range(frames):
+            if k == skip:
+                chip.histogram(start=True)
             frame = encode("sensor", sample=k & 0xFF, counts=40 + k % 7, echo=seq, hold_ms=5, status=0)
             end = F_CPU // 10 + k * 320_000 + 50_000
             chip.push_rx(frame, [end - (flen - 1 - i) * 1389 for i in range(flen)])
@@ -151,7 +222,10 @@ def measure_real_sketch(delay_model: str) -> np.ndarray:
                 seq = decode(bytes(int(x) for x in v[-clen:]))["seq"]
             _, cyc = chip.take_profile()
             steps.append(int(cyc.sum()))
-    return np.array(steps[10:])  # from the 11th frame: the estimator has measured
+        hist = chip.instruction_cycles()
+        symbols = chip.symbols
+    law = _law_cycles(dbg.elf, symbols, hist) / (frames - skip)
+    return np.array(steps[skip:]), law
 
 
 def main() -> int:
@@ -161,17 +235,23 @@ def main() -> int:
     from wncs.sim.simavr import simavr_available
 
     if simavr_available():
-        for dm in ("dfr", "pade", "exact"):
-            st = measure_real_sketch(dm)
-            print(f"ATmega328P, generated controller sketch as built for the Uno ({dm}), simavr harness: whole step "
+        for ctl, dm in (("adaptive-smith", "dfr"), ("adaptive-smith", "pade"), ("adaptive-smith", "exact"),
+                        ("pi", None)):
+            st, law = measure_real_sketch(ctl, dm)
+            name = f"{ctl}, {dm}" if dm else ctl
+            print(f"ATmega328P, generated controller sketch as built for the Uno ({name}), simavr harness: whole step "
                   f"(parse .. send, log and interrupts excluded) min/mean/max {st.min()} / {st.mean():.0f} / {st.max()} "
-                  f"cycles ({st.mean() / 16:.0f} us mean); issue-10 goal <= 2,500 mean / 3,000 max")
+                  f"cycles ({st.mean() / 16:.0f} us mean), of which the control law (RTT + "
+                  f"{'Smith predictor + ' if dm else ''}PI) {law:.0f}; issue-10 goals <= 2,500 mean / 3,000 max, "
+                  f"control law <= 800 (600)")
     else:
         print("libsimavr-dev missing: the real-sketch measurement is skipped (scripts/setup.sh installs it)")
     with tempfile.TemporaryDirectory() as tmp:
-        for dm in ("dfr", "pade", "exact"):
+        for dm in ("dfr", "pade", "exact", None):
             res = measure(dm, Path(tmp))
-            print(f"ATmega328P @ 16 MHz, controller step, adaptive Smith predictor ({dm}), cycles min/mean/max (us mean):")
+            what = f"adaptive Smith predictor ({dm})" if dm else "plain PI (no predictor)"
+            print(f"ATmega328P @ 16 MHz, measuring sketch, controller step, {what}, cycles min/mean/max (us mean)"
+                  f" (the parts timed with Timer1; pid_v1 = Arduino PID_v1 Compute(), float PI, same chip):")
             for name, (lo, mean, hi) in res.items():
                 print(f"  {name:7s} {lo:6d} {mean:6d} {hi:6d}   ({mean / 16:.1f} us)")
             print(f"  -> {res['step'][1] / 16 / 20000 * 100:.2f} % of the 20 ms sample period")

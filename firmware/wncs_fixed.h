@@ -331,6 +331,34 @@ WNCS_INLINE wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
  */
 WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
 {
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (__builtin_constant_p(n) && n >= 8u && n <= 15u) {
+        /* The same q = (|v| + 2^(n-1)) >> n as wncs_acc_rshift_round and the same saturation as
+           wncs_sig_sat, with the shift done on 16-bit halves: q >= 2^16 (out of range either way) iff
+           the high half h of m is >= 2^n; otherwise q = (h << (16-n)) | (l >> n), byte moves and a few
+           8-bit steps instead of a 32-bit shift (issue 10). */
+        wncs_uacc_t m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
+        uint16_t h, l, q;
+        wncs_sig_t out;
+        m += (wncs_uacc_t)1u << (n - 1u);
+        h = (uint16_t)(m >> 16);
+        l = (uint16_t)m;
+        if ((uint16_t)(h >> n) != 0u) {
+            q = 0xFFFFu; /* >= 2^16: saturates below */
+        } else {
+            q = (uint16_t)((uint16_t)(h << (16u - n)) | (uint16_t)(l >> n));
+        }
+        if (v >= 0) {
+            if (q > (uint16_t)WNCS_SIG_MAX) { wncs_sat_note(); out = WNCS_SIG_MAX; }
+            else { out = (wncs_sig_t)q; }
+        } else {
+            if (q > (uint16_t)WNCS_SIG_MAX + 1u) { wncs_sat_note(); out = WNCS_SIG_MIN; }
+            else { out = (wncs_sig_t)(0 - (int32_t)q); }
+        }
+        WNCS_OPAQUE(out);
+        return out;
+    }
+#endif
     return wncs_sig_sat(wncs_acc_rshift_round(v, n));
 }
 

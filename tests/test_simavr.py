@@ -248,19 +248,12 @@ def test_uart_burst_after_a_hold_outage_is_answered(ctrl_node, harness):
     assert len(frames) == len(periods)
 
 
-def test_controller_step_within_budget(ctrl_node, harness):
-    """The whole step (parse, RTT, predictor, PI, encode, send; log excluded) on the real sketch,
-    from the profiler: never above its budget. The budget is what the firmware reaches today
-    (bench/bench_cycles.py prints the figures, docs/simavr.md the goal of issue 10)."""
+@pytest.fixture(scope="module")
+def controller_steps(ctrl_node, harness):
+    """The whole step (parse, RTT, predictor, PI, encode, send; the log excluded) of 200 sensor frames on the
+    real sketch, from the profiler (wncs.sim.simavr.mark_controller_step), with saturated counts on purpose."""
     _, build = ctrl_node
     flen = PROTOCOL.message("sensor").frame_len
-    # cycles (406 us, 2 % of the sample period): today's max is ~6,200 (issue-10 goal: 3,000). Issue 9
-    # added ~500 to the ~5,700 before: the control frame's answer byte (one more CRC byte and UART
-    # write) and the deferred log line's store (<= 261 cycles, bench/bench_log.py), which replaced
-    # ~4 ms of blocking prints; with the log the step stays far below issue 9's 1 ms (16,000 cycles).
-    # With the node logic in firmware/wncs_node.c (its configuration read at run time, ~235 cycles,
-    # bench/README.md; the log's three wncs_crps shift by the configured sig_frac) the max is 6,602.
-    budget = 3_000
     with AvrChip(build.elf, harness) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)
@@ -276,7 +269,25 @@ def test_controller_step_within_budget(ctrl_node, harness):
             _, cyc = chip.take_profile()
             assert len(cyc) == flen
             steps.append(int(cyc.sum()))
-    assert max(steps) <= budget, f"step max {max(steps)} cycles > budget {budget}"
+    return steps
+
+
+def test_controller_step_within_budget(controller_steps):
+    """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
+    against regressions (bench/bench_cycles.py prints the figures). Max 3,430 cycles here (214 us, 1.1 % of the
+    sample period); the budget leaves ~5 % for the mix of inputs. Issue 10's goal of 3,000 is
+    test_controller_step_meets_the_issue_10_goal (not reached yet)."""
+    budget = 3_600
+    print(f"step min/mean/max {min(controller_steps)} / {np.mean(controller_steps):.0f} / {max(controller_steps)}")
+    assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10's 3,000-cycle max is not reached: ~3,430 (bench/README.md has "
+                                       "where the cycles go: ~875 are HardwareSerial's read/write calls)")
+def test_controller_step_meets_the_issue_10_goal(controller_steps):
+    """Issue 10: the whole step <= 3,000 cycles max and <= 2,500 mean."""
+    assert max(controller_steps) <= 3_000 and np.mean(controller_steps) <= 2_500, \
+        f"step max {max(controller_steps)}, mean {np.mean(controller_steps):.0f} cycles"
 
 
 def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):

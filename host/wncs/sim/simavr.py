@@ -328,10 +328,7 @@ class AvrChip:
         if start:
             self._lib.ws_hist(self._h, 1, None)
             return {}
-        n = self._lib.ws_hist(self._h, 0, None)
-        buf = (ctypes.c_uint32 * n)()
-        self._lib.ws_hist(self._h, 0, buf)
-        h = np.frombuffer(buf, dtype=np.uint32).astype(np.int64)
+        h = self.instruction_cycles()
         out: dict[str, int] = {}
         spans = sorted((a, a + max(sz, 2), name) for name, (a, sz) in self.symbols.items())
         for word in np.flatnonzero(h):
@@ -339,6 +336,14 @@ class AvrChip:
             name = next((nm for a, e, nm in spans if a <= addr < e), f"?{addr:#x}")
             out[name] = out.get(name, 0) + int(h[word])
         return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+    def instruction_cycles(self) -> np.ndarray:
+        """Cycles of the profiled intervals per instruction word (index = byte address / 2), since
+        ``histogram(start=True)``."""
+        n = self._lib.ws_hist(self._h, 0, None)
+        buf = (ctypes.c_uint32 * n)()
+        self._lib.ws_hist(self._h, 0, buf)
+        return np.frombuffer(buf, dtype=np.uint32).astype(np.int64)
 
     def hang(self, on: bool = True) -> None:
         """Freeze the main context at its next instruction (interrupts still run) until a reset:
