@@ -1,17 +1,21 @@
 #!/usr/bin/env python3
-"""Cycle cost of one controller step on the ATmega328P, measured in simavr.
+"""Cycle cost of one controller step on the ATmega328P, measured in simavr (issue 10).
 
 First the real generated sketch (built exactly as for the board) runs in the wncs simavr harness
 (wncs.sim.simavr): 300 sensor frames arrive over the link at the sample rate and the harness's
 profiler sums the main-context cycles of each frame from the first HardwareSerial::read to the log
-(parse, RTT, predictor, PI, encode, send; interrupts and the log excluded). Then, for the breakdown,
-the measuring sketch below; it also times an Arduino PID_v1-style float PI Compute() on the same chip.
+(parse, RTT, predictor, PI, encode, send; interrupts and the log excluded), for the adaptive Smith
+predictor with each delay model and for the plain PI. The control law's share (RTT + Smith predictor
++ PI) comes from the harness's per-instruction histogram and the DWARF line table of a second build
+with -g, whose .text is checked byte-identical to the board's (LTO inlines the control law into the
+frame handler; the line table is where it went).
 
-Then: generates the Uno controller (adaptive Smith predictor, each delay model) for the thesis design,
-replaces its sketch with a measuring one that runs the very runtime calls of the controller's
-per-frame path (parse a sensor frame, RTT estimator, Smith predictor, PI, encode the control
-frame) on synthetic inputs, timing each with Timer1 at clk/1, and runs it in simavr (16 MHz).
-Prints cycles and microseconds per part and per step (min / mean / max over 200 steps).
+Then, for the breakdown, the measuring sketch below on the same generated runtime: it runs the very
+runtime calls of the controller's per-frame path (parse a sensor frame, RTT estimator, Smith
+predictor, PI, encode the control frame) on synthetic inputs (the delay changing every frame), timing
+each with Timer1 at clk/1, and an Arduino PID_v1-style float PI Compute() on the same chip; for each
+delay model and for the plain PI. Prints cycles and microseconds per part and per step (min / mean /
+max over 200 steps).
 
     python bench/bench_cycles.py
 """

@@ -13,7 +13,8 @@
  * Delay realisations (`kind`):
  *   WNCS_SMITH_EXACT  ring buffer of past yhat; delay d = tau/Ts samples, n = floor(d),
  *                     f = d - n: yhat_d = (1-f) yhat[k-n] + f yhat[k-n-1]
- *                     (f in Q(WNCS_WORD_BITS-2), one division only when tau changes);
+ *                     (f in Q(WNCS_WORD_BITS-2); a generated project splits tau with a proven
+ *                     reciprocal and a weight table, wncs_consts.h; else one division when tau changes);
  *                     tau is clamped to (WNCS_SMITH_RING-1)*Ts - 1 ms.
  *   WNCS_SMITH_PADE / WNCS_SMITH_DFR
  *                     2nd-order Tustin all-pass G_d = (c2 + c1 z^-1 + z^-2)/(1 + c1 z^-1 + c2 z^-2)

@@ -114,7 +114,11 @@ def test_tick_is_exactly_20_ms(plant_elf, harness):
         # the compare match is exact; the ISR is entered when the current instruction ends, or when
         # loop() leaves an interrupts-off section (millis(): in, cli, 4 lds, out = 11 cycles; the
         # tick's 16-bit read is shorter), so an entry is late by at most 11 + 5 (the longest
-        # instruction) cycles; a drift above 1 ppm (16 cycles in the second's 16 M) would show
+        # instruction) cycles; a drift above 1 ppm (16 cycles in the second's 16 M) would show.
+        # What bounds it: the main context's longest interrupts-off stretch plus one instruction. An
+        # entry that meets another ISR in progress (the AVR does not nest them: Timer0's millis() tick,
+        # INT0, USART RX/UDRE, each well under 100 cycles) waits for its RETI too; the first and last
+        # entries of this run meet none (the plant's step is unchanged by issue 10's controller work).
         assert abs((last - first) - (n - 1) * 16_000) <= 16, "Timer2 compare interrupts are not 1 ms apart"
         assert n in (999, 1000)
         c, v = chip.take_tx()
@@ -274,11 +278,10 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Max 3,430 cycles here (214 us, 1.1 % of the
-    sample period); the budget leaves ~5 % for the mix of inputs. Issue 10's goal of 3,000 is
+    against regressions (bench/bench_cycles.py prints the figures). Here 3,234 / 3,321 / 3,431 cycles
+    min / mean / max (214 us max, 1.1 % of the sample period); the budget leaves ~5 % for other inputs. Issue 10's goal of 3,000 is
     test_controller_step_meets_the_issue_10_goal (not reached yet)."""
     budget = 3_600
-    print(f"step min/mean/max {min(controller_steps)} / {np.mean(controller_steps):.0f} / {max(controller_steps)}")
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
