@@ -183,9 +183,14 @@ WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    /* the same result: the sum overflows exactly when the checks below fire (then b's sign says which way) */
+    if (__builtin_add_overflow(a, b, &s)) { wncs_sat_note(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+#else
     if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
     else if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
     else { s = a + b; }
+#endif
     WNCS_OPAQUE(s);
     return s;
 }
@@ -196,9 +201,13 @@ WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    if (__builtin_sub_overflow(a, b, &s)) { wncs_sat_note(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+#else
     if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
     else if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
     else { s = a - b; }
+#endif
     WNCS_OPAQUE(s);
     return s;
 }
