@@ -278,14 +278,14 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 3,234 / 3,321 / 3,431 cycles
-    min / mean / max (214 us max, 1.1 % of the sample period); the budget leaves ~5 % for other inputs. Issue 10's goal of 3,000 is
+    against regressions (bench/bench_cycles.py prints the figures). Here 3,196 / 3,275 / 3,393 cycles
+    min / mean / max (212 us max, 1.1 % of the sample period); the budget leaves ~5 % for other inputs. Issue 10's goal of 3,000 is
     test_controller_step_meets_the_issue_10_goal (not reached yet)."""
     budget = 3_600
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's 3,000-cycle max is not reached: ~3,430 (bench/README.md has "
+@pytest.mark.xfail(strict=True, reason="issue 10's 3,000-cycle max is not reached: ~3,390 (bench/README.md has "
                                        "where the cycles go: ~875 are HardwareSerial's read/write calls)")
 def test_controller_step_meets_the_issue_10_goal(controller_steps):
     """Issue 10: the whole step <= 3,000 cycles max and <= 2,500 mean."""
