@@ -17,6 +17,10 @@ from a root function through the functions it reaches (libgcc helpers are leaves
 * an indirect call (``icall``/``ijmp``): its target is unknown, so the check could not see it.
 
 ``excluded`` names prefixes of functions not followed (the log's Print/SoftwareSerial code).
+
+Code labels inside a function (the Uno link driver's profiler marks ``wncs_link_read_N`` and
+``wncs_link_avail_N``, :data:`LABELS`) are printed by avr-objdump like function headers; they are
+folded into the function they sit in (a jump to ``<wncs_link_read_N+0x..>`` is a jump inside it).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ import re
 import subprocess
 from dataclasses import dataclass, field
 
-__all__ = ["DIVISION", "MUL32", "SHIFT_CALLS", "Finding", "disassemble", "reachable", "check"]
+__all__ = ["DIVISION", "MUL32", "SHIFT_CALLS", "LABELS", "Finding", "disassemble", "reachable", "check",
+           "functions_with_label"]
 
 #: Division helpers of libgcc (prefixes).
 DIVISION = ("__udivmod", "__divmod")
@@ -33,6 +38,9 @@ DIVISION = ("__udivmod", "__divmod")
 MUL32 = ("__mulsi3", "__muldi3", "__muluhisi3", "__mulshisi3", "__umulsidi3", "__mulsidi3")
 #: Shift helpers (a shift by a run-time count).
 SHIFT_CALLS = ("__ashlsi3", "__ashrsi3", "__lshrsi3", "__ashldi3", "__ashrdi3", "__lshrdi3")
+
+#: Prefixes of code labels that are not functions (templates/boards/uno_link_uart.h.j2's profiler marks).
+LABELS = ("wncs_link_read_", "wncs_link_avail_")
 
 _SHIFT_OPS = {"lsl", "lsr", "asr", "rol", "ror"}
 _LOOP_OPS = _SHIFT_OPS | {"add", "adc", "dec", "subi", "sbci"}
@@ -58,14 +66,19 @@ class _Fn:
 
 
 def disassemble(elf) -> dict[str, _Fn]:
-    """Function name (demangled, as avr-objdump prints it) -> its instructions."""
+    """Function name (demangled, as avr-objdump prints it) -> its instructions.
+
+    A code label of :data:`LABELS` maps to the function it lies in (the same ``_Fn``)."""
     dis = subprocess.run(["avr-objdump", "-d", "-C", str(elf)], capture_output=True, text=True, check=True).stdout
     funcs: dict[str, _Fn] = {}
     cur = None
     for line in dis.splitlines():
         m = re.match(r"^([0-9a-f]+) <(.+)>:$", line)
         if m:
-            cur = funcs.setdefault(m.group(2), _Fn(m.group(2)))
+            if cur is not None and m.group(2).startswith(LABELS):
+                funcs[m.group(2)] = cur  # a label inside cur, not a function
+            else:
+                cur = funcs.setdefault(m.group(2), _Fn(m.group(2)))
             continue
         m = re.match(r"^\s+([0-9a-f]+):\t(?:[0-9a-f]{2} )+\s*\t(\S+)\s*(.*)$", line)
         if cur is not None and m:
@@ -73,13 +86,21 @@ def disassemble(elf) -> dict[str, _Fn]:
     return funcs
 
 
-def _targets(fn: _Fn):
+def _targets(fn: _Fn, funcs: dict[str, _Fn]):
     """Functions fn transfers control to: (name, address of the instruction)."""
     for a, op, args in fn.ins:
         if op in ("call", "rcall", "jmp", "rjmp"):
             m = re.search(r"<([^>+]+)(?:\+0x[0-9a-f]+)?>", args)
-            if m and m.group(1) != fn.name:
-                yield m.group(1), a
+            if not m:
+                continue
+            t = funcs[m.group(1)].name if m.group(1) in funcs else m.group(1)  # a label: its function
+            if t != fn.name:
+                yield t, a
+
+
+def functions_with_label(funcs: dict[str, _Fn], prefix: str) -> set[str]:
+    """Names of the functions that hold a code label starting with ``prefix``."""
+    return {f.name for n, f in funcs.items() if n.startswith(prefix) and n != f.name}
 
 
 def reachable(funcs: dict[str, _Fn], root: str, excluded=()) -> set[str]:
@@ -92,7 +113,7 @@ def reachable(funcs: dict[str, _Fn], root: str, excluded=()) -> set[str]:
         seen.add(f)
         if f.startswith("__"):
             continue
-        todo += [t for t, _ in _targets(funcs[f])]
+        todo += [t for t, _ in _targets(funcs[f], funcs)]
     return seen
 
 
@@ -122,14 +143,15 @@ def _shift_loops(fn: _Fn):
             yield a, counter
 
 
-def check(elf, root: str, excluded=()) -> tuple[set[str], list[Finding]]:
+def check(elf, root: str, excluded=(), funcs: dict[str, _Fn] | None = None) -> tuple[set[str], list[Finding]]:
     """(reachable functions, forbidden constructs) of the code reachable from ``root`` in ``elf``.
 
     ``root`` is matched as a prefix of a function name (LTO adds ``.lto_priv.N`` suffixes); exactly one
-    function must match.
+    function must match. ``funcs``: :func:`disassemble` of ``elf``, if the caller has it.
     """
-    funcs = disassemble(elf)
-    roots = [f for f in funcs if f == root or f.startswith(root + ".") or f.startswith(root + "(")]
+    funcs = disassemble(elf) if funcs is None else funcs
+    roots = [f for f in funcs if (f == root or f.startswith(root + ".") or f.startswith(root + "("))
+             and funcs[f].name == f]
     if len(roots) != 1:
         raise ValueError(f"{elf}: root {root!r} matches {roots or 'no function'}")
     seen = reachable(funcs, roots[0], excluded)
@@ -137,7 +159,7 @@ def check(elf, root: str, excluded=()) -> tuple[set[str], list[Finding]]:
     for f in sorted(seen):
         if f.startswith("__"):
             continue
-        for t, a in _targets(funcs[f]):
+        for t, a in _targets(funcs[f], funcs):
             if t.startswith(DIVISION):
                 found.append(Finding("division", f, a, t))
             elif t.startswith(MUL32):

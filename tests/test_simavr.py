@@ -222,6 +222,7 @@ def _feed_controller(elf, harness, periods):
             _push_frame(chip, _sensor(k, echo=0), t)
         chip.run_until(t + 3 * TS_CYCLES)
         cnt = chip.counters()
+        cnt["ring_overruns"] = chip.peek(chip.data_symbol("wncs_link_rx_overruns"))  # the driver's count
         _, v = chip.take_tx()
         _, lv = chip.take_log()
     return cnt, _frames(v, "control"), bytes(int(x) for x in lv).decode("ascii", "replace"), flen
@@ -234,7 +235,7 @@ def test_uart_never_overruns_at_the_link_rate(ctrl_node, harness):
     jitter = rng.integers(-80_000, 80_000, 150)
     periods = (TS_CYCLES + np.diff(np.concatenate([[0], jitter]))).tolist()
     cnt, frames, log, flen = _feed_controller(ctrl_node[1].elf, harness, periods)
-    assert cnt["rx_overruns"] == 0 and cnt["rx_raised"] == len(periods) * flen
+    assert cnt["rx_overruns"] == 0 and cnt["ring_overruns"] == 0 and cnt["rx_raised"] == len(periods) * flen
     assert len(frames) == len(periods)
     assert cnt["log_framing_errors"] == 0 and log.count("\n") >= len(periods)
 
@@ -242,14 +243,61 @@ def test_uart_never_overruns_at_the_link_rate(ctrl_node, harness):
 def test_uart_burst_after_a_hold_outage_is_answered(ctrl_node, harness):
     """Six frames back to back (what the link delivers when a 'hold' outage ends): all answered.
 
-    Was a strict xfail (docs/simavr.md): the soft log blocked ~3.5 ms per frame and the 32-byte RX
+    Was a strict xfail (docs/simavr.md): the soft log blocked ~3.5 ms per frame and the core's 32-byte RX
     ring overflowed. The log is now deferred (firmware/wncs_log.h, issue 9) and sent only while no
     link byte waits, so the burst is parsed as it arrives."""
     flen = PROTOCOL.message("sensor").frame_len
     periods = [TS_CYCLES] * 20 + [flen * BYTE_CYCLES] * 6 + [TS_CYCLES] * 20
     cnt, frames, _, _ = _feed_controller(ctrl_node[1].elf, harness, periods)
     assert cnt["rx_overruns"] == 0, "hardware overrun"
+    assert cnt["ring_overruns"] == 0, "receive ring overrun"
     assert len(frames) == len(periods)
+
+
+#: USART0 registers in the data space (ATmega328P)
+UCSR0A, UCSR0B, UCSR0C, UBRR0L, UBRR0H = 0xC0, 0xC1, 0xC2, 0xC4, 0xC5
+
+
+@pytest.mark.parametrize("node", ["plant", "controller"])
+def test_link_driver_sets_up_usart0_as_the_core_did(design, plant_elf, ctrl_node, harness, node):
+    """The board layer's own driver (templates/boards/uno_link_uart.h.j2): after setup() USART0 runs 8N1 at
+    the core's setting for 115200 baud (U2X0, UBRR0 = 16), receive interrupt on, and the plant's sensor
+    frame leaves at the line rate: one byte per simavr byte time (11 bits, docs/simavr.md), +-2 %."""
+    elf = plant_elf if node == "plant" else ctrl_node[1].elf
+    with AvrChip(elf, harness) as chip:
+        chip.run_until(F_CPU // 10)
+        assert chip.peek(UBRR0L) | chip.peek(UBRR0H) << 8 == 16
+        assert chip.peek(UCSR0A) & 0x02            # U2X0
+        assert chip.peek(UCSR0C) == 0x06           # UCSZ01 | UCSZ00: 8 data bits, no parity, 1 stop bit
+        assert chip.peek(UCSR0B) & 0x98 == 0x98    # RXCIE0 | RXEN0 | TXEN0
+        if node == "plant":
+            chip.run_until(F_CPU // 2)
+            c, _ = chip.take_tx()
+            gaps = np.diff(c)[np.diff(c) < 10_000]
+            assert gaps.size > 100 and np.median(gaps) == pytest.approx(11 * F_CPU / (16e6 / 136), rel=0.02)
+
+
+def test_link_driver_counts_a_full_receive_ring(ctrl_node, harness):
+    """A main loop that stops reading (frozen, interrupts still running) while 40 bytes arrive: the receive
+    interrupt keeps the first WNCS_LINK_RX_RING (32) and counts the other 8 in wncs_link_rx_overruns; no
+    hardware overrun, since the interrupt always empties UDR0."""
+    from wncs.sim.simavr import elf_labels
+
+    # freeze the main context where it re-runs a harmless load (the hang repeats one instruction): the first
+    # instruction of an available() poll, the load of the ring's head
+    polls = set(elf_labels(ctrl_node[1].elf, ("wncs_link_avail_",)).values())
+    with AvrChip(ctrl_node[1].elf, harness) as chip:
+        chip.run_until(F_CPU // 10)
+        at = chip.data_symbol("wncs_link_rx_overruns")
+        assert chip.peek(at) == 0
+        while chip.pc not in polls:
+            chip.run_until(chip.cycle + 1)
+        chip.hang()
+        t = chip.cycle + 10_000
+        chip.push_rx(bytes(range(40)), [t + i * BYTE_CYCLES for i in range(40)])
+        chip.run_until(t + 41 * BYTE_CYCLES)
+        assert chip.peek(at) == 8
+        assert chip.counters()["rx_overruns"] == 0 and chip.counters()["rx_raised"] == 40
 
 
 @pytest.fixture(scope="module")
@@ -430,8 +478,12 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
     import avr_hotpath as hp
 
     _, build = build_uno_node(design, "controller", controller, delay_model)
-    seen, found = hp.check(build.elf, HOT_ROOT, HOT_EXCLUDED)
-    assert any(f.startswith("HardwareSerial::read") for f in seen), "the check did not reach the link reads"
+    funcs = hp.disassemble(build.elf)
+    seen, found = hp.check(build.elf, HOT_ROOT, HOT_EXCLUDED, funcs)
+    # the board layer's own link driver (templates/boards/uno_link_uart.h.j2): reads inline (their labels lie in
+    # a reached function), each byte written by wncs_link_put
+    assert hp.functions_with_label(funcs, "wncs_link_read_") & seen, "the check did not reach the link reads"
+    assert "wncs_link_put(unsigned char)" in seen, "the check did not reach the link writes"
     assert not found, "on the controller's per-frame path: " + "; ".join(map(str, found))
     # dynamic: the profiled frame steps never enter a forbidden helper
     flen = PROTOCOL.message("sensor").frame_len

@@ -57,7 +57,7 @@ from wncs.design.loop import firmware_delay_model, resolve_loop
 from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, claim_folder
-from wncs.firmware import logformat, protocol, variants
+from wncs.firmware import avr_uart, logformat, protocol, variants
 from wncs.firmware.boards import Board, load_board
 from wncs.firmware.fixedpoint import FixedPI, allpass_table, choose_q, quantisation_report, quantise_coeffs
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
@@ -483,6 +483,31 @@ def _log_port(board: Board, role: str) -> tuple[str | None, bool]:
     return log, False
 
 
+def _link_uart(board: Board, role: Role, log_port: str | None, baud: int) -> dict | None:
+    """The board layer's own link UART driver for this role, or None (the core's port object).
+
+    ``board.link.driver = "usart0"``: a link role whose link port is the hardware USART0
+    (``Serial``) and that uses ``Serial`` for nothing else (its log is SoftwareSerial, or none) gets
+    the board layer's driver (``templates/boards/uno_link_uart.h.j2``): its baud setting and ring sizes
+    from :mod:`wncs.firmware.avr_uart`. Roles that talk to the PC over ``Serial`` (wired, ident,
+    hc05-at) keep the core's ``HardwareSerial``.
+    """
+    link = board["link"]
+    driver = link.get("driver", "core")
+    if driver not in ("core", "usart0"):
+        raise WncsError(f"{board.path}: link.driver must be \"usart0\" or \"core\", not {driver!r}")
+    if driver == "core" or not role.link or link["port"] != "Serial" or log_port == "Serial":
+        return None
+    if board["board"]["mcu"] != "atmega328p":
+        raise WncsError(f"{board.path}: link.driver \"usart0\" is the ATmega328P's driver; use \"core\" for {board['board']['mcu']}")
+    for key in ("loop_pass_max_us", "rx_ring_min"):
+        if not isinstance(link.get(key), int) or link[key] <= 0:
+            raise WncsError(f"{board.path}: link.{key} must be a positive integer (needed by link.driver \"usart0\")")
+    setting = avr_uart.usart_setting(int(board["board"]["f_cpu"]), baud)
+    rings = avr_uart.ring_sizes(baud, link["loop_pass_max_us"] * 1e-6, protocol.PROTOCOL.max_frame_len, link["rx_ring_min"])
+    return {"uart": setting, "rings": rings}
+
+
 def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_DESIGN) -> tuple[dict, str, Resolved]:
     """Render every file of one project in memory.
 
@@ -541,6 +566,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
         "duty_q12_split": duty_q12_split(fx["pwm_max"]) if fx.get("word_bits") == 16 else None,
         "model_full_scale": MODEL_FULL_SCALE,
         "control_frame_len": protocol.PROTOCOL.message("control").frame_len,
+        "link_uart": _link_uart(board, res.role, log_port, int(design["link"]["baud"])),
     }
     # the board template wants the port symbol
     bctx = dict(ctx, log_port=None if soft_log else log_port)

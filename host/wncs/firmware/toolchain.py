@@ -109,7 +109,10 @@ def _run(cmd, what):
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         msg = (proc.stderr or proc.stdout).strip().splitlines()
-        first = next((l for l in msg if "error" in l), msg[0] if msg else "failed")
+        # the cause, not the linker driver's summary ("collect2: error: ld returned 1 exit status")
+        first = next((l for l in msg if re.search(r"error|multiple definition|undefined reference", l)
+                      and "ld returned" not in l), None)
+        first = first or next((l for l in msg if "error" in l), msg[0] if msg else "failed")
         raise WncsError(f"{what} failed: {first}")
     return proc
 

@@ -69,6 +69,7 @@ __all__ = [
     "simavr_available",
     "build_harness",
     "elf_symbols",
+    "elf_labels",
     "AvrChip",
     "build_uno_node",
     "simulate_simavr",
@@ -158,6 +159,24 @@ def elf_symbols(elf: str | os.PathLike) -> dict[str, tuple[int, int]]:
     return out
 
 
+def elf_labels(elf: str | os.PathLike, prefixes) -> dict[str, int]:
+    """Code labels of an AVR ELF whose names start with one of ``prefixes``: name -> byte address.
+
+    Assembler labels (``asm("name_%=:")``) are local symbols without a size, which
+    :func:`elf_symbols` leaves out.
+    """
+    r = subprocess.run(["avr-nm", "--defined-only", str(elf)], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise WncsError(f"avr-nm {elf} failed: {r.stderr.strip()[:200]}")
+    prefixes = tuple(prefixes)
+    out = {}
+    for line in r.stdout.splitlines():
+        m = re.match(r"([0-9a-f]+) [Tt] (\S+)$", line)
+        if m and m.group(2).startswith(prefixes):
+            out[m.group(2)] = int(m.group(1), 16)
+    return out
+
+
 def _pin_register(pin: int) -> tuple[int, int]:
     """(data-space address of the PORT register, bit) of an Uno digital pin."""
     if not isinstance(pin, int) or not 0 <= pin <= 13:
@@ -230,6 +249,11 @@ class AvrChip:
     def cycle(self) -> int:
         """Cycles since power-up."""
         return int(self._lib.ws_cycle(self._h))
+
+    @property
+    def pc(self) -> int:
+        """Byte address of the next instruction."""
+        return int(self._lib.ws_pc(self._h))
 
     def run_until(self, cycle: int, stop_on_pwm: bool = False) -> int:
         """Run to ``cycle`` (or to the instruction that changed the PWM duty); the harness's code."""
@@ -669,21 +693,28 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
 def mark_controller_step(chip: AvrChip) -> None:
     """Profile the controller's per-frame work on the real sketch, log excluded.
 
-    Each interval starts when the main context enters ``HardwareSerial::read`` (a link byte is
-    taken) and stops at the next ``HardwareSerial::available`` (back to polling) or the first entry
-    into the log's code: ``wncs_crps`` (its first column's conversion), ``wncs_log_line`` (the store),
-    ``Print::print``/``Print::println``/``SoftwareSerial`` (the link's ``write`` of the control frame
-    is part of the step). Where LTO inlines ``wncs_crps`` its cycles count as the step's (an
-    overestimate). The intervals of a frame's bytes
-    sum to its whole step: parse (every byte), RTT, predictor, PI, encode and send, interrupts
-    excluded.
+    Each interval starts when the main context takes a link byte and stops when it is back to
+    polling or enters the log's code. With the board layer's own link driver
+    (``templates/boards/uno_link_uart.h.j2``: inline calls, no symbols) the marks are its zero-cost
+    assembler labels: ``wncs_link_read_N`` (a read) starts, ``wncs_link_avail_N`` (an available())
+    stops; with the core's driver, ``HardwareSerial::read`` starts and ``HardwareSerial::available``
+    stops. Either also stops at the first entry into the log's code: ``wncs_crps`` (its first
+    column's conversion), ``wncs_log_line`` (the store), ``Print::print``/``Print::println``/
+    ``SoftwareSerial`` (the link's ``write`` of the control frame is part of the step). Where LTO
+    inlines ``wncs_crps`` its cycles count as the step's (an overestimate). The intervals of a
+    frame's bytes sum to its whole step: parse (every byte), RTT, predictor, PI, encode and send,
+    interrupts excluded (the driver's receive and transmit interrupts are ``chip.isr_stats()``).
     """
-    starts = [a for n, (a, _) in chip.symbols.items() if n.startswith("HardwareSerial::read(")]
-    stops = [a for n, (a, _) in chip.symbols.items()
-             if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::", "wncs_crps",
-                              "wncs_log_line"))]
+    labels = elf_labels(chip.elf, ("wncs_link_read_", "wncs_link_avail_"))
+    starts = [a for n, a in labels.items() if n.startswith("wncs_link_read_")]
+    starts += [a for n, (a, _) in chip.symbols.items() if n.startswith("HardwareSerial::read(")]
+    stops = [a for n, a in labels.items() if n.startswith("wncs_link_avail_")]
+    stops += [a for n, (a, _) in chip.symbols.items()
+              if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::", "wncs_crps",
+                               "wncs_log_line"))]
     if not starts or not stops:
-        raise WncsError(f"{chip.elf.name}: no HardwareSerial::read/available symbols to profile the step with")
+        raise WncsError(f"{chip.elf.name}: no link read/available marks (wncs_link_read_/wncs_link_avail_ labels or "
+                        "HardwareSerial symbols) to profile the step with")
     for a in starts:
         chip.mark(a, True)
     for a in stops:
