@@ -178,6 +178,48 @@ WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
 }
 
 /*
+ * wncs_mul_diff -- c (a - b) for signals a, b, exact in the accumulator type: the difference has one bit
+ * more than a signal (17 bits on AVR), |c (a - b)| <= 2^(W-1) (2^W - 1) < 2^(2W-1) never overflows. The
+ * 3-term all-pass of the Smith predictor's delay (wncs_smith.c, issue 10). On AVR one 16x16 product of
+ * c and the difference's low 16 bits d_lo (unsigned), then - c 2^16 where the difference is negative
+ * (a - b = d_lo - 2^16 then): one multiply where c a - c b takes two.
+ */
+WNCS_INLINE wncs_acc_t wncs_mul_diff(wncs_coef_t c, wncs_sig_t a, wncs_sig_t b)
+{
+#if defined(__AVR__) && defined(__AVR_HAVE_MUL__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    uint16_t d = (uint16_t)((uint16_t)a - (uint16_t)b); /* a - b mod 2^16 */
+    int32_t r;
+    uint8_t z;
+    /* signed c x unsigned d, 16x16->32 (AVR201's scheme): ch*dh and ch*dl signed-by-unsigned (mulsu, the
+       latter sign-extended into the top byte through C), cl*dl and cl*dh unsigned (mul) */
+    __asm__("clr   %[z]"          "\n\t"
+            "mulsu %B[a], %B[b]"  "\n\t" /* ch * dh */
+            "movw  %C[r], r0"     "\n\t"
+            "mul   %A[a], %A[b]"  "\n\t" /* cl * dl */
+            "movw  %A[r], r0"     "\n\t"
+            "mulsu %B[a], %A[b]"  "\n\t" /* ch * dl */
+            "sbc   %D[r], %[z]"   "\n\t"
+            "add   %B[r], r0"     "\n\t"
+            "adc   %C[r], r1"     "\n\t"
+            "adc   %D[r], %[z]"   "\n\t"
+            "mul   %B[b], %A[a]"  "\n\t" /* dh * cl */
+            "add   %B[r], r0"     "\n\t"
+            "adc   %C[r], r1"     "\n\t"
+            "adc   %D[r], %[z]"   "\n\t"
+            "clr   __zero_reg__"
+            : [r] "=&r"(r), [z] "=&r"(z)
+            : [a] "a"(c), [b] "a"(d)
+            : "r0");
+    if (a < b) {
+        r -= (int32_t)c * 65536; /* the difference is d - 2^16 */
+    }
+    return r;
+#else
+    return (wncs_acc_t)c * ((wncs_acc_t)a - (wncs_acc_t)b);
+#endif
+}
+
+/*
  * wncs_acc_add -- saturating a + b in the accumulator type.
  */
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)

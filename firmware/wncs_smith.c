@@ -190,7 +190,18 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
         yd = yh;
         wncs_df1_push_k(&s->delay, yh, yd, 2u);
     } else {
+#if defined(WNCS_K_DELAY_3TERM)
+        /* the all-pass b = {c2, c1, 1}, a = {c1, c2} in 3 terms with plain sums: the generator proved that no
+           partial sum of this form or of wncs_df1_step_k's saturating 5 can reach 2^31 (WNCS_K_DELAY_3TERM,
+           wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer (issue 10) */
+        wncs_df1_t *f = &s->delay;
+        wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]) + wncs_mul_diff(f->a[0], f->x[0], f->y[0])
+                         + (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)(wncs_acc_t)f->x[1], SM_DELAY_FRAC);
+        yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
+        wncs_df1_push_k(f, yh, yd, 2u);
+#else
         yd = wncs_df1_step_k(&s->delay, yh, 2u, SM_DELAY_FRAC, 0u);
+#endif
     }
     s->yhat = yh;
     s->yhat_d = yd;

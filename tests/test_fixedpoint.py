@@ -15,6 +15,7 @@ from wncs.firmware.fixedpoint import (
     FixedPI,
     QFormat,
     allpass_table,
+    allpass_three_term_bound,
     choose_q,
     quantisation_report,
     quantise_coeffs,
@@ -196,3 +197,35 @@ def test_fixed_pi_from_float_and_errors():
         FixedPI.from_float(1.69, 0.1488, 16, 6, u_min=300, u_max=255)
     with pytest.raises(WncsError):
         FixedPI.from_float(1.69, 0.1488, 24, 6)
+
+
+def test_allpass_three_term_form_is_the_five_product_saturating_sum():
+    """The 3-term all-pass c2 (x - y2) + c1 (x1 - y1) + 2^F x2 (wncs_smith.c, WNCS_K_DELAY_3TERM) against FixedDF1's
+    five saturating products, on the thesis DFR table (Tustin all-pass of eq. 4.19, tau 1..511 ms): where
+    allpass_three_term_bound proves it (|x| <= X, |y| <= 2^15), every step of random and extreme inputs gives the
+    same integer and no saturation; the bound is the exact worst partial sum's envelope; without a bound on |x|
+    (X = 2^15) the proof fails and the generator keeps the 5-product form."""
+    from wncs.design import delay as delay_mod
+
+    dens = [np.asarray(delay_mod.discrete("dfr", ms / 1000.0, TS)[1], float) for ms in range(512)]
+    dens = [np.pad(d, (0, 3 - len(d))) for d in dens]
+    tab, q = allpass_table(dens, 16)
+    F = q.frac_bits
+    x_max = 8738  # the generator's bound on the plant model's output for the thesis design (wncs-report.txt)
+    bound = allpass_three_term_bound(tab, F, x_max, 16)
+    c = np.asarray(tab).reshape(-1, 2)[1:]
+    assert bound == int(np.max(np.abs(c[:, 0]) + np.abs(c[:, 1]))) * (x_max + 2 ** 15 + 1) + (x_max << F)
+    assert bound < 2 ** 31
+    assert allpass_three_term_bound(tab, F, 2 ** 15, 16) is None
+    rng = np.random.default_rng(5)
+    for e in (1, 2, 50, 200, 511):
+        c1, c2 = int(tab[2 * e]), int(tab[2 * e + 1])
+        f = FixedDF1([c2, c1, 1 << F], [c1, c2], F, 16)
+        xs = np.concatenate([rng.integers(-x_max, x_max + 1, 3000), np.tile([x_max, -x_max], 200),
+                             np.full(300, x_max), np.full(300, -x_max)])
+        for x in xs.tolist():
+            x1, x2, y1, y2 = f.x[0], f.x[1], f.y[0], f.y[1]
+            acc = c2 * (x - y2) + c1 * (x1 - y1) + (x2 << F)
+            assert abs(acc) <= bound
+            want = max(-2 ** 15, min(2 ** 15 - 1, round_shift(acc, F)))
+            assert f.step(x) == want

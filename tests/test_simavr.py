@@ -508,3 +508,51 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
         assert chip.counters()["traps"] == 0, "a division or 32x32 helper ran inside a frame step"
         _, cyc = chip.take_profile()
         assert len(cyc) >= 200 * flen
+
+
+MUL_DIFF = r"""
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+#include "wncs_fixed.h"
+#include "cases.h"
+static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
+int main(void)
+{
+  uint16_t i;
+  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+  for (i = 0; i < N_CASES; i++) {
+    int16_t c = (int16_t)pgm_read_word(&CASES[i][0]), a = (int16_t)pgm_read_word(&CASES[i][1]);
+    int16_t b = (int16_t)pgm_read_word(&CASES[i][2]);
+    uint32_t r = (uint32_t)wncs_mul_diff(c, a, b), s = (uint32_t)wncs_mul(c, a);
+    put((uint8_t)r); put((uint8_t)(r >> 8)); put((uint8_t)(r >> 16)); put((uint8_t)(r >> 24));
+    put((uint8_t)s); put((uint8_t)(s >> 8)); put((uint8_t)(s >> 16)); put((uint8_t)(s >> 24));
+  }
+  for (;;) { }
+}
+"""
+
+
+def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harness, tmp_path):
+    """The AVR inline assembly of wncs_fixed.h, on the simulated chip: wncs_mul_diff(c, a, b) = c (a - b) with the
+    17-bit difference (the 3-term all-pass, issue 10) and wncs_mul(c, a) = c a, exactly, for the extremes of int16
+    (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; built with avr-gcc -Os against the
+    generated runtime (a project's lib/wncs)."""
+    proj, _ = ctrl_node
+    edge = [-32768, -32767, -256, -255, -1, 0, 1, 255, 256, 32767]
+    rng = np.random.default_rng(11)
+    cases = [(c, a, b) for c in edge for a in edge for b in (-32768, -1, 0, 32767)]
+    cases += [tuple(int(v) for v in rng.integers(-32768, 32768, 3)) for _ in range(200)]
+    (tmp_path / "cases.h").write_text(
+        f"#define N_CASES {len(cases)}u\nstatic const int16_t CASES[][3] PROGMEM = {{\n"
+        + ",\n".join("{%d, %d, %d}" % t for t in cases).replace("-32768", "(-32767 - 1)") + "};\n")
+    (tmp_path / "t.c").write_text(MUL_DIFF)
+    elf = tmp_path / "t.elf"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{proj / 'lib' / 'wncs'}",
+                    "-o", str(elf), str(tmp_path / "t.c")], check=True)
+    with AvrChip(elf, harness) as chip:
+        chip.run_until(len(cases) * 8 * 12 * 16 + 100_000)
+        _, v = chip.take_tx()
+    got = np.frombuffer(bytes(int(x) for x in v), dtype="<i4").reshape(-1, 2)
+    assert len(got) == len(cases)
+    want = np.array([(c * (a - b), c * a) for c, a, b in cases], dtype=np.int64)
+    assert np.array_equal(got.astype(np.int64), want)

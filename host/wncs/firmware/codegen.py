@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -59,7 +60,8 @@ from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, claim_folder
 from wncs.firmware import avr_uart, logformat, protocol, variants
 from wncs.firmware.boards import Board, load_board
-from wncs.firmware.fixedpoint import FixedPI, allpass_table, choose_q, quantisation_report, quantise_coeffs
+from wncs.firmware.fixedpoint import (FixedPI, allpass_table, allpass_three_term_bound, choose_q, quantisation_report,
+                                      quantise_coeffs)
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.templating import get_template
 from wncs.registry import (
@@ -365,6 +367,19 @@ def fixed_design(design: dict, res: Resolved) -> dict:
                 f"delay model {kind}: {TABLE_MAX_MS + 1}-entry table (tau 0..{TABLE_MAX_MS} ms, 1 ms steps), {tq},"
                 f" {2 * (TABLE_MAX_MS + 1) * word // 8} bytes of flash, max coefficient error {float(errs.max()):.3g}"
             )
+            # the all-pass in 3 terms (16-bit words): exact when no partial sum can saturate, from the plant
+            # model's output bound (its input is a duty within the PI's limits) and the saturated output
+            ctx["delay_three_term"] = None
+            u_in = max(float(pwm_max), abs(c["u_min"] * s), abs(c["u_max"] * s))  # the duties Ghat is fed (PI limits)
+            qx = quantisation_report(bs, a, word, u_in, signal_frac=sig_q.frac_bits, coef_frac=q.frac_bits)
+            if word == 16 and qx.stable_q:
+                x_max = math.ceil((qx.output_bound + qx.error_bound) * 2.0 ** sig_q.frac_bits * (1 + 1e-9)) + 1
+                bound = allpass_three_term_bound(tab, tq.frac_bits, x_max, word)
+                ctx["delay_three_term"] = bound
+                report.append(
+                    f"  all-pass in 3 terms c2 (x - y2) + c1 (x1 - y1) + 2^{tq.frac_bits} x2: "
+                    + (f"exact (|x| <= {x_max}, |y| <= 2^15: every partial sum <= {bound} < 2^31)" if bound is not None
+                       else f"not proven (|x| <= {x_max}): the 5-product saturating sum is kept"))
         else:
             ctx["exact_weights"] = exact_weights(ts_ms, word)
             ctx["exact_split"] = exact_split(ts_ms, (SMITH_RING - 1) * ts_ms - 1)

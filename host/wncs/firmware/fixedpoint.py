@@ -40,6 +40,7 @@ __all__ = [
     "choose_q",
     "quantise_coeffs",
     "allpass_table",
+    "allpass_three_term_bound",
     "QuantisationReport",
     "quantisation_report",
     "round_shift",
@@ -251,6 +252,43 @@ def allpass_table(dens: Iterable[Sequence[float]], word_bits: int) -> tuple[np.n
     used = c[1:] if len(c) > 1 else c
     q = choose_q(max(float(np.max(np.abs(used))), 1.0), word_bits, max_frac=word_bits - 2)
     return q.to_int(c.ravel()), q
+
+
+def allpass_three_term_bound(table: Sequence[int], table_frac: int, x_max: int, word_bits: int) -> int | None:
+    """Prove the all-pass delay filter's 3-term form exact; its accumulator bound, or None.
+
+    The delay model's all-pass ``b = {c2, c1, 1}, a = {c1, c2}`` (eq. 4.19/4.20) runs in ``wncs_df1``
+    as five products summed with saturation: ``c2 x + c1 x1 + 2^F x2 - c1 y1 - c2 y2``
+    (``x1 = x[k-1]``, ``y2 = y[k-2]``, ``F = table_frac``). Regrouped,
+
+        acc = c2 (x - y2) + c1 (x1 - y1) + 2^F x2,
+
+    two products of a coefficient and a 17-bit difference of signals. Both are the same integer
+    whenever no partial sum of either saturates: every partial sum of either form is bounded by
+
+        B = max over the entries e >= 1 (|c1| + |c2|) (X + Y + 1) + 2^F X
+
+    with ``|x| <= X`` (the delay's input: the plant model's output bound, in signal LSBs) and
+    ``|y| <= Y = 2^(W-1)`` (its output is a saturated signal); the ``+ 1`` covers the 17-bit
+    product's own partial sum (``wncs_smith.c``). So ``B < 2^(2W-1)`` proves the 3-term form, with
+    plain (non-saturating) sums, gives the 5-product saturating sum's integer for every input.
+    Entry 0 (tau = 0) is never evaluated (the predictor bypasses the filter there).
+
+    Returns
+    -------
+    int or None
+        ``B``, or None if the proof does not hold (the generator keeps the 5-product form).
+    """
+    word_bits = _check_word(word_bits)
+    c = np.asarray(table, dtype=np.int64).reshape(-1, 2)
+    c = c[1:] if len(c) > 1 else c
+    x_max = int(x_max)
+    y_max = 1 << (word_bits - 1)
+    if x_max < 0 or x_max > y_max:
+        return None
+    coef = int(np.max(np.abs(c[:, 0]) + np.abs(c[:, 1])))
+    bound = coef * (x_max + y_max + 1) + (x_max << int(table_frac))
+    return bound if bound < (1 << (2 * word_bits - 1)) else None
 
 
 # --------------------------------------------------------------------------- report
