@@ -325,20 +325,19 @@ def controller_steps(ctrl_node, harness):
 
 
 def test_controller_step_within_budget(controller_steps):
-    """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 3,196 / 3,275 / 3,393 cycles
-    min / mean / max (212 us max, 1.1 % of the sample period); the budget leaves ~5 % for other inputs. Issue 10's goal of 3,000 is
-    test_controller_step_meets_the_issue_10_goal (not reached yet)."""
-    budget = 3_600
+    """Issue 10: the whole step on the real sketch never exceeds 3,000 cycles (bench/bench_cycles.py prints the
+    figures). Here 2,546 / 2,622 / 2,753 cycles min / mean / max (172 us max, 0.86 % of the sample period) on
+    its inputs (saturated counts on purpose): the board layer's own link driver and the 3-term all-pass brought
+    the max from ~3,390 under the issue's 3,000."""
+    budget = 3_000
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's 3,000-cycle max is not reached: ~3,390 (bench/README.md has "
-                                       "where the cycles go: ~875 are HardwareSerial's read/write calls)")
-def test_controller_step_meets_the_issue_10_goal(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max and <= 2,500 mean."""
-    assert max(controller_steps) <= 3_000 and np.mean(controller_steps) <= 2_500, \
-        f"step max {max(controller_steps)}, mean {np.mean(controller_steps):.0f} cycles"
+@pytest.mark.xfail(strict=True, reason="issue 10's 2,500-cycle mean is not reached: ~2,620 on these inputs "
+                                       "(bench/README.md has where the cycles go: CRCs ~370, parser and link ~600)")
+def test_controller_step_meets_the_issue_10_mean_goal(controller_steps):
+    """Issue 10: the whole step <= 2,500 cycles mean (the max, <= 3,000, is test_controller_step_within_budget)."""
+    assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
 
 
 def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
