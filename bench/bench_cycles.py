@@ -3,7 +3,8 @@
 
 First the real generated sketch (built exactly as for the board) runs in the wncs simavr harness
 (wncs.sim.simavr): 300 sensor frames arrive over the link at the sample rate and the harness's
-profiler sums the main-context cycles of each frame from the first HardwareSerial::read to the log
+profiler sums the main-context cycles of each frame from the first link read (the board layer's
+driver's wncs_link_read_N label) to the log
 (parse, RTT, predictor, PI, encode, send; interrupts and the log excluded), for the adaptive Smith
 predictor with each delay model and for the plain PI. The control law's share (RTT + Smith predictor
 + PI) comes from the harness's per-instruction histogram and the DWARF line table of a second build

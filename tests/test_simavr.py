@@ -326,14 +326,14 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """Issue 10: the whole step on the real sketch never exceeds 3,000 cycles (bench/bench_cycles.py prints the
-    figures). Here 2,546 / 2,622 / 2,753 cycles min / mean / max (172 us max, 0.86 % of the sample period) on
+    figures). Here 2,496 / 2,572 / 2,703 cycles min / mean / max (169 us max, 0.84 % of the sample period) on
     its inputs (saturated counts on purpose): the board layer's own link driver and the 3-term all-pass brought
     the max from ~3,390 under the issue's 3,000."""
     budget = 3_000
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's 2,500-cycle mean is not reached: ~2,620 on these inputs "
+@pytest.mark.xfail(strict=True, reason="issue 10's 2,500-cycle mean is not reached: ~2,570 on these inputs "
                                        "(bench/README.md has where the cycles go: CRCs ~370, parser and link ~600)")
 def test_controller_step_meets_the_issue_10_mean_goal(controller_steps):
     """Issue 10: the whole step <= 2,500 cycles mean (the max, <= 3,000, is test_controller_step_within_budget)."""
