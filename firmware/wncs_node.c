@@ -142,6 +142,7 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uin
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms)
 {
     int rc = 0;
+    uint8_t i;
     wncs_parser_init(&n->parser);
     if (c->pi == 0 || wncs_pi_init(&n->pi, c->pi) != 0) {
         rc = -1;
@@ -153,9 +154,16 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
     }
     wncs_setpoint_init(&n->setpoint, c, now_ms);
     n->last_rx_ms = 0u;
+    n->expect_ms = 0u;
+    n->y_last = 0;
+    n->y_err = 0;
+    for (i = 0u; i < WNCS_RTT_RING; i++) {
+        n->duty_of[i] = 0;
+    }
     n->seq = 0u;
     n->last_sample = 0u;
     n->have_sample = 0u;
+    n->predicted = 0u;
     n->link_up = 0u;
     n->plant_stopped = 0u;
     return rc;
@@ -174,21 +182,123 @@ static void ctrl_restart(wncs_ctrl_t *n)
         wncs_smith_reset(n->smith);
     }
     n->have_sample = 0u;
+    n->predicted = 0u;
+    n->y_err = 0;
+}
+
+/* The plant reports STOPPED: it applies duty 0, whatever the controller sends until an answer gets
+   through. The PI restarts (no wind-up) and the model is held at rest (the duties sent meanwhile are
+   not applied); the sample count goes on. */
+static void ctrl_hold_at_rest(wncs_ctrl_t *n)
+{
+    wncs_pi_reset(&n->pi);
+    if (n->smith != 0) {
+        wncs_smith_reset(n->smith);
+    }
+}
+
+/*
+ * The plant's first frame without STOPPED after a stop: it applies the duty of control frame `echo`,
+ * the frames sent after it are on their way and will be applied in turn (they answer samples sent after
+ * the stop). The model, held at rest while stopped, is driven from rest with exactly those duties, one
+ * per sample as they were sent (the echo's at the sample it answered), so that yhat and yhat_d are what
+ * the plant has been and will be given, not the duties computed while the motor stood. At most
+ * WNCS_RTT_RING - 1 model steps, once per stop (an echo outside the ring: from rest).
+ */
+static void ctrl_replay(wncs_ctrl_t *n, uint8_t echo)
+{
+    uint8_t k = (uint8_t)(n->seq - echo);
+    wncs_smith_reset(n->smith);
+    if (k >= WNCS_RTT_RING) {
+        return;
+    }
+    while (k > 0u) {
+        wncs_smith_sent(n->smith, n->duty_of[echo & (WNCS_RTT_RING - 1u)]);
+        (void)wncs_smith_feedback(n->smith, 0);
+        echo = (uint8_t)(echo + 1u);
+        k--;
+    }
+    wncs_smith_sent(n->smith, n->duty_of[n->seq & (WNCS_RTT_RING - 1u)]);
+}
+
+/* The control frame answering `sample` (sent at once): the PI on out->y_fb (measured), or the duty in use
+   again (predicted: the PI does not run, see wncs_ctrl_on_time). */
+static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
+                      wncs_ctrl_out_t *out)
+{
+    wncs_control_t cf;
+    n->last_sample = sample;
+    n->have_sample = 1u;
+    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
+    if (out->predicted) {
+        out->duty = n->duty_of[n->seq & (WNCS_RTT_RING - 1u)];
+    } else {
+        out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
+    }
+    n->seq = (uint8_t)(n->seq + 1u);
+    cf.seq = n->seq;
+    cf.answer = sample; /* protocol v2: the plant applies only answers to its recent samples */
+    cf.duty = wncs_duty_q12(c, out->duty);
+    out->frame_len = wncs_encode_control(&cf, out->frame);
+    out->sample = sample;
+    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    n->duty_of[cf.seq & (WNCS_RTT_RING - 1u)] = out->duty;
+    if (n->smith != 0) {
+        wncs_smith_sent(n->smith, out->duty);
+    }
 }
 
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
                          wncs_ctrl_out_t *out)
 {
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
-    wncs_control_t cf;
-    /* restart rules */
+    uint8_t ahead = (uint8_t)(m->sample - n->last_sample); /* samples after the last one handled */
+    uint8_t resumed = 0u, early;
     out->restarted = 0u;
+    out->predicted = 0u;
+    out->frame_len = 0u;
+    out->sample = m->sample;
+    out->r = 0;
+    out->duty = 0;
+    out->y = wncs_speed_from_counts(c, m->counts);
+    out->y_fb = out->y;
+    if (n->link_up && n->have_sample && (ahead == 0u || ahead >= 0x80u)) {
+        /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
+           again; its measurement replaces the prediction's model error (the next predictions and the
+           model error of the next measured sample start from it) and its echo is an RTT measurement. */
+        uint8_t behind = (uint8_t)(0u - ahead); /* samples it is behind the last one handled */
+        n->last_rx_ms = now_ms;
+        if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
+            (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
+        }
+        out->tau_ms = n->rtt.estimate_ms;
+        /* the frames come later than the deadlines assumed (the uplink delay grew): the next frame is due
+           Ts after this one per sample it is behind, so the predictions do not run ahead of the samples */
+        if (behind < 4u) {
+            n->expect_ms = now_ms + (uint32_t)c->ts_ms * (uint8_t)(behind + 1u);
+        }
+        if (ahead == 0u && n->predicted) {
+            n->y_last = out->y;
+            if (n->smith != 0 && !n->plant_stopped) {
+                n->y_err = wncs_sig_sub(out->y, n->smith->yhat_d);
+            }
+            n->predicted = 0u;
+        }
+        return;
+    }
+    /* restart rules */
     if (!n->link_up || (stopped && !n->plant_stopped)) {
         ctrl_restart(n); /* link back, or the plant has just stopped the motor: start from rest */
         out->restarted = 1u;
     } else if (stopped) {
-        wncs_pi_reset(&n->pi); /* the motor stays stopped (e.g. only the downlink is down): no wind-up */
+        ctrl_hold_at_rest(n); /* the motor stays stopped (e.g. only the downlink is down) */
+    } else if (n->plant_stopped) {
+        resumed = 1u; /* the plant applies our answers again */
     }
+    /* a frame less than Ts/4 after the previous one: one of a burst released after a hold (jitter never
+       brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
+       measurement is taken, the PI waits for the newest sample. */
+    early = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
@@ -196,13 +306,13 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
     }
-    out->tau_ms = wncs_rtt_sample(&n->rtt, now_ms);
-    out->y = wncs_speed_from_counts(c, m->counts);
+    out->tau_ms = early ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (n->smith != 0) {
-        if (n->have_sample) {
-            /* uplink frames lost in between: the plant held the last duty, so the model steps on with it */
-            uint8_t lost = (uint8_t)(m->sample - n->last_sample - 1u);
+        if (n->have_sample && ahead > 1u) {
+            /* samples neither received nor predicted (loop() was not called in time): the plant held the
+               last duty, so the model steps on with it */
+            uint8_t lost = (uint8_t)(ahead - 1u);
             if (lost > WNCS_LOST_FRAMES_MAX) {
                 lost = WNCS_LOST_FRAMES_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
             }
@@ -215,25 +325,65 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
                time since the first control frame, a lower bound of the round trip that grows towards it */
             wncs_smith_set_tau(n->smith, out->tau_ms);
         }
+        if (resumed) {
+            ctrl_replay(n, m->echo);
+        }
         out->y_fb = wncs_smith_feedback(n->smith, out->y);
-    } else {
-        out->y_fb = out->y;
+        n->y_err = wncs_sig_sub(out->y, n->smith->yhat_d);
     }
-    n->last_sample = m->sample;
-    n->have_sample = 1u;
-    /* PI position algorithm (eq. 2.70) -> duty, sent at once as a control frame */
-    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb);
-    n->seq = (uint8_t)(n->seq + 1u);
-    cf.seq = n->seq;
-    cf.answer = m->sample; /* protocol v2: the plant applies only answers to its recent samples */
-    cf.duty = wncs_duty_q12(c, out->duty);
-    out->frame_len = wncs_encode_control(&cf, out->frame);
-    out->sample = m->sample;
-    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    n->y_last = out->y;
+    n->predicted = 0u;
+    if (early) {
+        n->last_sample = m->sample; /* the model has stepped: the sample is handled, unanswered */
+        return;
+    }
+    n->expect_ms = now_ms + c->ts_ms;
+    ctrl_step(n, c, m->sample, now_ms, out);
+}
+
+/*
+ * A sensor frame overdue: sample last_sample + 1 was sent Ts after the last one, so its frame was
+ * expected Ts after the last arrival (expect_ms); overdue_ms later it is taken as lost (a later frame
+ * of it is a late frame, see wncs_ctrl_on_sensor). The model steps over the sample and predicts it,
+ *   y_pred = yhat_d + e,  e = y - yhat_d of the last measured sample  (the disturbance held),
+ * y_fb = y_pred + yhat - yhat_d = yhat + e (logged nowhere; out->y, out->y_fb); with the plant STOPPED the
+ * model is at rest and y_pred the last speed; without a predictor y_pred is the last speed.
+ * The answer repeats the duty in use: the plant applies the same duty whether this frame arrives or
+ * not, so the model (stepped with that duty) stays consistent with what the plant applies through
+ * downlink loss too, and the PI integrates measured errors only. Running the PI on y_fb instead measured
+ * worse in the emulator (IAE ratio, adaptive Smith DFR, 20 s, seeds 0..3: relay 20 % loss 1.28-1.38
+ * against 1.19-1.29, p2p 50 % loss 1.21-1.48 against 1.12-1.43): the held duty does not act on the
+ * prediction's error (the DFR delay's transient mismatch, held in e). Either way the answer keeps the
+ * plant's failsafe from stopping the motor while only the uplink loses frames.
+ * The RTT estimator is not sampled: the sensor frame is what was lost, not a reply (vacant sampling would
+ * grow the estimate by Ts per lost sensor frame).
+ */
+uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out)
+{
+    if (!n->link_up || !n->have_sample || (int32_t)(now_ms - n->expect_ms) < (int32_t)c->overdue_ms) {
+        return 0u;
+    }
+    n->expect_ms += c->ts_ms; /* the next sample's frame: Ts later on the same grid */
+    out->restarted = 0u;
+    out->predicted = 1u;
+    out->tau_ms = n->rtt.estimate_ms;
+    if (n->plant_stopped) {
+        ctrl_hold_at_rest(n);
+    }
     if (n->smith != 0) {
-        wncs_smith_sent(n->smith, out->duty);
+        if (c->adaptive) {
+            wncs_smith_set_tau(n->smith, out->tau_ms);
+        }
+        (void)wncs_smith_feedback(n->smith, 0);
+        out->y = wncs_sig_add(n->smith->yhat_d, n->y_err);
+        out->y_fb = wncs_sig_add(n->smith->yhat, n->y_err);
+    } else {
+        out->y = n->y_last;
+        out->y_fb = n->y_last;
     }
+    n->predicted = 1u;
+    ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
+    return 1u;
 }
 
 uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms)

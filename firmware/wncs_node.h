@@ -6,10 +6,11 @@
  * link bytes and the sample tick, calls the step with the time (millis()) and the encoder count,
  * and writes what the step returns (the frame to send, the PWM duty) and the log values.
  *
- *   controller node (event driven, one step per accepted sensor frame):
+ *   controller node (event driven, one step per plant sample: measured or predicted):
  *     wncs_ctrl_init / wncs_ctrl_rx (one link byte) / wncs_ctrl_on_sensor (the per-frame step:
- *     restart rules, RTT estimator, lost-frame catch-up of the predictor, Smith predictor, PI,
- *     control frame) / wncs_ctrl_on_loop (the link watchdog, once per loop()).
+ *     restart rules, RTT estimator, Smith predictor, PI, control frame) / wncs_ctrl_on_time (at the
+ *     top of every loop(): a sensor frame overdue is predicted, the PI runs on the prediction and
+ *     its sample is answered) / wncs_ctrl_on_loop (the link watchdog, once per loop()).
  *   plant node (clock driven, one step per sample tick; control applied on arrival):
  *     wncs_plant_init / wncs_plant_rx (one link byte: applies a control frame) /
  *     wncs_plant_on_tick (sensor frame, link watchdog).
@@ -67,6 +68,8 @@ typedef struct {
     uint8_t adaptive;                /* 1: the predictor's delay is the RTT estimate             */
     uint8_t answer_max_age;          /* plant: a control frame answers one of its last this many */
                                      /* samples or is refused (wncs_fresh.h; 1..255)             */
+    uint16_t overdue_ms;             /* controller: a sensor frame not arrived this long after its */
+                                     /* expected arrival is predicted (1..ts_ms-1; link.overdue_s) */
 } wncs_node_config_t;
 
 /* ------------------------------------------------------------------ units */
@@ -110,18 +113,25 @@ typedef struct {
     wncs_smith_t *smith;             /* 0 without a predictor                                    */
     wncs_setpoint_t setpoint;
     uint32_t last_rx_ms;             /* millis() of the last accepted sensor frame               */
+    uint32_t expect_ms;              /* expected arrival of sample last_sample + 1's frame        */
+    wncs_sig_t y_last;               /* the last measured speed (plain PI: the prediction)       */
+    wncs_sig_t y_err;                /* y - yhat_d at the last measured sample: the model's error, */
+                                     /* held over predicted samples                              */
+    int16_t duty_of[WNCS_RTT_RING];  /* duty of each control frame sent, by seq mod WNCS_RTT_RING */
     uint8_t seq;                     /* seq of the last control frame sent                       */
-    uint8_t last_sample;             /* sample counter of the last sensor frame                  */
+    uint8_t last_sample;             /* the last sample handled (measured or predicted)          */
     uint8_t have_sample;             /* last_sample is valid (0 after a restart)                 */
+    uint8_t predicted;               /* last_sample was predicted (its frame may still come)     */
     uint8_t link_up;                 /* frames arrive (0 at start and after an outage)           */
     uint8_t plant_stopped;           /* the last frame had status STOPPED                        */
 } wncs_ctrl_t;
 
 typedef struct {
     uint8_t frame[WNCS_CONTROL_FRAME_LEN]; /* the control frame to send                          */
-    uint8_t frame_len;
-    uint8_t sample;                  /* the sensor frame's sample counter                        */
+    uint8_t frame_len;               /* 0: nothing to send (a late or early frame: no step)       */
+    uint8_t sample;                  /* the sample counter answered                              */
     uint8_t restarted;               /* 1: PI (and predictor) restarted from rest at this frame   */
+    uint8_t predicted;               /* 1: y is the prediction of a sample whose frame is overdue */
     wncs_sig_t r, y, y_fb;           /* setpoint, measured speed, PI feedback (signal format)    */
     int16_t duty;                    /* PI output, board PWM counts                              */
     uint16_t tau_ms;                 /* RTT estimate                                             */
@@ -132,9 +142,17 @@ typedef struct {
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms);
 /* One received link byte: 1 if it completed an accepted sensor frame (in n->parser.msg.sensor). */
 uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
-/* The per-frame step (thesis 4.3, 4.8, fig. 4.17/4.24) for an accepted sensor frame. */
+/* The per-frame step (thesis 4.3, 4.8, fig. 4.17/4.24) for an accepted sensor frame. out->frame_len is 0
+ * (nothing to send, nothing to log) for a frame of a sample already handled (predicted: its measurement
+ * corrects the model's error and the RTT estimate only) and for a frame arriving less than Ts/4 after the
+ * previous one (a released burst: the model steps with the measurement, the PI does not run). */
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
                          wncs_ctrl_out_t *out);
+/* At the top of every loop(): if the next sample's frame is overdue (now past its expected arrival +
+ * overdue_ms, the link up), predict the sample (y = yhat_d + the model's last error; plain PI: the last
+ * speed), run the PI on it and fill out with a control frame answering it: returns 1 (send it), else 0.
+ * One sample per call; the next one is expected Ts later. */
+uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out);
 /* The link watchdog at the end of every loop(): after missed_frames_stop sample periods without
  * a frame the link is down (the next frame restarts the loop from rest) and the parser restarts
  * (a rebooted plant restarts its sample counter). Returns link_up. */

@@ -139,10 +139,16 @@ class ControllerNode:
         self.seq = 0
         self.last_sample = 0
         self.have_sample = 0
+        self.predicted = 0
         self.last_rx_ms = 0
+        self.expect_ms = 0
+        self.y_last = 0
+        self.y_err = 0
+        self.duty_of = [0] * 32    # duty of each control frame sent, by seq mod 32 (WNCS_RTT_RING)
         self.link_up = 0
         self.plant_stopped = 0
         self.mask = board.MS_PERIOD - 1
+        self.half_period = board.MS_PERIOD >> 1
         self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
         self.log = board.LOG
         # the last sample, for the log and the tests
@@ -167,27 +173,95 @@ class ControllerNode:
         if self.smith is not None:
             self.smith.reset()
         self.have_sample = 0
+        self.predicted = 0
+        self.y_err = 0
+
+    def hold_at_rest(self):
+        """The plant reports STOPPED (it applies 0): the PI restarts, the model is held at rest."""
+        self.pi.reset()
+        if self.smith is not None:
+            self.smith.reset()
+
+    def replay(self, echo):
+        """The plant resumed on control frame echo: the model from rest, driven with the duties it applies."""
+        smith = self.smith
+        k = (self.seq - echo) & 0xFF
+        smith.reset()
+        if k >= 32:
+            return
+        while k > 0:
+            smith.sent(self.duty_of[echo & 31])
+            smith.feedback(0)
+            echo = (echo + 1) & 0xFF
+            k -= 1
+        smith.sent(self.duty_of[self.seq & 31])
+
+    @micropython.native
+    def step(self, sample, y_fb, now, predicted):
+        """The control frame answering sample (sent at once): PI on y_fb, or (predicted) the duty in use
+        again; returns the duty."""
+        d = self.d
+        self.last_sample = sample
+        self.have_sample = 1
+        r = self.setpoint.value(now)
+        if predicted:
+            duty = self.duty_of[self.seq & 31]
+        else:
+            duty = self.pi.step(r, y_fb)
+        self.seq = (self.seq + 1) & 0xFF
+        P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # protocol v2: answers this sample
+        self.board.link_write(self.frame)
+        self.rtt.on_send(self.seq, now)
+        self.duty_of[self.seq & 31] = duty
+        if self.smith is not None:
+            self.smith.sent(duty)
+        self.r = r
+        self.y_fb = y_fb
+        self.duty = duty
+        return duty
 
     @micropython.native
     def on_sensor(self, sample, counts, echo, hold_ms, status, now):
-        """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty."""
+        """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty.
+
+        Returns -1 (nothing sent, nothing logged) for a late frame of a predicted sample and for an
+        early frame of a released burst (wncs_ctrl_on_sensor).
+        """
         d = self.d
         stopped = status & P.STATUS_STOPPED
+        ahead = (sample - self.last_sample) & 0xFF
+        y = speed_from_counts(d, counts)
+        smith = self.smith
+        if self.link_up and self.have_sample and (ahead == 0 or ahead >= 0x80):
+            behind = (-ahead) & 0xFF
+            self.last_rx_ms = now
+            if hold_ms < 255:
+                self.rtt.on_recv(echo, now, hold_ms)
+            if behind < 4:   # the next frame is due Ts after this one per sample it is behind
+                self.expect_ms = (now + d.TS_MS * (behind + 1)) & self.mask
+            if ahead == 0 and self.predicted:
+                self.y_last = y
+                if smith is not None and not self.plant_stopped:
+                    self.y_err = wncs_fixed.sig_sat(y - smith.yhat_d)
+                self.predicted = 0
+            return -1
+        resumed = 0
         if not self.link_up or (stopped and not self.plant_stopped):
             self.restart_loop()
         elif stopped:
-            self.pi.reset()
+            self.hold_at_rest()
+        elif self.plant_stopped:
+            resumed = 1
+        early = self.have_sample and ahead == 1 and ((now - self.last_rx_ms) & self.mask) < (d.TS_MS >> 2)
         self.plant_stopped = 1 if stopped else 0
         self.link_up = 1
         self.last_rx_ms = now
         if hold_ms < 255:
             self.rtt.on_recv(echo, now, hold_ms)
-        tau_ms = self.rtt.sample(now)
-        y = speed_from_counts(d, counts)
-        smith = self.smith
+        tau_ms = self.rtt.estimate_ms if early else self.rtt.sample(now)
         if smith is not None:
-            if self.have_sample:
-                lost = (sample - self.last_sample - 1) & 0xFF
+            if self.have_sample and ahead > 1:
+                lost = ahead - 1
                 if lost > 31:
                     lost = 31
                 while lost > 0:
@@ -195,36 +269,69 @@ class ControllerNode:
                     lost -= 1
             if self.adaptive:
                 smith.set_tau(tau_ms)
+            if resumed:
+                self.replay(echo)
             y_fb = smith.feedback(y)
+            self.y_err = wncs_fixed.sig_sat(y - smith.yhat_d)
         else:
             y_fb = y
-        self.last_sample = sample
-        self.have_sample = 1
-        r = self.setpoint.value(now)
-        duty = self.pi.step(r, y_fb)
-        self.seq = (self.seq + 1) & 0xFF
-        P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # protocol v2: answers this sample
-        self.board.link_write(self.frame)
-        self.rtt.on_send(self.seq, now)
-        if smith is not None:
-            smith.sent(duty)
-        self.r = r
+        self.y_last = y
+        self.predicted = 0
         self.y = y
-        self.y_fb = y_fb
-        self.duty = duty
         self.tau_ms = tau_ms
+        if early:
+            self.last_sample = sample
+            return -1
+        self.expect_ms = (now + d.TS_MS) & self.mask
+        duty = self.step(sample, y_fb, now, 0)
         if self.log:
             if sample == 0:
                 print(d.LOG_HEADER)
-            print(now, sample, crps(d, r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
+            print(now, sample, crps(d, self.r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
         return duty
 
     @micropython.native
+    def since_expected(self, now):
+        """now - expect_ms in ms, signed, modulo the millis() period (the C's (int32_t) difference)."""
+        v = (now - self.expect_ms) & self.mask
+        return v - self.board.MS_PERIOD if v >= self.half_period else v
+
+    @micropython.native
+    def on_time(self, now):
+        """wncs_ctrl_on_time: a sensor frame overdue -> its sample predicted, the PI run, the frame sent.
+
+        Returns the duty, or -1 (nothing overdue).
+        """
+        if not self.link_up or not self.have_sample:
+            return -1
+        if self.since_expected(now) < self.d.OVERDUE_MS:
+            return -1
+        self.expect_ms = (self.expect_ms + self.d.TS_MS) & self.mask
+        tau_ms = self.rtt.estimate_ms
+        if self.plant_stopped:
+            self.hold_at_rest()
+        smith = self.smith
+        if smith is not None:
+            if self.adaptive:
+                smith.set_tau(tau_ms)
+            smith.feedback(0)
+            y = wncs_fixed.sig_sat(smith.yhat_d + self.y_err)
+            y_fb = wncs_fixed.sig_sat(smith.yhat + self.y_err)
+        else:
+            y = y_fb = self.y_last
+        self.predicted = 1
+        self.y = y
+        self.tau_ms = tau_ms
+        return self.step((self.last_sample + 1) & 0xFF, y_fb, now, 1)
+
+    @micropython.native
     def loop(self):
-        """loop(): drain the link, one control step per accepted sensor frame, then the link watchdog."""
+        """loop(): the overdue check, drain the link (one control step per accepted sensor frame), then the
+        link watchdog."""
         b = self.board
         p = self.parser
         rx = self.rx
+        self.on_time(b.millis())
         n = b.link_readinto(rx)
         while n > 0:
             for i in range(n):

@@ -150,6 +150,8 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         # older form missed_frames_stop (samples) is still accepted instead of it, not with it
         "failsafe_s": (_num(0, 5.0, lo_open=True), False),
         "missed_frames_stop": (_num(1, 254, integer=True), False),  # the plant counts missed samples in 8 bits
+        # the controller predicts a sensor frame this long after its expected arrival (s, < Ts; "auto": Ts/2)
+        "overdue_s": (_auto_or(_num(0, 1.0, lo_open=True)), False),
     },
     "setpoint": {"profile": (_profile, True), "pot_full_rps": (_auto_or(_num(0, lo_open=True)), True)},
 }

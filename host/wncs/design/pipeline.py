@@ -175,10 +175,14 @@ def setpoint_plan(cfg: dict, y_full: float, settling_s: float | None) -> dict:
 
 
 def _link(cfg: dict, ts: float) -> dict:
-    """The link section: baud, and the failsafe as a whole number of samples and its time.
+    """The link section: baud, the failsafe as a whole number of samples and its time, the overdue margin.
 
     ``failsafe_s`` is rounded up to samples (the plant counts missed samples, in 8 bits), so the
     motor never stops earlier than asked: ``missed_frames_stop = ceil(failsafe_s / Ts)``.
+    ``overdue_ms``: the controller predicts a sensor frame that has not arrived this long after its
+    expected arrival (the previous frame's arrival + Ts; ``wncs_ctrl_on_time``). ``"auto"`` is Ts/2:
+    the p2p frames' inter-arrival jitter (std 2.8 ms) is 3.5 std inside it, and the prediction's
+    answer still reaches the plant half a sample before the next frame's would.
     """
     link = cfg["link"]
     if "missed_frames_stop" in link:
@@ -188,7 +192,14 @@ def _link(cfg: dict, ts: float) -> dict:
         if not 1 <= n <= 254:
             raise WncsError(f"link.failsafe_s = {link['failsafe_s']!r} s is {n} samples of Ts = {ts:g} s; it must be "
                             f"1..254 samples ({ts:g}..{254 * ts:g} s)")
-    return {"baud": int(link["baud"]), "missed_frames_stop": n, "failsafe_s": n * ts}
+    over = link.get("overdue_s", "auto")
+    ts_ms = int(round(ts * 1000))
+    over_ms = ts_ms // 2 if over == "auto" else int(round(float(over) * 1000))
+    if not 1 <= over_ms < ts_ms:
+        raise WncsError(f"link.overdue_s = {over!r} s is {over_ms} ms; it must be at least 1 ms and below Ts = "
+                        f"{ts_ms} ms (a later deadline would pass the next frame's arrival), or \"auto\" (Ts/2)")
+    return {"baud": int(link["baud"]), "missed_frames_stop": n, "failsafe_s": n * ts, "overdue_ms": over_ms,
+            "overdue_source": "auto" if over == "auto" else "config"}
 
 
 def design_name(cfg: dict, plant_where: str | None = None) -> str:

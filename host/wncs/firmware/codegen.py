@@ -249,6 +249,8 @@ def fixed_design(design: dict, res: Resolved) -> dict:
         "rpc_frac": rpc_q.frac_bits,
         "slots": int(design["sensor"]["slots"]),
         "missed_frames_stop": int(design["link"]["missed_frames_stop"]),
+        # a design written before link.overdue_s: the default, Ts/2 (wncs.design.pipeline._link)
+        "overdue_ms": int(design["link"].get("overdue_ms", ts_ms // 2)),
         "baud": int(design["link"]["baud"]),
         "table_max_ms": TABLE_MAX_MS,
         "report": [],

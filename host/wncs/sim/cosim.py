@@ -8,8 +8,9 @@ driving the one motor model :class:`wncs.sim.motor.Motor` of the design
 * the plant tick every ``Ts`` at integer milliseconds: the motor is advanced
   to the tick, the encoder counts of the sample are read and the tick is
   raised on the plant node, whose ``loop()`` sends the sensor frame
-  (uplink); the controller's ``loop()`` also runs at every tick (its link
-  watchdog);
+  (uplink); the controller's ``loop()`` also runs at every tick and every
+  millisecond between the events (:data:`POLL_MS_C`; its overdue-frame
+  deadline, its link watchdog);
 * each delivery of a :class:`wncs.sim.network.Channel` at its float arrival time
   (``next_arrival`` / ``pop_until``): the bytes go to the receiving node's RX
   FIFO, ``millis()`` is the arrival time in whole ms, and its ``loop()``
@@ -222,6 +223,17 @@ def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
             "log": node.pop(LOG_PORT).decode("ascii", "replace"), "pwm_max": pwm_max}
 
 
+#: Idle ``loop()`` calls of the controller between events (ms): a C node's loop() spins in well under
+#: 1 ms on every board, so its overdue-frame deadline (``wncs_ctrl_on_time``) is met to the ms; a
+#: MicroPython node is a process round trip per call, polled every 2 ms (its loop() on a Pico takes
+#: about 1 ms with a frame to handle).
+POLL_MS_C, POLL_MS_MPY = 1, 2
+
+
+def _poll_ms(ctrl) -> int:
+    return POLL_MS_MPY if isinstance(ctrl, MpyNode) else POLL_MS_C
+
+
 def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
     net = network_from_spec(cfg.network, seed=cfg.seed, baud=float(design["link"]["baud"]))
     up, down = net.uplink, net.downlink
@@ -249,11 +261,23 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
     inf = math.inf
     ua = up_next()
     da = down_next()
+    poll_ms = _poll_ms(ctrl)
+    p = k - ts_ms + poll_ms          # the controller's next idle loop() (between the events)
     while True:
         tt = k * 0.001
         ua_ = inf if ua is None else ua
         da_ = inf if da is None else da
-        if ua_ <= tt and ua_ <= da_:
+        pt = p * 0.001 if p < k else inf
+        if pt < ua_ and pt < da_:
+            # controller node: an idle loop() (its overdue-frame deadline, its watchdog, its log)
+            n = cstep(p, None, 0, -1) & 0xFFFF
+            loop_append(p)
+            if n:
+                for chunk in cchunks(n):
+                    down_send(pt, chunk)
+                da = down_next()
+            p += poll_ms
+        elif ua_ <= tt and ua_ <= da_:
             # controller node: sensor frame(s) arrive
             got = up_pop(ua_)
             data = got[0][1] if len(got) == 1 else b"".join(d for _, d in got)
@@ -310,6 +334,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
                 for chunk in cchunks(n):
                     down_send(tt, chunk)
                 da = down_next()
+            p = k + poll_ms
             k += ts_ms
     return {"single_board": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
             "trace": (tr_t, tr_v, tr_u), "applied": applied, "log": ctrl.pop(LOG_PORT).decode("ascii", "replace"),

@@ -151,19 +151,75 @@ def parse_log(text: str, spec: tuple, role: str) -> tuple[dict, dict]:
     return raw, {f.quantity: f.in_unit(raw[f.name]) for f in spec}
 
 
-def _match(accepted_samples: np.ndarray, frame_samples: np.ndarray) -> np.ndarray:
-    """Index into the frames of each accepted sample (greedy, in order)."""
+def _match(accepted_samples: np.ndarray, accepted_t: np.ndarray, frame_samples: np.ndarray,
+           frame_t: np.ndarray) -> np.ndarray:
+    """Index into the frames of each logged sample (greedy, in order, same sample and ``millis()``).
+
+    Frames the controller read without logging them (rejected by its parser, late frames of a sample
+    it had predicted, early frames of a released burst) are skipped.
+    """
     idx = np.empty(len(accepted_samples), dtype=np.int64)
-    fs = frame_samples.tolist()
+    fs, ft = frame_samples.tolist(), frame_t.tolist()
     j, nf = 0, len(fs)
-    for i, s in enumerate(accepted_samples.tolist()):
-        while j < nf and fs[j] != s:
+    for i, (s, t) in enumerate(zip(accepted_samples.tolist(), accepted_t.tolist())):
+        while j < nf and (fs[j] != s or ft[j] != t):
             j += 1
         if j >= nf:
             raise WncsError("internal: a logged controller sample has no matching frame (host layer out of step)")
         idx[i] = j
         j += 1
     return idx
+
+
+def _match_answers(down_log: list, samples: np.ndarray, t_ms: np.ndarray) -> np.ndarray:
+    """Index into the downlink's frames of the control frame of each logged sample (greedy, in order).
+
+    The control frames of predicted samples (``wncs_ctrl_on_time``) have no log line and are skipped.
+    """
+    m = PROTOCOL.message("control")
+    off = 2 + dict((f.name, o) for f, o in m.offsets())["answer"]
+    ans = [rec.sent[off] for rec in down_log]
+    ts = [int(rec.t_send * 1000.0) for rec in down_log]
+    idx = np.empty(len(samples), dtype=np.int64)
+    j, nd = 0, len(ans)
+    for i, (s, t) in enumerate(zip(samples.tolist(), t_ms.tolist())):
+        while j < nd and (ans[j] != s or ts[j] != t):
+            j += 1
+        if j >= nd:
+            raise WncsError("internal: a logged controller sample has no control frame (host layer out of step)")
+        idx[i] = j
+        j += 1
+    return idx
+
+
+def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
+    """Run the float reference in shadow over every ``loop()`` of the C controller, in order.
+
+    Per loop: the overdue check (``on_time``), the sensor frames the C parser accepted in it (its
+    mod-256 sample window, restarted with the link watchdog, mirrored here), the watchdog
+    (``on_loop``). Returns ``(duty, tau_ms, u, y_fb)`` of every step that sent a control frame
+    answering a received sample (those are the C log's lines).
+    """
+    by_loop: dict[int, list[int]] = {}
+    for j, lp in enumerate(frames["loop"].tolist()):
+        by_loop.setdefault(lp, []).append(j)
+    smp, cnt, echo = frames["sample"].tolist(), frames["counts"].tolist(), frames["echo"].tolist()
+    hold, st, tms = frames["hold_ms"].tolist(), frames["status"].tolist(), frames["t_ms"].tolist()
+    last = None
+    rows = []
+    for L, t in enumerate(loop_ms, start=1):
+        ref.on_time(t)
+        for j in by_loop.get(L, ()):
+            if last is not None and not 1 <= ((smp[j] - last) & 0xFF) <= 127:
+                continue  # the C parser's sample window rejects it (duplicate, stale)
+            last = smp[j]
+            d = ref.on_sensor(smp[j], cnt[j], echo[j], hold[j], st[j], tms[j])
+            if d is not None:
+                rows.append((d, ref.last["tau_ms"], ref.last["u"], ref.last["y_fb"]))
+        up = ref.link_up
+        if not ref.on_loop(t) and up:
+            last = None   # the watchdog re-initialises the C parser
+    return rows
 
 
 def _audit_actuations(applied: list, plant_frames: np.ndarray, down_log: list, stopped: np.ndarray,
@@ -253,10 +309,8 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     t_ms = log["t_ms"]
     n = len(t_ms)
     frames = decode_frames(ctrl.frames(), "sensor")
-    idx = _match(log["sample"], frames["sample"])
+    idx = _match(log["sample"], t_ms, frames["sample"], frames["t_ms"])
     fr = {key: v[idx] for key, v in frames.items()}
-    if not np.array_equal(fr["t_ms"], t_ms):
-        raise WncsError("internal: controller log and link frames disagree on the sample times")
     # plant tick of each sample: k = s + 256 m, the latest with tick time (k + 1) Ts <= t
     s = log["sample"]
     m = np.floor_divide(t_ms // ts_ms - 1 - s, 256)
@@ -264,9 +318,9 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     up_log, down_log = net.uplink.log, net.downlink.log
     up_delay = np.array([rec.t_arrival - rec.t_send for rec in up_log])
     down_delay = np.array([rec.t_arrival - rec.t_send for rec in down_log])
-    if len(down_delay) != n or len(up_delay) != len(tick_speed):
+    if len(up_delay) != len(tick_speed):
         raise WncsError("internal: frames sent do not match the samples (host layer out of step)")
-    rtt_true = up_delay[k] + down_delay
+    rtt_true = up_delay[k] + down_delay[_match_answers(down_log, s, t_ms)] if n else np.zeros(0)
     duty_b = log["duty"]
     duty_ref_b = np.full(n, -1, dtype=np.int64)
     duty_ref = np.full(n, nan)
@@ -277,25 +331,16 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         kind = ControllerKind(cfg.controller)
         ref = ReferenceController(design, kind, cfg.delay_model if kind.predictor else None,
                                   cfg.delay if kind.fixed_delay else None, board=cfg.controller_board or cfg.board)
-        loop_ms = raw["ctrl_loop_ms"]
-        loops = fr["loop"].tolist()
-        prev = 0
-        out_d, out_r, out_u, out_f = [], [], [], []
-        for i, (L, smp, cnt, echo, hold, st, tm) in enumerate(zip(
-                loops, fr["sample"].tolist(), fr["counts"].tolist(), fr["echo"].tolist(), fr["hold_ms"].tolist(),
-                fr["status"].tolist(), t_ms.tolist())):
-            if L > prev and L >= 2:
-                ref.on_loop(loop_ms[L - 2])   # the watchdog of the last loop() before this frame's
-            prev = L
-            out_d.append(ref.on_sensor(smp, cnt, echo, hold, st, tm))
-            out_r.append(ref.last["tau_ms"])
-            out_u.append(ref.last["u"])
-            out_f.append(ref.last["y_fb"])
-        u_ref = np.array(out_u, dtype=float)
-        fb_ref = np.array(out_f, dtype=float)
-        duty_ref_b = np.array(out_d, dtype=np.int64)
+        rows = _reference_rows(ref, frames, raw["ctrl_loop_ms"])
+        if len(rows) != n:
+            raise WncsError(f"internal: the float reference stepped {len(rows)} times where the C controller "
+                            f"logged {n} steps")
+        a = np.array(rows, dtype=float).reshape(-1, 4)
+        duty_ref_b = a[:, 0].astype(np.int64)
         duty_ref = duty_ref_b * scale
-        rtt_ref = np.array(out_r, dtype=float) / 1000.0
+        rtt_ref = a[:, 1] / 1000.0
+        u_ref = a[:, 2]
+        fb_ref = a[:, 3]
     sensor = PROTOCOL.message("sensor")
     st_off = 2 + dict((f.name, o) for f, o in sensor.offsets())["status"]
     stopped_bit = PROTOCOL.bit("sensor", "status", "stopped")

@@ -53,6 +53,7 @@ from wncs.registry import (
     HOLD_SATURATED_MS,
     LOST_FRAMES_MAX,
     MODEL_FULL_SCALE,
+    RTT_RING,
     SMITH_RING,
     TABLE_MAX_MS,
     ControllerKind,
@@ -328,6 +329,7 @@ class ReferenceController:
         self.pi = PIController(*self._pi_args, **self._pi_kw)
         self.rps_per_count = float(design["sensor"]["rps_per_count"])
         self.missed_frames_stop = int(design["link"]["missed_frames_stop"])
+        self.overdue_ms = int(design["link"].get("overdue_ms", self.ts_ms // 2))
         self.rtt_max_ms = TABLE_MAX_MS
         prof = design["setpoint"]["profile"]
         self._profile = ([int(round(float(t) * 1000)) for t, _ in prof], [float(r) for _, r in prof])
@@ -354,9 +356,14 @@ class ReferenceController:
         self.rtt = RttEstimator(self.ts_ms, max_estimate=self.rtt_max_ms)
         self.setpoint = Setpoint(*self._profile, t0_ms=now_ms, source=self._setpoint_source, full=self._pot_full)
         self.last_rx_ms = 0
+        self.expect_ms = 0
+        self.y_last = 0.0
+        self.y_err = 0.0
+        self.duty_of = [0] * RTT_RING
         self.seq = 0
         self.last_sample = 0
         self.have_sample = False
+        self.predicted = False
         self.link_up = False
         self.plant_stopped = False
         self.sample = 0          # the wired loop's sample counter
@@ -374,6 +381,45 @@ class ReferenceController:
         if self.smith is not None:
             self.smith.reset()
         self.have_sample = False
+        self.predicted = False
+        self.y_err = 0.0
+
+    def hold_at_rest(self) -> None:
+        """The plant reports STOPPED (it applies 0): PI restarted, model held at rest (``ctrl_hold_at_rest``)."""
+        self.pi.reset()
+        if self.smith is not None:
+            self.smith.reset()
+
+    def replay(self, echo: int) -> None:
+        """The plant resumed on control frame ``echo``: the model from rest driven with the duties it
+        applies and will apply, one per sample as sent (``ctrl_replay``)."""
+        k = (self.seq - echo) & 0xFF
+        self.smith.reset()
+        if k >= RTT_RING:
+            return
+        for j in range(k):
+            self.smith.sent(self.duty_of[(echo + j) % RTT_RING])
+            self.smith.feedback(0.0)
+        self.smith.sent(self.duty_of[self.seq % RTT_RING])
+
+    def _step(self, sample: int, y_fb: float, now_ms: int) -> int:
+        """The control frame answering ``sample`` (``ctrl_step``): PI on ``y_fb``, or the duty in use
+        again for a predicted sample; the duty."""
+        self.last_sample = sample & 0xFF
+        self.have_sample = True
+        r = self.setpoint.at(now_ms)
+        if self.last["predicted"]:
+            u = duty = self.duty_of[self.seq % RTT_RING]   # the duty in use again (wncs_ctrl_on_time)
+        else:
+            u, duty = self.pi.step(r, y_fb)
+        duty = int(duty)
+        self.seq = (self.seq + 1) & 0xFF
+        self.rtt.on_send(self.seq, float(now_ms))
+        self.duty_of[self.seq % RTT_RING] = duty
+        if self.smith is not None:
+            self.smith.sent(duty)
+        self.last.update({"r": r, "u": u, "duty": duty, "y_fb": y_fb})
+        return duty
 
     def on_loop(self, now_ms: int) -> bool:
         """The link watchdog at the end of ``loop()`` (``wncs_ctrl_on_loop``); returns ``link_up``.
@@ -385,52 +431,98 @@ class ReferenceController:
             self.link_up = False
         return self.link_up
 
-    def on_sensor(self, sample: int, counts: int, echo: int, hold_ms: int, status: int, now_ms: int) -> int:
-        """One accepted sensor frame at ``millis() = now_ms`` (``wncs_ctrl_on_sensor``); the duty (board counts).
+    def on_sensor(self, sample: int, counts: int, echo: int, hold_ms: int, status: int, now_ms: int) -> int | None:
+        """One accepted sensor frame at ``millis() = now_ms`` (``wncs_ctrl_on_sensor``).
 
-        Also fills :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before
-        rounding, board counts), ``tau_ms``, ``duty``, ``restarted``.
+        Returns the duty (board counts), or None when the frame is not stepped (a late frame of a
+        predicted sample, an early frame of a released burst: the C sends nothing). Fills
+        :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before rounding, board
+        counts), ``tau_ms``, ``duty``, ``restarted``, ``predicted``.
         """
         now_ms = int(now_ms)
+        sample &= 0xFF
         stopped = bool(status & 0x01)
+        ahead = (sample - self.last_sample) & 0xFF
+        y = counts * self.rps_per_count
+        if self.link_up and self.have_sample and (ahead == 0 or ahead >= 0x80):
+            # the frame of a sample already predicted: the model's error and the RTT only
+            behind = (-ahead) & 0xFF
+            self.last_rx_ms = now_ms
+            if hold_ms < HOLD_SATURATED_MS:
+                self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
+            if behind < 4:   # the next frame is due Ts after this one per sample it is behind
+                self.expect_ms = now_ms + self.ts_ms * (behind + 1)
+            if ahead == 0 and self.predicted:
+                self.y_last = y
+                if self.smith is not None and not self.plant_stopped:
+                    self.y_err = y - self.smith.yhat_d
+                self.predicted = False
+            self.last = {"r": 0.0, "y": y, "y_fb": y, "u": 0.0, "tau_ms": int(self.rtt.estimate), "duty": 0,
+                         "restarted": False, "predicted": False}
+            return None
         # restart rules
-        restarted = False
+        restarted = resumed = False
         if not self.link_up or (stopped and not self.plant_stopped):
             self.restart()  # link back, or the plant has just stopped the motor: start from rest
             restarted = True
         elif stopped:
-            self.pi.reset()  # the motor stays stopped (e.g. only the downlink is down): no wind-up
+            self.hold_at_rest()  # the motor stays stopped (e.g. only the downlink is down)
+        elif self.plant_stopped:
+            resumed = True
+        early = self.have_sample and ahead == 1 and now_ms - self.last_rx_ms < (self.ts_ms >> 2)
         self.plant_stopped = stopped
         self.link_up = True
         self.last_rx_ms = now_ms
         if hold_ms < HOLD_SATURATED_MS:  # a saturated hold is no measurement (wncs_ctrl_on_sensor)
             self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
-        tau_ms = int(self.rtt.sample(float(now_ms)))
-        y = counts * self.rps_per_count
+        tau_ms = int(self.rtt.estimate) if early else int(self.rtt.sample(float(now_ms)))
         # Smith predictor
         if self.smith is not None:
-            if self.have_sample:
-                # uplink frames lost in between: the plant held the last duty, so the model steps on with it
-                lost = min((sample - self.last_sample - 1) & 0xFF, LOST_FRAMES_MAX)
-                for _ in range(lost):
+            if self.have_sample and ahead > 1:
+                # samples neither received nor predicted: the plant held the last duty
+                for _ in range(min(ahead - 1, LOST_FRAMES_MAX)):
                     self.smith.feedback(0.0)
             if self.adaptive:
                 self.smith.set_tau(tau_ms / 1000.0)
+            if resumed:
+                self.replay(echo)
             y_fb = self.smith.feedback(y)
+            self.y_err = y - self.smith.yhat_d
         else:
             y_fb = y
-        self.last_sample = sample & 0xFF
-        self.have_sample = True
-        # PI position algorithm -> duty, sent at once
-        r = self.setpoint.at(now_ms)
-        u, duty = self.pi.step(r, y_fb)
-        duty = int(duty)
-        self.seq = (self.seq + 1) & 0xFF
-        self.rtt.on_send(self.seq, float(now_ms))
+        self.y_last = y
+        self.predicted = False
+        self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": restarted,
+                     "predicted": False}
+        if early:
+            self.last_sample = sample
+            return None
+        self.expect_ms = now_ms + self.ts_ms
+        return self._step(sample, y_fb, now_ms)
+
+    def on_time(self, now_ms: int) -> int | None:
+        """The overdue check at the top of ``loop()`` (``wncs_ctrl_on_time``): the duty answering the
+        predicted sample (the duty in use again; the model steps over the sample and predicts it), or
+        None (nothing overdue). :attr:`last` as :meth:`on_sensor`."""
+        now_ms = int(now_ms)
+        if not self.link_up or not self.have_sample or now_ms - self.expect_ms < self.overdue_ms:
+            return None
+        self.expect_ms += self.ts_ms
+        tau_ms = int(self.rtt.estimate)
+        if self.plant_stopped:
+            self.hold_at_rest()
         if self.smith is not None:
-            self.smith.sent(duty)
-        self.last = {"r": r, "y": y, "y_fb": y_fb, "u": u, "tau_ms": tau_ms, "duty": duty, "restarted": restarted}
-        return duty
+            if self.adaptive:
+                self.smith.set_tau(tau_ms / 1000.0)
+            self.smith.feedback(0.0)
+            y = self.smith.yhat_d + self.y_err
+            y_fb = self.smith.yhat + self.y_err
+        else:
+            y = y_fb = self.y_last
+        self.predicted = True
+        self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": False,
+                     "predicted": True}
+        return self._step((self.last_sample + 1) & 0xFF, y_fb, now_ms)
 
     def on_tick(self, counts: int, now_ms: int) -> int:
         """The wired loop (``wncs_wired_on_tick``): one tick with its encoder count; the duty (board counts)."""
