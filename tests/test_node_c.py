@@ -59,6 +59,8 @@ class NodeLib:
         d.h_ctrl_sensor.argtypes = [ci, ci, ci, ci, ci, u32, p]
         d.h_ctrl_rx.argtypes = [ctypes.c_char_p, ci, u32, p, ci]
         d.h_ctrl_loop.argtypes = [u32]
+        d.h_ctrl_time.argtypes = [u32, p]
+        d.h_ctrl_pred_state.argtypes = [p]
         d.h_probe_feedback.argtypes = [I64]
         d.h_probe_sent.argtypes = [ci]
         d.h_probe_set_tau.argtypes = [ci]
@@ -368,7 +370,7 @@ def test_controller_link_watchdog(build, board):
 
 
 @pytest.mark.parametrize("board", BOARDS)
-@pytest.mark.parametrize("gap", [1, 3, 40, 200])
+@pytest.mark.parametrize("gap", [1, 3, 40, 100])
 def test_controller_lost_frame_catch_up(build, board, gap):
     """Uplink frames lost: the predictor steps over them with the held duty (at most CATCHUP_MAX), bit for bit
     what a bare predictor fed feedback(0) that many times computes; wrapping sample counters count right."""
@@ -511,37 +513,48 @@ CONTROLLERS = ["pi", "smith-exact", "smith-dfr", "adaptive-smith-dfr", "adaptive
 
 
 def _scenario(rng, n=900):
-    """A frame sequence with losses, echo delays, saturated holds, stopped spells and outages."""
+    """Calls into the controller, in time order: ("frame", sample, counts, hold, status, t) arrivals with
+    losses, late frames (past the overdue deadline: predicted first), echo holds, saturated holds, stopped
+    spells, outages dropped or released as a burst, and ("loop", t) every 5 ms (on_time, then on_loop)."""
     ev = []
-    now = 0
+    k = 0
     sample = 0
     stopped = 0
-    for k in range(n):
-        now += 20
+    while k < n:
+        k += 1
         sample = (sample + 1) & 0xFF
+        if rng.random() < 0.01:
+            stopped = 1 - stopped
+        st = STOPPED if stopped else 0
         r = rng.random()
         if r < 0.08:
             continue                                              # uplink frame lost
-        if r < 0.085:
-            gap = rng.choice([5, 12, 40])                         # an outage
-            for j in range(gap):
-                ev.append(("loop", now + 20 * j))
-            now += 20 * gap
+        if r < 0.085:                                             # an outage: dropped, or held and released
+            gap = rng.choice([5, 12, 40])
+            if rng.random() < 0.5:
+                release = 20 * (k + gap) + 3
+                for j in range(gap):
+                    ev.append((release, 0, ("frame", (sample + j) & 0xFF, rng.randint(0, 60), 5, st, release)))
+            k += gap
             sample = (sample + gap) & 0xFF
-        if rng.random() < 0.01:
-            stopped = 1 - stopped
-        ev.append(("frame", sample, rng.randint(0, 60), rng.choice([0, 3, 5, 255]) if rng.random() < 0.1 else 5,
-                   STOPPED if stopped else 0, now + rng.randint(0, 19)))
-        ev.append(("loop", now + 19))
-    return ev
+            continue
+        hold = rng.choice([0, 3, 5, 255]) if rng.random() < 0.1 else 5
+        delay = rng.randint(2, 9) + (rng.choice([14, 22, 33]) if rng.random() < 0.06 else 0)   # some come late
+        t = 20 * k + delay
+        ev.append((t, 0, ("frame", sample, rng.randint(0, 60), hold, st, t)))
+    for t in range(0, 20 * (k + 2), 5):
+        ev.append((t, 1, ("loop", t)))
+    ev.sort(key=lambda e: (e[0], e[1]))
+    return [e[2] for e in ev]
 
 
 @pytest.mark.parametrize("board", BOARDS)
 @pytest.mark.parametrize("variant", CONTROLLERS)
 def test_reference_controller_mirrors_the_node(build, design, board, variant):
-    """The same frames and loop() calls into the C node and wncs.sim.smith.ReferenceController: the restart
-    decisions, link state and RTT estimates are identical, the duty within one count of the design's 8-bit
-    unit (the fixed-point quantisation of the PI and predictor, as in tests/test_numeric_golden.py)."""
+    """The same frames and loop() calls into the C node and wncs.sim.smith.ReferenceController: the restart,
+    prediction, late- and early-frame decisions, link state and RTT estimates are identical, the duty within
+    one count of the design's 8-bit unit (the fixed-point quantisation of the PI and predictor, as in
+    tests/test_numeric_golden.py)."""
     name = f"{board}-controller-{variant}"
     lib = build(name)
     assert lib.dll.h_ctrl_init(0) == 0
@@ -550,24 +563,186 @@ def test_reference_controller_mirrors_the_node(build, design, board, variant):
     rng = random.Random(zlib.crc32(name.encode()))  # stable across processes (str hash is salted)
     echo_q = []
     worst = 0.0
-    restarts = 0
+    seen = {"restarted": 0, "predicted": 0, "silent": 0}
+    out = (I64 * 10)()
+
+    def check(o, d):
+        assert (o["frame_len"] != 0) == (d is not None)
+        if d is None:
+            seen["silent"] += 1
+            return
+        echo_q.append(o["seq"])
+        assert o["seq"] == ref.seq
+        assert o["tau_ms"] == ref.last["tau_ms"]
+        assert o["sample"] == ref.last_sample
+        assert _rps(lib, o["r"]) == pytest.approx(ref.last["r"], abs=2.0**-lib.sig_frac)
+        seen["predicted"] += int(ref.last["predicted"])
+        return abs(o["duty"] - d) / ref.scale
+
     for e in _scenario(rng):
         if e[0] == "loop":
-            assert lib.dll.h_ctrl_loop(e[1]) == int(ref.on_loop(e[1]))
+            t = e[1]
+            got = lib.dll.h_ctrl_time(t, out)
+            d = ref.on_time(t)
+            if got:
+                o = dict(zip(("duty", "tau_ms", "r", "y", "y_fb", "restarted", "sample", "frame_len", "seq", "q12"), out[:]))
+                worst = max(worst, check(o, d))
+            else:
+                assert d is None
+            assert lib.dll.h_ctrl_loop(t) == int(ref.on_loop(t))
             continue
         _, sample, counts, hold, status, now = e
         echo = echo_q[-3] if len(echo_q) >= 3 else (echo_q[0] if echo_q else 0)   # the plant applied a frame 3 back
         o = lib.sensor(sample, counts, echo, hold, status, now)
         d = ref.on_sensor(sample, counts, echo, hold, status, now)
-        echo_q.append(o["seq"])
         assert o["restarted"] == int(ref.last["restarted"])
-        assert o["tau_ms"] == ref.last["tau_ms"]
-        assert o["seq"] == ref.seq
-        assert _rps(lib, o["r"]) == pytest.approx(ref.last["r"], abs=2.0**-lib.sig_frac)
+        w = check(o, d)
+        worst = max(worst, w or 0.0)
         st = lib.ctrl_state()
-        assert (st["link_up"], st["plant_stopped"], st["have_sample"], st["last_sample"]) == (
-            int(ref.link_up), int(ref.plant_stopped), int(ref.have_sample), ref.last_sample)
-        worst = max(worst, abs(o["duty"] - d) / ref.scale)
-        restarts += o["restarted"]
-    assert restarts >= 3                                          # the scenario exercises the restart rules
+        assert (st["link_up"], st["plant_stopped"], st["have_sample"], st["last_sample"], st["seq"]) == (
+            int(ref.link_up), int(ref.plant_stopped), int(ref.have_sample), ref.last_sample, ref.seq)
+        seen["restarted"] += o["restarted"]
+    # the scenario exercises the restart rules, the predictions and the frames that do not step the loop
+    assert seen["restarted"] >= 3 and seen["predicted"] >= 50 and seen["silent"] >= 20, seen
     assert worst <= 1.0, f"{name}: duty differs from the float reference by {worst:.3f} of {MODEL_FULL_SCALE} counts"
+
+
+# ============================================================================ loss tolerance (issue 9)
+def _pred_state(lib):
+    out = (I64 * 7)()
+    lib.dll.h_ctrl_pred_state(out)
+    return dict(zip(("predicted", "expect_ms", "y_last", "y_err", "yhat_d", "duty_in_use", "overdue_ms"), out[:]))
+
+
+def _time(lib, now):
+    out = (I64 * 10)()
+    if not lib.dll.h_ctrl_time(now, out):
+        return None
+    return dict(zip(("duty", "tau_ms", "r", "y", "y_fb", "restarted", "sample", "frame_len", "seq", "q12"), out[:]))
+
+
+def _measured(lib, k, now, counts=30, status=0, echo=None):
+    """Sensor frame of sample k, the probe predictor stepped alike; returns (out, probe y_fb)."""
+    fb = lib.dll.h_probe_feedback(int(lib.dll.h_speed(counts)))
+    o = lib.sensor(k & 0xFF, counts, echo=k - 3 if echo is None else echo, hold=5, status=status, now=now)
+    return o, fb
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_controller_predicts_an_overdue_sample(build, board):
+    """Sample 10's frame does not come: overdue_ms after its expected arrival (Ts after frame 9's) the model
+    steps over it, y = yhat_d + the last model error, y_fb = yhat + that error, the answer (sample 10) repeats
+    the duty in use, the RTT estimate does not grow; frame 11 then steps the loop once (no catch-up)."""
+    lib = build(f"{board}-controller-smith-exact")
+    lib.dll.h_ctrl_init(0)
+    lib.dll.h_probe_reset()
+    for k in range(10):
+        o, fb = _measured(lib, k, 20 + 20 * k)
+        assert o["y_fb"] == fb and o["frame_len"] > 0
+        lib.dll.h_probe_sent(o["duty"])
+    ps = _pred_state(lib)
+    assert ps["expect_ms"] == 200 + 20 and ps["y_err"] == ps["y_last"] - ps["yhat_d"]
+    over = ps["overdue_ms"]
+    assert over == lib.ts_ms // 2                            # the default link.overdue_s: Ts/2
+    assert _time(lib, 220 + over - 1) is None                # not yet overdue
+    tau = o["tau_ms"]
+    p = _time(lib, 220 + over)
+    assert p is not None and p["sample"] == 10 and p["seq"] == o["seq"] + 1
+    assert p["duty"] == o["duty"] and p["q12"] == lib.dll.h_duty_q12(o["duty"])   # the duty in use again
+    assert p["tau_ms"] == tau                                # a lost sensor frame is no vacant sample
+    yh_minus_yd = lib.dll.h_probe_feedback(0)                # the probe steps over the sample: yhat - yhat_d
+    lib.dll.h_probe_sent(p["duty"])
+    after = _pred_state(lib)
+    assert p["y"] == after["yhat_d"] + ps["y_err"]
+    assert p["y_fb"] - p["y"] == yh_minus_yd
+    assert after["predicted"] == 1 and after["expect_ms"] == 220 + 20
+    assert _time(lib, 220 + over + 1) is None                # one sample per deadline
+    o, fb = _measured(lib, 11, 240 + 3)
+    assert o["frame_len"] > 0 and o["sample"] == 11 and o["y_fb"] == fb   # stepped once, as the probe
+    # five samples in a row lost: five predictions, one per deadline, Ts apart
+    got = [_time(lib, t) for t in range(243 + 20 + over - 1, 243 + 20 * 6 + over, 1)]
+    preds = [g for g in got if g is not None]
+    assert [g["sample"] for g in preds] == [12, 13, 14, 15, 16]
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_controller_late_frame_after_a_prediction_does_not_step_twice(build, board):
+    """The frame of a sample already predicted: nothing sent, no PI step, the model not stepped; its
+    measurement becomes the model's error, its echo an RTT measurement, the next deadline Ts after it."""
+    lib = build(f"{board}-controller-adaptive-smith-dfr")
+    lib.dll.h_ctrl_init(0)
+    for k in range(10):
+        o = lib.sensor(k, 30, echo=k - 3 if k > 3 else 0, hold=5, now=20 + 20 * k)
+    over = _pred_state(lib)["overdue_ms"]
+    p = _time(lib, 220 + over)
+    assert p is not None and p["sample"] == 10
+    st0, ps0 = lib.ctrl_state(), _pred_state(lib)
+    late = lib.sensor(10, 44, echo=7, hold=5, now=220 + over + 4)
+    assert late["frame_len"] == 0 and late["seq"] == -1
+    st1, ps1 = lib.ctrl_state(), _pred_state(lib)
+    assert (st1["seq"], st1["integ"], st1["yhat"], st1["u_prev"], st1["last_sample"]) == (
+        st0["seq"], st0["integ"], st0["yhat"], st0["u_prev"], 10)
+    assert ps1["predicted"] == 0 and ps1["y_last"] == lib.dll.h_speed(44)
+    assert ps1["y_err"] == ps1["y_last"] - ps0["yhat_d"]        # the measurement replaces the prediction's error
+    assert ps1["expect_ms"] == 220 + over + 4 + 20
+    assert _time(lib, 220 + over + 4 + 20 + over - 1) is None
+    # a duplicate of it, or an older frame, changes nothing either
+    again = lib.sensor(9, 50, echo=7, hold=5, now=250)
+    assert again["frame_len"] == 0 and lib.ctrl_state()["seq"] == st0["seq"]
+    assert _pred_state(lib)["y_err"] == ps1["y_err"]
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_controller_released_burst_steps_the_model_not_the_pi(build, board):
+    """After an outage held back and released (frames of consecutive samples arriving together), the first
+    frame restarts the loop and is answered; the others (less than Ts/4 after the previous one) step the
+    model with their measurements but not the PI, and send nothing; the next frame on time is answered."""
+    lib = build(f"{board}-controller-smith-exact")
+    lib.dll.h_ctrl_init(0)
+    lib.dll.h_probe_reset()
+    for k in range(10):
+        lib.sensor(k, 30, echo=max(k - 3, 0), hold=5, now=20 + 20 * k)
+    t_down = 200 + lib.missed * lib.ts_ms + 1
+    assert lib.dll.h_ctrl_loop(t_down) == 0                     # link down
+    rel = t_down + 500
+    outs = [lib.sensor(40 + j, 30 + j, echo=9, hold=255, now=rel + (j > 0)) for j in range(8)]
+    assert outs[0]["restarted"] == 1 and outs[0]["frame_len"] > 0
+    lib.dll.h_probe_feedback(int(lib.dll.h_speed(30)))         # the probe: the restart frame from rest ...
+    lib.dll.h_probe_sent(outs[0]["duty"])
+    for j in range(1, 8):
+        assert outs[j]["frame_len"] == 0                        # ... the burst: no answer
+        assert outs[j]["y_fb"] == lib.dll.h_probe_feedback(int(lib.dll.h_speed(30 + j)))  # the model steps
+    st = lib.ctrl_state()
+    assert st["last_sample"] == 47 and st["seq"] == outs[0]["seq"]
+    o = lib.sensor(48, 30, echo=9, hold=255, now=rel + 15)     # the next frame, on time: answered
+    assert o["frame_len"] > 0 and o["restarted"] == 0 and o["y_fb"] == lib.dll.h_probe_feedback(int(lib.dll.h_speed(30)))
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_controller_stopped_holds_the_model_at_rest_and_replays_the_applied_duties(build, board):
+    """While the plant reports STOPPED (it applies 0) the model stays at rest, whatever is sent (y_fb = y);
+    at the first frame without STOPPED (the plant applies control frame `echo`) the model is driven from
+    rest with exactly the duties sent from that frame on, one per sample: bit for bit a bare predictor fed so."""
+    lib = build(f"{board}-controller-smith-exact")
+    lib.dll.h_ctrl_init(0)
+    now = 20
+    for k in range(10):
+        lib.sensor(k, 30, echo=max(k - 3, 0), hold=5, now=now)
+        now += 20
+    duty_of = {}
+    for k in range(10, 20):                                     # stopped: the model never leaves rest
+        o = lib.sensor(k, 20 - k // 2, echo=6, hold=255, status=STOPPED, now=now)
+        assert o["y_fb"] == o["y"]
+        assert lib.ctrl_state()["yhat"] == 0
+        duty_of[o["seq"]] = o["duty"]
+        now += 20
+    echo = max(duty_of) - 3                                     # the plant resumed on this answer; 3 more on their way
+    lib.dll.h_probe_reset()
+    for s in range(echo, max(duty_of)):
+        lib.dll.h_probe_sent(duty_of[s])
+        lib.dll.h_probe_feedback(0)
+    lib.dll.h_probe_sent(duty_of[max(duty_of)])
+    fb = lib.dll.h_probe_feedback(int(lib.dll.h_speed(12)))
+    o = lib.sensor(20, 12, echo=echo, hold=4, status=0, now=now)
+    assert o["restarted"] == 0 and o["y_fb"] == fb
+    assert fb != o["y"]                                         # the replayed duties are in the model

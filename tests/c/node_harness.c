@@ -113,6 +113,26 @@ int h_ctrl_rx(const uint8_t *buf, int n, uint32_t now, int64_t *out, int cap)
 
 int h_ctrl_loop(uint32_t now) { return wncs_ctrl_on_loop(&ctrl, &cfg, now); }
 
+/* The overdue check (wncs_ctrl_on_time): 1 and out[10] as ctrl_report if it predicted a sample, else 0. */
+int h_ctrl_time(uint32_t now, int64_t *out)
+{
+    if (!wncs_ctrl_on_time(&ctrl, &cfg, now, &ctrl_out)) return 0;
+    ctrl_report(out);
+    return 1;
+}
+
+/* Prediction state: predicted, expect_ms, y_last, y_err, yhat_d, duty_of[seq], overdue_ms. */
+void h_ctrl_pred_state(int64_t *out)
+{
+    out[0] = ctrl.predicted;
+    out[1] = (int64_t)ctrl.expect_ms;
+    out[2] = (int64_t)ctrl.y_last;
+    out[3] = (int64_t)ctrl.y_err;
+    out[4] = ctrl.smith != 0 ? (int64_t)ctrl.smith->yhat_d : 0;
+    out[5] = ctrl.duty_of[ctrl.seq & (WNCS_RTT_RING - 1u)];
+    out[6] = cfg.overdue_ms;
+}
+
 int h_ctrl_frame(uint8_t *buf)
 {
     uint8_t i;
