@@ -381,6 +381,33 @@ def test_micropython_nodes_survive_garbage_loss_and_outage_like_the_c_nodes(desi
     assert np.all(mpy.duty_board >= 0) and np.all(mpy.duty_board <= 255)
 
 
+@needs_vm
+@pytest.mark.parametrize("net", ["p2p+loss=0.5", "relay+loss=0.3+blackout=5:1:hold"])
+def test_micropython_controller_predicts_like_the_c_controller(net, design):
+    """Lost and late sensor frames (predicted samples, late frames after a prediction), a held outage
+    released as a burst, the STOPPED spell and the resume replay: the MicroPython controller with the Due's
+    C plant applies exactly the Due C controller's duties at the same instants, predicted answers included
+    (the motor's duty trace is equal sample for sample)."""
+    from wncs.sim import scenarios
+    from wncs.sim.emulator import simulate
+
+    runs = {}
+    for name, kw in {"due": {}, "mpy-ctl": dict(controller_board="pico")}.items():
+        cfg = scenarios.sim_config("adaptive-dfr-relay", design, board="due", duration=10.0, network=net, seed=4)
+        for k, v in kw.items():
+            setattr(cfg, k, v)
+        runs[name] = simulate(cfg)
+    due, ctl = runs["due"], runs["mpy-ctl"]
+    assert due.counters["frames_lost_up"] > 50
+    assert due.counters["actuations"] > len(due.t)        # answers to predicted samples were applied too
+    if "blackout" in net:
+        assert due.counters["motor_stops"] == 1
+    np.testing.assert_array_equal(ctl.trace_t, due.trace_t)
+    np.testing.assert_array_equal(ctl.trace_duty, due.trace_duty)
+    np.testing.assert_array_equal(ctl.meta["actuation_t"], due.meta["actuation_t"])
+    np.testing.assert_array_equal(ctl.duty_board, due.duty_board)
+
+
 def _drive_pair(c_node, m_node, ticks, rx_every=None):
     """The same events into a C node and a MicroPython node: (link bytes, PWM q12) per event of each."""
     outs = ([], [])

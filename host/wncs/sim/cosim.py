@@ -9,7 +9,7 @@ driving the one motor model :class:`wncs.sim.motor.Motor` of the design
   to the tick, the encoder counts of the sample are read and the tick is
   raised on the plant node, whose ``loop()`` sends the sensor frame
   (uplink); the controller's ``loop()`` also runs at every tick and every
-  millisecond between the events (:data:`POLL_MS_C`; its overdue-frame
+  millisecond between the events (:data:`POLL_MS`; its overdue-frame
   deadline, its link watchdog);
 * each delivery of a :class:`wncs.sim.network.Channel` at its float arrival time
   (``next_arrival`` / ``pop_until``): the bytes go to the receiving node's RX
@@ -223,15 +223,10 @@ def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
             "log": node.pop(LOG_PORT).decode("ascii", "replace"), "pwm_max": pwm_max}
 
 
-#: Idle ``loop()`` calls of the controller between events (ms): a C node's loop() spins in well under
-#: 1 ms on every board, so its overdue-frame deadline (``wncs_ctrl_on_time``) is met to the ms; a
-#: MicroPython node is a process round trip per call, polled every 2 ms (its loop() on a Pico takes
-#: about 1 ms with a frame to handle).
-POLL_MS_C, POLL_MS_MPY = 1, 2
-
-
-def _poll_ms(ctrl) -> int:
-    return POLL_MS_MPY if isinstance(ctrl, MpyNode) else POLL_MS_C
+#: Idle ``loop()`` calls of the controller between events, every this many ms: a node's loop() spins
+#: in well under 1 ms on every board, so its overdue-frame deadline (``wncs_ctrl_on_time``) is met to
+#: the ms. The same for C and MicroPython nodes, so that the two run frame for frame alike.
+POLL_MS = 1
 
 
 def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: dict, ts_ms: int) -> dict:
@@ -261,7 +256,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
     inf = math.inf
     ua = up_next()
     da = down_next()
-    poll_ms = _poll_ms(ctrl)
+    poll_ms = POLL_MS
     p = k - ts_ms + poll_ms          # the controller's next idle loop() (between the events)
     while True:
         tt = k * 0.001
