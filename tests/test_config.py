@@ -55,7 +55,8 @@ def test_failsafe_time_becomes_whole_samples(tmp_path):
     from wncs.design.pipeline import build_design
 
     d = build_design(load_config())
-    assert d["link"] == {"baud": 115200, "missed_frames_stop": 15, "failsafe_s": pytest.approx(0.3)}
+    assert d["link"] == {"baud": 115200, "missed_frames_stop": 15, "failsafe_s": pytest.approx(0.3),
+                         "overdue_ms": 10, "overdue_source": "auto"}           # auto: Ts/2 = 10 ms
     p = tmp_path / "wncs.toml"
     p.write_text("[link]\nfailsafe_s = 0.21\n")  # rounded up: never stop earlier than asked
     assert build_design(load_config(p))["link"]["missed_frames_stop"] == 11
@@ -74,6 +75,32 @@ def test_bad_failsafe(tmp_path, text, needle):
     p.write_text(text)
     with pytest.raises(WncsError) as exc:
         load_config(p)
+    assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_overdue_margin(tmp_path):
+    """link.overdue_s: the controller's deadline for a sensor frame after its expected arrival, in whole ms."""
+    from wncs.design.pipeline import build_design
+
+    p = tmp_path / "wncs.toml"
+    p.write_text("[link]\noverdue_s = 0.0155\n")
+    link = build_design(load_config(p))["link"]
+    assert (link["overdue_ms"], link["overdue_source"]) == (16, "config")   # rounded to the ms
+
+
+@pytest.mark.parametrize("text, needle, at_design", [
+    ("[link]\noverdue_s = 0\n", "link.overdue_s must be", False),
+    ("[link]\noverdue_s = \"soon\"\n", "link.overdue_s", False),
+    ("[link]\noverdue_s = 0.02\n", "below Ts = 20 ms", True),          # = Ts: the next frame's arrival
+    ("[link]\noverdue_s = 0.0004\n", "at least 1 ms", True),
+])
+def test_bad_overdue(tmp_path, text, needle, at_design):
+    from wncs.design.pipeline import build_design
+
+    p = tmp_path / "wncs.toml"
+    p.write_text(text)
+    with pytest.raises(WncsError) as exc:
+        build_design(load_config(p)) if at_design else load_config(p)
     assert needle in str(exc.value) and "\n" not in str(exc.value)
 
 

@@ -39,7 +39,8 @@ def _run(design, build_dir, network, seed, **kw):
 
 @pytest.mark.parametrize("base", ["relay", "p2p"])
 def test_20_percent_loss_each_way_iae_ratio_at_most_1_3(design, build_dir, base):
-    """Measured (seeds 0..3): relay 1.16-1.25, p2p 1.11-1.28 (was 2.8-4.0 with the 5-sample failsafe)."""
+    """Measured (seeds 0..3): relay 1.19-1.29, p2p 1.07-1.21 (was 2.8-4.0 with the 5-sample failsafe; 1.13-1.28
+    and 1.11-1.28 with the 0.3 s failsafe before the controller predicted overdue frames)."""
     for seed in SEEDS:
         r = _run(design, build_dir, f"{base}+loss=0.2", seed)
         m = scenarios.evaluate(r, design, PROFILE)
@@ -67,9 +68,10 @@ def test_2_s_outage_stops_after_the_failsafe_time_and_resumes(design, build_dir,
 
     The motor stops between failsafe_s and failsafe_s + 50 ms after the last duty applied, stays
     stopped, and resumes after the outage with an overshoot no larger than the smallest setpoint
-    step of the thesis profile (40 rps): measured 0.3 (p2p drop), 7.7 (p2p hold: the held burst of
-    old sensor frames winds the PI up; the plant refuses their answers), 0.8 and 26 rps (relay drop,
-    hold; the start step from rest overshoots 28 rps on relay).
+    step of the thesis profile (40 rps): measured over seeds 0..2 7.4-8.7 rps (p2p drop), 10.0-11.9 (p2p
+    hold), 10.4-13.9 (relay drop), 9.6-14.6 (relay hold; 29-37 before the model was held at rest while
+    STOPPED and the resume replayed the applied duties; the start step from rest overshoots 45-72 rps on
+    relay). The released burst of old sensor frames (hold) steps the model, not the PI.
     """
     r = _run(design, build_dir, f"{base}+blackout=6:2:{mode}", 0, duration=12.0, setpoint=[[0.0, 100.0]])
     failsafe = float(design["link"]["failsafe_s"])
@@ -86,3 +88,31 @@ def test_2_s_outage_stops_after_the_failsafe_time_and_resumes(design, build_dir,
     assert v[tt > resumed].max() - 100.0 <= 40.0
     late = (tt > 11.0)
     assert abs(np.mean(v[late]) - 100.0) < 2.5                # back on the setpoint
+
+
+@pytest.mark.parametrize("base", ["relay", "p2p"])
+def test_50_percent_loss_each_way_no_motor_stop_and_stable(design, build_dir, base):
+    """50 % of the frames lost in each direction, independently (the issue's "per frame in both directions"
+    reading of "50 % loss"): a control frame would be missing for 75 % of the samples without prediction;
+    the controller answers every overdue sample, so the plant misses control only when the downlink loses
+    frames, and 15 in a row (the 0.3 s failsafe) happen 0.5^15 x 1000 = 0.03 times per 20 s.
+
+    Seeds 0..3, measured: 0 motor stops, 0 wrong actuations; IAE ratio p2p 1.12-1.43, relay 1.40-1.63
+    (2.8-4.2 with 3-5 motor stops before); in the last 1.5 s of every setpoint step the motor's mean speed
+    is within 0.65 rps of the setpoint and its std below 1.1 rps (clean p2p: 0.01 and 0.16). Bounds: ratio
+    <= 2, mean within 1 rps (0.4 encoder counts per sample), std <= 1.5 rps; a loop near instability rings
+    at tens of rps.
+    """
+    for seed in (0, 1, 2, 3):
+        r = _run(design, build_dir, f"{base}+loss=0.5", seed)
+        c = r.counters
+        assert c["frames_lost_up"] > 400 and c["frames_lost_down"] > 400     # the loss really happened
+        assert c["motor_stops"] == 0 and c["stopped_samples"] == 0, seed
+        assert c["applied_corrupt"] == c["applied_stale"] == 0
+        m = scenarios.evaluate(r, design, PROFILE)
+        assert m.iae_ratio <= 2.0, (seed, m.iae_ratio)
+        tt, v = r.trace_t, r.trace_speed
+        ends = [p[0] for p in PROFILE[1:]] + [20.0]
+        for (_, rps), end in zip(PROFILE, ends):
+            w = (tt > end - 1.5) & (tt < end)
+            assert abs(v[w].mean() - rps) <= 1.0 and v[w].std() <= 1.5, (seed, rps, v[w].mean(), v[w].std())
