@@ -5,13 +5,16 @@
  *
  * Input: byte 0 sets the schedule (a sample tick after every (byte0 % 16) + 1 link bytes, and
  * byte0 / 16 extra ms per tick of clock jitter); every further byte is one link byte, fed to a
- * controller node (wncs_ctrl_rx, wncs_ctrl_on_sensor on every accepted sensor frame) and to a plant
- * node (wncs_plant_rx). At each tick the plant sends a sensor frame (wncs_plant_on_tick) and the
- * controller runs its link watchdog (wncs_ctrl_on_loop).
+ * controller node (wncs_ctrl_on_time, then wncs_ctrl_rx and wncs_ctrl_on_sensor on every accepted sensor
+ * frame, at a time that advances through the tick) and to a plant node (wncs_plant_rx). At each tick
+ * the plant sends a sensor frame (wncs_plant_on_tick) and the controller runs its link watchdog
+ * (wncs_ctrl_on_loop).
  * Checked with abort() (besides ASan/UBSan):
- *   controller: every step answers with one well-formed control frame that decodes, names the
+ *   controller: every step that answers sends one well-formed control frame that decodes, names the
  *     sensor frame's sample (answer) and has seq + 1; its duty is the PI output within
- *     [u_min, u_max], as Q12 within 0..duty_q12_max;
+ *     [u_min, u_max], as Q12 within 0..duty_q12_max; a step that does not answer (a late or early
+ *     frame) leaves seq alone; a prediction answers the sample after the last one handled with the
+ *     duty in use, seq + 1;
  *   plant: the duty in use is always within 0..duty_q12_max; it changes only when wncs_plant_rx
  *     reports an applied control frame or the failsafe stops the motor (then it is 0 and the
  *     frame says STOPPED); an applied frame answers a sample sent at most answer_max_age samples
@@ -46,19 +49,39 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (i = 1u; i < size; i++) {
         uint8_t b = data[i];
         uint16_t before = plant.duty_q12;
-        /* controller */
+        /* controller: the time advances through the tick (the overdue deadline falls inside it) */
+        uint32_t t_ctrl = now + (uint32_t)since_tick * c->ts_ms / every;
+        {
+            wncs_ctrl_out_t out;
+            wncs_control_t cf;
+            uint8_t seq = ctrl.seq, next = (uint8_t)(ctrl.last_sample + 1u);
+            int16_t in_use = ctrl.duty_of[seq & (WNCS_RTT_RING - 1u)];
+            if (wncs_ctrl_on_time(&ctrl, c, t_ctrl, &out)) {
+                CHECK(out.predicted == 1u && out.frame_len == WNCS_CONTROL_FRAME_LEN);
+                CHECK(wncs_decode_control(out.frame, out.frame_len, &cf));
+                CHECK(cf.answer == next && out.sample == next && ctrl.last_sample == next);
+                CHECK(cf.seq == (uint8_t)(seq + 1u) && ctrl.seq == cf.seq);
+                CHECK(out.duty == in_use && cf.duty == wncs_duty_q12(c, out.duty) && cf.duty <= c->duty_q12_max);
+            } else {
+                CHECK(ctrl.seq == seq);
+            }
+        }
         if (wncs_ctrl_rx(&ctrl, b)) {
             wncs_ctrl_out_t out;
             wncs_control_t cf;
             wncs_sensor_t m = ctrl.parser.msg.sensor;
             uint8_t seq = ctrl.seq;
-            wncs_ctrl_on_sensor(&ctrl, c, &m, now, &out);
-            CHECK(out.frame_len == WNCS_CONTROL_FRAME_LEN);
-            CHECK(wncs_decode_control(out.frame, out.frame_len, &cf));
-            CHECK(cf.answer == m.sample && out.sample == m.sample);
-            CHECK(cf.seq == (uint8_t)(seq + 1u) && ctrl.seq == cf.seq);
-            CHECK(c->pi == 0 || (out.duty >= c->pi->u_min && out.duty <= c->pi->u_max));
-            CHECK(cf.duty == wncs_duty_q12(c, out.duty) && cf.duty <= c->duty_q12_max);
+            wncs_ctrl_on_sensor(&ctrl, c, &m, t_ctrl, &out);
+            if (out.frame_len == 0u) {
+                CHECK(ctrl.seq == seq && out.predicted == 0u); /* late or early: nothing sent */
+            } else {
+                CHECK(out.frame_len == WNCS_CONTROL_FRAME_LEN);
+                CHECK(wncs_decode_control(out.frame, out.frame_len, &cf));
+                CHECK(cf.answer == m.sample && out.sample == m.sample);
+                CHECK(cf.seq == (uint8_t)(seq + 1u) && ctrl.seq == cf.seq);
+                CHECK(c->pi == 0 || (out.duty >= c->pi->u_min && out.duty <= c->pi->u_max));
+                CHECK(cf.duty == wncs_duty_q12(c, out.duty) && cf.duty <= c->duty_q12_max);
+            }
         }
         /* plant */
         if (wncs_plant_rx(&plant, c, b, now)) {
