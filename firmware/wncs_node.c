@@ -262,21 +262,27 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     out->duty = 0;
     out->y = wncs_speed_from_counts(c, m->counts);
     out->y_fb = out->y;
+    if (n->link_up && n->have_sample && ahead >= 0x80u && ahead <= 0xF0u) {
+        /* 16 or more samples behind the last one handled: more samples were predicted than the plant
+           sent (its clock stalled, or it restarted within the failsafe time). Measure again from here. */
+        n->last_sample = (uint8_t)(m->sample - 1u);
+        ahead = 1u;
+    }
     if (n->link_up && n->have_sample && (ahead == 0u || ahead >= 0x80u)) {
         /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
            again; its measurement replaces the prediction's model error (the next predictions and the
-           model error of the next measured sample start from it) and its echo is an RTT measurement. */
-        uint8_t behind = (uint8_t)(0u - ahead); /* samples it is behind the last one handled */
+           model error of the next measured sample start from it) and its echo is an RTT measurement.
+           The frames come later than the deadlines assumed (the uplink delay grew): the next frame is due
+           (behind + 1) Ts after this one, so the predictions do not run ahead of the samples. */
+        uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
+        uint32_t ts = c->ts_ms;
         n->last_rx_ms = now_ms;
         if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
             (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
         }
         out->tau_ms = n->rtt.estimate_ms;
-        /* the frames come later than the deadlines assumed (the uplink delay grew): the next frame is due
-           Ts after this one per sample it is behind, so the predictions do not run ahead of the samples */
-        if (behind < 4u) {
-            n->expect_ms = now_ms + (uint32_t)c->ts_ms * (uint8_t)(behind + 1u);
-        }
+        n->expect_ms = now_ms + ((k & 1u) ? ts : 0u) + ((k & 2u) ? ts << 1 : 0u) + ((k & 4u) ? ts << 2 : 0u)
+                       + ((k & 8u) ? ts << 3 : 0u) + ((k & 16u) ? ts << 4 : 0u); /* k Ts without a multiply */
         if (ahead == 0u && n->predicted) {
             n->y_last = out->y;
             if (n->smith != 0 && !n->plant_stopped) {

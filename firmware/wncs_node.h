@@ -9,8 +9,8 @@
  *   controller node (event driven, one step per plant sample: measured or predicted):
  *     wncs_ctrl_init / wncs_ctrl_rx (one link byte) / wncs_ctrl_on_sensor (the per-frame step:
  *     restart rules, RTT estimator, Smith predictor, PI, control frame) / wncs_ctrl_on_time (at the
- *     top of every loop(): a sensor frame overdue is predicted, the PI runs on the prediction and
- *     its sample is answered) / wncs_ctrl_on_loop (the link watchdog, once per loop()).
+ *     top of loop() when no link byte waits: a sensor frame overdue is predicted and its sample
+ *     answered) / wncs_ctrl_on_loop (the link watchdog, once per loop()).
  *   plant node (clock driven, one step per sample tick; control applied on arrival):
  *     wncs_plant_init / wncs_plant_rx (one link byte: applies a control frame) /
  *     wncs_plant_on_tick (sensor frame, link watchdog).
@@ -148,10 +148,11 @@ uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
  * previous one (a released burst: the model steps with the measurement, the PI does not run). */
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
                          wncs_ctrl_out_t *out);
-/* At the top of every loop(): if the next sample's frame is overdue (now past its expected arrival +
- * overdue_ms, the link up), predict the sample (y = yhat_d + the model's last error; plain PI: the last
- * speed), run the PI on it and fill out with a control frame answering it: returns 1 (send it), else 0.
- * One sample per call; the next one is expected Ts later. */
+/* At the top of every loop() in which no link byte waits: if the next sample's frame is overdue (now
+ * past its expected arrival + overdue_ms, the link up), step the model over the sample and predict it
+ * (y = yhat_d + the model's last error; plain PI: the last speed) and fill out with a control frame
+ * answering it with the duty in use: returns 1 (send it), else 0. One sample per call; the next one is
+ * expected Ts later. */
 uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out);
 /* The link watchdog at the end of every loop(): after missed_frames_stop sample periods without
  * a frame the link is down (the next frame restarts the loop from rest) and the parser restarts

@@ -746,3 +746,29 @@ def test_controller_stopped_holds_the_model_at_rest_and_replays_the_applied_duti
     o = lib.sensor(20, 12, echo=echo, hold=4, status=0, now=now)
     assert o["restarted"] == 0 and o["y_fb"] == fb
     assert fb != o["y"]                                         # the replayed duties are in the model
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_controller_predictions_never_run_away_from_the_samples(build, board):
+    """The plant's samples stall while frames stop (no outage yet): the controller predicts one sample per
+    deadline. Frames of older samples then take the late path and push the next deadline (behind + 1) Ts
+    on, so the predictions stop until the frames catch up; a frame 16 or more samples behind (more than
+    were ever predicted: a plant that restarted within the failsafe time) is measured again at once."""
+    lib = build(f"{board}-controller-adaptive-smith-dfr")
+    lib.dll.h_ctrl_init(0)
+    for k in range(10):
+        lib.sensor(k, 30, echo=max(k - 3, 0), hold=5, now=20 + 20 * k)
+    over = _pred_state(lib)["overdue_ms"]
+    preds = [p for p in (_time(lib, t) for t in range(201, 311)) if p is not None]
+    assert [p["sample"] for p in preds] == [10, 11, 12, 13, 14]
+    now = 315
+    o = lib.sensor(10, 30, echo=7, hold=5, now=now)            # 4 behind: late, next due 5 Ts on
+    assert o["frame_len"] == 0 and _pred_state(lib)["expect_ms"] == now + 5 * 20
+    assert all(_time(lib, t) is None for t in range(now, now + 5 * 20 + over))
+    for j in range(1, 5):                                       # 11..14 come: late, no step
+        assert lib.sensor(10 + j, 30, echo=7, hold=5, now=now + 20 * j)["frame_len"] == 0
+    o = lib.sensor(15, 30, echo=8, hold=5, now=now + 100)       # caught up: measured and answered
+    assert o["frame_len"] > 0 and o["sample"] == 15
+    # a frame 20 samples behind (a plant restarted within the failsafe time): measured again at once
+    o = lib.sensor((15 - 20) & 0xFF, 30, echo=9, hold=5, now=now + 120)
+    assert o["frame_len"] > 0 and o["sample"] == (15 - 20) & 0xFF and lib.ctrl_state()["last_sample"] == (15 - 20) & 0xFF

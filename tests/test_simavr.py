@@ -74,6 +74,21 @@ def _frames(values, name):
     return [decode(data[i:i + n]) for i in range(0, len(data), n)]
 
 
+class _ControlStream:
+    """The controller's TX bytes as control frames, across take_tx() windows: a frame sent for a predicted
+    sample (wncs_ctrl_on_time) may still be on the wire when a window ends."""
+
+    def __init__(self):
+        self.buf = bytearray()
+        self.n = PROTOCOL.message("control").frame_len
+
+    def feed(self, values) -> list:
+        self.buf += bytes(int(v) for v in values)
+        k = len(self.buf) - len(self.buf) % self.n
+        whole, self.buf = bytes(self.buf[:k]), self.buf[k:]
+        return _frames(whole, "control")
+
+
 # ---------------------------------------------------------------------------- closed loop
 
 
@@ -225,18 +240,25 @@ def _feed_controller(elf, harness, periods):
 
 def test_uart_never_overruns_at_the_link_rate(ctrl_node, harness):
     """One sensor frame per sample, arrivals jittered by up to +-5 ms, with the log running: no
-    hardware overrun (a byte ending while two are unread), every frame answered, every log line whole."""
+    hardware overrun (a byte ending while two are unread), every sample answered exactly once (by its
+    frame, or by a prediction where the jitter made the frame overdue: then the frame sends nothing),
+    every log line whole. After the last frame the next samples are overdue: predicted and answered."""
     rng = np.random.default_rng(3)
     jitter = rng.integers(-80_000, 80_000, 150)
     periods = (TS_CYCLES + np.diff(np.concatenate([[0], jitter]))).tolist()
     cnt, frames, log, flen = _feed_controller(ctrl_node[1].elf, harness, periods)
     assert cnt["rx_overruns"] == 0 and cnt["rx_raised"] == len(periods) * flen
-    assert len(frames) == len(periods)
-    assert cnt["log_framing_errors"] == 0 and log.count("\n") >= len(periods)
+    answers = [f["answer"] for f in frames]
+    assert answers == list(range(len(answers))) and len(answers) >= len(periods)
+    assert [f["seq"] for f in frames] == list(range(1, len(frames) + 1))
+    logged = log.count("\n") - 1                    # data lines (one header)
+    assert cnt["log_framing_errors"] == 0 and logged >= len(periods) - 3     # measured samples only
 
 
-def test_uart_burst_after_a_hold_outage_is_answered(ctrl_node, harness):
-    """Six frames back to back (what the link delivers when a 'hold' outage ends): all answered.
+def test_uart_burst_after_a_hold_outage_is_parsed_and_not_stepped(ctrl_node, harness):
+    """Six frames back to back (what the link delivers when a 'hold' outage ends): no overrun, every
+    frame parsed, the PI stepped on none of them (each comes less than Ts/4 after the previous one: the
+    model steps with it, nothing is sent), and the loop goes on with the next frame on time.
 
     Was a strict xfail (docs/simavr.md): the soft log blocked ~3.5 ms per frame and the 32-byte RX
     ring overflowed. The log is now deferred (firmware/wncs_log.h, issue 9) and sent only while no
@@ -245,7 +267,10 @@ def test_uart_burst_after_a_hold_outage_is_answered(ctrl_node, harness):
     periods = [TS_CYCLES] * 20 + [flen * BYTE_CYCLES] * 6 + [TS_CYCLES] * 20
     cnt, frames, _, _ = _feed_controller(ctrl_node[1].elf, harness, periods)
     assert cnt["rx_overruns"] == 0, "hardware overrun"
-    assert len(frames) == len(periods)
+    answers = [f["answer"] for f in frames]
+    # 0..19 answered; the burst 20..25 parsed (the next frame is 26, the sample after the burst's last:
+    # stepped at once, no catch-up) but not answered; 26..45 answered, then the overdue samples after
+    assert answers[:20] == list(range(20)) and answers[20:40] == list(range(26, 46)), answers
 
 
 def test_controller_step_within_budget(ctrl_node, harness):
@@ -260,19 +285,22 @@ def test_controller_step_within_budget(ctrl_node, harness):
     # ~4 ms of blocking prints; with the log the step stays far below issue 9's 1 ms (16,000 cycles).
     # With the node logic in firmware/wncs_node.c (its configuration read at run time, ~235 cycles,
     # bench/README.md; the log's three wncs_crps shift by the configured sig_frac) the max is 6,602.
-    budget = 6_800
+    # Issue 9's overdue-frame prediction adds ~370 cycles of bookkeeping to the step (the late and early
+    # frame checks, the model error, the duty of every seq, the next deadline): max 6,970.
+    budget = 7_100
     with AvrChip(build.elf, harness) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)
-        seq, steps = 0, []
+        seq, steps, tx = 0, [], _ControlStream()
         for k in range(200):
             counts = 0xFFFF if k % 37 == 5 else (0 if k % 11 == 3 else 40 + k % 9)  # saturation on purpose
             end = F_CPU // 10 + k * TS_CYCLES + 50_000
             _push_frame(chip, _sensor(k, counts=counts, echo=seq), end)
             chip.run_until(end + 150_000)
             _, v = chip.take_tx()
-            if len(v):
-                seq = _frames(v, "control")[-1]["seq"]
+            got = tx.feed(v)
+            if got:
+                seq = got[-1]["seq"]
             _, cyc = chip.take_profile()
             assert len(cyc) == flen
             steps.append(int(cyc.sum()))
@@ -301,6 +329,7 @@ def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
         host.setup(ms(t0_at))
         ovf0 = chip.isr_stats()[16][3]  # TIMER0_OVF: millis() changes only at these, 16,384 cycles apart
         seq, prev_ms, k, t = 0, ms(t0_at), 0, F_CPU // 10
+        tx = _ControlStream()
         outages = garbage = flips = sats = 0
         for i in range(n_frames):
             t += TS_CYCLES
@@ -329,8 +358,9 @@ def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
             chip.run_until(end + 120_000)
             _, v = chip.take_tx()
             avr_tx += bytes(int(x) for x in v)
-            if len(v) >= PROTOCOL.message("control").frame_len:
-                seq = _frames(v, "control")[-1]["seq"]
+            got = tx.feed(v)
+            if got:
+                seq = got[-1]["seq"]
             _, lv = chip.take_log()
             avr_log += bytes(int(x) for x in lv)
             for m in range(prev_ms + 1, now):
@@ -340,12 +370,18 @@ def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
                 host_tx += chunk
             prev_ms = now
             t = end
+        for m in range(prev_ms + 1, ms(millis_at)):  # the AVR's loop ran on after the last frame (predictions)
+            for chunk in host.step(m):
+                host_tx += chunk
         assert chip.counters()["rx_overruns"] == 0 and chip.counters()["log_framing_errors"] == 0
     host_log = host.pop(0)
     host.close()
     assert outages >= 4 and flips > 60 and garbage > 30 and sats > 200
     assert len(avr_tx) > 0.9 * n_frames * PROTOCOL.message("control").frame_len
-    assert bytes(avr_tx) == bytes(host_tx)
+    if bytes(avr_tx) != bytes(host_tx):
+        a, h = _ControlStream().feed(avr_tx), _ControlStream().feed(host_tx)
+        i = next((i for i, (x, y) in enumerate(zip(a, h)) if x != y), min(len(a), len(h)))
+        raise AssertionError(f"first difference at control frame {i}: avr {a[i - 2:i + 3]} host {h[i - 2:i + 3]}")
     assert bytes(avr_log) == host_log
 
 
@@ -449,18 +485,19 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
             if h in chip.symbols:
                 chip.trap(chip.symbols[h][0])
         chip.run_until(F_CPU // 10)
-        seq, t, answered = 0, F_CPU // 10, 0
+        seq, t, answered, predicted, tx = 0, F_CPU // 10, 0, 0, _ControlStream()
         for k in range(200):
-            t += TS_CYCLES * (9 if k % 100 == 99 else 1)  # an outage: the link watchdog restarts the loop
+            t += TS_CYCLES * (9 if k % 100 == 99 else 1)  # a gap of 8 samples: predicted, then late frames
             counts = 0xFFFF if k % 41 == 7 else (0 if k % 60 < 8 else 40 + k % 13)
             _push_frame(chip, _sensor(k, counts=counts, echo=seq if k % 3 else (seq - 1) & 0xFF,
                                       hold=(k * 7) % 256), t)
             chip.run_until(t + 150_000)
             _, v = chip.take_tx()
-            if len(v):
-                seq = _frames(v, "control")[-1]["seq"]
-                answered += 1
-        assert answered >= 190
+            for f in tx.feed(v):
+                seq = f["seq"]
+                answered += f["answer"] == (k & 0xFF)
+                predicted += f["answer"] != (k & 0xFF)
+        assert answered >= 180 and predicted >= 8     # the gaps' samples were predicted (the step ran too)
         assert chip.counters()["traps"] == 0, "a division or 32x32 helper ran inside a frame step"
         _, cyc = chip.take_profile()
         assert len(cyc) >= 200 * flen

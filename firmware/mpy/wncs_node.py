@@ -232,13 +232,14 @@ class ControllerNode:
         ahead = (sample - self.last_sample) & 0xFF
         y = speed_from_counts(d, counts)
         smith = self.smith
+        if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
+            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more predicted than sent; resync
+            ahead = 1
         if self.link_up and self.have_sample and (ahead == 0 or ahead >= 0x80):
-            behind = (-ahead) & 0xFF
             self.last_rx_ms = now
             if hold_ms < 255:
                 self.rtt.on_recv(echo, now, hold_ms)
-            if behind < 4:   # the next frame is due Ts after this one per sample it is behind
-                self.expect_ms = (now + d.TS_MS * (behind + 1)) & self.mask
+            self.expect_ms = (now + d.TS_MS * (((-ahead) & 0xFF) + 1)) & self.mask   # next due (behind + 1) Ts on
             if ahead == 0 and self.predicted:
                 self.y_last = y
                 if smith is not None and not self.plant_stopped:
@@ -326,13 +327,14 @@ class ControllerNode:
 
     @micropython.native
     def loop(self):
-        """loop(): the overdue check, drain the link (one control step per accepted sensor frame), then the
-        link watchdog."""
+        """loop(): the overdue check if no link byte waits, drain the link (one control step per accepted
+        sensor frame), then the link watchdog."""
         b = self.board
         p = self.parser
         rx = self.rx
-        self.on_time(b.millis())
         n = b.link_readinto(rx)
+        if n == 0:
+            self.on_time(b.millis())   # no byte waiting (it may complete the frame): an overdue frame predicted
         while n > 0:
             for i in range(n):
                 if p.feed(rx[i]) == P.MSG_SENSOR:

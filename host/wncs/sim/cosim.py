@@ -278,7 +278,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
             data = got[0][1] if len(got) == 1 else b"".join(d for _, d in got)
             now = int(ua_ * 1000.0)
             n = cstep(now, data, len(data), -1) & 0xFFFF
-            loop_append(now)
+            loop_append(-now - 1 if data else now)   # a loop() with link bytes waiting: negative (_reference_rows)
             if n:
                 if n == 1:
                     down_send(ua_, bytes(cmv[:clens[0]]))

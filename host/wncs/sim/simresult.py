@@ -195,10 +195,11 @@ def _match_answers(down_log: list, samples: np.ndarray, t_ms: np.ndarray) -> np.
 def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
     """Run the float reference in shadow over every ``loop()`` of the C controller, in order.
 
-    Per loop: the overdue check (``on_time``), the sensor frames the C parser accepted in it (its
-    mod-256 sample window, restarted with the link watchdog, mirrored here), the watchdog
-    (``on_loop``). Returns ``(duty, tau_ms, u, y_fb)`` of every step that sent a control frame
-    answering a received sample (those are the C log's lines).
+    ``loop_ms``: the ``millis()`` of each loop(), ``-millis() - 1`` for one that had link bytes waiting
+    (the sketch checks for an overdue frame only when none waits). Per loop: the overdue check
+    (``on_time``), the sensor frames the C parser accepted in it (its mod-256 sample window, restarted
+    with the link watchdog, mirrored here), the watchdog (``on_loop``). Returns ``(duty, tau_ms, u,
+    y_fb)`` of every step that sent a control frame answering a received sample (the C log's lines).
     """
     by_loop: dict[int, list[int]] = {}
     for j, lp in enumerate(frames["loop"].tolist()):
@@ -208,7 +209,10 @@ def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
     last = None
     rows = []
     for L, t in enumerate(loop_ms, start=1):
-        ref.on_time(t)
+        if t >= 0:
+            ref.on_time(t)
+        else:
+            t = -t - 1
         for j in by_loop.get(L, ()):
             if last is not None and not 1 <= ((smp[j] - last) & 0xFF) <= 127:
                 continue  # the C parser's sample window rejects it (duplicate, stale)

@@ -444,14 +444,15 @@ class ReferenceController:
         stopped = bool(status & 0x01)
         ahead = (sample - self.last_sample) & 0xFF
         y = counts * self.rps_per_count
+        if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
+            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more predicted than sent; resync
+            ahead = 1
         if self.link_up and self.have_sample and (ahead == 0 or ahead >= 0x80):
-            # the frame of a sample already predicted: the model's error and the RTT only
-            behind = (-ahead) & 0xFF
+            # the frame of a sample already predicted: the model's error and the RTT only; next due (behind + 1) Ts on
             self.last_rx_ms = now_ms
             if hold_ms < HOLD_SATURATED_MS:
                 self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
-            if behind < 4:   # the next frame is due Ts after this one per sample it is behind
-                self.expect_ms = now_ms + self.ts_ms * (behind + 1)
+            self.expect_ms = now_ms + self.ts_ms * (((-ahead) & 0xFF) + 1)
             if ahead == 0 and self.predicted:
                 self.y_last = y
                 if self.smith is not None and not self.plant_stopped:
