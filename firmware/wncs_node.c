@@ -222,7 +222,7 @@ static void ctrl_replay(wncs_ctrl_t *n, uint8_t echo)
 }
 
 /* The control frame answering `sample` (sent at once): the PI on out->y_fb (measured), or the duty in use
-   again (predicted: the PI does not run, see wncs_ctrl_on_time). */
+   again (out->held: a predicted sample or a burst's frame; the PI does not run, see wncs_ctrl_on_time). */
 static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {
@@ -230,7 +230,7 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     n->last_sample = sample;
     n->have_sample = 1u;
     out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    if (out->predicted) {
+    if (out->held) {
         out->duty = n->duty_of[n->seq & (WNCS_RTT_RING - 1u)];
     } else {
         out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
@@ -256,6 +256,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     uint8_t resumed = 0u, early;
     out->restarted = 0u;
     out->predicted = 0u;
+    out->held = 0u;
     out->frame_len = 0u;
     out->sample = m->sample;
     out->r = 0;
@@ -303,7 +304,8 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     }
     /* a frame less than Ts/4 after the previous one: one of a burst released after a hold (jitter never
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
-       measurement is taken, the PI waits for the newest sample. */
+       measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
+       the duty in use (the plant applies the newest answer its freshness gate accepts). */
     early = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
     n->plant_stopped = stopped;
     n->link_up = 1u;
@@ -339,11 +341,10 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     }
     n->y_last = out->y;
     n->predicted = 0u;
-    if (early) {
-        n->last_sample = m->sample; /* the model has stepped: the sample is handled, unanswered */
-        return;
+    out->held = early;
+    if (!early) {
+        n->expect_ms = now_ms + c->ts_ms; /* (a burst keeps the deadline of its first frame) */
     }
-    n->expect_ms = now_ms + c->ts_ms;
     ctrl_step(n, c, m->sample, now_ms, out);
 }
 
@@ -372,6 +373,7 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
     n->expect_ms += c->ts_ms; /* the next sample's frame: Ts later on the same grid */
     out->restarted = 0u;
     out->predicted = 1u;
+    out->held = 1u;
     out->tau_ms = n->rtt.estimate_ms;
     if (n->plant_stopped) {
         ctrl_hold_at_rest(n);

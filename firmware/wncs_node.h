@@ -132,6 +132,8 @@ typedef struct {
     uint8_t sample;                  /* the sample counter answered                              */
     uint8_t restarted;               /* 1: PI (and predictor) restarted from rest at this frame   */
     uint8_t predicted;               /* 1: y is the prediction of a sample whose frame is overdue */
+    uint8_t held;                    /* 1: the answer repeats the duty in use (no PI step: a predicted */
+                                     /* sample, a burst's frame); not logged                     */
     wncs_sig_t r, y, y_fb;           /* setpoint, measured speed, PI feedback (signal format)    */
     int16_t duty;                    /* PI output, board PWM counts                              */
     uint16_t tau_ms;                 /* RTT estimate                                             */
@@ -144,8 +146,9 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
 uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
 /* The per-frame step (thesis 4.3, 4.8, fig. 4.17/4.24) for an accepted sensor frame. out->frame_len is 0
  * (nothing to send, nothing to log) for a frame of a sample already handled (predicted: its measurement
- * corrects the model's error and the RTT estimate only) and for a frame arriving less than Ts/4 after the
- * previous one (a released burst: the model steps with the measurement, the PI does not run). */
+ * corrects the model's error and the RTT estimate only); out->held is 1 for a frame arriving less than
+ * Ts/4 after the previous one (a released burst: the model steps with the measurement, the PI does not
+ * run, the answer repeats the duty in use; not logged). */
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
                          wncs_ctrl_out_t *out);
 /* At the top of every loop() in which no link byte waits: if the next sample's frame is overdue (now

@@ -99,13 +99,15 @@ def test_text_output_has_the_metrics(run_cli):
 
 
 def test_plot_of_a_heavy_outage_run(run_cli, tmp_path):
-    """relay+outage=5:2 delivers the queued frames bunched (repeated controller ms): --plot works as --csv does."""
+    """relay+outage=5:2 delivers the queued frames bunched: --plot works as --csv does. The controller steps
+    its PI (and logs a line) only on the first frame of a bunch, so the sample times never repeat."""
     res = run_cli("simulate", "--network", "relay+outage=5:2", "--duration", "9", "--plot", "o.png", "--csv", "o.csv")
     assert res.rc == 0, res.stderr
     assert (tmp_path / "o.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with open(tmp_path / "o.csv", newline="") as fh:
         t = [float(r["t_s"]) for r in csv.DictReader(fh)]
-    assert any(b == a for a, b in zip(t, t[1:]))  # the run really has repeated sample times
+    # mostly outage (5/s of mean 2 s): ~60 PI steps on frames on time in 9 s (the rest predicted or bunched)
+    assert len(t) > 30 and all(b > a for a, b in zip(t, t[1:]))
 
 
 def test_csv_has_no_empty_column_and_duty_ref_is_the_float_reference(run_cli, tmp_path):

@@ -696,7 +696,8 @@ def test_controller_late_frame_after_a_prediction_does_not_step_twice(build, boa
 def test_controller_released_burst_steps_the_model_not_the_pi(build, board):
     """After an outage held back and released (frames of consecutive samples arriving together), the first
     frame restarts the loop and is answered; the others (less than Ts/4 after the previous one) step the
-    model with their measurements but not the PI, and send nothing; the next frame on time is answered."""
+    model with their measurements but not the PI, and are answered with the duty in use (the plant applies
+    the newest answer it accepts); the next frame on time steps the PI again."""
     lib = build(f"{board}-controller-smith-exact")
     lib.dll.h_ctrl_init(0)
     lib.dll.h_probe_reset()
@@ -709,11 +710,14 @@ def test_controller_released_burst_steps_the_model_not_the_pi(build, board):
     assert outs[0]["restarted"] == 1 and outs[0]["frame_len"] > 0
     lib.dll.h_probe_feedback(int(lib.dll.h_speed(30)))         # the probe: the restart frame from rest ...
     lib.dll.h_probe_sent(outs[0]["duty"])
+    integ = lib.ctrl_state()["integ"]
     for j in range(1, 8):
-        assert outs[j]["frame_len"] == 0                        # ... the burst: no answer
-        assert outs[j]["y_fb"] == lib.dll.h_probe_feedback(int(lib.dll.h_speed(30 + j)))  # the model steps
+        o = outs[j]                                             # ... the burst: the duty in use, no PI step
+        assert o["frame_len"] > 0 and o["sample"] == 40 + j and o["seq"] == outs[0]["seq"] + j
+        assert o["duty"] == outs[0]["duty"] and o["q12"] == lib.dll.h_duty_q12(outs[0]["duty"])
+        assert o["y_fb"] == lib.dll.h_probe_feedback(int(lib.dll.h_speed(30 + j)))  # the model steps
     st = lib.ctrl_state()
-    assert st["last_sample"] == 47 and st["seq"] == outs[0]["seq"]
+    assert st["last_sample"] == 47 and st["integ"] == integ
     o = lib.sensor(48, 30, echo=9, hold=255, now=rel + 15)     # the next frame, on time: answered
     assert o["frame_len"] > 0 and o["restarted"] == 0 and o["y_fb"] == lib.dll.h_probe_feedback(int(lib.dll.h_speed(30)))
 

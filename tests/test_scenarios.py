@@ -204,13 +204,15 @@ def test_5_rtt_estimator_tracks_the_true_round_trip_on_the_relay_network(design)
 
 def test_6_dfr_pade_and_exact_delay_models_compared(design):
     ms = {k: run(f"adaptive-{k}-relay", design)[1] for k in ("dfr", "pade", "exact")}
-    # measured IAE 121.8 (DFR), 122.0 (Pade), 118.1 (exact); iae_ratio 1.092, 1.094, 1.059 (seed 0).
+    # measured IAE 123.9 (DFR), 117.8 (exact), iae_ratio within 1.15 (seed 0; 121.8 and 118.1 before the
+    # controller predicted overdue frames: the relay's jitter makes ~4 % of its frames overdue, answered
+    # with the duty in use, which the all-pass models take a little worse than the exact delay).
     # All three within the 1.15 goal; the two all-pass models differ by < 1 % and the exact ring buffer is
-    # at most 5 % better: at Ts = 20 ms the loop barely sees the models' phase error above crossover.
+    # at most 6 % better: at Ts = 20 ms the loop barely sees the models' phase error above crossover.
     for k, m in ms.items():
         assert m.iae_ratio < 1.15, k
     assert abs(ms["dfr"].iae - ms["pade"].iae) < 0.01 * ms["exact"].iae
-    assert abs(ms["dfr"].iae - ms["exact"].iae) < 0.05 * ms["exact"].iae
+    assert abs(ms["dfr"].iae - ms["exact"].iae) < 0.06 * ms["exact"].iae
 
 
 # --------------------------------------------------------------------------- issue 8 defects
@@ -238,13 +240,18 @@ def test_bound_follows_the_profile_as_the_firmware_repeats_it(design):
 
 
 def test_duplicate_sample_times_from_a_bunched_delivery_are_metrics_not_errors(design):
-    """A heavy outage delivers queued frames in the same millisecond: t repeats, the bound still works."""
+    """A heavy outage delivers queued frames in the same millisecond. The controller steps (and logs) only
+    the first of a bunch (issue 9), so its sample times no longer repeat; a log that has them (an older
+    controller, a recording) still gives the bound: here the same run with every 50th sample repeated."""
     from wncs.sim.emulator import SimConfig, simulate
 
-    res = simulate(SimConfig(design=design, controller="smith", delay=0.06, network="relay+outage=3:1",
-                             duration=6.0, setpoint=scenarios.step_profile(period=1.5)))
+    run_ = simulate(SimConfig(design=design, controller="smith", delay=0.06, network="relay+outage=3:1",
+                              duration=6.0, setpoint=scenarios.step_profile(period=1.5)))
+    assert np.all(np.diff(run_.t) > 0)
+    idx = np.sort(np.concatenate([np.arange(run_.t.size), np.arange(0, run_.t.size, 50)]))
+    res = type("R", (), {"t": run_.t[idx], "r": run_.r[idx], "rtt_true": run_.rtt_true[idx]})
     dt = np.diff(res.t)
-    assert np.any(dt == 0) and np.all(dt >= 0)      # the emulator's controller clock repeats, never goes back
+    assert np.any(dt == 0) and np.all(dt >= 0)      # repeats, never goes back
     keep = scenarios.distinct_times(res.t)
     assert np.all(np.diff(res.t[keep]) > 0) and keep[-1]
     iae, yb = scenarios.iae_bound(res.t, res.r, res.rtt_true, design, scenarios.step_profile(period=1.5))

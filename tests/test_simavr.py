@@ -257,20 +257,22 @@ def test_uart_never_overruns_at_the_link_rate(ctrl_node, harness):
 
 def test_uart_burst_after_a_hold_outage_is_parsed_and_not_stepped(ctrl_node, harness):
     """Six frames back to back (what the link delivers when a 'hold' outage ends): no overrun, every
-    frame parsed, the PI stepped on none of them (each comes less than Ts/4 after the previous one: the
-    model steps with it, nothing is sent), and the loop goes on with the next frame on time.
+    frame parsed and answered, the PI stepped on none of them (each comes less than Ts/4 after the
+    previous one: the model steps with it, the answer repeats the duty in use, no log line), and the
+    loop goes on with the next frame on time.
 
     Was a strict xfail (docs/simavr.md): the soft log blocked ~3.5 ms per frame and the 32-byte RX
     ring overflowed. The log is now deferred (firmware/wncs_log.h, issue 9) and sent only while no
     link byte waits, so the burst is parsed as it arrives."""
     flen = PROTOCOL.message("sensor").frame_len
     periods = [TS_CYCLES] * 20 + [flen * BYTE_CYCLES] * 6 + [TS_CYCLES] * 20
-    cnt, frames, _, _ = _feed_controller(ctrl_node[1].elf, harness, periods)
+    cnt, frames, log, _ = _feed_controller(ctrl_node[1].elf, harness, periods)
     assert cnt["rx_overruns"] == 0, "hardware overrun"
     answers = [f["answer"] for f in frames]
-    # 0..19 answered; the burst 20..25 parsed (the next frame is 26, the sample after the burst's last:
-    # stepped at once, no catch-up) but not answered; 26..45 answered, then the overdue samples after
-    assert answers[:20] == list(range(20)) and answers[20:40] == list(range(26, 46)), answers
+    assert answers[:len(periods)] == list(range(len(periods))), answers
+    assert all(f["duty"] == frames[19]["duty"] for f in frames[20:26])     # the burst: the duty in use
+    lines = [ln.split(",") for ln in log.splitlines() if ln.count(",") == 6 and ln[:1].isdigit()]
+    assert [int(x[1]) for x in lines[:40]] == list(range(20)) + list(range(26, 46))   # no line for the burst
 
 
 def test_controller_step_within_budget(ctrl_node, harness):

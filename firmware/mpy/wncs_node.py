@@ -197,14 +197,14 @@ class ControllerNode:
         smith.sent(self.duty_of[self.seq & 31])
 
     @micropython.native
-    def step(self, sample, y_fb, now, predicted):
-        """The control frame answering sample (sent at once): PI on y_fb, or (predicted) the duty in use
-        again; returns the duty."""
+    def step(self, sample, y_fb, now, held):
+        """The control frame answering sample (sent at once): PI on y_fb, or (held: a predicted sample, a
+        burst's frame) the duty in use again; returns the duty."""
         d = self.d
         self.last_sample = sample
         self.have_sample = 1
         r = self.setpoint.value(now)
-        if predicted:
+        if held:
             duty = self.duty_of[self.seq & 31]
         else:
             duty = self.pi.step(r, y_fb)
@@ -224,8 +224,8 @@ class ControllerNode:
     def on_sensor(self, sample, counts, echo, hold_ms, status, now):
         """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty.
 
-        Returns -1 (nothing sent, nothing logged) for a late frame of a predicted sample and for an
-        early frame of a released burst (wncs_ctrl_on_sensor).
+        Returns -1 (nothing sent, nothing logged) for a late frame of a predicted sample; a released
+        burst's frame is answered with the duty in use and not logged (wncs_ctrl_on_sensor).
         """
         d = self.d
         stopped = status & P.STATUS_STOPPED
@@ -280,9 +280,8 @@ class ControllerNode:
         self.predicted = 0
         self.y = y
         self.tau_ms = tau_ms
-        if early:
-            self.last_sample = sample
-            return -1
+        if early:   # a burst's frame: the duty in use again, no PI step, not logged
+            return self.step(sample, y_fb, now, 1)
         self.expect_ms = (now + d.TS_MS) & self.mask
         duty = self.step(sample, y_fb, now, 0)
         if self.log:

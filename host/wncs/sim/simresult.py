@@ -218,7 +218,7 @@ def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
                 continue  # the C parser's sample window rejects it (duplicate, stale)
             last = smp[j]
             d = ref.on_sensor(smp[j], cnt[j], echo[j], hold[j], st[j], tms[j])
-            if d is not None:
+            if d is not None and not ref.last["held"]:
                 rows.append((d, ref.last["tau_ms"], ref.last["u"], ref.last["y_fb"]))
         up = ref.link_up
         if not ref.on_loop(t) and up:

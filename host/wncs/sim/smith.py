@@ -408,8 +408,8 @@ class ReferenceController:
         self.last_sample = sample & 0xFF
         self.have_sample = True
         r = self.setpoint.at(now_ms)
-        if self.last["predicted"]:
-            u = duty = self.duty_of[self.seq % RTT_RING]   # the duty in use again (wncs_ctrl_on_time)
+        if self.last["held"]:
+            u = duty = self.duty_of[self.seq % RTT_RING]   # the duty in use again (wncs_ctrl_on_time, a burst)
         else:
             u, duty = self.pi.step(r, y_fb)
         duty = int(duty)
@@ -434,10 +434,10 @@ class ReferenceController:
     def on_sensor(self, sample: int, counts: int, echo: int, hold_ms: int, status: int, now_ms: int) -> int | None:
         """One accepted sensor frame at ``millis() = now_ms`` (``wncs_ctrl_on_sensor``).
 
-        Returns the duty (board counts), or None when the frame is not stepped (a late frame of a
-        predicted sample, an early frame of a released burst: the C sends nothing). Fills
-        :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before rounding, board
-        counts), ``tau_ms``, ``duty``, ``restarted``, ``predicted``.
+        Returns the duty (board counts), or None when nothing is sent (a late frame of a predicted
+        sample). Fills :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before
+        rounding, board counts), ``tau_ms``, ``duty``, ``restarted``, ``predicted``, ``held`` (a
+        burst's frame: the duty in use again, no PI step; the C does not log it).
         """
         now_ms = int(now_ms)
         sample &= 0xFF
@@ -459,7 +459,7 @@ class ReferenceController:
                     self.y_err = y - self.smith.yhat_d
                 self.predicted = False
             self.last = {"r": 0.0, "y": y, "y_fb": y, "u": 0.0, "tau_ms": int(self.rtt.estimate), "duty": 0,
-                         "restarted": False, "predicted": False}
+                         "restarted": False, "predicted": False, "held": False}
             return None
         # restart rules
         restarted = resumed = False
@@ -494,11 +494,10 @@ class ReferenceController:
         self.y_last = y
         self.predicted = False
         self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": restarted,
-                     "predicted": False}
-        if early:
-            self.last_sample = sample
-            return None
-        self.expect_ms = now_ms + self.ts_ms
+                     "predicted": False, "held": False}
+        self.last["held"] = bool(early)   # a burst's frame: the duty in use again, no PI step (not logged)
+        if not early:
+            self.expect_ms = now_ms + self.ts_ms
         return self._step(sample, y_fb, now_ms)
 
     def on_time(self, now_ms: int) -> int | None:
@@ -522,7 +521,7 @@ class ReferenceController:
             y = y_fb = self.y_last
         self.predicted = True
         self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": False,
-                     "predicted": True}
+                     "predicted": True, "held": True}
         return self._step((self.last_sample + 1) & 0xFF, y_fb, now_ms)
 
     def on_tick(self, counts: int, now_ms: int) -> int:
