@@ -350,8 +350,12 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
 
 /*
  * A sensor frame overdue: sample last_sample + 1 was sent Ts after the last one, so its frame was
- * expected Ts after the last arrival (expect_ms); overdue_ms later it is taken as lost (a later frame
- * of it is a late frame, see wncs_ctrl_on_sensor). The model steps over the sample and predicts it,
+ * expected Ts after the last arrival (expect_ms); a margin later it is taken as lost (a later frame of
+ * it is a late frame, see wncs_ctrl_on_sensor). The margin is RTT/16 (the RTT estimate), at least
+ * overdue_ms (link.overdue_s, default Ts/2) and below Ts: on a relayed link the uplink delay's jitter
+ * grows with the delay (thesis fig. 4.7), and frames predicted for jitter alone cost a PI step each
+ * (measured, relay, 20 % loss, seeds 0..9: IAE ratio 1.15-1.31 with it, 1.13-1.33 with Ts/2 alone; the
+ * p2p link's 80 ms give 5 ms, so Ts/2 there). The model steps over the sample and predicts it,
  *   y_pred = yhat_d + e,  e = y - yhat_d of the last measured sample  (the disturbance held),
  * y_fb = y_pred + yhat - yhat_d = yhat + e (logged nowhere; out->y, out->y_fb); with the plant STOPPED the
  * model is at rest and y_pred the last speed; without a predictor y_pred is the last speed.
@@ -367,7 +371,14 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
  */
 uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out)
 {
-    if (!n->link_up || !n->have_sample || (int32_t)(now_ms - n->expect_ms) < (int32_t)c->overdue_ms) {
+    uint16_t margin = (uint16_t)(n->rtt.estimate_ms >> 4); /* RTT / 16, within [overdue_ms, Ts - 1] */
+    if (margin < c->overdue_ms) {
+        margin = c->overdue_ms;
+    }
+    if (margin >= c->ts_ms) {
+        margin = (uint16_t)(c->ts_ms - 1u);
+    }
+    if (!n->link_up || !n->have_sample || (int32_t)(now_ms - n->expect_ms) < (int32_t)margin) {
         return 0u;
     }
     n->expect_ms += c->ts_ms; /* the next sample's frame: Ts later on the same grid */

@@ -39,8 +39,9 @@ def _run(design, build_dir, network, seed, **kw):
 
 @pytest.mark.parametrize("base", ["relay", "p2p"])
 def test_20_percent_loss_each_way_iae_ratio_at_most_1_3(design, build_dir, base):
-    """Measured (seeds 0..3): relay 1.19-1.29, p2p 1.07-1.21 (was 2.8-4.0 with the 5-sample failsafe; 1.13-1.28
-    and 1.11-1.28 with the 0.3 s failsafe before the controller predicted overdue frames)."""
+    """Measured (seeds 0..3): relay 1.15-1.28, p2p 1.07-1.21 (was 2.8-4.0 with the 5-sample failsafe; 1.13-1.28
+    and 1.11-1.28 with the 0.3 s failsafe before the controller predicted overdue frames). Relay over seeds
+    0..9: 1.15-1.31 (seed 4 is above the goal: the relay's start transient, 45-72 rps overshoot, dominates)."""
     for seed in SEEDS:
         r = _run(design, build_dir, f"{base}+loss=0.2", seed)
         m = scenarios.evaluate(r, design, PROFILE)
@@ -68,8 +69,8 @@ def test_2_s_outage_stops_after_the_failsafe_time_and_resumes(design, build_dir,
 
     The motor stops between failsafe_s and failsafe_s + 50 ms after the last duty applied, stays
     stopped, and resumes after the outage with an overshoot no larger than the smallest setpoint
-    step of the thesis profile (40 rps): measured over seeds 0..2 7.4-8.7 rps (p2p drop), 10.0-11.9 (p2p
-    hold), 10.4-13.9 (relay drop), 9.6-14.6 (relay hold; 29-37 before the model was held at rest while
+    step of the thesis profile (40 rps): measured over seeds 0..2 7.4-8.7 rps (p2p drop), 13.3-15.0 (p2p
+    hold), 12.8-14.1 (relay drop), 5.2-7.4 (relay hold; 29-37 before the model was held at rest while
     STOPPED and the resume replayed the applied duties; the start step from rest overshoots 45-72 rps on
     relay). The released burst of old sensor frames (hold) steps the model, not the PI.
     """
@@ -97,9 +98,9 @@ def test_50_percent_loss_each_way_no_motor_stop_and_stable(design, build_dir, ba
     the controller answers every overdue sample, so the plant misses control only when the downlink loses
     frames, and 15 in a row (the 0.3 s failsafe) happen 0.5^15 x 1000 = 0.03 times per 20 s.
 
-    Seeds 0..3, measured: 0 motor stops, 0 wrong actuations; IAE ratio p2p 1.12-1.43, relay 1.40-1.63
+    Seeds 0..3, measured: 0 motor stops, 0 wrong actuations; IAE ratio p2p 1.12-1.43, relay 1.41-1.62
     (2.8-4.2 with 3-5 motor stops before); in the last 1.5 s of every setpoint step the motor's mean speed
-    is within 0.65 rps of the setpoint and its std below 1.1 rps (clean p2p: 0.01 and 0.16). Bounds: ratio
+    is within 0.7 rps of the setpoint and its std below 0.9 rps (clean p2p: 0.01 and 0.16). Bounds: ratio
     <= 2, mean within 1 rps (0.4 encoder counts per sample), std <= 1.5 rps; a loop near instability rings
     at tens of rps.
     """

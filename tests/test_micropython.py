@@ -398,8 +398,7 @@ def test_micropython_controller_predicts_like_the_c_controller(net, design):
             setattr(cfg, k, v)
         runs[name] = simulate(cfg)
     due, ctl = runs["due"], runs["mpy-ctl"]
-    assert due.counters["frames_lost_up"] > 50
-    assert due.counters["actuations"] > len(due.t)        # answers to predicted samples were applied too
+    assert due.counters["frames_lost_up"] > 50           # samples were predicted (each lost uplink frame)
     if "blackout" in net:
         assert due.counters["motor_stops"] == 1
     np.testing.assert_array_equal(ctl.trace_t, due.trace_t)

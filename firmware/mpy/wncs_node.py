@@ -298,15 +298,21 @@ class ControllerNode:
 
     @micropython.native
     def on_time(self, now):
-        """wncs_ctrl_on_time: a sensor frame overdue -> its sample predicted, the PI run, the frame sent.
+        """wncs_ctrl_on_time: a sensor frame overdue -> the model steps over its sample, the duty in use answers it.
 
         Returns the duty, or -1 (nothing overdue).
         """
         if not self.link_up or not self.have_sample:
             return -1
-        if self.since_expected(now) < self.d.OVERDUE_MS:
+        d = self.d
+        margin = self.rtt.estimate_ms >> 4   # RTT / 16, within [OVERDUE_MS, Ts - 1]
+        if margin < d.OVERDUE_MS:
+            margin = d.OVERDUE_MS
+        if margin >= d.TS_MS:
+            margin = d.TS_MS - 1
+        if self.since_expected(now) < margin:
             return -1
-        self.expect_ms = (self.expect_ms + self.d.TS_MS) & self.mask
+        self.expect_ms = (self.expect_ms + d.TS_MS) & self.mask
         tau_ms = self.rtt.estimate_ms
         if self.plant_stopped:
             self.hold_at_rest()

@@ -505,7 +505,8 @@ class ReferenceController:
         predicted sample (the duty in use again; the model steps over the sample and predicts it), or
         None (nothing overdue). :attr:`last` as :meth:`on_sensor`."""
         now_ms = int(now_ms)
-        if not self.link_up or not self.have_sample or now_ms - self.expect_ms < self.overdue_ms:
+        margin = min(max(int(self.rtt.estimate) >> 4, self.overdue_ms), self.ts_ms - 1)   # RTT / 16, bounded
+        if not self.link_up or not self.have_sample or now_ms - self.expect_ms < margin:
             return None
         self.expect_ms += self.ts_ms
         tau_ms = int(self.rtt.estimate)
