@@ -21,7 +21,10 @@ the same order and the same state names, so that the fixed-point C node run by
 :mod:`wncs.sim.emulator` (and directly by ``tests/test_node_c.py``) can be
 checked against it: the restart rules (link back after an outage, the plant
 has just stopped the motor), the RTT estimator (:class:`wncs.design.rtt.RttEstimator`,
-run in ms as the C does), the predictor's catch-up over lost uplink frames,
+run in ms as the C does), the overdue-frame prediction (``wncs_ctrl_on_time``:
+the model steps over a sample whose frame is overdue and the duty in use answers
+it; late frames of predicted samples and released bursts do not step the PI; the
+model held at rest while the plant reports STOPPED and replayed when it resumes),
 the setpoint (:class:`Setpoint`: ``wncs_setpoint_*``, the repeated profile,
 the potentiometer, the serial ``S<rps>`` command), and the PI position
 algorithm (:class:`wncs.design.pi.PIController`), all in the board's PWM
