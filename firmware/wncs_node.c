@@ -142,7 +142,6 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uin
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms)
 {
     int rc = 0;
-    uint8_t i;
     wncs_parser_init(&n->parser);
     if (c->pi == 0 || wncs_pi_init(&n->pi, c->pi) != 0) {
         rc = -1;
@@ -155,15 +154,10 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
     wncs_setpoint_init(&n->setpoint, c, now_ms);
     n->last_rx_ms = 0u;
     n->expect_ms = 0u;
-    n->y_last = 0;
-    n->y_err = 0;
-    for (i = 0u; i < WNCS_RTT_RING; i++) {
-        n->duty_of[i] = 0;
-    }
+    n->duty = 0;
     n->seq = 0u;
     n->last_sample = 0u;
     n->have_sample = 0u;
-    n->predicted = 0u;
     n->link_up = 0u;
     n->plant_stopped = 0u;
     return rc;
@@ -174,22 +168,11 @@ uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b)
     return (uint8_t)(wncs_parser_feed(&n->parser, b) == WNCS_MSG_SENSOR);
 }
 
-/* Start the loop from rest: PI integral, predictor state, no previous sample. */
-static void ctrl_restart(wncs_ctrl_t *n)
-{
-    wncs_pi_reset(&n->pi);
-    if (n->smith != 0) {
-        wncs_smith_reset(n->smith);
-    }
-    n->have_sample = 0u;
-    n->predicted = 0u;
-    n->y_err = 0;
-}
-
-/* The plant reports STOPPED: it applies duty 0, whatever the controller sends until an answer gets
-   through. The PI restarts (no wind-up) and the model is held at rest (the duties sent meanwhile are
-   not applied); the sample count goes on. */
-static void ctrl_hold_at_rest(wncs_ctrl_t *n)
+/* PI and predictor from rest. Also while the plant reports STOPPED: it applies duty 0 whatever the
+   controller sends until an answer gets through, so the PI must not wind up and the model is held at
+   rest (not driven by duties that are not applied); it starts from rest, as the motor, when the plant
+   applies control again. */
+static void ctrl_rest(wncs_ctrl_t *n)
 {
     wncs_pi_reset(&n->pi);
     if (n->smith != 0) {
@@ -197,32 +180,8 @@ static void ctrl_hold_at_rest(wncs_ctrl_t *n)
     }
 }
 
-/*
- * The plant's first frame without STOPPED after a stop: it applies the duty of control frame `echo`,
- * the frames sent after it are on their way and will be applied in turn (they answer samples sent after
- * the stop). The model, held at rest while stopped, is driven from rest with exactly those duties, one
- * per sample as they were sent (the echo's at the sample it answered), so that yhat and yhat_d are what
- * the plant has been and will be given, not the duties computed while the motor stood. At most
- * WNCS_RTT_RING - 1 model steps, once per stop (an echo outside the ring: from rest).
- */
-static void ctrl_replay(wncs_ctrl_t *n, uint8_t echo)
-{
-    uint8_t k = (uint8_t)(n->seq - echo);
-    wncs_smith_reset(n->smith);
-    if (k >= WNCS_RTT_RING) {
-        return;
-    }
-    while (k > 0u) {
-        wncs_smith_sent(n->smith, n->duty_of[echo & (WNCS_RTT_RING - 1u)]);
-        (void)wncs_smith_feedback(n->smith, 0);
-        echo = (uint8_t)(echo + 1u);
-        k--;
-    }
-    wncs_smith_sent(n->smith, n->duty_of[n->seq & (WNCS_RTT_RING - 1u)]);
-}
-
-/* The control frame answering `sample` (sent at once): the PI on out->y_fb (measured), or the duty in use
-   again (out->held: a predicted sample or a burst's frame; the PI does not run, see wncs_ctrl_on_time). */
+/* The control frame answering `sample` (sent at once): the PI on out->y_fb (a measured sample), or the
+   duty in use again (out->held: a predicted sample or a burst's frame; see wncs_ctrl_on_time). */
 static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {
@@ -230,11 +189,10 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     n->last_sample = sample;
     n->have_sample = 1u;
     out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    if (out->held) {
-        out->duty = n->duty_of[n->seq & (WNCS_RTT_RING - 1u)];
-    } else {
-        out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
+    if (!out->held) {
+        n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
     }
+    out->duty = n->duty;
     n->seq = (uint8_t)(n->seq + 1u);
     cf.seq = n->seq;
     cf.answer = sample; /* protocol v2: the plant applies only answers to its recent samples */
@@ -242,7 +200,6 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     out->frame_len = wncs_encode_control(&cf, out->frame);
     out->sample = sample;
     wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
-    n->duty_of[cf.seq & (WNCS_RTT_RING - 1u)] = out->duty;
     if (n->smith != 0) {
         wncs_smith_sent(n->smith, out->duty);
     }
@@ -253,60 +210,67 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
 {
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
     uint8_t ahead = (uint8_t)(m->sample - n->last_sample); /* samples after the last one handled */
-    uint8_t resumed = 0u, early;
     out->restarted = 0u;
     out->predicted = 0u;
     out->held = 0u;
     out->frame_len = 0u;
     out->sample = m->sample;
-    out->r = 0;
-    out->duty = 0;
     out->y = wncs_speed_from_counts(c, m->counts);
     out->y_fb = out->y;
     if (n->link_up && n->have_sample && ahead >= 0x80u && ahead <= 0xF0u) {
-        /* 16 or more samples behind the last one handled: more samples were predicted than the plant
-           sent (its clock stalled, or it restarted within the failsafe time). Measure again from here. */
+        /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
+           restarted within the failsafe time). Measure again from here. */
         n->last_sample = (uint8_t)(m->sample - 1u);
         ahead = 1u;
     }
-    if (n->link_up && n->have_sample && (ahead == 0u || ahead >= 0x80u)) {
+    if (n->link_up && n->have_sample && (ahead == 0u || ahead > 0xF0u)) {
         /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
-           again; its measurement replaces the prediction's model error (the next predictions and the
-           model error of the next measured sample start from it) and its echo is an RTT measurement.
-           The frames come later than the deadlines assumed (the uplink delay grew): the next frame is due
-           (behind + 1) Ts after this one, so the predictions do not run ahead of the samples. */
+           again (the model has stepped over the sample with the duty the plant was given for it, the
+           answer is out); its echo is still an RTT measurement, and the frames come later than the
+           deadlines assumed (the uplink delay grew): the next one is due (behind + 1) Ts after this
+           one, so the predictions do not run ahead of the samples. */
         uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
-        uint32_t ts = c->ts_ms;
+        uint16_t ts = c->ts_ms;
+        uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
         n->last_rx_ms = now_ms;
         if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
             (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
         }
         out->tau_ms = n->rtt.estimate_ms;
-        n->expect_ms = now_ms + ((k & 1u) ? ts : 0u) + ((k & 2u) ? ts << 1 : 0u) + ((k & 4u) ? ts << 2 : 0u)
-                       + ((k & 8u) ? ts << 3 : 0u) + ((k & 16u) ? ts << 4 : 0u); /* k Ts without a multiply */
-        if (ahead == 0u && n->predicted) {
-            n->y_last = out->y;
-            if (n->smith != 0 && !n->plant_stopped) {
-                n->y_err = wncs_sig_sub(out->y, n->smith->yhat_d);
-            }
-            n->predicted = 0u;
+        out->r = 0;
+        out->duty = n->duty;
+        if (k & 1u) {
+            due = (uint16_t)(due + ts);
         }
+        if (k & 2u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 1));
+        }
+        if (k & 4u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 2));
+        }
+        if (k & 8u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 3));
+        }
+        if (k & 16u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 4));
+        }
+        n->expect_ms = due;
         return;
     }
     /* restart rules */
     if (!n->link_up || (stopped && !n->plant_stopped)) {
-        ctrl_restart(n); /* link back, or the plant has just stopped the motor: start from rest */
+        ctrl_rest(n); /* link back, or the plant has just stopped the motor: start from rest */
+        n->have_sample = 0u;
         out->restarted = 1u;
     } else if (stopped) {
-        ctrl_hold_at_rest(n); /* the motor stays stopped (e.g. only the downlink is down) */
-    } else if (n->plant_stopped) {
-        resumed = 1u; /* the plant applies our answers again */
+        ctrl_rest(n); /* the motor stays stopped (e.g. only the downlink is down): held at rest */
     }
     /* a frame less than Ts/4 after the previous one: one of a burst released after a hold (jitter never
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
-    early = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    out->held = (uint8_t)(n->have_sample && ahead == 1u
+                          && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
@@ -314,7 +278,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
     }
-    out->tau_ms = early ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
+    out->tau_ms = out->held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (n->smith != 0) {
         if (n->have_sample && ahead > 1u) {
@@ -333,41 +297,33 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
                time since the first control frame, a lower bound of the round trip that grows towards it */
             wncs_smith_set_tau(n->smith, out->tau_ms);
         }
-        if (resumed) {
-            ctrl_replay(n, m->echo);
-        }
         out->y_fb = wncs_smith_feedback(n->smith, out->y);
-        n->y_err = wncs_sig_sub(out->y, n->smith->yhat_d);
     }
-    n->y_last = out->y;
-    n->predicted = 0u;
-    out->held = early;
-    if (!early) {
-        n->expect_ms = now_ms + c->ts_ms; /* (a burst keeps the deadline of its first frame) */
+    if (!out->held) {
+        n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
     }
     ctrl_step(n, c, m->sample, now_ms, out);
 }
 
 /*
  * A sensor frame overdue: sample last_sample + 1 was sent Ts after the last one, so its frame was
- * expected Ts after the last arrival (expect_ms); a margin later it is taken as lost (a later frame of
- * it is a late frame, see wncs_ctrl_on_sensor). The margin is RTT/16 (the RTT estimate), at least
- * overdue_ms (link.overdue_s, default Ts/2) and below Ts: on a relayed link the uplink delay's jitter
- * grows with the delay (thesis fig. 4.7), and frames predicted for jitter alone cost a PI step each
- * (measured, relay, 20 % loss, seeds 0..9: IAE ratio 1.15-1.31 with it, 1.13-1.33 with Ts/2 alone; the
- * p2p link's 80 ms give 5 ms, so Ts/2 there). The model steps over the sample and predicts it,
- *   y_pred = yhat_d + e,  e = y - yhat_d of the last measured sample  (the disturbance held),
- * y_fb = y_pred + yhat - yhat_d = yhat + e (logged nowhere; out->y, out->y_fb); with the plant STOPPED the
- * model is at rest and y_pred the last speed; without a predictor y_pred is the last speed.
- * The answer repeats the duty in use: the plant applies the same duty whether this frame arrives or
+ * expected Ts after the last arrival (expect_ms, the low 16 bits of millis()); a margin later it is
+ * taken as lost (a later frame of it is a late frame, see wncs_ctrl_on_sensor). The margin is RTT/16
+ * (the RTT estimate), at least overdue_ms (link.overdue_s, default Ts/2) and below Ts: on a relayed
+ * link the uplink delay's jitter grows with the delay (thesis fig. 4.7), and frames predicted for
+ * jitter alone cost a PI step each (measured, relay, 20 % loss, seeds 0..9: IAE ratio 1.15-1.31 with
+ * it, 1.13-1.33 with Ts/2 alone; the p2p link's 80 ms give 5 ms, so Ts/2 there).
+ * The model steps over the sample (out->y = yhat_d, its prediction of the measurement; out->y_fb = yhat)
+ * and the answer repeats the duty in use: the plant applies the same duty whether this frame arrives or
  * not, so the model (stepped with that duty) stays consistent with what the plant applies through
- * downlink loss too, and the PI integrates measured errors only. Running the PI on y_fb instead measured
- * worse in the emulator (IAE ratio, adaptive Smith DFR, 20 s, seeds 0..3: relay 20 % loss 1.28-1.38
- * against 1.19-1.29, p2p 50 % loss 1.21-1.48 against 1.12-1.43): the held duty does not act on the
- * prediction's error (the DFR delay's transient mismatch, held in e). Either way the answer keeps the
- * plant's failsafe from stopping the motor while only the uplink loses frames.
- * The RTT estimator is not sampled: the sensor frame is what was lost, not a reply (vacant sampling would
- * grow the estimate by Ts per lost sensor frame).
+ * downlink loss too, and the PI integrates measured errors only. Running the PI on the prediction
+ * (y_fb = yhat + the last model error) measured worse in the emulator (IAE ratio, adaptive Smith DFR,
+ * 20 s, seeds 0..3: relay 20 % loss 1.28-1.38 against 1.19-1.29, p2p 50 % loss 1.21-1.48 against
+ * 1.12-1.43): the held duty does not act on the prediction's error (the DFR delay's transient mismatch).
+ * Either way the answer keeps the plant's failsafe from stopping the motor while only the uplink
+ * loses frames. With the plant STOPPED the model stays at rest. The RTT estimator is not sampled: the
+ * sensor frame is what was lost, not a reply (vacant sampling would grow the estimate by Ts per lost
+ * sensor frame).
  */
 uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out)
 {
@@ -378,29 +334,27 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
     if (margin >= c->ts_ms) {
         margin = (uint16_t)(c->ts_ms - 1u);
     }
-    if (!n->link_up || !n->have_sample || (int32_t)(now_ms - n->expect_ms) < (int32_t)margin) {
+    if (!n->link_up || !n->have_sample || (int16_t)(uint16_t)((uint16_t)now_ms - n->expect_ms) < (int16_t)margin) {
         return 0u;
     }
-    n->expect_ms += c->ts_ms; /* the next sample's frame: Ts later on the same grid */
+    n->expect_ms = (uint16_t)(n->expect_ms + c->ts_ms); /* the next sample's frame: Ts later on the same grid */
     out->restarted = 0u;
     out->predicted = 1u;
     out->held = 1u;
     out->tau_ms = n->rtt.estimate_ms;
+    out->y = 0;
+    out->y_fb = 0;
     if (n->plant_stopped) {
-        ctrl_hold_at_rest(n);
+        ctrl_rest(n);
     }
     if (n->smith != 0) {
         if (c->adaptive) {
             wncs_smith_set_tau(n->smith, out->tau_ms);
         }
         (void)wncs_smith_feedback(n->smith, 0);
-        out->y = wncs_sig_add(n->smith->yhat_d, n->y_err);
-        out->y_fb = wncs_sig_add(n->smith->yhat, n->y_err);
-    } else {
-        out->y = n->y_last;
-        out->y_fb = n->y_last;
+        out->y = n->smith->yhat_d;
+        out->y_fb = n->smith->yhat;
     }
-    n->predicted = 1u;
     ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
     return 1u;
 }

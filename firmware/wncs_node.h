@@ -113,15 +113,12 @@ typedef struct {
     wncs_smith_t *smith;             /* 0 without a predictor                                    */
     wncs_setpoint_t setpoint;
     uint32_t last_rx_ms;             /* millis() of the last accepted sensor frame               */
-    uint32_t expect_ms;              /* expected arrival of sample last_sample + 1's frame        */
-    wncs_sig_t y_last;               /* the last measured speed (plain PI: the prediction)       */
-    wncs_sig_t y_err;                /* y - yhat_d at the last measured sample: the model's error, */
-                                     /* held over predicted samples                              */
-    int16_t duty_of[WNCS_RTT_RING];  /* duty of each control frame sent, by seq mod WNCS_RTT_RING */
+    uint16_t expect_ms;              /* expected arrival of sample last_sample + 1's frame (the low */
+                                     /* 16 bits of millis(): it is always within a few Ts of now) */
+    int16_t duty;                    /* the duty in use: of the last control frame sent          */
     uint8_t seq;                     /* seq of the last control frame sent                       */
     uint8_t last_sample;             /* the last sample handled (measured or predicted)          */
     uint8_t have_sample;             /* last_sample is valid (0 after a restart)                 */
-    uint8_t predicted;               /* last_sample was predicted (its frame may still come)     */
     uint8_t link_up;                 /* frames arrive (0 at start and after an outage)           */
     uint8_t plant_stopped;           /* the last frame had status STOPPED                        */
 } wncs_ctrl_t;
@@ -152,10 +149,9 @@ uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
                          wncs_ctrl_out_t *out);
 /* At the top of every loop() in which no link byte waits: if the next sample's frame is overdue (now
- * past its expected arrival + overdue_ms, the link up), step the model over the sample and predict it
- * (y = yhat_d + the model's last error; plain PI: the last speed) and fill out with a control frame
- * answering it with the duty in use: returns 1 (send it), else 0. One sample per call; the next one is
- * expected Ts later. */
+ * past its expected arrival + max(overdue_ms, RTT/16), the link up), step the model over the sample
+ * (out->y = yhat_d, its prediction) and fill out with a control frame answering it with the duty in use:
+ * returns 1 (send it), else 0. One sample per call; the next one is expected Ts later. */
 uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out);
 /* The link watchdog at the end of every loop(): after missed_frames_stop sample periods without
  * a frame the link is down (the next frame restarts the loop from rest) and the parser restarts

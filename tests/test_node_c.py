@@ -609,9 +609,9 @@ def test_reference_controller_mirrors_the_node(build, design, board, variant):
 
 # ============================================================================ loss tolerance (issue 9)
 def _pred_state(lib):
-    out = (I64 * 7)()
+    out = (I64 * 5)()
     lib.dll.h_ctrl_pred_state(out)
-    return dict(zip(("predicted", "expect_ms", "y_last", "y_err", "yhat_d", "duty_in_use", "overdue_ms"), out[:]))
+    return dict(zip(("expect_ms", "duty_in_use", "yhat_d", "yhat", "overdue_ms"), out[:]))
 
 
 def _time(lib, now):
@@ -631,8 +631,9 @@ def _measured(lib, k, now, counts=30, status=0, echo=None):
 @pytest.mark.parametrize("board", BOARDS)
 def test_controller_predicts_an_overdue_sample(build, board):
     """Sample 10's frame does not come: overdue_ms after its expected arrival (Ts after frame 9's) the model
-    steps over it, y = yhat_d + the last model error, y_fb = yhat + that error, the answer (sample 10) repeats
-    the duty in use, the RTT estimate does not grow; frame 11 then steps the loop once (no catch-up)."""
+    steps over it (its prediction y = yhat_d, y_fb = yhat: bit for bit a bare predictor's step), the answer
+    (sample 10) repeats the duty in use, the RTT estimate does not grow; frame 11 then steps the loop once
+    (no catch-up)."""
     lib = build(f"{board}-controller-smith-exact")
     lib.dll.h_ctrl_init(0)
     lib.dll.h_probe_reset()
@@ -641,7 +642,7 @@ def test_controller_predicts_an_overdue_sample(build, board):
         assert o["y_fb"] == fb and o["frame_len"] > 0
         lib.dll.h_probe_sent(o["duty"])
     ps = _pred_state(lib)
-    assert ps["expect_ms"] == 200 + 20 and ps["y_err"] == ps["y_last"] - ps["yhat_d"]
+    assert ps["expect_ms"] == 200 + 20 and ps["duty_in_use"] == o["duty"]
     over = ps["overdue_ms"]
     assert over == lib.ts_ms // 2                            # the default link.overdue_s: Ts/2
     assert _time(lib, 220 + over - 1) is None                # not yet overdue
@@ -653,9 +654,9 @@ def test_controller_predicts_an_overdue_sample(build, board):
     yh_minus_yd = lib.dll.h_probe_feedback(0)                # the probe steps over the sample: yhat - yhat_d
     lib.dll.h_probe_sent(p["duty"])
     after = _pred_state(lib)
-    assert p["y"] == after["yhat_d"] + ps["y_err"]
+    assert (p["y"], p["y_fb"]) == (after["yhat_d"], after["yhat"])
     assert p["y_fb"] - p["y"] == yh_minus_yd
-    assert after["predicted"] == 1 and after["expect_ms"] == 220 + 20
+    assert after["expect_ms"] == 220 + 20
     assert _time(lib, 220 + over + 1) is None                # one sample per deadline
     o, fb = _measured(lib, 11, 240 + 3)
     assert o["frame_len"] > 0 and o["sample"] == 11 and o["y_fb"] == fb   # stepped once, as the probe
@@ -667,8 +668,9 @@ def test_controller_predicts_an_overdue_sample(build, board):
 
 @pytest.mark.parametrize("board", BOARDS)
 def test_controller_late_frame_after_a_prediction_does_not_step_twice(build, board):
-    """The frame of a sample already predicted: nothing sent, no PI step, the model not stepped; its
-    measurement becomes the model's error, its echo an RTT measurement, the next deadline Ts after it."""
+    """The frame of a sample already predicted: nothing sent, no PI step, the model not stepped (it stepped
+    over the sample with the duty the plant was given); its echo is an RTT measurement, the next deadline
+    Ts after it."""
     lib = build(f"{board}-controller-adaptive-smith-dfr")
     lib.dll.h_ctrl_init(0)
     for k in range(10):
@@ -682,14 +684,16 @@ def test_controller_late_frame_after_a_prediction_does_not_step_twice(build, boa
     st1, ps1 = lib.ctrl_state(), _pred_state(lib)
     assert (st1["seq"], st1["integ"], st1["yhat"], st1["u_prev"], st1["last_sample"]) == (
         st0["seq"], st0["integ"], st0["yhat"], st0["u_prev"], 10)
-    assert ps1["predicted"] == 0 and ps1["y_last"] == lib.dll.h_speed(44)
-    assert ps1["y_err"] == ps1["y_last"] - ps0["yhat_d"]        # the measurement replaces the prediction's error
+    assert (ps1["yhat_d"], ps1["duty_in_use"]) == (ps0["yhat_d"], ps0["duty_in_use"])
+    assert late["tau_ms"] == p["tau_ms"]                        # reported; the estimator samples at the next step
     assert ps1["expect_ms"] == 220 + over + 4 + 20
     assert _time(lib, 220 + over + 4 + 20 + over - 1) is None
     # a duplicate of it, or an older frame, changes nothing either
     again = lib.sensor(9, 50, echo=7, hold=5, now=250)
     assert again["frame_len"] == 0 and lib.ctrl_state()["seq"] == st0["seq"]
-    assert _pred_state(lib)["y_err"] == ps1["y_err"]
+    assert _pred_state(lib)["expect_ms"] == 250 + 2 * 20          # one behind: due 2 Ts after it
+    nxt = lib.sensor(11, 30, echo=7, hold=5, now=262)            # echo 7 again: already measured, ignored
+    assert nxt["frame_len"] > 0 and nxt["tau_ms"] == 220 + over + 4 - (20 + 20 * 6) - 5   # the late frame's
 
 
 @pytest.mark.parametrize("board", BOARDS)
@@ -723,33 +727,32 @@ def test_controller_released_burst_steps_the_model_not_the_pi(build, board):
 
 
 @pytest.mark.parametrize("board", BOARDS)
-def test_controller_stopped_holds_the_model_at_rest_and_replays_the_applied_duties(build, board):
-    """While the plant reports STOPPED (it applies 0) the model stays at rest, whatever is sent (y_fb = y);
-    at the first frame without STOPPED (the plant applies control frame `echo`) the model is driven from
-    rest with exactly the duties sent from that frame on, one per sample: bit for bit a bare predictor fed so."""
+def test_controller_stopped_holds_the_model_at_rest(build, board):
+    """While the plant reports STOPPED (it applies 0) the PI and the model are held at rest, whatever is
+    sent (y_fb = y, no wind-up), predicted samples included; at the first frame without STOPPED the model
+    starts from rest with the last duty sent (the plant applies our answers again): bit for bit a bare
+    predictor fed so."""
     lib = build(f"{board}-controller-smith-exact")
     lib.dll.h_ctrl_init(0)
     now = 20
     for k in range(10):
         lib.sensor(k, 30, echo=max(k - 3, 0), hold=5, now=now)
         now += 20
-    duty_of = {}
+    integ = None
     for k in range(10, 20):                                     # stopped: the model never leaves rest
-        o = lib.sensor(k, 20 - k // 2, echo=6, hold=255, status=STOPPED, now=now)
-        assert o["y_fb"] == o["y"]
-        assert lib.ctrl_state()["yhat"] == 0
-        duty_of[o["seq"]] = o["duty"]
+        o = lib.sensor(k, 10, echo=6, hold=255, status=STOPPED, now=now)
+        assert o["y_fb"] == o["y"] and lib.ctrl_state()["yhat"] == 0
+        integ = lib.ctrl_state()["integ"] if integ is None else integ
+        assert lib.ctrl_state()["integ"] == integ              # the same one-step integral every time
         now += 20
-    echo = max(duty_of) - 3                                     # the plant resumed on this answer; 3 more on their way
+    p = _time(lib, now + 20)                                    # sample 20 overdue: predicted, still at rest
+    assert p is not None and p["sample"] == 20 and p["duty"] == o["duty"] and lib.ctrl_state()["yhat"] == 0
     lib.dll.h_probe_reset()
-    for s in range(echo, max(duty_of)):
-        lib.dll.h_probe_sent(duty_of[s])
-        lib.dll.h_probe_feedback(0)
-    lib.dll.h_probe_sent(duty_of[max(duty_of)])
+    lib.dll.h_probe_sent(p["duty"])
     fb = lib.dll.h_probe_feedback(int(lib.dll.h_speed(12)))
-    o = lib.sensor(20, 12, echo=echo, hold=4, status=0, now=now)
+    o = lib.sensor(21, 12, echo=o["seq"], hold=4, status=0, now=now + 25)
     assert o["restarted"] == 0 and o["y_fb"] == fb
-    assert fb != o["y"]                                         # the replayed duties are in the model
+    assert fb != o["y"]                                          # the duty in use is in the model
 
 
 @pytest.mark.parametrize("board", BOARDS)

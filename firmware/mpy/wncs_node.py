@@ -139,20 +139,16 @@ class ControllerNode:
         self.seq = 0
         self.last_sample = 0
         self.have_sample = 0
-        self.predicted = 0
         self.last_rx_ms = 0
-        self.expect_ms = 0
-        self.y_last = 0
-        self.y_err = 0
-        self.duty_of = [0] * 32    # duty of each control frame sent, by seq mod 32 (WNCS_RTT_RING)
+        self.expect_ms = 0         # low 16 bits of millis(), as the C
+        self.duty = 0              # the duty in use (of the last control frame sent)
         self.link_up = 0
         self.plant_stopped = 0
         self.mask = board.MS_PERIOD - 1
-        self.half_period = board.MS_PERIOD >> 1
         self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
         self.log = board.LOG
         # the last sample, for the log and the tests
-        self.r = self.y = self.y_fb = self.duty = self.tau_ms = 0
+        self.r = self.y = self.y_fb = self.tau_ms = 0
 
     def setup(self):
         """setup(): board, link, log header, estimator, start of the profile."""
@@ -167,34 +163,11 @@ class ControllerNode:
             self.smith.reset()
         self.setpoint.start(b.millis())
 
-    def restart_loop(self):
-        """Link back, or the plant stopped: start from rest (PI and predictor reset)."""
+    def rest(self):
+        """PI and predictor from rest (ctrl_rest): at a restart, and while the plant reports STOPPED."""
         self.pi.reset()
         if self.smith is not None:
             self.smith.reset()
-        self.have_sample = 0
-        self.predicted = 0
-        self.y_err = 0
-
-    def hold_at_rest(self):
-        """The plant reports STOPPED (it applies 0): the PI restarts, the model is held at rest."""
-        self.pi.reset()
-        if self.smith is not None:
-            self.smith.reset()
-
-    def replay(self, echo):
-        """The plant resumed on control frame echo: the model from rest, driven with the duties it applies."""
-        smith = self.smith
-        k = (self.seq - echo) & 0xFF
-        smith.reset()
-        if k >= 32:
-            return
-        while k > 0:
-            smith.sent(self.duty_of[echo & 31])
-            smith.feedback(0)
-            echo = (echo + 1) & 0xFF
-            k -= 1
-        smith.sent(self.duty_of[self.seq & 31])
 
     @micropython.native
     def step(self, sample, y_fb, now, held):
@@ -204,20 +177,17 @@ class ControllerNode:
         self.last_sample = sample
         self.have_sample = 1
         r = self.setpoint.value(now)
-        if held:
-            duty = self.duty_of[self.seq & 31]
-        else:
-            duty = self.pi.step(r, y_fb)
+        if not held:
+            self.duty = self.pi.step(r, y_fb)
+        duty = self.duty
         self.seq = (self.seq + 1) & 0xFF
         P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # protocol v2: answers this sample
         self.board.link_write(self.frame)
         self.rtt.on_send(self.seq, now)
-        self.duty_of[self.seq & 31] = duty
         if self.smith is not None:
             self.smith.sent(duty)
         self.r = r
         self.y_fb = y_fb
-        self.duty = duty
         return duty
 
     @micropython.native
@@ -233,33 +203,26 @@ class ControllerNode:
         y = speed_from_counts(d, counts)
         smith = self.smith
         if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
-            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more predicted than sent; resync
+            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more than ever predicted; resync
             ahead = 1
-        if self.link_up and self.have_sample and (ahead == 0 or ahead >= 0x80):
+        if self.link_up and self.have_sample and (ahead == 0 or ahead > 0xF0):
             self.last_rx_ms = now
             if hold_ms < 255:
                 self.rtt.on_recv(echo, now, hold_ms)
-            self.expect_ms = (now + d.TS_MS * (((-ahead) & 0xFF) + 1)) & self.mask   # next due (behind + 1) Ts on
-            if ahead == 0 and self.predicted:
-                self.y_last = y
-                if smith is not None and not self.plant_stopped:
-                    self.y_err = wncs_fixed.sig_sat(y - smith.yhat_d)
-                self.predicted = 0
+            self.expect_ms = (now + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
             return -1
-        resumed = 0
         if not self.link_up or (stopped and not self.plant_stopped):
-            self.restart_loop()
+            self.rest()
+            self.have_sample = 0
         elif stopped:
-            self.hold_at_rest()
-        elif self.plant_stopped:
-            resumed = 1
-        early = self.have_sample and ahead == 1 and ((now - self.last_rx_ms) & self.mask) < (d.TS_MS >> 2)
+            self.rest()
+        held = self.have_sample and ahead == 1 and ((now - self.last_rx_ms) & self.mask) < (d.TS_MS >> 2)
         self.plant_stopped = 1 if stopped else 0
         self.link_up = 1
         self.last_rx_ms = now
         if hold_ms < 255:
             self.rtt.on_recv(echo, now, hold_ms)
-        tau_ms = self.rtt.estimate_ms if early else self.rtt.sample(now)
+        tau_ms = self.rtt.estimate_ms if held else self.rtt.sample(now)
         if smith is not None:
             if self.have_sample and ahead > 1:
                 lost = ahead - 1
@@ -270,19 +233,14 @@ class ControllerNode:
                     lost -= 1
             if self.adaptive:
                 smith.set_tau(tau_ms)
-            if resumed:
-                self.replay(echo)
             y_fb = smith.feedback(y)
-            self.y_err = wncs_fixed.sig_sat(y - smith.yhat_d)
         else:
             y_fb = y
-        self.y_last = y
-        self.predicted = 0
         self.y = y
         self.tau_ms = tau_ms
-        if early:   # a burst's frame: the duty in use again, no PI step, not logged
+        if held:   # a burst's frame: the duty in use again, no PI step, not logged
             return self.step(sample, y_fb, now, 1)
-        self.expect_ms = (now + d.TS_MS) & self.mask
+        self.expect_ms = (now + d.TS_MS) & 0xFFFF
         duty = self.step(sample, y_fb, now, 0)
         if self.log:
             if sample == 0:
@@ -291,17 +249,9 @@ class ControllerNode:
         return duty
 
     @micropython.native
-    def since_expected(self, now):
-        """now - expect_ms in ms, signed, modulo the millis() period (the C's (int32_t) difference)."""
-        v = (now - self.expect_ms) & self.mask
-        return v - self.board.MS_PERIOD if v >= self.half_period else v
-
-    @micropython.native
     def on_time(self, now):
-        """wncs_ctrl_on_time: a sensor frame overdue -> the model steps over its sample, the duty in use answers it.
-
-        Returns the duty, or -1 (nothing overdue).
-        """
+        """wncs_ctrl_on_time: a sensor frame overdue -> the model steps over its sample, the duty in use
+        answers it. Returns the duty, or -1 (nothing overdue)."""
         if not self.link_up or not self.have_sample:
             return -1
         d = self.d
@@ -310,22 +260,23 @@ class ControllerNode:
             margin = d.OVERDUE_MS
         if margin >= d.TS_MS:
             margin = d.TS_MS - 1
-        if self.since_expected(now) < margin:
+        late = (now - self.expect_ms) & 0xFFFF   # the C's (int16_t) difference of the low 16 bits
+        if late >= 0x8000:
+            late -= 0x10000
+        if late < margin:
             return -1
-        self.expect_ms = (self.expect_ms + d.TS_MS) & self.mask
+        self.expect_ms = (self.expect_ms + d.TS_MS) & 0xFFFF
         tau_ms = self.rtt.estimate_ms
         if self.plant_stopped:
-            self.hold_at_rest()
+            self.rest()
         smith = self.smith
+        y = y_fb = 0
         if smith is not None:
             if self.adaptive:
                 smith.set_tau(tau_ms)
             smith.feedback(0)
-            y = wncs_fixed.sig_sat(smith.yhat_d + self.y_err)
-            y_fb = wncs_fixed.sig_sat(smith.yhat + self.y_err)
-        else:
-            y = y_fb = self.y_last
-        self.predicted = 1
+            y = smith.yhat_d
+            y_fb = smith.yhat
         self.y = y
         self.tau_ms = tau_ms
         return self.step((self.last_sample + 1) & 0xFF, y_fb, now, 1)

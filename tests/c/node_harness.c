@@ -121,16 +121,14 @@ int h_ctrl_time(uint32_t now, int64_t *out)
     return 1;
 }
 
-/* Prediction state: predicted, expect_ms, y_last, y_err, yhat_d, duty_of[seq], overdue_ms. */
+/* Prediction state: expect_ms (low 16 bits of millis()), the duty in use, yhat_d, yhat, overdue_ms. */
 void h_ctrl_pred_state(int64_t *out)
 {
-    out[0] = ctrl.predicted;
-    out[1] = (int64_t)ctrl.expect_ms;
-    out[2] = (int64_t)ctrl.y_last;
-    out[3] = (int64_t)ctrl.y_err;
-    out[4] = ctrl.smith != 0 ? (int64_t)ctrl.smith->yhat_d : 0;
-    out[5] = ctrl.duty_of[ctrl.seq & (WNCS_RTT_RING - 1u)];
-    out[6] = cfg.overdue_ms;
+    out[0] = (int64_t)ctrl.expect_ms;
+    out[1] = ctrl.duty;
+    out[2] = ctrl.smith != 0 ? (int64_t)ctrl.smith->yhat_d : 0;
+    out[3] = ctrl.smith != 0 ? (int64_t)ctrl.smith->yhat : 0;
+    out[4] = cfg.overdue_ms;
 }
 
 int h_ctrl_frame(uint8_t *buf)

@@ -55,7 +55,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             wncs_ctrl_out_t out;
             wncs_control_t cf;
             uint8_t seq = ctrl.seq, next = (uint8_t)(ctrl.last_sample + 1u);
-            int16_t in_use = ctrl.duty_of[seq & (WNCS_RTT_RING - 1u)];
+            int16_t in_use = ctrl.duty;
             if (wncs_ctrl_on_time(&ctrl, c, t_ctrl, &out)) {
                 CHECK(out.predicted == 1u && out.frame_len == WNCS_CONTROL_FRAME_LEN);
                 CHECK(wncs_decode_control(out.frame, out.frame_len, &cf));

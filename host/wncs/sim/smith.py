@@ -24,7 +24,7 @@ has just stopped the motor), the RTT estimator (:class:`wncs.design.rtt.RttEstim
 run in ms as the C does), the overdue-frame prediction (``wncs_ctrl_on_time``:
 the model steps over a sample whose frame is overdue and the duty in use answers
 it; late frames of predicted samples and released bursts do not step the PI; the
-model held at rest while the plant reports STOPPED and replayed when it resumes),
+model held at rest while the plant reports STOPPED),
 the setpoint (:class:`Setpoint`: ``wncs_setpoint_*``, the repeated profile,
 the potentiometer, the serial ``S<rps>`` command), and the PI position
 algorithm (:class:`wncs.design.pi.PIController`), all in the board's PWM
@@ -56,7 +56,6 @@ from wncs.registry import (
     HOLD_SATURATED_MS,
     LOST_FRAMES_MAX,
     MODEL_FULL_SCALE,
-    RTT_RING,
     SMITH_RING,
     TABLE_MAX_MS,
     ControllerKind,
@@ -359,14 +358,11 @@ class ReferenceController:
         self.rtt = RttEstimator(self.ts_ms, max_estimate=self.rtt_max_ms)
         self.setpoint = Setpoint(*self._profile, t0_ms=now_ms, source=self._setpoint_source, full=self._pot_full)
         self.last_rx_ms = 0
-        self.expect_ms = 0
-        self.y_last = 0.0
-        self.y_err = 0.0
-        self.duty_of = [0] * RTT_RING
+        self.expect_ms = 0       # full ms here; the C keeps its low 16 bits (the same comparisons)
+        self.duty = 0            # the duty in use (of the last control frame sent)
         self.seq = 0
         self.last_sample = 0
         self.have_sample = False
-        self.predicted = False
         self.link_up = False
         self.plant_stopped = False
         self.sample = 0          # the wired loop's sample counter
@@ -378,51 +374,34 @@ class ReferenceController:
         return self.setpoint.t0_ms
 
     # ------------------------------------------------------------------ pieces
+    def rest(self) -> None:
+        """PI and predictor from rest (``ctrl_rest``): at a restart, and while the plant reports STOPPED
+        (it applies 0: no wind-up, the model held at rest)."""
+        self.pi.reset()
+        if self.smith is not None:
+            self.smith.reset()
+
     def restart(self) -> None:
-        """Start the loop from rest: PI integral, predictor state, no previous sample (``ctrl_restart``)."""
-        self.pi.reset()
-        if self.smith is not None:
-            self.smith.reset()
+        """Start the loop from rest: PI integral, predictor state, no previous sample."""
+        self.rest()
         self.have_sample = False
-        self.predicted = False
-        self.y_err = 0.0
 
-    def hold_at_rest(self) -> None:
-        """The plant reports STOPPED (it applies 0): PI restarted, model held at rest (``ctrl_hold_at_rest``)."""
-        self.pi.reset()
-        if self.smith is not None:
-            self.smith.reset()
-
-    def replay(self, echo: int) -> None:
-        """The plant resumed on control frame ``echo``: the model from rest driven with the duties it
-        applies and will apply, one per sample as sent (``ctrl_replay``)."""
-        k = (self.seq - echo) & 0xFF
-        self.smith.reset()
-        if k >= RTT_RING:
-            return
-        for j in range(k):
-            self.smith.sent(self.duty_of[(echo + j) % RTT_RING])
-            self.smith.feedback(0.0)
-        self.smith.sent(self.duty_of[self.seq % RTT_RING])
-
-    def _step(self, sample: int, y_fb: float, now_ms: int) -> int:
-        """The control frame answering ``sample`` (``ctrl_step``): PI on ``y_fb``, or the duty in use
-        again for a predicted sample; the duty."""
+    def _step(self, sample: int, y_fb: float, now_ms: int, held: bool) -> int:
+        """The control frame answering ``sample`` (``ctrl_step``): PI on ``y_fb``, or (``held``: a predicted
+        sample, a burst's frame) the duty in use again; the duty."""
         self.last_sample = sample & 0xFF
         self.have_sample = True
         r = self.setpoint.at(now_ms)
-        if self.last["held"]:
-            u = duty = self.duty_of[self.seq % RTT_RING]   # the duty in use again (wncs_ctrl_on_time, a burst)
-        else:
+        u = float(self.duty)
+        if not held:
             u, duty = self.pi.step(r, y_fb)
-        duty = int(duty)
+            self.duty = int(duty)
         self.seq = (self.seq + 1) & 0xFF
         self.rtt.on_send(self.seq, float(now_ms))
-        self.duty_of[self.seq % RTT_RING] = duty
         if self.smith is not None:
-            self.smith.sent(duty)
-        self.last.update({"r": r, "u": u, "duty": duty, "y_fb": y_fb})
-        return duty
+            self.smith.sent(self.duty)
+        self.last.update({"r": r, "u": u, "duty": self.duty, "y_fb": y_fb, "held": held})
+        return self.duty
 
     def on_loop(self, now_ms: int) -> bool:
         """The link watchdog at the end of ``loop()`` (``wncs_ctrl_on_loop``); returns ``link_up``.
@@ -448,38 +427,31 @@ class ReferenceController:
         ahead = (sample - self.last_sample) & 0xFF
         y = counts * self.rps_per_count
         if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
-            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more predicted than sent; resync
+            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more than ever predicted; resync
             ahead = 1
-        if self.link_up and self.have_sample and (ahead == 0 or ahead >= 0x80):
-            # the frame of a sample already predicted: the model's error and the RTT only; next due (behind + 1) Ts on
+        if self.link_up and self.have_sample and (ahead == 0 or ahead > 0xF0):
+            # the frame of a sample already predicted: no step; its echo, and the next due (behind + 1) Ts on
             self.last_rx_ms = now_ms
             if hold_ms < HOLD_SATURATED_MS:
                 self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
             self.expect_ms = now_ms + self.ts_ms * (((-ahead) & 0xFF) + 1)
-            if ahead == 0 and self.predicted:
-                self.y_last = y
-                if self.smith is not None and not self.plant_stopped:
-                    self.y_err = y - self.smith.yhat_d
-                self.predicted = False
-            self.last = {"r": 0.0, "y": y, "y_fb": y, "u": 0.0, "tau_ms": int(self.rtt.estimate), "duty": 0,
+            self.last = {"r": 0.0, "y": y, "y_fb": y, "u": 0.0, "tau_ms": int(self.rtt.estimate), "duty": self.duty,
                          "restarted": False, "predicted": False, "held": False}
             return None
         # restart rules
-        restarted = resumed = False
+        restarted = False
         if not self.link_up or (stopped and not self.plant_stopped):
             self.restart()  # link back, or the plant has just stopped the motor: start from rest
             restarted = True
         elif stopped:
-            self.hold_at_rest()  # the motor stays stopped (e.g. only the downlink is down)
-        elif self.plant_stopped:
-            resumed = True
-        early = self.have_sample and ahead == 1 and now_ms - self.last_rx_ms < (self.ts_ms >> 2)
+            self.rest()  # the motor stays stopped (e.g. only the downlink is down): held at rest
+        held = self.have_sample and ahead == 1 and now_ms - self.last_rx_ms < (self.ts_ms >> 2)   # a burst's
         self.plant_stopped = stopped
         self.link_up = True
         self.last_rx_ms = now_ms
         if hold_ms < HOLD_SATURATED_MS:  # a saturated hold is no measurement (wncs_ctrl_on_sensor)
             self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
-        tau_ms = int(self.rtt.estimate) if early else int(self.rtt.sample(float(now_ms)))
+        tau_ms = int(self.rtt.estimate) if held else int(self.rtt.sample(float(now_ms)))
         # Smith predictor
         if self.smith is not None:
             if self.have_sample and ahead > 1:
@@ -488,25 +460,19 @@ class ReferenceController:
                     self.smith.feedback(0.0)
             if self.adaptive:
                 self.smith.set_tau(tau_ms / 1000.0)
-            if resumed:
-                self.replay(echo)
             y_fb = self.smith.feedback(y)
-            self.y_err = y - self.smith.yhat_d
         else:
             y_fb = y
-        self.y_last = y
-        self.predicted = False
         self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": restarted,
-                     "predicted": False, "held": False}
-        self.last["held"] = bool(early)   # a burst's frame: the duty in use again, no PI step (not logged)
-        if not early:
+                     "predicted": False, "held": held}
+        if not held:
             self.expect_ms = now_ms + self.ts_ms
-        return self._step(sample, y_fb, now_ms)
+        return self._step(sample, y_fb, now_ms, held)
 
     def on_time(self, now_ms: int) -> int | None:
         """The overdue check at the top of ``loop()`` (``wncs_ctrl_on_time``): the duty answering the
-        predicted sample (the duty in use again; the model steps over the sample and predicts it), or
-        None (nothing overdue). :attr:`last` as :meth:`on_sensor`."""
+        predicted sample (the duty in use again; the model steps over the sample, ``last["y"]`` is its
+        prediction ``yhat_d``), or None (nothing overdue). :attr:`last` as :meth:`on_sensor`."""
         now_ms = int(now_ms)
         margin = min(max(int(self.rtt.estimate) >> 4, self.overdue_ms), self.ts_ms - 1)   # RTT / 16, bounded
         if not self.link_up or not self.have_sample or now_ms - self.expect_ms < margin:
@@ -514,19 +480,16 @@ class ReferenceController:
         self.expect_ms += self.ts_ms
         tau_ms = int(self.rtt.estimate)
         if self.plant_stopped:
-            self.hold_at_rest()
+            self.rest()
+        y = y_fb = 0.0
         if self.smith is not None:
             if self.adaptive:
                 self.smith.set_tau(tau_ms / 1000.0)
             self.smith.feedback(0.0)
-            y = self.smith.yhat_d + self.y_err
-            y_fb = self.smith.yhat + self.y_err
-        else:
-            y = y_fb = self.y_last
-        self.predicted = True
+            y, y_fb = self.smith.yhat_d, self.smith.yhat
         self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": False,
                      "predicted": True, "held": True}
-        return self._step((self.last_sample + 1) & 0xFF, y_fb, now_ms)
+        return self._step((self.last_sample + 1) & 0xFF, y_fb, now_ms, True)
 
     def on_tick(self, counts: int, now_ms: int) -> int:
         """The wired loop (``wncs_wired_on_tick``): one tick with its encoder count; the duty (board counts)."""
