@@ -69,10 +69,11 @@ def test_2_s_outage_stops_after_the_failsafe_time_and_resumes(design, build_dir,
 
     The motor stops between failsafe_s and failsafe_s + 50 ms after the last duty applied, stays
     stopped, and resumes after the outage with an overshoot no larger than the smallest setpoint
-    step of the thesis profile (40 rps): measured over seeds 0..2 7.4-8.7 rps (p2p drop), 13.3-15.0 (p2p
-    hold), 12.8-14.1 (relay drop), 5.2-7.4 (relay hold; 29-37 before the model was held at rest while
-    STOPPED and the resume replayed the applied duties; the start step from rest overshoots 45-72 rps on
-    relay). The released burst of old sensor frames (hold) steps the model, not the PI.
+    step of the thesis profile (40 rps): measured over seeds 0..2 1.5-3.7 rps (p2p drop), 11.4-13.4 (p2p
+    hold), 22.1-24.7 (relay drop), 24.8-32.2 (relay hold; 29-37 before the model was held at rest while
+    STOPPED; the start step from rest overshoots 45-72 rps on relay). The released burst of old sensor
+    frames (hold) steps the model, not the PI. (Replaying the duties the plant applies from the echo on
+    at the resume brought relay to 10-15 rps but needs a 64-byte duty ring the Uno's SRAM has not got.)
     """
     r = _run(design, build_dir, f"{base}+blackout=6:2:{mode}", 0, duration=12.0, setpoint=[[0.0, 100.0]])
     failsafe = float(design["link"]["failsafe_s"])
