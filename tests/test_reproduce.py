@@ -217,5 +217,7 @@ def test_full_length_scenario_18_smith60_relay_2_runs_on_both_boards(board):
     names = [s.name for s in scenarios.list_scenarios()]
     assert (5 + names.index("smith60-relay-2") + 1, 6 + len(names)) == (18, 31)   # progress step 18/31
     res, (m, m2), yb, _ = report._run_scenario(sc, load_design(None), board, quick=False)
-    assert np.any(np.diff(res.t) == 0)                  # the run that broke the metrics
+    # the run that broke the metrics; since issue 9 the controller steps (and logs) only the first frame of
+    # a bunch (the others step the model and are answered with the duty in use), so t no longer repeats
+    assert np.all(np.diff(res.t) > 0)
     assert yb.shape == res.t.shape and m.iae_bound > 0 and math.isfinite(m.iae_ratio) and math.isfinite(m2.iae_ratio)
