@@ -287,9 +287,9 @@ def test_controller_step_within_budget(ctrl_node, harness):
     # ~4 ms of blocking prints; with the log the step stays far below issue 9's 1 ms (16,000 cycles).
     # With the node logic in firmware/wncs_node.c (its configuration read at run time, ~235 cycles,
     # bench/README.md; the log's three wncs_crps shift by the configured sig_frac) the max is 6,602.
-    # Issue 9's overdue-frame prediction adds ~370 cycles of bookkeeping to the step (the late and early
-    # frame checks, the model error, the duty of every seq, the next deadline): max 6,970.
-    budget = 7_100
+    # Issue 9's overdue-frame prediction adds ~260 cycles of bookkeeping to the step (the late, burst and
+    # resync checks, the duty in use, the next deadline): max 6,858, mean 6,627.
+    budget = 7_000
     with AvrChip(build.elf, harness) as chip:
         mark_controller_step(chip)
         chip.run_until(F_CPU // 10)
