@@ -32,6 +32,7 @@
 
 #include <stdint.h>
 #include "wncs_variants.h" /* WNCS_DUTY_Q12_MAX */
+#include "wncs_consts.h"   /* the design's compile-time constants in a generated project (WNCS_K_*), else none */
 
 #ifndef WNCS_WORD_BITS
 #  if defined(__AVR__)
@@ -83,6 +84,17 @@ typedef uint32_t wncs_satcount_t;
 #  define WNCS_READ_COEF(p) (*(p))
 #endif
 
+/*
+ * WNCS_INLINE -- the primitives below are always inlined (GCC, Clang): with a constant shift count or
+ * format (wncs_consts.h) the inlined copy folds to byte moves and constant shifts, which an out-of-line
+ * copy taking the count at run time cannot (issue 10; -Os would otherwise keep one shared copy).
+ */
+#if defined(__GNUC__)
+#  define WNCS_INLINE static inline __attribute__((always_inline))
+#else
+#  define WNCS_INLINE static inline
+#endif
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -94,16 +106,36 @@ extern volatile wncs_satcount_t wncs_sat_events;
 wncs_satcount_t wncs_sat_events_get(void);
 void wncs_sat_events_reset(void);
 
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+/* Keeps gcc from merging the steps below back into one shift by n: avr-gcc -Os emits a constant
+   32-bit shift by 13 as a loop of 13 single-bit steps (~80 cycles, and a shift by 4 or 2 as a loop
+   too); the steps by 16 and 8 are register moves, a single-bit step is 4 instructions. */
+#  define WNCS_SHIFT_STEP(m) __asm__("" : "+r"(m))
+#else
+#  define WNCS_SHIFT_STEP(m) ((void)0)
+#endif
+
 /*
- * wncs_sat_note -- record one saturation event (the counter itself saturates,
- * it never wraps back to 0).
+ * WNCS_OPAQUE -- the saturating primitives below end with it on AVR: their paths (saturated to a constant,
+ * or not) merge into one value the compiler may not look through, so it does not copy everything after
+ * each saturation check once per outcome (jump threading; on the Smith predictor's step that tripled the
+ * code, ~3 KB of flash). It emits no instruction.
  */
-static inline void wncs_sat_note(void)
-{
-    if (wncs_sat_events < WNCS_SATCOUNT_MAX) {
-        wncs_sat_events = (wncs_satcount_t)(wncs_sat_events + 1u);
-    }
-}
+#if defined(__AVR__) && defined(__GNUC__)
+#  define WNCS_OPAQUE(v) __asm__("" : "+r"(v))
+#else
+#  define WNCS_OPAQUE(v) ((void)0)
+#endif
+
+/*
+ * wncs_sat_note -- record one saturation event (the counter itself saturates, it never wraps back to 0).
+ * Out of line (wncs_fixed.c): it runs only when a value saturates, and each inline copy of the volatile
+ * counter's update would cost ~30 bytes at every saturation check (issue 10: the Uno's flash).
+ */
+#if defined(__GNUC__)
+__attribute__((cold))
+#endif
+void wncs_sat_note(void);
 
 /*
  * wncs_mul -- coefficient x signal product, exact in the accumulator type
@@ -111,48 +143,95 @@ static inline void wncs_sat_note(void)
  * overflows the 2W-bit accumulator.  The terms b_i x[k-i], a_i y[k-i] of the
  * difference equations (thesis eq. 4.26) and kp e, ki_ts e of eq. 2.70.
  */
-static inline wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
+WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
 {
+#if defined(__AVR__) && defined(__AVR_HAVE_MUL__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    /* Signed 16x16->32 in four hardware multiplies (Atmel AVR201 muls16x16_32), inline: avr-gcc calls
+       __mulhisi3 (-> __umulhisi3 and sign fix-ups, ~40 cycles with the call and its fixed registers);
+       this is ~20. mulsu's result sign (C) extends the cross products into the top byte. The same
+       product (tests/test_simavr.py::test_wncs_mul_on_the_avr_is_the_exact_product). */
+    int32_t r;
+    uint8_t z;
+    __asm__("clr   %[z]"          "\n\t"
+            "muls  %B[a], %B[b]"  "\n\t" /* ah * bh (signed)   */
+            "movw  %C[r], r0"     "\n\t"
+            "mul   %A[a], %A[b]"  "\n\t" /* al * bl (unsigned) */
+            "movw  %A[r], r0"     "\n\t"
+            "mulsu %B[a], %A[b]"  "\n\t" /* ah * bl            */
+            "sbc   %D[r], %[z]"   "\n\t"
+            "add   %B[r], r0"     "\n\t"
+            "adc   %C[r], r1"     "\n\t"
+            "adc   %D[r], %[z]"   "\n\t"
+            "mulsu %B[b], %A[a]"  "\n\t" /* bh * al            */
+            "sbc   %D[r], %[z]"   "\n\t"
+            "add   %B[r], r0"     "\n\t"
+            "adc   %C[r], r1"     "\n\t"
+            "adc   %D[r], %[z]"   "\n\t"
+            "clr   __zero_reg__"
+            : [r] "=&r"(r), [z] "=&r"(z)
+            : [a] "a"(c), [b] "a"(x)
+            : "r0");
+    return r;
+#else
     return (wncs_acc_t)c * (wncs_acc_t)x;
+#endif
 }
 
 /*
  * wncs_acc_add -- saturating a + b in the accumulator type.
  */
-static inline wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
+WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
-    if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); return WNCS_ACC_MAX; }
-    if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); return WNCS_ACC_MIN; }
-    return a + b;
+    wncs_acc_t s;
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    /* the same result: the sum overflows exactly when the checks below fire (then b's sign says which way) */
+    if (__builtin_add_overflow(a, b, &s)) { wncs_sat_note(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+#else
+    if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
+    else if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    else { s = a + b; }
+#endif
+    WNCS_OPAQUE(s);
+    return s;
 }
 
 /*
  * wncs_acc_sub -- saturating a - b in the accumulator type.
  */
-static inline wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
+WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
-    if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); return WNCS_ACC_MAX; }
-    if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); return WNCS_ACC_MIN; }
-    return a - b;
+    wncs_acc_t s;
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    if (__builtin_sub_overflow(a, b, &s)) { wncs_sat_note(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+#else
+    if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
+    else if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    else { s = a - b; }
+#endif
+    WNCS_OPAQUE(s);
+    return s;
 }
 
 /*
  * wncs_sig_sat -- narrow an accumulator value to a signal, saturating.
  */
-static inline wncs_sig_t wncs_sig_sat(wncs_acc_t v)
+WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
 {
-    if (v > WNCS_SIG_MAX) { wncs_sat_note(); return WNCS_SIG_MAX; }
-    if (v < WNCS_SIG_MIN) { wncs_sat_note(); return WNCS_SIG_MIN; }
-    return (wncs_sig_t)v;
+    wncs_sig_t s;
+    if (v > WNCS_SIG_MAX) { wncs_sat_note(); s = WNCS_SIG_MAX; }
+    else if (v < WNCS_SIG_MIN) { wncs_sat_note(); s = WNCS_SIG_MIN; }
+    else { s = (wncs_sig_t)v; }
+    WNCS_OPAQUE(s);
+    return s;
 }
 
 /* Saturating signal add / sub (computed exactly in the accumulator, then narrowed). */
-static inline wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
+WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 {
     return wncs_sig_sat((wncs_acc_t)a + (wncs_acc_t)b);
 }
 
-static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
+WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 {
     return wncs_sig_sat((wncs_acc_t)a - (wncs_acc_t)b);
 }
@@ -165,29 +244,48 @@ static inline wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
  * constant shifts are register moves and a few single-bit steps (< 40 cycles for any n), with no
  * data-dependent loop (issue 10).
  */
-static inline wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
+#if defined(__AVR__) && WNCS_WORD_BITS == 16
+/* The chains by the bits of n; wncs_uacc_shr/shl inline them for a compile-time n (then only the steps of
+   its set bits remain) and call these (wncs_fixed.c, one copy each) for a run-time n (the init functions). */
+wncs_uacc_t wncs_uacc_shr_rt(wncs_uacc_t m, uint8_t n); /* wncs_fixed.c */
+wncs_uacc_t wncs_uacc_shl_rt(wncs_uacc_t m, uint8_t n);
+#endif
+
+WNCS_INLINE wncs_uacc_t wncs_uacc_shr(wncs_uacc_t m, uint8_t n)
 {
 #if !defined(__AVR__) || WNCS_WORD_BITS != 16
     return m >> n; /* a barrel shifter (Cortex-M3, the host): the plain shift is the fast one */
 #else
-    if (n & 16u) { m >>= 16; }
-    if (n & 8u) { m >>= 8; }
-    if (n & 4u) { m >>= 4; }
-    if (n & 2u) { m >>= 2; }
+    if (!__builtin_constant_p(n)) {
+        return wncs_uacc_shr_rt(m, n);
+    }
+    if (__builtin_constant_p(m)) {
+        return m >> n; /* folded by the compiler */
+    }
+    if (n & 16u) { m >>= 16; WNCS_SHIFT_STEP(m); }
+    if (n & 8u) { m >>= 8; WNCS_SHIFT_STEP(m); }
+    if (n & 4u) { m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); }
+    if (n & 2u) { m >>= 1; WNCS_SHIFT_STEP(m); m >>= 1; WNCS_SHIFT_STEP(m); }
     if (n & 1u) { m >>= 1; }
     return m;
 #endif
 }
 
-static inline wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
+WNCS_INLINE wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
 {
 #if !defined(__AVR__) || WNCS_WORD_BITS != 16
     return m << n;
 #else
-    if (n & 16u) { m <<= 16; }
-    if (n & 8u) { m <<= 8; }
-    if (n & 4u) { m <<= 4; }
-    if (n & 2u) { m <<= 2; }
+    if (!__builtin_constant_p(n)) {
+        return wncs_uacc_shl_rt(m, n);
+    }
+    if (__builtin_constant_p(m)) {
+        return m << n;
+    }
+    if (n & 16u) { m <<= 16; WNCS_SHIFT_STEP(m); }
+    if (n & 8u) { m <<= 8; WNCS_SHIFT_STEP(m); }
+    if (n & 4u) { m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); }
+    if (n & 2u) { m <<= 1; WNCS_SHIFT_STEP(m); m <<= 1; WNCS_SHIFT_STEP(m); }
     if (n & 1u) { m <<= 1; }
     return m;
 #endif
@@ -198,17 +296,18 @@ static inline wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
  *   q = floor(|v| / 2^n) + bit_{n-1}(|v|),  result = sign(v) * q.
  * |v| is taken in the unsigned type (well defined for WNCS_ACC_MIN); q <= 2^(2W-2)
  * for n >= 1, so the result never overflows.  Error <= 1/2 of the new LSB.
- * Computed as r = |v| >> (n-1), q = (r >> 1) + (r & 1) (the same q).
+ * Computed as q = (|v| + 2^(n-1)) >> n: floor((m + 2^(n-1)) / 2^n) = floor(m / 2^n) + [m mod 2^n >= 2^(n-1)]
+ * = floor(m / 2^n) + bit_{n-1}(m), the same q in one shift (m <= 2^(2W-1), so m + 2^(n-1) < 2^(2W) does
+ * not wrap for n < 2W).
  */
-static inline wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
+WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 {
-    wncs_uacc_t m, r, q;
+    wncs_uacc_t m, q;
     if (n == 0u) {
         return v;
     }
     m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
-    r = wncs_uacc_shr(m, (uint8_t)(n - 1u));
-    q = (r >> 1) + (r & 1u);
+    q = wncs_uacc_shr(m + wncs_uacc_shl(1u, (uint8_t)(n - 1u)), n);
     return (v >= 0) ? (wncs_acc_t)q : -(wncs_acc_t)q;
 }
 
@@ -217,7 +316,7 @@ static inline wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
  * Limits are checked before the shift; the shift itself is done on the
  * unsigned representation (a left shift of a negative int is undefined in C99).
  */
-static inline wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
+WNCS_INLINE wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
 {
     wncs_acc_t lim = (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)WNCS_ACC_MAX, n); /* 2^(2W-1-n) - 1 */
     if (v > lim) { wncs_sat_note(); return WNCS_ACC_MAX; }
@@ -229,7 +328,7 @@ static inline wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
  * wncs_acc_align -- move v from `from` to `to` fractional bits (rounding right
  * shift or saturating left shift).
  */
-static inline wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
+WNCS_INLINE wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
 {
     return (from >= to) ? wncs_acc_rshift_round(v, (uint8_t)(from - to))
                         : wncs_acc_shl_sat(v, (uint8_t)(to - from));
@@ -239,8 +338,36 @@ static inline wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
  * wncs_sig_from_acc -- saturating store of an accumulator with n extra fractional
  * bits into a signal: sat(round_half_away(v / 2^n)).
  */
-static inline wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
+WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
 {
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (__builtin_constant_p(n) && n >= 8u && n <= 15u) {
+        /* The same q = (|v| + 2^(n-1)) >> n as wncs_acc_rshift_round and the same saturation as
+           wncs_sig_sat, with the shift done on 16-bit halves: q >= 2^16 (out of range either way) iff
+           the high half h of m is >= 2^n; otherwise q = (h << (16-n)) | (l >> n), byte moves and a few
+           8-bit steps instead of a 32-bit shift (issue 10). */
+        wncs_uacc_t m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
+        uint16_t h, l, q;
+        wncs_sig_t out;
+        m += (wncs_uacc_t)1u << (n - 1u);
+        h = (uint16_t)(m >> 16);
+        l = (uint16_t)m;
+        if ((uint16_t)(h >> n) != 0u) {
+            q = 0xFFFFu; /* >= 2^16: saturates below */
+        } else {
+            q = (uint16_t)((uint16_t)(h << (16u - n)) | (uint16_t)(l >> n));
+        }
+        if (v >= 0) {
+            if (q > (uint16_t)WNCS_SIG_MAX) { wncs_sat_note(); out = WNCS_SIG_MAX; }
+            else { out = (wncs_sig_t)q; }
+        } else {
+            if (q > (uint16_t)WNCS_SIG_MAX + 1u) { wncs_sat_note(); out = WNCS_SIG_MIN; }
+            else { out = (wncs_sig_t)(0 - (int32_t)q); }
+        }
+        WNCS_OPAQUE(out);
+        return out;
+    }
+#endif
     return wncs_sig_sat(wncs_acc_rshift_round(v, n));
 }
 
@@ -250,7 +377,7 @@ static inline wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
  * rounded half up: (q * pwm_max + WNCS_DUTY_Q12_MAX/2) / WNCS_DUTY_Q12_MAX.
  * The one conversion of every board layer and the host emulator.
  */
-static inline uint16_t wncs_q12_to_counts(uint16_t duty_q12, uint16_t pwm_max)
+WNCS_INLINE uint16_t wncs_q12_to_counts(uint16_t duty_q12, uint16_t pwm_max)
 {
     if (duty_q12 > WNCS_DUTY_Q12_MAX) duty_q12 = WNCS_DUTY_Q12_MAX;
     return (uint16_t)(((uint32_t)duty_q12 * pwm_max + WNCS_DUTY_Q12_MAX / 2u) / WNCS_DUTY_Q12_MAX);

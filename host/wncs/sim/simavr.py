@@ -328,10 +328,7 @@ class AvrChip:
         if start:
             self._lib.ws_hist(self._h, 1, None)
             return {}
-        n = self._lib.ws_hist(self._h, 0, None)
-        buf = (ctypes.c_uint32 * n)()
-        self._lib.ws_hist(self._h, 0, buf)
-        h = np.frombuffer(buf, dtype=np.uint32).astype(np.int64)
+        h = self.instruction_cycles()
         out: dict[str, int] = {}
         spans = sorted((a, a + max(sz, 2), name) for name, (a, sz) in self.symbols.items())
         for word in np.flatnonzero(h):
@@ -339,6 +336,14 @@ class AvrChip:
             name = next((nm for a, e, nm in spans if a <= addr < e), f"?{addr:#x}")
             out[name] = out.get(name, 0) + int(h[word])
         return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+    def instruction_cycles(self) -> np.ndarray:
+        """Cycles of the profiled intervals per instruction word (index = byte address / 2), since
+        ``histogram(start=True)``."""
+        n = self._lib.ws_hist(self._h, 0, None)
+        buf = (ctypes.c_uint32 * n)()
+        self._lib.ws_hist(self._h, 0, buf)
+        return np.frombuffer(buf, dtype=np.uint32).astype(np.int64)
 
     def hang(self, on: bool = True) -> None:
         """Freeze the main context at its next instruction (interrupts still run) until a reset:
@@ -666,14 +671,17 @@ def mark_controller_step(chip: AvrChip) -> None:
 
     Each interval starts when the main context enters ``HardwareSerial::read`` (a link byte is
     taken) and stops at the next ``HardwareSerial::available`` (back to polling) or the first entry
-    into ``Print::print``/``Print::println``/``SoftwareSerial`` (the log line begins; the link's
-    ``Print::write`` of the control frame is part of the step). The intervals of a frame's bytes
+    into the log's code: ``wncs_crps`` (its first column's conversion), ``wncs_log_line`` (the store),
+    ``Print::print``/``Print::println``/``SoftwareSerial`` (the link's ``write`` of the control frame
+    is part of the step). Where LTO inlines ``wncs_crps`` its cycles count as the step's (an
+    overestimate). The intervals of a frame's bytes
     sum to its whole step: parse (every byte), RTT, predictor, PI, encode and send, interrupts
     excluded.
     """
     starts = [a for n, (a, _) in chip.symbols.items() if n.startswith("HardwareSerial::read(")]
     stops = [a for n, (a, _) in chip.symbols.items()
-             if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::"))]
+             if n.startswith(("HardwareSerial::available(", "Print::print", "SoftwareSerial::", "wncs_crps",
+                              "wncs_log_line"))]
     if not starts or not stops:
         raise WncsError(f"{chip.elf.name}: no HardwareSerial::read/available symbols to profile the step with")
     for a in starts:
