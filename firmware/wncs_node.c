@@ -266,6 +266,11 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         n->last_sample = (uint8_t)(m->sample - 1u);
         ahead = 1u;
     }
+    /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
+       none a vacant sample; a saturated hold is no measurement */
+    if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
+        (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
+    }
     if (n->link_up && n->have_sample && (ahead == 0u || ahead > 0xF0u)) {
         /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
            again (the model has stepped over the sample with the duty the plant was given for it, the
@@ -276,9 +281,6 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         uint16_t ts = c->ts_ms;
         uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
         n->last_rx_ms = now_ms;
-        if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
-            (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
-        }
         out->tau_ms = n->rtt.estimate_ms;
         out->r = 0;
         out->duty = n->duty;
@@ -317,10 +319,6 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
-    /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement, none a vacant sample */
-    if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
-        (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
-    }
     out->tau_ms = out->held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (n->smith != 0) {

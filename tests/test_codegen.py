@@ -184,13 +184,13 @@ def test_uno_adaptive_smith_controller_fits_40_percent(dm, projects, tmp_path_fa
     """Issue acceptance: the controller with the adaptive Smith predictor uses <= 40 % of flash and SRAM.
 
     NOT HELD since issue 9's loss-tolerant controller (the overdue-frame prediction, late and burst frames,
-    the model held at rest while STOPPED): the table predictors take 13,688 B of flash (42.4 %, +806 B on
-    the 12,882 B = 39.9 % before) and 821 B of SRAM (40.1 %, +6 B: the 16-bit deadline, the duty in use,
-    link.overdue_ms in the node configuration); the exact delay 11,626 B (36.0 %). The bound below is
-    today's figure plus 1 %, so that growth is still caught; getting back under 40 % is for the lead to
-    schedule (issue 10's cycle work on the same code path, or a smaller log)."""
+    the model held at rest while STOPPED): with issue 10's compile-time constants the table predictors
+    take 13,128 B of flash (40.7 %, +666 B on the 12,462 B = 38.6 % without it) and 822 B of SRAM (40.1 %,
+    +6 B: the 16-bit deadline, the duty in use, link.overdue_ms in the node configuration). The bounds
+    below are today's figures plus ~1 %, so that growth is still caught; getting back under 40 % is for
+    the lead to schedule."""
     build = build_avr_project(projects[f"uno-controller-adaptive-smith-{dm}"], tmp_path_factory.getbasetemp() / "avr-build")
-    assert build.flash <= 0.43 * UNO_FLASH_BYTES, f"flash {build.flash} B = {100 * build.flash / UNO_FLASH_BYTES:.1f} %"
+    assert build.flash <= 0.42 * UNO_FLASH_BYTES, f"flash {build.flash} B = {100 * build.flash / UNO_FLASH_BYTES:.1f} %"
     assert build.sram <= 0.41 * UNO_SRAM_BYTES, f"SRAM {build.sram} B = {100 * build.sram / UNO_SRAM_BYTES:.1f} %"
 
 

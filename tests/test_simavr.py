@@ -306,10 +306,12 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 3,196 / 3,275 / 3,393 cycles
-    min / mean / max (212 us max, 1.1 % of the sample period); the budget leaves ~5 % for other inputs. Issue 10's goal of 3,000 is
+    against regressions (bench/bench_cycles.py prints the figures). Here 3,419 / 3,498 / 3,616 cycles
+    min / mean / max (226 us max, 1.1 % of the sample period; issue 9's overdue-frame bookkeeping, the
+    late, burst and resync checks, the duty in use and the next deadline, added ~220 to the 3,196 /
+    3,275 / 3,393 of issue 10 alone); the budget leaves ~5 % for other inputs. Issue 10's goal of 3,000 is
     test_controller_step_meets_the_issue_10_goal (not reached yet)."""
-    budget = 3_600
+    budget = 3_800
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
