@@ -196,6 +196,8 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
     }
     wncs_setpoint_init(&n->setpoint, c, now_ms);
     n->last_rx_ms = 0u;
+    n->expect_ms = 0u;
+    n->duty = 0;
     n->seq = 0u;
     n->last_sample = 0u;
     n->have_sample = 0u;
@@ -209,43 +211,121 @@ uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b)
     return (uint8_t)(wncs_parser_feed(&n->parser, b) == WNCS_MSG_SENSOR);
 }
 
-/* Start the loop from rest: PI integral, predictor state, no previous sample. */
-static void ctrl_restart(wncs_ctrl_t *n)
+/* PI and predictor from rest. Also while the plant reports STOPPED: it applies duty 0 whatever the
+   controller sends until an answer gets through, so the PI must not wind up and the model is held at
+   rest (not driven by duties that are not applied); it starts from rest, as the motor, when the plant
+   applies control again. */
+static void ctrl_rest(wncs_ctrl_t *n)
 {
     wncs_pi_reset(&n->pi);
     if (n->smith != 0) {
         wncs_smith_reset(n->smith);
     }
-    n->have_sample = 0u;
+}
+
+/* The control frame answering `sample` (sent at once): the PI on out->y_fb (a measured sample), or the
+   duty in use again (out->held: a predicted sample or a burst's frame; see wncs_ctrl_on_time). */
+static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
+                      wncs_ctrl_out_t *out)
+{
+    wncs_control_t cf;
+    n->last_sample = sample;
+    n->have_sample = 1u;
+    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
+    if (!out->held) {
+        n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
+    }
+    out->duty = n->duty;
+    n->seq = (uint8_t)(n->seq + 1u);
+    cf.seq = n->seq;
+    cf.answer = sample; /* protocol v2: the plant applies only answers to its recent samples */
+    cf.duty = wncs_duty_q12(c, out->duty);
+    out->frame_len = wncs_encode_control(&cf, out->frame);
+    out->sample = sample;
+    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    if (n->smith != 0) {
+        wncs_smith_sent(n->smith, out->duty);
+    }
 }
 
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
                          wncs_ctrl_out_t *out)
 {
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
-    wncs_control_t cf;
-    /* restart rules */
+    uint8_t ahead = (uint8_t)(m->sample - n->last_sample); /* samples after the last one handled */
     out->restarted = 0u;
+    out->predicted = 0u;
+    out->held = 0u;
+    out->frame_len = 0u;
+    out->sample = m->sample;
+    out->y = wncs_speed_from_counts(c, m->counts);
+    out->y_fb = out->y;
+    if (n->link_up && n->have_sample && ahead >= 0x80u && ahead <= 0xF0u) {
+        /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
+           restarted within the failsafe time). Measure again from here. */
+        n->last_sample = (uint8_t)(m->sample - 1u);
+        ahead = 1u;
+    }
+    /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
+       none a vacant sample; a saturated hold is no measurement */
+    if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
+        (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
+    }
+    if (n->link_up && n->have_sample && (ahead == 0u || ahead > 0xF0u)) {
+        /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
+           again (the model has stepped over the sample with the duty the plant was given for it, the
+           answer is out); its echo is still an RTT measurement, and the frames come later than the
+           deadlines assumed (the uplink delay grew): the next one is due (behind + 1) Ts after this
+           one, so the predictions do not run ahead of the samples. */
+        uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
+        uint16_t ts = c->ts_ms;
+        uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
+        n->last_rx_ms = now_ms;
+        out->tau_ms = n->rtt.estimate_ms;
+        out->r = 0;
+        out->duty = n->duty;
+        if (k & 1u) {
+            due = (uint16_t)(due + ts);
+        }
+        if (k & 2u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 1));
+        }
+        if (k & 4u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 2));
+        }
+        if (k & 8u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 3));
+        }
+        if (k & 16u) {
+            due = (uint16_t)(due + (uint16_t)(ts << 4));
+        }
+        n->expect_ms = due;
+        return;
+    }
+    /* restart rules */
     if (!n->link_up || (stopped && !n->plant_stopped)) {
-        ctrl_restart(n); /* link back, or the plant has just stopped the motor: start from rest */
+        ctrl_rest(n); /* link back, or the plant has just stopped the motor: start from rest */
+        n->have_sample = 0u;
         out->restarted = 1u;
     } else if (stopped) {
-        wncs_pi_reset(&n->pi); /* the motor stays stopped (e.g. only the downlink is down): no wind-up */
+        ctrl_rest(n); /* the motor stays stopped (e.g. only the downlink is down): held at rest */
     }
+    /* a frame less than Ts/4 after the previous one: one of a burst released after a hold (jitter never
+       brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
+       measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
+       the duty in use (the plant applies the newest answer its freshness gate accepts). */
+    out->held = (uint8_t)(n->have_sample && ahead == 1u
+                          && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
-    /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement, none a vacant sample */
-    if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
-        (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms); /* saturated hold: no measurement */
-    }
-    out->tau_ms = wncs_rtt_sample(&n->rtt, now_ms);
-    out->y = wncs_speed_from_counts(c, m->counts);
+    out->tau_ms = out->held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (n->smith != 0) {
-        if (n->have_sample) {
-            /* uplink frames lost in between: the plant held the last duty, so the model steps on with it */
-            uint8_t lost = (uint8_t)(m->sample - n->last_sample - 1u);
+        if (n->have_sample && ahead > 1u) {
+            /* samples neither received nor predicted (loop() was not called in time): the plant held the
+               last duty, so the model steps on with it */
+            uint8_t lost = (uint8_t)(ahead - 1u);
             if (lost > WNCS_LOST_FRAMES_MAX) {
                 lost = WNCS_LOST_FRAMES_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
             }
@@ -259,24 +339,65 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
             wncs_smith_set_tau(n->smith, out->tau_ms);
         }
         out->y_fb = wncs_smith_feedback(n->smith, out->y);
-    } else {
-        out->y_fb = out->y;
     }
-    n->last_sample = m->sample;
-    n->have_sample = 1u;
-    /* PI position algorithm (eq. 2.70) -> duty, sent at once as a control frame */
-    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    out->duty = wncs_pi_step(&n->pi, out->r, out->y_fb);
-    n->seq = (uint8_t)(n->seq + 1u);
-    cf.seq = n->seq;
-    cf.answer = m->sample; /* protocol v2: the plant applies only answers to its recent samples */
-    cf.duty = wncs_duty_q12(c, out->duty);
-    out->frame_len = wncs_encode_control(&cf, out->frame);
-    out->sample = m->sample;
-    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    if (!out->held) {
+        n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
+    }
+    ctrl_step(n, c, m->sample, now_ms, out);
+}
+
+/*
+ * A sensor frame overdue: sample last_sample + 1 was sent Ts after the last one, so its frame was
+ * expected Ts after the last arrival (expect_ms, the low 16 bits of millis()); a margin later it is
+ * taken as lost (a later frame of it is a late frame, see wncs_ctrl_on_sensor). The margin is RTT/16
+ * (the RTT estimate), at least overdue_ms (link.overdue_s, default Ts/2) and below Ts: on a relayed
+ * link the uplink delay's jitter grows with the delay (thesis fig. 4.7), and frames predicted for
+ * jitter alone cost a PI step each (measured, relay, 20 % loss, seeds 0..9: IAE ratio 1.15-1.31 with
+ * it, 1.13-1.33 with Ts/2 alone; the p2p link's 80 ms give 5 ms, so Ts/2 there).
+ * The model steps over the sample (out->y = yhat_d, its prediction of the measurement; out->y_fb = yhat)
+ * and the answer repeats the duty in use: the plant applies the same duty whether this frame arrives or
+ * not, so the model (stepped with that duty) stays consistent with what the plant applies through
+ * downlink loss too, and the PI integrates measured errors only. Running the PI on the prediction
+ * (y_fb = yhat + the last model error) measured worse in the emulator (IAE ratio, adaptive Smith DFR,
+ * 20 s, seeds 0..3: relay 20 % loss 1.28-1.38 against 1.19-1.29, p2p 50 % loss 1.21-1.48 against
+ * 1.12-1.43): the held duty does not act on the prediction's error (the DFR delay's transient mismatch).
+ * Either way the answer keeps the plant's failsafe from stopping the motor while only the uplink
+ * loses frames. With the plant STOPPED the model stays at rest. The RTT estimator is not sampled: the
+ * sensor frame is what was lost, not a reply (vacant sampling would grow the estimate by Ts per lost
+ * sensor frame).
+ */
+uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms, wncs_ctrl_out_t *out)
+{
+    uint16_t margin = (uint16_t)(n->rtt.estimate_ms >> 4); /* RTT / 16, within [overdue_ms, Ts - 1] */
+    if (margin < c->overdue_ms) {
+        margin = c->overdue_ms;
+    }
+    if (margin >= c->ts_ms) {
+        margin = (uint16_t)(c->ts_ms - 1u);
+    }
+    if (!n->link_up || !n->have_sample || (int16_t)(uint16_t)((uint16_t)now_ms - n->expect_ms) < (int16_t)margin) {
+        return 0u;
+    }
+    n->expect_ms = (uint16_t)(n->expect_ms + c->ts_ms); /* the next sample's frame: Ts later on the same grid */
+    out->restarted = 0u;
+    out->predicted = 1u;
+    out->held = 1u;
+    out->tau_ms = n->rtt.estimate_ms;
+    out->y = 0;
+    out->y_fb = 0;
+    if (n->plant_stopped) {
+        ctrl_rest(n);
+    }
     if (n->smith != 0) {
-        wncs_smith_sent(n->smith, out->duty);
+        if (c->adaptive) {
+            wncs_smith_set_tau(n->smith, out->tau_ms);
+        }
+        (void)wncs_smith_feedback(n->smith, 0);
+        out->y = n->smith->yhat_d;
+        out->y_fb = n->smith->yhat;
     }
+    ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
+    return 1u;
 }
 
 uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t now_ms)

@@ -140,13 +140,15 @@ class ControllerNode:
         self.last_sample = 0
         self.have_sample = 0
         self.last_rx_ms = 0
+        self.expect_ms = 0         # low 16 bits of millis(), as the C
+        self.duty = 0              # the duty in use (of the last control frame sent)
         self.link_up = 0
         self.plant_stopped = 0
         self.mask = board.MS_PERIOD - 1
         self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
         self.log = board.LOG
         # the last sample, for the log and the tests
-        self.r = self.y = self.y_fb = self.duty = self.tau_ms = 0
+        self.r = self.y = self.y_fb = self.tau_ms = 0
 
     def setup(self):
         """setup(): board, link, log header, estimator, start of the profile."""
@@ -161,33 +163,69 @@ class ControllerNode:
             self.smith.reset()
         self.setpoint.start(b.millis())
 
-    def restart_loop(self):
-        """Link back, or the plant stopped: start from rest (PI and predictor reset)."""
+    def rest(self):
+        """PI and predictor from rest (ctrl_rest): at a restart, and while the plant reports STOPPED."""
         self.pi.reset()
         if self.smith is not None:
             self.smith.reset()
-        self.have_sample = 0
+
+    @micropython.native
+    def step(self, sample, y_fb, now, held):
+        """The control frame answering sample (sent at once): PI on y_fb, or (held: a predicted sample, a
+        burst's frame) the duty in use again; returns the duty."""
+        d = self.d
+        self.last_sample = sample
+        self.have_sample = 1
+        r = self.setpoint.value(now)
+        if not held:
+            self.duty = self.pi.step(r, y_fb)
+        duty = self.duty
+        self.seq = (self.seq + 1) & 0xFF
+        P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # protocol v2: answers this sample
+        self.board.link_write(self.frame)
+        self.rtt.on_send(self.seq, now)
+        if self.smith is not None:
+            self.smith.sent(duty)
+        self.r = r
+        self.y_fb = y_fb
+        return duty
 
     @micropython.native
     def on_sensor(self, sample, counts, echo, hold_ms, status, now):
-        """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty."""
+        """One accepted sensor frame at millis() = now: RTT, predictor, PI, control frame; returns the duty.
+
+        Returns -1 (nothing sent, nothing logged) for a late frame of a predicted sample; a released
+        burst's frame is answered with the duty in use and not logged (wncs_ctrl_on_sensor).
+        """
         d = self.d
         stopped = status & P.STATUS_STOPPED
+        ahead = (sample - self.last_sample) & 0xFF
+        y = speed_from_counts(d, counts)
+        smith = self.smith
+        if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
+            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more than ever predicted; resync
+            ahead = 1
+        if self.link_up and self.have_sample and (ahead == 0 or ahead > 0xF0):
+            self.last_rx_ms = now
+            if hold_ms < 255:
+                self.rtt.on_recv(echo, now, hold_ms)
+            self.expect_ms = (now + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
+            return -1
         if not self.link_up or (stopped and not self.plant_stopped):
-            self.restart_loop()
+            self.rest()
+            self.have_sample = 0
         elif stopped:
-            self.pi.reset()
+            self.rest()
+        held = self.have_sample and ahead == 1 and ((now - self.last_rx_ms) & self.mask) < (d.TS_MS >> 2)
         self.plant_stopped = 1 if stopped else 0
         self.link_up = 1
         self.last_rx_ms = now
         if hold_ms < 255:
             self.rtt.on_recv(echo, now, hold_ms)
-        tau_ms = self.rtt.sample(now)
-        y = speed_from_counts(d, counts)
-        smith = self.smith
+        tau_ms = self.rtt.estimate_ms if held else self.rtt.sample(now)
         if smith is not None:
-            if self.have_sample:
-                lost = (sample - self.last_sample - 1) & 0xFF
+            if self.have_sample and ahead > 1:
+                lost = ahead - 1
                 if lost > 31:
                     lost = 31
                 while lost > 0:
@@ -198,34 +236,61 @@ class ControllerNode:
             y_fb = smith.feedback(y)
         else:
             y_fb = y
-        self.last_sample = sample
-        self.have_sample = 1
-        r = self.setpoint.value(now)
-        duty = self.pi.step(r, y_fb)
-        self.seq = (self.seq + 1) & 0xFF
-        P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # protocol v2: answers this sample
-        self.board.link_write(self.frame)
-        self.rtt.on_send(self.seq, now)
-        if smith is not None:
-            smith.sent(duty)
-        self.r = r
         self.y = y
-        self.y_fb = y_fb
-        self.duty = duty
         self.tau_ms = tau_ms
+        if held:   # a burst's frame: the duty in use again, no PI step, not logged
+            return self.step(sample, y_fb, now, 1)
+        self.expect_ms = (now + d.TS_MS) & 0xFFFF
+        duty = self.step(sample, y_fb, now, 0)
         if self.log:
             if sample == 0:
                 print(d.LOG_HEADER)
-            print(now, sample, crps(d, r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
+            print(now, sample, crps(d, self.r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
         return duty
 
     @micropython.native
+    def on_time(self, now):
+        """wncs_ctrl_on_time: a sensor frame overdue -> the model steps over its sample, the duty in use
+        answers it. Returns the duty, or -1 (nothing overdue)."""
+        if not self.link_up or not self.have_sample:
+            return -1
+        d = self.d
+        margin = self.rtt.estimate_ms >> 4   # RTT / 16, within [OVERDUE_MS, Ts - 1]
+        if margin < d.OVERDUE_MS:
+            margin = d.OVERDUE_MS
+        if margin >= d.TS_MS:
+            margin = d.TS_MS - 1
+        late = (now - self.expect_ms) & 0xFFFF   # the C's (int16_t) difference of the low 16 bits
+        if late >= 0x8000:
+            late -= 0x10000
+        if late < margin:
+            return -1
+        self.expect_ms = (self.expect_ms + d.TS_MS) & 0xFFFF
+        tau_ms = self.rtt.estimate_ms
+        if self.plant_stopped:
+            self.rest()
+        smith = self.smith
+        y = y_fb = 0
+        if smith is not None:
+            if self.adaptive:
+                smith.set_tau(tau_ms)
+            smith.feedback(0)
+            y = smith.yhat_d
+            y_fb = smith.yhat
+        self.y = y
+        self.tau_ms = tau_ms
+        return self.step((self.last_sample + 1) & 0xFF, y_fb, now, 1)
+
+    @micropython.native
     def loop(self):
-        """loop(): drain the link, one control step per accepted sensor frame, then the link watchdog."""
+        """loop(): the overdue check if no link byte waits, drain the link (one control step per accepted
+        sensor frame), then the link watchdog."""
         b = self.board
         p = self.parser
         rx = self.rx
         n = b.link_readinto(rx)
+        if n == 0:
+            self.on_time(b.millis())   # no byte waiting (it may complete the frame): an overdue frame predicted
         while n > 0:
             for i in range(n):
                 if p.feed(rx[i]) == P.MSG_SENSOR:

@@ -113,6 +113,24 @@ int h_ctrl_rx(const uint8_t *buf, int n, uint32_t now, int64_t *out, int cap)
 
 int h_ctrl_loop(uint32_t now) { return wncs_ctrl_on_loop(&ctrl, &cfg, now); }
 
+/* The overdue check (wncs_ctrl_on_time): 1 and out[10] as ctrl_report if it predicted a sample, else 0. */
+int h_ctrl_time(uint32_t now, int64_t *out)
+{
+    if (!wncs_ctrl_on_time(&ctrl, &cfg, now, &ctrl_out)) return 0;
+    ctrl_report(out);
+    return 1;
+}
+
+/* Prediction state: expect_ms (low 16 bits of millis()), the duty in use, yhat_d, yhat, overdue_ms. */
+void h_ctrl_pred_state(int64_t *out)
+{
+    out[0] = (int64_t)ctrl.expect_ms;
+    out[1] = ctrl.duty;
+    out[2] = ctrl.smith != 0 ? (int64_t)ctrl.smith->yhat_d : 0;
+    out[3] = ctrl.smith != 0 ? (int64_t)ctrl.smith->yhat : 0;
+    out[4] = cfg.overdue_ms;
+}
+
 int h_ctrl_frame(uint8_t *buf)
 {
     uint8_t i;

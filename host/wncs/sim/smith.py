@@ -21,7 +21,10 @@ the same order and the same state names, so that the fixed-point C node run by
 :mod:`wncs.sim.emulator` (and directly by ``tests/test_node_c.py``) can be
 checked against it: the restart rules (link back after an outage, the plant
 has just stopped the motor), the RTT estimator (:class:`wncs.design.rtt.RttEstimator`,
-run in ms as the C does), the predictor's catch-up over lost uplink frames,
+run in ms as the C does), the overdue-frame prediction (``wncs_ctrl_on_time``:
+the model steps over a sample whose frame is overdue and the duty in use answers
+it; late frames of predicted samples and released bursts do not step the PI; the
+model held at rest while the plant reports STOPPED),
 the setpoint (:class:`Setpoint`: ``wncs_setpoint_*``, the repeated profile,
 the potentiometer, the serial ``S<rps>`` command), and the PI position
 algorithm (:class:`wncs.design.pi.PIController`), all in the board's PWM
@@ -328,6 +331,7 @@ class ReferenceController:
         self.pi = PIController(*self._pi_args, **self._pi_kw)
         self.rps_per_count = float(design["sensor"]["rps_per_count"])
         self.missed_frames_stop = int(design["link"]["missed_frames_stop"])
+        self.overdue_ms = int(design["link"].get("overdue_ms", self.ts_ms // 2))
         self.rtt_max_ms = TABLE_MAX_MS
         prof = design["setpoint"]["profile"]
         self._profile = ([int(round(float(t) * 1000)) for t, _ in prof], [float(r) for _, r in prof])
@@ -354,6 +358,8 @@ class ReferenceController:
         self.rtt = RttEstimator(self.ts_ms, max_estimate=self.rtt_max_ms)
         self.setpoint = Setpoint(*self._profile, t0_ms=now_ms, source=self._setpoint_source, full=self._pot_full)
         self.last_rx_ms = 0
+        self.expect_ms = 0       # full ms here; the C keeps its low 16 bits (the same comparisons)
+        self.duty = 0            # the duty in use (of the last control frame sent)
         self.seq = 0
         self.last_sample = 0
         self.have_sample = False
@@ -368,12 +374,34 @@ class ReferenceController:
         return self.setpoint.t0_ms
 
     # ------------------------------------------------------------------ pieces
-    def restart(self) -> None:
-        """Start the loop from rest: PI integral, predictor state, no previous sample (``ctrl_restart``)."""
+    def rest(self) -> None:
+        """PI and predictor from rest (``ctrl_rest``): at a restart, and while the plant reports STOPPED
+        (it applies 0: no wind-up, the model held at rest)."""
         self.pi.reset()
         if self.smith is not None:
             self.smith.reset()
+
+    def restart(self) -> None:
+        """Start the loop from rest: PI integral, predictor state, no previous sample."""
+        self.rest()
         self.have_sample = False
+
+    def _step(self, sample: int, y_fb: float, now_ms: int, held: bool) -> int:
+        """The control frame answering ``sample`` (``ctrl_step``): PI on ``y_fb``, or (``held``: a predicted
+        sample, a burst's frame) the duty in use again; the duty."""
+        self.last_sample = sample & 0xFF
+        self.have_sample = True
+        r = self.setpoint.at(now_ms)
+        u = float(self.duty)
+        if not held:
+            u, duty = self.pi.step(r, y_fb)
+            self.duty = int(duty)
+        self.seq = (self.seq + 1) & 0xFF
+        self.rtt.on_send(self.seq, float(now_ms))
+        if self.smith is not None:
+            self.smith.sent(self.duty)
+        self.last.update({"r": r, "u": u, "duty": self.duty, "y_fb": y_fb, "held": held})
+        return self.duty
 
     def on_loop(self, now_ms: int) -> bool:
         """The link watchdog at the end of ``loop()`` (``wncs_ctrl_on_loop``); returns ``link_up``.
@@ -385,52 +413,83 @@ class ReferenceController:
             self.link_up = False
         return self.link_up
 
-    def on_sensor(self, sample: int, counts: int, echo: int, hold_ms: int, status: int, now_ms: int) -> int:
-        """One accepted sensor frame at ``millis() = now_ms`` (``wncs_ctrl_on_sensor``); the duty (board counts).
+    def on_sensor(self, sample: int, counts: int, echo: int, hold_ms: int, status: int, now_ms: int) -> int | None:
+        """One accepted sensor frame at ``millis() = now_ms`` (``wncs_ctrl_on_sensor``).
 
-        Also fills :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before
-        rounding, board counts), ``tau_ms``, ``duty``, ``restarted``.
+        Returns the duty (board counts), or None when nothing is sent (a late frame of a predicted
+        sample). Fills :attr:`last` with ``r``, ``y``, ``y_fb`` (rps), ``u`` (the PI output before
+        rounding, board counts), ``tau_ms``, ``duty``, ``restarted``, ``predicted``, ``held`` (a
+        burst's frame: the duty in use again, no PI step; the C does not log it).
         """
         now_ms = int(now_ms)
+        sample &= 0xFF
         stopped = bool(status & 0x01)
+        ahead = (sample - self.last_sample) & 0xFF
+        y = counts * self.rps_per_count
+        if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
+            self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more than ever predicted; resync
+            ahead = 1
+        if self.link_up and self.have_sample and (ahead == 0 or ahead > 0xF0):
+            # the frame of a sample already predicted: no step; its echo, and the next due (behind + 1) Ts on
+            self.last_rx_ms = now_ms
+            if hold_ms < HOLD_SATURATED_MS:
+                self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
+            self.expect_ms = now_ms + self.ts_ms * (((-ahead) & 0xFF) + 1)
+            self.last = {"r": 0.0, "y": y, "y_fb": y, "u": 0.0, "tau_ms": int(self.rtt.estimate), "duty": self.duty,
+                         "restarted": False, "predicted": False, "held": False}
+            return None
         # restart rules
         restarted = False
         if not self.link_up or (stopped and not self.plant_stopped):
             self.restart()  # link back, or the plant has just stopped the motor: start from rest
             restarted = True
         elif stopped:
-            self.pi.reset()  # the motor stays stopped (e.g. only the downlink is down): no wind-up
+            self.rest()  # the motor stays stopped (e.g. only the downlink is down): held at rest
+        held = self.have_sample and ahead == 1 and now_ms - self.last_rx_ms < (self.ts_ms >> 2)   # a burst's
         self.plant_stopped = stopped
         self.link_up = True
         self.last_rx_ms = now_ms
         if hold_ms < HOLD_SATURATED_MS:  # a saturated hold is no measurement (wncs_ctrl_on_sensor)
             self.rtt.on_recv(echo, float(now_ms), float(hold_ms))
-        tau_ms = int(self.rtt.sample(float(now_ms)))
-        y = counts * self.rps_per_count
+        tau_ms = int(self.rtt.estimate) if held else int(self.rtt.sample(float(now_ms)))
         # Smith predictor
         if self.smith is not None:
-            if self.have_sample:
-                # uplink frames lost in between: the plant held the last duty, so the model steps on with it
-                lost = min((sample - self.last_sample - 1) & 0xFF, LOST_FRAMES_MAX)
-                for _ in range(lost):
+            if self.have_sample and ahead > 1:
+                # samples neither received nor predicted: the plant held the last duty
+                for _ in range(min(ahead - 1, LOST_FRAMES_MAX)):
                     self.smith.feedback(0.0)
             if self.adaptive:
                 self.smith.set_tau(tau_ms / 1000.0)
             y_fb = self.smith.feedback(y)
         else:
             y_fb = y
-        self.last_sample = sample & 0xFF
-        self.have_sample = True
-        # PI position algorithm -> duty, sent at once
-        r = self.setpoint.at(now_ms)
-        u, duty = self.pi.step(r, y_fb)
-        duty = int(duty)
-        self.seq = (self.seq + 1) & 0xFF
-        self.rtt.on_send(self.seq, float(now_ms))
+        self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": restarted,
+                     "predicted": False, "held": held}
+        if not held:
+            self.expect_ms = now_ms + self.ts_ms
+        return self._step(sample, y_fb, now_ms, held)
+
+    def on_time(self, now_ms: int) -> int | None:
+        """The overdue check at the top of ``loop()`` (``wncs_ctrl_on_time``): the duty answering the
+        predicted sample (the duty in use again; the model steps over the sample, ``last["y"]`` is its
+        prediction ``yhat_d``), or None (nothing overdue). :attr:`last` as :meth:`on_sensor`."""
+        now_ms = int(now_ms)
+        margin = min(max(int(self.rtt.estimate) >> 4, self.overdue_ms), self.ts_ms - 1)   # RTT / 16, bounded
+        if not self.link_up or not self.have_sample or now_ms - self.expect_ms < margin:
+            return None
+        self.expect_ms += self.ts_ms
+        tau_ms = int(self.rtt.estimate)
+        if self.plant_stopped:
+            self.rest()
+        y = y_fb = 0.0
         if self.smith is not None:
-            self.smith.sent(duty)
-        self.last = {"r": r, "y": y, "y_fb": y_fb, "u": u, "tau_ms": tau_ms, "duty": duty, "restarted": restarted}
-        return duty
+            if self.adaptive:
+                self.smith.set_tau(tau_ms / 1000.0)
+            self.smith.feedback(0.0)
+            y, y_fb = self.smith.yhat_d, self.smith.yhat
+        self.last = {"r": 0.0, "y": y, "y_fb": y_fb, "u": 0.0, "tau_ms": tau_ms, "duty": 0, "restarted": False,
+                     "predicted": True, "held": True}
+        return self._step((self.last_sample + 1) & 0xFF, y_fb, now_ms, True)
 
     def on_tick(self, counts: int, now_ms: int) -> int:
         """The wired loop (``wncs_wired_on_tick``): one tick with its encoder count; the duty (board counts)."""
