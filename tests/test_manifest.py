@@ -50,7 +50,12 @@ def test_manifest_matches_the_headers(name, tmp_path):
         assert (man["controller"], man["delay_model"]) == (opts.controller, opts.delay_model)
     if man["link"] is not None:
         assert f"{man['link']['baud']}UL" == _define(design_h, "WNCS_LINK_BAUD")
-        assert man["link"]["port"] == _define(board_h, "WNCS_LINK")
+        if _define(board_h, "WNCS_LINK") == "wncs_link_uart0":
+            # the Uno's own USART0 driver (templates/boards/uno_link_uart.h.j2): the port the user wires is Serial's,
+            # at the manifest's baud (the driver's generated UBRR0 comment names it)
+            assert man["link"]["port"] == "Serial" and f"8N1, {man['link']['baud']} baud: UBRR0" in board_h
+        else:
+            assert man["link"]["port"] == _define(board_h, "WNCS_LINK")
     if man["log"] is not None:
         assert man["log"]["baud"] == int(_define(board_h, "WNCS_LOG_BAUD"))
         header = protocol.log_header(opts.role)
