@@ -149,7 +149,7 @@ WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
     /* Signed 16x16->32 in four hardware multiplies (Atmel AVR201 muls16x16_32), inline: avr-gcc calls
        __mulhisi3 (-> __umulhisi3 and sign fix-ups, ~40 cycles with the call and its fixed registers);
        this is ~20. mulsu's result sign (C) extends the cross products into the top byte. The same
-       product (tests/test_simavr.py::test_wncs_mul_on_the_avr_is_the_exact_product). */
+       product (tests/test_simavr.py::test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products). */
     int32_t r;
     uint8_t z;
     __asm__("clr   %[z]"          "\n\t"
