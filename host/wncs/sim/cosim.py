@@ -258,6 +258,16 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
     da = down_next()
     poll_ms = POLL_MS
     p = k - ts_ms + poll_ms          # the controller's next idle loop() (between the events)
+
+    def idle_loop(t_ms, t_s):
+        """The controller's loop() with no byte (its overdue deadline, watchdog, log): sends what it
+        writes down the link; True if it wrote (the caller refreshes the next downlink arrival)."""
+        n = cstep(t_ms, None, 0, -1) & 0xFFFF
+        loop_append(t_ms)
+        if n:
+            for chunk in cchunks(n):
+                down_send(t_s, chunk)
+        return bool(n)
     while True:
         tt = k * 0.001
         ua_ = inf if ua is None else ua
@@ -265,11 +275,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
         pt = p * 0.001 if p < k else inf
         if pt < ua_ and pt < da_:
             # controller node: an idle loop() (its overdue-frame deadline, its watchdog, its log)
-            n = cstep(p, None, 0, -1) & 0xFFFF
-            loop_append(p)
-            if n:
-                for chunk in cchunks(n):
-                    down_send(pt, chunk)
+            if idle_loop(p, pt):
                 da = down_next()
             p += poll_ms
         elif ua_ <= tt and ua_ <= da_:
@@ -323,11 +329,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
             tr_t.append(tt)
             tr_v.append(v)
             tr_u.append(motor.u)
-            n = cstep(k, None, 0, -1) & 0xFFFF
-            loop_append(k)
-            if n:
-                for chunk in cchunks(n):
-                    down_send(tt, chunk)
+            if idle_loop(k, tt):
                 da = down_next()
             p = k + poll_ms
             k += ts_ms
