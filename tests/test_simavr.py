@@ -354,21 +354,25 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 2,813 / 2,889 / 3,020 cycles
-    min / mean / max (189 us max, 0.94 % of the sample period): issue 9's overdue-frame bookkeeping added
-    ~300 to the 2,496 / 2,572 / 2,703 that issue 10's round 2 (the board layer's own link driver, the 3-term
-    all-pass) reached alone; the budget leaves ~6 % for other inputs. Issue 10's goal is
-    test_controller_step_meets_the_issue_10_goal (not reached yet)."""
-    budget = 3_200
+    against regressions (bench/bench_cycles.py prints the figures). Here 2,610 mean / 2,740 max cycles
+    (171 us max, 0.86 % of the sample period; round 2 plus issue 9's overdue-frame bookkeeping gave 2,889 /
+    3,020): round 3 sends the control frame with one call of the link driver (wncs_link_put_frame), inlines
+    available()/read() (no call per link byte) and unpacks an accepted frame straight into the parser's
+    message. The budget leaves ~6 % for other inputs."""
+    budget = 2_900
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's goals are not reached on these inputs: ~3,020 max, ~2,890 mean "
+def test_controller_step_meets_the_issue_10_max(controller_steps):
+    """Issue 10: the whole step <= 3,000 cycles max (here 2,740)."""
+    assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10's mean goal is not reached on these inputs: ~2,610 mean "
                                        "(bench/README.md has where the cycles go)")
-def test_controller_step_meets_the_issue_10_goal(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max and <= 2,500 mean."""
-    assert max(controller_steps) <= 3_000 and np.mean(controller_steps) <= 2_500, \
-        f"step max {max(controller_steps)}, mean {np.mean(controller_steps):.0f} cycles"
+def test_controller_step_meets_the_issue_10_mean(controller_steps):
+    """Issue 10: the whole step <= 2,500 cycles mean."""
+    assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
 
 
 def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
