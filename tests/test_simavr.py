@@ -523,9 +523,10 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
     funcs = hp.disassemble(build.elf)
     seen, found = hp.check(build.elf, HOT_ROOT, HOT_EXCLUDED, funcs)
     # the board layer's own link driver (templates/boards/uno_link_uart.h.j2): reads inline (their labels lie in
-    # a reached function), each byte written by wncs_link_put
+    # a reached function), each frame written by wncs_link_put_frame (wncs_link_put when the ring lacks room)
     assert hp.functions_with_label(funcs, "wncs_link_read_") & seen, "the check did not reach the link reads"
-    assert "wncs_link_put(unsigned char)" in seen, "the check did not reach the link writes"
+    assert {"wncs_link_put_frame(unsigned char const*, unsigned char)", "wncs_link_put(unsigned char)"} <= seen, \
+        "the check did not reach the link writes"
     assert not found, "on the controller's per-frame path: " + "; ".join(map(str, found))
     # dynamic: the profiled frame steps never enter a forbidden helper
     flen = PROTOCOL.message("sensor").frame_len
