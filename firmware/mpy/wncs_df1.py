@@ -10,15 +10,8 @@ The history lives in preallocated lists: ``step`` allocates nothing.
 
 from wncs_fixed import acc_add, acc_sub, sig_from_acc
 
-try:
-    import micropython
-except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
-    class micropython:  # noqa: N801
-        """Stand-in for MicroPython's module: ``native`` is the identity."""
-
-        @staticmethod
-        def native(f):
-            return f
+# the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
+from wncs_fixed import micropython  # noqa: F401
 
 
 __all__ = ["DF1"]

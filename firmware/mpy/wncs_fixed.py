@@ -20,7 +20,7 @@ the Uno's).
 """
 
 try:
-    import micropython
+    import micropython  # re-exported: the other runtime modules import it from here
 except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
     class micropython:  # noqa: N801
         """Stand-in for MicroPython's module: ``native`` is the identity."""

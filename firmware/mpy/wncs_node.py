@@ -25,15 +25,8 @@ from wncs_fixed import rshift_round, sig_from_acc
 from wncs_pi import PI
 from wncs_rtt import RTT
 
-try:
-    import micropython
-except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
-    class micropython:  # noqa: N801
-        """Stand-in for MicroPython's module: ``native`` is the identity."""
-
-        @staticmethod
-        def native(f):
-            return f
+# the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
+from wncs_fixed import micropython  # noqa: F401
 
 
 __all__ = ["speed_from_counts", "crps", "duty_q12", "Setpoint", "ControllerNode", "PlantNode", "WiredNode",

@@ -12,15 +12,8 @@ Integers only; ``step`` allocates nothing while its values stay small ints.
 
 from wncs_fixed import acc_add, acc_sub, align, rshift_round, shl_sat, sig_from_acc, sig_sub
 
-try:
-    import micropython
-except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
-    class micropython:  # noqa: N801
-        """Stand-in for MicroPython's module: ``native`` is the identity."""
-
-        @staticmethod
-        def native(f):
-            return f
+# the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
+from wncs_fixed import micropython  # noqa: F401
 
 
 __all__ = ["AW_NONE", "AW_THESIS", "AW_CLAMP", "AW_BACKCALC", "PI"]

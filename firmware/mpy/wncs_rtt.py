@@ -13,15 +13,8 @@ modulo that and a difference of half the period or more counts as negative. Both
 a message is outstanding for less than 2^29 ms (6 days).
 """
 
-try:
-    import micropython
-except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
-    class micropython:  # noqa: N801
-        """Stand-in for MicroPython's module: ``native`` is the identity."""
-
-        @staticmethod
-        def native(f):
-            return f
+# the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
+from wncs_fixed import micropython  # noqa: F401
 
 
 __all__ = ["RING", "RTT"]

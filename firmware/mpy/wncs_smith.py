@@ -16,15 +16,8 @@ import wncs_fixed
 from wncs_df1 import DF1
 from wncs_fixed import shl_sat, sig_from_acc, sig_sat
 
-try:
-    import micropython
-except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
-    class micropython:  # noqa: N801
-        """Stand-in for MicroPython's module: ``native`` is the identity."""
-
-        @staticmethod
-        def native(f):
-            return f
+# the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
+from wncs_fixed import micropython  # noqa: F401
 
 
 __all__ = ["EXACT", "PADE", "DFR", "RING", "Smith"]
