@@ -167,6 +167,27 @@ def test_crc_check_value(driver):
     assert driver("crc", b"123456789").strip() == "29b1"
 
 
+def test_crc_state_after_header(header_dir):
+    """WNCS_<M>_CRC_HDR, the C CRC's starting state, is the CRC-16 from 0xFFFF over HDR alone (an
+    independent bitwise CRC here, not crc16): the frame's CRC from it over payload and extra is the
+    CRC over HDR, payload and extra (the frames themselves are compared byte for byte below)."""
+    def bitwise(data, crc=0xFFFF):
+        for b in data:
+            crc ^= b << 8
+            for _ in range(8):
+                crc = ((crc << 1) ^ 0x1021 if crc & 0x8000 else crc << 1) & 0xFFFF
+        return crc
+    text = (header_dir / "wncs_protocol.h").read_text()
+    for m in P.PROTOCOL.messages:
+        state = P.PROTOCOL.crc_after_header(m)
+        assert state == bitwise([m.header])
+        assert f"#define WNCS_{m.name.upper()}_CRC_HDR 0x{state:04X}u" in text
+        payload = bytes(range(1, m.payload_len + 1))
+        extra = P.PROTOCOL.crc_extra(m)
+        assert P.crc16(payload + bytes([extra]), state) == bitwise(bytes([m.header]) + payload + bytes([extra]))
+    assert P.PROTOCOL.crc_after_header(P.PROTOCOL.message("sensor")) == bitwise([0x16])
+
+
 def test_frame_layout_bytes():
     f = P.encode("sensor", sample=0x12, counts=0x3456, echo=0x78, hold_ms=0x9A, status=0x05)
     assert f[:8] == bytes([0xA5, 0x16, 0x12, 0x56, 0x34, 0x78, 0x9A, 0x05])  # little endian counts

@@ -289,6 +289,16 @@ class Protocol:
         """HDR byte -> message."""
         return {m.header: m for m in self.messages}
 
+    def crc_after_header(self, m: MessageType) -> int:
+        """The CRC-16 state after the frame's first CRC'd byte, HDR: :func:`crc16` of ``bytes([m.header])``.
+
+        HDR is a constant per message, so this state is too: the generated C starts each frame's CRC
+        from it (``WNCS_<M>_CRC_HDR``) instead of from 0xFFFF, one CRC step fewer per frame; the CRC
+        value is the same (``tests/test_protocol.py`` checks the C constant against this and the frames
+        byte for byte against :func:`encode`).
+        """
+        return crc16(bytes([m.header]))
+
     def crc_extra(self, m: MessageType) -> int:
         """The CRC-extra byte of ``m``: folds version and layout into the CRC.
 
@@ -559,7 +569,8 @@ def _c_context(protocol: Protocol) -> dict:
                            "upper": f.name.upper()})
         msgs.append({"name": m.name, "upper": m.name.upper(), "id": m.id, "doc": m.doc, "fields": fields,
                      "payload_len": m.payload_len, "frame_len": m.frame_len, "header": m.header,
-                     "crc_extra": protocol.crc_extra(m), "seq_field": m.seq_field})
+                     "crc_extra": protocol.crc_extra(m), "crc_hdr": protocol.crc_after_header(m),
+                     "seq_field": m.seq_field})
     max_id = max(m.id for m in protocol.messages)
     return {"p": protocol, "messages": msgs, "counters": COUNTERS, "max_id": max_id,
             "log_roles": [(Role(r).macro, log_header(r)) for r in LOG_ROLES]}
@@ -570,7 +581,7 @@ def render_c(protocol: Protocol = PROTOCOL) -> str:
 
     Generated names (``<M>`` = message name, ``<F>`` = status field):
     ``WNCS_PROTOCOL_VERSION``, ``WNCS_SYNC``, ``WNCS_MAX_FRAME_LEN``,
-    ``WNCS_MSG_<M>``, ``WNCS_<M>_HEADER|PAYLOAD_LEN|FRAME_LEN|CRC_EXTRA``,
+    ``WNCS_MSG_<M>``, ``WNCS_<M>_HEADER|PAYLOAD_LEN|FRAME_LEN|CRC_EXTRA|CRC_HDR``,
     ``WNCS_<F>_<BIT>``, ``WNCS_LOG_HEADER_<ROLE>``, ``wncs_<m>_t``,
     ``wncs_crc16_update``, ``wncs_frame_crc_of``, ``wncs_unpack_<m>``,
     ``wncs_encode_<m>``, ``wncs_decode_<m>``, ``wncs_msg_t``,
