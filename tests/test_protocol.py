@@ -456,3 +456,80 @@ def test_log_stream_follows_header_and_counts():
     recs = [r for r in map(s.feed, lines) if r]
     assert [r["sample"] for r in recs] == [0, 2, 4]
     assert (s.role, s.records, s.garbage, s.headers, s.other_role) == ("ident", 3, 3, 3, 1)
+
+
+# ----------------------------------------------------------------------------- the AVR CRC on the chip
+
+_AVR_CRC_CASES = 240
+
+
+def _crc_cases():
+    """(crc_hdr, payload, extra) cases: every payload length 1..15 (16 times each), starting states, payload
+    and extra bytes from an LCG (the same sequence as the AVR program below draws)."""
+    x = 12345
+    out = []
+
+    def nxt():
+        nonlocal x
+        x = (x * 1103515245 + 12345) & 0xFFFFFFFF
+        return (x >> 16) & 0xFF
+
+    for i in range(_AVR_CRC_CASES):
+        n = 1 + i % 15
+        crc = nxt() | nxt() << 8
+        payload = bytes(nxt() for _ in range(n))
+        out.append((crc, payload, nxt()))
+    return out
+
+
+_AVR_CRC_PROGRAM = r"""
+#include <stdint.h>
+#include "wncs_protocol.h"
+volatile uint16_t results[%d];
+volatile uint8_t done;
+static uint32_t x = 12345u;
+static uint8_t nxt(void) { x = x * 1103515245u + 12345u; return (uint8_t)(x >> 16); }
+int main(void)
+{
+    uint16_t i;
+    for (i = 0u; i < %d; i++) {
+        uint8_t buf[15], n = (uint8_t)(1u + i %% 15u), k, extra;
+        uint16_t crc = nxt();
+        crc = (uint16_t)(crc | (uint16_t)nxt() << 8);
+        for (k = 0u; k < n; k++) buf[k] = nxt();
+        extra = nxt();
+        results[i] = wncs_frame_crc_of(buf, n, crc, extra);
+    }
+    done = 1u;
+    for (;;) { }
+}
+""" % (_AVR_CRC_CASES, _AVR_CRC_CASES)
+
+
+@pytest.mark.toolchain
+def test_avr_frame_crc_on_the_chip_is_the_crc(header_dir, tmp_path):
+    """wncs_frame_crc_of as the AVR build has it (the assembler steps with the hardware multiplier, both
+    exits: even and odd payload lengths), run in simavr, against the Python CRC (binascii) for 240 cases:
+    exact (a CRC has no tolerance)."""
+    from wncs.firmware.toolchain import toolchain_available
+    from wncs.sim.simavr import AvrChip, simavr_available
+
+    if not (toolchain_available("avr-gcc") and simavr_available()):
+        pytest.skip("avr-gcc or simavr not installed (scripts/setup.sh)")
+    text = (header_dir / "wncs_protocol.h").read_text()
+    assert "__AVR_HAVE_MUL__" in text  # the assembler path is the one compiled for the ATmega328P
+    src = tmp_path / "crc.c"
+    src.write_text(_AVR_CRC_PROGRAM)
+    elf = tmp_path / "crc.elf"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-Wall", "-Werror", "-I", str(header_dir),
+                    str(src), "-o", str(elf)], check=True, capture_output=True, timeout=60)
+    with AvrChip(elf) as chip:
+        done, res = chip.data_symbol("done"), chip.data_symbol("results")
+        for step in range(1, 40):
+            chip.run_until(step * 100_000)
+            if chip.peek(done):
+                break
+        assert chip.peek(done) == 1
+        got = [chip.peek(res + 2 * i) | chip.peek(res + 2 * i + 1) << 8 for i in range(_AVR_CRC_CASES)]
+    want = [P.crc16(payload + bytes([extra]), crc) for crc, payload, extra in _crc_cases()]
+    assert got == want
