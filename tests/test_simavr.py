@@ -368,10 +368,9 @@ def test_controller_step_meets_the_issue_10_max(controller_steps):
     assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's mean goal is not reached on these inputs: ~2,610 mean "
-                                       "(bench/README.md has where the cycles go)")
 def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean."""
+    """Issue 10: the whole step <= 2,500 cycles mean (here 2,433 since round 4's parser, CRC and link driver
+    steps; 2,610 before)."""
     assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
 
 
