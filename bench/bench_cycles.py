@@ -6,10 +6,11 @@ First the real generated sketch (built exactly as for the board) runs in the wnc
 profiler sums the main-context cycles of each frame from the first link read (the board layer's
 driver's wncs_link_read_N label) to the log
 (parse, RTT, predictor, PI, encode, send; interrupts and the log excluded), for the adaptive Smith
-predictor with each delay model and for the plain PI. The control law's share (RTT + Smith predictor
-+ PI) comes from the harness's per-instruction histogram and the DWARF line table of a second build
-with -g, whose .text is checked byte-identical to the board's (LTO inlines the control law into the
-frame handler; the line table is where it went).
+predictor with each delay model and for the plain PI. A second pass over the same frames measures the
+control law (RTT + Smith predictor + PI) directly: the profiler runs only between the zero-cost
+WNCS_LAW_MARK labels around the control law's calls in the runtime's controller step (wncs_node.c);
+the board's .text is checked byte-identical to a build without the labels, and to the -g build whose
+DWARF line table splits the law's cycles by source file.
 
 Then, for the breakdown, the measuring sketch below on the same generated runtime: it runs the very
 runtime calls of the controller's per-frame path (parse a sensor frame, RTT estimator, Smith
@@ -148,12 +149,6 @@ def measure(delay_model: str | None, tmp: Path) -> dict:
     return res
 
 
-#: Source files whose instructions are the control law (RTT estimator, Smith predictor, PI) in the line table.
-LAW_FILES = ("wncs_rtt.c", "wncs_smith.c", "wncs_pi.c", "wncs_df1.c", "wncs_df1.h")
-#: Files of inlined primitives: their instructions count for the code they were inlined into.
-SHARED_FILES = ("wncs_fixed.h",)
-
-
 def _line_files(elf: Path, addrs) -> dict[int, str]:
     """Byte address -> source file name of the instruction (DWARF line table, avr-addr2line)."""
     addrs = list(addrs)
@@ -162,57 +157,37 @@ def _line_files(elf: Path, addrs) -> dict[int, str]:
     return {a: line.split(":")[0].split("/")[-1] for a, line in zip(addrs, out)}
 
 
-def _law_cycles(elf: Path, symbols: dict, hist: np.ndarray) -> float:
-    """Cycles of the profiled intervals spent in the control law (RTT + Smith predictor + PI).
-
-    Each instruction counts for the source file its line-table entry names: the control law's files
-    (LAW_FILES), or, for a primitive of wncs_fixed.h inlined somewhere, the file of the nearest
-    instruction before it (by address, in the same function) that is not a primitive's. LTO inlines the
-    control law into the frame handler; the line table is the only record of where it went.
-    """
-    words = np.flatnonzero(hist)
-    files = _line_files(elf, (int(w) * 2 for w in words))
-    spans = sorted((a, a + sz) for a, sz in symbols.values() if sz)
-    law, last = 0, {}
-    for w in words:
-        a = int(w) * 2
-        fn = next((s for s in spans if s[0] <= a < s[1]), None)
-        f = files[a]
-        if f in SHARED_FILES:
-            f = last.get(fn, f)
-        else:
-            last[fn] = f
-        if f in LAW_FILES:
-            law += int(hist[w])
-    return float(law)
+def _text(elf: Path) -> bytes:
+    return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
+                          capture_output=True, check=True).stdout
 
 
-def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 300) -> tuple[np.ndarray, float]:
-    """Whole step per frame (cycles) of the generated controller, as built for the board, in simavr, and the
-    mean control-law share (cycles per frame, see _law_cycles).
+def _build_without_law_marks(proj: Path, build_dir: Path):
+    """The same project built with ``-DWNCS_NO_LAW_MARKS`` (WNCS_LAW_MARK empty: no labels)."""
+    copy = build_dir / f"{proj.name}-no-law-marks"
+    if copy.exists():
+        shutil.rmtree(copy)
+    shutil.copytree(proj, copy)
+    ini = copy / "platformio.ini"
+    text = ini.read_text()
+    if "build_flags =" not in text:
+        raise SystemExit(f"{ini}: no build_flags line to add -DWNCS_NO_LAW_MARKS to")
+    ini.write_text(text.replace("build_flags =", "build_flags = -DWNCS_NO_LAW_MARKS", 1))
+    return build_avr_project(copy, build_dir)
 
-    The share comes from a second build of the same project with DWARF line information (``-g``): gcc's
-    code does not depend on ``-g``, and the two ``.text`` sections are checked to be byte-identical, so the
-    measured program is the board's.
-    """
+
+def _drive(elf: Path, mark, frames: int, skip: int) -> tuple[np.ndarray, np.ndarray]:
+    """Feed ``frames`` sensor frames at the sample rate to the controller ELF in simavr with the profiler's
+    marks set by ``mark(chip)``; (profiled cycles per frame from frame ``skip`` on, per-instruction histogram
+    of those frames). The same inputs for every call: the runs are deterministic."""
     from wncs.firmware.protocol import PROTOCOL, decode, encode
-    from wncs.sim.simavr import F_CPU, AvrChip, build_uno_node, mark_controller_step
+    from wncs.sim.simavr import F_CPU, AvrChip
 
-    proj, build = build_uno_node(golden.thesis_design(), "controller", controller, delay_model)
-    dbg = build_avr_project(proj, Path(tempfile.gettempdir()) / "wncs-bench-cycles-debug", debug=True)
-
-    def text(elf):
-        return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
-                              capture_output=True, check=True).stdout
-
-    if text(dbg.elf) != text(build.elf):
-        raise SystemExit("the -g build differs from the board's build: no control-law share")
     flen = PROTOCOL.message("sensor").frame_len
     clen = PROTOCOL.message("control").frame_len
     steps = []
-    skip = 10  # from the 11th frame: the estimator has measured
-    with AvrChip(dbg.elf) as chip:
-        mark_controller_step(chip)
+    with AvrChip(elf) as chip:
+        mark(chip)
         chip.run_until(F_CPU // 10)
         seq = 0
         for k in range(frames):
@@ -228,9 +203,43 @@ def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 
             _, cyc = chip.take_profile()
             steps.append(int(cyc.sum()))
         hist = chip.instruction_cycles()
-        symbols = chip.symbols
-    law = _law_cycles(dbg.elf, symbols, hist) / (frames - skip)
-    return np.array(steps[skip:]), law
+    return np.array(steps[skip:]), hist
+
+
+def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 300) -> dict:
+    """Whole step and control law per frame (cycles) of the generated controller, as built for the board, in
+    simavr.
+
+    Two passes over the same 300 frames: the whole step (wncs.sim.simavr.mark_controller_step, first link
+    read to the log) and the control law alone (wncs.sim.simavr.mark_control_law: the WNCS_LAW_MARK labels
+    around the RTT estimator's, the Smith predictor's and the PI's calls in wncs_node.c, call overheads
+    included). The labels emit no instruction: the board's ``.text`` is checked byte-identical to a build
+    without them (``-DWNCS_NO_LAW_MARKS``). Both passes run a second build with DWARF line information
+    (``-g``), also checked byte-identical, whose line table splits the law's cycles by source file
+    (``law_files``: what the marks enclose besides the law's own code, e.g. the node's argument moves).
+    """
+    from wncs.sim.simavr import build_uno_node, mark_control_law, mark_controller_step
+
+    proj, build = build_uno_node(golden.thesis_design(), "controller", controller, delay_model)
+    work = Path(tempfile.gettempdir()) / "wncs-bench-cycles-debug"
+    dbg = build_avr_project(proj, work, debug=True)
+    board = _text(build.elf)
+    if _text(dbg.elf) != board:
+        raise SystemExit("the -g build differs from the board's build: no line-table breakdown")
+    if _text(_build_without_law_marks(proj, work).elf) != board:
+        raise SystemExit("the WNCS_LAW_MARK labels changed the board's code (.text differs from the build "
+                         "with -DWNCS_NO_LAW_MARKS): move them (firmware/wncs_fixed.h)")
+    skip = 10  # from the 11th frame: the estimator has measured
+    steps, _ = _drive(dbg.elf, mark_controller_step, frames, skip)
+    law, hist = _drive(dbg.elf, mark_control_law, frames, skip)
+    words = np.flatnonzero(hist)
+    files = _line_files(dbg.elf, (int(w) * 2 for w in words))
+    by_file: dict[str, float] = {}
+    for w in words:
+        f = files[int(w) * 2]
+        by_file[f] = by_file.get(f, 0.0) + float(hist[w]) / len(law)
+    return {"step": steps, "law": law, "law_files": dict(sorted(by_file.items(), key=lambda kv: -kv[1])),
+            "text_bytes": len(board)}
 
 
 def main() -> int:
@@ -242,13 +251,16 @@ def main() -> int:
     if simavr_available():
         for ctl, dm in (("adaptive-smith", "dfr"), ("adaptive-smith", "pade"), ("adaptive-smith", "exact"),
                         ("pi", None)):
-            st, law = measure_real_sketch(ctl, dm)
+            r = measure_real_sketch(ctl, dm)
+            st, law = r["step"], r["law"]
             name = f"{ctl}, {dm}" if dm else ctl
             print(f"ATmega328P, generated controller sketch as built for the Uno ({name}), simavr harness: whole step "
                   f"(parse .. send, log and interrupts excluded) min/mean/max {st.min()} / {st.mean():.0f} / {st.max()} "
-                  f"cycles ({st.mean() / 16:.0f} us mean), of which the control law (RTT + "
-                  f"{'Smith predictor + ' if dm else ''}PI) {law:.0f}; issue-10 goals <= 2,500 mean / 3,000 max, "
-                  f"control law <= 800 (600)")
+                  f"cycles ({st.mean() / 16:.0f} us mean); issue-10 goals <= 2,500 mean / 3,000 max")
+            split = ", ".join(f"{f} {c:.0f}" for f, c in r["law_files"].items() if c >= 0.5)
+            print(f"  control law (RTT + {'Smith predictor + ' if dm else ''}PI), measured between its WNCS_LAW_MARK "
+                  f"labels (call overheads included): min/mean/max {law.min()} / {law.mean():.0f} / {law.max()} "
+                  f"cycles; issue-10 goal <= 800 (600); by source line: {split}")
     else:
         print("libsimavr-dev missing: the real-sketch measurement is skipped (scripts/setup.sh installs it)")
     with tempfile.TemporaryDirectory() as tmp:

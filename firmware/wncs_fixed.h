@@ -128,6 +128,20 @@ void wncs_sat_events_reset(void);
 #endif
 
 /*
+ * WNCS_LAW_MARK(on) / WNCS_LAW_MARK(off) -- a zero-cost assembler label (wncs_law_on_N, wncs_law_off_N) at
+ * the start and the end of each call of the control law (RTT estimator, Smith predictor, PI) in the
+ * controller's per-frame step (wncs_node.c): the simavr profiler's marks for the control law's cycles on
+ * the board's own ELF (wncs.sim.simavr.mark_control_law, bench/bench_cycles.py). LTO inlines the calls,
+ * so they have no symbols of their own. It emits no instruction: bench/bench_cycles.py checks that the
+ * board's .text is byte-identical to a build with WNCS_NO_LAW_MARKS defined (no labels).
+ */
+#if defined(__AVR__) && defined(__GNUC__) && !defined(WNCS_NO_LAW_MARKS)
+#  define WNCS_LAW_MARK(which) __asm__ __volatile__("wncs_law_" #which "_%=:" ::)
+#else
+#  define WNCS_LAW_MARK(which) ((void)0)
+#endif
+
+/*
  * wncs_sat_note -- record one saturation event (the counter itself saturates, it never wraps back to 0).
  * Out of line (wncs_fixed.c): it runs only when a value saturates, and each inline copy of the volatile
  * counter's update would cost ~30 bytes at every saturation check (issue 10: the Uno's flash).

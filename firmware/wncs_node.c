@@ -232,9 +232,11 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     n->last_sample = sample;
     n->have_sample = 1u;
     out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
+    WNCS_LAW_MARK(on);
     if (!out->held) {
         n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
     }
+    WNCS_LAW_MARK(off);
     out->duty = n->duty;
     n->seq = (uint8_t)(n->seq + 1u);
     cf.seq = n->seq;
@@ -242,10 +244,12 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     cf.duty = wncs_duty_q12(c, out->duty);
     out->frame_len = wncs_encode_control(&cf, out->frame);
     out->sample = sample;
+    WNCS_LAW_MARK(on);
     wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
     if (n->smith != 0) {
         wncs_smith_sent(n->smith, out->duty);
     }
+    WNCS_LAW_MARK(off);
 }
 
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
@@ -268,9 +272,11 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     }
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
        none a vacant sample; a saturated hold is no measurement */
+    WNCS_LAW_MARK(on);
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
     }
+    WNCS_LAW_MARK(off);
     if (n->link_up && n->have_sample && (ahead == 0u || ahead > 0xF0u)) {
         /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
            again (the model has stepped over the sample with the duty the plant was given for it, the
@@ -314,6 +320,8 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
+    WNCS_LAW_MARK(on); /* (here, not at the RTT sample below: a label between the burst test and its uses
+                          changes gcc's code; from here to the end of the predictor's block) */
     out->held = (uint8_t)(n->have_sample && ahead == 1u
                           && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
     n->plant_stopped = stopped;
@@ -340,6 +348,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         }
         out->y_fb = wncs_smith_feedback(n->smith, out->y);
     }
+    WNCS_LAW_MARK(off);
     if (!out->held) {
         n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
     }
@@ -388,6 +397,7 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
     if (n->plant_stopped) {
         ctrl_rest(n);
     }
+    WNCS_LAW_MARK(on);
     if (n->smith != 0) {
         if (c->adaptive) {
             wncs_smith_set_tau(n->smith, out->tau_ms);
@@ -396,6 +406,7 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
         out->y = n->smith->yhat_d;
         out->y_fb = n->smith->yhat;
     }
+    WNCS_LAW_MARK(off);
     ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
     return 1u;
 }

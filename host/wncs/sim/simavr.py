@@ -74,6 +74,7 @@ __all__ = [
     "build_uno_node",
     "simulate_simavr",
     "mark_controller_step",
+    "mark_control_law",
 ]
 
 #: The harness's C source (shipped with the runtime).
@@ -719,3 +720,38 @@ def mark_controller_step(chip: AvrChip) -> None:
         chip.mark(a, True)
     for a in stops:
         chip.mark(a, False)
+
+
+def mark_control_law(chip: AvrChip) -> int:
+    """Profile the controller's control law (RTT estimator, Smith predictor, PI) on the real sketch.
+
+    The runtime's controller step (``firmware/wncs_node.c``) brackets each call of the control law with
+    the zero-cost assembler labels of ``WNCS_LAW_MARK`` (``firmware/wncs_fixed.h``): ``wncs_law_on_N``
+    starts an interval, ``wncs_law_off_N`` stops it. Per sensor frame the intervals are the RTT
+    estimator's receive, the burst test to the end of the predictor (RTT sample, set_tau, feedback), the
+    PI, and the RTT send with the predictor's ``sent``; calls of out-of-line functions inside an interval
+    count with their prologue and epilogue, interrupts never. The intervals of one frame sum to its
+    control law. Use it on a chip of its own: the profiler has one interval at a time, so this and
+    :func:`mark_controller_step` on the same chip would cut each other's intervals.
+
+    Returns
+    -------
+    int
+        The number of label pairs found.
+
+    Raises
+    ------
+    WncsError
+        The ELF has no law labels (built with ``WNCS_NO_LAW_MARKS``, or not a controller).
+    """
+    labels = elf_labels(chip.elf, ("wncs_law_on_", "wncs_law_off_"))
+    starts = [a for n, a in labels.items() if n.startswith("wncs_law_on_")]
+    stops = [a for n, a in labels.items() if n.startswith("wncs_law_off_")]
+    if not starts or len(starts) != len(stops):
+        raise WncsError(f"{chip.elf.name}: no control-law marks (wncs_law_on_/wncs_law_off_ labels of WNCS_LAW_MARK); "
+                        "build the controller without WNCS_NO_LAW_MARKS")
+    for a in stops:
+        chip.mark(a, False)
+    for a in starts:
+        chip.mark(a, True)
+    return len(starts)
