@@ -3,17 +3,12 @@
  */
 #include "wncs_rtt.h"
 
-/* The slot's bit in the valid mask, one byte at a time (8-bit operations; no shift by a run-time count,
-   which is a loop of ~7 cycles per bit on AVR). */
-static const uint8_t rtt_bit8[8] WNCS_PROGMEM = {1u, 2u, 4u, 8u, 16u, 32u, 64u, 128u};
-
-static inline uint8_t rtt_bit(uint8_t s)
+/* The tag of an outstanding id in its slot: the id with its low bits (the slot's index, implied by the slot)
+   replaced by 1; a free slot holds 0, which no outstanding id's tag equals. One compare tests "outstanding and
+   this id" (a valid bit and a stored id took a flash-table bit lookup and two tests). */
+static inline uint8_t rtt_tag(uint8_t id)
 {
-#if defined(__AVR__) && !defined(WNCS_NO_PROGMEM)
-    return pgm_read_byte(&rtt_bit8[s & 7u]);
-#else
-    return rtt_bit8[s & 7u];
-#endif
+    return (uint8_t)((id & (uint8_t)~(WNCS_RTT_RING - 1u)) | 1u);
 }
 
 /*
@@ -25,10 +20,7 @@ void wncs_rtt_init(wncs_rtt_t *r, uint16_t ts_ms, uint16_t max_ms)
     uint8_t i;
     for (i = 0; i < WNCS_RTT_RING; ++i) {
         r->t_send[i] = 0u;
-        r->id[i] = 0u;
-    }
-    for (i = 0; i < (uint8_t)sizeof r->valid; ++i) {
-        r->valid[i] = 0u;
+        r->tag[i] = 0u; /* free */
     }
     r->ts_ms = ts_ms;
     r->max_ms = max_ms;
@@ -47,8 +39,7 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
 {
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
     r->t_send[s] = t_ms;
-    r->id[s] = id;
-    r->valid[s >> 3] = (uint8_t)(r->valid[s >> 3] | rtt_bit(s));
+    r->tag[s] = rtt_tag(id);
 }
 
 /*
@@ -62,16 +53,15 @@ void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
 int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
 {
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
-    uint8_t bit = rtt_bit(s);
     uint32_t dt;
-    if ((r->valid[s >> 3] & bit) == 0u || r->id[s] != id) {
-        return 0;
+    if (r->tag[s] != rtt_tag(id)) {
+        return 0;                           /* unknown, stale or answered */
     }
     dt = t_ms - r->t_send[s];               /* wrap-safe: unsigned modulo 2^32 */
     if (dt >= 0x80000000u || dt < (uint32_t)hold_ms) {
         return 0;                           /* reply "before" the send: bogus   */
     }
-    r->valid[s >> 3] = (uint8_t)(r->valid[s >> 3] & (uint8_t)~bit);
+    r->tag[s] = 0u;                         /* answered: a second reply is ignored */
     dt -= hold_ms;
     r->last_ms = (dt > r->max_ms) ? r->max_ms : (uint16_t)dt;
     r->fresh = 1u;

@@ -28,7 +28,7 @@
 #include "wncs_variants.h"
 
 #if (WNCS_RTT_RING & (WNCS_RTT_RING - 1u)) != 0u || WNCS_RTT_RING < 2u || WNCS_RTT_RING > 32u
-#error "WNCS_RTT_RING must be a power of two in 2..32 (one bit of the valid mask per slot)"
+#error "WNCS_RTT_RING must be a power of two in 2..32"
 #endif
 
 #ifdef __cplusplus
@@ -37,8 +37,8 @@ extern "C" {
 
 typedef struct {
     uint32_t t_send[WNCS_RTT_RING]; /* send time of the id in each slot          */
-    uint8_t id[WNCS_RTT_RING];      /* which id occupies the slot                */
-    uint8_t valid[(WNCS_RTT_RING + 7u) / 8u]; /* bit i%8 of byte i/8: slot i holds an outstanding id */
+    uint8_t tag[WNCS_RTT_RING];     /* outstanding id in the slot: the id with its low bits (= the slot)
+                                       replaced by 1; 0: free (none outstanding, or answered) */
     uint16_t ts_ms;                 /* sampling period Ts (vacant-sample growth)  */
     uint16_t max_ms;                /* clamp of the estimate                      */
     uint16_t estimate_ms;           /* t_m                                         */
