@@ -121,19 +121,17 @@ void wncs_smith_reset(wncs_smith_t *s)
 }
 
 /*
- * wncs_smith_set_tau -- the delay tau_m (ms) of eq. 4.13/4.19/4.20.
+ * wncs_smith_retau -- wncs_smith_set_tau's work when tau_ms differs from the one in use (the "unchanged"
+ * test is inline, wncs_smith.h: no call on a frame whose delay has not changed). The delay tau_m (ms) of
+ * eq. 4.13/4.19/4.20:
  *   exact:    tau clamped to (RING-1)*Ts - 1; n = tau / Ts, f = round((tau mod Ts) 2^F / Ts)
  *   pade/dfr: entry = min(tau, len - 1) (the table is indexed by tau in ms: no division on the
  *             controller's per-frame path); coefficients switched, state kept.
- * Does nothing if tau is unchanged (the exact kind's division runs only on a change).
  */
-void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
+void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms)
 {
     uint32_t e;
     uint32_t tmax;
-    if (tau_ms == s->tau_ms) {
-        return;
-    }
     s->tau_ms = tau_ms;
     if (SM_KIND == WNCS_SMITH_EXACT) {
         uint16_t rem;

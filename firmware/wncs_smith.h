@@ -82,7 +82,19 @@ typedef struct {
 
 int wncs_smith_init(wncs_smith_t *s, const wncs_smith_config_t *cfg);
 void wncs_smith_reset(wncs_smith_t *s);
-void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms);
+void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms);
+
+/*
+ * wncs_smith_set_tau -- the delay tau_m (ms) of eq. 4.13/4.19/4.20 (see wncs_smith_retau, which does the
+ * work). Does nothing if tau is unchanged (the exact kind's division runs only on a change); the test is
+ * inline, so the adaptive controller's frames whose RTT estimate has not changed make no call (issue 10).
+ */
+WNCS_INLINE void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
+{
+    if (tau_ms != s->tau_ms) {
+        wncs_smith_retau(s, tau_ms);
+    }
+}
 wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas);
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty);
 
