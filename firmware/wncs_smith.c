@@ -175,9 +175,10 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
 {
     wncs_sig_t yh = wncs_df1_step_k(&s->plant, s->u_prev, SM_PLANT_ORDER, SM_PLANT_FRAC, 1u); /* b_n = 0 (init) */
     wncs_sig_t yd;
-    s->head = (uint8_t)((s->head + 1u) & (WNCS_SMITH_RING - 1u));
-    s->ring[s->head] = yh;
     if (SM_KIND == WNCS_SMITH_EXACT) {
+        /* the ring of past yhat feeds the exact delay only (pade/dfr keep their history in the all-pass) */
+        s->head = (uint8_t)((s->head + 1u) & (WNCS_SMITH_RING - 1u));
+        s->ring[s->head] = yh;
         const wncs_coef_t one = (wncs_coef_t)((wncs_uacc_t)1u << WNCS_SMITH_INTERP_FRAC);
         wncs_sig_t y0 = s->ring[(uint8_t)(s->head - s->n_int) & (WNCS_SMITH_RING - 1u)];
         wncs_sig_t y1 = s->ring[(uint8_t)(s->head - s->n_int - 1u) & (WNCS_SMITH_RING - 1u)];
