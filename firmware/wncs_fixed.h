@@ -281,15 +281,32 @@ WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
     return s;
 }
 
-/* Saturating signal add / sub (computed exactly in the accumulator, then narrowed). */
+/* Saturating signal add / sub: the exact sum narrowed (wncs_sig_sat). With GCC in the signal type itself and
+   its overflow flag (a 16-bit subtract and one branch on AVR, where widening to 32 bits and two compares took
+   ~25 cycles): the same result, since the exact sum leaves the signal range exactly when the signal operation
+   overflows, towards b's sign (add) or against it (sub). */
 WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 {
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    wncs_sig_t s;
+    if (__builtin_add_overflow(a, b, &s)) { wncs_sat_note(); s = (b > 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
+    WNCS_OPAQUE(s);
+    return s;
+#else
     return wncs_sig_sat((wncs_acc_t)a + (wncs_acc_t)b);
+#endif
 }
 
 WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 {
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    wncs_sig_t s;
+    if (__builtin_sub_overflow(a, b, &s)) { wncs_sat_note(); s = (b < 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
+    WNCS_OPAQUE(s);
+    return s;
+#else
     return wncs_sig_sat((wncs_acc_t)a - (wncs_acc_t)b);
+#endif
 }
 
 /*
