@@ -408,6 +408,25 @@ WNCS_INLINE wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
 }
 
 /*
+ * wncs_mul_align -- wncs_acc_align(wncs_mul(c, x), from, to): the product c x (from fractional bits) brought to
+ * `to` fractional bits. For a left shift by k = to - from: |c x| <= |c| 2^(W-1), so with |c| < 2^(W-k) the
+ * shifted product stays below 2^(2W-1) and cannot saturate. For a compile-time c (wncs_consts.h) that
+ * satisfies it the saturation tests are left out (the PI's kp e, eq. 2.70: ~16 cycles on AVR, where the
+ * compiler cannot see the product's range through wncs_mul's assembly); the same integer either way.
+ */
+WNCS_INLINE wncs_acc_t wncs_mul_align(wncs_coef_t c, wncs_sig_t x, uint8_t from, uint8_t to)
+{
+#if defined(__GNUC__)
+    if (__builtin_constant_p(c) && __builtin_constant_p(from) && __builtin_constant_p(to) && to > from
+        && (uint8_t)(to - from) < (uint8_t)WNCS_WORD_BITS
+        && (c < 0 ? -(wncs_acc_t)c : (wncs_acc_t)c) < ((wncs_acc_t)1 << (WNCS_WORD_BITS - (to - from)))) {
+        return (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)wncs_mul(c, x), (uint8_t)(to - from));
+    }
+#endif
+    return wncs_acc_align(wncs_mul(c, x), from, to);
+}
+
+/*
  * wncs_sig_from_acc -- saturating store of an accumulator with n extra fractional
  * bits into a signal: sat(round_half_away(v / 2^n)).
  */

@@ -105,8 +105,8 @@ int16_t wncs_pi_step(wncs_pi_t *pi, wncs_sig_t r, wncs_sig_t y_fb)
     (void)c; /* unused with the constants */
     wncs_sig_t e = wncs_sig_sub(r, y_fb);
     wncs_acc_t i_new = wncs_acc_add(
-        pi->integ, wncs_acc_align(wncs_mul(PI_KI_TS, e), (uint8_t)(PI_KI_FRAC + PI_SIG_FRAC), PI_I_FRAC));
-    wncs_acc_t p = wncs_acc_align(wncs_mul(PI_KP, e), (uint8_t)(PI_KP_FRAC + PI_SIG_FRAC), PI_I_FRAC);
+        pi->integ, wncs_mul_align(PI_KI_TS, e, (uint8_t)(PI_KI_FRAC + PI_SIG_FRAC), PI_I_FRAC));
+    wncs_acc_t p = wncs_mul_align(PI_KP, e, (uint8_t)(PI_KP_FRAC + PI_SIG_FRAC), PI_I_FRAC);
     wncs_acc_t u_raw = wncs_acc_add(p, i_new);
     wncs_acc_t u;
     wncs_acc_t d;
@@ -137,8 +137,7 @@ int16_t wncs_pi_step(wncs_pi_t *pi, wncs_sig_t r, wncs_sig_t y_fb)
         u = pi_clamp(pi, u_raw);
         d = wncs_sig_from_acc(wncs_acc_sub(u, u_raw), (uint8_t)(PI_I_FRAC - PI_SIG_FRAC));
         pi->integ = wncs_acc_add(
-            i_new, wncs_acc_align(wncs_mul(PI_KB, (wncs_sig_t)d), (uint8_t)(PI_KB_FRAC + PI_SIG_FRAC),
-                                  PI_I_FRAC));
+            i_new, wncs_mul_align(PI_KB, (wncs_sig_t)d, (uint8_t)(PI_KB_FRAC + PI_SIG_FRAC), PI_I_FRAC));
         break;
     default: /* WNCS_AW_NONE */
         pi->integ = i_new;
