@@ -274,6 +274,17 @@ WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
 {
     wncs_sig_t s;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    /* v fits in 16 bits iff its high half is the sign extension of its low half's bit 15, i.e. iff
+       high + bit15(low) = 0 mod 2^16 (0 + 0, or 0xFFFF + 1): one 16-bit add and test where the two
+       32-bit compares take ~14 cycles; the same result */
+    uint16_t lo = (uint16_t)(uint32_t)v;
+    uint16_t hi = (uint16_t)((uint32_t)v >> 16);
+    if ((uint16_t)(hi + (uint16_t)(lo >> 15)) != 0u) { wncs_sat_note(); s = (v < 0) ? WNCS_SIG_MIN : WNCS_SIG_MAX; }
+    else { s = (wncs_sig_t)v; }
+    WNCS_OPAQUE(s);
+    return s;
+#endif
     if (v > WNCS_SIG_MAX) { wncs_sat_note(); s = WNCS_SIG_MAX; }
     else if (v < WNCS_SIG_MIN) { wncs_sat_note(); s = WNCS_SIG_MIN; }
     else { s = (wncs_sig_t)v; }
