@@ -19,8 +19,8 @@ from wncs.sim import scenarios
 from wncs.sim.cosim import simulate
 from wncs.sim.node import Node
 from wncs.sim.nodebuild import build_node, host_compiler_available
-from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, mark_controller_step, simavr_available, \
-    simulate_simavr
+from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, elf_labels, mark_control_law, \
+    mark_controller_step, simavr_available, simulate_simavr
 
 pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
                                 reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
@@ -354,25 +354,90 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 2,610 mean / 2,740 max cycles
-    (171 us max, 0.86 % of the sample period; round 2 plus issue 9's overdue-frame bookkeeping gave 2,889 /
-    3,020): round 3 sends the control frame with one call of the link driver (wncs_link_put_frame), inlines
-    available()/read() (no call per link byte) and unpacks an accepted frame straight into the parser's
-    message. The budget leaves ~6 % for other inputs."""
-    budget = 2_900
+    against regressions (bench/bench_cycles.py prints the figures). Here 2,494 mean / 2,641 max cycles
+    (165 us max, 0.83 % of the sample period; round 3 gave 2,610 / 2,740): round 4 makes the control law
+    cheaper (the RTT estimator's slot tags, set_tau's inline "unchanged" test, no yhat ring for the table
+    delays, 16-bit saturating signal arithmetic, the PI's kp e without saturation tests where the constant
+    proves them unneeded). The budget leaves ~6 % for other inputs."""
+    budget = 2_800
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
 def test_controller_step_meets_the_issue_10_max(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max (here 2,740)."""
+    """Issue 10: the whole step <= 3,000 cycles max (here 2,641)."""
     assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's mean goal is not reached on these inputs: ~2,610 mean "
-                                       "(bench/README.md has where the cycles go)")
 def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean."""
+    """Issue 10: the whole step <= 2,500 cycles mean (here 2,494 on these inputs, with saturated counts on
+    purpose; 2,469 on bench/bench_cycles.py's)."""
     assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
+
+
+@pytest.fixture(scope="module")
+def law_cycles(ctrl_node, harness):
+    """The control law (RTT + adaptive Smith DFR + PI) of each of 200 sensor frames on the real sketch, measured
+    between its WNCS_LAW_MARK labels (wncs.sim.simavr.mark_control_law), the inputs of controller_steps; and the
+    number of intervals per frame."""
+    _, build = ctrl_node
+    with AvrChip(build.elf, harness) as chip:
+        pairs = mark_control_law(chip)
+        chip.run_until(F_CPU // 10)
+        seq, law, spans, tx = 0, [], [], _ControlStream()
+        for k in range(200):
+            counts = 0xFFFF if k % 37 == 5 else (0 if k % 11 == 3 else 40 + k % 9)
+            end = F_CPU // 10 + k * TS_CYCLES + 50_000
+            _push_frame(chip, _sensor(k, counts=counts, echo=seq), end)
+            chip.run_until(end + 150_000)
+            got = tx.feed(chip.take_tx()[1])
+            if got:
+                seq = got[-1]["seq"]
+            _, cyc = chip.take_profile()
+            law.append(int(cyc.sum()))
+            spans.append(len(cyc))
+    return pairs, law, spans
+
+
+def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
+    """WNCS_LAW_MARK's labels emit no instruction and change no code: the controller's .text is byte-identical
+    to the same project built with -DWNCS_NO_LAW_MARKS (the labels out), so the control law is measured on the
+    board's own program."""
+    import shutil
+
+    from wncs.firmware.toolchain import build_avr_project
+
+    proj, build = ctrl_node
+    copy = tmp_path / "proj"
+    shutil.copytree(proj, copy)
+    ini = copy / "platformio.ini"
+    ini.write_text(ini.read_text().replace("build_flags =", "build_flags = -DWNCS_NO_LAW_MARKS", 1))
+    bare = build_avr_project(copy, tmp_path / "build")
+
+    def text(elf):
+        return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
+                              capture_output=True, check=True).stdout
+
+    assert elf_labels(bare.elf, ("wncs_law_",)) == {}
+    assert len(elf_labels(build.elf, ("wncs_law_on_",))) >= 5
+    assert text(bare.elf) == text(build.elf)
+
+
+def test_control_law_within_budget(law_cycles):
+    """The control law measured between its labels: every frame of a sensor sample runs the four intervals (RTT
+    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs 736-1,111 cycles on these
+    inputs (1,023 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
+    (a guard against regressions) leaves ~6 %."""
+    pairs, law, spans = law_cycles
+    assert pairs >= 5 and set(spans) == {4}
+    assert max(law) <= 1_180, f"control law max {max(law)} cycles"
+    assert min(law) >= 500, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10's control-law goal is not reached: ~1,020 cycles mean measured "
+                                       "directly (bench/README.md has where they go)")
+def test_control_law_meets_the_issue_10_goal(law_cycles):
+    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles."""
+    assert np.mean(law_cycles[1]) <= 800, f"control law mean {np.mean(law_cycles[1]):.0f} cycles"
 
 
 def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
