@@ -391,6 +391,18 @@ WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
         return v;
     }
     m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (__builtin_constant_p(n) && n >= 17u && n <= 23u) {
+        /* the same q: (m + 2^(n-1)) >> 16 is the high half, then n - 16 single-bit steps on 16 bits (2
+           instructions each instead of 4; the PI's duty, >> 20) */
+        uint16_t h = (uint16_t)((m + ((wncs_uacc_t)1u << (n - 1u))) >> 16);
+        WNCS_SHIFT_STEP(h);
+        if ((n - 16u) & 4u) { h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); }
+        if ((n - 16u) & 2u) { h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); }
+        if ((n - 16u) & 1u) { h >>= 1; }
+        return (v >= 0) ? (wncs_acc_t)h : -(wncs_acc_t)h;
+    }
+#endif
     q = wncs_uacc_shr(m + wncs_uacc_shl(1u, (uint8_t)(n - 1u)), n);
     return (v >= 0) ? (wncs_acc_t)q : -(wncs_acc_t)q;
 }

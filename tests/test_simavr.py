@@ -633,13 +633,16 @@ int main(void)
     int16_t c = (int16_t)pgm_read_word(&CASES[i][0]), a = (int16_t)pgm_read_word(&CASES[i][1]);
     int16_t b = (int16_t)pgm_read_word(&CASES[i][2]);
     uint32_t r = (uint32_t)wncs_mul_diff(c, a, b), s = (uint32_t)wncs_mul(c, a);
-    uint16_t q[5];
+    uint16_t q[7];
+    uint32_t p = (uint32_t)wncs_mul_align(27689, a, 19u, 20u); /* kp e of the thesis PI: no saturation tests */
     q[0] = (uint16_t)wncs_sig_sat((int32_t)a + b); q[1] = (uint16_t)wncs_sig_sat((int32_t)a - b);
     q[2] = (uint16_t)wncs_sig_sat((int32_t)c * a); q[3] = (uint16_t)wncs_sig_add(a, b);
     q[4] = (uint16_t)wncs_sig_sub(a, b);
+    q[5] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 20u); q[6] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 17u);
     put((uint8_t)r); put((uint8_t)(r >> 8)); put((uint8_t)(r >> 16)); put((uint8_t)(r >> 24));
     put((uint8_t)s); put((uint8_t)(s >> 8)); put((uint8_t)(s >> 16)); put((uint8_t)(s >> 24));
-    for (uint8_t j = 0; j < 5u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
+    for (uint8_t j = 0; j < 7u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
+    put((uint8_t)p); put((uint8_t)(p >> 8)); put((uint8_t)(p >> 16)); put((uint8_t)(p >> 24));
   }
   for (;;) { }
 }
@@ -651,7 +654,8 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     17-bit difference (the 3-term all-pass, issue 10) and wncs_mul(c, a) = c a, exactly, for the extremes of int16
     (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; and the AVR paths of the saturating
     narrowing (wncs_sig_sat's 16-bit range test) and of wncs_sig_add/sub (GCC's overflow builtins) give the exact
-    value clamped to int16, on sums, differences and products across the boundaries; built with avr-gcc -Os
+    value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 17..23
+    (16-bit steps) round half away from zero, and wncs_mul_align's unsaturated kp e (PI) is the exact product; built with avr-gcc -Os
     against the generated runtime (a project's lib/wncs)."""
     proj, _ = ctrl_node
     edge = [-32768, -32767, -256, -255, -1, 0, 1, 255, 256, 32767]
@@ -668,14 +672,18 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     out = []
     with AvrChip(elf, harness) as chip:
         for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
-            chip.run_until(part * (len(cases) * 18 * 12 * 16 + 100_000) // 4)
+            chip.run_until(part * (len(cases) * 26 * 12 * 16 + 100_000) // 4)
             out += [int(x) for x in chip.take_tx()[1]]
-    raw = np.frombuffer(bytes(out), dtype=np.uint8).reshape(-1, 18)
+    raw = np.frombuffer(bytes(out), dtype=np.uint8).reshape(-1, 26)
     assert len(raw) == len(cases)
     got = raw[:, :8].copy().view("<i4").reshape(-1, 2)
     want = np.array([(c * (a - b), c * a) for c, a, b in cases], dtype=np.int64)
     assert np.array_equal(got.astype(np.int64), want)
     sat = lambda x: max(-32768, min(32767, x))  # noqa: E731  (wncs_sig_sat: the exact value clamped to int16)
-    got = raw[:, 8:].copy().view("<i2").reshape(-1, 5)
-    want = np.array([(sat(a + b), sat(a - b), sat(c * a), sat(a + b), sat(a - b)) for c, a, b in cases])
+    rnd = lambda x, n: (1 if x >= 0 else -1) * ((abs(x) + (1 << (n - 1))) >> n)  # noqa: E731  (half away from 0)
+    got = raw[:, 8:22].copy().view("<i2").reshape(-1, 7)
+    want = np.array([(sat(a + b), sat(a - b), sat(c * a), sat(a + b), sat(a - b), rnd(c * a, 20), rnd(c * a, 17))
+                     for c, a, b in cases])
     assert np.array_equal(got.astype(np.int64), want)
+    assert np.array_equal(raw[:, 22:].copy().view("<i4").ravel().astype(np.int64),
+                          np.array([27689 * a * 2 for c, a, b in cases]))
