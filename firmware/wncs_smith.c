@@ -195,7 +195,9 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
            wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer (issue 10) */
         wncs_df1_t *f = &s->delay;
         wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]) + wncs_mul_diff(f->a[0], f->x[0], f->y[0])
-                         + (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)(wncs_acc_t)f->x[1], SM_DELAY_FRAC);
+                         + wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << SM_DELAY_FRAC), f->x[1]);
+        /* (x[k-2] 2^F as the product with 2^F, exact: F <= W - 2 (checked at init) makes 2^F a coefficient; the
+           hardware multiply is cheaper on AVR than 32-bit shifts by F) */
         yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
         wncs_df1_push_k(f, yh, yd, 2u);
 #else
