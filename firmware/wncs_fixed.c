@@ -3,7 +3,37 @@
  */
 #include "wncs_fixed.h"
 
+#if defined(__GNUC__)
+__attribute__((used, externally_visible)) /* named by wncs_sat_note_keep's assembly (LTO must keep the name) */
+#endif
 volatile wncs_satcount_t wncs_sat_events = 0u;
+
+#if defined(__AVR__) && defined(__GNUC__) && defined(__AVR_HAVE_JMP_CALL__) && WNCS_WORD_BITS == 16
+/* wncs_sat_note_keep -- wncs_sat_note() (the 16-bit counter up by one unless at its maximum) saving every
+   register and SREG it uses: WNCS_SAT_NOTE's call clobbers nothing (wncs_fixed.h). */
+__asm__(".section .text.wncs_sat_note_keep,\"ax\",@progbits\n"
+        ".global wncs_sat_note_keep\n"
+        ".type wncs_sat_note_keep, @function\n"
+        "wncs_sat_note_keep:\n"
+        "  push r24\n"
+        "  in   r24, 0x3f\n" /* SREG */
+        "  push r24\n"
+        "  push r25\n"
+        "  lds  r24, wncs_sat_events\n"
+        "  lds  r25, wncs_sat_events+1\n"
+        "  adiw r24, 1\n"
+        "  breq 1f\n"        /* at WNCS_SATCOUNT_MAX: it stays there */
+        "  sts  wncs_sat_events+1, r25\n"
+        "  sts  wncs_sat_events, r24\n"
+        "1:\n"
+        "  pop  r25\n"
+        "  pop  r24\n"
+        "  out  0x3f, r24\n"
+        "  pop  r24\n"
+        "  ret\n"
+        ".size wncs_sat_note_keep, .-wncs_sat_note_keep\n"
+        ".text\n");
+#endif
 
 #if defined(__AVR__) && WNCS_WORD_BITS == 16
 /* m >> n, m << n for a run-time n: the chains of shifts by constants (wncs_fixed.h). */

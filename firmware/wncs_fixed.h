@@ -152,6 +152,19 @@ __attribute__((cold))
 void wncs_sat_note(void);
 
 /*
+ * WNCS_SAT_NOTE() -- what the saturating primitives below call. On AVR a call of wncs_sat_note_keep
+ * (wncs_fixed.c, assembly): the same count, but it saves every register and SREG it touches, so the call
+ * clobbers nothing and the compiler need not keep the values live across a saturation check in call-saved
+ * registers (whose saving and restoring in every prologue and epilogue cost more than the cold call does:
+ * issue 10). Elsewhere wncs_sat_note().
+ */
+#if defined(__AVR__) && defined(__GNUC__) && defined(__AVR_HAVE_JMP_CALL__) && WNCS_WORD_BITS == 16
+#  define WNCS_SAT_NOTE() __asm__ __volatile__("call wncs_sat_note_keep" ::: "memory")
+#else
+#  define WNCS_SAT_NOTE() wncs_sat_note()
+#endif
+
+/*
  * wncs_mul -- coefficient x signal product, exact in the accumulator type
  * (16x16->32 on AVR, 32x32->64 on Cortex-M3).  |c*x| <= 2^(2W-2) never
  * overflows the 2W-bit accumulator.  The terms b_i x[k-i], a_i y[k-i] of the
@@ -241,10 +254,10 @@ WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
     wncs_acc_t s;
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     /* the same result: the sum overflows exactly when the checks below fire (then b's sign says which way) */
-    if (__builtin_add_overflow(a, b, &s)) { wncs_sat_note(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+    if (__builtin_add_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
 #else
-    if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
-    else if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    if (b > 0 && a > WNCS_ACC_MAX - b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MAX; }
+    else if (b < 0 && a < WNCS_ACC_MIN - b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MIN; }
     else { s = a + b; }
 #endif
     WNCS_OPAQUE(s);
@@ -258,10 +271,10 @@ WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
 #if defined(__GNUC__) && (__GNUC__ >= 5)
-    if (__builtin_sub_overflow(a, b, &s)) { wncs_sat_note(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+    if (__builtin_sub_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
 #else
-    if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
-    else if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    if (b < 0 && a > WNCS_ACC_MAX + b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MAX; }
+    else if (b > 0 && a < WNCS_ACC_MIN + b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MIN; }
     else { s = a - b; }
 #endif
     WNCS_OPAQUE(s);
@@ -280,13 +293,13 @@ WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
        32-bit compares take ~14 cycles; the same result */
     uint16_t lo = (uint16_t)(uint32_t)v;
     uint16_t hi = (uint16_t)((uint32_t)v >> 16);
-    if ((uint16_t)(hi + (uint16_t)(lo >> 15)) != 0u) { wncs_sat_note(); s = (v < 0) ? WNCS_SIG_MIN : WNCS_SIG_MAX; }
+    if ((uint16_t)(hi + (uint16_t)(lo >> 15)) != 0u) { WNCS_SAT_NOTE(); s = (v < 0) ? WNCS_SIG_MIN : WNCS_SIG_MAX; }
     else { s = (wncs_sig_t)v; }
     WNCS_OPAQUE(s);
     return s;
 #endif
-    if (v > WNCS_SIG_MAX) { wncs_sat_note(); s = WNCS_SIG_MAX; }
-    else if (v < WNCS_SIG_MIN) { wncs_sat_note(); s = WNCS_SIG_MIN; }
+    if (v > WNCS_SIG_MAX) { WNCS_SAT_NOTE(); s = WNCS_SIG_MAX; }
+    else if (v < WNCS_SIG_MIN) { WNCS_SAT_NOTE(); s = WNCS_SIG_MIN; }
     else { s = (wncs_sig_t)v; }
     WNCS_OPAQUE(s);
     return s;
@@ -300,7 +313,7 @@ WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 {
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     wncs_sig_t s;
-    if (__builtin_add_overflow(a, b, &s)) { wncs_sat_note(); s = (b > 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
+    if (__builtin_add_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
     WNCS_OPAQUE(s);
     return s;
 #else
@@ -312,7 +325,7 @@ WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 {
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     wncs_sig_t s;
-    if (__builtin_sub_overflow(a, b, &s)) { wncs_sat_note(); s = (b < 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
+    if (__builtin_sub_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
     WNCS_OPAQUE(s);
     return s;
 #else
@@ -415,8 +428,8 @@ WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 WNCS_INLINE wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
 {
     wncs_acc_t lim = (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)WNCS_ACC_MAX, n); /* 2^(2W-1-n) - 1 */
-    if (v > lim) { wncs_sat_note(); return WNCS_ACC_MAX; }
-    if (v < -lim - 1) { wncs_sat_note(); return WNCS_ACC_MIN; }
+    if (v > lim) { WNCS_SAT_NOTE(); return WNCS_ACC_MAX; }
+    if (v < -lim - 1) { WNCS_SAT_NOTE(); return WNCS_ACC_MIN; }
     return (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)v, n);
 }
 
@@ -473,10 +486,10 @@ WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
             q = (uint16_t)((uint16_t)(h << (16u - n)) | (uint16_t)(l >> n));
         }
         if (v >= 0) {
-            if (q > (uint16_t)WNCS_SIG_MAX) { wncs_sat_note(); out = WNCS_SIG_MAX; }
+            if (q > (uint16_t)WNCS_SIG_MAX) { WNCS_SAT_NOTE(); out = WNCS_SIG_MAX; }
             else { out = (wncs_sig_t)q; }
         } else {
-            if (q > (uint16_t)WNCS_SIG_MAX + 1u) { wncs_sat_note(); out = WNCS_SIG_MIN; }
+            if (q > (uint16_t)WNCS_SIG_MAX + 1u) { WNCS_SAT_NOTE(); out = WNCS_SIG_MIN; }
             else { out = (wncs_sig_t)(0 - (int32_t)q); }
         }
         WNCS_OPAQUE(out);

@@ -644,6 +644,13 @@ int main(void)
     for (uint8_t j = 0; j < 7u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
     put((uint8_t)p); put((uint8_t)(p >> 8)); put((uint8_t)(p >> 16)); put((uint8_t)(p >> 24));
   }
+  {
+    uint16_t n = wncs_sat_events_get(), m;
+    wncs_sat_events = 0xFFFEu; /* the counter saturates too */
+    (void)wncs_sig_sat((int32_t)40000 + (int32_t)(int16_t)n); (void)wncs_sig_sat(-40000);
+    m = wncs_sat_events_get();
+    put((uint8_t)n); put((uint8_t)(n >> 8)); put((uint8_t)m); put((uint8_t)(m >> 8));
+  }
   for (;;) { }
 }
 """
@@ -655,7 +662,8 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; and the AVR paths of the saturating
     narrowing (wncs_sig_sat's 16-bit range test) and of wncs_sig_add/sub (GCC's overflow builtins) give the exact
     value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 17..23
-    (16-bit steps) round half away from zero, and wncs_mul_align's unsaturated kp e (PI) is the exact product; built with avr-gcc -Os
+    (16-bit steps) round half away from zero, wncs_mul_align's unsaturated kp e (PI) is the exact product, and
+    each saturation counts one event through WNCS_SAT_NOTE's register-saving call (the counter capped); built with avr-gcc -Os
     against the generated runtime (a project's lib/wncs)."""
     proj, _ = ctrl_node
     edge = [-32768, -32767, -256, -255, -1, 0, 1, 255, 256, 32767]
@@ -674,7 +682,8 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
         for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
             chip.run_until(part * (len(cases) * 26 * 12 * 16 + 100_000) // 4)
             out += [int(x) for x in chip.take_tx()[1]]
-    raw = np.frombuffer(bytes(out), dtype=np.uint8).reshape(-1, 26)
+    tail = np.frombuffer(bytes(out[-4:]), dtype="<u2")
+    raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 26)
     assert len(raw) == len(cases)
     got = raw[:, :8].copy().view("<i4").reshape(-1, 2)
     want = np.array([(c * (a - b), c * a) for c, a, b in cases], dtype=np.int64)
@@ -687,3 +696,6 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     assert np.array_equal(got.astype(np.int64), want)
     assert np.array_equal(raw[:, 22:].copy().view("<i4").ravel().astype(np.int64),
                           np.array([27689 * a * 2 for c, a, b in cases]))
+    # one saturation event per clamped result (WNCS_SAT_NOTE's register-saving call), the counter capped
+    events = sum(int(x != sat(x)) for c, a, b in cases for x in (a + b, a - b, c * a, a + b, a - b))
+    assert events > 100 and tail.tolist() == [events, 0xFFFF]
