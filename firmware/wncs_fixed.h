@@ -249,9 +249,30 @@ WNCS_INLINE wncs_acc_t wncs_mul_diff(wncs_coef_t c, wncs_sig_t a, wncs_sig_t b)
 /*
  * wncs_acc_add -- saturating a + b in the accumulator type.
  */
+/* On AVR (32-bit accumulator) the sum or difference in four byte operations and the signed-overflow flag V of
+   the last one, which is set exactly when the 32-bit operation overflows (what __builtin_add_overflow tests
+   with two 32-bit compares, ~12 cycles more in gcc 5's code); not for a compile-time operand, which the
+   builtin folds. */
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+#  define WNCS_ACC_OP_V(op1, op, s, b, ov)                                                          \
+    __asm__(op1 " %A0, %A2" "\n\t" op " %B0, %B2" "\n\t" op " %C0, %C2" "\n\t" op " %D0, %D2" "\n\t" \
+            "brvc .+2" "\n\t" "ldi %1, 1"                                                           \
+            : "+r"(s), "+d"(ov) : "r"(b))
+#endif
+
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+        uint8_t ov = 0u;
+        s = a;
+        WNCS_ACC_OP_V("add", "adc", s, b, ov);
+        if (ov) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     /* the same result: the sum overflows exactly when the checks below fire (then b's sign says which way) */
     if (__builtin_add_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
@@ -270,6 +291,16 @@ WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+        uint8_t ov = 0u;
+        s = a;
+        WNCS_ACC_OP_V("sub", "sbc", s, b, ov);
+        if (ov) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     if (__builtin_sub_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
 #else

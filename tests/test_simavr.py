@@ -643,6 +643,12 @@ int main(void)
     put((uint8_t)s); put((uint8_t)(s >> 8)); put((uint8_t)(s >> 16)); put((uint8_t)(s >> 24));
     for (uint8_t j = 0; j < 7u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
     put((uint8_t)p); put((uint8_t)(p >> 8)); put((uint8_t)(p >> 16)); put((uint8_t)(p >> 24));
+    {
+      int32_t x = (int32_t)(((uint32_t)(uint16_t)c << 16) | (uint16_t)a), y = (int32_t)(((uint32_t)(uint16_t)b << 16) | (uint16_t)c);
+      uint32_t u = (uint32_t)wncs_acc_add(x, y), w = (uint32_t)wncs_acc_sub(x, y);
+      put((uint8_t)u); put((uint8_t)(u >> 8)); put((uint8_t)(u >> 16)); put((uint8_t)(u >> 24));
+      put((uint8_t)w); put((uint8_t)(w >> 8)); put((uint8_t)(w >> 16)); put((uint8_t)(w >> 24));
+    }
   }
   {
     uint16_t n = wncs_sat_events_get(), m;
@@ -663,7 +669,8 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     narrowing (wncs_sig_sat's 16-bit range test) and of wncs_sig_add/sub (GCC's overflow builtins) give the exact
     value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 17..23
     (16-bit steps) round half away from zero, wncs_mul_align's unsaturated kp e (PI) is the exact product, and
-    each saturation counts one event through WNCS_SAT_NOTE's register-saving call (the counter capped); built with avr-gcc -Os
+    wncs_acc_add/sub's overflow-flag form clamps 32-bit sums and differences across the int32 boundaries, and each
+    saturation counts one event through WNCS_SAT_NOTE's register-saving call (the counter capped); built with avr-gcc -Os
     against the generated runtime (a project's lib/wncs)."""
     proj, _ = ctrl_node
     edge = [-32768, -32767, -256, -255, -1, 0, 1, 255, 256, 32767]
@@ -680,10 +687,10 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     out = []
     with AvrChip(elf, harness) as chip:
         for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
-            chip.run_until(part * (len(cases) * 26 * 12 * 16 + 100_000) // 4)
+            chip.run_until(part * (len(cases) * 34 * 12 * 16 + 100_000) // 4)
             out += [int(x) for x in chip.take_tx()[1]]
     tail = np.frombuffer(bytes(out[-4:]), dtype="<u2")
-    raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 26)
+    raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 34)
     assert len(raw) == len(cases)
     got = raw[:, :8].copy().view("<i4").reshape(-1, 2)
     want = np.array([(c * (a - b), c * a) for c, a, b in cases], dtype=np.int64)
@@ -694,8 +701,15 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     want = np.array([(sat(a + b), sat(a - b), sat(c * a), sat(a + b), sat(a - b), rnd(c * a, 20), rnd(c * a, 17))
                      for c, a, b in cases])
     assert np.array_equal(got.astype(np.int64), want)
-    assert np.array_equal(raw[:, 22:].copy().view("<i4").ravel().astype(np.int64),
+    assert np.array_equal(raw[:, 22:26].copy().view("<i4").ravel().astype(np.int64),
                           np.array([27689 * a * 2 for c, a, b in cases]))
+    # wncs_acc_add/sub (AVR: the V flag) on 32-bit operands across the int32 boundaries, clamped
+    sat32 = lambda x: max(-2**31, min(2**31 - 1, x))  # noqa: E731
+    word = lambda hi, lo: ((hi & 0xFFFF) << 16 | (lo & 0xFFFF)) - ((1 << 32) if hi < 0 else 0)  # noqa: E731
+    xy = [(word(c, a), word(b, c)) for c, a, b in cases]
+    got = raw[:, 26:].copy().view("<i4").reshape(-1, 2).astype(np.int64)
+    assert np.array_equal(got, np.array([(sat32(x + y), sat32(x - y)) for x, y in xy]))
     # one saturation event per clamped result (WNCS_SAT_NOTE's register-saving call), the counter capped
     events = sum(int(x != sat(x)) for c, a, b in cases for x in (a + b, a - b, c * a, a + b, a - b))
+    events += sum(int(v != sat32(v)) for x, y in xy for v in (x + y, x - y))
     assert events > 100 and tail.tolist() == [events, 0xFFFF]
