@@ -3,12 +3,12 @@
  */
 #include "wncs_fixed.h"
 
-#if defined(__GNUC__)
+#if defined(WNCS_SAT_NOTE_KEEP)
 __attribute__((used, externally_visible)) /* named by wncs_sat_note_keep's assembly (LTO must keep the name) */
 #endif
 volatile wncs_satcount_t wncs_sat_events = 0u;
 
-#if defined(__AVR__) && defined(__GNUC__) && defined(__AVR_HAVE_JMP_CALL__) && WNCS_WORD_BITS == 16
+#if defined(WNCS_SAT_NOTE_KEEP)
 /* wncs_sat_note_keep -- wncs_sat_note() (the 16-bit counter up by one unless at its maximum) saving every
    register and SREG it uses: WNCS_SAT_NOTE's call clobbers nothing (wncs_fixed.h). */
 __asm__(".section .text.wncs_sat_note_keep,\"ax\",@progbits\n"

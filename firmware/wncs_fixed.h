@@ -159,6 +159,7 @@ void wncs_sat_note(void);
  * issue 10). Elsewhere wncs_sat_note().
  */
 #if defined(__AVR__) && defined(__GNUC__) && defined(__AVR_HAVE_JMP_CALL__) && WNCS_WORD_BITS == 16
+#  define WNCS_SAT_NOTE_KEEP 1 /* wncs_fixed.c defines wncs_sat_note_keep */
 #  define WNCS_SAT_NOTE() __asm__ __volatile__("call wncs_sat_note_keep" ::: "memory")
 #else
 #  define WNCS_SAT_NOTE() wncs_sat_note()
