@@ -737,7 +737,7 @@ def mark_control_law(chip: AvrChip) -> int:
     Returns
     -------
     int
-        The number of label pairs found.
+        The number of start labels found (gcc may copy a call site's code, and its labels with it).
 
     Raises
     ------
@@ -747,7 +747,7 @@ def mark_control_law(chip: AvrChip) -> int:
     labels = elf_labels(chip.elf, ("wncs_law_on_", "wncs_law_off_"))
     starts = [a for n, a in labels.items() if n.startswith("wncs_law_on_")]
     stops = [a for n, a in labels.items() if n.startswith("wncs_law_off_")]
-    if not starts or len(starts) != len(stops):
+    if not starts or not stops:
         raise WncsError(f"{chip.elf.name}: no control-law marks (wncs_law_on_/wncs_law_off_ labels of WNCS_LAW_MARK); "
                         "build the controller without WNCS_NO_LAW_MARKS")
     for a in stops:
