@@ -435,6 +435,22 @@ WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
     if (n == 0u) {
         return v;
     }
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (__builtin_constant_p(n) && n >= 1u && n <= 7u) {
+        /* the same q without the two negations: v >= 0 as below; v < 0 as floor((v + 2^(n-1) - 1) / 2^n)
+           = -floor((|v| + 2^(n-1)) / 2^n), an arithmetic shift (gcc shifts a negative value arithmetically;
+           single-bit steps, as wncs_uacc_shr's) of v + 2^(n-1) - 1, which cannot overflow for v < 0 */
+        if (v >= 0) {
+            return (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)v + ((wncs_uacc_t)1u << (n - 1u)), n);
+        } else {
+            wncs_acc_t t = v + (wncs_acc_t)(((wncs_uacc_t)1u << (n - 1u)) - 1u);
+            if (n & 4u) { t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); }
+            if (n & 2u) { t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); }
+            if (n & 1u) { t >>= 1; }
+            return t;
+        }
+    }
+#endif
     m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
 #if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
     if (__builtin_constant_p(n) && n >= 17u && n <= 23u) {

@@ -634,15 +634,16 @@ int main(void)
     int16_t c = (int16_t)pgm_read_word(&CASES[i][0]), a = (int16_t)pgm_read_word(&CASES[i][1]);
     int16_t b = (int16_t)pgm_read_word(&CASES[i][2]);
     uint32_t r = (uint32_t)wncs_mul_diff(c, a, b), s = (uint32_t)wncs_mul(c, a);
-    uint16_t q[7];
+    uint16_t q[9];
     uint32_t p = (uint32_t)wncs_mul_align(27689, a, 19u, 20u); /* kp e of the thesis PI: no saturation tests */
     q[0] = (uint16_t)wncs_sig_sat((int32_t)a + b); q[1] = (uint16_t)wncs_sig_sat((int32_t)a - b);
     q[2] = (uint16_t)wncs_sig_sat((int32_t)c * a); q[3] = (uint16_t)wncs_sig_add(a, b);
     q[4] = (uint16_t)wncs_sig_sub(a, b);
     q[5] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 20u); q[6] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 17u);
+    q[7] = (uint16_t)wncs_acc_rshift_round((int32_t)a * 3 + b, 2u); q[8] = (uint16_t)wncs_acc_rshift_round((int32_t)a + b, 3u);
     put((uint8_t)r); put((uint8_t)(r >> 8)); put((uint8_t)(r >> 16)); put((uint8_t)(r >> 24));
     put((uint8_t)s); put((uint8_t)(s >> 8)); put((uint8_t)(s >> 16)); put((uint8_t)(s >> 24));
-    for (uint8_t j = 0; j < 7u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
+    for (uint8_t j = 0; j < 9u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
     put((uint8_t)p); put((uint8_t)(p >> 8)); put((uint8_t)(p >> 16)); put((uint8_t)(p >> 24));
     {
       int32_t x = (int32_t)(((uint32_t)(uint16_t)c << 16) | (uint16_t)a), y = (int32_t)(((uint32_t)(uint16_t)b << 16) | (uint16_t)c);
@@ -668,8 +669,8 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     17-bit difference (the 3-term all-pass, issue 10) and wncs_mul(c, a) = c a, exactly, for the extremes of int16
     (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; and the AVR paths of the saturating
     narrowing (wncs_sig_sat's 16-bit range test) and of wncs_sig_add/sub (GCC's overflow builtins) give the exact
-    value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 17..23
-    (16-bit steps) round half away from zero, wncs_mul_align's unsaturated kp e (PI) is the exact product, and
+    value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 1..7
+    (no negations) and 17..23 (16-bit steps) round half away from zero, wncs_mul_align's unsaturated kp e (PI) is the exact product, and
     wncs_acc_add/sub's overflow-flag form clamps 32-bit sums and differences across the int32 boundaries, and each
     saturation counts one event through WNCS_SAT_NOTE's register-saving call (the counter capped); built with avr-gcc -Os
     against the generated runtime (a project's lib/wncs)."""
@@ -688,27 +689,27 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     out = []
     with AvrChip(elf, harness) as chip:
         for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
-            chip.run_until(part * (len(cases) * 34 * 12 * 16 + 100_000) // 4)
+            chip.run_until(part * (len(cases) * 38 * 12 * 16 + 100_000) // 4)
             out += [int(x) for x in chip.take_tx()[1]]
     tail = np.frombuffer(bytes(out[-4:]), dtype="<u2")
-    raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 34)
+    raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 38)
     assert len(raw) == len(cases)
     got = raw[:, :8].copy().view("<i4").reshape(-1, 2)
     want = np.array([(c * (a - b), c * a) for c, a, b in cases], dtype=np.int64)
     assert np.array_equal(got.astype(np.int64), want)
     sat = lambda x: max(-32768, min(32767, x))  # noqa: E731  (wncs_sig_sat: the exact value clamped to int16)
     rnd = lambda x, n: (1 if x >= 0 else -1) * ((abs(x) + (1 << (n - 1))) >> n)  # noqa: E731  (half away from 0)
-    got = raw[:, 8:22].copy().view("<i2").reshape(-1, 7)
-    want = np.array([(sat(a + b), sat(a - b), sat(c * a), sat(a + b), sat(a - b), rnd(c * a, 20), rnd(c * a, 17))
-                     for c, a, b in cases])
+    got = raw[:, 8:26].copy().view("<i2").reshape(-1, 9)
+    want = np.array([(sat(a + b), sat(a - b), sat(c * a), sat(a + b), sat(a - b), rnd(c * a, 20), rnd(c * a, 17),
+                      rnd(3 * a + b, 2), rnd(a + b, 3)) for c, a, b in cases])
     assert np.array_equal(got.astype(np.int64), want)
-    assert np.array_equal(raw[:, 22:26].copy().view("<i4").ravel().astype(np.int64),
+    assert np.array_equal(raw[:, 26:30].copy().view("<i4").ravel().astype(np.int64),
                           np.array([27689 * a * 2 for c, a, b in cases]))
     # wncs_acc_add/sub (AVR: the V flag) on 32-bit operands across the int32 boundaries, clamped
     sat32 = lambda x: max(-2**31, min(2**31 - 1, x))  # noqa: E731
     word = lambda hi, lo: ((hi & 0xFFFF) << 16 | (lo & 0xFFFF)) - ((1 << 32) if hi < 0 else 0)  # noqa: E731
     xy = [(word(c, a), word(b, c)) for c, a, b in cases]
-    got = raw[:, 26:].copy().view("<i4").reshape(-1, 2).astype(np.int64)
+    got = raw[:, 30:].copy().view("<i4").reshape(-1, 2).astype(np.int64)
     assert np.array_equal(got, np.array([(sat32(x + y), sat32(x - y)) for x, y in xy]))
     # one saturation event per clamped result (WNCS_SAT_NOTE's register-saving call), the counter capped
     events = sum(int(x != sat(x)) for c, a, b in cases for x in (a + b, a - b, c * a, a + b, a - b))
