@@ -354,8 +354,8 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 2,406 mean / 2,554 max cycles
-    (160 us max, 0.80 % of the sample period; round 3 gave 2,610 / 2,740): round 4 makes the control law
+    against regressions (bench/bench_cycles.py prints the figures). Here 2,390 mean / 2,549 max cycles
+    (159 us max, 0.80 % of the sample period; round 3 gave 2,610 / 2,740): round 4 makes the control law
     cheaper (the RTT estimator's slot tags, set_tau's inline "unchanged" test, no yhat ring for the table
     delays, 16-bit saturating signal arithmetic and rounding, the PI's kp e without saturation tests where the
     constant proves them unneeded, the all-pass's 2^F x2 as a product, the saturation counter's register-saving call, the 32-bit sums' overflow
@@ -365,13 +365,13 @@ def test_controller_step_within_budget(controller_steps):
 
 
 def test_controller_step_meets_the_issue_10_max(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max (here 2,554)."""
+    """Issue 10: the whole step <= 3,000 cycles max (here 2,549)."""
     assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
 
 
 def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean (here 2,406 on these inputs, with saturated counts on
-    purpose; 2,382 on bench/bench_cycles.py's)."""
+    """Issue 10: the whole step <= 2,500 cycles mean (here 2,390 on these inputs, with saturated counts on
+    purpose; 2,370 on bench/bench_cycles.py's)."""
     assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
 
 
@@ -425,16 +425,16 @@ def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
 
 def test_control_law_within_budget(law_cycles):
     """The control law measured between its labels: every frame of a sensor sample runs the four intervals (RTT
-    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs 679-1,022 cycles on these
-    inputs (935 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
+    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs 674-1,004 cycles on these
+    inputs (919 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
     (a guard against regressions) leaves ~6 %."""
     pairs, law, spans = law_cycles
     assert pairs >= 5 and set(spans) == {4}
-    assert max(law) <= 1_090, f"control law max {max(law)} cycles"
+    assert max(law) <= 1_070, f"control law max {max(law)} cycles"
     assert min(law) >= 500, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's control-law goal is not reached: ~920-935 cycles mean measured "
+@pytest.mark.xfail(strict=True, reason="issue 10's control-law goal is not reached: ~906-919 cycles mean measured "
                                        "directly (bench/README.md has where they go)")
 def test_control_law_meets_the_issue_10_goal(law_cycles):
     """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles."""
