@@ -128,6 +128,20 @@ void wncs_sat_events_reset(void);
 #endif
 
 /*
+ * WNCS_LAW_MARK(on) / WNCS_LAW_MARK(off) -- a zero-cost assembler label (wncs_law_on_N, wncs_law_off_N) at
+ * the start and the end of each call of the control law (RTT estimator, Smith predictor, PI) in the
+ * controller's per-frame step (wncs_node.c): the simavr profiler's marks for the control law's cycles on
+ * the board's own ELF (wncs.sim.simavr.mark_control_law, bench/bench_cycles.py). LTO inlines the calls,
+ * so they have no symbols of their own. It emits no instruction: bench/bench_cycles.py checks that the
+ * board's .text is byte-identical to a build with WNCS_NO_LAW_MARKS defined (no labels).
+ */
+#if defined(__AVR__) && defined(__GNUC__) && !defined(WNCS_NO_LAW_MARKS)
+#  define WNCS_LAW_MARK(which) __asm__ __volatile__("wncs_law_" #which "_%=:" ::)
+#else
+#  define WNCS_LAW_MARK(which) ((void)0)
+#endif
+
+/*
  * wncs_sat_note -- record one saturation event (the counter itself saturates, it never wraps back to 0).
  * Out of line (wncs_fixed.c): it runs only when a value saturates, and each inline copy of the volatile
  * counter's update would cost ~30 bytes at every saturation check (issue 10: the Uno's flash).
@@ -136,6 +150,20 @@ void wncs_sat_events_reset(void);
 __attribute__((cold))
 #endif
 void wncs_sat_note(void);
+
+/*
+ * WNCS_SAT_NOTE() -- what the saturating primitives below call. On AVR a call of wncs_sat_note_keep
+ * (wncs_fixed.c, assembly): the same count, but it saves every register and SREG it touches, so the call
+ * clobbers nothing and the compiler need not keep the values live across a saturation check in call-saved
+ * registers (whose saving and restoring in every prologue and epilogue cost more than the cold call does:
+ * issue 10). Elsewhere wncs_sat_note().
+ */
+#if defined(__AVR__) && defined(__GNUC__) && defined(__AVR_HAVE_JMP_CALL__) && WNCS_WORD_BITS == 16
+#  define WNCS_SAT_NOTE_KEEP 1 /* wncs_fixed.c defines wncs_sat_note_keep */
+#  define WNCS_SAT_NOTE() __asm__ __volatile__("call wncs_sat_note_keep" ::: "memory")
+#else
+#  define WNCS_SAT_NOTE() wncs_sat_note()
+#endif
 
 /*
  * wncs_mul -- coefficient x signal product, exact in the accumulator type
@@ -222,15 +250,36 @@ WNCS_INLINE wncs_acc_t wncs_mul_diff(wncs_coef_t c, wncs_sig_t a, wncs_sig_t b)
 /*
  * wncs_acc_add -- saturating a + b in the accumulator type.
  */
+/* On AVR (32-bit accumulator) the sum or difference in four byte operations and the signed-overflow flag V of
+   the last one, which is set exactly when the 32-bit operation overflows (what __builtin_add_overflow tests
+   with two 32-bit compares, ~12 cycles more in gcc 5's code); not for a compile-time operand, which the
+   builtin folds. */
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+#  define WNCS_ACC_OP_V(op1, op, s, b, ov)                                                          \
+    __asm__(op1 " %A0, %A2" "\n\t" op " %B0, %B2" "\n\t" op " %C0, %C2" "\n\t" op " %D0, %D2" "\n\t" \
+            "brvc .+2" "\n\t" "ldi %1, 1"                                                           \
+            : "+r"(s), "+d"(ov) : "r"(b))
+#endif
+
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+        uint8_t ov = 0u;
+        s = a;
+        WNCS_ACC_OP_V("add", "adc", s, b, ov);
+        if (ov) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     /* the same result: the sum overflows exactly when the checks below fire (then b's sign says which way) */
-    if (__builtin_add_overflow(a, b, &s)) { wncs_sat_note(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+    if (__builtin_add_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
 #else
-    if (b > 0 && a > WNCS_ACC_MAX - b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
-    else if (b < 0 && a < WNCS_ACC_MIN - b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    if (b > 0 && a > WNCS_ACC_MAX - b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MAX; }
+    else if (b < 0 && a < WNCS_ACC_MIN - b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MIN; }
     else { s = a + b; }
 #endif
     WNCS_OPAQUE(s);
@@ -243,11 +292,21 @@ WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+        uint8_t ov = 0u;
+        s = a;
+        WNCS_ACC_OP_V("sub", "sbc", s, b, ov);
+        if (ov) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
-    if (__builtin_sub_overflow(a, b, &s)) { wncs_sat_note(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
+    if (__builtin_sub_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
 #else
-    if (b < 0 && a > WNCS_ACC_MAX + b) { wncs_sat_note(); s = WNCS_ACC_MAX; }
-    else if (b > 0 && a < WNCS_ACC_MIN + b) { wncs_sat_note(); s = WNCS_ACC_MIN; }
+    if (b < 0 && a > WNCS_ACC_MAX + b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MAX; }
+    else if (b > 0 && a < WNCS_ACC_MIN + b) { WNCS_SAT_NOTE(); s = WNCS_ACC_MIN; }
     else { s = a - b; }
 #endif
     WNCS_OPAQUE(s);
@@ -260,22 +319,50 @@ WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
 {
     wncs_sig_t s;
-    if (v > WNCS_SIG_MAX) { wncs_sat_note(); s = WNCS_SIG_MAX; }
-    else if (v < WNCS_SIG_MIN) { wncs_sat_note(); s = WNCS_SIG_MIN; }
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    /* v fits in 16 bits iff its high half is the sign extension of its low half's bit 15, i.e. iff
+       high + bit15(low) = 0 mod 2^16 (0 + 0, or 0xFFFF + 1): one 16-bit add and test where the two
+       32-bit compares take ~14 cycles; the same result */
+    uint16_t lo = (uint16_t)(uint32_t)v;
+    uint16_t hi = (uint16_t)((uint32_t)v >> 16);
+    if ((uint16_t)(hi + (uint16_t)(lo >> 15)) != 0u) { WNCS_SAT_NOTE(); s = (v < 0) ? WNCS_SIG_MIN : WNCS_SIG_MAX; }
+    else { s = (wncs_sig_t)v; }
+    WNCS_OPAQUE(s);
+    return s;
+#endif
+    if (v > WNCS_SIG_MAX) { WNCS_SAT_NOTE(); s = WNCS_SIG_MAX; }
+    else if (v < WNCS_SIG_MIN) { WNCS_SAT_NOTE(); s = WNCS_SIG_MIN; }
     else { s = (wncs_sig_t)v; }
     WNCS_OPAQUE(s);
     return s;
 }
 
-/* Saturating signal add / sub (computed exactly in the accumulator, then narrowed). */
+/* Saturating signal add / sub: the exact sum narrowed (wncs_sig_sat). With GCC in the signal type itself and
+   its overflow flag (a 16-bit subtract and one branch on AVR, where widening to 32 bits and two compares took
+   ~25 cycles): the same result, since the exact sum leaves the signal range exactly when the signal operation
+   overflows, towards b's sign (add) or against it (sub). */
 WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 {
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    wncs_sig_t s;
+    if (__builtin_add_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
+    WNCS_OPAQUE(s);
+    return s;
+#else
     return wncs_sig_sat((wncs_acc_t)a + (wncs_acc_t)b);
+#endif
 }
 
 WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 {
+#if defined(__GNUC__) && (__GNUC__ >= 5)
+    wncs_sig_t s;
+    if (__builtin_sub_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
+    WNCS_OPAQUE(s);
+    return s;
+#else
     return wncs_sig_sat((wncs_acc_t)a - (wncs_acc_t)b);
+#endif
 }
 
 /*
@@ -348,7 +435,35 @@ WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
     if (n == 0u) {
         return v;
     }
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (__builtin_constant_p(n) && n >= 1u && n <= 7u) {
+        /* the same q without the two negations: v >= 0 as below; v < 0 as floor((v + 2^(n-1) - 1) / 2^n)
+           = -floor((|v| + 2^(n-1)) / 2^n), an arithmetic shift (gcc shifts a negative value arithmetically;
+           single-bit steps, as wncs_uacc_shr's) of v + 2^(n-1) - 1, which cannot overflow for v < 0 */
+        if (v >= 0) {
+            return (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)v + ((wncs_uacc_t)1u << (n - 1u)), n);
+        } else {
+            wncs_acc_t t = v + (wncs_acc_t)(((wncs_uacc_t)1u << (n - 1u)) - 1u);
+            if (n & 4u) { t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); }
+            if (n & 2u) { t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); }
+            if (n & 1u) { t >>= 1; }
+            return t;
+        }
+    }
+#endif
     m = (v >= 0) ? (wncs_uacc_t)v : (wncs_uacc_t)0u - (wncs_uacc_t)v;
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
+    if (__builtin_constant_p(n) && n >= 17u && n <= 23u) {
+        /* the same q: (m + 2^(n-1)) >> 16 is the high half, then n - 16 single-bit steps on 16 bits (2
+           instructions each instead of 4; the PI's duty, >> 20) */
+        uint16_t h = (uint16_t)((m + ((wncs_uacc_t)1u << (n - 1u))) >> 16);
+        WNCS_SHIFT_STEP(h);
+        if ((n - 16u) & 4u) { h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); }
+        if ((n - 16u) & 2u) { h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); }
+        if ((n - 16u) & 1u) { h >>= 1; }
+        return (v >= 0) ? (wncs_acc_t)h : -(wncs_acc_t)h;
+    }
+#endif
     q = wncs_uacc_shr(m + wncs_uacc_shl(1u, (uint8_t)(n - 1u)), n);
     return (v >= 0) ? (wncs_acc_t)q : -(wncs_acc_t)q;
 }
@@ -361,8 +476,8 @@ WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 WNCS_INLINE wncs_acc_t wncs_acc_shl_sat(wncs_acc_t v, uint8_t n)
 {
     wncs_acc_t lim = (wncs_acc_t)wncs_uacc_shr((wncs_uacc_t)WNCS_ACC_MAX, n); /* 2^(2W-1-n) - 1 */
-    if (v > lim) { wncs_sat_note(); return WNCS_ACC_MAX; }
-    if (v < -lim - 1) { wncs_sat_note(); return WNCS_ACC_MIN; }
+    if (v > lim) { WNCS_SAT_NOTE(); return WNCS_ACC_MAX; }
+    if (v < -lim - 1) { WNCS_SAT_NOTE(); return WNCS_ACC_MIN; }
     return (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)v, n);
 }
 
@@ -374,6 +489,25 @@ WNCS_INLINE wncs_acc_t wncs_acc_align(wncs_acc_t v, uint8_t from, uint8_t to)
 {
     return (from >= to) ? wncs_acc_rshift_round(v, (uint8_t)(from - to))
                         : wncs_acc_shl_sat(v, (uint8_t)(to - from));
+}
+
+/*
+ * wncs_mul_align -- wncs_acc_align(wncs_mul(c, x), from, to): the product c x (from fractional bits) brought to
+ * `to` fractional bits. For a left shift by k = to - from: |c x| <= |c| 2^(W-1), so with |c| < 2^(W-k) the
+ * shifted product stays below 2^(2W-1) and cannot saturate. For a compile-time c (wncs_consts.h) that
+ * satisfies it the saturation tests are left out (the PI's kp e, eq. 2.70: ~16 cycles on AVR, where the
+ * compiler cannot see the product's range through wncs_mul's assembly); the same integer either way.
+ */
+WNCS_INLINE wncs_acc_t wncs_mul_align(wncs_coef_t c, wncs_sig_t x, uint8_t from, uint8_t to)
+{
+#if defined(__GNUC__)
+    if (__builtin_constant_p(c) && __builtin_constant_p(from) && __builtin_constant_p(to) && to > from
+        && (uint8_t)(to - from) < (uint8_t)WNCS_WORD_BITS
+        && (c < 0 ? -(wncs_acc_t)c : (wncs_acc_t)c) < ((wncs_acc_t)1 << (WNCS_WORD_BITS - (to - from)))) {
+        return (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)wncs_mul(c, x), (uint8_t)(to - from));
+    }
+#endif
+    return wncs_acc_align(wncs_mul(c, x), from, to);
 }
 
 /*
@@ -400,10 +534,10 @@ WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
             q = (uint16_t)((uint16_t)(h << (16u - n)) | (uint16_t)(l >> n));
         }
         if (v >= 0) {
-            if (q > (uint16_t)WNCS_SIG_MAX) { wncs_sat_note(); out = WNCS_SIG_MAX; }
+            if (q > (uint16_t)WNCS_SIG_MAX) { WNCS_SAT_NOTE(); out = WNCS_SIG_MAX; }
             else { out = (wncs_sig_t)q; }
         } else {
-            if (q > (uint16_t)WNCS_SIG_MAX + 1u) { wncs_sat_note(); out = WNCS_SIG_MIN; }
+            if (q > (uint16_t)WNCS_SIG_MAX + 1u) { WNCS_SAT_NOTE(); out = WNCS_SIG_MIN; }
             else { out = (wncs_sig_t)(0 - (int32_t)q); }
         }
         WNCS_OPAQUE(out);

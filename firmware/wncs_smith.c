@@ -121,19 +121,17 @@ void wncs_smith_reset(wncs_smith_t *s)
 }
 
 /*
- * wncs_smith_set_tau -- the delay tau_m (ms) of eq. 4.13/4.19/4.20.
+ * wncs_smith_retau -- wncs_smith_set_tau's work when tau_ms differs from the one in use (the "unchanged"
+ * test is inline, wncs_smith.h: no call on a frame whose delay has not changed). The delay tau_m (ms) of
+ * eq. 4.13/4.19/4.20:
  *   exact:    tau clamped to (RING-1)*Ts - 1; n = tau / Ts, f = round((tau mod Ts) 2^F / Ts)
  *   pade/dfr: entry = min(tau, len - 1) (the table is indexed by tau in ms: no division on the
  *             controller's per-frame path); coefficients switched, state kept.
- * Does nothing if tau is unchanged (the exact kind's division runs only on a change).
  */
-void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
+void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms)
 {
     uint32_t e;
     uint32_t tmax;
-    if (tau_ms == s->tau_ms) {
-        return;
-    }
     s->tau_ms = tau_ms;
     if (SM_KIND == WNCS_SMITH_EXACT) {
         uint16_t rem;
@@ -177,9 +175,10 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
 {
     wncs_sig_t yh = wncs_df1_step_k(&s->plant, s->u_prev, SM_PLANT_ORDER, SM_PLANT_FRAC, 1u); /* b_n = 0 (init) */
     wncs_sig_t yd;
-    s->head = (uint8_t)((s->head + 1u) & (WNCS_SMITH_RING - 1u));
-    s->ring[s->head] = yh;
     if (SM_KIND == WNCS_SMITH_EXACT) {
+        /* the ring of past yhat feeds the exact delay only (pade/dfr keep their history in the all-pass) */
+        s->head = (uint8_t)((s->head + 1u) & (WNCS_SMITH_RING - 1u));
+        s->ring[s->head] = yh;
         const wncs_coef_t one = (wncs_coef_t)((wncs_uacc_t)1u << WNCS_SMITH_INTERP_FRAC);
         wncs_sig_t y0 = s->ring[(uint8_t)(s->head - s->n_int) & (WNCS_SMITH_RING - 1u)];
         wncs_sig_t y1 = s->ring[(uint8_t)(s->head - s->n_int - 1u) & (WNCS_SMITH_RING - 1u)];
@@ -196,7 +195,9 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
            wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer (issue 10) */
         wncs_df1_t *f = &s->delay;
         wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]) + wncs_mul_diff(f->a[0], f->x[0], f->y[0])
-                         + (wncs_acc_t)wncs_uacc_shl((wncs_uacc_t)(wncs_acc_t)f->x[1], SM_DELAY_FRAC);
+                         + wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << SM_DELAY_FRAC), f->x[1]);
+        /* (x[k-2] 2^F as the product with 2^F, exact: F <= W - 2 (checked at init) makes 2^F a coefficient; the
+           hardware multiply is cheaper on AVR than 32-bit shifts by F) */
         yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
         wncs_df1_push_k(f, yh, yd, 2u);
 #else

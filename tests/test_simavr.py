@@ -19,8 +19,8 @@ from wncs.sim import scenarios
 from wncs.sim.cosim import simulate
 from wncs.sim.node import Node
 from wncs.sim.nodebuild import build_node, host_compiler_available
-from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, mark_controller_step, simavr_available, \
-    simulate_simavr
+from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, elf_labels, mark_control_law, \
+    mark_controller_step, simavr_available, simulate_simavr
 
 pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
                                 reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
@@ -354,24 +354,91 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 2,610 mean / 2,740 max cycles
-    (171 us max, 0.86 % of the sample period; round 2 plus issue 9's overdue-frame bookkeeping gave 2,889 /
-    3,020): round 3 sends the control frame with one call of the link driver (wncs_link_put_frame), inlines
-    available()/read() (no call per link byte) and unpacks an accepted frame straight into the parser's
-    message. The budget leaves ~6 % for other inputs."""
-    budget = 2_900
+    against regressions (bench/bench_cycles.py prints the figures). Here 2,390 mean / 2,549 max cycles
+    (159 us max, 0.80 % of the sample period; round 3 gave 2,610 / 2,740): round 4 makes the control law
+    cheaper (the RTT estimator's slot tags, set_tau's inline "unchanged" test, no yhat ring for the table
+    delays, 16-bit saturating signal arithmetic and rounding, the PI's kp e without saturation tests where the
+    constant proves them unneeded, the all-pass's 2^F x2 as a product, the saturation counter's register-saving call, the 32-bit sums' overflow
+    flag). The budget leaves ~6 % for other inputs."""
+    budget = 2_700
     assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
 
 
 def test_controller_step_meets_the_issue_10_max(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max (here 2,740)."""
+    """Issue 10: the whole step <= 3,000 cycles max (here 2,549)."""
     assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
 
 
 def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean (here 2,433 since round 4's parser, CRC and link driver
-    steps; 2,610 before)."""
+    """Issue 10: the whole step <= 2,500 cycles mean (here 2,390 on these inputs, with saturated counts on
+    purpose; 2,370 on bench/bench_cycles.py's)."""
     assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
+
+
+@pytest.fixture(scope="module")
+def law_cycles(ctrl_node, harness):
+    """The control law (RTT + adaptive Smith DFR + PI) of each of 200 sensor frames on the real sketch, measured
+    between its WNCS_LAW_MARK labels (wncs.sim.simavr.mark_control_law), the inputs of controller_steps; and the
+    number of intervals per frame."""
+    _, build = ctrl_node
+    with AvrChip(build.elf, harness) as chip:
+        pairs = mark_control_law(chip)
+        chip.run_until(F_CPU // 10)
+        seq, law, spans, tx = 0, [], [], _ControlStream()
+        for k in range(200):
+            counts = 0xFFFF if k % 37 == 5 else (0 if k % 11 == 3 else 40 + k % 9)
+            end = F_CPU // 10 + k * TS_CYCLES + 50_000
+            _push_frame(chip, _sensor(k, counts=counts, echo=seq), end)
+            chip.run_until(end + 150_000)
+            got = tx.feed(chip.take_tx()[1])
+            if got:
+                seq = got[-1]["seq"]
+            _, cyc = chip.take_profile()
+            law.append(int(cyc.sum()))
+            spans.append(len(cyc))
+    return pairs, law, spans
+
+
+def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
+    """WNCS_LAW_MARK's labels emit no instruction and change no code: the controller's .text is byte-identical
+    to the same project built with -DWNCS_NO_LAW_MARKS (the labels out), so the control law is measured on the
+    board's own program."""
+    import shutil
+
+    from wncs.firmware.toolchain import build_avr_project
+
+    proj, build = ctrl_node
+    copy = tmp_path / "proj"
+    shutil.copytree(proj, copy)
+    ini = copy / "platformio.ini"
+    ini.write_text(ini.read_text().replace("build_flags =", "build_flags = -DWNCS_NO_LAW_MARKS", 1))
+    bare = build_avr_project(copy, tmp_path / "build")
+
+    def text(elf):
+        return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
+                              capture_output=True, check=True).stdout
+
+    assert elf_labels(bare.elf, ("wncs_law_",)) == {}
+    assert len(elf_labels(build.elf, ("wncs_law_on_",))) >= 5
+    assert text(bare.elf) == text(build.elf)
+
+
+def test_control_law_within_budget(law_cycles):
+    """The control law measured between its labels: every frame of a sensor sample runs the four intervals (RTT
+    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs 674-1,004 cycles on these
+    inputs (919 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
+    (a guard against regressions) leaves ~6 %."""
+    pairs, law, spans = law_cycles
+    assert pairs >= 5 and set(spans) == {4}
+    assert max(law) <= 1_070, f"control law max {max(law)} cycles"
+    assert min(law) >= 500, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10's control-law goal is not reached: ~906-919 cycles mean measured "
+                                       "directly (bench/README.md has where they go)")
+def test_control_law_meets_the_issue_10_goal(law_cycles):
+    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles."""
+    assert np.mean(law_cycles[1]) <= 800, f"control law mean {np.mean(law_cycles[1]):.0f} cycles"
 
 
 def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
@@ -567,8 +634,30 @@ int main(void)
     int16_t c = (int16_t)pgm_read_word(&CASES[i][0]), a = (int16_t)pgm_read_word(&CASES[i][1]);
     int16_t b = (int16_t)pgm_read_word(&CASES[i][2]);
     uint32_t r = (uint32_t)wncs_mul_diff(c, a, b), s = (uint32_t)wncs_mul(c, a);
+    uint16_t q[9];
+    uint32_t p = (uint32_t)wncs_mul_align(27689, a, 19u, 20u); /* kp e of the thesis PI: no saturation tests */
+    q[0] = (uint16_t)wncs_sig_sat((int32_t)a + b); q[1] = (uint16_t)wncs_sig_sat((int32_t)a - b);
+    q[2] = (uint16_t)wncs_sig_sat((int32_t)c * a); q[3] = (uint16_t)wncs_sig_add(a, b);
+    q[4] = (uint16_t)wncs_sig_sub(a, b);
+    q[5] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 20u); q[6] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 17u);
+    q[7] = (uint16_t)wncs_acc_rshift_round((int32_t)a * 3 + b, 2u); q[8] = (uint16_t)wncs_acc_rshift_round((int32_t)a + b, 3u);
     put((uint8_t)r); put((uint8_t)(r >> 8)); put((uint8_t)(r >> 16)); put((uint8_t)(r >> 24));
     put((uint8_t)s); put((uint8_t)(s >> 8)); put((uint8_t)(s >> 16)); put((uint8_t)(s >> 24));
+    for (uint8_t j = 0; j < 9u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
+    put((uint8_t)p); put((uint8_t)(p >> 8)); put((uint8_t)(p >> 16)); put((uint8_t)(p >> 24));
+    {
+      int32_t x = (int32_t)(((uint32_t)(uint16_t)c << 16) | (uint16_t)a), y = (int32_t)(((uint32_t)(uint16_t)b << 16) | (uint16_t)c);
+      uint32_t u = (uint32_t)wncs_acc_add(x, y), w = (uint32_t)wncs_acc_sub(x, y);
+      put((uint8_t)u); put((uint8_t)(u >> 8)); put((uint8_t)(u >> 16)); put((uint8_t)(u >> 24));
+      put((uint8_t)w); put((uint8_t)(w >> 8)); put((uint8_t)(w >> 16)); put((uint8_t)(w >> 24));
+    }
+  }
+  {
+    uint16_t n = wncs_sat_events_get(), m;
+    wncs_sat_events = 0xFFFEu; /* the counter saturates too */
+    (void)wncs_sig_sat((int32_t)40000 + (int32_t)(int16_t)n); (void)wncs_sig_sat(-40000);
+    m = wncs_sat_events_get();
+    put((uint8_t)n); put((uint8_t)(n >> 8)); put((uint8_t)m); put((uint8_t)(m >> 8));
   }
   for (;;) { }
 }
@@ -578,8 +667,13 @@ int main(void)
 def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harness, tmp_path):
     """The AVR inline assembly of wncs_fixed.h, on the simulated chip: wncs_mul_diff(c, a, b) = c (a - b) with the
     17-bit difference (the 3-term all-pass, issue 10) and wncs_mul(c, a) = c a, exactly, for the extremes of int16
-    (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; built with avr-gcc -Os against the
-    generated runtime (a project's lib/wncs)."""
+    (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; and the AVR paths of the saturating
+    narrowing (wncs_sig_sat's 16-bit range test) and of wncs_sig_add/sub (GCC's overflow builtins) give the exact
+    value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 1..7
+    (no negations) and 17..23 (16-bit steps) round half away from zero, wncs_mul_align's unsaturated kp e (PI) is the exact product, and
+    wncs_acc_add/sub's overflow-flag form clamps 32-bit sums and differences across the int32 boundaries, and each
+    saturation counts one event through WNCS_SAT_NOTE's register-saving call (the counter capped); built with avr-gcc -Os
+    against the generated runtime (a project's lib/wncs)."""
     proj, _ = ctrl_node
     edge = [-32768, -32767, -256, -255, -1, 0, 1, 255, 256, 32767]
     rng = np.random.default_rng(11)
@@ -591,11 +685,33 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     (tmp_path / "t.c").write_text(MUL_DIFF)
     elf = tmp_path / "t.elf"
     subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{proj / 'lib' / 'wncs'}",
-                    "-o", str(elf), str(tmp_path / "t.c")], check=True)
+                    "-o", str(elf), str(tmp_path / "t.c"), str(proj / "lib" / "wncs" / "wncs_fixed.c")], check=True)
+    out = []
     with AvrChip(elf, harness) as chip:
-        chip.run_until(len(cases) * 8 * 12 * 16 + 100_000)
-        _, v = chip.take_tx()
-    got = np.frombuffer(bytes(int(x) for x in v), dtype="<i4").reshape(-1, 2)
-    assert len(got) == len(cases)
+        for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
+            chip.run_until(part * (len(cases) * 38 * 12 * 16 + 100_000) // 4)
+            out += [int(x) for x in chip.take_tx()[1]]
+    tail = np.frombuffer(bytes(out[-4:]), dtype="<u2")
+    raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 38)
+    assert len(raw) == len(cases)
+    got = raw[:, :8].copy().view("<i4").reshape(-1, 2)
     want = np.array([(c * (a - b), c * a) for c, a, b in cases], dtype=np.int64)
     assert np.array_equal(got.astype(np.int64), want)
+    sat = lambda x: max(-32768, min(32767, x))  # noqa: E731  (wncs_sig_sat: the exact value clamped to int16)
+    rnd = lambda x, n: (1 if x >= 0 else -1) * ((abs(x) + (1 << (n - 1))) >> n)  # noqa: E731  (half away from 0)
+    got = raw[:, 8:26].copy().view("<i2").reshape(-1, 9)
+    want = np.array([(sat(a + b), sat(a - b), sat(c * a), sat(a + b), sat(a - b), rnd(c * a, 20), rnd(c * a, 17),
+                      rnd(3 * a + b, 2), rnd(a + b, 3)) for c, a, b in cases])
+    assert np.array_equal(got.astype(np.int64), want)
+    assert np.array_equal(raw[:, 26:30].copy().view("<i4").ravel().astype(np.int64),
+                          np.array([27689 * a * 2 for c, a, b in cases]))
+    # wncs_acc_add/sub (AVR: the V flag) on 32-bit operands across the int32 boundaries, clamped
+    sat32 = lambda x: max(-2**31, min(2**31 - 1, x))  # noqa: E731
+    word = lambda hi, lo: ((hi & 0xFFFF) << 16 | (lo & 0xFFFF)) - ((1 << 32) if hi < 0 else 0)  # noqa: E731
+    xy = [(word(c, a), word(b, c)) for c, a, b in cases]
+    got = raw[:, 30:].copy().view("<i4").reshape(-1, 2).astype(np.int64)
+    assert np.array_equal(got, np.array([(sat32(x + y), sat32(x - y)) for x, y in xy]))
+    # one saturation event per clamped result (WNCS_SAT_NOTE's register-saving call), the counter capped
+    events = sum(int(x != sat(x)) for c, a, b in cases for x in (a + b, a - b, c * a, a + b, a - b))
+    events += sum(int(v != sat32(v)) for x, y in xy for v in (x + y, x - y))
+    assert events > 100 and tail.tolist() == [events, 0xFFFF]
