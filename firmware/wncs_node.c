@@ -68,6 +68,20 @@ int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v)
 
 /* ================================================================== setpoint */
 
+/* Kept out of line: the rare path of a hot function (its registers are not saved on the common path). */
+#if defined(__GNUC__)
+#  define NODE_NOINLINE __attribute__((noinline))
+#else
+#  define NODE_NOINLINE
+#endif
+/* Out of line and not specialised: the state through its pointer (2-byte ldd/std on AVR, not the
+   4-byte lds/sts of a constant address), for the code size of a rarely run path. */
+#if defined(__GNUC__)
+#  define NODE_COLD __attribute__((noinline, noclone))
+#else
+#  define NODE_COLD
+#endif
+
 uint32_t wncs_urem32(uint32_t x, uint32_t period)
 {
     uint32_t m = period;
@@ -99,7 +113,7 @@ void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_
     s->period_ms = last + (last - prev) + 1u;
     s->t0_ms = t0_ms;
     s->base_ms = 0u;
-    s->i = 0u;
+    s->win_len = 0u; /* empty: the first call finds the step */
     s->pot_sp = 0;
     s->serial_acc = -1;
     s->serial_sp = 0;
@@ -128,21 +142,21 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int c
 
 /*
  * The programmed profile, repeated: t = (now - t0) mod period (32-bit unsigned, as millis()), from
- * profile_ms[i] on the setpoint is profile_sig[i]. Division-free: the offset of the current
- * repetition from t0 (base, a multiple of the period) is kept, so between calls less than a period
- * apart (every frame, every tick) t is d - base less at most one period: one compare, at most one
- * subtraction. A longer gap (an outage), or d below base (the millis() wrap), takes wncs_urem32's
- * shift-and-subtract. Either way t equals d % period exactly, for any sequence of times.
+ * profile_ms[i] on the setpoint is profile_sig[i]. Division-free and, on most calls, one compare: the
+ * step found last time is kept as a window of millis(), [win_ms, win_ms + win_len), over which the
+ * setpoint is win_sp; a time inside it returns win_sp at once (a step lasts many frames). Outside it the
+ * step is found again: the offset of the current repetition from t0 (base, a multiple of the period) is
+ * kept, so between calls less than a period apart t is d - base less at most one period: one compare,
+ * at most one subtraction; a longer gap (an outage), or d below base (the millis() wrap), takes
+ * wncs_urem32's shift-and-subtract. Either way t equals d % period exactly, for any sequence of times;
+ * the window is the part of that step's repetition that d = now - t0 reaches without wrapping, so every
+ * time inside it has the same d % period step (tests/test_node_c.py: against the % formula).
  */
-wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
+static wncs_sig_t setpoint_find(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
 {
-    uint32_t d, t;
-    if (c->setpoint_source == WNCS_SETPOINT_POT) {
-        return s->pot_sp;
-    }
-    if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
-        return s->serial_sp;
-    }
+    uint32_t d, t, lo, hi;
+    uint8_t next;
+    wncs_sig_t sp;
     d = now_ms - s->t0_ms;
     t = d - s->base_ms;
     if (d < s->base_ms || t >= s->period_ms) {
@@ -153,13 +167,42 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uin
         }
         s->base_ms = d - t;
     }
-    if (t < c->profile_ms[s->i]) {
-        s->i = 0u;
+    next = 0u; /* the first step starting after t (a few steps: a refresh of the window only) */
+    while (next < c->profile_len && t >= c->profile_ms[next]) {
+        next++;
     }
-    while ((uint8_t)(s->i + 1u) < c->profile_len && t >= c->profile_ms[s->i + 1u]) {
-        s->i++;
+    /* the step holding t: [lo, hi) of the repetition (profile_ms increases; the last step ends with the
+       period; before the first step the setpoint is 0) */
+    hi = next < c->profile_len ? c->profile_ms[next] : s->period_ms;
+    lo = 0u;
+    sp = 0;
+    if (next != 0u) {
+        lo = c->profile_ms[next - 1u];
+        sp = c->profile_sig[next - 1u];
     }
-    return t >= c->profile_ms[s->i] ? c->profile_sig[s->i] : 0;
+    hi -= lo;                /* the step's length (> t - lo >= 0) */
+    lo += s->base_ms;        /* its start, as d = now - t0 */
+    if ((uint32_t)(lo + hi) < lo) {
+        hi = 0u - lo; /* d wraps to 0 before the step ends (carry), and the profile restarts there */
+    }
+    s->win_ms = s->t0_ms + lo;
+    s->win_len = hi;
+    s->win_sp = sp;
+    return sp;
+}
+
+wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
+{
+    if (c->setpoint_source == WNCS_SETPOINT_POT) {
+        return s->pot_sp;
+    }
+    if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
+        return s->serial_sp;
+    }
+    if ((uint32_t)(now_ms - s->win_ms) < s->win_len) {
+        return s->win_sp; /* the step of the last call */
+    }
+    return setpoint_find(s, c, now_ms); /* out of line: once per step of the profile */
 }
 
 /* ================================================================== controller node */
@@ -284,21 +327,9 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         out->tau_ms = n->rtt.estimate_ms;
         out->r = 0;
         out->duty = n->duty;
-        if (k & 1u) {
-            due = (uint16_t)(due + ts);
-        }
-        if (k & 2u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 1));
-        }
-        if (k & 4u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 2));
-        }
-        if (k & 8u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 3));
-        }
-        if (k & 16u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 4));
-        }
+        do {
+            due = (uint16_t)(due + ts); /* k <= 16 additions: a rare path, kept small */
+        } while (--k != 0u);
         n->expect_ms = due;
         return;
     }

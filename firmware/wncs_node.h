@@ -87,7 +87,9 @@ typedef struct {
     uint32_t period_ms;              /* the profile repeats with this period                     */
     uint32_t t0_ms;                  /* millis() at the start                                    */
     uint32_t base_ms;                /* offset of the current repetition from t0 (k * period)    */
-    uint8_t i;                       /* profile step in use                                      */
+    uint32_t win_ms, win_len;        /* millis() window [win_ms, win_ms + win_len) of the step    */
+                                     /* found last (win_len 0: none)                             */
+    wncs_sig_t win_sp;               /* its setpoint                                             */
     wncs_sig_t pot_sp;               /* setpoint of the last potentiometer reading               */
     int32_t serial_acc;              /* digits of "S<rps>" so far; -1: not inside a command      */
     wncs_sig_t serial_sp;            /* last setpoint received                                   */

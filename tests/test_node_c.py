@@ -213,6 +213,22 @@ def test_setpoint_profile_equals_the_modulo_formula(build, board):
             assert lib.dll.h_sp_at(now) == old(now, t0), (ms, sig, t0, now)
 
 
+@pytest.mark.parametrize("board", BOARDS)
+def test_setpoint_window_ends_where_d_wraps(build, board):
+    """The cached step window never reaches over d = now - t0 wrapping to 0 (there the profile restarts from
+    t = 0, not at a multiple of the period): every ms across the wrap, entered from a step that would last
+    past it, equals the % formula (the window's clamp in wncs_setpoint_at); then backwards over it."""
+    lib = build(f"{board}-controller-pi")
+    for ms, t0 in (([0, 4000, 8000, 12000], 5), ([250, 1000, 1700], 2**32 - 7), ([3], 0)):
+        sig = [100 + 10 * k for k in range(len(ms))]
+        lib.sp_config(SOURCES["profile"], ms, sig, 0)
+        lib.dll.h_sp_init(t0)
+        old = _old_setpoint(ms, sig)
+        for now in list(range(t0 - 9000, t0 + 9000)) + list(range(t0 + 9000, t0 - 9000, -13)):
+            now &= 0xFFFFFFFF
+            assert lib.dll.h_sp_at(now) == old(now, t0), (ms, t0, now)
+
+
 def test_urem32_is_the_remainder(build):
     lib = build("uno-controller-pi")
     rng = random.Random(3)
