@@ -152,11 +152,17 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int c
  * the window is the part of that step's repetition that d = now - t0 reaches without wrapping, so every
  * time inside it has the same d % period step (tests/test_node_c.py: against the % formula).
  */
-static wncs_sig_t setpoint_find(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
+static NODE_NOINLINE wncs_sig_t setpoint_find(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
 {
     uint32_t d, t, lo, hi;
     uint8_t next;
     wncs_sig_t sp;
+    if (c->setpoint_source == WNCS_SETPOINT_POT) {
+        return s->pot_sp;
+    }
+    if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
+        return s->serial_sp;
+    }
     d = now_ms - s->t0_ms;
     t = d - s->base_ms;
     if (d < s->base_ms || t >= s->period_ms) {
@@ -193,16 +199,10 @@ static wncs_sig_t setpoint_find(wncs_setpoint_t *s, const wncs_node_config_t *c,
 
 wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
 {
-    if (c->setpoint_source == WNCS_SETPOINT_POT) {
-        return s->pot_sp;
-    }
-    if (c->setpoint_source == WNCS_SETPOINT_SERIAL) {
-        return s->serial_sp;
-    }
-    if ((uint32_t)(now_ms - s->win_ms) < s->win_len) {
+    if (c->setpoint_source == WNCS_SETPOINT_PROFILE && (uint32_t)(now_ms - s->win_ms) < s->win_len) {
         return s->win_sp; /* the step of the last call */
     }
-    return setpoint_find(s, c, now_ms); /* out of line: once per step of the profile */
+    return setpoint_find(s, c, now_ms); /* out of line: the other sources, and once per step of the profile */
 }
 
 /* ================================================================== controller node */
@@ -258,7 +258,7 @@ uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b)
    controller sends until an answer gets through, so the PI must not wind up and the model is held at
    rest (not driven by duties that are not applied); it starts from rest, as the motor, when the plant
    applies control again. */
-static void ctrl_rest(wncs_ctrl_t *n)
+static NODE_NOINLINE void ctrl_rest(wncs_ctrl_t *n)
 {
     wncs_pi_reset(&n->pi);
     if (n->smith != 0) {
@@ -274,10 +274,6 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     wncs_control_t cf;
     n->last_sample = sample;
     n->have_sample = 1u;
-    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    if (!out->held) {
-        n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
-    }
     out->duty = n->duty;
     n->seq = (uint8_t)(n->seq + 1u);
     cf.seq = n->seq;
@@ -374,6 +370,10 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     if (!out->held) {
         n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
     }
+    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
+    if (!out->held) {
+        n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
+    }
     ctrl_step(n, c, m->sample, now_ms, out);
 }
 
@@ -427,6 +427,8 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
         out->y = n->smith->yhat_d;
         out->y_fb = n->smith->yhat;
     }
+    out->r = setpoint_find(&n->setpoint, c, now_ms); /* the same value as wncs_setpoint_at (the window not
+                                                         checked: one copy of the check, on the frame path) */
     ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
     return 1u;
 }
