@@ -354,8 +354,8 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 2,610 mean / 2,740 max cycles
-    (171 us max, 0.86 % of the sample period; round 2 plus issue 9's overdue-frame bookkeeping gave 2,889 /
+    against regressions (bench/bench_cycles.py prints the figures). Here 2,489 mean / 2,815 max cycles after
+    round 4's node step (round 3: 2,610 / 2,740, 171 us max, 0.86 % of the sample period; round 2 plus issue 9's overdue-frame bookkeeping gave 2,889 /
     3,020): round 3 sends the control frame with one call of the link driver (wncs_link_put_frame), inlines
     available()/read() (no call per link byte) and unpacks an accepted frame straight into the parser's
     message. The budget leaves ~6 % for other inputs."""
@@ -364,14 +364,13 @@ def test_controller_step_within_budget(controller_steps):
 
 
 def test_controller_step_meets_the_issue_10_max(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max (here 2,740)."""
+    """Issue 10: the whole step <= 3,000 cycles max (here 2,815: the frame that finds the setpoint's next step)."""
     assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's mean goal is not reached on these inputs: ~2,610 mean "
-                                       "(bench/README.md has where the cycles go)")
 def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean."""
+    """Issue 10: the whole step <= 2,500 cycles mean (here 2,489: round 4's setpoint window and the node step
+    without a full register save; a strict xfail at round 3's 2,610)."""
     assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
 
 
