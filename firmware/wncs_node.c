@@ -266,8 +266,11 @@ static NODE_NOINLINE void ctrl_rest(wncs_ctrl_t *n)
     }
 }
 
-/* The control frame answering `sample` (sent at once): the PI on out->y_fb (a measured sample), or the
-   duty in use again (out->held: a predicted sample or a burst's frame; see wncs_ctrl_on_time). */
+/* The control frame answering `sample` (sent at once) with n->duty: the PI's new duty (a measured
+   sample) or the duty in use again (out->held: a predicted sample or a burst's frame; see
+   wncs_ctrl_on_time). The setpoint and the PI run in the callers, before it: inline on the sensor path,
+   so this shared tail (out of line: two callers) keeps few registers live and its call saves 8, not the
+   17 of the PI's 32-bit arithmetic (issue 10, round 4). */
 static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {
@@ -292,6 +295,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
 {
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
     uint8_t ahead = (uint8_t)(m->sample - n->last_sample); /* samples after the last one handled */
+    wncs_smith_t *sm = n->smith;
     out->restarted = 0u;
     out->predicted = 0u;
     out->held = 0u;
@@ -299,7 +303,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     out->sample = m->sample;
     out->y = wncs_speed_from_counts(c, m->counts);
     out->y_fb = out->y;
-    if (n->link_up && n->have_sample && ahead >= 0x80u && ahead <= 0xF0u) {
+    if (ahead >= 0x80u && ahead <= 0xF0u && n->link_up && n->have_sample) { /* (ahead first: in a register) */
         /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
            restarted within the failsafe time). Measure again from here. */
         n->last_sample = (uint8_t)(m->sample - 1u);
@@ -310,7 +314,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
     }
-    if (n->link_up && n->have_sample && (ahead == 0u || ahead > 0xF0u)) {
+    if ((ahead == 0u || ahead > 0xF0u) && n->link_up && n->have_sample) {
         /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
            again (the model has stepped over the sample with the duty the plant was given for it, the
            answer is out); its echo is still an RTT measurement, and the frames come later than the
@@ -348,7 +352,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     n->last_rx_ms = now_ms;
     out->tau_ms = out->held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
     /* Smith predictor: y_fb = y + yhat - yhat_d */
-    if (n->smith != 0) {
+    if (sm != 0) {
         if (n->have_sample && ahead > 1u) {
             /* samples neither received nor predicted (loop() was not called in time): the plant held the
                last duty, so the model steps on with it */
@@ -357,21 +361,19 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
                 lost = WNCS_LOST_FRAMES_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
             }
             while (lost-- > 0u) {
-                (void)wncs_smith_feedback(n->smith, 0);
+                (void)wncs_smith_feedback(sm, 0);
             }
         }
         if (c->adaptive) {
             /* from the first frame on: before the first echo, vacant sampling makes the estimate the
                time since the first control frame, a lower bound of the round trip that grows towards it */
-            wncs_smith_set_tau(n->smith, out->tau_ms);
+            wncs_smith_set_tau(sm, out->tau_ms);
         }
-        out->y_fb = wncs_smith_feedback(n->smith, out->y);
-    }
-    if (!out->held) {
-        n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
+        out->y_fb = wncs_smith_feedback(sm, out->y);
     }
     out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
     if (!out->held) {
+        n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
         n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
     }
     ctrl_step(n, c, m->sample, now_ms, out);
