@@ -278,16 +278,18 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     n->last_sample = sample;
     n->have_sample = 1u;
     out->duty = n->duty;
-    n->seq = (uint8_t)(n->seq + 1u);
-    cf.seq = n->seq;
-    cf.answer = sample; /* protocol v2: the plant applies only answers to its recent samples */
-    cf.duty = wncs_duty_q12(c, out->duty);
-    out->frame_len = wncs_encode_control(&cf, out->frame);
     out->sample = sample;
-    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    n->seq = (uint8_t)(n->seq + 1u);
+    /* the RTT stamp and the model's input first (independent state), then the frame from n's fields:
+       few values stay live across calls (the prologue saves fewer registers) */
+    wncs_rtt_on_send(&n->rtt, n->seq, now_ms);
     if (n->smith != 0) {
-        wncs_smith_sent(n->smith, out->duty);
+        wncs_smith_sent(n->smith, n->duty);
     }
+    cf.seq = n->seq;
+    cf.answer = n->last_sample; /* protocol v2: the plant applies only answers to its recent samples */
+    cf.duty = wncs_duty_q12(c, n->duty);
+    out->frame_len = wncs_encode_control(&cf, out->frame);
 }
 
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
