@@ -298,13 +298,16 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
     uint8_t ahead = (uint8_t)(m->sample - n->last_sample); /* samples after the last one handled */
     wncs_smith_t *sm = n->smith;
+    wncs_sig_t y = wncs_speed_from_counts(c, m->counts), y_fb = y, r;
+    uint16_t tau;
+    uint8_t held;
     out->restarted = 0u;
     out->predicted = 0u;
     out->held = 0u;
     out->frame_len = 0u;
     out->sample = m->sample;
-    out->y = wncs_speed_from_counts(c, m->counts);
-    out->y_fb = out->y;
+    out->y = y;
+    out->y_fb = y;
     if (ahead >= 0x80u && ahead <= 0xF0u && n->link_up && n->have_sample) { /* (ahead first: in a register) */
         /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
            restarted within the failsafe time). Measure again from here. */
@@ -347,15 +350,16 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
-    out->held = (uint8_t)(n->have_sample && ahead == 1u
-                          && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    held = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    out->held = held;
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
-    out->tau_ms = out->held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
+    tau = held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
+    out->tau_ms = tau;
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (sm != 0) {
-        if (n->have_sample && ahead > 1u) {
+        if (ahead > 1u && n->have_sample) {
             /* samples neither received nor predicted (loop() was not called in time): the plant held the
                last duty, so the model steps on with it */
             uint8_t lost = (uint8_t)(ahead - 1u);
@@ -369,14 +373,16 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         if (c->adaptive) {
             /* from the first frame on: before the first echo, vacant sampling makes the estimate the
                time since the first control frame, a lower bound of the round trip that grows towards it */
-            wncs_smith_set_tau(sm, out->tau_ms);
+            wncs_smith_set_tau(sm, tau);
         }
-        out->y_fb = wncs_smith_feedback(sm, out->y);
+        y_fb = wncs_smith_feedback(sm, y);
     }
-    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    if (!out->held) {
+    out->y_fb = y_fb;
+    r = wncs_setpoint_at(&n->setpoint, c, now_ms);
+    out->r = r;
+    if (!held) {
         n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
-        n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
+        n->duty = wncs_pi_step(&n->pi, r, y_fb); /* PI position algorithm (eq. 2.70) */
     }
     ctrl_step(n, c, m->sample, now_ms, out);
 }
