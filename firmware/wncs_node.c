@@ -350,7 +350,12 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
-    held = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    held = 0u;
+    if (n->have_sample && ahead == 1u
+        && (uint16_t)((uint16_t)now_ms - (uint16_t)n->last_rx_ms) < (uint16_t)(c->ts_ms >> 2)) {
+        /* the low 16 bits first (a frame Ts after the last one fails there), then the whole gap */
+        held = (uint8_t)((uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    }
     out->held = held;
     n->plant_stopped = stopped;
     n->link_up = 1u;

@@ -743,6 +743,24 @@ def test_controller_released_burst_steps_the_model_not_the_pi(build, board):
 
 
 @pytest.mark.parametrize("board", BOARDS)
+def test_controller_burst_test_takes_the_whole_32_bit_gap(build, board):
+    """A frame whose arrival is within Ts/4 of the previous one in the low 16 bits of millis() only (65,536 ms
+    + 1 later, the watchdog not run in between) is no burst: the PI steps. The step tests the low 16 bits
+    first and the whole gap after; the same frame 1 ms later is a burst (the duty in use, the integral kept)."""
+    got = {}
+    for gap in (1, 65_537):
+        lib = build(f"{board}-controller-smith-exact")
+        lib.dll.h_ctrl_init(0)
+        for k in range(10):
+            last = lib.sensor(k, 38, echo=max(k - 3, 0), hold=5, now=20 + 20 * k)
+        integ = lib.ctrl_state()["integ"]
+        o = lib.sensor(10, 20, echo=7, hold=5, now=200 + gap)
+        got[gap] = (o["duty"] == last["duty"], lib.ctrl_state()["integ"] == integ, o["frame_len"] > 0)
+    assert got[1] == (True, True, True)          # a burst's frame: the duty in use, no PI step
+    assert got[65_537] == (False, False, True)   # a frame 65.5 s later: the PI steps
+
+
+@pytest.mark.parametrize("board", BOARDS)
 def test_controller_stopped_holds_the_model_at_rest(build, board):
     """While the plant reports STOPPED (it applies 0) the PI and the model are held at rest, whatever is
     sent (y_fb = y, no wind-up), predicted samples included; at the first frame without STOPPED the model
