@@ -303,11 +303,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     uint8_t held;
     out->restarted = 0u;
     out->predicted = 0u;
-    out->held = 0u;
-    out->frame_len = 0u;
-    out->sample = m->sample;
-    out->y = y;
-    out->y_fb = y;
+    out->y = y; /* (held, y_fb, tau_ms, r, duty, sample and frame_len: once each, on either path below) */
     if (ahead >= 0x80u && ahead <= 0xF0u && n->link_up && n->have_sample) { /* (ahead first: in a register) */
         /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
            restarted within the failsafe time). Measure again from here. */
@@ -329,6 +325,10 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         uint16_t ts = c->ts_ms;
         uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
         n->last_rx_ms = now_ms;
+        out->held = 0u;
+        out->frame_len = 0u; /* nothing to send */
+        out->sample = m->sample;
+        out->y_fb = y;
         out->tau_ms = n->rtt.estimate_ms;
         out->r = 0;
         out->duty = n->duty;
