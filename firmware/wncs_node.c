@@ -351,11 +351,15 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
     held = 0u;
+#if WNCS_WORD_BITS == 16
     if (n->have_sample && ahead == 1u
         && (uint16_t)((uint16_t)now_ms - (uint16_t)n->last_rx_ms) < (uint16_t)(c->ts_ms >> 2)) {
         /* the low 16 bits first (a frame Ts after the last one fails there), then the whole gap */
         held = (uint8_t)((uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
     }
+#else
+    held = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+#endif
     out->held = held;
     n->plant_stopped = stopped;
     n->link_up = 1u;
