@@ -28,10 +28,32 @@
 #  define NODE_Q12_M (c->duty_q12_m)
 #endif
 
+/* rps per count a whole multiple of 2^(rpc_frac - sig_frac) (the thesis motor: 20480 / 2^8 = 80): the
+   rounding shift of counts * rpc is exact, so the speed is counts * (rpc >> shift), saturating where
+   that product passes WNCS_SIG_MAX (the same integers and the same saturation event as the general
+   form; tests/test_node_c.py checks every count). Decided by the preprocessor from the generated
+   constants. */
+#if defined(WNCS_K_RPC) && WNCS_WORD_BITS == 16
+#  if (WNCS_K_RPC) > 0 && (WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC) < 15 \
+      && (WNCS_K_RPC) % (1L << ((WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC))) == 0
+#    define NODE_RPC_WHOLE ((uint16_t)((WNCS_K_RPC) >> ((WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC))))
+#  endif
+#endif
+
 wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)
 {
 #if WNCS_WORD_BITS == 16
-    wncs_acc_t n = (wncs_acc_t)(counts > (uint16_t)WNCS_SIG_MAX ? (uint16_t)WNCS_SIG_MAX : counts);
+    uint16_t u = counts > (uint16_t)WNCS_SIG_MAX ? (uint16_t)WNCS_SIG_MAX : counts;
+    wncs_acc_t n = (wncs_acc_t)u;
+#  if defined(NODE_RPC_WHOLE)
+    (void)c;
+    (void)n;
+    if (u > (uint16_t)(WNCS_SIG_MAX / NODE_RPC_WHOLE)) {
+        wncs_sat_note();
+        return WNCS_SIG_MAX;
+    }
+    return (wncs_sig_t)(uint16_t)(u * NODE_RPC_WHOLE);
+#  endif
 #else
     wncs_acc_t n = (wncs_acc_t)counts;
 #endif

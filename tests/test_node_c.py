@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import random
+import re
 import subprocess
 import zlib
 
@@ -161,6 +162,33 @@ BOARDS = ["uno", "due"]
 
 def _rps(lib, v):
     return v / 2.0 ** lib.sig_frac
+
+
+# ============================================================================ units
+def _consts(text):
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"#define (WNCS_K_\w+) (-?\d+)u?\b", text)}
+
+
+@pytest.mark.parametrize("name", ["uno-controller-pi", "uno-controller-adaptive-smith-dfr", "due-controller-pi"])
+def test_speed_from_counts_every_count(build, design, name):
+    """wncs_speed_from_counts for every 16-bit count is round_half_away(min(counts, SIG_MAX) rpc / 2^(rpc_frac -
+    sig_frac)) saturated to the signal, with one saturation event exactly where it saturates: the general
+    form, and on 16-bit words the whole-multiple form (the thesis motor: rpc = 20480 = 80 * 2^8, the product
+    counts * 80) that the preprocessor picks from the generated constants."""
+    lib = build(name)
+    k = _consts(golden.render_variant(name, design)["lib/wncs/wncs_consts.h"])
+    rpc, shift = k["WNCS_K_RPC"], k["WNCS_K_RPC_FRAC"] - k["WNCS_K_SIG_FRAC"]
+    if name.startswith("uno"):
+        assert rpc % 2**shift == 0  # the whole-multiple form is the one built here
+    sig_max = 2 ** (lib.word_bits - 1) - 1
+    lib.dll.wncs_sat_events_get.restype = ctypes.c_uint32 if lib.word_bits == 32 else ctypes.c_uint16
+    for counts in range(0x10000):
+        n = min(counts, sig_max)
+        want = (n * rpc + (1 << (shift - 1) if shift else 0)) >> shift
+        before = int(lib.dll.wncs_sat_events_get())
+        got = int(lib.dll.h_speed(counts))
+        events = int(lib.dll.wncs_sat_events_get()) - before
+        assert (got, events) == ((sig_max, 1) if want > sig_max else (want, 0)), (counts, got, events, want)
 
 
 # ============================================================================ setpoint
