@@ -326,39 +326,41 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     out->restarted = 0u;
     out->predicted = 0u;
     out->y = y; /* (held, y_fb, tau_ms, r, duty, sample and frame_len: once each, on either path below) */
-    if (ahead >= 0x80u && ahead <= 0xF0u && n->link_up && n->have_sample) { /* (ahead first: in a register) */
-        /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
-           restarted within the failsafe time). Measure again from here. */
-        n->last_sample = (uint8_t)(m->sample - 1u);
-        ahead = 1u;
-    }
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
        none a vacant sample; a saturated hold is no measurement */
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
     }
-    if ((ahead == 0u || ahead > 0xF0u) && n->link_up && n->have_sample) {
-        /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
-           again (the model has stepped over the sample with the duty the plant was given for it, the
-           answer is out); its echo is still an RTT measurement, and the frames come later than the
-           deadlines assumed (the uplink delay grew): the next one is due (behind + 1) Ts after this
-           one, so the predictions do not run ahead of the samples. */
-        uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
-        uint16_t ts = c->ts_ms;
-        uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
-        n->last_rx_ms = now_ms;
-        out->held = 0u;
-        out->frame_len = 0u; /* nothing to send */
-        out->sample = m->sample;
-        out->y_fb = y;
-        out->tau_ms = n->rtt.estimate_ms;
-        out->r = 0;
-        out->duty = n->duty;
-        do {
-            due = (uint16_t)(due + ts); /* k <= 16 additions: a rare path, kept small */
-        } while (--k != 0u);
-        n->expect_ms = due;
-        return;
+    if ((uint8_t)(ahead - 1u) >= 0x7Fu && n->link_up && n->have_sample) {
+        /* not one of the next 127 samples (ahead 0 or >= 0x80: one compare on the usual path) */
+        if (ahead != 0u && ahead <= 0xF0u) {
+            /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
+               restarted within the failsafe time). Measure again from here. */
+            n->last_sample = (uint8_t)(m->sample - 1u);
+            ahead = 1u;
+        } else {
+            /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
+               again (the model has stepped over the sample with the duty the plant was given for it, the
+               answer is out); its echo is still an RTT measurement, and the frames come later than the
+               deadlines assumed (the uplink delay grew): the next one is due (behind + 1) Ts after this
+               one, so the predictions do not run ahead of the samples. */
+            uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
+            uint16_t ts = c->ts_ms;
+            uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
+            n->last_rx_ms = now_ms;
+            out->held = 0u;
+            out->frame_len = 0u; /* nothing to send */
+            out->sample = m->sample;
+            out->y_fb = y;
+            out->tau_ms = n->rtt.estimate_ms;
+            out->r = 0;
+            out->duty = n->duty;
+            do {
+                due = (uint16_t)(due + ts); /* k <= 16 additions: a rare path, kept small */
+            } while (--k != 0u);
+            n->expect_ms = due;
+            return;
+        }
     }
     /* restart rules */
     if (!n->link_up || (stopped && !n->plant_stopped)) {
