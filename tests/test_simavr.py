@@ -354,7 +354,7 @@ def controller_steps(ctrl_node, harness):
 
 def test_controller_step_within_budget(controller_steps):
     """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 2,374 mean / 2,698 max cycles after
+    against regressions (bench/bench_cycles.py prints the figures). Here 2,359 mean / 2,684 max cycles after
     round 4's node step (round 3: 2,610 / 2,740, 171 us max, 0.86 % of the sample period; round 2 plus issue 9's overdue-frame bookkeeping gave 2,889 /
     3,020): round 3 sends the control frame with one call of the link driver (wncs_link_put_frame), inlines
     available()/read() (no call per link byte) and unpacks an accepted frame straight into the parser's
@@ -364,12 +364,12 @@ def test_controller_step_within_budget(controller_steps):
 
 
 def test_controller_step_meets_the_issue_10_max(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max (here 2,698)."""
+    """Issue 10: the whole step <= 3,000 cycles max (here 2,684)."""
     assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
 
 
 def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean (here 2,374: round 4's node step, the setpoint's window,
+    """Issue 10: the whole step <= 2,500 cycles mean (here 2,359: round 4's node step, the setpoint's window,
     the PI inline, the speed as one product; a strict xfail at round 3's 2,610)."""
     assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
 
