@@ -44,21 +44,23 @@ wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)
 {
 #if WNCS_WORD_BITS == 16
     uint16_t u = counts > (uint16_t)WNCS_SIG_MAX ? (uint16_t)WNCS_SIG_MAX : counts;
-    wncs_acc_t n = (wncs_acc_t)u;
 #  if defined(NODE_RPC_WHOLE)
     (void)c;
-    (void)n;
     if (u > (uint16_t)(WNCS_SIG_MAX / NODE_RPC_WHOLE)) {
         wncs_sat_note();
         return WNCS_SIG_MAX;
     }
     return (wncs_sig_t)(uint16_t)(u * NODE_RPC_WHOLE);
+#  else
+    wncs_acc_t n = (wncs_acc_t)u;
 #  endif
 #else
     wncs_acc_t n = (wncs_acc_t)counts;
 #endif
+#if !defined(NODE_RPC_WHOLE)
     (void)c;
     return wncs_sig_from_acc(wncs_mul(NODE_RPC, (wncs_sig_t)n), NODE_RPC_SHIFT);
+#endif
 }
 
 uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
@@ -95,13 +97,6 @@ int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v)
 #  define NODE_NOINLINE __attribute__((noinline))
 #else
 #  define NODE_NOINLINE
-#endif
-/* Out of line and not specialised: the state through its pointer (2-byte ldd/std on AVR, not the
-   4-byte lds/sts of a constant address), for the code size of a rarely run path. */
-#if defined(__GNUC__)
-#  define NODE_COLD __attribute__((noinline, noclone))
-#else
-#  define NODE_COLD
 #endif
 
 uint32_t wncs_urem32(uint32_t x, uint32_t period)
@@ -291,8 +286,9 @@ static NODE_NOINLINE void ctrl_rest(wncs_ctrl_t *n)
 /* The control frame answering `sample` (sent at once) with n->duty: the PI's new duty (a measured
    sample) or the duty in use again (out->held: a predicted sample or a burst's frame; see
    wncs_ctrl_on_time). The setpoint and the PI run in the callers, before it: inline on the sensor path,
-   so this shared tail (out of line: two callers) keeps few registers live and its call saves 8, not the
-   17 of the PI's 32-bit arithmetic (issue 10, round 4). */
+   so this shared tail (out of line: two callers) keeps few values live across its calls and its
+   prologue saves 4 registers, not the 17 it saved with the PI's 32-bit arithmetic inside (issue 10,
+   round 4). */
 static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {
