@@ -28,15 +28,39 @@
 #  define NODE_Q12_M (c->duty_q12_m)
 #endif
 
+/* rps per count a whole multiple of 2^(rpc_frac - sig_frac) (the thesis motor: 20480 / 2^8 = 80): the
+   rounding shift of counts * rpc is exact, so the speed is counts * (rpc >> shift), saturating where
+   that product passes WNCS_SIG_MAX (the same integers and the same saturation event as the general
+   form; tests/test_node_c.py checks every count). Decided by the preprocessor from the generated
+   constants. */
+#if defined(WNCS_K_RPC) && WNCS_WORD_BITS == 16
+#  if (WNCS_K_RPC) > 0 && (WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC) < 15 \
+      && (WNCS_K_RPC) % (1L << ((WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC))) == 0
+#    define NODE_RPC_WHOLE ((uint16_t)((WNCS_K_RPC) >> ((WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC))))
+#  endif
+#endif
+
 wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)
 {
 #if WNCS_WORD_BITS == 16
-    wncs_acc_t n = (wncs_acc_t)(counts > (uint16_t)WNCS_SIG_MAX ? (uint16_t)WNCS_SIG_MAX : counts);
+    uint16_t u = counts > (uint16_t)WNCS_SIG_MAX ? (uint16_t)WNCS_SIG_MAX : counts;
+#  if defined(NODE_RPC_WHOLE)
+    (void)c;
+    if (u > (uint16_t)(WNCS_SIG_MAX / NODE_RPC_WHOLE)) {
+        wncs_sat_note();
+        return WNCS_SIG_MAX;
+    }
+    return (wncs_sig_t)(uint16_t)(u * NODE_RPC_WHOLE);
+#  else
+    wncs_acc_t n = (wncs_acc_t)u;
+#  endif
 #else
     wncs_acc_t n = (wncs_acc_t)counts;
 #endif
+#if !defined(NODE_RPC_WHOLE)
     (void)c;
     return wncs_sig_from_acc(wncs_mul(NODE_RPC, (wncs_sig_t)n), NODE_RPC_SHIFT);
+#endif
 }
 
 uint16_t wncs_duty_q12(const wncs_node_config_t *c, int16_t duty)
@@ -67,6 +91,13 @@ int32_t wncs_crps(const wncs_node_config_t *c, wncs_sig_t v)
 }
 
 /* ================================================================== setpoint */
+
+/* Kept out of line: the rare path of a hot function (its registers are not saved on the common path). */
+#if defined(__GNUC__)
+#  define NODE_NOINLINE __attribute__((noinline))
+#else
+#  define NODE_NOINLINE
+#endif
 
 uint32_t wncs_urem32(uint32_t x, uint32_t period)
 {
@@ -99,7 +130,7 @@ void wncs_setpoint_init(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_
     s->period_ms = last + (last - prev) + 1u;
     s->t0_ms = t0_ms;
     s->base_ms = 0u;
-    s->i = 0u;
+    s->win_len = 0u; /* empty: the first call finds the step */
     s->pot_sp = 0;
     s->serial_acc = -1;
     s->serial_sp = 0;
@@ -128,15 +159,21 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int c
 
 /*
  * The programmed profile, repeated: t = (now - t0) mod period (32-bit unsigned, as millis()), from
- * profile_ms[i] on the setpoint is profile_sig[i]. Division-free: the offset of the current
- * repetition from t0 (base, a multiple of the period) is kept, so between calls less than a period
- * apart (every frame, every tick) t is d - base less at most one period: one compare, at most one
- * subtraction. A longer gap (an outage), or d below base (the millis() wrap), takes wncs_urem32's
- * shift-and-subtract. Either way t equals d % period exactly, for any sequence of times.
+ * profile_ms[i] on the setpoint is profile_sig[i]. Division-free and, on most calls, one compare: the
+ * step found last time is kept as a window of millis(), [win_ms, win_ms + win_len), over which the
+ * setpoint is win_sp; a time inside it returns win_sp at once (a step lasts many frames). Outside it the
+ * step is found again: the offset of the current repetition from t0 (base, a multiple of the period) is
+ * kept, so between calls less than a period apart t is d - base less at most one period: one compare,
+ * at most one subtraction; a longer gap (an outage), or d below base (the millis() wrap), takes
+ * wncs_urem32's shift-and-subtract. Either way t equals d % period exactly, for any sequence of times;
+ * the window is the part of that step's repetition that d = now - t0 reaches without wrapping, so every
+ * time inside it has the same d % period step (tests/test_node_c.py: against the % formula).
  */
-wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
+static NODE_NOINLINE wncs_sig_t setpoint_find(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
 {
-    uint32_t d, t;
+    uint32_t d, t, lo, hi;
+    uint8_t next;
+    wncs_sig_t sp;
     if (c->setpoint_source == WNCS_SETPOINT_POT) {
         return s->pot_sp;
     }
@@ -153,13 +190,36 @@ wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uin
         }
         s->base_ms = d - t;
     }
-    if (t < c->profile_ms[s->i]) {
-        s->i = 0u;
+    next = 0u; /* the first step starting after t (a few steps: a refresh of the window only) */
+    while (next < c->profile_len && t >= c->profile_ms[next]) {
+        next++;
     }
-    while ((uint8_t)(s->i + 1u) < c->profile_len && t >= c->profile_ms[s->i + 1u]) {
-        s->i++;
+    /* the step holding t: [lo, hi) of the repetition (profile_ms increases; the last step ends with the
+       period; before the first step the setpoint is 0) */
+    hi = next < c->profile_len ? c->profile_ms[next] : s->period_ms;
+    lo = 0u;
+    sp = 0;
+    if (next != 0u) {
+        lo = c->profile_ms[next - 1u];
+        sp = c->profile_sig[next - 1u];
     }
-    return t >= c->profile_ms[s->i] ? c->profile_sig[s->i] : 0;
+    hi -= lo;                /* the step's length (> t - lo >= 0) */
+    lo += s->base_ms;        /* its start, as d = now - t0 */
+    if ((uint32_t)(lo + hi) < lo) {
+        hi = 0u - lo; /* d wraps to 0 before the step ends (carry), and the profile restarts there */
+    }
+    s->win_ms = s->t0_ms + lo;
+    s->win_len = hi;
+    s->win_sp = sp;
+    return sp;
+}
+
+wncs_sig_t wncs_setpoint_at(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
+{
+    if (c->setpoint_source == WNCS_SETPOINT_PROFILE && (uint32_t)(now_ms - s->win_ms) < s->win_len) {
+        return s->win_sp; /* the step of the last call */
+    }
+    return setpoint_find(s, c, now_ms); /* out of line: the other sources, and once per step of the profile */
 }
 
 /* ================================================================== controller node */
@@ -215,7 +275,7 @@ uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b)
    controller sends until an answer gets through, so the PI must not wind up and the model is held at
    rest (not driven by duties that are not applied); it starts from rest, as the motor, when the plant
    applies control again. */
-static void ctrl_rest(wncs_ctrl_t *n)
+static NODE_NOINLINE void ctrl_rest(wncs_ctrl_t *n)
 {
     wncs_pi_reset(&n->pi);
     if (n->smith != 0) {
@@ -223,33 +283,33 @@ static void ctrl_rest(wncs_ctrl_t *n)
     }
 }
 
-/* The control frame answering `sample` (sent at once): the PI on out->y_fb (a measured sample), or the
-   duty in use again (out->held: a predicted sample or a burst's frame; see wncs_ctrl_on_time). */
+/* The control frame answering `sample` (sent at once) with n->duty: the PI's new duty (a measured
+   sample) or the duty in use again (out->held: a predicted sample or a burst's frame; see
+   wncs_ctrl_on_time). The setpoint and the PI run in the callers, before it: inline on the sensor path,
+   so this shared tail (out of line: two callers) keeps few values live across its calls and its
+   prologue saves 4 registers, not the 17 it saved with the PI's 32-bit arithmetic inside (issue 10,
+   round 4). */
 static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {
     wncs_control_t cf;
     n->last_sample = sample;
     n->have_sample = 1u;
-    out->r = wncs_setpoint_at(&n->setpoint, c, now_ms);
-    WNCS_LAW_MARK(on);
-    if (!out->held) {
-        n->duty = wncs_pi_step(&n->pi, out->r, out->y_fb); /* PI position algorithm (eq. 2.70) */
-    }
-    WNCS_LAW_MARK(off);
     out->duty = n->duty;
-    n->seq = (uint8_t)(n->seq + 1u);
-    cf.seq = n->seq;
-    cf.answer = sample; /* protocol v2: the plant applies only answers to its recent samples */
-    cf.duty = wncs_duty_q12(c, out->duty);
-    out->frame_len = wncs_encode_control(&cf, out->frame);
     out->sample = sample;
+    n->seq = (uint8_t)(n->seq + 1u);
+    /* the RTT stamp and the model's input first (independent state), then the frame from n's fields:
+       few values stay live across calls (the prologue saves fewer registers) */
     WNCS_LAW_MARK(on);
-    wncs_rtt_on_send(&n->rtt, cf.seq, now_ms);
+    wncs_rtt_on_send(&n->rtt, n->seq, now_ms);
     if (n->smith != 0) {
-        wncs_smith_sent(n->smith, out->duty);
+        wncs_smith_sent(n->smith, n->duty);
     }
     WNCS_LAW_MARK(off);
+    cf.seq = n->seq;
+    cf.answer = n->last_sample; /* protocol v2: the plant applies only answers to its recent samples */
+    cf.duty = wncs_duty_q12(c, n->duty);
+    out->frame_len = wncs_encode_control(&cf, out->frame);
 }
 
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
@@ -257,19 +317,13 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
 {
     uint8_t stopped = (uint8_t)((m->status & WNCS_STATUS_STOPPED) != 0u);
     uint8_t ahead = (uint8_t)(m->sample - n->last_sample); /* samples after the last one handled */
+    wncs_smith_t *sm = n->smith;
+    wncs_sig_t y = wncs_speed_from_counts(c, m->counts), y_fb = y, r;
+    uint16_t tau;
+    uint8_t held;
     out->restarted = 0u;
     out->predicted = 0u;
-    out->held = 0u;
-    out->frame_len = 0u;
-    out->sample = m->sample;
-    out->y = wncs_speed_from_counts(c, m->counts);
-    out->y_fb = out->y;
-    if (n->link_up && n->have_sample && ahead >= 0x80u && ahead <= 0xF0u) {
-        /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
-           restarted within the failsafe time). Measure again from here. */
-        n->last_sample = (uint8_t)(m->sample - 1u);
-        ahead = 1u;
-    }
+    out->y = y; /* (held, y_fb, tau_ms, r, duty, sample and frame_len: once each, on either path below) */
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
        none a vacant sample; a saturated hold is no measurement */
     WNCS_LAW_MARK(on);
@@ -277,36 +331,36 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
     }
     WNCS_LAW_MARK(off);
-    if (n->link_up && n->have_sample && (ahead == 0u || ahead > 0xF0u)) {
-        /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
-           again (the model has stepped over the sample with the duty the plant was given for it, the
-           answer is out); its echo is still an RTT measurement, and the frames come later than the
-           deadlines assumed (the uplink delay grew): the next one is due (behind + 1) Ts after this
-           one, so the predictions do not run ahead of the samples. */
-        uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
-        uint16_t ts = c->ts_ms;
-        uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
-        n->last_rx_ms = now_ms;
-        out->tau_ms = n->rtt.estimate_ms;
-        out->r = 0;
-        out->duty = n->duty;
-        if (k & 1u) {
-            due = (uint16_t)(due + ts);
+    if ((uint8_t)(ahead - 1u) >= 0x7Fu && n->link_up && n->have_sample) {
+        /* not one of the next 127 samples (ahead 0 or >= 0x80: one compare on the usual path) */
+        if (ahead != 0u && ahead <= 0xF0u) {
+            /* 16 or more samples behind the last one handled: more than were ever predicted (a plant that
+               restarted within the failsafe time). Measure again from here. */
+            n->last_sample = (uint8_t)(m->sample - 1u);
+            ahead = 1u;
+        } else {
+            /* the frame of a sample already handled: it was overdue and predicted. The loop does not step
+               again (the model has stepped over the sample with the duty the plant was given for it, the
+               answer is out); its echo is still an RTT measurement, and the frames come later than the
+               deadlines assumed (the uplink delay grew): the next one is due (behind + 1) Ts after this
+               one, so the predictions do not run ahead of the samples. */
+            uint8_t k = (uint8_t)(0u - ahead + 1u); /* behind + 1: 1..16 */
+            uint16_t ts = c->ts_ms;
+            uint16_t due = (uint16_t)now_ms; /* + k Ts without a multiply */
+            n->last_rx_ms = now_ms;
+            out->held = 0u;
+            out->frame_len = 0u; /* nothing to send */
+            out->sample = m->sample;
+            out->y_fb = y;
+            out->tau_ms = n->rtt.estimate_ms;
+            out->r = 0;
+            out->duty = n->duty;
+            do {
+                due = (uint16_t)(due + ts); /* k <= 16 additions: a rare path, kept small */
+            } while (--k != 0u);
+            n->expect_ms = due;
+            return;
         }
-        if (k & 2u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 1));
-        }
-        if (k & 4u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 2));
-        }
-        if (k & 8u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 3));
-        }
-        if (k & 16u) {
-            due = (uint16_t)(due + (uint16_t)(ts << 4));
-        }
-        n->expect_ms = due;
-        return;
     }
     /* restart rules */
     if (!n->link_up || (stopped && !n->plant_stopped)) {
@@ -322,15 +376,25 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
     WNCS_LAW_MARK(on); /* (here, not at the RTT sample below: a label between the burst test and its uses
                           changes gcc's code; from here to the end of the predictor's block) */
-    out->held = (uint8_t)(n->have_sample && ahead == 1u
-                          && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    held = 0u;
+#if WNCS_WORD_BITS == 16
+    if (n->have_sample && ahead == 1u
+        && (uint16_t)((uint16_t)now_ms - (uint16_t)n->last_rx_ms) < (uint16_t)(c->ts_ms >> 2)) {
+        /* the low 16 bits first (a frame Ts after the last one fails there), then the whole gap */
+        held = (uint8_t)((uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+    }
+#else
+    held = (uint8_t)(n->have_sample && ahead == 1u && (uint32_t)(now_ms - n->last_rx_ms) < (uint32_t)(c->ts_ms >> 2));
+#endif
+    out->held = held;
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
-    out->tau_ms = out->held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
+    tau = held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
+    out->tau_ms = tau;
     /* Smith predictor: y_fb = y + yhat - yhat_d */
-    if (n->smith != 0) {
-        if (n->have_sample && ahead > 1u) {
+    if (sm != 0) {
+        if (ahead > 1u && n->have_sample) {
             /* samples neither received nor predicted (loop() was not called in time): the plant held the
                last duty, so the model steps on with it */
             uint8_t lost = (uint8_t)(ahead - 1u);
@@ -338,19 +402,25 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
                 lost = WNCS_LOST_FRAMES_MAX; /* the parser rejects stale frames; bound the catch-up anyway */
             }
             while (lost-- > 0u) {
-                (void)wncs_smith_feedback(n->smith, 0);
+                (void)wncs_smith_feedback(sm, 0);
             }
         }
         if (c->adaptive) {
             /* from the first frame on: before the first echo, vacant sampling makes the estimate the
                time since the first control frame, a lower bound of the round trip that grows towards it */
-            wncs_smith_set_tau(n->smith, out->tau_ms);
+            wncs_smith_set_tau(sm, tau);
         }
-        out->y_fb = wncs_smith_feedback(n->smith, out->y);
+        y_fb = wncs_smith_feedback(sm, y);
     }
     WNCS_LAW_MARK(off);
-    if (!out->held) {
+    out->y_fb = y_fb;
+    r = wncs_setpoint_at(&n->setpoint, c, now_ms);
+    out->r = r;
+    if (!held) {
         n->expect_ms = (uint16_t)(now_ms + c->ts_ms); /* (a burst keeps the deadline of its first frame) */
+        WNCS_LAW_MARK(on);
+        n->duty = wncs_pi_step(&n->pi, r, y_fb); /* PI position algorithm (eq. 2.70) */
+        WNCS_LAW_MARK(off);
     }
     ctrl_step(n, c, m->sample, now_ms, out);
 }
@@ -407,6 +477,8 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
         out->y_fb = n->smith->yhat;
     }
     WNCS_LAW_MARK(off);
+    out->r = setpoint_find(&n->setpoint, c, now_ms); /* the same value as wncs_setpoint_at (the window not
+                                                         checked: one copy of the check, on the frame path) */
     ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
     return 1u;
 }

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import random
+import re
 import subprocess
 import zlib
 
@@ -163,6 +164,33 @@ def _rps(lib, v):
     return v / 2.0 ** lib.sig_frac
 
 
+# ============================================================================ units
+def _consts(text):
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"#define (WNCS_K_\w+) (-?\d+)u?\b", text)}
+
+
+@pytest.mark.parametrize("name", ["uno-controller-pi", "uno-controller-adaptive-smith-dfr", "due-controller-pi"])
+def test_speed_from_counts_every_count(build, design, name):
+    """wncs_speed_from_counts for every 16-bit count is round_half_away(min(counts, SIG_MAX) rpc / 2^(rpc_frac -
+    sig_frac)) saturated to the signal, with one saturation event exactly where it saturates: the general
+    form, and on 16-bit words the whole-multiple form (the thesis motor: rpc = 20480 = 80 * 2^8, the product
+    counts * 80) that the preprocessor picks from the generated constants."""
+    lib = build(name)
+    k = _consts(golden.render_variant(name, design)["lib/wncs/wncs_consts.h"])
+    rpc, shift = k["WNCS_K_RPC"], k["WNCS_K_RPC_FRAC"] - k["WNCS_K_SIG_FRAC"]
+    if name.startswith("uno"):
+        assert rpc % 2**shift == 0  # the whole-multiple form is the one built here
+    sig_max = 2 ** (lib.word_bits - 1) - 1
+    lib.dll.wncs_sat_events_get.restype = ctypes.c_uint32 if lib.word_bits == 32 else ctypes.c_uint16
+    for counts in range(0x10000):
+        n = min(counts, sig_max)
+        want = (n * rpc + (1 << (shift - 1) if shift else 0)) >> shift
+        before = int(lib.dll.wncs_sat_events_get())
+        got = int(lib.dll.h_speed(counts))
+        events = int(lib.dll.wncs_sat_events_get()) - before
+        assert (got, events) == ((sig_max, 1) if want > sig_max else (want, 0)), (counts, got, events, want)
+
+
 # ============================================================================ setpoint
 def _old_setpoint(ms, sig):
     """The profile code that lived in templates/roles/_common.j2, transcribed literally (uint32 % period)."""
@@ -211,6 +239,22 @@ def test_setpoint_profile_equals_the_modulo_formula(build, board):
                 now += rng.randrange(0, 2**32)                     # anywhere, across the wrap
             now &= 0xFFFFFFFF
             assert lib.dll.h_sp_at(now) == old(now, t0), (ms, sig, t0, now)
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_setpoint_window_ends_where_d_wraps(build, board):
+    """The cached step window never reaches over d = now - t0 wrapping to 0 (there the profile restarts from
+    t = 0, not at a multiple of the period): every ms across the wrap, entered from a step that would last
+    past it, equals the % formula (the window's clamp in wncs_setpoint_at); then backwards over it."""
+    lib = build(f"{board}-controller-pi")
+    for ms, t0 in (([0, 4000, 8000, 12000], 5), ([250, 1000, 1700], 2**32 - 7), ([3], 0)):
+        sig = [100 + 10 * k for k in range(len(ms))]
+        lib.sp_config(SOURCES["profile"], ms, sig, 0)
+        lib.dll.h_sp_init(t0)
+        old = _old_setpoint(ms, sig)
+        for now in list(range(t0 - 9000, t0 + 9000)) + list(range(t0 + 9000, t0 - 9000, -13)):
+            now &= 0xFFFFFFFF
+            assert lib.dll.h_sp_at(now) == old(now, t0), (ms, t0, now)
 
 
 def test_urem32_is_the_remainder(build):
@@ -724,6 +768,24 @@ def test_controller_released_burst_steps_the_model_not_the_pi(build, board):
     assert st["last_sample"] == 47 and st["integ"] == integ
     o = lib.sensor(48, 30, echo=9, hold=255, now=rel + 15)     # the next frame, on time: answered
     assert o["frame_len"] > 0 and o["restarted"] == 0 and o["y_fb"] == lib.dll.h_probe_feedback(int(lib.dll.h_speed(30)))
+
+
+@pytest.mark.parametrize("board", BOARDS)
+def test_controller_burst_test_takes_the_whole_32_bit_gap(build, board):
+    """A frame whose arrival is within Ts/4 of the previous one in the low 16 bits of millis() only (65,536 ms
+    + 1 later, the watchdog not run in between) is no burst: the PI steps. The step tests the low 16 bits
+    first and the whole gap after; the same frame 1 ms later is a burst (the duty in use, the integral kept)."""
+    got = {}
+    for gap in (1, 65_537):
+        lib = build(f"{board}-controller-smith-exact")
+        lib.dll.h_ctrl_init(0)
+        for k in range(10):
+            last = lib.sensor(k, 38, echo=max(k - 3, 0), hold=5, now=20 + 20 * k)
+        integ = lib.ctrl_state()["integ"]
+        o = lib.sensor(10, 20, echo=7, hold=5, now=200 + gap)
+        got[gap] = (o["duty"] == last["duty"], lib.ctrl_state()["integ"] == integ, o["frame_len"] > 0)
+    assert got[1] == (True, True, True)          # a burst's frame: the duty in use, no PI step
+    assert got[65_537] == (False, False, True)   # a frame 65.5 s later: the PI steps
 
 
 @pytest.mark.parametrize("board", BOARDS)
