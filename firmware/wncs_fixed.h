@@ -261,17 +261,43 @@ WNCS_INLINE wncs_acc_t wncs_mul_diff(wncs_coef_t c, wncs_sig_t a, wncs_sig_t b)
             : "+r"(s), "+d"(ov) : "r"(b))
 #endif
 
+/* With WNCS_SAT_NOTE_KEEP the whole saturating operation is one assembly block: the byte operations, a branch on
+   V past the saturation (2 cycles when nothing overflows, where setting and testing a flag register took 6), and
+   the saturation itself: the call of wncs_sat_note_keep (it clobbers nothing, SREG included) and the limit by the
+   wrapped result's sign N (on a signed overflow of a + b or a - b the wrapped sign is the opposite of the true
+   one: N = 1 -> the maximum, N = 0 -> the minimum; what `(b > 0)` / `(b < 0)` select). `lsl` puts N into C,
+   `sbc x, x` makes a byte of N's, the top byte is that shifted right with its bit 7 set for N = 0 (T flag).
+   The counter's memory is an operand ("+m"), so the compiler orders the count like the C increment. */
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__) && defined(WNCS_SAT_NOTE_KEEP)
+#  define WNCS_ACC_SAT_ASM(op1, op, s, b)                                                           \
+    __asm__ __volatile__(op1 " %A0, %A2" "\n\t" op " %B0, %B2" "\n\t" op " %C0, %C2" "\n\t"        \
+            op " %D0, %D2" "\n\t"                                                                  \
+            "brvc 1f" "\n\t"                                                                       \
+            "call wncs_sat_note_keep" "\n\t"                                                       \
+            "lsl %D0" "\n\t" "sbc %A0, %A0" "\n\t" "mov %B0, %A0" "\n\t" "mov %C0, %A0" "\n\t"      \
+            "mov %D0, %A0" "\n\t" "lsr %D0" "\n\t" "set" "\n\t" "sbrs %A0, 7" "\n\t" "bld %D0, 7" "\n" \
+            "1:"                                                                                   \
+            : "+r"(s), "+m"(wncs_sat_events) : "r"(b))
+#endif
+
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
 #if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
     if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+#  if defined(WNCS_SAT_NOTE_KEEP)
+        s = a;
+        WNCS_ACC_SAT_ASM("add", "adc", s, b);
+        WNCS_OPAQUE(s);
+        return s;
+#  else
         uint8_t ov = 0u;
         s = a;
         WNCS_ACC_OP_V("add", "adc", s, b, ov);
         if (ov) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
         WNCS_OPAQUE(s);
         return s;
+#  endif
     }
 #endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
@@ -294,12 +320,19 @@ WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
     wncs_acc_t s;
 #if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
     if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+#  if defined(WNCS_SAT_NOTE_KEEP)
+        s = a;
+        WNCS_ACC_SAT_ASM("sub", "sbc", s, b);
+        WNCS_OPAQUE(s);
+        return s;
+#  else
         uint8_t ov = 0u;
         s = a;
         WNCS_ACC_OP_V("sub", "sbc", s, b, ov);
         if (ov) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
         WNCS_OPAQUE(s);
         return s;
+#  endif
     }
 #endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
