@@ -374,8 +374,29 @@ WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
    its overflow flag (a 16-bit subtract and one branch on AVR, where widening to 32 bits and two compares took
    ~25 cycles): the same result, since the exact sum leaves the signal range exactly when the signal operation
    overflows, towards b's sign (add) or against it (sub). */
+/* On AVR with WNCS_SAT_NOTE_KEEP: the 16-bit operation, a branch on V past the saturation, the limit by the wrapped
+   sign N as in WNCS_ACC_SAT_ASM (4 cycles when nothing overflows; gcc 5's code for the builtin took ~14). */
+#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__) && defined(WNCS_SAT_NOTE_KEEP)
+#  define WNCS_SIG_SAT_ASM(op1, op, s, b)                                                           \
+    __asm__ __volatile__(op1 " %A0, %A2" "\n\t" op " %B0, %B2" "\n\t"                              \
+            "brvc 1f" "\n\t"                                                                       \
+            "call wncs_sat_note_keep" "\n\t"                                                       \
+            "lsl %B0" "\n\t" "sbc %A0, %A0" "\n\t" "mov %B0, %A0" "\n\t" "lsr %B0" "\n\t"           \
+            "set" "\n\t" "sbrs %A0, 7" "\n\t" "bld %B0, 7" "\n"                                      \
+            "1:"                                                                                   \
+            : "+r"(s), "+m"(wncs_sat_events) : "r"(b))
+#endif
+
 WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 {
+#if defined(WNCS_SIG_SAT_ASM)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+        wncs_sig_t s = a;
+        WNCS_SIG_SAT_ASM("add", "adc", s, b);
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     wncs_sig_t s;
     if (__builtin_add_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
@@ -388,6 +409,14 @@ WNCS_INLINE wncs_sig_t wncs_sig_add(wncs_sig_t a, wncs_sig_t b)
 
 WNCS_INLINE wncs_sig_t wncs_sig_sub(wncs_sig_t a, wncs_sig_t b)
 {
+#if defined(WNCS_SIG_SAT_ASM)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
+        wncs_sig_t s = a;
+        WNCS_SIG_SAT_ASM("sub", "sbc", s, b);
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
     wncs_sig_t s;
     if (__builtin_sub_overflow(a, b, &s)) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_SIG_MAX : WNCS_SIG_MIN; }
