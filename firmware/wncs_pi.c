@@ -144,11 +144,9 @@ int16_t wncs_pi_step(wncs_pi_t *pi, wncs_sig_t r, wncs_sig_t y_fb)
         u = pi_clamp(pi, u_raw);
         break;
     }
+    /* No clamp of the duty: every mode leaves u in [u_min 2^i_frac, u_max 2^i_frac] (the limits exactly, init
+       checks that they fit), and rounding is monotone with round(u_lim 2^i_frac / 2^i_frac) = u_lim, so the
+       duty is in [u_min, u_max] already (the clamp it replaces never changed a value: ~10 cycles on AVR). */
     duty = wncs_acc_rshift_round(u, PI_I_FRAC);
-    if (duty > PI_U_MAX) {
-        duty = PI_U_MAX;
-    } else if (duty < PI_U_MIN) {
-        duty = PI_U_MIN;
-    }
     return (int16_t)duty;
 }
