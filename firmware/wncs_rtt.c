@@ -63,7 +63,9 @@ int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
     }
     r->tag[s] = 0u;                         /* answered: a second reply is ignored */
     dt -= hold_ms;
-    r->last_ms = (dt > r->max_ms) ? r->max_ms : (uint16_t)dt;
+    /* min(dt, max_ms) with the high half tested alone (dt >= 2^16 exceeds any uint16_t max_ms): the same value
+       as the 32-bit compare, in 16-bit operations on AVR */
+    r->last_ms = ((uint16_t)(dt >> 16) != 0u || (uint16_t)dt > r->max_ms) ? r->max_ms : (uint16_t)dt;
     r->fresh = 1u;
     return 1;
 }
