@@ -591,21 +591,24 @@ WNCS_INLINE wncs_acc_t wncs_mul_align(wncs_coef_t c, wncs_sig_t x, uint8_t from,
 WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
 {
 #if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__) && defined(WNCS_SAT_NOTE_KEEP)
-    if (__builtin_constant_p(n) && n == 15u) {
+    if (__builtin_constant_p(n) && n >= 14u && n <= 15u) {
         /* The same integer and the same event, without the magnitude: q = floor(t / 2^n) with t = v + 2^(n-1)
            - [v < 0] (for v < 0 that is -floor((|v| + 2^(n-1)) / 2^n), the identity of wncs_acc_rshift_round's
            small shifts), as the high half of t << (16 - n). The add of 2^(n-1) overflows only for v >= 0 (V:
            the maximum); t - [v < 0] cannot; each single-bit step's V says that t << k left int32, i.e. that
            q leaves int16 (the sign is then the bit shifted out, C). Saturation as in WNCS_ACC_SAT_ASM, on the
-           high half: C = 0 -> 0x7FFF, C = 1 -> 0x8000. ~17 cycles where the magnitude form took ~30 (the plant
-           model's store, n = 15). The block takes any n of 9..15 (16 - n steps); only n = 15 uses it: at the
-           3-term all-pass's n = 14 gcc spilled registers around it (the DFR law 836 -> 878 cycles measured). */
+           high half: C = 0 -> 0x7FFF, C = 1 -> 0x8000 (after the add's overflow C is a borrow, not a sign:
+           cleared, the maximum). 2^(n-1) is added as its negative subtracted (subi/sbci: t in r16..r31), which
+           needs no register for the constant: with one ("r"), gcc spilled registers around the 3-term
+           all-pass's block (DFR law +42 cycles measured). ~17 cycles where the magnitude form took ~30. The
+           block takes any n of 9..15 (16 - n steps); n = 14, 15 use it (the all-pass's and the plant model's
+           stores), the byte form below the others. */
         uint32_t t = (uint32_t)v;
         wncs_sig_t out;
         __asm__ __volatile__(
             "mov __tmp_reg__, %D0" "\n\t"
-            "add %B0, %2" "\n\t" "adc %C0, __zero_reg__" "\n\t" "adc %D0, __zero_reg__" "\n\t"
-            "brvs 2f" "\n\t"
+            "subi %B0, %2" "\n\t" "sbci %C0, 0xFF" "\n\t" "sbci %D0, 0xFF" "\n\t"
+            "brvs 4f" "\n\t"
             "lsl __tmp_reg__" "\n\t"
             "sbc %A0, __zero_reg__" "\n\t" "sbc %B0, __zero_reg__" "\n\t" "sbc %C0, __zero_reg__" "\n\t"
             "sbc %D0, __zero_reg__" "\n\t"
@@ -613,13 +616,15 @@ WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
             "lsl %B0" "\n\t" "rol %C0" "\n\t" "rol %D0" "\n\t" "brvs 2f" "\n\t"
             ".endr" "\n\t"
             "rjmp 3f" "\n"
+            "4:" "\n\t"
+            "clc" "\n"                  /* the rounding add overflowed (v >= 0): the maximum */
             "2:" "\n\t"
             "call wncs_sat_note_keep" "\n\t"
             "sbc %D0, %D0" "\n\t" "mov %C0, %D0" "\n\t" "com %C0" "\n\t" "bst %D0, 7" "\n\t"
             "mov %D0, %C0" "\n\t" "bld %D0, 7" "\n"
             "3:"
-            : "+r"(t), "+m"(wncs_sat_events)
-            : "r"((uint8_t)(1u << (n - 9u))), "n"(16u - n));
+            : "+d"(t), "+m"(wncs_sat_events)
+            : "n"((uint8_t)(0u - (1u << (n - 9u)))), "n"(16u - n));
         out = (wncs_sig_t)(uint16_t)(t >> 16);
         WNCS_OPAQUE(out);
         return out;

@@ -34,8 +34,10 @@ int main(void)
   for (i = 0; i < N_CASES; i++) {
     int32_t v = (int32_t)pgm_read_dword(&CASES[i]);
     int16_t x = (int16_t)(uint16_t)(uint32_t)v;
-    put16((uint16_t)wncs_sig_from_acc(v, 15u));                           /* the assembly block (n = 15) */
-    put16((uint16_t)wncs_sig_from_acc(v, 14u));                           /* the 16-bit-halves form */
+    put16((uint16_t)wncs_sig_from_acc(v, 15u));                           /* the assembly block (n = 14, 15) */
+    put16((uint16_t)wncs_sig_from_acc(v, 14u));
+    put16((uint16_t)wncs_sig_from_acc(v, 13u));                           /* the 16-bit-halves form */
+    put16((uint16_t)wncs_sig_from_acc(v, 9u));
     put32((uint32_t)wncs_mul((wncs_coef_t)16384, x));                     /* 2^14: the shifted word */
     put32((uint32_t)wncs_mul((wncs_coef_t)1, x));
     put32((uint32_t)wncs_mul((wncs_coef_t)256, x));
@@ -46,7 +48,8 @@ int main(void)
 }
 """
 
-RECORD = 2 + 2 + 4 * 4
+RECORD = 4 * 2 + 4 * 4
+SHIFTS = (15, 14, 13, 9)  # wncs_sig_from_acc's n, in the program's order
 
 
 def _rnd(v: int, n: int) -> int:
@@ -68,15 +71,15 @@ def runtime():
 
 
 def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_path):
-    """wncs_sig_from_acc(v, 15) (the single assembly block: rounding add, floor shift and saturation by flags)
-    and (v, 14) equal sat16(round_half_away(v / 2^n)) on every operand, across the int16 limits of the result
+    """wncs_sig_from_acc(v, n) for n = 15, 14 (the single assembly block: rounding add, floor shift and
+    saturation by flags) and 13, 9 (the 16-bit-halves form) equal sat16(round_half_away(v / 2^n)) on every operand, across the int16 limits of the result
     (v = (32767.5 +- 1/2^15) 2^15 and its negative, the half-way points +-2^14 (n + 1 ulp), int32's extremes)
     and on random 32-bit operands; wncs_mul by a constant power of two is the exact product; and the events
     counted are exactly the clamped results (the +m operand orders the count like the C increment)."""
     edges = [0, 1, -1, 2, -2, (1 << 14) - 1, 1 << 14, (1 << 14) + 1, -(1 << 14) + 1, -(1 << 14), -(1 << 14) - 1,
              (1 << 13) - 1, 1 << 13, -(1 << 13), -(1 << 13) - 1, 2**31 - 1, -2**31, 2**31 - (1 << 14),
              -2**31 + (1 << 14)]
-    for n in (14, 15):
+    for n in SHIFTS:
         top = 32767 * (1 << n) + (1 << (n - 1))  # the first v that rounds to 32768 (saturates)
         bot = -32768 * (1 << n) - (1 << (n - 1))  # the first v that rounds to -32769
         edges += [top - 2, top - 1, top, top + 1, bot - 1, bot, bot + 1, bot + 2]
@@ -97,12 +100,12 @@ def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_
             out += [int(x) for x in chip.take_tx()[1]]
     assert len(out) == len(vals) * RECORD + 2
     raw = np.frombuffer(bytes(out[:-2]), dtype=np.uint8).reshape(-1, RECORD)
-    sig = raw[:, :4].copy().view("<i2").reshape(-1, 2).astype(np.int64)
-    want = np.array([(_sat16(_rnd(v, 15)), _sat16(_rnd(v, 14))) for v in vals])
+    sig = raw[:, :8].copy().view("<i2").reshape(-1, 4).astype(np.int64)
+    want = np.array([tuple(_sat16(_rnd(v, n)) for n in SHIFTS) for v in vals])
     assert np.array_equal(sig, want)
     x = [int(np.int16(np.uint16(v & 0xFFFF))) for v in vals]
-    prods = raw[:, 4:].copy().view("<i4").reshape(-1, 4).astype(np.int64)
+    prods = raw[:, 8:].copy().view("<i4").reshape(-1, 4).astype(np.int64)
     assert np.array_equal(prods, np.array([(16384 * a, a, 256 * a, -32768 * a) for a in x]))
-    events = sum(int(_rnd(v, n) != _sat16(_rnd(v, n))) for v in vals for n in (15, 14))
+    events = sum(int(_rnd(v, n) != _sat16(_rnd(v, n))) for v in vals for n in SHIFTS)
     assert events > 100
     assert int(np.frombuffer(bytes(out[-2:]), dtype="<u2")[0]) == events
