@@ -368,6 +368,25 @@ WNCS_INLINE wncs_sig_t wncs_sig_sat(wncs_acc_t v)
     /* v fits in 16 bits iff its high half is the sign extension of its low half's bit 15, i.e. iff
        high + bit15(low) = 0 mod 2^16 (0 + 0, or 0xFFFF + 1): one 16-bit add and test where the two
        32-bit compares take ~14 cycles; the same result */
+#  if defined(WNCS_SAT_NOTE_KEEP)
+    if (!__builtin_constant_p(v)) {
+        /* the same test in one assembly block: the high bytes against the sign extension of bit 15 (3 + 4 cycles),
+           a branch past the saturation (the sign from bit 31, as in wncs_sig_from_acc's block) */
+        uint32_t t = (uint32_t)v;
+        __asm__ __volatile__(
+            "mov __tmp_reg__, %B0" "\n\t" "lsl __tmp_reg__" "\n\t" "sbc __tmp_reg__, __tmp_reg__" "\n\t"
+            "cp %C0, __tmp_reg__" "\n\t" "cpc %D0, __tmp_reg__" "\n\t"
+            "breq 1f" "\n\t"
+            "call wncs_sat_note_keep" "\n\t"
+            "lsl %D0" "\n\t" "sbc %B0, %B0" "\n\t" "mov %A0, %B0" "\n\t" "com %A0" "\n\t" "bst %B0, 7" "\n\t"
+            "mov %B0, %A0" "\n\t" "bld %B0, 7" "\n"
+            "1:"
+            : "+r"(t), "+m"(wncs_sat_events));
+        s = (wncs_sig_t)(uint16_t)t;
+        WNCS_OPAQUE(s);
+        return s;
+    }
+#  endif
     uint16_t lo = (uint16_t)(uint32_t)v;
     uint16_t hi = (uint16_t)((uint32_t)v >> 16);
     if ((uint16_t)(hi + (uint16_t)(lo >> 15)) != 0u) { WNCS_SAT_NOTE(); s = (v < 0) ? WNCS_SIG_MIN : WNCS_SIG_MAX; }
