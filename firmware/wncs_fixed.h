@@ -177,13 +177,16 @@ WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
     if (__builtin_constant_p(c) && c >= 256 && (c & (c - 1)) == 0) {
         /* c = 2^k, a compile-time constant (the 3-term all-pass's 2^F x[k-2]): the product is x shifted, exactly.
            For k >= 8 (256 <= c <= 2^14) as x in the high half (x 2^16, a byte move) shifted arithmetically right by 16 - k (exact: the
-           low bits are zeros), 2 single-bit steps for F = 14: ~11 cycles where the multiply takes ~20. */
+           low bits are zeros), 2 three-byte steps for F = 14: ~9 cycles where the multiply takes ~20. */
         const uint8_t r = (uint8_t)(16u - (uint8_t)__builtin_ctz((unsigned)c)); /* 2..8 */
-        int32_t t = (int32_t)((uint32_t)(uint16_t)x << 16);
-        if (r & 8u) { t >>= 8; WNCS_SHIFT_STEP(t); }
-        if (r & 4u) { t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); }
-        if (r & 2u) { t >>= 1; WNCS_SHIFT_STEP(t); t >>= 1; WNCS_SHIFT_STEP(t); }
-        if (r & 1u) { t >>= 1; }
+        int32_t t;
+        if (r == 8u) {
+            return (int32_t)x * 256; /* a byte move */
+        }
+        /* r < 8: the low byte of x 2^16 >> r stays 0, so each step shifts the three high bytes only */
+        __asm__("movw %C0, %1" "\n\t" "clr %B0" "\n\t" "clr %A0" "\n\t"
+                ".rept %2" "\n\t" "asr %D0" "\n\t" "ror %C0" "\n\t" "ror %B0" "\n\t" ".endr"
+                : "=&r"(t) : "r"(x), "n"(r));
         return t;
     }
     /* Signed 16x16->32 in four hardware multiplies (Atmel AVR201 muls16x16_32), inline: avr-gcc calls

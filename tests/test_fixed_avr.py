@@ -39,8 +39,8 @@ int main(void)
     put16((uint16_t)wncs_sig_from_acc(v, 13u));                           /* the 16-bit-halves form */
     put16((uint16_t)wncs_sig_from_acc(v, 9u));
     put32((uint32_t)wncs_mul((wncs_coef_t)16384, x));                     /* 2^14: the shifted word */
-    put32((uint32_t)wncs_mul((wncs_coef_t)1, x));
-    put32((uint32_t)wncs_mul((wncs_coef_t)256, x));
+    put32((uint32_t)wncs_mul((wncs_coef_t)512, x));                       /* 2^9: 7 steps */
+    put32((uint32_t)wncs_mul((wncs_coef_t)256, x));                       /* 2^8: a byte move */
     put32((uint32_t)wncs_mul((wncs_coef_t)(-32767 - 1), x));             /* -2^15: the multiply */
   }
   put16(wncs_sat_events_get());
@@ -105,7 +105,7 @@ def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_
     assert np.array_equal(sig, want)
     x = [int(np.int16(np.uint16(v & 0xFFFF))) for v in vals]
     prods = raw[:, 8:].copy().view("<i4").reshape(-1, 4).astype(np.int64)
-    assert np.array_equal(prods, np.array([(16384 * a, a, 256 * a, -32768 * a) for a in x]))
+    assert np.array_equal(prods, np.array([(16384 * a, 512 * a, 256 * a, -32768 * a) for a in x]))
     events = sum(int(_rnd(v, n) != _sat16(_rnd(v, n))) for v in vals for n in SHIFTS)
     assert events > 100
     assert int(np.frombuffer(bytes(out[-2:]), dtype="<u2")[0]) == events
