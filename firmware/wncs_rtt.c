@@ -80,14 +80,16 @@ int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
 uint16_t wncs_rtt_sample(wncs_rtt_t *r, uint32_t t_ms)
 {
     uint32_t grown;
+    uint16_t est = r->estimate_ms; /* (the new estimate kept in a local: returned without a reload) */
     (void)t_ms;
     if (r->fresh) {
-        r->estimate_ms = r->last_ms;
+        est = r->last_ms;
         r->fresh = 0u;
     } else if (r->started) {
-        grown = (uint32_t)r->estimate_ms + r->ts_ms;
-        r->estimate_ms = (grown > r->max_ms) ? r->max_ms : (uint16_t)grown;
+        grown = (uint32_t)est + r->ts_ms;
+        est = (grown > r->max_ms) ? r->max_ms : (uint16_t)grown;
     }
+    r->estimate_ms = est;
     r->started = 1u;
-    return r->estimate_ms;
+    return est;
 }
