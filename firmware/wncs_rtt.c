@@ -58,11 +58,29 @@ int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
         return 0;                           /* unknown, stale or answered */
     }
     dt = t_ms - r->t_send[s];               /* wrap-safe: unsigned modulo 2^32 */
+#if defined(__AVR__) && defined(__GNUC__)
+    /* dt - hold_ms and its borrow (dt < hold_ms) from one 32-bit subtraction: the same test and value as the
+       compare and the subtraction below (~6 cycles less) */
+    {
+        uint8_t borrow;
+        if (dt >= 0x80000000u) {
+            return 0;                       /* reply "before" the send: bogus   */
+        }
+        __asm__("sub %A0, %A2" "\n\t" "sbc %B0, %B2" "\n\t" "sbc %C0, __zero_reg__" "\n\t"
+                "sbc %D0, __zero_reg__" "\n\t" "sbc %1, %1"
+                : "+r"(dt), "=r"(borrow) : "r"(hold_ms));
+        if (borrow) {
+            return 0;                       /* hold exceeds the round trip: bogus */
+        }
+    }
+    r->tag[s] = 0u;                         /* answered: a second reply is ignored */
+#else
     if (dt >= 0x80000000u || dt < (uint32_t)hold_ms) {
         return 0;                           /* reply "before" the send: bogus   */
     }
     r->tag[s] = 0u;                         /* answered: a second reply is ignored */
     dt -= hold_ms;
+#endif
     /* min(dt, max_ms) with the high half tested alone (dt >= 2^16 exceeds any uint16_t max_ms): the same value
        as the 32-bit compare, in 16-bit operations on AVR */
     r->last_ms = ((uint16_t)(dt >> 16) != 0u || (uint16_t)dt > r->max_ms) ? r->max_ms : (uint16_t)dt;

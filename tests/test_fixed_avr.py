@@ -109,3 +109,109 @@ def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_
     events = sum(int(_rnd(v, n) != _sat16(_rnd(v, n))) for v in vals for n in SHIFTS)
     assert events > 100
     assert int(np.frombuffer(bytes(out[-2:]), dtype="<u2")[0]) == events
+
+
+RTT_PROGRAM = r"""
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+#include "wncs_rtt.h"
+#include "ops.h"
+static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
+int main(void)
+{
+  uint16_t i;
+  wncs_rtt_t r;
+  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+  wncs_rtt_init(&r, 20u, 511u);
+  for (i = 0; i < N_OPS; i++) {
+    uint8_t op = pgm_read_byte(&OPS[i].op), id = pgm_read_byte(&OPS[i].id);
+    uint32_t t = pgm_read_dword(&OPS[i].t);
+    uint16_t hold = pgm_read_word(&OPS[i].hold), v = 0;
+    if (op == 0u) { wncs_rtt_on_send(&r, id, t); }
+    else if (op == 1u) { v = (uint16_t)wncs_rtt_on_recv(&r, id, t, hold); }
+    else { v = wncs_rtt_sample(&r, t); }
+    put((uint8_t)v); put((uint8_t)(v >> 8));
+  }
+  for (;;) { }
+}
+"""
+
+
+class _Rtt:
+    """The estimator's rules (wncs_rtt.h, thesis 4.2-4.3 and eq. 4.2) in Python integers: the reference."""
+
+    def __init__(self, ts_ms, max_ms, ring=32):
+        self.ts, self.max, self.ring = ts_ms, max_ms, ring
+        self.sent = {}  # slot -> (id, t_send), outstanding only
+        self.est, self.last, self.fresh, self.started = 0, 0, False, False
+
+    def send(self, ident, t):
+        self.sent[ident % self.ring] = (ident, t)
+
+    def recv(self, ident, t, hold):
+        got = self.sent.get(ident % self.ring)
+        if got is None or got[0] != ident:
+            return 0
+        dt = (t - got[1]) % 2**32
+        if dt >= 2**31 or dt < hold:
+            return 0
+        del self.sent[ident % self.ring]
+        self.last, self.fresh = min(dt - hold, self.max), True
+        return 1
+
+    def sample(self):
+        if self.fresh:
+            self.est, self.fresh = self.last, False
+        elif self.started:
+            self.est = min(self.est + self.ts, self.max)
+        self.started = True
+        return self.est
+
+
+def test_rtt_estimator_on_the_avr_follows_the_rules(runtime, tmp_path):
+    """wncs_rtt.c as built for the Uno (the borrow of dt - hold as the "hold exceeds the round trip" test, the
+    16-bit clamp, the local estimate) against the rules in Python integers, on 3,000 random operations: sends
+    with the clock stepping over the 2^32 wrap, replies with holds around the round trip (hold = dt - 1, dt,
+    dt + 1), round trips above 2^16 ms and 2^31 ms (a reply "before" its send), stale, unknown and repeated ids,
+    and samples with and without a fresh measurement."""
+    rng = np.random.default_rng(3)
+    ref, ops, out_ref = _Rtt(20, 511), [], []
+    t, seq = 2**32 - 40_000, 0
+    for _ in range(3000):
+        kind = int(rng.integers(0, 3))
+        if kind == 0:
+            t = (t + int(rng.choice([1, 7, 20, 300, 70_000]))) % 2**32
+            seq = (seq + 1) & 0xFF
+            ops.append((0, seq, t, 0))
+            ref.send(seq, t)
+            out_ref.append(0)
+        elif kind == 1:
+            ident = (seq - int(rng.choice([0, 0, 1, 2, 31, 32, 40]))) & 0xFF
+            got = ref.sent.get(ident % 32)
+            dt = int(rng.choice([0, 3, 45, 600, 70_000, 2**31 + 5]))
+            tr = ((got[1] if got else t) + dt) % 2**32
+            hold = max(0, min(0xFFFF, dt + int(rng.choice([-1, 0, 1, -20, 5])))) if rng.random() < 0.5 \
+                else int(rng.integers(0, 30))
+            ops.append((1, ident, tr, hold))
+            out_ref.append(ref.recv(ident, tr, hold))
+        else:
+            ops.append((2, 0, t, 0))
+            out_ref.append(ref.sample())
+    (tmp_path / "ops.h").write_text(
+        "typedef struct { uint8_t op, id; uint32_t t; uint16_t hold; } op_t;\n"
+        f"#define N_OPS {len(ops)}u\nstatic const op_t OPS[] PROGMEM = {{\n"
+        + ",\n".join(f"{{{o}u, {i}u, {tt}UL, {h}u}}" for o, i, tt, h in ops) + "};\n")
+    (tmp_path / "t.c").write_text(RTT_PROGRAM)
+    elf = tmp_path / "t.elf"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{runtime}",
+                    "-o", str(elf), str(tmp_path / "t.c"), str(runtime / "wncs_rtt.c"),
+                    str(runtime / "wncs_fixed.c")], check=True)
+    out = []
+    with AvrChip(elf, build_harness()) as chip:
+        for part in range(1, 5):
+            chip.run_until(part * (len(ops) * 2 * 12 * 16 + 400_000) // 4)
+            out += [int(x) for x in chip.take_tx()[1]]
+    got = np.frombuffer(bytes(out), dtype="<u2").astype(np.int64)
+    assert got.tolist() == out_ref
+    assert sum(1 for (o, *_), v in zip(ops, out_ref) if o == 1 and v == 1) > 100  # accepted replies
+    assert sum(1 for (o, *_), v in zip(ops, out_ref) if o == 1 and v == 0) > 100  # rejected ones
