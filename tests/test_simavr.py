@@ -425,19 +425,18 @@ def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
 
 def test_control_law_within_budget(law_cycles):
     """The control law measured between its labels: every frame of a sensor sample runs the four intervals (RTT
-    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs 674-1,004 cycles on these
-    inputs (919 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
-    (a guard against regressions) leaves ~6 %."""
+    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs
+    inputs (598 / 784 / 864 min / mean / max; bench/bench_cycles.py prints the figures and their split by source
+    line). The budget (a guard against regressions) leaves ~6 % above the max."""
     pairs, law, spans = law_cycles
     assert pairs >= 5 and set(spans) == {4}
-    assert max(law) <= 1_070, f"control law max {max(law)} cycles"
+    assert max(law) <= 920, f"control law max {max(law)} cycles"
     assert min(law) >= 500, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10's control-law goal is not reached: ~906-919 cycles mean measured "
-                                       "directly (bench/README.md has where they go)")
 def test_control_law_meets_the_issue_10_goal(law_cycles):
-    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles."""
+    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles mean (784 on these inputs after round
+    5's primitives, PI and RTT steps; 769 on bench/bench_cycles.py's)."""
     assert np.mean(law_cycles[1]) <= 800, f"control law mean {np.mean(law_cycles[1]):.0f} cycles"
 
 
