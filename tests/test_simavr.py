@@ -425,7 +425,7 @@ def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
 
 def test_control_law_within_budget(law_cycles):
     """The control law measured between its labels: every frame of a sensor sample runs the four intervals (RTT
-    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs
+    receive; burst test .. predictor; PI; RTT send + predictor's sent) and costs, on these
     inputs (598 / 784 / 864 min / mean / max; bench/bench_cycles.py prints the figures and their split by source
     line). The budget (a guard against regressions) leaves ~6 % above the max."""
     pairs, law, spans = law_cycles
