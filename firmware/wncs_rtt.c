@@ -11,6 +11,13 @@ static inline uint8_t rtt_tag(uint8_t id)
     return (uint8_t)((id & (uint8_t)~(WNCS_RTT_RING - 1u)) | 1u);
 }
 
+/* The send stamp of slot s: its byte offset s * 4 <= 124 computed in 8 bits (the array index widens s to 16 bits
+   before scaling it: two 16-bit shifts on AVR); the same element. */
+static inline uint32_t *rtt_stamp(wncs_rtt_t *r, uint8_t s)
+{
+    return (uint32_t *)(void *)((uint8_t *)r->t_send + (uint8_t)(s * (uint8_t)sizeof(uint32_t)));
+}
+
 /*
  * wncs_rtt_init -- estimate 0 (thesis Table 4.1, t_m = 0 at 0 ms), no outstanding
  * ids, vacant samples grow the estimate by ts_ms, clamp at max_ms.
@@ -38,7 +45,7 @@ void wncs_rtt_init(wncs_rtt_t *r, uint16_t ts_ms, uint16_t max_ms)
 void wncs_rtt_on_send(wncs_rtt_t *r, uint8_t id, uint32_t t_ms)
 {
     uint8_t s = (uint8_t)(id & (WNCS_RTT_RING - 1u));
-    r->t_send[s] = t_ms;
+    *rtt_stamp(r, s) = t_ms;
     r->tag[s] = rtt_tag(id);
 }
 
@@ -57,7 +64,7 @@ int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
     if (r->tag[s] != rtt_tag(id)) {
         return 0;                           /* unknown, stale or answered */
     }
-    dt = t_ms - r->t_send[s];               /* wrap-safe: unsigned modulo 2^32 */
+    dt = t_ms - *rtt_stamp(r, s);           /* wrap-safe: unsigned modulo 2^32 */
 #if defined(__AVR__) && defined(__GNUC__)
     /* dt - hold_ms and its borrow (dt < hold_ms) from one 32-bit subtraction: the same test and value as the
        compare and the subtraction below (~6 cycles less) */
