@@ -554,7 +554,11 @@ WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
            instructions each instead of 4; the PI's duty, >> 20) */
         uint16_t h = (uint16_t)((m + ((wncs_uacc_t)1u << (n - 1u))) >> 16);
         WNCS_SHIFT_STEP(h);
-        if ((n - 16u) & 4u) { h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); }
+        if ((n - 16u) & 4u) {
+            /* h >> 4 by nibble swaps, 6 instructions where 4 single-bit steps take 8 (gcc -Os makes h >>= 4 a loop) */
+            __asm__("swap %B0" "\n\t" "swap %A0" "\n\t" "andi %A0, 0x0F" "\n\t" "eor %A0, %B0" "\n\t"
+                    "andi %B0, 0x0F" "\n\t" "eor %A0, %B0" : "+d"(h));
+        }
         if ((n - 16u) & 2u) { h >>= 1; WNCS_SHIFT_STEP(h); h >>= 1; WNCS_SHIFT_STEP(h); }
         if ((n - 16u) & 1u) { h >>= 1; }
         return (v >= 0) ? (wncs_acc_t)h : -(wncs_acc_t)h;
