@@ -638,16 +638,18 @@ WNCS_INLINE wncs_sig_t wncs_sig_from_acc(wncs_acc_t v, uint8_t n)
             "lsl __tmp_reg__" "\n\t"
             "sbc %A0, __zero_reg__" "\n\t" "sbc %B0, __zero_reg__" "\n\t" "sbc %C0, __zero_reg__" "\n\t"
             "sbc %D0, __zero_reg__" "\n\t"
-            ".rept %3" "\n\t"
+            ".rept %3 - 1" "\n\t"
             "lsl %B0" "\n\t" "rol %C0" "\n\t" "rol %D0" "\n\t" "brvs 2f" "\n\t"
             ".endr" "\n\t"
-            "rjmp 3f" "\n"
-            "4:" "\n\t"
-            "clc" "\n"                  /* the rounding add overflowed (v >= 0): the maximum */
+            "lsl %B0" "\n\t" "rol %C0" "\n\t" "rol %D0" "\n\t" "brvc 3f" "\n"
             "2:" "\n\t"
             "call wncs_sat_note_keep" "\n\t"
             "sbc %D0, %D0" "\n\t" "mov %C0, %D0" "\n\t" "com %C0" "\n\t" "bst %D0, 7" "\n\t"
-            "mov %D0, %C0" "\n\t" "bld %D0, 7" "\n"
+            "mov %D0, %C0" "\n\t" "bld %D0, 7" "\n\t"
+            "rjmp 3f" "\n"
+            "4:" "\n\t"
+            "clc" "\n\t"               /* the rounding add overflowed (v >= 0): the maximum */
+            "rjmp 2b" "\n"
             "3:"
             : "+d"(t), "+m"(wncs_sat_events)
             : "n"((uint8_t)(0u - (1u << (n - 9u)))), "n"(16u - n));
