@@ -28,10 +28,10 @@ extern "C" {
 #endif
 
 typedef struct {
-    wncs_coef_t b[WNCS_DF1_MAX_ORDER + 1]; /* b_0 .. b_n (z^0 .. z^-n)               */
     wncs_coef_t a[WNCS_DF1_MAX_ORDER];     /* a_1 .. a_n (a_0 = 1 is implied)         */
     wncs_sig_t x[WNCS_DF1_MAX_ORDER];      /* x[k-1] .. x[k-n]                        */
     wncs_sig_t y[WNCS_DF1_MAX_ORDER];      /* y[k-1] .. y[k-n]                        */
+    wncs_coef_t b[WNCS_DF1_MAX_ORDER + 1]; /* b_0 .. b_n (z^0 .. z^-n)               */
     uint8_t order;                         /* n, 0 .. WNCS_DF1_MAX_ORDER              */
     uint8_t coef_frac;                     /* fractional bits of b and a              */
 } wncs_df1_t;

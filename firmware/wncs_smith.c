@@ -216,5 +216,32 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
  */
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty)
 {
+    if (SM_SIG_FRAC < (uint8_t)(WNCS_WORD_BITS - 1)) {
+        /* sat(duty 2^F) by compares of duty itself, the shift in the signal type: |duty| <= 2^15 and F <= W - 2
+           keep duty 2^F within the accumulator (wncs_acc_shl_sat never saturates), so wncs_sig_sat's bounds
+           are duty > SIG_MAX >> F and duty < SIG_MIN >> F (an arithmetic shift: -2^(W-1-F)); the same integer
+           and the same saturation event, without the 32-bit shift on AVR (issue 10) */
+        if (duty > (wncs_sig_t)(WNCS_SIG_MAX >> SM_SIG_FRAC)) {
+            WNCS_SAT_NOTE();
+            s->u_prev = WNCS_SIG_MAX;
+        } else if (duty < (wncs_sig_t)(-(WNCS_SIG_MAX >> SM_SIG_FRAC) - 1)) {
+            WNCS_SAT_NOTE();
+            s->u_prev = WNCS_SIG_MIN;
+        } else {
+#if WNCS_WORD_BITS == 16
+            /* single-bit steps (WNCS_SHIFT_STEP keeps gcc -Os from folding them into a loop of 5 cycles a bit) */
+            uint16_t u = (uint16_t)duty;
+            uint8_t i;
+            for (i = 0u; i < SM_SIG_FRAC; ++i) {
+                u = (uint16_t)(u << 1);
+                WNCS_SHIFT_STEP(u);
+            }
+            s->u_prev = (wncs_sig_t)u;
+#else
+            s->u_prev = (wncs_sig_t)(uint32_t)((uint32_t)(int32_t)duty << SM_SIG_FRAC);
+#endif
+        }
+        return;
+    }
     s->u_prev = wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, SM_SIG_FRAC));
 }

@@ -65,19 +65,19 @@ typedef struct {
 } wncs_smith_config_t;
 
 typedef struct {
+    wncs_sig_t u_prev;           /* duty sent at k-1, signal format                        */
+    uint16_t entry;              /* table entry in use                                     */
+    wncs_sig_t yhat, yhat_d;     /* last computed (sample k)                               */
     wncs_df1_t plant;            /* Ghat without its leading zero, fed u[k-1]              */
     wncs_df1_t delay;            /* pade/dfr all-pass                                      */
-    wncs_sig_t ring[WNCS_SMITH_RING];
-    const wncs_coef_t *table;
-    uint16_t table_len, table_step_ms, ts_ms;
     uint16_t tau_ms;             /* tau in use (after clamping / table rounding)           */
-    uint16_t entry;              /* table entry in use                                     */
     wncs_coef_t w_frac;          /* exact: interpolation weight f                          */
     uint8_t n_int;               /* exact: whole samples n                                 */
     uint8_t head;                /* ring index of yhat[k]                                  */
     uint8_t kind, sig_frac;
-    wncs_sig_t u_prev;           /* duty sent at k-1, signal format                        */
-    wncs_sig_t yhat, yhat_d;     /* last computed (sample k)                               */
+    const wncs_coef_t *table;
+    uint16_t table_len, table_step_ms, ts_ms;
+    wncs_sig_t ring[WNCS_SMITH_RING];
 } wncs_smith_t;
 
 int wncs_smith_init(wncs_smith_t *s, const wncs_smith_config_t *cfg);
