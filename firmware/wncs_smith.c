@@ -35,16 +35,24 @@ static const wncs_coef_t smith_weights[WNCS_K_TS_MS] WNCS_PROGMEM = WNCS_K_SMITH
 #endif
 
 /* Load table entry `e` ({c1, c2}) into the all-pass: b = {c2, c1, 1}, a = {c1, c2}. */
-static void smith_load_entry(wncs_smith_t *s, uint16_t e)
+#if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
+#  define smith_load_entry wncs_smith_load_entry /* called by the inline wncs_smith_set_tau (wncs_smith.h) */
+#else
+static
+#endif
+void smith_load_entry(wncs_smith_t *s, uint16_t e)
 {
     const wncs_coef_t *p = s->table + 2u * e;
     wncs_coef_t c1 = WNCS_READ_COEF(p);
     wncs_coef_t c2 = WNCS_READ_COEF(p + 1);
     s->delay.a[0] = c1;
     s->delay.a[1] = c2;
+#if !defined(WNCS_K_DELAY_3TERM)
     s->delay.b[0] = c2;
     s->delay.b[1] = c1;
     s->delay.b[2] = (wncs_coef_t)wncs_uacc_shl(1u, SM_DELAY_FRAC); /* 1.0, checked at init */
+#endif
+    /* (the 3-term form of wncs_smith_feedback reads a only: b = {c2, c1, 1} is implied, not stored) */
 }
 
 /*

@@ -89,10 +89,26 @@ void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms);
  * work). Does nothing if tau is unchanged (the exact kind's division runs only on a change); the test is
  * inline, so the adaptive controller's frames whose RTT estimate has not changed make no call (issue 10).
  */
+#if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
+void wncs_smith_load_entry(wncs_smith_t *s, uint16_t e);
+#endif
 WNCS_INLINE void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
 {
     if (tau_ms != s->tau_ms) {
+#if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
+        /* a generated project's pade/dfr table (wncs_consts.h): wncs_smith_retau's work inline, in 16 bits (the
+           entry is tau, clamped to the table), the coefficients loaded out of line when the entry changes */
+        uint16_t e = tau_ms < (uint16_t)WNCS_K_TABLE_LEN ? tau_ms : (uint16_t)(WNCS_K_TABLE_LEN - 1u);
+        s->tau_ms = tau_ms;
+        if (e != s->entry) {
+            s->entry = e;
+            if (e != 0u) {
+                wncs_smith_load_entry(s, e);
+            }
+        }
+#else
         wncs_smith_retau(s, tau_ms);
+#endif
     }
 }
 wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas);
