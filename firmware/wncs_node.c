@@ -302,10 +302,12 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
        few values stay live across calls (the prologue saves fewer registers) */
     WNCS_LAW_MARK(on);
     wncs_rtt_on_send(&n->rtt, n->seq, now_ms);
-    if (n->smith != 0) {
-        wncs_smith_sent(n->smith, n->duty);
-    }
     WNCS_LAW_MARK(off);
+    if (n->smith != 0) {
+        WNCS_LAW_MARK(on);
+        wncs_smith_sent(n->smith, n->duty);
+        WNCS_LAW_MARK(off);
+    }
     cf.seq = n->seq;
     cf.answer = n->last_sample; /* protocol v2: the plant applies only answers to its recent samples */
     cf.duty = wncs_duty_q12(c, n->duty);
@@ -374,8 +376,6 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
-    WNCS_LAW_MARK(on); /* (here, not at the RTT sample below: a label between the burst test and its uses
-                          changes gcc's code; from here to the end of the predictor's block) */
     held = 0u;
 #if WNCS_WORD_BITS == 16
     if (n->have_sample && ahead == 1u
@@ -390,6 +390,8 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
+    WNCS_LAW_MARK(on); /* (after the burst test and the node's stores, which are no part of the law: from the RTT
+                          sample to the end of the predictor's block) */
     tau = held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
     out->tau_ms = tau;
     /* Smith predictor: y_fb = y + yhat - yhat_d */
