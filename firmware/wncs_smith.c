@@ -34,6 +34,14 @@ static const wncs_coef_t smith_weights[WNCS_K_TS_MS] WNCS_PROGMEM = WNCS_K_SMITH
 #  define SM_TABLE_LEN (s->table_len)
 #endif
 
+/* SM_AFTER(acc, v) -- no code: v counts as changed once acc is known, so the product that reads v is formed after
+   the partial sum acc (one product live at a time: fewer registers, fewer saved in the prologue, on AVR). */
+#if defined(__AVR__) && defined(__GNUC__)
+#  define SM_AFTER(acc, v) __asm__("" : "+r"(acc), "+r"(v))
+#else
+#  define SM_AFTER(acc, v) ((void)0)
+#endif
+
 /* Load table entry `e` ({c1, c2}) into the all-pass: b = {c2, c1, 1}, a = {c1, c2}. */
 #if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
 #  define smith_load_entry wncs_smith_load_entry /* called by the inline wncs_smith_set_tau (wncs_smith.h) */
@@ -202,8 +210,12 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
            partial sum of this form or of wncs_df1_step_k's saturating 5 can reach 2^31 (WNCS_K_DELAY_3TERM,
            wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer (issue 10) */
         wncs_df1_t *f = &s->delay;
-        wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]) + wncs_mul_diff(f->a[0], f->x[0], f->y[0])
-                         + wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << SM_DELAY_FRAC), f->x[1]);
+        wncs_sig_t x0 = f->x[0], x1 = f->x[1];
+        wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]);
+        SM_AFTER(acc, x0);
+        acc += wncs_mul_diff(f->a[0], x0, f->y[0]);
+        SM_AFTER(acc, x1);
+        acc += wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << SM_DELAY_FRAC), x1);
         /* (x[k-2] 2^F as the product with 2^F, exact: F <= W - 2 (checked at init) makes 2^F a coefficient; the
            hardware multiply is cheaper on AVR than 32-bit shifts by F) */
         yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
@@ -214,7 +226,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
     }
     s->yhat = yh;
     s->yhat_d = yd;
-    return wncs_sig_sat((wncs_acc_t)y_meas + (wncs_acc_t)yh - (wncs_acc_t)yd);
+    return wncs_smith_y_fb(y_meas, yh, yd);
 }
 
 /*
@@ -224,32 +236,5 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
  */
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty)
 {
-    if (SM_SIG_FRAC < (uint8_t)(WNCS_WORD_BITS - 1)) {
-        /* sat(duty 2^F) by compares of duty itself, the shift in the signal type: |duty| <= 2^15 and F <= W - 2
-           keep duty 2^F within the accumulator (wncs_acc_shl_sat never saturates), so wncs_sig_sat's bounds
-           are duty > SIG_MAX >> F and duty < SIG_MIN >> F (an arithmetic shift: -2^(W-1-F)); the same integer
-           and the same saturation event, without the 32-bit shift on AVR (issue 10) */
-        if (duty > (wncs_sig_t)(WNCS_SIG_MAX >> SM_SIG_FRAC)) {
-            WNCS_SAT_NOTE();
-            s->u_prev = WNCS_SIG_MAX;
-        } else if (duty < (wncs_sig_t)(-(WNCS_SIG_MAX >> SM_SIG_FRAC) - 1)) {
-            WNCS_SAT_NOTE();
-            s->u_prev = WNCS_SIG_MIN;
-        } else {
-#if WNCS_WORD_BITS == 16
-            /* single-bit steps (WNCS_SHIFT_STEP keeps gcc -Os from folding them into a loop of 5 cycles a bit) */
-            uint16_t u = (uint16_t)duty;
-            uint8_t i;
-            for (i = 0u; i < SM_SIG_FRAC; ++i) {
-                u = (uint16_t)(u << 1);
-                WNCS_SHIFT_STEP(u);
-            }
-            s->u_prev = (wncs_sig_t)u;
-#else
-            s->u_prev = (wncs_sig_t)(uint32_t)((uint32_t)(int32_t)duty << SM_SIG_FRAC);
-#endif
-        }
-        return;
-    }
-    s->u_prev = wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, SM_SIG_FRAC));
+    s->u_prev = wncs_smith_duty_sig(duty, SM_SIG_FRAC);
 }

@@ -112,6 +112,70 @@ WNCS_INLINE void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
     }
 }
 wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas);
+
+/*
+ * wncs_smith_y_fb -- y_fb = sat(y_meas + yh - yd), fig. 4.17 (wncs_smith_feedback's result): the exact sum
+ * saturated to a signal, one saturation event when it is clamped.
+ * On AVR in 16 bits: d = yh - yd, then y_meas + d, each with the signed-overflow flag V of its last byte
+ * operation. Where neither overflows the sum is exact and in range; where only the second does, y_meas + d
+ * left the signal range towards d's sign, and that limit is the exact sum's saturation; where the first does
+ * (a model error beyond the signal range) the sum is taken in the accumulator. The same integer and the same
+ * event as the accumulator form, in ~10 cycles where that takes ~30 (issue 10; tests/test_simavr.py).
+ */
+WNCS_INLINE wncs_sig_t wncs_smith_y_fb(wncs_sig_t y_meas, wncs_sig_t yh, wncs_sig_t yd)
+{
+#if defined(__AVR__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    wncs_sig_t d = yh, r = y_meas;
+    uint8_t ov = 0u;
+    __asm__("sub %A0, %A2" "\n\t" "sbc %B0, %B2" "\n\t" "brvc .+2" "\n\t" "ldi %1, 1" : "+r"(d), "+d"(ov) : "r"(yd));
+    if (ov == 0u) {
+        __asm__("add %A0, %A2" "\n\t" "adc %B0, %B2" "\n\t" "brvc .+2" "\n\t" "ldi %1, 1" : "+r"(r), "+d"(ov) : "r"(d));
+        if (ov != 0u) {
+            WNCS_SAT_NOTE();
+            r = d > 0 ? WNCS_SIG_MAX : WNCS_SIG_MIN;
+        }
+        return r;
+    }
+#endif
+    return wncs_sig_sat((wncs_acc_t)y_meas + (wncs_acc_t)yh - (wncs_acc_t)yd);
+}
+
+/*
+ * wncs_smith_duty_sig -- a duty (PWM counts) in the signal format with frac fractional bits, saturating:
+ * sat(duty 2^frac), one saturation event when clamped (wncs_smith_sent; the model's input u[k-1]).
+ * For frac <= W - 2 by compares of duty itself and the shift in the signal type: |duty| <= 2^15 keeps
+ * duty 2^frac within the accumulator (wncs_acc_shl_sat never saturates there), so wncs_sig_sat's bounds are
+ * duty > SIG_MAX >> frac and duty < -(SIG_MAX >> frac) - 1; the same integer and event as
+ * wncs_sig_sat(wncs_acc_shl_sat(duty, frac)), without its 32-bit shift on AVR (issue 10).
+ */
+WNCS_INLINE wncs_sig_t wncs_smith_duty_sig(int16_t duty, uint8_t frac)
+{
+    if (frac < (uint8_t)(WNCS_WORD_BITS - 1)) {
+        if ((wncs_acc_t)duty > (wncs_acc_t)(WNCS_SIG_MAX >> frac)) {
+            WNCS_SAT_NOTE();
+            return WNCS_SIG_MAX;
+        }
+        if ((wncs_acc_t)duty < -(wncs_acc_t)(WNCS_SIG_MAX >> frac) - 1) {
+            WNCS_SAT_NOTE();
+            return WNCS_SIG_MIN;
+        }
+#if WNCS_WORD_BITS == 16
+        {
+            /* single-bit steps (WNCS_SHIFT_STEP keeps gcc -Os from folding them into a loop, 5 cycles a bit) */
+            uint16_t u = (uint16_t)duty;
+            uint8_t i;
+            for (i = 0u; i < frac; ++i) {
+                u = (uint16_t)(u << 1);
+                WNCS_SHIFT_STEP(u);
+            }
+            return (wncs_sig_t)u;
+        }
+#else
+        return (wncs_sig_t)(uint32_t)((uint32_t)(int32_t)duty << frac);
+#endif
+    }
+    return wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, frac));
+}
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty);
 
 #ifdef __cplusplus
