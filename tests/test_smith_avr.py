@@ -1,0 +1,91 @@
+"""The Smith predictor's AVR-only arithmetic (firmware/wncs_smith.h) on simavr's ATmega328P.
+
+``wncs_smith_y_fb`` (y_fb = sat(y + yh - yd) with the V flag of two 16-bit operations) and ``wncs_smith_duty_sig``
+(sat(duty 2^F) by compares of the duty) have AVR paths that the host build never runs; the differential test
+(tests/test_simavr.py) reaches their saturation branches rarely if at all. Here every boundary is run on the
+simulated chip against the exact integers, and the saturation events are counted (one per clamped result).
+Built with avr-gcc -Os against a generated project's runtime (lib/wncs: its wncs_consts.h, F = 5).
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+
+from wncs.firmware.toolchain import toolchain_available
+from wncs.sim.simavr import AvrChip, build_harness, build_uno_node, simavr_available
+
+pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
+                                reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
+
+SMITH_AVR = r"""
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+#include "wncs_smith.h"
+#include "cases.h"
+static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
+int main(void)
+{
+  uint16_t i;
+  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+  for (i = 0; i < N_CASES; i++) {
+    int16_t y = (int16_t)pgm_read_word(&CASES[i][0]), yh = (int16_t)pgm_read_word(&CASES[i][1]);
+    int16_t yd = (int16_t)pgm_read_word(&CASES[i][2]);
+    uint16_t f = (uint16_t)wncs_smith_y_fb(y, yh, yd), u = (uint16_t)wncs_smith_duty_sig(y, WNCS_K_SIG_FRAC);
+    put((uint8_t)f); put((uint8_t)(f >> 8)); put((uint8_t)u); put((uint8_t)(u >> 8));
+  }
+  {
+    uint16_t n = wncs_sat_events_get();
+    put((uint8_t)n); put((uint8_t)(n >> 8));
+  }
+  for (;;) { }
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def ctrl_project():
+    from wncs.design.pipeline import load_design
+
+    return build_uno_node(load_design(None), "controller", "adaptive-smith", "dfr")[0]
+
+
+def test_smith_y_fb_and_duty_sig_on_the_avr_are_the_saturated_exact_values(ctrl_project, tmp_path):
+    """On the chip, for the int16 extremes, the values around the overflow of each 16-bit operation and random
+    operands: wncs_smith_y_fb(y, yh, yd) = clamp(y + yh - yd) (both of its overflow cases: yh - yd beyond int16,
+    and y + (yh - yd) beyond it), wncs_smith_duty_sig(duty, 5) = clamp(duty 32) (around 1023/1024 and
+    -1024/-1025, the limits of the shift), each clamped result one saturation event. Exact: no tolerance."""
+    frac = int(next(line.split()[2].rstrip("u") for line in
+                    (ctrl_project / "lib" / "wncs" / "wncs_consts.h").read_text().splitlines()
+                    if line.startswith("#define WNCS_K_SIG_FRAC ")))
+    lim = 32767 >> frac
+    edge = [-32768, -32767, -16384, -lim - 2, -lim - 1, -lim, -1, 0, 1, lim, lim + 1, 16383, 16384, 32767]
+    rng = np.random.default_rng(5)
+    cases = [(y, a, b) for y in edge for a in edge for b in (-32768, -16384, -1, 0, 1, 16384, 32767)]
+    cases += [tuple(int(v) for v in rng.integers(-32768, 32768, 3)) for _ in range(300)]
+    (tmp_path / "cases.h").write_text(
+        f"#define N_CASES {len(cases)}u\nstatic const int16_t CASES[][3] PROGMEM = {{\n"
+        + ",\n".join("{%d, %d, %d}" % t for t in cases).replace("-32768", "(-32767 - 1)") + "};\n")
+    (tmp_path / "t.c").write_text(SMITH_AVR)
+    elf = tmp_path / "t.elf"
+    lib = ctrl_project / "lib" / "wncs"
+    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{lib}", f"-I{ctrl_project / 'include'}",
+                    "-o", str(elf), str(tmp_path / "t.c"), str(lib / "wncs_fixed.c")], check=True)
+    out = []
+    with AvrChip(elf, build_harness()) as chip:
+        for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
+            chip.run_until(part * (len(cases) * 4 * 12 * 16 + 100_000) // 4)
+            out += [int(x) for x in chip.take_tx()[1]]
+    assert len(out) == 4 * len(cases) + 2
+    got = np.frombuffer(bytes(out[:-2]), dtype="<i2").reshape(-1, 2).astype(np.int64)
+    sat = lambda x: max(-32768, min(32767, x))  # noqa: E731
+    want = np.array([(sat(y + a - b), sat(y * (1 << frac))) for y, a, b in cases])
+    assert np.array_equal(got, want)
+    # both overflow branches of y_fb and both limits of the duty were reached
+    assert any(not -32768 <= a - b <= 32767 for y, a, b in cases)
+    assert any(-32768 <= a - b <= 32767 and sat(y + a - b) != y + a - b for y, a, b in cases)
+    assert {lim, lim + 1, -lim - 1, -lim - 2} <= {y for y, a, b in cases}
+    events = sum(int(sat(y + a - b) != y + a - b) + int(sat(y << frac) != y << frac) for y, a, b in cases)
+    assert events > 100 and int(np.frombuffer(bytes(out[-2:]), dtype="<u2")[0]) == min(events, 0xFFFF)
