@@ -215,9 +215,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
         SM_AFTER(acc, x0);
         acc += wncs_mul_diff(f->a[0], x0, f->y[0]);
         SM_AFTER(acc, x1);
-        acc += wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << SM_DELAY_FRAC), x1);
-        /* (x[k-2] 2^F as the product with 2^F, exact: F <= W - 2 (checked at init) makes 2^F a coefficient; the
-           hardware multiply is cheaper on AVR than 32-bit shifts by F) */
+        acc = wncs_smith_add_x_2f(acc, x1, SM_DELAY_FRAC);
         yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
         wncs_df1_push_k(f, yh, yd, 2u);
 #else

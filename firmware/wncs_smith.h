@@ -141,6 +141,33 @@ WNCS_INLINE wncs_sig_t wncs_smith_y_fb(wncs_sig_t y_meas, wncs_sig_t yh, wncs_si
 }
 
 /*
+ * wncs_smith_add_x_2f -- acc + x 2^frac, a plain sum (wraps modulo 2^(2W); the 3-term all-pass of
+ * wncs_smith_feedback adds its x[k-2] term, coefficient 1.0, with it, under the generator's bound
+ * WNCS_K_DELAY_3TERM that no partial sum reaches 2^31). On AVR for a compile-time 8 <= frac <= 15 by bytes:
+ * x 2^frac has x's bits from bit frac on, i.e. a low byte 0, a second byte x's low byte << (frac - 8) and a
+ * high half x >> (16 - frac) (arithmetic); they are added to acc's three upper bytes with the carry (3 cycles
+ * and a few single-bit steps, where the hardware product with 2^frac and its 32-bit add take ~25). Elsewhere
+ * the product with 2^frac (frac <= W - 2 makes 2^frac a coefficient). The same integer either way
+ * (tests/test_smith_avr.py).
+ */
+WNCS_INLINE wncs_acc_t wncs_smith_add_x_2f(wncs_acc_t acc, wncs_sig_t x, uint8_t frac)
+{
+#if defined(__AVR__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    if (__builtin_constant_p(frac) && frac >= 8u && frac <= 15u) {
+        int16_t hi = (int16_t)(x >> (16u - frac));
+        uint8_t lo = (uint8_t)x, i;
+        for (i = 8u; i < frac; ++i) {
+            lo = (uint8_t)(lo << 1); /* single-bit steps: gcc -Os makes a loop of the shift by (frac - 8) here */
+            WNCS_SHIFT_STEP(lo);
+        }
+        __asm__("add %B0, %1" "\n\t" "adc %C0, %A2" "\n\t" "adc %D0, %B2" : "+r"(acc) : "r"(lo), "r"(hi));
+        return acc;
+    }
+#endif
+    return (wncs_acc_t)((wncs_uacc_t)acc + (wncs_uacc_t)wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << frac), x));
+}
+
+/*
  * wncs_smith_duty_sig -- a duty (PWM counts) in the signal format with frac fractional bits, saturating:
  * sat(duty 2^frac), one saturation event when clamped (wncs_smith_sent; the model's input u[k-1]).
  * For frac <= W - 2 by compares of duty itself and the shift in the signal type: |duty| <= 2^15 keeps
