@@ -393,7 +393,6 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     WNCS_LAW_MARK(on); /* (after the burst test and the node's stores, which are no part of the law: from the RTT
                           sample to the end of the predictor's block) */
     tau = held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
-    out->tau_ms = tau;
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (sm != 0) {
         if (ahead > 1u && n->have_sample) {
@@ -415,6 +414,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         y_fb = wncs_smith_feedback(sm, y);
     }
     WNCS_LAW_MARK(off);
+    out->tau_ms = tau;
     out->y_fb = y_fb;
     r = wncs_setpoint_at(&n->setpoint, c, now_ms);
     out->r = r;

@@ -34,14 +34,6 @@ static const wncs_coef_t smith_weights[WNCS_K_TS_MS] WNCS_PROGMEM = WNCS_K_SMITH
 #  define SM_TABLE_LEN (s->table_len)
 #endif
 
-/* SM_AFTER(acc, v) -- no code: v counts as changed once acc is known, so the product that reads v is formed after
-   the partial sum acc (one product live at a time: fewer registers, fewer saved in the prologue, on AVR). */
-#if defined(__AVR__) && defined(__GNUC__)
-#  define SM_AFTER(acc, v) __asm__("" : "+r"(acc), "+r"(v))
-#else
-#  define SM_AFTER(acc, v) ((void)0)
-#endif
-
 /* Load table entry `e` ({c1, c2}) into the all-pass: b = {c2, c1, 1}, a = {c1, c2}. */
 #if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
 #  define smith_load_entry wncs_smith_load_entry /* called by the inline wncs_smith_set_tau (wncs_smith.h) */
@@ -212,9 +204,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
         wncs_df1_t *f = &s->delay;
         wncs_sig_t x0 = f->x[0], x1 = f->x[1];
         wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]);
-        SM_AFTER(acc, x0);
         acc += wncs_mul_diff(f->a[0], x0, f->y[0]);
-        SM_AFTER(acc, x1);
         acc = wncs_smith_add_x_2f(acc, x1, SM_DELAY_FRAC);
         yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
         wncs_df1_push_k(f, yh, yd, 2u);
