@@ -65,7 +65,8 @@ WNCS_INLINE void wncs_df1_push_k(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y, uint
 WNCS_INLINE wncs_sig_t wncs_df1_step_k(wncs_df1_t *f, wncs_sig_t x, uint8_t n, uint8_t frac, uint8_t bn_zero)
 {
     /* bn_zero: the caller knows b_n = 0 (the Smith predictor's model, a strictly proper Ghat fed u[k-1]);
-       its term b_n x[k-n] = 0 then adds nothing (a saturating add of 0 is the identity) and is left out */
+       its term b_n x[k-n] = 0 then adds nothing (a saturating add of 0 is the identity) and is left out, and
+       x[k-n] is not kept in the history (x[n-1] is then stale: nothing reads it) */
     wncs_sig_t y;
     wncs_acc_t acc = wncs_mul(f->b[0], x);
     if (n > 0u && !(bn_zero && n == 1u)) { acc = wncs_acc_add(acc, wncs_mul(f->b[1], f->x[0])); }
@@ -77,7 +78,15 @@ WNCS_INLINE wncs_sig_t wncs_df1_step_k(wncs_df1_t *f, wncs_sig_t x, uint8_t n, u
     if (n > 2u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[2], f->y[2])); }
     if (n > 3u) { acc = wncs_acc_sub(acc, wncs_mul(f->a[3], f->y[3])); }
     y = wncs_sig_from_acc(acc, frac);
-    wncs_df1_push_k(f, x, y, n);
+    if (bn_zero) {
+        /* the history without x[k-n]: it would only multiply b_n = 0 (left out above), so x[n-1] is not kept */
+        if (n > 3u) { f->y[3] = f->y[2]; f->x[2] = f->x[1]; }
+        if (n > 2u) { f->y[2] = f->y[1]; f->x[1] = f->x[0]; }
+        if (n > 1u) { f->y[1] = f->y[0]; f->x[0] = x; }
+        if (n > 0u) { f->y[0] = y; }
+    } else {
+        wncs_df1_push_k(f, x, y, n);
+    }
     return y;
 }
 
