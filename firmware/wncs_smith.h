@@ -98,13 +98,17 @@ WNCS_INLINE void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
 #if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
         /* a generated project's pade/dfr table (wncs_consts.h): wncs_smith_retau's work inline, in 16 bits (the
            entry is tau, clamped to the table), the coefficients loaded out of line when the entry changes */
-        uint16_t e = tau_ms < (uint16_t)WNCS_K_TABLE_LEN ? tau_ms : (uint16_t)(WNCS_K_TABLE_LEN - 1u);
+        uint16_t e = tau_ms;
         s->tau_ms = tau_ms;
-        if (e != s->entry) {
-            s->entry = e;
-            if (e != 0u) {
-                wncs_smith_load_entry(s, e);
+        if (e >= (uint16_t)(WNCS_K_TABLE_LEN - 1u)) {
+            e = (uint16_t)(WNCS_K_TABLE_LEN - 1u);
+            if (e == s->entry) {
+                return; /* beyond the table, as before */
             }
+        } /* (below the last entry e = tau differs from the entry in use, min(previous tau, len - 1): no test) */
+        s->entry = e;
+        if (e != 0u) {
+            wncs_smith_load_entry(s, e);
         }
 #else
         wncs_smith_retau(s, tau_ms);
