@@ -182,13 +182,14 @@ WNCS_INLINE wncs_acc_t wncs_smith_add_x_2f(wncs_acc_t acc, wncs_sig_t x, uint8_t
 WNCS_INLINE wncs_sig_t wncs_smith_duty_sig(int16_t duty, uint8_t frac)
 {
     if (frac < (uint8_t)(WNCS_WORD_BITS - 1)) {
-        if ((wncs_acc_t)duty > (wncs_acc_t)(WNCS_SIG_MAX >> frac)) {
+#if WNCS_WORD_BITS == 16
+        /* -lim - 1 <= duty <= lim (lim = SIG_MAX >> frac) as one unsigned compare of duty + lim + 1 */
+        if ((uint16_t)((uint16_t)duty + (uint16_t)(WNCS_SIG_MAX >> frac) + 1u) > (uint16_t)(2u * (uint16_t)(WNCS_SIG_MAX >> frac) + 1u)) {
+#else
+        if ((wncs_acc_t)duty > (wncs_acc_t)(WNCS_SIG_MAX >> frac) || (wncs_acc_t)duty < -(wncs_acc_t)(WNCS_SIG_MAX >> frac) - 1) {
+#endif
             WNCS_SAT_NOTE();
-            return WNCS_SIG_MAX;
-        }
-        if ((wncs_acc_t)duty < -(wncs_acc_t)(WNCS_SIG_MAX >> frac) - 1) {
-            WNCS_SAT_NOTE();
-            return WNCS_SIG_MIN;
+            return duty > 0 ? WNCS_SIG_MAX : WNCS_SIG_MIN;
         }
 #if WNCS_WORD_BITS == 16
         {
