@@ -27,6 +27,8 @@
 extern "C" {
 #endif
 
+/* a, x, y before b: the Smith predictor's 3-term all-pass reads a, x, y only (its b is implied) and its first-order
+   model b_0 last, so both filters' per-sample fields sit within the AVR's displacement reach in wncs_smith_t */
 typedef struct {
     wncs_coef_t a[WNCS_DF1_MAX_ORDER];     /* a_1 .. a_n (a_0 = 1 is implied)         */
     wncs_sig_t x[WNCS_DF1_MAX_ORDER];      /* x[k-1] .. x[k-n]                        */

@@ -64,6 +64,9 @@ typedef struct {
     uint16_t tau_ms;             /* initial (classical: the fixed) delay                   */
 } wncs_smith_config_t;
 
+/* The fields wncs_smith_feedback reads and writes on every sample come first, so that on AVR all of them (up to
+   the all-pass's y[k-2], byte 63) are within reach of one pointer's displacement (ldd/std, 0..63); the ring
+   last (issue 10). */
 typedef struct {
     wncs_sig_t u_prev;           /* duty sent at k-1, signal format                        */
     uint16_t entry;              /* table entry in use                                     */
