@@ -425,17 +425,18 @@ def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
 
 def test_control_law_within_budget(law_cycles):
     """The control law measured between its labels: every frame of a sensor sample runs the five intervals (RTT
-    receive; RTT sample .. predictor; PI; RTT send; predictor's sent) and costs 534-805 cycles on these
-    inputs (756 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
+    receive; RTT sample .. predictor; PI; RTT send; predictor's sent) and costs 504-773 cycles on these
+    inputs (732 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
     (a guard against regressions) leaves ~6 %."""
     pairs, law, spans = law_cycles
     assert pairs >= 5 and set(spans) == {5}
-    assert max(law) <= 850, f"control law max {max(law)} cycles"
-    assert min(law) >= 500, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
+    assert max(law) <= 820, f"control law max {max(law)} cycles"
+    # (the plain PI's law is ~280 cycles: a frame below 400 has lost the predictor from between the marks)
+    assert min(law) >= 400, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
 
 
 def test_control_law_meets_the_issue_10_goal(law_cycles):
-    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles (mean; 756 on these inputs)."""
+    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles (mean; 732 on these inputs)."""
     assert np.mean(law_cycles[1]) <= 800, f"control law mean {np.mean(law_cycles[1]):.0f} cycles"
 
 
