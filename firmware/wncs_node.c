@@ -302,10 +302,12 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
        few values stay live across calls (the prologue saves fewer registers) */
     WNCS_LAW_MARK(on);
     wncs_rtt_on_send(&n->rtt, n->seq, now_ms);
-    if (n->smith != 0) {
-        wncs_smith_sent(n->smith, n->duty);
-    }
     WNCS_LAW_MARK(off);
+    if (n->smith != 0) {
+        WNCS_LAW_MARK(on);
+        wncs_smith_sent(n->smith, n->duty);
+        WNCS_LAW_MARK(off);
+    }
     cf.seq = n->seq;
     cf.answer = n->last_sample; /* protocol v2: the plant applies only answers to its recent samples */
     cf.duty = wncs_duty_q12(c, n->duty);
@@ -326,11 +328,11 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     out->y = y; /* (held, y_fb, tau_ms, r, duty, sample and frame_len: once each, on either path below) */
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
        none a vacant sample; a saturated hold is no measurement */
-    WNCS_LAW_MARK(on);
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
+        WNCS_LAW_MARK(on);
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
+        WNCS_LAW_MARK(off);
     }
-    WNCS_LAW_MARK(off);
     if ((uint8_t)(ahead - 1u) >= 0x7Fu && n->link_up && n->have_sample) {
         /* not one of the next 127 samples (ahead 0 or >= 0x80: one compare on the usual path) */
         if (ahead != 0u && ahead <= 0xF0u) {
@@ -374,8 +376,6 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
        brings two frames of consecutive samples that close). "Message rejection" (thesis 4.2): its
        measurement is taken (the model steps), the PI waits for the newest sample, the answer repeats
        the duty in use (the plant applies the newest answer its freshness gate accepts). */
-    WNCS_LAW_MARK(on); /* (here, not at the RTT sample below: a label between the burst test and its uses
-                          changes gcc's code; from here to the end of the predictor's block) */
     held = 0u;
 #if WNCS_WORD_BITS == 16
     if (n->have_sample && ahead == 1u
@@ -390,8 +390,9 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     n->plant_stopped = stopped;
     n->link_up = 1u;
     n->last_rx_ms = now_ms;
+    WNCS_LAW_MARK(on); /* (after the burst test and the node's stores, which are no part of the law: from the RTT
+                          sample to the end of the predictor's block) */
     tau = held ? n->rtt.estimate_ms : wncs_rtt_sample(&n->rtt, now_ms);
-    out->tau_ms = tau;
     /* Smith predictor: y_fb = y + yhat - yhat_d */
     if (sm != 0) {
         if (ahead > 1u && n->have_sample) {
@@ -413,6 +414,7 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         y_fb = wncs_smith_feedback(sm, y);
     }
     WNCS_LAW_MARK(off);
+    out->tau_ms = tau;
     out->y_fb = y_fb;
     r = wncs_setpoint_at(&n->setpoint, c, now_ms);
     out->r = r;

@@ -35,16 +35,24 @@ static const wncs_coef_t smith_weights[WNCS_K_TS_MS] WNCS_PROGMEM = WNCS_K_SMITH
 #endif
 
 /* Load table entry `e` ({c1, c2}) into the all-pass: b = {c2, c1, 1}, a = {c1, c2}. */
-static void smith_load_entry(wncs_smith_t *s, uint16_t e)
+#if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
+#  define smith_load_entry wncs_smith_load_entry /* called by the inline wncs_smith_set_tau (wncs_smith.h) */
+#else
+static
+#endif
+void smith_load_entry(wncs_smith_t *s, uint16_t e)
 {
     const wncs_coef_t *p = s->table + 2u * e;
     wncs_coef_t c1 = WNCS_READ_COEF(p);
     wncs_coef_t c2 = WNCS_READ_COEF(p + 1);
     s->delay.a[0] = c1;
     s->delay.a[1] = c2;
+#if !defined(WNCS_K_DELAY_3TERM)
     s->delay.b[0] = c2;
     s->delay.b[1] = c1;
     s->delay.b[2] = (wncs_coef_t)wncs_uacc_shl(1u, SM_DELAY_FRAC); /* 1.0, checked at init */
+#endif
+    /* (the 3-term form of wncs_smith_feedback reads a only: b = {c2, c1, 1} is implied, not stored) */
 }
 
 /*
@@ -194,10 +202,10 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
            partial sum of this form or of wncs_df1_step_k's saturating 5 can reach 2^31 (WNCS_K_DELAY_3TERM,
            wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer (issue 10) */
         wncs_df1_t *f = &s->delay;
-        wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]) + wncs_mul_diff(f->a[0], f->x[0], f->y[0])
-                         + wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << SM_DELAY_FRAC), f->x[1]);
-        /* (x[k-2] 2^F as the product with 2^F, exact: F <= W - 2 (checked at init) makes 2^F a coefficient; the
-           hardware multiply is cheaper on AVR than 32-bit shifts by F) */
+        wncs_sig_t x0 = f->x[0], x1 = f->x[1];
+        wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]);
+        acc += wncs_mul_diff(f->a[0], x0, f->y[0]);
+        acc = wncs_smith_add_x_2f(acc, x1, SM_DELAY_FRAC);
         yd = wncs_sig_from_acc(acc, SM_DELAY_FRAC);
         wncs_df1_push_k(f, yh, yd, 2u);
 #else
@@ -206,7 +214,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
     }
     s->yhat = yh;
     s->yhat_d = yd;
-    return wncs_sig_sat((wncs_acc_t)y_meas + (wncs_acc_t)yh - (wncs_acc_t)yd);
+    return wncs_smith_y_fb(y_meas, yh, yd);
 }
 
 /*
@@ -216,5 +224,5 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
  */
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty)
 {
-    s->u_prev = wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, SM_SIG_FRAC));
+    s->u_prev = wncs_smith_duty_sig(duty, SM_SIG_FRAC);
 }

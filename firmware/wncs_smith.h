@@ -64,20 +64,23 @@ typedef struct {
     uint16_t tau_ms;             /* initial (classical: the fixed) delay                   */
 } wncs_smith_config_t;
 
+/* The fields wncs_smith_feedback reads and writes on every sample come first, so that on AVR all of them (up to
+   the all-pass's y[k-2], byte 63) are within reach of one pointer's displacement (ldd/std, 0..63); the ring
+   last (issue 10). */
 typedef struct {
+    wncs_sig_t u_prev;           /* duty sent at k-1, signal format                        */
+    uint16_t entry;              /* table entry in use                                     */
+    wncs_sig_t yhat, yhat_d;     /* last computed (sample k)                               */
     wncs_df1_t plant;            /* Ghat without its leading zero, fed u[k-1]              */
     wncs_df1_t delay;            /* pade/dfr all-pass                                      */
-    wncs_sig_t ring[WNCS_SMITH_RING];
-    const wncs_coef_t *table;
-    uint16_t table_len, table_step_ms, ts_ms;
     uint16_t tau_ms;             /* tau in use (after clamping / table rounding)           */
-    uint16_t entry;              /* table entry in use                                     */
     wncs_coef_t w_frac;          /* exact: interpolation weight f                          */
     uint8_t n_int;               /* exact: whole samples n                                 */
     uint8_t head;                /* ring index of yhat[k]                                  */
     uint8_t kind, sig_frac;
-    wncs_sig_t u_prev;           /* duty sent at k-1, signal format                        */
-    wncs_sig_t yhat, yhat_d;     /* last computed (sample k)                               */
+    const wncs_coef_t *table;
+    uint16_t table_len, table_step_ms, ts_ms;
+    wncs_sig_t ring[WNCS_SMITH_RING];
 } wncs_smith_t;
 
 int wncs_smith_init(wncs_smith_t *s, const wncs_smith_config_t *cfg);
@@ -89,13 +92,125 @@ void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms);
  * work). Does nothing if tau is unchanged (the exact kind's division runs only on a change); the test is
  * inline, so the adaptive controller's frames whose RTT estimate has not changed make no call (issue 10).
  */
+#if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
+void wncs_smith_load_entry(wncs_smith_t *s, uint16_t e);
+#endif
 WNCS_INLINE void wncs_smith_set_tau(wncs_smith_t *s, uint16_t tau_ms)
 {
     if (tau_ms != s->tau_ms) {
+#if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
+        /* a generated project's pade/dfr table (wncs_consts.h): wncs_smith_retau's work inline, in 16 bits (the
+           entry is tau, clamped to the table), the coefficients loaded out of line when the entry changes */
+        uint16_t e = tau_ms;
+        s->tau_ms = tau_ms;
+        if (e >= (uint16_t)(WNCS_K_TABLE_LEN - 1u)) {
+            e = (uint16_t)(WNCS_K_TABLE_LEN - 1u);
+            if (e == s->entry) {
+                return; /* beyond the table, as before */
+            }
+        } /* (below the last entry e = tau differs from the entry in use, min(previous tau, len - 1): no test) */
+        s->entry = e;
+        if (e != 0u) {
+            wncs_smith_load_entry(s, e);
+        }
+#else
         wncs_smith_retau(s, tau_ms);
+#endif
     }
 }
 wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas);
+
+/*
+ * wncs_smith_y_fb -- y_fb = sat(y_meas + yh - yd), fig. 4.17 (wncs_smith_feedback's result): the exact sum
+ * saturated to a signal, one saturation event when it is clamped.
+ * On AVR in 16 bits: d = yh - yd, then y_meas + d, each with the signed-overflow flag V of its last byte
+ * operation. Where neither overflows the sum is exact and in range; where only the second does, y_meas + d
+ * left the signal range towards d's sign, and that limit is the exact sum's saturation; where the first does
+ * (a model error beyond the signal range) the sum is taken in the accumulator. The same integer and the same
+ * event as the accumulator form, in ~10 cycles where that takes ~30 (issue 10; tests/test_simavr.py).
+ */
+WNCS_INLINE wncs_sig_t wncs_smith_y_fb(wncs_sig_t y_meas, wncs_sig_t yh, wncs_sig_t yd)
+{
+#if defined(__AVR__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    wncs_sig_t d = yh, r = y_meas;
+    uint8_t ov = 0u;
+    __asm__("sub %A0, %A2" "\n\t" "sbc %B0, %B2" "\n\t" "brvc .+2" "\n\t" "ldi %1, 1" : "+r"(d), "+d"(ov) : "r"(yd));
+    if (ov == 0u) {
+        __asm__("add %A0, %A2" "\n\t" "adc %B0, %B2" "\n\t" "brvc .+2" "\n\t" "ldi %1, 1" : "+r"(r), "+d"(ov) : "r"(d));
+        if (ov != 0u) {
+            WNCS_SAT_NOTE();
+            r = d > 0 ? WNCS_SIG_MAX : WNCS_SIG_MIN;
+        }
+        return r;
+    }
+#endif
+    return wncs_sig_sat((wncs_acc_t)y_meas + (wncs_acc_t)yh - (wncs_acc_t)yd);
+}
+
+/*
+ * wncs_smith_add_x_2f -- acc + x 2^frac, a plain sum (wraps modulo 2^(2W); the 3-term all-pass of
+ * wncs_smith_feedback adds its x[k-2] term, coefficient 1.0, with it, under the generator's bound
+ * WNCS_K_DELAY_3TERM that no partial sum reaches 2^31). On AVR for a compile-time 8 <= frac <= 15 by bytes:
+ * x 2^frac has x's bits from bit frac on, i.e. a low byte 0, a second byte x's low byte << (frac - 8) and a
+ * high half x >> (16 - frac) (arithmetic); they are added to acc's three upper bytes with the carry (3 cycles
+ * and a few single-bit steps, where the hardware product with 2^frac and its 32-bit add take ~25). Elsewhere
+ * the product with 2^frac (frac <= W - 2 makes 2^frac a coefficient). The same integer either way
+ * (tests/test_smith_avr.py).
+ */
+WNCS_INLINE wncs_acc_t wncs_smith_add_x_2f(wncs_acc_t acc, wncs_sig_t x, uint8_t frac)
+{
+#if defined(__AVR__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
+    if (__builtin_constant_p(frac) && frac >= 8u && frac <= 15u) {
+        int16_t hi = (int16_t)(x >> (16u - frac));
+        uint8_t lo = (uint8_t)x, i;
+        for (i = 8u; i < frac; ++i) {
+            lo = (uint8_t)(lo << 1); /* single-bit steps: gcc -Os makes a loop of the shift by (frac - 8) here */
+            WNCS_SHIFT_STEP(lo);
+        }
+        __asm__("add %B0, %1" "\n\t" "adc %C0, %A2" "\n\t" "adc %D0, %B2" : "+r"(acc) : "r"(lo), "r"(hi));
+        return acc;
+    }
+#endif
+    return (wncs_acc_t)((wncs_uacc_t)acc + (wncs_uacc_t)wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << frac), x));
+}
+
+/*
+ * wncs_smith_duty_sig -- a duty (PWM counts) in the signal format with frac fractional bits, saturating:
+ * sat(duty 2^frac), one saturation event when clamped (wncs_smith_sent; the model's input u[k-1]).
+ * For frac <= W - 2 by compares of duty itself and the shift in the signal type: |duty| <= 2^15 keeps
+ * duty 2^frac within the accumulator (wncs_acc_shl_sat never saturates there), so wncs_sig_sat's bounds are
+ * duty > SIG_MAX >> frac and duty < -(SIG_MAX >> frac) - 1; the same integer and event as
+ * wncs_sig_sat(wncs_acc_shl_sat(duty, frac)), without its 32-bit shift on AVR (issue 10).
+ */
+WNCS_INLINE wncs_sig_t wncs_smith_duty_sig(int16_t duty, uint8_t frac)
+{
+    if (frac < (uint8_t)(WNCS_WORD_BITS - 1)) {
+#if WNCS_WORD_BITS == 16
+        /* -lim - 1 <= duty <= lim (lim = SIG_MAX >> frac) as one unsigned compare of duty + lim + 1 */
+        if ((uint16_t)((uint16_t)duty + (uint16_t)(WNCS_SIG_MAX >> frac) + 1u) > (uint16_t)(2u * (uint16_t)(WNCS_SIG_MAX >> frac) + 1u)) {
+#else
+        if ((wncs_acc_t)duty > (wncs_acc_t)(WNCS_SIG_MAX >> frac) || (wncs_acc_t)duty < -(wncs_acc_t)(WNCS_SIG_MAX >> frac) - 1) {
+#endif
+            WNCS_SAT_NOTE();
+            return duty > 0 ? WNCS_SIG_MAX : WNCS_SIG_MIN;
+        }
+#if WNCS_WORD_BITS == 16
+        {
+            /* single-bit steps (WNCS_SHIFT_STEP keeps gcc -Os from folding them into a loop, 5 cycles a bit) */
+            uint16_t u = (uint16_t)duty;
+            uint8_t i;
+            for (i = 0u; i < frac; ++i) {
+                u = (uint16_t)(u << 1);
+                WNCS_SHIFT_STEP(u);
+            }
+            return (wncs_sig_t)u;
+        }
+#else
+        return (wncs_sig_t)(uint32_t)((uint32_t)(int32_t)duty << frac);
+#endif
+    }
+    return wncs_sig_sat(wncs_acc_shl_sat((wncs_acc_t)duty, frac));
+}
 void wncs_smith_sent(wncs_smith_t *s, int16_t duty);
 
 #ifdef __cplusplus
