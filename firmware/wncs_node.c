@@ -328,11 +328,11 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     out->y = y; /* (held, y_fb, tau_ms, r, duty, sample and frame_len: once each, on either path below) */
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
        none a vacant sample; a saturated hold is no measurement */
+    WNCS_LAW_MARK(on);
     if (m->hold_ms < WNCS_HOLD_SATURATED_MS) {
-        WNCS_LAW_MARK(on);
         (void)wncs_rtt_on_recv(&n->rtt, m->echo, now_ms, m->hold_ms);
-        WNCS_LAW_MARK(off);
     }
+    WNCS_LAW_MARK(off);
     if ((uint8_t)(ahead - 1u) >= 0x7Fu && n->link_up && n->have_sample) {
         /* not one of the next 127 samples (ahead 0 or >= 0x80: one compare on the usual path) */
         if (ahead != 0u && ahead <= 0xF0u) {
