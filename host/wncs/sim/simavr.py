@@ -728,8 +728,8 @@ def mark_control_law(chip: AvrChip) -> int:
     The runtime's controller step (``firmware/wncs_node.c``) brackets each call of the control law with
     the zero-cost assembler labels of ``WNCS_LAW_MARK`` (``firmware/wncs_fixed.h``): ``wncs_law_on_N``
     starts an interval, ``wncs_law_off_N`` stops it. Per sensor frame the intervals are the RTT
-    estimator's receive, the burst test to the end of the predictor (RTT sample, set_tau, feedback), the
-    PI, and the RTT send with the predictor's ``sent``; calls of out-of-line functions inside an interval
+    estimator's receive, the RTT sample to the end of the predictor (set_tau, feedback), the PI, the RTT
+    send and the predictor's ``sent`` (five); calls of out-of-line functions inside an interval
     count with their prologue and epilogue, interrupts never. The intervals of one frame sum to its
     control law. Use it on a chip of its own: the profiler has one interval at a time, so this and
     :func:`mark_controller_step` on the same chip would cut each other's intervals.
