@@ -8,30 +8,15 @@ are checked by ``tests/test_simavr.py::test_wncs_mul_diff_and_mul_on_the_avr_are
 """
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
 
-from wncs.firmware.toolchain import toolchain_available
-from wncs.sim.simavr import AvrChip, build_harness, build_uno_node, simavr_available
+from avr_program import NEEDS_CHIP, case_loop, run_program, write_cases
+from wncs.sim.simavr import build_uno_node
 
-pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
-                                reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
+pytestmark = NEEDS_CHIP
 
-PROGRAM = r"""
-#include <avr/io.h>
-#include <avr/pgmspace.h>
-#include "wncs_fixed.h"
-#include "cases.h"
-static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
-static void put16(uint16_t v) { put((uint8_t)v); put((uint8_t)(v >> 8)); }
-static void put32(uint32_t v) { put16((uint16_t)v); put16((uint16_t)(v >> 16)); }
-int main(void)
-{
-  uint16_t i;
-  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
-  for (i = 0; i < N_CASES; i++) {
+PROGRAM = case_loop(["wncs_fixed.h"], r"""
     int32_t v = (int32_t)pgm_read_dword(&CASES[i]);
     int16_t x = (int16_t)(uint16_t)(uint32_t)v;
     put16((uint16_t)wncs_sig_from_acc(v, 15u));                           /* the assembly block (n = 14, 15) */
@@ -42,11 +27,9 @@ int main(void)
     put32((uint32_t)wncs_mul((wncs_coef_t)512, x));                       /* 2^9: 7 steps */
     put32((uint32_t)wncs_mul((wncs_coef_t)256, x));                       /* 2^8: a byte move */
     put32((uint32_t)wncs_mul((wncs_coef_t)(-32767 - 1), x));             /* -2^15: the multiply */
-  }
+""", after="""
   put16(wncs_sat_events_get());
-  for (;;) { }
-}
-"""
+""")
 
 RECORD = 4 * 2 + 4 * 4
 SHIFTS = (15, 14, 13, 9)  # wncs_sig_from_acc's n, in the program's order
@@ -86,18 +69,9 @@ def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_
     rng = np.random.default_rng(5)
     vals = edges + [int(v) for v in rng.integers(-2**31, 2**31, 300)] \
         + [int(v) for v in rng.integers(-2**30 - 2**16, 2**30 + 2**16, 300)]
-    (tmp_path / "cases.h").write_text(
-        f"#define N_CASES {len(vals)}u\nstatic const uint32_t CASES[] PROGMEM = {{\n"
-        + ",\n".join(f"0x{v & 0xFFFFFFFF:08x}UL" for v in vals) + "};\n")
-    (tmp_path / "t.c").write_text(PROGRAM)
-    elf = tmp_path / "t.elf"
-    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{runtime}",
-                    "-o", str(elf), str(tmp_path / "t.c"), str(runtime / "wncs_fixed.c")], check=True)
-    out = []
-    with AvrChip(elf, build_harness()) as chip:
-        for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
-            chip.run_until(part * (len(vals) * RECORD * 12 * 16 + 200_000) // 4)
-            out += [int(x) for x in chip.take_tx()[1]]
+    write_cases(tmp_path, "uint32_t", [v & 0xFFFFFFFF for v in vals])
+    out = list(run_program(tmp_path, PROGRAM, len(vals) * RECORD + 2, len(vals) * RECORD * 12 * 16 + 200_000,
+                           include_dirs=[runtime], sources=[runtime / "wncs_fixed.c"]))
     assert len(out) == len(vals) * RECORD + 2
     raw = np.frombuffer(bytes(out[:-2]), dtype=np.uint8).reshape(-1, RECORD)
     sig = raw[:, :8].copy().view("<i2").reshape(-1, 4).astype(np.int64)
@@ -111,30 +85,18 @@ def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_
     assert int(np.frombuffer(bytes(out[-2:]), dtype="<u2")[0]) == events
 
 
-RTT_PROGRAM = r"""
-#include <avr/io.h>
-#include <avr/pgmspace.h>
-#include "wncs_rtt.h"
-#include "ops.h"
-static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
-int main(void)
-{
-  uint16_t i;
+RTT_PROGRAM = case_loop(["wncs_rtt.h"], setup="""
   wncs_rtt_t r;
-  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
   wncs_rtt_init(&r, 20u, 511u);
-  for (i = 0; i < N_OPS; i++) {
-    uint8_t op = pgm_read_byte(&OPS[i].op), id = pgm_read_byte(&OPS[i].id);
-    uint32_t t = pgm_read_dword(&OPS[i].t);
-    uint16_t hold = pgm_read_word(&OPS[i].hold), v = 0;
+""", body=r"""
+    uint8_t op = pgm_read_byte(&CASES[i].op), id = pgm_read_byte(&CASES[i].id);
+    uint32_t t = pgm_read_dword(&CASES[i].t);
+    uint16_t hold = pgm_read_word(&CASES[i].hold), v = 0;
     if (op == 0u) { wncs_rtt_on_send(&r, id, t); }
     else if (op == 1u) { v = (uint16_t)wncs_rtt_on_recv(&r, id, t, hold); }
     else { v = wncs_rtt_sample(&r, t); }
-    put((uint8_t)v); put((uint8_t)(v >> 8));
-  }
-  for (;;) { }
-}
-"""
+    put16(v);
+""")
 
 
 class _Rtt:
@@ -197,20 +159,9 @@ def test_rtt_estimator_on_the_avr_follows_the_rules(runtime, tmp_path):
         else:
             ops.append((2, 0, t, 0))
             out_ref.append(ref.sample())
-    (tmp_path / "ops.h").write_text(
-        "typedef struct { uint8_t op, id; uint32_t t; uint16_t hold; } op_t;\n"
-        f"#define N_OPS {len(ops)}u\nstatic const op_t OPS[] PROGMEM = {{\n"
-        + ",\n".join(f"{{{o}u, {i}u, {tt}UL, {h}u}}" for o, i, tt, h in ops) + "};\n")
-    (tmp_path / "t.c").write_text(RTT_PROGRAM)
-    elf = tmp_path / "t.elf"
-    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{runtime}",
-                    "-o", str(elf), str(tmp_path / "t.c"), str(runtime / "wncs_rtt.c"),
-                    str(runtime / "wncs_fixed.c")], check=True)
-    out = []
-    with AvrChip(elf, build_harness()) as chip:
-        for part in range(1, 5):
-            chip.run_until(part * (len(ops) * 2 * 12 * 16 + 400_000) // 4)
-            out += [int(x) for x in chip.take_tx()[1]]
+    write_cases(tmp_path, [("op", "uint8_t"), ("id", "uint8_t"), ("t", "uint32_t"), ("hold", "uint16_t")], ops)
+    out = run_program(tmp_path, RTT_PROGRAM, len(ops) * 2, len(ops) * 2 * 12 * 16 + 400_000, include_dirs=[runtime],
+                      sources=[runtime / "wncs_rtt.c", runtime / "wncs_fixed.c"])
     got = np.frombuffer(bytes(out), dtype="<u2").astype(np.int64)
     assert got.tolist() == out_ref
     assert sum(1 for (o, *_), v in zip(ops, out_ref) if o == 1 and v == 1) > 100  # accepted replies

@@ -13,6 +13,7 @@ import subprocess
 
 import pytest
 
+from avr_program import PRELUDE, run_program
 from wncs.firmware import protocol as P
 from wncs.errors import WncsError
 
@@ -485,25 +486,23 @@ def _crc_cases():
 _AVR_CRC_PROGRAM = r"""
 #include <stdint.h>
 #include "wncs_protocol.h"
-volatile uint16_t results[%d];
-volatile uint8_t done;
 static uint32_t x = 12345u;
 static uint8_t nxt(void) { x = x * 1103515245u + 12345u; return (uint8_t)(x >> 16); }
 int main(void)
 {
     uint16_t i;
+    uart_init();
     for (i = 0u; i < %d; i++) {
         uint8_t buf[15], n = (uint8_t)(1u + i %% 15u), k, extra;
         uint16_t crc = nxt();
         crc = (uint16_t)(crc | (uint16_t)nxt() << 8);
         for (k = 0u; k < n; k++) buf[k] = nxt();
         extra = nxt();
-        results[i] = wncs_frame_crc_of(buf, n, crc, extra);
+        put16(wncs_frame_crc_of(buf, n, crc, extra));
     }
-    done = 1u;
     for (;;) { }
 }
-""" % (_AVR_CRC_CASES, _AVR_CRC_CASES)
+""" % _AVR_CRC_CASES
 
 
 @pytest.mark.toolchain
@@ -512,24 +511,15 @@ def test_avr_frame_crc_on_the_chip_is_the_crc(header_dir, tmp_path):
     exits: even and odd payload lengths), run in simavr, against the Python CRC (binascii) for 240 cases:
     exact (a CRC has no tolerance)."""
     from wncs.firmware.toolchain import toolchain_available
-    from wncs.sim.simavr import AvrChip, simavr_available
+    from wncs.sim.simavr import simavr_available
 
     if not (toolchain_available("avr-gcc") and simavr_available()):
         pytest.skip("avr-gcc or simavr not installed (scripts/setup.sh)")
     text = (header_dir / "wncs_protocol.h").read_text()
     assert "__AVR_HAVE_MUL__" in text  # the assembler path is the one compiled for the ATmega328P
-    src = tmp_path / "crc.c"
-    src.write_text(_AVR_CRC_PROGRAM)
-    elf = tmp_path / "crc.elf"
-    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-Wall", "-Werror", "-I", str(header_dir),
-                    str(src), "-o", str(elf)], check=True, capture_output=True, timeout=60)
-    with AvrChip(elf) as chip:
-        done, res = chip.data_symbol("done"), chip.data_symbol("results")
-        for step in range(1, 40):
-            chip.run_until(step * 100_000)
-            if chip.peek(done):
-                break
-        assert chip.peek(done) == 1
-        got = [chip.peek(res + 2 * i) | chip.peek(res + 2 * i + 1) << 8 for i in range(_AVR_CRC_CASES)]
+    out = run_program(tmp_path, PRELUDE + _AVR_CRC_PROGRAM, 2 * _AVR_CRC_CASES, 3_900_000,
+                      include_dirs=[header_dir], flags=("-std=c99", "-Wall", "-Werror"))
+    assert len(out) == 2 * _AVR_CRC_CASES  # every result came, no more
+    got = [out[2 * i] | out[2 * i + 1] << 8 for i in range(_AVR_CRC_CASES)]
     want = [P.crc16(payload + bytes([extra]), crc) for crc, payload, extra in _crc_cases()]
     assert got == want

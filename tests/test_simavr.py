@@ -13,17 +13,16 @@ import subprocess
 import numpy as np
 import pytest
 
+from avr_program import NEEDS_CHIP, case_loop, run_program, write_cases
 from wncs.firmware.protocol import PROTOCOL, decode, encode
-from wncs.firmware.toolchain import toolchain_available
 from wncs.sim import scenarios
 from wncs.sim.cosim import simulate
 from wncs.sim.node import Node
 from wncs.sim.nodebuild import build_node, host_compiler_available
 from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, elf_labels, mark_control_law, \
-    mark_controller_step, simavr_available, simulate_simavr
+    mark_controller_step, simulate_simavr
 
-pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
-                                reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
+pytestmark = NEEDS_CHIP
 
 TS_CYCLES = 320_000         # 20 ms at 16 MHz
 BYTE_CYCLES = 1389          # one 8N1 byte at 115200 baud, cycles (10 bits / 115200 * 16e6)
@@ -619,17 +618,7 @@ def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(des
         assert len(cyc) >= 200 * flen
 
 
-MUL_DIFF = r"""
-#include <avr/io.h>
-#include <avr/pgmspace.h>
-#include "wncs_fixed.h"
-#include "cases.h"
-static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
-int main(void)
-{
-  uint16_t i;
-  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
-  for (i = 0; i < N_CASES; i++) {
+MUL_DIFF = case_loop(["wncs_fixed.h"], r"""
     int16_t c = (int16_t)pgm_read_word(&CASES[i][0]), a = (int16_t)pgm_read_word(&CASES[i][1]);
     int16_t b = (int16_t)pgm_read_word(&CASES[i][2]);
     uint32_t r = (uint32_t)wncs_mul_diff(c, a, b), s = (uint32_t)wncs_mul(c, a);
@@ -640,27 +629,23 @@ int main(void)
     q[4] = (uint16_t)wncs_sig_sub(a, b);
     q[5] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 20u); q[6] = (uint16_t)wncs_acc_rshift_round((int32_t)c * a, 17u);
     q[7] = (uint16_t)wncs_acc_rshift_round((int32_t)a * 3 + b, 2u); q[8] = (uint16_t)wncs_acc_rshift_round((int32_t)a + b, 3u);
-    put((uint8_t)r); put((uint8_t)(r >> 8)); put((uint8_t)(r >> 16)); put((uint8_t)(r >> 24));
-    put((uint8_t)s); put((uint8_t)(s >> 8)); put((uint8_t)(s >> 16)); put((uint8_t)(s >> 24));
-    for (uint8_t j = 0; j < 9u; j++) { put((uint8_t)q[j]); put((uint8_t)(q[j] >> 8)); }
-    put((uint8_t)p); put((uint8_t)(p >> 8)); put((uint8_t)(p >> 16)); put((uint8_t)(p >> 24));
+    put32(r); put32(s);
+    for (uint8_t j = 0; j < 9u; j++) { put16(q[j]); }
+    put32(p);
     {
       int32_t x = (int32_t)(((uint32_t)(uint16_t)c << 16) | (uint16_t)a), y = (int32_t)(((uint32_t)(uint16_t)b << 16) | (uint16_t)c);
       uint32_t u = (uint32_t)wncs_acc_add(x, y), w = (uint32_t)wncs_acc_sub(x, y);
-      put((uint8_t)u); put((uint8_t)(u >> 8)); put((uint8_t)(u >> 16)); put((uint8_t)(u >> 24));
-      put((uint8_t)w); put((uint8_t)(w >> 8)); put((uint8_t)(w >> 16)); put((uint8_t)(w >> 24));
+      put32(u); put32(w);
     }
-  }
+""", after="""
   {
     uint16_t n = wncs_sat_events_get(), m;
     wncs_sat_events = 0xFFFEu; /* the counter saturates too */
     (void)wncs_sig_sat((int32_t)40000 + (int32_t)(int16_t)n); (void)wncs_sig_sat(-40000);
     m = wncs_sat_events_get();
-    put((uint8_t)n); put((uint8_t)(n >> 8)); put((uint8_t)m); put((uint8_t)(m >> 8));
+    put16(n); put16(m);
   }
-  for (;;) { }
-}
-"""
+""")
 
 
 def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harness, tmp_path):
@@ -678,18 +663,10 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     rng = np.random.default_rng(11)
     cases = [(c, a, b) for c in edge for a in edge for b in (-32768, -1, 0, 32767)]
     cases += [tuple(int(v) for v in rng.integers(-32768, 32768, 3)) for _ in range(200)]
-    (tmp_path / "cases.h").write_text(
-        f"#define N_CASES {len(cases)}u\nstatic const int16_t CASES[][3] PROGMEM = {{\n"
-        + ",\n".join("{%d, %d, %d}" % t for t in cases).replace("-32768", "(-32767 - 1)") + "};\n")
-    (tmp_path / "t.c").write_text(MUL_DIFF)
-    elf = tmp_path / "t.elf"
-    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{proj / 'lib' / 'wncs'}",
-                    "-o", str(elf), str(tmp_path / "t.c"), str(proj / "lib" / "wncs" / "wncs_fixed.c")], check=True)
-    out = []
-    with AvrChip(elf, harness) as chip:
-        for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
-            chip.run_until(part * (len(cases) * 38 * 12 * 16 + 100_000) // 4)
-            out += [int(x) for x in chip.take_tx()[1]]
+    write_cases(tmp_path, "int16_t", cases)
+    lib = proj / "lib" / "wncs"
+    out = list(run_program(tmp_path, MUL_DIFF, len(cases) * 38 + 4, len(cases) * 38 * 12 * 16 + 100_000,
+                           include_dirs=[lib], sources=[lib / "wncs_fixed.c"], harness=harness))
     tail = np.frombuffer(bytes(out[-4:]), dtype="<u2")
     raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 38)
     assert len(raw) == len(cases)

@@ -9,28 +9,15 @@ Built with avr-gcc -Os against a generated project's runtime (lib/wncs: its wncs
 
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
 
-from wncs.firmware.toolchain import toolchain_available
-from wncs.sim.simavr import AvrChip, build_harness, build_uno_node, simavr_available
+from avr_program import NEEDS_CHIP, case_loop, run_program, write_cases
+from wncs.sim.simavr import build_uno_node
 
-pytestmark = pytest.mark.skipif(not (simavr_available() and toolchain_available("avr-gcc")),
-                                reason="needs libsimavr-dev, libelf-dev, pkg-config and avr-gcc (scripts/setup.sh)")
+pytestmark = NEEDS_CHIP
 
-SMITH_AVR = r"""
-#include <avr/io.h>
-#include <avr/pgmspace.h>
-#include "wncs_smith.h"
-#include "cases.h"
-static void put(uint8_t b) { while (!(UCSR0A & _BV(UDRE0))) { } UDR0 = b; }
-int main(void)
-{
-  uint16_t i;
-  UCSR0A = _BV(U2X0); UBRR0H = 0; UBRR0L = 1; UCSR0B = _BV(TXEN0); UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
-  for (i = 0; i < N_CASES; i++) {
+SMITH_AVR = case_loop(["wncs_smith.h"], r"""
     int16_t y = (int16_t)pgm_read_word(&CASES[i][0]), yh = (int16_t)pgm_read_word(&CASES[i][1]);
     int16_t yd = (int16_t)pgm_read_word(&CASES[i][2]);
     uint16_t f = (uint16_t)wncs_smith_y_fb(y, yh, yd), u = (uint16_t)wncs_smith_duty_sig(y, WNCS_K_SIG_FRAC);
@@ -39,18 +26,11 @@ int main(void)
     p[0] = (uint32_t)wncs_smith_add_x_2f(acc, y, 8u);
     p[1] = (uint32_t)wncs_smith_add_x_2f(acc, y, 14u);
     p[2] = (uint32_t)wncs_smith_add_x_2f(acc, y, 15u);
-    put((uint8_t)f); put((uint8_t)(f >> 8)); put((uint8_t)u); put((uint8_t)(u >> 8));
-    for (uint8_t j = 0; j < 3u; j++) {
-      put((uint8_t)p[j]); put((uint8_t)(p[j] >> 8)); put((uint8_t)(p[j] >> 16)); put((uint8_t)(p[j] >> 24));
-    }
-  }
-  {
-    uint16_t n = wncs_sat_events_get();
-    put((uint8_t)n); put((uint8_t)(n >> 8));
-  }
-  for (;;) { }
-}
-"""
+    put16(f); put16(u);
+    for (uint8_t j = 0; j < 3u; j++) { put32(p[j]); }
+""", after="""
+  put16(wncs_sat_events_get());
+""")
 
 
 @pytest.fixture(scope="module")
@@ -75,19 +55,10 @@ def test_smith_y_fb_duty_sig_and_add_x_2f_on_the_avr_are_the_exact_values(ctrl_p
     rng = np.random.default_rng(5)
     cases = [(y, a, b) for y in edge for a in edge for b in (-32768, -16384, -1, 0, 1, 16384, 32767)]
     cases += [tuple(int(v) for v in rng.integers(-32768, 32768, 3)) for _ in range(300)]
-    (tmp_path / "cases.h").write_text(
-        f"#define N_CASES {len(cases)}u\nstatic const int16_t CASES[][3] PROGMEM = {{\n"
-        + ",\n".join("{%d, %d, %d}" % t for t in cases).replace("-32768", "(-32767 - 1)") + "};\n")
-    (tmp_path / "t.c").write_text(SMITH_AVR)
-    elf = tmp_path / "t.elf"
+    write_cases(tmp_path, "int16_t", cases)
     lib = ctrl_project / "lib" / "wncs"
-    subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=gnu11", f"-I{tmp_path}", f"-I{lib}", f"-I{ctrl_project / 'include'}",
-                    "-o", str(elf), str(tmp_path / "t.c"), str(lib / "wncs_fixed.c")], check=True)
-    out = []
-    with AvrChip(elf, build_harness()) as chip:
-        for part in range(1, 5):  # the harness keeps up to 8,191 TX bytes: take them in parts
-            chip.run_until(part * (len(cases) * 16 * 12 * 16 + 100_000) // 4)
-            out += [int(x) for x in chip.take_tx()[1]]
+    out = list(run_program(tmp_path, SMITH_AVR, 16 * len(cases) + 2, len(cases) * 16 * 12 * 16 + 100_000,
+                           include_dirs=[lib, ctrl_project / "include"], sources=[lib / "wncs_fixed.c"]))
     assert len(out) == 16 * len(cases) + 2
     raw = np.frombuffer(bytes(out[:-2]), dtype=np.uint8).reshape(-1, 16)
     got = raw[:, :4].copy().view("<i2").reshape(-1, 2).astype(np.int64)
