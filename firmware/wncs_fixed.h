@@ -265,18 +265,9 @@ WNCS_INLINE wncs_acc_t wncs_mul_diff(wncs_coef_t c, wncs_sig_t a, wncs_sig_t b)
 /*
  * wncs_acc_add -- saturating a + b in the accumulator type.
  */
-/* On AVR (32-bit accumulator) the sum or difference in four byte operations and the signed-overflow flag V of
-   the last one, which is set exactly when the 32-bit operation overflows (what __builtin_add_overflow tests
-   with two 32-bit compares, ~12 cycles more in gcc 5's code); not for a compile-time operand, which the
-   builtin folds. */
-#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
-#  define WNCS_ACC_OP_V(op1, op, s, b, ov)                                                          \
-    __asm__(op1 " %A0, %A2" "\n\t" op " %B0, %B2" "\n\t" op " %C0, %C2" "\n\t" op " %D0, %D2" "\n\t" \
-            "brvc .+2" "\n\t" "ldi %1, 1"                                                           \
-            : "+r"(s), "+d"(ov) : "r"(b))
-#endif
-
-/* With WNCS_SAT_NOTE_KEEP the whole saturating operation is one assembly block: the byte operations, a branch on
+/* On AVR with WNCS_SAT_NOTE_KEEP (every AVR with `call`: the Uno) the sum or difference in four byte operations and
+   the signed-overflow flag V of the last one, set exactly when the 32-bit operation overflows (what
+   __builtin_add_overflow tests with two 32-bit compares), in one assembly block with the saturation: a branch on
    V past the saturation (2 cycles when nothing overflows, where setting and testing a flag register took 6), and
    the saturation itself: the call of wncs_sat_note_keep (it clobbers nothing, SREG included) and the limit by the
    wrapped result's sign N (on a signed overflow of a + b or a - b the wrapped sign is the opposite of the true
@@ -298,21 +289,12 @@ WNCS_INLINE wncs_acc_t wncs_mul_diff(wncs_coef_t c, wncs_sig_t a, wncs_sig_t b)
 WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
-#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
-    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
-#  if defined(WNCS_SAT_NOTE_KEEP)
+#if defined(WNCS_ACC_SAT_ASM)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) { /* (a compile-time operand: the builtin folds) */
         s = a;
         WNCS_ACC_SAT_ASM("add", "adc", s, b);
         WNCS_OPAQUE(s);
         return s;
-#  else
-        uint8_t ov = 0u;
-        s = a;
-        WNCS_ACC_OP_V("add", "adc", s, b, ov);
-        if (ov) { WNCS_SAT_NOTE(); s = (b > 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
-        WNCS_OPAQUE(s);
-        return s;
-#  endif
     }
 #endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)
@@ -333,21 +315,12 @@ WNCS_INLINE wncs_acc_t wncs_acc_add(wncs_acc_t a, wncs_acc_t b)
 WNCS_INLINE wncs_acc_t wncs_acc_sub(wncs_acc_t a, wncs_acc_t b)
 {
     wncs_acc_t s;
-#if defined(__AVR__) && WNCS_WORD_BITS == 16 && defined(__GNUC__)
-    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) {
-#  if defined(WNCS_SAT_NOTE_KEEP)
+#if defined(WNCS_ACC_SAT_ASM)
+    if (!__builtin_constant_p(a) && !__builtin_constant_p(b)) { /* (a compile-time operand: the builtin folds) */
         s = a;
         WNCS_ACC_SAT_ASM("sub", "sbc", s, b);
         WNCS_OPAQUE(s);
         return s;
-#  else
-        uint8_t ov = 0u;
-        s = a;
-        WNCS_ACC_OP_V("sub", "sbc", s, b, ov);
-        if (ov) { WNCS_SAT_NOTE(); s = (b < 0) ? WNCS_ACC_MAX : WNCS_ACC_MIN; }
-        WNCS_OPAQUE(s);
-        return s;
-#  endif
     }
 #endif
 #if defined(__GNUC__) && (__GNUC__ >= 5)

@@ -31,13 +31,10 @@
 /* rps per count a whole multiple of 2^(rpc_frac - sig_frac) (the thesis motor: 20480 / 2^8 = 80): the
    rounding shift of counts * rpc is exact, so the speed is counts * (rpc >> shift), saturating where
    that product passes WNCS_SIG_MAX (the same integers and the same saturation event as the general
-   form; tests/test_node_c.py checks every count). Decided by the preprocessor from the generated
-   constants. */
-#if defined(WNCS_K_RPC) && WNCS_WORD_BITS == 16
-#  if (WNCS_K_RPC) > 0 && (WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC) < 15 \
-      && (WNCS_K_RPC) % (1L << ((WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC))) == 0
-#    define NODE_RPC_WHOLE ((uint16_t)((WNCS_K_RPC) >> ((WNCS_K_RPC_FRAC) - (WNCS_K_SIG_FRAC))))
-#  endif
+   form; tests/test_node_c.py checks every count). The generator decides and proves it
+   (wncs.firmware.codegen.speed_whole_multiple, WNCS_K_RPC_WHOLE in wncs_consts.h). */
+#if defined(WNCS_K_RPC_WHOLE) && WNCS_WORD_BITS == 16
+#  define NODE_RPC_WHOLE ((uint16_t)(WNCS_K_RPC_WHOLE))
 #endif
 
 wncs_sig_t wncs_speed_from_counts(const wncs_node_config_t *c, uint16_t counts)

@@ -273,3 +273,15 @@ def test_banners_name_the_design_file_and_the_design(run_gen_firmware, tmp_path)
     assert res.rc == 0, res.stderr
     head = (tmp_path / "fw0" / "include" / "wncs_design.h").read_text().splitlines()[0]
     assert "from thesis defaults (design 'thesis-motor', sha256 " in head and "--design" not in head
+
+
+def test_speed_whole_multiple_only_where_exact():
+    """codegen.speed_whole_multiple: rpc >> s for a positive whole multiple of 2^s on 16-bit words (the thesis
+    motor's 20480 in Q.13 with signals in Q.5: 80), None otherwise (not a multiple, 32-bit words, s < 0)."""
+    from wncs.firmware.codegen import speed_whole_multiple
+
+    assert speed_whole_multiple(20480, 13, 5, 16) == 80
+    assert speed_whole_multiple(20481, 13, 5, 16) is None
+    assert speed_whole_multiple(20480, 13, 5, 32) is None
+    assert speed_whole_multiple(20480, 4, 5, 16) is None
+    assert speed_whole_multiple(3, 5, 5, 16) == 3  # s = 0: counts * rpc

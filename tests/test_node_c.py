@@ -174,12 +174,13 @@ def test_speed_from_counts_every_count(build, design, name):
     """wncs_speed_from_counts for every 16-bit count is round_half_away(min(counts, SIG_MAX) rpc / 2^(rpc_frac -
     sig_frac)) saturated to the signal, with one saturation event exactly where it saturates: the general
     form, and on 16-bit words the whole-multiple form (the thesis motor: rpc = 20480 = 80 * 2^8, the product
-    counts * 80) that the preprocessor picks from the generated constants."""
+    counts * 80) that the generator emits as WNCS_K_RPC_WHOLE (codegen.speed_whole_multiple)."""
     lib = build(name)
     k = _consts(golden.render_variant(name, design)["lib/wncs/wncs_consts.h"])
     rpc, shift = k["WNCS_K_RPC"], k["WNCS_K_RPC_FRAC"] - k["WNCS_K_SIG_FRAC"]
     if name.startswith("uno"):
         assert rpc % 2**shift == 0  # the whole-multiple form is the one built here
+        assert k["WNCS_K_RPC_WHOLE"] == rpc >> shift
     sig_max = 2 ** (lib.word_bits - 1) - 1
     lib.dll.wncs_sat_events_get.restype = ctypes.c_uint32 if lib.word_bits == 32 else ctypes.c_uint16
     for counts in range(0x10000):

@@ -91,6 +91,7 @@ __all__ = [
     "generate",
     "GenResult",
     "duty_q12_split",
+    "speed_whole_multiple",
     "exact_split",
     "exact_weights",
 ]
@@ -136,6 +137,35 @@ def exact_split(ts_ms: int, tau_max_ms: int) -> tuple[int, int]:
         if np.array_equal((taus * np.uint64(m)) >> np.uint64(shift), taus // np.uint64(ts_ms)):
             return m, shift
     raise WncsError(f"no exact 16-bit reciprocal of Ts = {ts_ms} ms for tau <= {tau_max_ms} ms")
+
+
+def speed_whole_multiple(rpc_int: int, rpc_frac: int, sig_frac: int, word_bits: int) -> int | None:
+    """Speed per encoder count as a whole number of signal LSBs, where that is exact (16-bit boards).
+
+    The runtime's speed is ``sat(round(counts * rpc / 2^s))`` with ``s = rpc_frac - sig_frac``
+    (``wncs_speed_from_counts``). When ``rpc`` is a whole multiple of ``2^s`` the rounding shift is
+    exact and the speed is ``min(counts * (rpc >> s), SIG_MAX)``: one 16-bit product and a compare on
+    AVR (the thesis motor: 20480 = 80 * 2^8). Checked here for every count 0..SIG_MAX against the
+    general form.
+
+    Returns
+    -------
+    int or None
+        ``rpc >> s`` (signal LSBs per count), or None where the general form stays (32-bit words, s
+        outside 0..14, or rpc not a positive whole multiple of 2^s).
+    """
+    s = int(rpc_frac) - int(sig_frac)
+    rpc = int(rpc_int)
+    if int(word_bits) != 16 or not 0 <= s < 15 or rpc <= 0 or rpc % (1 << s):
+        return None
+    whole = rpc >> s
+    sig_max = (1 << 15) - 1
+    counts = np.arange(sig_max + 1, dtype=np.int64)
+    prod = counts * rpc
+    general = np.minimum((prod + ((1 << s) >> 1)) >> s, sig_max)  # round half away: counts, rpc >= 0
+    if not np.array_equal(general, np.minimum(counts * whole, sig_max)):
+        return None
+    return whole
 
 
 def duty_q12_split(pwm_full: int, q12_max: int = None) -> tuple[int, int, int] | None:
@@ -581,6 +611,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
         "log_print": lambda values, indent="  ": logformat.log_print_c(res.role, values, indent=indent),
         "log_store": lambda values, indent="  ": logformat.log_store_c(res.role, values, indent=indent),
         "duty_q12_split": duty_q12_split(fx["pwm_max"]) if fx.get("word_bits") == 16 else None,
+        "speed_whole": speed_whole_multiple(fx["rpc_int"], fx["rpc_frac"], fx["sig_q"].frac_bits, fx["word_bits"]),
         "model_full_scale": MODEL_FULL_SCALE,
         "control_frame_len": protocol.PROTOCOL.message("control").frame_len,
         "link_uart": _link_uart(board, res.role, log_port, int(design["link"]["baud"])),

@@ -151,6 +151,23 @@ def parse_log(text: str, spec: tuple, role: str) -> tuple[dict, dict]:
     return raw, {f.quantity: f.in_unit(raw[f.name]) for f in spec}
 
 
+def _match_in_order(keys: list, targets: list, missing: str) -> np.ndarray:
+    """Index into ``targets`` of each of ``keys`` (greedy, in order): the first equal target after the last match.
+
+    Targets no key matches are skipped; a key with no target left raises ``WncsError(missing)``.
+    """
+    idx = np.empty(len(keys), dtype=np.int64)
+    j, nt = 0, len(targets)
+    for i, key in enumerate(keys):
+        while j < nt and targets[j] != key:
+            j += 1
+        if j >= nt:
+            raise WncsError(missing)
+        idx[i] = j
+        j += 1
+    return idx
+
+
 def _match(accepted_samples: np.ndarray, accepted_t: np.ndarray, frame_samples: np.ndarray,
            frame_t: np.ndarray) -> np.ndarray:
     """Index into the frames of each logged sample (greedy, in order, same sample and ``millis()``).
@@ -158,17 +175,9 @@ def _match(accepted_samples: np.ndarray, accepted_t: np.ndarray, frame_samples: 
     Frames the controller read without logging them (rejected by its parser, late frames of a sample
     it had predicted, early frames of a released burst) are skipped.
     """
-    idx = np.empty(len(accepted_samples), dtype=np.int64)
-    fs, ft = frame_samples.tolist(), frame_t.tolist()
-    j, nf = 0, len(fs)
-    for i, (s, t) in enumerate(zip(accepted_samples.tolist(), accepted_t.tolist())):
-        while j < nf and (fs[j] != s or ft[j] != t):
-            j += 1
-        if j >= nf:
-            raise WncsError("internal: a logged controller sample has no matching frame (host layer out of step)")
-        idx[i] = j
-        j += 1
-    return idx
+    return _match_in_order(list(zip(accepted_samples.tolist(), accepted_t.tolist())),
+                           list(zip(frame_samples.tolist(), frame_t.tolist())),
+                           "internal: a logged controller sample has no matching frame (host layer out of step)")
 
 
 def _match_answers(down_log: list, samples: np.ndarray, t_ms: np.ndarray) -> np.ndarray:
@@ -178,18 +187,9 @@ def _match_answers(down_log: list, samples: np.ndarray, t_ms: np.ndarray) -> np.
     """
     m = PROTOCOL.message("control")
     off = 2 + dict((f.name, o) for f, o in m.offsets())["answer"]
-    ans = [rec.sent[off] for rec in down_log]
-    ts = [int(rec.t_send * 1000.0) for rec in down_log]
-    idx = np.empty(len(samples), dtype=np.int64)
-    j, nd = 0, len(ans)
-    for i, (s, t) in enumerate(zip(samples.tolist(), t_ms.tolist())):
-        while j < nd and (ans[j] != s or ts[j] != t):
-            j += 1
-        if j >= nd:
-            raise WncsError("internal: a logged controller sample has no control frame (host layer out of step)")
-        idx[i] = j
-        j += 1
-    return idx
+    sent = [(rec.sent[off], int(rec.t_send * 1000.0)) for rec in down_log]
+    return _match_in_order(list(zip(samples.tolist(), t_ms.tolist())), sent,
+                           "internal: a logged controller sample has no control frame (host layer out of step)")
 
 
 def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
