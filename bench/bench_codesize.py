@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import goldens as golden  # noqa: E402  (the golden tool lives with the tests)
-from wncs.firmware.codegen import generate
+from wncs.firmware.project import generate
 from wncs.firmware.toolchain import UNO_FLASH_BYTES, UNO_SRAM_BYTES, build_avr_project
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from wncs.design.config import load_config
 from wncs.design.pipeline import build_design
-from wncs.firmware.codegen import check_design
+from wncs.firmware.fixeddesign import check_design
 
 K_THESIS = 4.159 / 3.888
 

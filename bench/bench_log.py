@@ -26,7 +26,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import goldens as golden  # noqa: E402  (the golden tool lives with the tests)
-from wncs.firmware.codegen import GenOptions, generate
+from wncs.firmware.project import generate
+from wncs.firmware.request import GenOptions
 from wncs.firmware.toolchain import build_avr_project
 
 SKETCH = r"""

@@ -21,7 +21,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from wncs.firmware.codegen import GenOptions, render_project
+from wncs.firmware.project import render_project
+from wncs.firmware.request import GenOptions
 from wncs.fileio import atomic_write_text
 
 __all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "PROJECT_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant",

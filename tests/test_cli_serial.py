@@ -14,7 +14,8 @@ import pytest
 
 from conftest import assert_one_line_error
 import goldens as golden
-from wncs.firmware.codegen import GenOptions, generate
+from wncs.firmware.project import generate
+from wncs.firmware.request import GenOptions
 from test_serialtools import FakeHc05, FakeNode, Pty
 
 TIMEOUT = 60

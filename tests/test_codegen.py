@@ -16,7 +16,8 @@ import pytest
 
 from conftest import ROOT, assert_one_line_error
 import goldens as golden
-from wncs.firmware.codegen import GenOptions, generate
+from wncs.firmware.project import generate
+from wncs.firmware.request import GenOptions
 from wncs.firmware.toolchain import UNO_FLASH_BYTES, UNO_SRAM_BYTES, build_avr_project, compile_arm_sources, toolchain_available
 
 REGEN = os.environ.get("WNCS_REGEN_GOLDEN") == "1"
@@ -227,15 +228,15 @@ def test_a_board_with_finer_pwm_scales_gains_limits_and_model(monkeypatch, desig
     the predictor's model input gain / 4095/255 (both shipped boards drive 8-bit PWM today)."""
     import copy
 
-    from wncs.firmware import codegen
+    from wncs.firmware import fixeddesign, request
     from wncs.firmware.boards import Board, load_board
 
     due = load_board("due")
     data = copy.deepcopy(due.data)
     data["pwm"]["bits"] = 12
-    monkeypatch.setattr(codegen, "load_board", lambda name: Board(name="due12", data=data, path=due.path))
-    res = codegen.resolve_options(design, GenOptions(board="due", role="controller", controller="adaptive-smith", delay_model="dfr"))
-    fx = codegen.fixed_design(design, res)
+    monkeypatch.setattr(request, "load_board", lambda name: Board(name="due12", data=data, path=due.path))
+    res = request.resolve_options(design, GenOptions(board="due", role="controller", controller="adaptive-smith", delay_model="dfr"))
+    fx = fixeddesign.fixed_design(design, res)
     s = 4095 / 255
     assert fx["scale"] == pytest.approx(s) and fx["pwm_max"] == 4095
     pi = fx["pi"]
@@ -276,9 +277,9 @@ def test_banners_name_the_design_file_and_the_design(run_gen_firmware, tmp_path)
 
 
 def test_speed_whole_multiple_only_where_exact():
-    """codegen.speed_whole_multiple: rpc >> s for a positive whole multiple of 2^s on 16-bit words (the thesis
+    """fixeddesign.speed_whole_multiple: rpc >> s for a positive whole multiple of 2^s on 16-bit words (the thesis
     motor's 20480 in Q.13 with signals in Q.5: 80), None otherwise (not a multiple, 32-bit words, s < 0)."""
-    from wncs.firmware.codegen import speed_whole_multiple
+    from wncs.firmware.fixeddesign import speed_whole_multiple
 
     assert speed_whole_multiple(20480, 13, 5, 16) == 80
     assert speed_whole_multiple(20481, 13, 5, 16) is None

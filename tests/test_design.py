@@ -264,7 +264,8 @@ def test_scenarios_and_simulate_play_the_designs_setpoints(thesis):
 
 
 def test_generated_pot_full_scale_follows_the_design():
-    from wncs.firmware.codegen import GenOptions, render_project
+    from wncs.firmware.project import render_project
+from wncs.firmware.request import GenOptions
 
     plant = {"num": [0.2009], "den": [1.0, 4.332], "units": {"input": "pwm", "output": "rps"}}
     d = build_design(load_config(), plant, "p.json")

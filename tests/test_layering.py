@@ -55,9 +55,9 @@ def _layer(dotted: str) -> str | None:
 def test_the_scan_resolves_relative_and_package_imports():
     names = {n for _, n in _wncs_imports(PKG / "sim" / "smith.py")}
     assert "wncs.design.loop" in names and "wncs.registry" in names
-    src = "from ..sim import emulator\nfrom wncs import tools\ndef f():\n    import wncs.firmware.codegen\n"
+    src = "from ..sim import emulator\nfrom wncs import tools\ndef f():\n    import wncs.firmware.project\n"
     got = [n for _, n in _wncs_imports(PKG / "design" / "probe.py", src)]
-    assert got == ["wncs.sim", "wncs.tools", "wncs.firmware.codegen"]
+    assert got == ["wncs.sim", "wncs.tools", "wncs.firmware.project"]
     assert [_layer(n) in FORBIDDEN["design"] for n in got] == [True, True, True]
 
 

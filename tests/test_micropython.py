@@ -25,9 +25,9 @@ from wncs.registry import c_defines
 from wncs.errors import WncsError
 from wncs.firmware import protocol
 from wncs.firmware.boards import load_board
-from wncs.firmware.codegen import GenOptions, generate, render_project
+from wncs.firmware.project import generate, render_project
+from wncs.firmware.request import GenOptions
 from wncs.firmware.fixedpoint import FixedArith, FixedDF1, FixedPI
-from wncs.firmware.mpy import render_protocol
 
 MPY_BOARDS = ("pico", "esp32")
 ARCH = {"pico": "armv6m", "esp32": "xtensawin"}
@@ -45,7 +45,7 @@ def rt():
     mods = {}
     try:
         proto = types.ModuleType("wncs_protocol")
-        exec(compile(render_protocol(), "wncs_protocol.py", "exec"), proto.__dict__)
+        exec(compile(protocol.render_py(), "wncs_protocol.py", "exec"), proto.__dict__)
         sys.modules["wncs_protocol"] = proto
         for name in ("wncs_fixed", "wncs_df1", "wncs_pi", "wncs_rtt", "wncs_smith", "wncs_node"):
             mods[name] = importlib.import_module(name)
@@ -140,7 +140,7 @@ def test_runtime_has_no_float(rt, design):
     import ast
 
     sources = {p.name: p.read_text() for p in mpy_runtime_dir().glob("wncs_*.py")}
-    sources["wncs_protocol.py"] = render_protocol()
+    sources["wncs_protocol.py"] = protocol.render_py()
     for name, opts in golden.MPY_VARIANTS.items():
         files, _, _ = render_project(design, opts)
         sources.update({f"{name}/{rel}": t for rel, t in files.items() if rel.endswith(".py") and "/" not in rel})

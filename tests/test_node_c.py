@@ -24,7 +24,7 @@ import goldens as golden
 from wncs.firmware import protocol
 from wncs.firmware.boards import load_board
 from wncs.design.pipeline import pot_full_rps
-from wncs.firmware.codegen import MODEL_FULL_SCALE
+from wncs.registry import MODEL_FULL_SCALE
 from wncs.registry import LOST_FRAMES_MAX as CATCHUP_MAX
 from wncs.sim.smith import ReferenceController, Setpoint
 
@@ -174,7 +174,7 @@ def test_speed_from_counts_every_count(build, design, name):
     """wncs_speed_from_counts for every 16-bit count is round_half_away(min(counts, SIG_MAX) rpc / 2^(rpc_frac -
     sig_frac)) saturated to the signal, with one saturation event exactly where it saturates: the general
     form, and on 16-bit words the whole-multiple form (the thesis motor: rpc = 20480 = 80 * 2^8, the product
-    counts * 80) that the generator emits as WNCS_K_RPC_WHOLE (codegen.speed_whole_multiple)."""
+    counts * 80) that the generator emits as WNCS_K_RPC_WHOLE (wncs.firmware.fixeddesign.speed_whole_multiple)."""
     lib = build(name)
     k = _consts(golden.render_variant(name, design)["lib/wncs/wncs_consts.h"])
     rpc, shift = k["WNCS_K_RPC"], k["WNCS_K_RPC_FRAC"] - k["WNCS_K_SIG_FRAC"]

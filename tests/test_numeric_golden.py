@@ -23,7 +23,8 @@ import pytest
 
 from conftest import ROOT
 import goldens as golden
-from wncs.firmware.codegen import fixed_design, resolve_options
+from wncs.firmware.fixeddesign import fixed_design
+from wncs.firmware.request import resolve_options
 from wncs.registry import MODEL_FULL_SCALE
 from wncs.fileio import atomic_write_text
 from wncs.design.pi import PIController, PIGains

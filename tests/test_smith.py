@@ -156,7 +156,7 @@ def test_reference_watchdog_restarts_the_loop(design):
 
 
 def test_reference_scales_to_board_counts(design):
-    """Gains and limits x pwm_max/255 of the board (codegen); the first duty is kp*s*e + ki_ts*s*e, rounded."""
+    """Gains and limits x pwm_max/255 of the board (wncs.firmware.fixeddesign); the first duty is kp*s*e + ki_ts*s*e, rounded."""
     from wncs.firmware.boards import load_board
 
     ref = ReferenceController(design, "pi", board="due")

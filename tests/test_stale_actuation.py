@@ -16,7 +16,7 @@ import pytest
 from wncs.design.config import load_config
 from wncs.design.pipeline import build_design
 from wncs.firmware import protocol as P
-from wncs.firmware.codegen import TABLE_MAX_MS
+from wncs.registry import TABLE_MAX_MS
 from wncs.sim.emulator import Node, build_node, generate_sources, host_compiler_available
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")

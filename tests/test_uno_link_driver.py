@@ -15,7 +15,8 @@ import pytest
 from conftest import assert_one_line_error
 from wncs.errors import WncsError
 from wncs.firmware import avr_uart
-from wncs.firmware.codegen import GenOptions, generate, render_project
+from wncs.firmware.project import generate, render_project
+from wncs.firmware.request import GenOptions
 from wncs.firmware.protocol import PROTOCOL
 from wncs.firmware.toolchain import build_avr_project, toolchain_available
 

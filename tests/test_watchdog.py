@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 
 import goldens as golden
-from wncs.firmware.codegen import WATCHDOG_MS, generate
+from wncs.firmware.fixeddesign import WATCHDOG_MS
+from wncs.firmware.project import generate
 from wncs.registry import Role
 from wncs.firmware.toolchain import build_avr_project, toolchain_available
 

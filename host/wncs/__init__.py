@@ -3,7 +3,7 @@
 Data flows one way: measurement (:mod:`wncs.design.ident`) -> model
 (:mod:`wncs.design.discretize`) -> design (:mod:`wncs.design.pi`, :mod:`wncs.design.delay`,
 :mod:`wncs.sim.smith`, :mod:`wncs.design.stability`, :mod:`wncs.design.pipeline`) -> generated
-firmware (:mod:`wncs.firmware.fixedpoint`, :mod:`wncs.firmware.protocol`, :mod:`wncs.firmware.codegen`)
+firmware (:mod:`wncs.firmware.fixedpoint`, :mod:`wncs.firmware.protocol`, :mod:`wncs.firmware.project`)
 -> emulation (:mod:`wncs.sim.network`, :mod:`wncs.sim.emulator`).
 
 The reference is the thesis "Development of Embedded Speed Control System for

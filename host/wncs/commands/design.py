@@ -4,7 +4,7 @@ By default the PI loop is tuned for the plant it is given (a phase-margin
 target, :mod:`wncs.design.tune`); ``--gains thesis`` keeps the thesis's
 Kp = 1.69, Ki = 7.44 and ``--gains root-locus`` uses its z-plane root locus.
 Before anything is written the design is rendered into every firmware
-variant's fixed-point header (:func:`wncs.firmware.codegen.check_design`), so a
+variant's fixed-point header (:func:`wncs.firmware.fixeddesign.check_design`), so a
 design that ``gen-firmware`` would refuse is never written.
 """
 
@@ -59,7 +59,7 @@ def _apply_flags(cfg: dict, args) -> dict:
 
 
 def run(args) -> int:
-    from wncs.firmware.codegen import check_design  # deferred: scipy, 0.7-1.5 s measured, not needed by `wncs --help`
+    from wncs.firmware.fixeddesign import check_design  # deferred: scipy, 0.7-1.5 s measured, not needed by `wncs --help`
 
     out = Path(args.output)
     if out.is_dir():

@@ -1,6 +1,6 @@
 """``gen-firmware`` / ``wncs gen-firmware``: write a complete PlatformIO project for one node.
 
-The variant flags are not argparse ``choices``: :func:`wncs.firmware.codegen.precheck` rejects a
+The variant flags are not argparse ``choices``: :func:`wncs.firmware.request.precheck` rejects a
 bad value with a message that says what the firmware realises (``--delay-model marshall``: "the
 firmware realises exact, pade, dfr"); the help lists the registry's names.
 """
@@ -43,8 +43,9 @@ def register(sub):
 
 
 def run(args) -> int:
-    # deferred: codegen pulls in scipy (0.7-1.5 s measured), which `wncs --help` (it registers every command) does not need
-    from wncs.firmware.codegen import BUILTIN_DESIGN, GenOptions, generate, precheck
+    # deferred: the generator pulls in scipy (0.7-1.5 s measured), which `wncs --help` (it registers every command) does not need
+    from wncs.firmware.project import generate
+    from wncs.firmware.request import BUILTIN_DESIGN, GenOptions, precheck
 
     delay = None
     if args.delay is not None:

@@ -98,7 +98,7 @@ def _auto_or(check):
 
 
 def _ts_ms(v):
-    """Sampling times the boards can run: a whole number of ms, 1..255 (firmware/codegen.fixed_design)."""
+    """Sampling times the boards can run: a whole number of ms, 1..255 (wncs.firmware.fixeddesign.fixed_design)."""
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         return "a number of seconds"
     ms = v * 1000.0

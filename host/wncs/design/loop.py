@@ -2,7 +2,7 @@
 
 :func:`resolve_loop` fills in what a request leaves open from the design (``smith.mode`` ->
 controller, ``delay.model``, ``smith.tau_fixed``) and rejects the combinations the firmware does
-not realise. ``gen-firmware`` (:func:`wncs.firmware.codegen.resolve_options`) and the float
+not realise. ``gen-firmware`` (:func:`wncs.firmware.request.resolve_options`) and the float
 reference controller (:class:`wncs.sim.smith.ReferenceController`) both resolve through it, so
 the reference always mirrors the variant that was generated.
 """

@@ -10,7 +10,7 @@ version and the command that regenerates the project. The emulator
 read it instead of parsing headers or asking the user again.
 
 The manifest is rendered from the same values the headers are rendered from
-(:func:`wncs.firmware.codegen.render_project`), so the two cannot disagree;
+(:func:`wncs.firmware.project.render_project`), so the two cannot disagree;
 ``tests/test_manifest.py`` checks it on every golden project.
 """
 

@@ -1,7 +1,7 @@
 """The Jinja2 environment every generated file is rendered with.
 
 One place for the settings (strict undefined variables, kept trailing newlines, block trimming)
-and the C filters, shared by :mod:`wncs.firmware.codegen` and :mod:`wncs.firmware.protocol`.
+and the C filters, shared by the renderers (:mod:`wncs.firmware.render_c`, :mod:`wncs.firmware.render_mpy`) and :mod:`wncs.firmware.protocol`.
 """
 
 from __future__ import annotations

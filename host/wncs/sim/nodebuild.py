@@ -35,7 +35,8 @@ from pathlib import Path
 from wncs.assets import host_layer_dir
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
-from wncs.firmware.codegen import GenOptions, render_project
+from wncs.firmware.project import render_project
+from wncs.firmware.request import GenOptions
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest
 
 __all__ = [
@@ -85,7 +86,7 @@ def _compiler_id() -> str:
 def generate_sources(design: dict, board: str, role: str, controller: str | None = None,
                      delay_model: str | None = None, delay: float | None = None,
                      build_dir: str | os.PathLike | None = None) -> Path:
-    """Render a node's project with :func:`wncs.firmware.codegen.render_project` into the build folder.
+    """Render a node's project with :func:`wncs.firmware.project.render_project` into the build folder.
 
     The folder is named by the hash of the rendered files, so the same
     request reuses it.

@@ -29,7 +29,7 @@ the setpoint (:class:`Setpoint`: ``wncs_setpoint_*``, the repeated profile,
 the potentiometer, the serial ``S<rps>`` command), and the PI position
 algorithm (:class:`wncs.design.pi.PIController`), all in the board's PWM
 counts (gains and limits x ``pwm_max / MODEL_FULL_SCALE``, model input gain / that
-scale, as :func:`wncs.firmware.codegen.fixed_design` does). The variant (controller, delay model,
+scale, as :func:`wncs.firmware.fixeddesign.fixed_design` does). The variant (controller, delay model,
 fixed delay) is resolved by :func:`wncs.design.loop.resolve_loop`, as ``gen-firmware`` does.
 
 With a perfect model (``Ghat = G``, ``G_d`` = the loop delay) the predictor
@@ -287,7 +287,7 @@ class ReferenceController:
         Fixed delay of the classical predictor (s); default ``smith.tau_fixed``.
     board : str or int
         Board name (its PWM full scale scales gains, limits and the model
-        input, as :func:`wncs.firmware.codegen.fixed_design`), or the full scale itself.
+        input, as :func:`wncs.firmware.fixeddesign.fixed_design`), or the full scale itself.
 
     Notes
     -----

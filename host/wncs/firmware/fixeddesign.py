@@ -1,0 +1,319 @@
+"""The design in fixed point: every integer a target needs, computed from the design (no templates).
+
+The second stage of generation, after :mod:`wncs.firmware.request`: :func:`fixed_design` takes a
+design and a resolved request and chooses every Q format and integer the generated code carries
+(:mod:`wncs.firmware.fixedpoint` chooses the formats from the value ranges), the tables of the
+adaptive predictor and the exact delay, the division-free constants of the 16-bit boards, and the
+quantisation report. It renders nothing: the C and MicroPython renderers take its result as it is.
+:func:`check_design` runs it for every loop variant, so ``wncs design`` refuses a design that
+``gen-firmware`` would.
+
+Units. The design is in the thesis model's units: PWM counts of an 8-bit duty (0..255) in, rps out.
+A board with more PWM resolution (the Due's 12 bits) runs its controller in its own counts: gains,
+limits and the model's input gain are scaled by ``s = pwm_max / 255`` here, so the hot path never
+rescales. On the link the duty travels as a Q12 fraction of full scale (0..4095), so any controller
+board drives any plant board.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wncs.design import delay as delay_mod
+from wncs.design.pipeline import pot_full_rps
+from wncs.errors import WncsError
+from wncs.firmware.boards import load_board
+from wncs.firmware.fixedpoint import (FixedPI, allpass_table, allpass_three_term_bound, choose_q, quantisation_report,
+                                      quantise_coeffs)
+from wncs.firmware.request import GenOptions, Resolved, resolve_options
+from wncs.registry import (
+    DUTY_Q12_MAX,
+    FIRMWARE_CONTROLLERS,
+    FIRMWARE_DELAY_MODELS,
+    MODEL_FULL_SCALE,
+    SMITH_RING,
+    TABLE_MAX_MS,
+    AntiWindup,
+    Role,
+)
+
+__all__ = [
+    "WATCHDOG_MS",
+    "fixed_design",
+    "check_design",
+    "duty_q12_split",
+    "speed_whole_multiple",
+    "exact_split",
+    "exact_weights",
+]
+
+
+def exact_weights(ts_ms: int, word_bits: int) -> list[int]:
+    """Interpolation weights of the exact delay for every remainder (issue 10: no division per frame).
+
+    ``wncs_smith_set_tau`` (firmware/wncs_smith.c) splits tau into n = tau div Ts whole samples and
+    rem = tau mod Ts ms and weighs the two ring entries with f = round(rem 2^F / Ts), F = word_bits - 2,
+    computed as ((rem << F) + Ts div 2) div Ts. This is that integer for rem = 0 .. Ts-1, computed
+    exactly (Python integers), so the table the generated runtime indexes by rem gives the very same f
+    as the division it replaces (tests/test_codegen.py compares them with the C division).
+
+    Parameters
+    ----------
+    ts_ms : int
+        Sampling period Ts, ms (1..255).
+    word_bits : int
+        16 or 32.
+    """
+    frac = word_bits - 2
+    return [((r << frac) + ts_ms // 2) // ts_ms for r in range(ts_ms)]
+
+
+def exact_split(ts_ms: int, tau_max_ms: int) -> tuple[int, int]:
+    """Reciprocal (M, S) with (tau M) >> S == tau div Ts for every 0 <= tau <= tau_max_ms.
+
+    The exact delay's split of tau into whole samples without a division on the per-frame path
+    (issue 10): M < 2^16 so that tau M is a 16x16->32 product on AVR. The smallest S is taken,
+    M = ceil(2^S / Ts), and the identity is checked for every tau of the range (at most 65,536 values).
+
+    Raises
+    ------
+    WncsError
+        If no S <= 31 gives an exact 16-bit reciprocal (not reached for 1 <= Ts <= 255 and a 16-bit tau).
+    """
+    taus = np.arange(tau_max_ms + 1, dtype=np.uint64)
+    for shift in range(32):
+        m = -(-(1 << shift) // ts_ms)
+        if m >= 1 << 16:
+            break
+        if np.array_equal((taus * np.uint64(m)) >> np.uint64(shift), taus // np.uint64(ts_ms)):
+            return m, shift
+    raise WncsError(f"no exact 16-bit reciprocal of Ts = {ts_ms} ms for tau <= {tau_max_ms} ms")
+
+
+def speed_whole_multiple(rpc_int: int, rpc_frac: int, sig_frac: int, word_bits: int) -> int | None:
+    """Speed per encoder count as a whole number of signal LSBs, where that is exact (16-bit boards).
+
+    The runtime's speed is ``sat(round(counts * rpc / 2^s))`` with ``s = rpc_frac - sig_frac``
+    (``wncs_speed_from_counts``). When ``rpc`` is a whole multiple of ``2^s`` the rounding shift is
+    exact and the speed is ``min(counts * (rpc >> s), SIG_MAX)``: one 16-bit product and a compare on
+    AVR (the thesis motor: 20480 = 80 * 2^8). Checked here for every count 0..SIG_MAX against the
+    general form.
+
+    Returns
+    -------
+    int or None
+        ``rpc >> s`` (signal LSBs per count), or None where the general form stays (32-bit words, s
+        outside 0..14, or rpc not a positive whole multiple of 2^s).
+    """
+    s = int(rpc_frac) - int(sig_frac)
+    rpc = int(rpc_int)
+    if int(word_bits) != 16 or not 0 <= s < 15 or rpc <= 0 or rpc % (1 << s):
+        return None
+    whole = rpc >> s
+    sig_max = (1 << 15) - 1
+    counts = np.arange(sig_max + 1, dtype=np.int64)
+    prod = counts * rpc
+    general = np.minimum((prod + ((1 << s) >> 1)) >> s, sig_max)  # round half away: counts, rpc >= 0
+    if not np.array_equal(general, np.minimum(counts * whole, sig_max)):
+        return None
+    return whole
+
+
+def duty_q12_split(pwm_full: int, q12_max: int = None) -> tuple[int, int, int] | None:
+    """Constants of a division-free ``round(duty * q12_max / pwm_full)`` for 16-bit boards.
+
+    With ``q12_max = A pwm_full + B`` (``0 <= B < pwm_full``) and ``h = pwm_full // 2``,
+    ``(duty q12_max + h) // pwm_full = A duty + (B duty + h) // pwm_full`` exactly; the last
+    quotient has ``B duty + h < pwm_full^2``, and is ``((B duty + h) M) >> 16`` for a multiplier
+    ``M`` searched near ``2^16 / pwm_full`` and *checked for every duty 0..pwm_full*
+    against the division (a 16x16->32 product and a shift by a constant: byte moves on AVR).
+
+    Returns
+    -------
+    (A, B, M) or None
+        None if no 16-bit ``M`` is exact or ``B duty + h`` leaves 16 bits (then the C keeps the division).
+    """
+    q12_max = DUTY_Q12_MAX if q12_max is None else q12_max
+    p = int(pwm_full)
+    if p <= 0:
+        return None
+    a, b, h = q12_max // p, q12_max % p, p // 2
+    if b * p + h >= 1 << 16:
+        return None
+    m0 = max(1, (1 << 16) // p - 1)
+    for m in range(m0, min(m0 + 256, 1 << 16)):
+        if all(a * d + (((b * d + h) * m) >> 16) == (d * q12_max + h) // p for d in range(p + 1)):
+            return a, b, m
+    return None
+
+
+#: Hardware watchdog timeout (ms), armed by the board layer of the roles that drive the motor
+#: (``Role.motor``). A healthy loop() returns within a few ms (the longest blocking
+#: step is the Uno's SoftwareSerial log line, 13 ms for a header line); 250 ms is one of the AVR's
+#: fixed timeouts (WDTO_250MS) and 64 ticks of the SAM3X WDT's 256 Hz clock, so both boards reset a
+#: hung sketch (PWM pins back to inputs: motor off) within 250 ms (+-10 % oscillator tolerance).
+WATCHDOG_MS = 250
+
+# --------------------------------------------------------------------------- fixed point
+def fixed_design(design: dict, res: Resolved) -> dict:
+    """Choose every Q format and integer of the generated header.
+
+    Returns
+    -------
+    dict
+        Template context: formats, integer coefficients, tables and the
+        quantisation report lines.
+    """
+    board = res.board
+    word = board.word_bits
+    pwm_max = board.pwm_max
+    s = pwm_max / MODEL_FULL_SCALE
+    ts = float(design["ts"])
+    ts_ms = int(round(ts * 1000))
+    if abs(ts_ms - ts * 1000) > 1e-6 or not 1 <= ts_ms <= 255:
+        raise WncsError(f"design ts = {ts} s: the firmware needs a whole number of milliseconds between 1 and 255")
+    c = design["controller"]
+    pd = design["plant_discrete"]
+    b = [float(x) for x in pd["num"]]
+    a = [float(x) for x in pd["den"]]
+    if abs(b[0]) > 1e-12:
+        raise WncsError("the discrete plant model must be strictly proper (b0 = 0), as a ZOH model is; use discretization = \"zoh\"")
+    dc = sum(b) / sum(a)
+    y_full = abs(dc) * c["u_max"]
+    profile = design["setpoint"]["profile"]
+    pot_full = pot_full_rps(design)   # the design's (the thesis's 0..200 rps range, 3.10, for its motor)
+    r_max = max(max(abs(p[1]) for p in profile), pot_full)
+    # signals hold speeds (and their differences, x2) and board duties (the model input)
+    sig_q = choose_q(max(2 * y_full, 2 * r_max, pwm_max + 1), word)
+    rps_per_count = float(design["sensor"]["rps_per_count"])
+    rpc_ints, rpc_q = quantise_coeffs([rps_per_count], word)
+
+    ctx = {
+        "word_bits": word,
+        "ts_ms": ts_ms,
+        "sig_q": sig_q,
+        "scale": s,
+        "pwm_max": pwm_max,
+        "rps_per_count": rps_per_count,
+        "rpc_int": int(rpc_ints[0]),
+        "rpc_frac": rpc_q.frac_bits,
+        "slots": int(design["sensor"]["slots"]),
+        "missed_frames_stop": int(design["link"]["missed_frames_stop"]),
+        # a design written before link.overdue_s: the default, Ts/2 (wncs.design.pipeline._link)
+        "overdue_ms": int(design["link"].get("overdue_ms", ts_ms // 2)),
+        "baud": int(design["link"]["baud"]),
+        "table_max_ms": TABLE_MAX_MS,
+        "report": [],
+    }
+    report = ctx["report"]
+    report.append(f"wncs quantisation report  board={board.name} ({word}-bit words)  role={res.role}")
+    report.append(f"signals (rps, board PWM counts): {sig_q}, resolution {sig_q.resolution:.3g}, range +-{sig_q.max_value:.6g}")
+    report.append(f"encoder: {rps_per_count:g} rps/count -> {rpc_ints[0]} in {rpc_q} (error {abs(rpc_q.to_float(rpc_ints[0]) - rps_per_count):.3g} rps/count)")
+
+    # setpoint profile (ms, signal)
+    ctx["profile"] = [(int(round(t * 1000)), int(sig_q.to_int(r)), r) for t, r in profile]
+    ctx["pot_full"] = int(sig_q.to_int(pot_full))
+    ctx["pot_full_rps"] = pot_full
+
+    if res.controller is None:
+        ctx["report_text"] = "\n".join(report) + "\n"
+        return ctx
+
+    # PI, in board counts: gains and limits scaled by s
+    kp, ki_ts = float(c["kp"]) * s, float(c["ki_ts"]) * s
+    fpi = FixedPI.from_float(kp, ki_ts, word, sig_q.frac_bits, u_min=c["u_min"] * s, u_max=c["u_max"] * s,
+                             mode=c["anti_windup"], integral_threshold=c["integral_threshold"] * s,
+                             backcalc_gain=c["backcalc_gain"])
+    pic = fpi.config()
+    ctx["pi"] = pic
+    ctx["pi_mode"] = AntiWindup(c["anti_windup"])
+    ctx["pi_float"] = {"kp": kp, "ki_ts": ki_ts, "kb": float(c["backcalc_gain"])}
+    report.append(
+        f"PI: kp = {kp:.6g} -> {pic['kp']}/2^{pic['kp_frac']} (error {abs(pic['kp'] / 2 ** pic['kp_frac'] - kp):.3g}),"
+        f" ki*Ts = {ki_ts:.6g} -> {pic['ki_ts']}/2^{pic['ki_frac']} (error {abs(pic['ki_ts'] / 2 ** pic['ki_frac'] - ki_ts):.3g}),"
+        f" integral in {pic['i_frac']} fractional bits, limits {pic['u_min']}..{pic['u_max']} board counts"
+    )
+
+    # the predictor's model Ghat(z) in board counts: input gain / s
+    if res.controller.predictor:
+        bs = [x / s for x in b]
+        ints, q = quantise_coeffs(bs + a[1:], word)
+        n = len(a) - 1
+        ctx["plant_model"] = {
+            "order": n,
+            "frac": q.frac_bits,
+            "b": [int(v) for v in ints[: n + 1]],
+            "a": [int(v) for v in ints[n + 1 :]],
+            "b_float": bs,
+            "a_float": a[1:],
+        }
+        qr = quantisation_report(bs, a, word, (0.0, float(pwm_max)), signal_frac=sig_q.frac_bits)
+        report.append("plant model Ghat(z) (board counts -> rps):")
+        report += ["  " + line for line in qr.lines()]
+        kind = res.delay_model
+        ctx["delay_kind"] = kind
+        if kind.series:
+            dens = [delay_mod.discrete(kind, ms / 1000.0, ts)[1] for ms in range(TABLE_MAX_MS + 1)]
+            dens = [np.pad(np.asarray(d, float), (0, 3 - len(d))) for d in dens]
+            tab, tq = allpass_table(dens, word)
+            ctx["table"] = [int(v) for v in tab]
+            ctx["table_frac"] = tq.frac_bits
+            errs = np.abs(tq.to_float(tab) - np.concatenate([d[1:] / d[0] for d in dens]))
+            report.append(
+                f"delay model {kind}: {TABLE_MAX_MS + 1}-entry table (tau 0..{TABLE_MAX_MS} ms, 1 ms steps), {tq},"
+                f" {2 * (TABLE_MAX_MS + 1) * word // 8} bytes of flash, max coefficient error {float(errs.max()):.3g}"
+            )
+            # the all-pass in 3 terms (16-bit words): exact when no partial sum can saturate, from the plant
+            # model's output bound (its input is a duty within the PI's limits) and the saturated output
+            ctx["delay_three_term"] = None
+            u_in = max(float(pwm_max), abs(c["u_min"] * s), abs(c["u_max"] * s))  # the duties Ghat is fed (PI limits)
+            qx = quantisation_report(bs, a, word, u_in, signal_frac=sig_q.frac_bits, coef_frac=q.frac_bits)
+            if word == 16 and qx.stable_q:
+                x_max = math.ceil((qx.output_bound + qx.error_bound) * 2.0 ** sig_q.frac_bits * (1 + 1e-9)) + 1
+                bound = allpass_three_term_bound(tab, tq.frac_bits, x_max, word)
+                ctx["delay_three_term"] = bound
+                report.append(
+                    f"  all-pass in 3 terms c2 (x - y2) + c1 (x1 - y1) + 2^{tq.frac_bits} x2: "
+                    + (f"exact (|x| <= {x_max}, |y| <= 2^15: every partial sum <= {bound} < 2^31)" if bound is not None
+                       else f"not proven (|x| <= {x_max}): the 5-product saturating sum is kept"))
+        else:
+            ctx["exact_weights"] = exact_weights(ts_ms, word)
+            ctx["exact_split"] = exact_split(ts_ms, (SMITH_RING - 1) * ts_ms - 1)
+            report.append(f"delay model {kind}: ring buffer of {SMITH_RING} samples "
+                          f"(tau <= {(SMITH_RING - 1) * ts_ms - 1} ms), linear interpolation")
+        tau = res.delay if res.controller.fixed_delay else float(design["delay"]["tau"])
+        ctx["tau_ms"] = int(round(tau * 1000))
+        ctx["adaptive"] = res.controller.adaptive
+    ctx["report_text"] = "\n".join(report) + "\n"
+    return ctx
+
+
+def check_design(design: dict, boards=("due", "uno")) -> None:
+    """Choose the fixed-point formats of every loop variant on the shipped boards, or raise.
+
+    ``wncs design`` calls this before it writes ``design.json``, so a design that
+    ``gen-firmware`` would refuse (a sampling time the timer cannot run, a gain or
+    model that does not fit the words) is refused at design time, with the same
+    one-line error. Boards whose UART cannot run the design's link baud are
+    skipped (that is a choice of board, not a fault of the design).
+    """
+    pi, smith, adaptive = FIRMWARE_CONTROLLERS
+    exact, pade, dfr = FIRMWARE_DELAY_MODELS
+    # every distinct fixed-point structure once (a classical predictor's tables are the adaptive one's)
+    variants = [(Role.PLANT, None, None), (Role.WIRED, None, None), (Role.CONTROLLER, pi, None),
+                (Role.CONTROLLER, smith, exact), (Role.CONTROLLER, adaptive, dfr),
+                (Role.CONTROLLER, adaptive, pade), (Role.CONTROLLER, adaptive, exact)]
+    checked = 0
+    for name in boards:
+        board = load_board(name)
+        if int(design["link"]["baud"]) > int(board["board"]["max_link_baud"]):
+            continue
+        for role, ctl, dm in variants:
+            fixed_design(design, resolve_options(design, GenOptions(board=name, role=role, controller=ctl,
+                                                                     delay_model=dm)))
+        checked += 1
+    if not checked:
+        raise WncsError(f"link baud {design['link']['baud']} is too fast for every shipped board's UART; "
+                        "set [link] baud lower in wncs.toml")
