@@ -158,7 +158,7 @@ def sensor_frames(n: int) -> bytes:
 
 def _projects(design, controller, delay_model, tmp: Path):
     from wncs.firmware.project import generate
-from wncs.firmware.request import GenOptions
+    from wncs.firmware.request import GenOptions
     from wncs.sim.emulator import build_node
 
     c = tmp / f"due-{controller}"

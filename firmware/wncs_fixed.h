@@ -95,6 +95,23 @@ typedef uint32_t wncs_satcount_t;
 #  define WNCS_INLINE static inline
 #endif
 
+/*
+ * WNCS_STATIC_ASSERT(cond, msg) -- a compile-time check (C11 _Static_assert, C++11 static_assert; gcc accepts
+ * the C11 keyword in C99 mode too): the generated wncs_design.h checks every value against its design-ABI range.
+ * WNCS_MAYBE_UNUSED -- on the design's const arrays: a node that reads only some of them compiles without an
+ * unused-variable warning (an unreferenced array is not kept either way).
+ */
+#if defined(__cplusplus)
+#  define WNCS_STATIC_ASSERT(cond, msg) static_assert(cond, msg)
+#else
+#  define WNCS_STATIC_ASSERT(cond, msg) _Static_assert(cond, msg)
+#endif
+#if defined(__GNUC__)
+#  define WNCS_MAYBE_UNUSED __attribute__((unused))
+#else
+#  define WNCS_MAYBE_UNUSED
+#endif
+
 #ifdef __cplusplus
 extern "C" {
 #endif

@@ -25,13 +25,15 @@ from wncs.firmware.project import render_project
 from wncs.firmware.request import GenOptions
 from wncs.fileio import atomic_write_text
 
-__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "PROJECT_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant",
+__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "GENERATED_MPY_MODULES", "PROJECT_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant",
            "golden_files", "regenerate"]
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 SUFFIX = ".golden"
 #: The generated headers of ``lib/wncs/`` (the rest of it is a copy of ``firmware/``).
 GENERATED_LIB_HEADERS = ("wncs_protocol.h", "wncs_variants.h")
+#: The generated modules of a MicroPython project's ``lib/`` (the rest of it is a copy of ``firmware/mpy/``).
+GENERATED_MPY_MODULES = ("wncs_protocol.py", "wncs_variants.py")
 #: Generated headers of ``lib/wncs/`` that replace a runtime default and differ per project.
 PROJECT_LIB_HEADERS = ("wncs_consts.h",)
 
@@ -96,9 +98,10 @@ def regenerate(root: Path = GOLDEN_DIR) -> int:
             keep.add(path)
             changed += atomic_write_text(path, text)
         if name in MPY_VARIANTS:
-            proto, text = root / "protocol" / ("wncs_protocol.py" + SUFFIX), files["lib/wncs_protocol.py"]
-            keep.add(proto)
-            changed += atomic_write_text(proto, text)
+            for module in GENERATED_MPY_MODULES:
+                path = root / "protocol" / (module + SUFFIX)
+                keep.add(path)
+                changed += atomic_write_text(path, files[f"lib/{module}"])
         else:
             for header in GENERATED_LIB_HEADERS:
                 path = root / "protocol" / (header + SUFFIX)

@@ -7,6 +7,8 @@ intended change with ``python tests/goldens.py`` (or WNCS_REGEN_GOLDEN=1).
 
 from __future__ import annotations
 
+import re
+
 import os
 import shutil
 import subprocess
@@ -120,8 +122,8 @@ def test_report_is_stored_and_printed(run_gen_firmware, tmp_path):
 def test_classical_delay_flag_reaches_the_header(tmp_path, design):
     generate(design, GenOptions(board="uno", role="controller", controller="smith", delay_model="exact", delay=0.24), tmp_path / "p")
     hdr = (tmp_path / "p" / "include/wncs_design.h").read_text()
-    assert "240u  /* fixed delay (classical), ms */" in hdr
-    assert "#define WNCS_SMITH_ADAPTIVE 0" in hdr
+    assert re.search(r"^#define WNCS_TAU_MS 240u  /\* .*: fixed delay \(classical\) \*/$", hdr, re.M)
+    assert re.search(r"^#define WNCS_ADAPTIVE 0u ", hdr, re.M)
 
 
 @pytest.mark.parametrize(
@@ -238,15 +240,14 @@ def test_a_board_with_finer_pwm_scales_gains_limits_and_model(monkeypatch, desig
     res = request.resolve_options(design, GenOptions(board="due", role="controller", controller="adaptive-smith", delay_model="dfr"))
     fx = fixeddesign.fixed_design(design, res)
     s = 4095 / 255
-    assert fx["scale"] == pytest.approx(s) and fx["pwm_max"] == 4095
-    pi = fx["pi"]
-    assert pi["kp"] / 2 ** pi["kp_frac"] == pytest.approx(design["controller"]["kp"] * s, rel=1e-8)
-    assert pi["ki_ts"] / 2 ** pi["ki_frac"] == pytest.approx(design["controller"]["ki_ts"] * s, rel=1e-8)
-    assert (pi["u_min"], pi["u_max"], pi["threshold"]) == (0, 4095, 4095)
-    pm = fx["plant_model"]
-    assert pm["b"][1] / 2 ** pm["frac"] == pytest.approx(design["plant_discrete"]["num"][1] / s, rel=1e-7)
+    v = fx.values
+    assert fx.scale == pytest.approx(s) and v["pwm_full"] == 4095
+    assert v["pi_kp"] / 2 ** v["pi_kp_frac"] == pytest.approx(design["controller"]["kp"] * s, rel=1e-8)
+    assert v["pi_ki_ts"] / 2 ** v["pi_ki_frac"] == pytest.approx(design["controller"]["ki_ts"] * s, rel=1e-8)
+    assert (v["pi_u_min"], v["pi_u_max"], v["pi_threshold"]) == (0, 4095, 4095)
+    assert v["plant_b"][1] / 2 ** v["plant_frac"] == pytest.approx(design["plant_discrete"]["num"][1] / s, rel=1e-7)
     # the signal format must hold the largest board duty
-    assert fx["sig_q"].max_value >= 4095
+    assert fx.sig_q.max_value >= 4095
 
 
 # --------------------------------------------------------------------------- issue 8 defects

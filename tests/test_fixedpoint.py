@@ -1,4 +1,8 @@
-"""wncs.firmware.fixedpoint: Q-format choice, quantisation report, bit-exact models."""
+"""wncs.firmware.fixedpoint: Q-format choice, the PI's formats, the quantisation report.
+
+The report's bounds are checked against the runtime's Python twin (the MicroPython runtime under
+CPython, wncs.sim.mpyref), which tests/test_runtime_c.py holds bit-exact with the compiled C.
+"""
 
 from __future__ import annotations
 
@@ -11,18 +15,29 @@ import scipy.signal
 
 from wncs.errors import WncsError
 from wncs.firmware.fixedpoint import (
-    FixedDF1,
-    FixedPI,
     QFormat,
     allpass_table,
     allpass_three_term_bound,
     choose_q,
+    pi_config,
     quantisation_report,
     quantise_coeffs,
-    round_shift,
 )
+from wncs.sim.mpyref import load_runtime
 
 TS = 0.02
+RT16, RT32 = load_runtime(16), load_runtime(32)
+round_shift = RT32.wncs_fixed.rshift_round
+
+
+def _df1(rt, b, a, frac):
+    """The runtime's DF-I filter (b_0..b_n, a_1..a_n)."""
+    n = max(len(b) - 1, len(a))
+    return rt.wncs_df1.DF1(n, list(b) + [0] * (n + 1 - len(b)), list(a) + [0] * (n - len(a)), frac)
+
+
+def _run(f, xs):
+    return np.array([f.step(int(x)) for x in xs], dtype=np.int64)
 
 
 def _zoh():
@@ -96,9 +111,9 @@ def test_report_bound_holds_on_worst_case_input():
     num, den = _zoh()
     rep = quantisation_report(num, den, 16, input_range=255)
     s = rep.signal_q.frac_bits
-    f = FixedDF1(rep.num_int, rep.den_int, rep.coef_q.frac_bits, 16)
+    f = _df1(RT16, rep.num_int, rep.den_int, rep.coef_q.frac_bits)
     x = np.array([0] * 20 + [255] * 300 + [0] * 300)
-    y_q = f.run(x << s) * 2.0**-s
+    y_q = _run(f, x << s) * 2.0**-s
     y = scipy.signal.lfilter(num, den, x)
     assert np.max(np.abs(y_q - y)) <= rep.error_bound
     assert np.max(np.abs(y_q - y)) > rep.error_bound / 20  # the bound is not absurdly loose
@@ -122,7 +137,7 @@ def test_round_shift_half_away():
 
 def test_fixed_df1_matches_hand_computation():
     # y[k] = (b0 x + b1 x1 - a1 y1) / 2^4, rounded half away
-    f = FixedDF1([8, 4], [-8], 4, 16)
+    f = _df1(RT16, [8, 4], [-8], 4)
     assert f.step(10) == round_shift(80, 4) == 5
     assert f.step(10) == round_shift(80 + 40 + 8 * 5, 4) == 10
     assert f.step(-3) == round_shift(-24 + 40 + 8 * 10, 4) == 6
@@ -130,10 +145,11 @@ def test_fixed_df1_matches_hand_computation():
 
 def test_fixed_df1_from_float_tracks_scipy_32bit():
     num, den = _zoh()
-    f = FixedDF1.from_float(num, den, 32)
+    ints, q = quantise_coeffs(np.concatenate([num, den[1:]]), 32)
+    f = _df1(RT32, ints[:2], ints[2:], q.frac_bits)
     s = 20
     x = np.random.default_rng(2).integers(0, 256, 500)
-    y = f.run(x.astype(np.int64) << s) * 2.0**-s
+    y = _run(f, x.astype(np.int64) << s) * 2.0**-s
     rep = quantisation_report(num, den, 32, 255, signal_frac=s)
     assert np.max(np.abs(y - scipy.signal.lfilter(num, den, x))) <= rep.error_bound
     assert rep.error_bound < 1e-4  # 32-bit words: micro-rps
@@ -182,9 +198,9 @@ def test_thesis_eq_4_20_is_not_a_unit_gain_allpass():
     assert np.sum(den[::-1]) / np.sum(den) == 1.0
 
 
-def test_fixed_pi_from_float_and_errors():
-    pi = FixedPI.from_float(1.69, 0.1488, 16, 6, mode="clamp")
-    cfg = pi.config()
+def test_pi_config_and_errors():
+    cfg = pi_config(1.69, 0.1488, 16, 6, mode="clamp")
+    pi = RT16.wncs_pi.PI(tuple(cfg.values()))
     assert cfg["kp_frac"] == 14 and cfg["ki_frac"] == 17  # each gain its own format
     assert cfg["kp"] == round(1.69 * 2**14) and cfg["ki_ts"] == round(0.1488 * 2**17)
     assert cfg["i_frac"] == 20  # 8 * 255 = 2040 < 2^11: Q11.20 in the 32-bit accumulator
@@ -192,15 +208,15 @@ def test_fixed_pi_from_float_and_errors():
     # hand computation of one step: e = 10 rps, u = kp e + ki_ts e = 18.388 -> 18
     assert pi.step(110 << 6, 100 << 6) == 18
     with pytest.raises(WncsError):
-        FixedPI.from_float(1.69, 0.1488, 16, 6, mode="bogus")
+        pi_config(1.69, 0.1488, 16, 6, mode="bogus")
     with pytest.raises(WncsError):
-        FixedPI.from_float(1.69, 0.1488, 16, 6, u_min=300, u_max=255)
+        pi_config(1.69, 0.1488, 16, 6, u_min=300, u_max=255)
     with pytest.raises(WncsError):
-        FixedPI.from_float(1.69, 0.1488, 24, 6)
+        pi_config(1.69, 0.1488, 24, 6)
 
 
 def test_allpass_three_term_form_is_the_five_product_saturating_sum():
-    """The 3-term all-pass c2 (x - y2) + c1 (x1 - y1) + 2^F x2 (wncs_smith.c, WNCS_K_DELAY_3TERM) against FixedDF1's
+    """The 3-term all-pass c2 (x - y2) + c1 (x1 - y1) + 2^F x2 (wncs_smith.c, WNCS_K_DELAY_3TERM) against the DF-I's
     five saturating products, on the thesis DFR table (Tustin all-pass of eq. 4.19, tau 1..511 ms): where
     allpass_three_term_bound proves it (|x| <= X, |y| <= 2^15), every step of random and extreme inputs gives the
     same integer and no saturation; the bound is the exact worst partial sum's envelope; without a bound on |x|
@@ -220,7 +236,7 @@ def test_allpass_three_term_form_is_the_five_product_saturating_sum():
     rng = np.random.default_rng(5)
     for e in (1, 2, 50, 200, 511):
         c1, c2 = int(tab[2 * e]), int(tab[2 * e + 1])
-        f = FixedDF1([c2, c1, 1 << F], [c1, c2], F, 16)
+        f = _df1(RT16, [c2, c1, 1 << F], [c1, c2], F)
         xs = np.concatenate([rng.integers(-x_max, x_max + 1, 3000), np.tile([x_max, -x_max], 200),
                              np.full(300, x_max), np.full(300, -x_max)])
         for x in xs.tolist():

@@ -24,7 +24,7 @@ FORBIDDEN = {
     "tools": {"commands"},
 }
 #: The foundations every layer may use; they import no subpackage themselves.
-FOUNDATIONS = ("registry", "errors", "fileio", "assets")
+FOUNDATIONS = ("registry", "abi", "errors", "fileio", "assets")
 
 
 def _wncs_imports(path: Path, source: str | None = None) -> list[tuple[int, str]]:

@@ -14,8 +14,9 @@ from pathlib import Path
 import pytest
 
 import goldens as golden
+from wncs import abi
 from wncs.errors import WncsError
-from wncs.firmware import protocol
+from wncs.firmware import protocol, variants
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest, log_spec_of
 
 HOST = Path(__file__).resolve().parents[1] / "host"
@@ -75,6 +76,16 @@ def test_manifest_matches_the_headers(name, tmp_path):
     else:
         assert opts.role in ("echo-slave", "hc05-at") or "WNCS_LOG.print(" not in main
     assert man["regenerate"] in man["generated"] and man["design_sha256"] in man["generated"]
+    # the emulator's view of the design ABI is the header's values, every one of them
+    ids = {f"WNCS_{n}": v for n, v, _ in variants.constants()}
+    view = man["design_abi"]
+    for key, value in view["values"].items():
+        lit = _define(design_h, abi.param(key).c_macro)
+        assert lit is not None, key
+        assert (ids[lit] if lit in ids else int(lit.rstrip("UL").rstrip("u"))) == value, key
+    for key, n in view["arrays"].items():
+        assert re.search(rf"{abi.param(key).c_macro}\[[^\]]+\][^=]*= \{{", design_h), key
+    assert view["version"] == abi.ABI_VERSION and f"#define WNCS_DESIGN_ABI_VERSION {abi.ABI_VERSION}u" in design_h
 
 
 def test_bad_manifests_give_one_line(tmp_path):
@@ -83,7 +94,7 @@ def test_bad_manifests_give_one_line(tmp_path):
     p = tmp_path / PROJECT_FILE
     for text, needle in (("{", "not valid JSON"), ('{"format": "x"}', "not a wncs-project manifest"),
                          ('{"format": "wncs-project", "format_version": 99}', "format version 99"),
-                         ('{"format": "wncs-project", "format_version": 1}', "lacks wncs_version")):
+                         ('{"format": "wncs-project", "format_version": 2}', "lacks wncs_version")):
         p.write_text(text, encoding="utf-8")
         with pytest.raises(WncsError, match=needle):
             load_manifest(tmp_path)
@@ -91,6 +102,12 @@ def test_bad_manifests_give_one_line(tmp_path):
     good["log"]["fields"] = good["log"]["fields"][:-1]
     p.write_text(json.dumps(good), encoding="utf-8")
     with pytest.raises(WncsError, match="log columns of role 'controller'"):
+        load_manifest(tmp_path)
+    # a project of another design ABI: one line naming both versions and the regenerate command
+    good = json.loads(_golden("uno-controller-pi", PROJECT_FILE))
+    good["design_abi"]["version"] = 0
+    p.write_text(json.dumps(good), encoding="utf-8")
+    with pytest.raises(WncsError, match=r"design ABI v0, this wncs reads v1; regenerate it: gen-firmware --board uno"):
         load_manifest(tmp_path)
 
 

@@ -70,7 +70,7 @@ def _build(tmp_path, name, files):
 
 
 def _run(exe, fx, seq):
-    f = fx["sig_q"].frac_bits
+    f = fx.sig_q.frac_bits
     text = "".join(f"{round(r * 2**f)} {round(y * 2**f)} {tau}\n" for r, y, tau in seq)
     out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True).stdout
     return out
@@ -96,8 +96,8 @@ def test_numeric_golden_and_float_reference(name, design, tmp_path):
     assert lines[-1].startswith("sat ")
     rows = [tuple(int(v) for v in line.split()) for line in lines[:-1]]
     assert len(rows) == N
-    sf = 2.0 ** fx["sig_q"].frac_bits
-    s = fx["scale"]
+    sf = 2.0 ** fx.sig_q.frac_bits
+    s = fx.scale
     c = design["controller"]
     pi = PIController(PIGains(c["kp"] * s, c["ki"] * s, design["ts"]), c["u_min"] * s, c["u_max"] * s,
                       anti_windup=c["anti_windup"], integral_threshold=c["integral_threshold"] * s,
@@ -109,7 +109,7 @@ def test_numeric_golden_and_float_reference(name, design, tmp_path):
 
         pd = design["plant_discrete"]
         model = DiscreteTF([b / s for b in pd["num"]], pd["den"], design["ts"])
-        smith = SmithPredictor(model, kind=res.delay_model, tau=fx["tau_ms"] / 1000.0)
+        smith = SmithPredictor(model, kind=res.delay_model, tau=fx.values["tau_ms"] / 1000.0)
     worst = worst_fb = 0.0
     for (r, y, tau), (fb_c, duty_c, _yh, _yd) in zip(seq, rows):
         fb = y

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "host" / "wncs"
 FW = ROOT / "firmware"
 
-ENUMS = [R.ControllerKind, R.DelayModel, R.AntiWindup, R.SmithMode, R.Role, R.SetpointSource, R.NetworkPreset,
+ENUMS = [R.ControllerKind, R.DelayModel, R.AntiWindup, R.SmithMode, R.Role, R.SetpointSource, R.NetworkPreset, R.Discretisation,
          R.OpenLoop, R.BoardKind, R.EncoderPull, R.LinkDirection]
 #: Every name a user types for a variant.
 VARIANT_NAMES = {m.value for e in ENUMS for m in e}
@@ -148,11 +148,16 @@ def test_shared_sizes_follow_from_their_bit_widths():
     assert hold.max == R.HOLD_SATURATED_MS
 
 
-def test_generated_header_carries_the_registry(tmp_path):
+def test_generated_header_and_module_carry_the_registry(tmp_path):
     text = variants.render_c()
     defs = dict(re.findall(r"^#define (WNCS_\w+) (\w+)", text, flags=re.M))
     defs.pop("WNCS_VARIANTS_H", None)
-    assert defs == {name: value for name, value, _ in R.c_defines()}
+    assert defs == {f"WNCS_{name}": f"{value}u" for name, value, _ in variants.constants()}
+    # the MicroPython module: the same names (without WNCS_) and values, and nothing else
+    from wncs.sim.mpyref import load_runtime
+
+    mod = load_runtime().wncs_variants
+    assert {k: v for k, v in vars(mod).items() if k.isupper()} == {n: v for n, v, _ in variants.constants()}
     # compile it and read the values back through the preprocessor of the host compiler
     (tmp_path / variants.HEADER).write_text(text)
     prog = tmp_path / "p.c"
@@ -167,13 +172,19 @@ def test_generated_header_carries_the_registry(tmp_path):
 
 
 def test_the_runtime_has_no_second_definition():
-    names = [n for n, _, _ in R.c_defines()]
+    names = [f"WNCS_{n}" for n, _, _ in variants.constants()]
     for src in sorted(FW.rglob("*.[ch]")) + sorted(FW.rglob("*.cpp")):
         text = src.read_text(encoding="utf-8")
         for n in names:
             assert not re.search(rf"^\s*#\s*define\s+{n}\b", text, flags=re.M), f"{src.name} defines {n} itself"
     for header in ("wncs_rtt.h", "wncs_smith.h", "wncs_pi.h", "wncs_fixed.h"):
         assert '#include "wncs_variants.h"' in (FW / header).read_text(encoding="utf-8"), header
+    # nor the MicroPython runtime: its shared constants come from the generated wncs_variants.py
+    for src in sorted((FW / "mpy").glob("wncs_*.py")):
+        text = src.read_text(encoding="utf-8")
+        for n, v, _ in variants.constants():
+            assert not re.search(rf"^{n[6:] if n.startswith('SMITH_') else n}\s*=\s*{v}\b", text, flags=re.M), \
+                f"{src.name} defines {n} = {v} itself"
     # no hand-typed Q12 full scale or ring size in the templates either
     for tpl in sorted((ROOT / "templates").rglob("*.j2")):
         text = tpl.read_text(encoding="utf-8")

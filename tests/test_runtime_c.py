@@ -3,7 +3,9 @@
 The runtime is compiled with the host gcc for both word sizes
 (-DWNCS_WORD_BITS=16 models the Uno, 32 the Due) into a shared library driven
 through ctypes (tests/c/harness.c hides struct layouts behind opaque buffers),
-and cross-compiled for the ATmega328P and the Cortex-M3. Every build gets the
+and cross-compiled for the ATmega328P and the Cortex-M3. Its bit-exact Python
+twin is the MicroPython runtime (firmware/mpy/, wncs.sim.mpyref), run under
+CPython at the same word size: the same integers and the same saturation events. Every build gets the
 generated ``wncs_variants.h`` (wncs.firmware.variants, from the registry), as a
 generated project's ``lib/wncs/`` does.
 """
@@ -23,14 +25,8 @@ import pytest
 import scipy.signal
 
 from wncs.firmware import variants
-from wncs.firmware.fixedpoint import (
-    FixedDF1,
-    FixedPI,
-    allpass_table,
-    choose_q,
-    quantisation_report,
-    round_shift,
-)
+from wncs.firmware.fixedpoint import allpass_table, choose_q, pi_config, quantisation_report
+from wncs.sim.mpyref import load_runtime
 from wncs.registry import AntiWindup
 
 PI_MODES = AntiWindup.values()
@@ -142,6 +138,18 @@ def lib(request, tmp_path_factory):
     return Lib(_build(tmp_path_factory.mktemp(f"w{request.param}"), request.param), request.param)
 
 
+@pytest.fixture
+def ref(lib):
+    """The Python twin of the C runtime at the library's word size (the MicroPython runtime under CPython)."""
+    return load_runtime(lib.word_bits)
+
+
+def _pi_ref(ref, cfg: dict):
+    """The Python PI of a ``pi_config`` (its fields in the C struct's order)."""
+    return ref.wncs_pi.PI(tuple(cfg[k] for k in ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac", "sig_frac",
+                                                "i_frac", "mode", "u_min", "u_max", "threshold")))
+
+
 # --------------------------------------------------------------------------- plant model
 def _zoh_plant():
     """ZOH model of G(s) = 4.159/(s+3.888) at Ts = 0.02 in z^-1 coefficients (python-control)."""
@@ -171,7 +179,7 @@ def _duty_steps(rng, n):
     return np.array(out[:n])
 
 
-def test_df1_plant_tracks_float_within_report_bound(lib):
+def test_df1_plant_tracks_float_within_report_bound(lib, ref):
     num, den = _zoh_plant()
     rep = quantisation_report(num, den, lib.word_bits, input_range=255.0)
     s = rep.signal_q.frac_bits
@@ -180,8 +188,8 @@ def test_df1_plant_tracks_float_within_report_bound(lib):
     f = lib.df1(rep.num_int, rep.den_int, rep.coef_q.frac_bits)
     y_c = lib.df1_run(f, duty << s)  # duties are integers: the input is exact in Q(S)
     # bit-exact against the Python model
-    model = FixedDF1(rep.num_int, rep.den_int, rep.coef_q.frac_bits, lib.word_bits)
-    np.testing.assert_array_equal(y_c, model.run(duty << s))
+    model = ref.wncs_df1.DF1(len(rep.den_int), list(rep.num_int), list(rep.den_int), rep.coef_q.frac_bits)
+    np.testing.assert_array_equal(y_c, [model.step(int(x)) for x in duty << s])
     # float reference: the same difference equation in double precision
     y_f = np.zeros(len(duty))
     for k in range(len(duty)):
@@ -252,14 +260,14 @@ def _pi_inputs(rng, n):
 
 
 @pytest.mark.parametrize("mode", PI_MODES)
-def test_pi_duty_within_one_count_of_float(lib, mode):
+def test_pi_duty_within_one_count_of_float(lib, ref, mode):
     kp, ki_ts = 1.69, 7.44 * TS  # thesis eq. 2.69/2.70
     s = choose_q(300.0, lib.word_bits, max_frac=lib.word_bits - 1).frac_bits  # |r|,|y|,|e| <= 300 rps
-    fpi = FixedPI.from_float(kp, ki_ts, lib.word_bits, s, mode=mode, backcalc_gain=0.5)
+    cfg = pi_config(kp, ki_ts, lib.word_bits, s, mode=mode, backcalc_gain=0.5)
+    fpi = _pi_ref(ref, cfg)
     rng = np.random.default_rng(7)
     r, y = _pi_inputs(rng, 400)
     ri, yi = (np.array([fpi_q for fpi_q in np.round(v * 2.0**s)], dtype=np.int64) for v in (r, y))
-    cfg = fpi.config()
     pi = lib.new("pi")
     assert lib.dll.wncs_h_pi_init(pi, *[cfg[k] for k in ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac",
                                                         "sig_frac", "i_frac", "mode", "u_min", "u_max",
@@ -267,7 +275,7 @@ def test_pi_duty_within_one_count_of_float(lib, mode):
     duty = (ctypes.c_int16 * len(r))()
     lib.dll.wncs_h_pi_run(pi, lib.arr(ri), lib.arr(yi), duty, len(r))
     d_c = np.array(duty[:])
-    np.testing.assert_array_equal(d_c, [fpi.step(a, b) for a, b in zip(ri, yi)])  # bit-exact model
+    np.testing.assert_array_equal(d_c, [fpi.step(int(a), int(b)) for a, b in zip(ri, yi)])  # bit-exact twin
     # float reference on the same (quantised) measurements with the unquantised gains:
     # the only differences are gain rounding (relative 2^-15 / 2^-31 at worst) and the
     # rounding of the product terms, far below a count, so after rounding to integer
@@ -562,8 +570,9 @@ def test_primitives_saturate_and_count(lib):
     assert lib.sat_events == 10
 
 
-def test_rounding_shift_matches_model(lib):
-    # round half away from zero, bit-exact with wncs.firmware.fixedpoint.round_shift (incl. ties, MIN)
+def test_rounding_shift_matches_model(lib, ref):
+    # round half away from zero, bit-exact with the Python twin's rshift_round (incl. ties, MIN)
+    round_shift = ref.wncs_fixed.rshift_round
     rng = np.random.default_rng(5)
     vals = [int(v) for v in rng.integers(lib.acc_min, lib.acc_max, 300, dtype=np.int64)]
     vals += [5, -5, 6, -6, 7, -7, lib.acc_min, lib.acc_max, 0, -1, 1]
@@ -573,7 +582,7 @@ def test_rounding_shift_matches_model(lib):
     assert [round_shift(v, 1) for v in (5, -5, 3, -3, 1, -1)] == [3, -3, 2, -2, 1, -1]  # ties away from 0
 
 
-def test_df1_extreme_inputs_saturate_never_wrap(lib):
+def test_df1_extreme_inputs_saturate_never_wrap(lib, ref):
     w = lib.word_bits
     big = (1 << (w - 1)) - 1
     f = lib.df1([big, big, big], [-big, -big], w - 2)  # gain ~ 2+2+2 in, +2+2 feedback: unstable on purpose
@@ -581,17 +590,17 @@ def test_df1_extreme_inputs_saturate_never_wrap(lib):
     y = lib.df1_run(f, [lib.sig_max] * 50)
     assert np.all(y == lib.sig_max)  # a wrap would show as a negative value
     assert lib.sat_events > 0
-    model = FixedDF1([big, big, big], [-big, -big], w - 2, w)
-    np.testing.assert_array_equal(y, model.run([lib.sig_max] * 50))
-    assert model.sat_events == lib.sat_events
+    model = ref.wncs_df1.DF1(2, [big, big, big], [-big, -big], w - 2)
+    ref.wncs_fixed.sat_events_reset()
+    np.testing.assert_array_equal(y, [model.step(lib.sig_max) for _ in range(50)])
+    assert ref.wncs_fixed.sat_events_get() == lib.sat_events
     g = lib.df1([big, big, big], [-big, -big], w - 2)
     assert np.all(lib.df1_run(g, [lib.sig_min] * 50) == lib.sig_min)
 
 
 def test_pi_integral_saturates_never_wraps(lib):
     w = lib.word_bits
-    fpi = FixedPI.from_float(20.0, 5.0, w, 0, mode="none")
-    cfg = fpi.config()
+    cfg = pi_config(20.0, 5.0, w, 0, mode="none")
     pi = lib.new("pi")
     assert lib.dll.wncs_h_pi_init(pi, *cfg.values()) == 0
     lib.dll.wncs_sat_events_reset()

@@ -24,13 +24,21 @@ import wncs_protocol as P
 from wncs_fixed import rshift_round, sig_from_acc
 from wncs_pi import PI
 from wncs_rtt import RTT
+from wncs_variants import ABI_VERSION, DUTY_Q12_MAX, HOLD_SATURATED_MS, LOST_FRAMES_MAX, SETPOINT_POT, SETPOINT_PROFILE
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
 
 
-__all__ = ["speed_from_counts", "crps", "duty_q12", "Setpoint", "ControllerNode", "PlantNode", "WiredNode",
+__all__ = ["check_design", "speed_from_counts", "crps", "duty_q12", "Setpoint", "ControllerNode", "PlantNode", "WiredNode",
            "IdentNode", "EchoMaster", "EchoSlave"]
+
+
+def check_design(d):
+    """Refuse a wncs_design generated for another design ABI than this runtime's (one line, at start-up)."""
+    if d.ABI_VERSION != ABI_VERSION:
+        raise ValueError("wncs_design.py is of design ABI v%d, this runtime (lib/) reads v%d: regenerate the project "
+                         "with gen-firmware" % (d.ABI_VERSION, ABI_VERSION))
 
 
 @micropython.native
@@ -53,8 +61,8 @@ def duty_q12(d, duty):
     if duty <= 0:
         return 0
     if duty >= d.PWM_FULL:
-        return d.DUTY_Q12_MAX
-    return (duty * d.DUTY_Q12_MAX + d.PWM_FULL // 2) // d.PWM_FULL
+        return DUTY_Q12_MAX
+    return (duty * DUTY_Q12_MAX + d.PWM_FULL // 2) // d.PWM_FULL
 
 
 class Setpoint:
@@ -63,7 +71,7 @@ class Setpoint:
     def __init__(self, board, d):
         self.board = board
         self.d = d
-        self.source = d.SETPOINT
+        self.source = d.SETPOINT_SOURCE
         self.i = 0
         self.t0 = 0
         self.serial_sp = 0
@@ -80,7 +88,7 @@ class Setpoint:
     def value(self, now):
         """The setpoint at millis() = now, signal format."""
         d = self.d
-        if self.source == "profile":
+        if self.source == SETPOINT_PROFILE:
             ms = d.PROFILE_MS
             n = len(ms)
             t = ((now - self.t0) & (self.board.MS_PERIOD - 1)) % self.period
@@ -91,7 +99,7 @@ class Setpoint:
                 i += 1
             self.i = i
             return d.PROFILE_SIG[i] if t >= ms[i] else 0
-        if self.source == "pot":
+        if self.source == SETPOINT_POT:
             return (self.board.pot_read_q10() * d.POT_FULL + 511) // 1023
         while True:
             ch = self.board.usb_read_byte()
@@ -114,17 +122,22 @@ class ControllerNode:
     """The controller node (controller.cpp.j2): ``setup()`` once, then ``loop()`` forever."""
 
     def __init__(self, board, d):
+        check_design(d)
         self.board = board
         self.d = d
         self.parser = P.Parser()
-        self.pi = PI(d.PI_CFG)
+        self.pi = PI.from_design(d)
         self.rtt = RTT(d.TS_MS, d.RTT_MAX_MS, board.MS_PERIOD)
         self.smith = None
-        if d.CONTROLLER != "pi":
-            from wncs_smith import Smith
+        if d.HAS_SMITH:
+            from wncs_smith import SMITH_EXACT, Smith
 
-            self.smith = Smith(d.SMITH_KIND, d.SIG_FRAC, d.PLANT_B, d.PLANT_A, d.PLANT_FRAC, d.TS_MS,
-                               d.DELAY_TABLE, d.TABLE_STEP_MS, d.TABLE_FRAC, d.TAU_MS)
+            if d.SMITH_KIND == SMITH_EXACT:
+                table, step, frac = None, 0, 0
+            else:
+                table, step, frac = d.DELAY_TABLE, d.TABLE_STEP_MS, d.TABLE_FRAC
+            self.smith = Smith(d.SMITH_KIND, d.SIG_FRAC, d.PLANT_B, d.PLANT_A, d.PLANT_FRAC, d.TS_MS, table, step, frac,
+                               d.TAU_MS)
         self.adaptive = d.ADAPTIVE if self.smith is not None else 0
         self.setpoint = Setpoint(board, d)
         self.frame = bytearray(P.CONTROL_FRAME_LEN)
@@ -148,7 +161,7 @@ class ControllerNode:
         b = self.board
         b.init(0, 0)
         if self.log:
-            print(self.d.LOG_HEADER)
+            print(P.LOG_HEADER_CONTROLLER)
         self.parser.init()
         self.pi.reset()
         self.rtt.init()
@@ -200,7 +213,7 @@ class ControllerNode:
             ahead = 1
         if self.link_up and self.have_sample and (ahead == 0 or ahead > 0xF0):
             self.last_rx_ms = now
-            if hold_ms < 255:
+            if hold_ms < HOLD_SATURATED_MS:
                 self.rtt.on_recv(echo, now, hold_ms)
             self.expect_ms = (now + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
             return -1
@@ -213,14 +226,14 @@ class ControllerNode:
         self.plant_stopped = 1 if stopped else 0
         self.link_up = 1
         self.last_rx_ms = now
-        if hold_ms < 255:
+        if hold_ms < HOLD_SATURATED_MS:
             self.rtt.on_recv(echo, now, hold_ms)
         tau_ms = self.rtt.estimate_ms if held else self.rtt.sample(now)
         if smith is not None:
             if self.have_sample and ahead > 1:
                 lost = ahead - 1
-                if lost > 31:
-                    lost = 31
+                if lost > LOST_FRAMES_MAX:
+                    lost = LOST_FRAMES_MAX
                 while lost > 0:
                     smith.feedback(0)
                     lost -= 1
@@ -237,7 +250,7 @@ class ControllerNode:
         duty = self.step(sample, y_fb, now, 0)
         if self.log:
             if sample == 0:
-                print(d.LOG_HEADER)
+                print(P.LOG_HEADER_CONTROLLER)
             print(now, sample, crps(d, self.r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
         return duty
 
@@ -302,6 +315,7 @@ class PlantNode:
     """The plant node (plant.cpp.j2)."""
 
     def __init__(self, board, d):
+        check_design(d)
         self.board = board
         self.d = d
         self.parser = P.Parser()
@@ -328,7 +342,7 @@ class PlantNode:
         """setup(): board with encoder and tick, link, log header."""
         self.board.init(1, 1)
         if self.log:
-            print(self.d.LOG_HEADER)
+            print(P.LOG_HEADER_PLANT)
         self.parser.init()
 
     @micropython.native
@@ -336,8 +350,8 @@ class PlantNode:
         """A control frame: duty (Q12) to the PWM at once."""
         q = duty
         self.clamped = 0
-        if q > self.d.DUTY_Q12_MAX:
-            q = self.d.DUTY_Q12_MAX
+        if q > DUTY_Q12_MAX:
+            q = DUTY_Q12_MAX
             self.clamped = 1
         self.duty_q12 = q
         self.board.pwm_write_q12(q)
@@ -396,8 +410,8 @@ class PlantNode:
         self.sent += 1
         if self.log:
             if s == 0:
-                print(d.LOG_HEADER)
-            print(now, s, counts, self.duty_q12 * d.PWM_FULL // d.DUTY_Q12_MAX, self.missed, sep=",")
+                print(P.LOG_HEADER_PLANT)
+            print(now, s, counts, self.duty_q12 * d.PWM_FULL // DUTY_Q12_MAX, self.missed, sep=",")
 
     @micropython.native
     def loop(self):
@@ -426,16 +440,17 @@ class WiredNode:
     """The single-board loop (wired.cpp.j2)."""
 
     def __init__(self, board, d):
+        check_design(d)
         self.board = board
         self.d = d
-        self.pi = PI(d.PI_CFG)
+        self.pi = PI.from_design(d)
         self.setpoint = Setpoint(board, d)
         self.sample = 0
 
     def setup(self):
         """setup(): board with encoder and tick, log header, profile start."""
         self.board.init(1, 1)
-        print(self.d.LOG_HEADER)
+        print(P.LOG_HEADER_WIRED)
         self.pi.reset()
         self.setpoint.start(self.board.millis())
 
@@ -453,7 +468,7 @@ class WiredNode:
             b.pwm_write_q12(duty_q12(d, duty))
             s = self.sample
             if s == 0:
-                print(d.LOG_HEADER)
+                print(P.LOG_HEADER_WIRED)
             self.sample = (s + 1) & 0xFF
             print(now, s, crps(d, r), crps(d, y), duty, sep=",")
 
@@ -462,6 +477,7 @@ class IdentNode:
     """The identification-data node (ident.cpp.j2): xorshift32 'potentiometer', duty and counts logged."""
 
     def __init__(self, board, d):
+        check_design(d)
         self.board = board
         self.d = d
         self.rng = 2463534242
@@ -482,7 +498,7 @@ class IdentNode:
     def setup(self):
         """setup(): board with encoder and tick, log header."""
         self.board.init(1, 1)
-        print(self.d.LOG_HEADER)
+        print(P.LOG_HEADER_IDENT)
 
     @micropython.native
     def loop(self):
@@ -494,7 +510,7 @@ class IdentNode:
             now = b.millis()
             s = self.sample
             if s == 0:
-                print(d.LOG_HEADER)
+                print(P.LOG_HEADER_IDENT)
             self.sample = (s + 1) & 0xFF
             print(now, s, self.duty, counts, sep=",")
             if self.hold == 0:
@@ -502,13 +518,14 @@ class IdentNode:
                 self.hold = 200 // d.TS_MS + self.xorshift32() % (1800 // d.TS_MS + 1)
             self.hold -= 1
             self.duty = self.level
-            b.pwm_write_q12((self.duty * d.DUTY_Q12_MAX + 127) // 255)
+            b.pwm_write_q12((self.duty * DUTY_Q12_MAX + 127) // 255)
 
 
 class EchoMaster:
     """Network test node 1 (echo_master.cpp.j2): 1..150 every Ts, each echo logged with its round trip."""
 
     def __init__(self, board, d):
+        check_design(d)
         self.board = board
         self.d = d
         self.sent_ms = [0] * 151
@@ -520,7 +537,7 @@ class EchoMaster:
     def setup(self):
         """setup(): tick, link, log header."""
         self.board.init(0, 1)
-        print(self.d.LOG_HEADER)
+        print(P.LOG_HEADER_ECHO_MASTER)
 
     @micropython.native
     def loop(self):
@@ -551,6 +568,7 @@ class EchoSlave:
     """Network test node 2 (echo_slave.cpp.j2): echoes every byte."""
 
     def __init__(self, board, d):
+        check_design(d)
         self.board = board
         self.rx = bytearray(64)
 

@@ -5,8 +5,9 @@
   anti-windup: 0 none, 1 thesis (step 8: I = threshold above u_max, u_min below), 2 clamp, 3 backcalc
   duty = round_half_away(u / 2^i_frac), clamped to [u_min, u_max]   (board PWM counts)
 
-The configuration tuple is the C ``wncs_pi_config_t`` initialiser of the generated design
-(kp, ki_ts, kb, kp_frac, ki_frac, kb_frac, sig_frac, i_frac, mode, u_min, u_max, threshold).
+The configuration tuple is the C ``wncs_pi_config_t`` initialiser (kp, ki_ts, kb, kp_frac, ki_frac,
+kb_frac, sig_frac, i_frac, mode, u_min, u_max, threshold); ``PI.from_design`` takes it from the
+generated ``wncs_design`` (its PI_* values).
 Integers only; ``step`` allocates nothing while its values stay small ints.
 """
 
@@ -14,14 +15,11 @@ from wncs_fixed import acc_add, acc_sub, align, rshift_round, shl_sat, sig_from_
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
+from wncs_variants import AW_BACKCALC, AW_CLAMP, AW_NONE, AW_THESIS
 
 
 __all__ = ["AW_NONE", "AW_THESIS", "AW_CLAMP", "AW_BACKCALC", "PI"]
 
-AW_NONE = 0
-AW_THESIS = 1
-AW_CLAMP = 2
-AW_BACKCALC = 3
 
 
 class PI:
@@ -39,6 +37,12 @@ class PI:
         self.umax_i = shl_sat(self.u_max, self.i_frac)
         self.thr_i = shl_sat(self.threshold, self.i_frac)
         self.integ = 0
+
+    @classmethod
+    def from_design(cls, d):
+        """The PI of a generated ``wncs_design`` (its PI_* values, the design ABI)."""
+        return cls((d.PI_KP, d.PI_KI_TS, d.PI_KB, d.PI_KP_FRAC, d.PI_KI_FRAC, d.PI_KB_FRAC, d.PI_SIG_FRAC, d.PI_I_FRAC,
+                    d.PI_MODE, d.PI_U_MIN, d.PI_U_MAX, d.PI_THRESHOLD))
 
     def reset(self):
         """I = 0 (thesis step 2)."""

@@ -15,11 +15,12 @@ a message is outstanding for less than 2^29 ms (6 days).
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
+from wncs_variants import RTT_RING
 
 
 __all__ = ["RING", "RTT"]
 
-RING = 32
+RING = RTT_RING
 
 
 class RTT:

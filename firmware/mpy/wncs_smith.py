@@ -18,14 +18,15 @@ from wncs_fixed import shl_sat, sig_from_acc, sig_sat
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
+from wncs_variants import SMITH_DFR, SMITH_EXACT, SMITH_PADE, SMITH_RING
 
 
 __all__ = ["EXACT", "PADE", "DFR", "RING", "Smith"]
 
-EXACT = 0
-PADE = 1
-DFR = 2
-RING = 32
+EXACT = SMITH_EXACT
+PADE = SMITH_PADE
+DFR = SMITH_DFR
+RING = SMITH_RING
 
 
 class Smith:

@@ -34,6 +34,7 @@ __all__ = [
     "NetworkPreset",
     "OpenLoop",
     "GainsChoice",
+    "Discretisation",
     "BoardKind",
     "EncoderPull",
     "LinkDirection",
@@ -51,7 +52,7 @@ __all__ = [
     "TABLE_MAX_MS",
     "HOLD_SATURATED_MS",
     "names",
-    "c_defines",
+    "shared_constants",
 ]
 
 
@@ -327,6 +328,24 @@ class GainsChoice(Variant):
     THESIS = "thesis", "the thesis's published tuner gains", "2.7"
 
 
+class Discretisation(Variant):
+    """How the plant model is discretised (``[design] discretization``, ``plant_discrete.method``).
+
+    ``control_method`` is the name :func:`control.sample_system` takes.
+    """
+
+    ZOH = "zoh", "zero-order hold: the PWM holds each duty for a sample (the model that runs)", "2.6.1, eq. 2.41", "zoh"
+    TUSTIN = "tustin", "bilinear transform", "4.5, eq. 4.6", "tustin"
+    EULER = "euler", "forward difference, s = (z - 1)/Ts", "", "euler"
+    BACKWARD = "backward", "backward difference, s = (z - 1)/(z Ts)", "2.6.3.1", "backward_diff"
+    MATCHED = "matched", "matched pole-zero", "", "matched"
+
+    @property
+    def control_method(self) -> str:
+        """The method name of python-control's ``sample_system``."""
+        return self._extra[0]
+
+
 # --------------------------------------------------------------------------- shared sizes
 #: Outstanding message ids the RTT estimator remembers (C ``WNCS_RTT_RING``; docs/formats.md
 #: "ring of the last 32 ids"). A power of two (the slot is ``id mod RTT_RING``), at most 32 (the
@@ -357,18 +376,23 @@ def names(variants) -> tuple[str, ...]:
     return tuple(v.value for v in variants)
 
 
-def c_defines() -> list[tuple[str, str, str]]:
-    """The C ``#define``\\ s of the registry: ``(name, value, comment)``, rendered into ``wncs_variants.h``."""
+def shared_constants() -> list[tuple[str, int, str]]:
+    """The numbers the runtimes share with the Python side: ``(NAME, value, comment)``.
+
+    One table for every target: :mod:`wncs.firmware.variants` renders it into the C header
+    ``wncs_variants.h`` (``#define WNCS_<NAME> <value>u``) and the MicroPython module
+    ``wncs_variants.py`` (``<NAME> = <value>``).
+    """
     rows = [
-        ("WNCS_RTT_RING", f"{RTT_RING}u", "outstanding ids of the RTT estimator (power of two, <= 32)"),
-        ("WNCS_SMITH_RING", f"{SMITH_RING}u", "past yhat of the exact delay (power of two, 4..256)"),
-        ("WNCS_LOST_FRAMES_MAX", f"{LOST_FRAMES_MAX}u", "lost uplink frames the predictor catches up on"),
-        ("WNCS_DUTY_Q12_MAX", f"{DUTY_Q12_MAX}u", "link duty full scale (Q12 fraction of full PWM)"),
-        ("WNCS_MODEL_FULL_SCALE", f"{MODEL_FULL_SCALE}u", "design input full scale (8-bit PWM counts)"),
-        ("WNCS_TABLE_MAX_MS", f"{TABLE_MAX_MS}u", "largest delay of the predictor's table and RTT clamp (ms)"),
-        ("WNCS_HOLD_SATURATED_MS", f"{HOLD_SATURATED_MS}u", "a saturated hold_ms: no RTT measurement"),
+        ("RTT_RING", RTT_RING, "outstanding ids of the RTT estimator (power of two, <= 32)"),
+        ("SMITH_RING", SMITH_RING, "past yhat of the exact delay (power of two, 4..256)"),
+        ("LOST_FRAMES_MAX", LOST_FRAMES_MAX, "lost uplink frames the predictor catches up on"),
+        ("DUTY_Q12_MAX", DUTY_Q12_MAX, "link duty full scale (Q12 fraction of full PWM)"),
+        ("MODEL_FULL_SCALE", MODEL_FULL_SCALE, "design input full scale (8-bit PWM counts)"),
+        ("TABLE_MAX_MS", TABLE_MAX_MS, "largest delay of the predictor's table and RTT clamp (ms)"),
+        ("HOLD_SATURATED_MS", HOLD_SATURATED_MS, "a saturated hold_ms: no RTT measurement"),
     ]
-    rows += [(m.c_name, f"{m.c_id}u", f"delay model '{m.value}' (thesis {m.thesis})") for m in FIRMWARE_DELAY_MODELS]
-    rows += [(m.c_name, f"{m.c_id}u", f"anti-windup '{m.value}'") for m in AntiWindup]
-    rows += [(f"WNCS_SETPOINT_{m.name}", f"{i}u", f"setpoint source '{m.value}'") for i, m in enumerate(SetpointSource)]
+    rows += [(f"SMITH_{m.name}", m.c_id, f"delay model '{m.value}' (thesis {m.thesis})") for m in FIRMWARE_DELAY_MODELS]
+    rows += [(f"AW_{m.name}", m.c_id, f"anti-windup '{m.value}'") for m in AntiWindup]
+    rows += [(f"SETPOINT_{m.name}", i, f"setpoint source '{m.value}'") for i, m in enumerate(SetpointSource)]
     return rows

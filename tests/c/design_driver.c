@@ -9,7 +9,7 @@
 #include <stdio.h>
 #include "wncs_design.h"
 #include "wncs_pi.h"
-#ifdef WNCS_SMITH_ADAPTIVE
+#if WNCS_HAS_SMITH
 #include "wncs_smith.h"
 #endif
 
@@ -17,7 +17,7 @@ int main(void)
 {
     wncs_pi_t pi;
     long r, y, tau;
-#ifdef WNCS_SMITH_ADAPTIVE
+#if WNCS_HAS_SMITH
     wncs_smith_t sm;
     if (wncs_smith_init(&sm, &wncs_smith_cfg) != 0) return 2;
 #endif
@@ -26,8 +26,8 @@ int main(void)
         wncs_sig_t fb = (wncs_sig_t)y;
         long yh = 0, yd = 0;
         int16_t duty;
-#ifdef WNCS_SMITH_ADAPTIVE
-        if (WNCS_SMITH_ADAPTIVE) wncs_smith_set_tau(&sm, (uint16_t)tau);
+#if WNCS_HAS_SMITH
+        if (WNCS_ADAPTIVE) wncs_smith_set_tau(&sm, (uint16_t)tau);
         fb = wncs_smith_feedback(&sm, (wncs_sig_t)y);
         yh = (long)sm.yhat;
         yd = (long)sm.yhat_d;
@@ -35,7 +35,7 @@ int main(void)
         (void)tau;
 #endif
         duty = wncs_pi_step(&pi, (wncs_sig_t)r, fb);
-#ifdef WNCS_SMITH_ADAPTIVE
+#if WNCS_HAS_SMITH
         wncs_smith_sent(&sm, duty);
 #endif
         printf("%ld %d %ld %ld\n", (long)fb, (int)duty, yh, yd);

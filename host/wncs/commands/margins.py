@@ -30,7 +30,7 @@ from wncs.design.config import load_config
 from wncs.design.pipeline import _plant_from_json, build_design, resolve_plant
 from wncs.errors import WncsError
 from wncs.fileio import read_json
-from wncs.registry import OpenLoop, names
+from wncs.registry import Discretisation, OpenLoop, names
 
 __all__ = ["register", "run", "parse_delays", "TABLE_5_1_DELAYS"]
 
@@ -190,7 +190,7 @@ def run(args) -> int:
     elif args.loop == OpenLoop.PI:
         loop, label = st.pi_continuous(kp, ki) * plant, "C(s)G(s), C = kp + ki/s"
     else:
-        loop = PIGains(kp, ki, ts).tf() * c2d(num, den, ts, "zoh", input_delay=theta).as_control()
+        loop = PIGains(kp, ki, ts).tf() * c2d(num, den, ts, Discretisation.ZOH, input_delay=theta).as_control()
         label = f"C(z)G_zoh(z), C = kp + ki Ts/(1 - z^-1), Ts = {ts:g} s"
     if theta and args.loop != OpenLoop.PI_DISCRETE:
         label += f", with the plant's dead time {theta * 1000:g} ms"

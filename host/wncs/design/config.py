@@ -15,10 +15,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
 
+from wncs import abi
 from wncs.errors import WncsError
 from wncs.fileio import read_toml
 from wncs.design.thesis import THESIS_GAINS
-from wncs.registry import AntiWindup, DelayModel, GainsChoice, SmithMode
+from wncs.registry import AntiWindup, DelayModel, Discretisation, GainsChoice, SmithMode
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
            "validate_config"]
@@ -98,12 +99,13 @@ def _auto_or(check):
 
 
 def _ts_ms(v):
-    """Sampling times the boards can run: a whole number of ms, 1..255 (wncs.firmware.fixeddesign.fixed_design)."""
+    """Sampling times the boards can run: a whole number of ms within the design ABI's ``ts_ms`` range."""
+    lo, hi = abi.param("ts_ms").lo, abi.param("ts_ms").hi
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         return "a number of seconds"
     ms = v * 1000.0
-    if abs(ms - round(ms)) > 1e-6 or not 1 <= round(ms) <= 255:
-        return "a whole number of milliseconds between 0.001 and 0.255 s (the boards' timer)"
+    if abs(ms - round(ms)) > 1e-6 or not lo <= round(ms) <= hi:
+        return f"a whole number of milliseconds between {lo / 1000:g} and {hi / 1000:g} s (the boards' timer)"
     return None
 
 
@@ -134,7 +136,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "phase_margin_deg": (_num(1, 89), True),
         "crossover_rad_s": (_num(0, lo_open=True), False),
         "min_delay_margin_s": (_auto_or(_num(0, 10)), True),
-        "discretization": (_choice("zoh", "tustin", "euler", "backward", "matched"), True),
+        "discretization": (_choice(*Discretisation.values()), True),
     },
     "delay": {
         "model": (_choice(*DelayModel.values()), True),

@@ -40,6 +40,7 @@ import numpy as np
 import scipy.signal
 
 from wncs.errors import WncsError
+from wncs.registry import Discretisation
 
 __all__ = [
     "METHODS",
@@ -53,13 +54,7 @@ __all__ = [
 ]
 
 #: wncs method name -> python-control ``sample_system`` method name.
-METHODS: dict[str, str] = {
-    "zoh": "zoh",
-    "tustin": "tustin",
-    "euler": "euler",  # forward difference, s = (z - 1)/Ts
-    "backward": "backward_diff",  # s = (z - 1)/(z Ts)
-    "matched": "matched",
-}
+METHODS: dict[str, str] = {m: m.control_method for m in Discretisation}
 
 
 def _coeffs(v, what: str) -> np.ndarray:
@@ -205,7 +200,7 @@ def as_discrete(plant, ts: float | None = None) -> DiscreteTF:
     return out
 
 
-def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zoh",
+def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = Discretisation.ZOH,
         input_delay: float = 0.0) -> DiscreteTF:
     """Discretise ``G(s) = num(s)/den(s)`` at sampling time ``ts`` (thesis eq. 2.40-2.44).
 
@@ -243,7 +238,7 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zo
     ts = _check_ts(ts)
     num, den = _continuous(num, den)
     sysc = control.tf(list(num), list(den))
-    if method == "matched" and den.size > 1 and np.any(np.isclose(np.roots(den), 0.0, atol=1e-12)):
+    if method == Discretisation.MATCHED and den.size > 1 and np.any(np.isclose(np.roots(den), 0.0, atol=1e-12)):
         raise WncsError("the matched method cannot map a pole at s = 0 (its DC gain is infinite); use zoh or tustin")
     try:
         sysd = control.sample_system(sysc, ts, method=METHODS[method])
@@ -257,7 +252,7 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = "zo
         raise WncsError(f"input_delay (the plant's dead time) must be a number of seconds >= 0 (got {theta!r})")
     if theta == 0:
         return out
-    if method != "zoh":
+    if method != Discretisation.ZOH:
         raise WncsError(f"a plant dead time (input_delay = {theta:g} s) needs discretization = \"zoh\" (got {method!r})")
     r = theta / ts
     if abs(r - round(r)) < 1e-9:

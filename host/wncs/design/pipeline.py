@@ -22,10 +22,12 @@ validated again by :func:`validate_design` whenever it is read back.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
+from wncs import abi
 from wncs.design.config import THESIS_POT_FULL_RPS, thesis_config
 from wncs.design.units import per_rps
 from wncs.errors import WncsError
@@ -50,7 +52,7 @@ def _finite_or_none(v):
 
 
 #: The generated plant model is a direct-form-I filter of at most this order (firmware/wncs_df1.h).
-MAX_MODEL_ORDER = 4
+MAX_MODEL_ORDER = abi.DF1_MAX_ORDER
 #: ``setpoint.profile = "auto"``: levels as fractions of the pot full scale (the thesis's 100, 150,
 #: 60, 120 rps of its 0..200 rps pot).
 AUTO_PROFILE_FRACTIONS = (0.5, 0.75, 0.3, 0.6)
@@ -185,13 +187,14 @@ def _link(cfg: dict, ts: float) -> dict:
     answer still reaches the plant half a sample before the next frame's would.
     """
     link = cfg["link"]
+    lo, hi = abi.param("missed_frames_stop").lo, abi.param("missed_frames_stop").hi  # the plant counts them in 8 bits
     if "missed_frames_stop" in link:
         n = int(link["missed_frames_stop"])
     else:
         n = int(math.ceil(float(link["failsafe_s"]) / ts - 1e-9))
-        if not 1 <= n <= 254:
-            raise WncsError(f"link.failsafe_s = {link['failsafe_s']!r} s is {n} samples of Ts = {ts:g} s; it must be "
-                            f"1..254 samples ({ts:g}..{254 * ts:g} s)")
+    if not lo <= n <= hi:
+        raise WncsError(f"link.failsafe_s = {link.get('failsafe_s', n * ts)!r} s is {n} samples of Ts = {ts:g} s; it must "
+                        f"be {lo}..{hi} samples ({lo * ts:g}..{hi * ts:g} s)")
     over = link.get("overdue_s", "auto")
     ts_ms = int(round(ts * 1000))
     over_ms = ts_ms // 2 if over == "auto" else int(round(float(over) * 1000))
@@ -212,14 +215,21 @@ def design_name(cfg: dict, plant_where: str | None = None) -> str:
     (the default of ``project.name``) only for the built-in defaults.
     """
     if cfg.get("_named"):
-        return str(cfg["project"]["name"])
+        return abi.check_text("project", str(cfg["project"]["name"]))
     if plant_where:
-        return Path(plant_where).stem or "plant"
+        return _label(Path(plant_where).stem or "plant")
     src = cfg.get("_file")
     if src:
         p = Path(src)
-        return p.stem if p.stem != "wncs" else (p.resolve().parent.name or p.stem)
-    return str(cfg["project"]["name"])
+        return _label(p.stem if p.stem != "wncs" else (p.resolve().parent.name or p.stem))
+    return abi.check_text("project", str(cfg["project"]["name"]))
+
+
+def _label(stem: str) -> str:
+    """A file name as a design name: the characters a design name may not hold become '-' (design ABI "project")."""
+    t = abi.text("project")
+    out = "".join(c if re.fullmatch(t.charset, c) else "-" for c in stem)[: t.max_len]
+    return out.strip(" ") or "design"
 
 
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
@@ -407,9 +417,14 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
     ]:
         _need(d, path, kind, where)
     ms = d["ts"] * 1000.0
-    if abs(ms - round(ms)) > 1e-6 or not 1 <= round(ms) <= 255:
-        raise WncsError(f"{where}: ts = {d['ts']} s is not a whole number of milliseconds between 1 and 255 "
+    lo, hi = abi.param("ts_ms").lo, abi.param("ts_ms").hi
+    if abs(ms - round(ms)) > 1e-6 or not lo <= round(ms) <= hi:
+        raise WncsError(f"{where}: ts = {d['ts']} s is not a whole number of milliseconds between {lo} and {hi} "
                         "(what the boards' timer runs); set sampling.ts and run `wncs design` again")
+    lo, hi = abi.param("missed_frames_stop").lo, abi.param("missed_frames_stop").hi
+    if not lo <= d["link"]["missed_frames_stop"] <= hi:
+        raise WncsError(f"{where}: link.missed_frames_stop = {d['link']['missed_frames_stop']!r} must be {lo}..{hi} "
+                        "samples (the plant's failsafe counts missed samples in 8 bits); set [link] failsafe_s")
     for path in ("delay.tau", "smith.tau_fixed"):
         sec, key = path.split(".")
         if not 0 <= d[sec][key] <= 10:

@@ -18,15 +18,18 @@ board drives any plant board.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from wncs import abi
+from wncs.abi import Group
 from wncs.design import delay as delay_mod
 from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
-from wncs.firmware.fixedpoint import (FixedPI, allpass_table, allpass_three_term_bound, choose_q, quantisation_report,
-                                      quantise_coeffs)
+from wncs.firmware.fixedpoint import (QFormat, allpass_table, allpass_three_term_bound, choose_q, pi_config,
+                                      quantisation_report, quantise_coeffs)
 from wncs.firmware.request import GenOptions, Resolved, resolve_options
 from wncs.registry import (
     DUTY_Q12_MAX,
@@ -36,11 +39,15 @@ from wncs.registry import (
     SMITH_RING,
     TABLE_MAX_MS,
     AntiWindup,
+    DelayModel,
+    Discretisation,
     Role,
+    SetpointSource,
 )
 
 __all__ = [
     "WATCHDOG_MS",
+    "FixedDesign",
     "fixed_design",
     "check_design",
     "duty_q12_split",
@@ -156,15 +163,67 @@ def duty_q12_split(pwm_full: int, q12_max: int = None) -> tuple[int, int, int] |
 #: hung sketch (PWM pins back to inputs: motor off) within 250 ms (+-10 % oscillator tolerance).
 WATCHDOG_MS = 250
 
-# --------------------------------------------------------------------------- fixed point
-def fixed_design(design: dict, res: Resolved) -> dict:
-    """Choose every Q format and integer of the generated header.
+@dataclass(frozen=True)
+class FixedDesign:
+    """A design in fixed point for one node: the design ABI's values, and what they stand for.
 
-    Returns
-    -------
-    dict
-        Template context: formats, integer coefficients, tables and the
-        quantisation report lines.
+    Attributes
+    ----------
+    values : dict
+        ABI name -> int, or tuple of int for an array (:data:`wncs.abi.PARAMS`), validated with
+        :func:`wncs.abi.validate`.
+    groups : tuple of wncs.abi.Group
+        The ABI groups this node carries (NODE; PI for a loop role; SMITH and TABLE or EXACT for a
+        predictor).
+    origin : dict
+        ABI name -> the float or rule it stands for, one short phrase (the renderers' comments).
+    sig_q : QFormat
+        The signal format (speeds in rps, duties in board counts).
+    scale : float
+        Board PWM counts per design count (``pwm_full / 255``).
+    floats : dict
+        The float values the renderers quote in prose (PI gains in board counts, the plant model).
+    delay_kind : DelayModel or None
+        The predictor's delay realisation.
+    report_lines : tuple of str
+        The quantisation report.
+    """
+
+    values: dict
+    groups: tuple
+    origin: dict
+    sig_q: QFormat
+    scale: float
+    floats: dict
+    delay_kind: DelayModel | None
+    report_lines: tuple
+
+    @property
+    def report_text(self) -> str:
+        """The quantisation report (``wncs-report.txt``, ``gen-firmware --report``)."""
+        return "\n".join(self.report_lines) + "\n"
+
+    def has(self, group: Group) -> bool:
+        """Whether the node carries the ABI group ``group``."""
+        return group in self.groups
+
+    def view(self) -> dict:
+        """The emulator's view of the values (the manifest's ``design_abi``): version, groups, every scalar and
+        each array's length."""
+        scalars = {k: x for k, x in self.values.items() if not abi.param(k).is_array}
+        arrays = {k: len(x) for k, x in self.values.items() if abi.param(k).is_array}
+        return {"version": abi.ABI_VERSION, "groups": [str(g) for g in self.groups], "values": scalars,
+                "arrays": arrays}
+
+
+def fixed_design(design: dict, res: Resolved) -> FixedDesign:
+    """Choose every Q format and integer a node needs: the design ABI's values for this request.
+
+    Raises
+    ------
+    WncsError
+        A value the targets cannot carry (a sampling time the timer cannot run, a gain or model that
+        does not fit the words, a failsafe out of range): one line naming it.
     """
     board = res.board
     word = board.word_bits
@@ -172,10 +231,13 @@ def fixed_design(design: dict, res: Resolved) -> dict:
     s = pwm_max / MODEL_FULL_SCALE
     ts = float(design["ts"])
     ts_ms = int(round(ts * 1000))
-    if abs(ts_ms - ts * 1000) > 1e-6 or not 1 <= ts_ms <= 255:
-        raise WncsError(f"design ts = {ts} s: the firmware needs a whole number of milliseconds between 1 and 255")
+    lo, hi = abi.param("ts_ms").lo, abi.param("ts_ms").hi
+    if abs(ts_ms - ts * 1000) > 1e-6 or not lo <= ts_ms <= hi:
+        raise WncsError(f"design ts = {ts} s: the firmware needs a whole number of milliseconds between {lo} and {hi}")
+    abi.check_text("project", design.get("project") or "unnamed")
     c = design["controller"]
     pd = design["plant_discrete"]
+    abi.check_text("plant_method", pd.get("method", Discretisation.ZOH))
     b = [float(x) for x in pd["num"]]
     a = [float(x) for x in pd["den"]]
     if abs(b[0]) > 1e-12:
@@ -189,77 +251,93 @@ def fixed_design(design: dict, res: Resolved) -> dict:
     sig_q = choose_q(max(2 * y_full, 2 * r_max, pwm_max + 1), word)
     rps_per_count = float(design["sensor"]["rps_per_count"])
     rpc_ints, rpc_q = quantise_coeffs([rps_per_count], word)
-
-    ctx = {
+    rpc = int(rpc_ints[0])
+    split = duty_q12_split(pwm_max) if word == 16 else None
+    sp = res.setpoint or SetpointSource.PROFILE
+    v = {
         "word_bits": word,
         "ts_ms": ts_ms,
-        "sig_q": sig_q,
-        "scale": s,
-        "pwm_max": pwm_max,
-        "rps_per_count": rps_per_count,
-        "rpc_int": int(rpc_ints[0]),
+        "sig_frac": sig_q.frac_bits,
+        "rpc": rpc,
         "rpc_frac": rpc_q.frac_bits,
+        "rpc_whole": speed_whole_multiple(rpc, rpc_q.frac_bits, sig_q.frac_bits, word) or 0,
         "slots": int(design["sensor"]["slots"]),
+        "pwm_full": pwm_max,
+        "duty_q12_a": split[0] if split else 0,
+        "duty_q12_b": split[1] if split else 0,
+        "duty_q12_m": split[2] if split else 0,
+        "link_baud": int(design["link"]["baud"]),
         "missed_frames_stop": int(design["link"]["missed_frames_stop"]),
         # a design written before link.overdue_s: the default, Ts/2 (wncs.design.pipeline._link)
         "overdue_ms": int(design["link"].get("overdue_ms", ts_ms // 2)),
-        "baud": int(design["link"]["baud"]),
-        "table_max_ms": TABLE_MAX_MS,
-        "report": [],
+        "rtt_max_ms": TABLE_MAX_MS,
+        "answer_max_age": -(-TABLE_MAX_MS // ts_ms),
+        "watchdog_ms": WATCHDOG_MS,
+        "pot_full": int(sig_q.to_int(pot_full)),
+        "setpoint_source": list(SetpointSource).index(sp),
+        "profile_len": len(profile),
+        "profile_ms": tuple(int(round(t * 1000)) for t, _ in profile),
+        "profile_sig": tuple(int(sig_q.to_int(r)) for _, r in profile),
+        "has_pi": 0,
+        "has_smith": 0,
+        "adaptive": 0,
     }
-    report = ctx["report"]
-    report.append(f"wncs quantisation report  board={board.name} ({word}-bit words)  role={res.role}")
-    report.append(f"signals (rps, board PWM counts): {sig_q}, resolution {sig_q.resolution:.3g}, range +-{sig_q.max_value:.6g}")
-    report.append(f"encoder: {rps_per_count:g} rps/count -> {rpc_ints[0]} in {rpc_q} (error {abs(rpc_q.to_float(rpc_ints[0]) - rps_per_count):.3g} rps/count)")
-
-    # setpoint profile (ms, signal)
-    ctx["profile"] = [(int(round(t * 1000)), int(sig_q.to_int(r)), r) for t, r in profile]
-    ctx["pot_full"] = int(sig_q.to_int(pot_full))
-    ctx["pot_full_rps"] = pot_full
-
-    if res.controller is None:
-        ctx["report_text"] = "\n".join(report) + "\n"
-        return ctx
-
-    # PI, in board counts: gains and limits scaled by s
-    kp, ki_ts = float(c["kp"]) * s, float(c["ki_ts"]) * s
-    fpi = FixedPI.from_float(kp, ki_ts, word, sig_q.frac_bits, u_min=c["u_min"] * s, u_max=c["u_max"] * s,
-                             mode=c["anti_windup"], integral_threshold=c["integral_threshold"] * s,
-                             backcalc_gain=c["backcalc_gain"])
-    pic = fpi.config()
-    ctx["pi"] = pic
-    ctx["pi_mode"] = AntiWindup(c["anti_windup"])
-    ctx["pi_float"] = {"kp": kp, "ki_ts": ki_ts, "kb": float(c["backcalc_gain"])}
-    report.append(
-        f"PI: kp = {kp:.6g} -> {pic['kp']}/2^{pic['kp_frac']} (error {abs(pic['kp'] / 2 ** pic['kp_frac'] - kp):.3g}),"
-        f" ki*Ts = {ki_ts:.6g} -> {pic['ki_ts']}/2^{pic['ki_frac']} (error {abs(pic['ki_ts'] / 2 ** pic['ki_frac'] - ki_ts):.3g}),"
-        f" integral in {pic['i_frac']} fractional bits, limits {pic['u_min']}..{pic['u_max']} board counts"
-    )
-
-    # the predictor's model Ghat(z) in board counts: input gain / s
-    if res.controller.predictor:
+    origin = {
+        "ts_ms": f"{ts:g} s",
+        "rpc": f"{rps_per_count:g} rps per count",
+        "pot_full": f"{pot_full:g} rps",
+        "setpoint_source": str(sp),
+        "profile_sig": ", ".join(f"{r:g}" for _, r in profile) + " rps",
+        "link_baud": f"{v['link_baud']} baud",
+        "missed_frames_stop": f"{v['missed_frames_stop'] * ts:g} s",
+    }
+    floats: dict = {"rps_per_count": rps_per_count, "pot_full_rps": pot_full}
+    groups = [Group.NODE]
+    report = [f"wncs quantisation report  board={board.name} ({word}-bit words)  role={res.role}",
+              f"signals (rps, board PWM counts): {sig_q}, resolution {sig_q.resolution:.3g}, range +-{sig_q.max_value:.6g}",
+              f"encoder: {rps_per_count:g} rps/count -> {rpc} in {rpc_q} (error {abs(rpc_q.to_float(rpc) - rps_per_count):.3g} rps/count)"]
+    kind = None
+    if res.controller is not None:
+        # PI, in board counts: gains and limits scaled by s
+        groups.append(Group.PI)
+        kp, ki_ts = float(c["kp"]) * s, float(c["ki_ts"]) * s
+        pic = pi_config(kp, ki_ts, word, sig_q.frac_bits, u_min=c["u_min"] * s, u_max=c["u_max"] * s,
+                        mode=c["anti_windup"], integral_threshold=c["integral_threshold"] * s,
+                        backcalc_gain=c["backcalc_gain"])
+        v["has_pi"] = 1
+        v.update({f"pi_{k}": int(x) for k, x in pic.items()})
+        floats.update({"kp": kp, "ki_ts": ki_ts, "kb": float(c["backcalc_gain"])})
+        origin.update({"pi_kp": f"{kp:.6g}", "pi_ki_ts": f"{ki_ts:.6g}", "pi_kb": f"{float(c['backcalc_gain']):.6g}",
+                       "pi_mode": str(AntiWindup(c["anti_windup"]))})
+        report.append(
+            f"PI: kp = {kp:.6g} -> {pic['kp']}/2^{pic['kp_frac']} (error {abs(pic['kp'] / 2 ** pic['kp_frac'] - kp):.3g}),"
+            f" ki*Ts = {ki_ts:.6g} -> {pic['ki_ts']}/2^{pic['ki_frac']} (error {abs(pic['ki_ts'] / 2 ** pic['ki_frac'] - ki_ts):.3g}),"
+            f" integral in {pic['i_frac']} fractional bits, limits {pic['u_min']}..{pic['u_max']} board counts"
+        )
+    if res.controller is not None and res.controller.predictor:
+        # the predictor's model Ghat(z) in board counts: input gain / s
+        groups.append(Group.SMITH)
         bs = [x / s for x in b]
         ints, q = quantise_coeffs(bs + a[1:], word)
         n = len(a) - 1
-        ctx["plant_model"] = {
-            "order": n,
-            "frac": q.frac_bits,
-            "b": [int(v) for v in ints[: n + 1]],
-            "a": [int(v) for v in ints[n + 1 :]],
-            "b_float": bs,
-            "a_float": a[1:],
-        }
+        kind = res.delay_model
+        tau = res.delay if res.controller.fixed_delay else float(design["delay"]["tau"])
+        v.update({"has_smith": 1, "adaptive": int(res.controller.adaptive), "smith_kind": kind.c_id,
+                  "plant_order": n, "plant_frac": q.frac_bits, "plant_b": tuple(int(x) for x in ints[: n + 1]),
+                  "plant_a": tuple(int(x) for x in ints[n + 1:]), "tau_ms": int(round(tau * 1000))})
+        floats.update({"plant_b": bs, "plant_a": a[1:]})
+        origin.update({"smith_kind": str(kind), "tau_ms": ("initial delay (adaptive: replaced by the RTT estimate)"
+                                                           if res.controller.adaptive else "fixed delay (classical)")})
         qr = quantisation_report(bs, a, word, (0.0, float(pwm_max)), signal_frac=sig_q.frac_bits)
         report.append("plant model Ghat(z) (board counts -> rps):")
         report += ["  " + line for line in qr.lines()]
-        kind = res.delay_model
-        ctx["delay_kind"] = kind
         if kind.series:
+            groups.append(Group.TABLE)
             dens = [delay_mod.discrete(kind, ms / 1000.0, ts)[1] for ms in range(TABLE_MAX_MS + 1)]
             dens = [np.pad(np.asarray(d, float), (0, 3 - len(d))) for d in dens]
             tab, tq = allpass_table(dens, word)
-            ctx["table"] = [int(v) for v in tab]
-            ctx["table_frac"] = tq.frac_bits
+            v.update({"table_len": TABLE_MAX_MS + 1, "table_step_ms": 1, "table_frac": tq.frac_bits,
+                      "delay_table": tuple(int(x) for x in tab), "delay_3term": 0})
             errs = np.abs(tq.to_float(tab) - np.concatenate([d[1:] / d[0] for d in dens]))
             report.append(
                 f"delay model {kind}: {TABLE_MAX_MS + 1}-entry table (tau 0..{TABLE_MAX_MS} ms, 1 ms steps), {tq},"
@@ -267,27 +345,27 @@ def fixed_design(design: dict, res: Resolved) -> dict:
             )
             # the all-pass in 3 terms (16-bit words): exact when no partial sum can saturate, from the plant
             # model's output bound (its input is a duty within the PI's limits) and the saturated output
-            ctx["delay_three_term"] = None
             u_in = max(float(pwm_max), abs(c["u_min"] * s), abs(c["u_max"] * s))  # the duties Ghat is fed (PI limits)
             qx = quantisation_report(bs, a, word, u_in, signal_frac=sig_q.frac_bits, coef_frac=q.frac_bits)
             if word == 16 and qx.stable_q:
                 x_max = math.ceil((qx.output_bound + qx.error_bound) * 2.0 ** sig_q.frac_bits * (1 + 1e-9)) + 1
                 bound = allpass_three_term_bound(tab, tq.frac_bits, x_max, word)
-                ctx["delay_three_term"] = bound
+                v["delay_3term"] = int(bound is not None)
+                if bound is not None:
+                    origin["delay_3term"] = f"every partial sum <= {bound} < 2^31"
                 report.append(
                     f"  all-pass in 3 terms c2 (x - y2) + c1 (x1 - y1) + 2^{tq.frac_bits} x2: "
                     + (f"exact (|x| <= {x_max}, |y| <= 2^15: every partial sum <= {bound} < 2^31)" if bound is not None
                        else f"not proven (|x| <= {x_max}): the 5-product saturating sum is kept"))
         else:
-            ctx["exact_weights"] = exact_weights(ts_ms, word)
-            ctx["exact_split"] = exact_split(ts_ms, (SMITH_RING - 1) * ts_ms - 1)
+            groups.append(Group.EXACT)
+            m, sh = exact_split(ts_ms, (SMITH_RING - 1) * ts_ms - 1)
+            v.update({"smith_recip_m": m, "smith_recip_s": sh, "smith_weights": tuple(exact_weights(ts_ms, word))})
             report.append(f"delay model {kind}: ring buffer of {SMITH_RING} samples "
                           f"(tau <= {(SMITH_RING - 1) * ts_ms - 1} ms), linear interpolation")
-        tau = res.delay if res.controller.fixed_delay else float(design["delay"]["tau"])
-        ctx["tau_ms"] = int(round(tau * 1000))
-        ctx["adaptive"] = res.controller.adaptive
-    ctx["report_text"] = "\n".join(report) + "\n"
-    return ctx
+    abi.validate(v, f"the design for the {board.name} {res.role}")
+    return FixedDesign(values=v, groups=tuple(groups), origin=origin, sig_q=sig_q, scale=s, floats=floats,
+                       delay_kind=kind, report_lines=tuple(report))
 
 
 def check_design(design: dict, boards=("due", "uno")) -> None:

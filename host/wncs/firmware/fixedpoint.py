@@ -1,12 +1,12 @@
-"""Q formats, coefficient quantisation and bit-exact models of the C runtime.
+"""Q formats and coefficient quantisation: the fixed point of the firmware, chosen from value ranges.
 
-The design pipeline is the float reference; the firmware (``firmware/wncs_*.c``)
-runs it in fixed point.  This module chooses the Q formats from value ranges
-(:func:`choose_q`, :func:`quantise_coeffs`, :func:`allpass_table`), reports what
-quantisation costs (:func:`quantisation_report`, printed by
-``gen-firmware --report``), and models the C arithmetic bit for bit
-(:class:`FixedDF1`, :class:`FixedPI`) so golden outputs can be checked without
-a compiler.
+The design pipeline is the float reference; the firmware (``firmware/wncs_*.c`` and its twin
+``firmware/mpy/``) runs it in fixed point. This module chooses the Q formats from value ranges
+(:func:`choose_q`, :func:`quantise_coeffs`, :func:`allpass_table`, :func:`pi_config`), proves the
+3-term all-pass exact (:func:`allpass_three_term_bound`) and reports what quantisation costs
+(:func:`quantisation_report`, printed by ``gen-firmware --report``). The arithmetic itself is
+written once per language: in C (``firmware/wncs_fixed.h``) and in Python (``firmware/mpy/``, the
+bit-exact reference, loaded under CPython by :func:`wncs.sim.mpyref.load_runtime`).
 
 Conventions (shared with ``firmware/wncs_fixed.h``)
 ---------------------------------------------------
@@ -41,12 +41,9 @@ __all__ = [
     "quantise_coeffs",
     "allpass_table",
     "allpass_three_term_bound",
+    "pi_config",
     "QuantisationReport",
     "quantisation_report",
-    "round_shift",
-    "FixedArith",
-    "FixedDF1",
-    "FixedPI",
 ]
 
 #: Word sizes the C runtime supports (``WNCS_WORD_BITS``).
@@ -291,6 +288,47 @@ def allpass_three_term_bound(table: Sequence[int], table_frac: int, x_max: int, 
     return bound if bound < (1 << (2 * word_bits - 1)) else None
 
 
+def pi_config(kp: float, ki_ts: float, word_bits: int, sig_frac: int, *, u_min: float = 0,
+              u_max: float = MODEL_FULL_SCALE, mode: str = AntiWindup.THESIS, integral_threshold: float | None = None,
+              backcalc_gain: float = 1.0, integral_headroom: float = 8.0) -> dict[str, int]:
+    """The integers of the fixed-point PI (``wncs_pi_config_t``) for a float design (thesis eq. 2.70).
+
+    Each gain gets its own format (:func:`choose_q`); the integral ``I`` and ``u`` get the
+    accumulator format holding ``integral_headroom`` times the largest of ``|u_min|, |u_max|,
+    |integral_threshold|`` (room for wind-up in mode ``none`` before it saturates, counted).
+    Limits are PWM counts and are rounded to integers.
+
+    Returns
+    -------
+    dict
+        ``kp, ki_ts, kb, kp_frac, ki_frac, kb_frac, sig_frac, i_frac, mode, u_min, u_max, threshold``
+        (``mode`` the C id of the anti-windup, :attr:`wncs.registry.AntiWindup.c_id`).
+
+    Raises
+    ------
+    WncsError
+        A gain or limit that does not fit the words, or an unknown anti-windup mode.
+    """
+    word_bits = _check_word(word_bits)
+    if mode not in AntiWindup.values():
+        raise WncsError(f"anti-windup mode must be one of {', '.join(AntiWindup)} (got {mode!r})")
+    thr = u_max if integral_threshold is None else integral_threshold
+    lims = [int(_round_half_away(v)) for v in (u_min, u_max, thr)]
+    if lims[0] > lims[1]:
+        raise WncsError(f"the PI's limits are inverted: u_min {u_min:g} > u_max {u_max:g}")
+    if max(abs(x) for x in lims) > 32767:
+        raise WncsError("the PI's limits and integral threshold must fit int16 PWM counts (|v| <= 32767)")
+    lim = 2 * word_bits - 2
+    qs = [choose_q(abs(g), word_bits, max_frac=lim - sig_frac) for g in (kp, ki_ts, backcalc_gain)]
+    qi = choose_q(integral_headroom * max(abs(x) for x in lims), 2 * word_bits, max_frac=lim)
+    if qi.frac_bits < sig_frac:
+        raise WncsError(f"the PI: a signal format with {sig_frac} fractional bits leaves no room for the integral")
+    return {"kp": qs[0].to_int(kp), "ki_ts": qs[1].to_int(ki_ts), "kb": qs[2].to_int(backcalc_gain),
+            "kp_frac": qs[0].frac_bits, "ki_frac": qs[1].frac_bits, "kb_frac": qs[2].frac_bits, "sig_frac": int(sig_frac),
+            "i_frac": qi.frac_bits, "mode": AntiWindup(mode).c_id, "u_min": lims[0], "u_max": lims[1],
+            "threshold": lims[2]}
+
+
 # --------------------------------------------------------------------------- report
 def _impulse(num, den, n):
     x = np.zeros(n)
@@ -469,243 +507,3 @@ def quantisation_report(num: Sequence[float], den: Sequence[float], word_bits: i
         acc_bound=acc, acc_may_saturate=not acc < acc_lim,
         output_fits=ymax <= sq.range[1], stable_q=stable_q, impulse_samples=nimp,
     )
-
-
-# --------------------------------------------------------------------------- bit-exact models
-def round_shift(v: int, n: int) -> int:
-    """``v / 2**n`` rounded half away from zero (``wncs_acc_rshift_round``)."""
-    if n == 0:
-        return v
-    m = -v if v < 0 else v
-    q = (m >> n) + ((m >> (n - 1)) & 1)
-    return -q if v < 0 else q
-
-
-class FixedArith:
-    """The saturating primitives of ``wncs_fixed.h`` for one word size.
-
-    ``sat_events`` counts saturations exactly where the C code increments
-    ``wncs_sat_events``.
-    """
-
-    def __init__(self, word_bits: int):
-        self.word_bits = _check_word(word_bits)
-        self.sig_max = (1 << (word_bits - 1)) - 1
-        self.sig_min = -(1 << (word_bits - 1))
-        self.acc_max = (1 << (2 * word_bits - 1)) - 1
-        self.acc_min = -(1 << (2 * word_bits - 1))
-        self.sat_events = 0
-
-    def _clamp(self, v, lo, hi):
-        if v > hi:
-            self.sat_events += 1
-            return hi
-        if v < lo:
-            self.sat_events += 1
-            return lo
-        return v
-
-    def sig_sat(self, v: int) -> int:
-        return self._clamp(v, self.sig_min, self.sig_max)
-
-    def acc_add(self, a: int, b: int) -> int:
-        return self._clamp(a + b, self.acc_min, self.acc_max)
-
-    def acc_sub(self, a: int, b: int) -> int:
-        return self._clamp(a - b, self.acc_min, self.acc_max)
-
-    def shl_sat(self, v: int, n: int) -> int:
-        lim = self.acc_max >> n
-        if v > lim:
-            self.sat_events += 1
-            return self.acc_max
-        if v < -lim - 1:
-            self.sat_events += 1
-            return self.acc_min
-        return v << n
-
-    def align(self, v: int, frm: int, to: int) -> int:
-        return round_shift(v, frm - to) if frm >= to else self.shl_sat(v, to - frm)
-
-    def sig_from_acc(self, v: int, n: int) -> int:
-        return self.sig_sat(round_shift(v, n))
-
-
-class FixedDF1:
-    """Bit-exact model of ``wncs_df1`` (thesis eq. 4.26, Direct Form I).
-
-    ``y[k] = sat(round(( b_0 x[k] + sum b_i x[k-i] - sum a_i y[k-i] ) / 2**coef_frac))``
-    with every partial sum saturated in the accumulator, in that order.
-
-    Parameters
-    ----------
-    b : sequence of int
-        ``b_0 .. b_n`` (coefficients of ``z^0 .. z^-n``), quantised.
-    a : sequence of int
-        ``a_1 .. a_n`` (``a_0 = 1`` implied), quantised.
-    coef_frac : int
-        Fractional bits of ``b`` and ``a``.
-    word_bits : {16, 32}
-    """
-
-    def __init__(self, b: Sequence[int], a: Sequence[int], coef_frac: int, word_bits: int):
-        self.ar = FixedArith(word_bits)
-        self.word_bits = self.ar.word_bits
-        b, a = [int(v) for v in b], [int(v) for v in a]
-        n = max(len(b) - 1, len(a))
-        b += [0] * (n + 1 - len(b))
-        a += [0] * (n - len(a))
-        for v in b + a:
-            if not self.ar.sig_min <= v <= self.ar.sig_max:
-                raise WncsError(f"FixedDF1: coefficient {v} does not fit a {word_bits}-bit word")
-        self.b, self.a, self.order, self.coef_frac = b, a, n, int(coef_frac)
-        self.coef_q: QFormat | None = QFormat(self.word_bits, self.coef_frac)
-        self.reset()
-
-    @classmethod
-    def from_float(cls, num: Sequence[float], den: Sequence[float], word_bits: int) -> "FixedDF1":
-        """Quantise ``num/den`` (z^0, z^-1, ...) with :func:`quantise_coeffs` (one shared format)."""
-        num, den, n = _monic(num, den, "FixedDF1.from_float")
-        ints, q = quantise_coeffs(np.concatenate([num, den[1:]]), word_bits)
-        return cls(ints[: n + 1], ints[n + 1:], q.frac_bits, word_bits)
-
-    @property
-    def sat_events(self) -> int:
-        return self.ar.sat_events
-
-    def reset(self) -> None:
-        """Zero history (``wncs_df1_reset``)."""
-        self.x = [0] * self.order
-        self.y = [0] * self.order
-
-    def push(self, x: int, y: int) -> None:
-        """``wncs_df1_push``."""
-        if self.order:
-            self.x = [int(x)] + self.x[:-1]
-            self.y = [int(y)] + self.y[:-1]
-
-    def step(self, x: int) -> int:
-        """One sample (``wncs_df1_step``)."""
-        ar = self.ar
-        x = int(x)
-        acc = self.b[0] * x
-        for i in range(self.order):
-            acc = ar.acc_add(acc, self.b[i + 1] * self.x[i])
-        for i in range(self.order):
-            acc = ar.acc_sub(acc, self.a[i] * self.y[i])
-        y = ar.sig_from_acc(acc, self.coef_frac)
-        self.push(x, y)
-        return y
-
-    def run(self, xs: Iterable[int]) -> np.ndarray:
-        """Step through ``xs``; returns the outputs as int64."""
-        return np.array([self.step(v) for v in xs], dtype=np.int64)
-
-
-class FixedPI:
-    """Bit-exact model of ``wncs_pi`` (thesis eq. 2.70, docs/formats.md).
-
-    Parameters are the fields of the C ``wncs_pi_config_t`` (all integers);
-    :meth:`from_float` chooses them from the float design.  ``mode`` is an
-    :class:`wncs.registry.AntiWindup` (or its name) or its C id (``AntiWindup.c_id``).
-    """
-
-    def __init__(self, kp: int, ki_ts: int, kb: int, kp_frac: int, ki_frac: int, kb_frac: int,
-                 sig_frac: int, i_frac: int, mode, u_min: int, u_max: int, threshold: int,
-                 word_bits: int):
-        self.ar = FixedArith(word_bits)
-        self.word_bits = self.ar.word_bits
-        modes = list(AntiWindup)
-        if mode not in AntiWindup.values() and mode not in range(len(modes)):
-            raise WncsError(f"FixedPI: anti-windup mode must be one of {', '.join(AntiWindup)} (got {mode!r})")
-        self.mode = AntiWindup(mode).c_id if isinstance(mode, str) else int(mode)
-        lim = 2 * self.word_bits - 2
-        if u_min > u_max or i_frac < sig_frac or i_frac > lim or max(kp_frac, ki_frac, kb_frac) + sig_frac > lim:
-            raise WncsError("FixedPI: inconsistent limits or fractional bits (need u_min <= u_max, sig_frac <= i_frac)")
-        if max(abs(u_min), abs(u_max), abs(threshold)) > 32767:
-            raise WncsError("FixedPI: actuator limits and integral threshold must fit int16 PWM counts (|v| <= 32767)")
-        room = self.ar.acc_max >> i_frac
-        if max(abs(u_min), abs(u_max), abs(threshold)) > room:
-            raise WncsError(f"FixedPI: limits do not fit the integral format with {i_frac} fractional bits")
-        for v in (kp, ki_ts, kb):
-            if not self.ar.sig_min <= v <= self.ar.sig_max:
-                raise WncsError(f"FixedPI: gain {v} does not fit a {word_bits}-bit word")
-        self.kp, self.ki_ts, self.kb = int(kp), int(ki_ts), int(kb)
-        self.kp_frac, self.ki_frac, self.kb_frac = int(kp_frac), int(ki_frac), int(kb_frac)
-        self.sig_frac, self.i_frac = int(sig_frac), int(i_frac)
-        self.u_min, self.u_max, self.threshold = int(u_min), int(u_max), int(threshold)
-        self.umin_i = self.u_min << self.i_frac
-        self.umax_i = self.u_max << self.i_frac
-        self.thr_i = self.threshold << self.i_frac
-        self.integ = 0
-
-    @classmethod
-    def from_float(cls, kp: float, ki_ts: float, word_bits: int, sig_frac: int, *, u_min: float = 0,
-                   u_max: float = MODEL_FULL_SCALE, mode: str = AntiWindup.THESIS, integral_threshold: float | None = None,
-                   backcalc_gain: float = 1.0, integral_headroom: float = 8.0) -> "FixedPI":
-        """Choose the fixed-point PI for a float design.
-
-        Each gain gets its own format (:func:`choose_q`); the integral ``I`` and
-        ``u`` get the accumulator format holding ``integral_headroom`` times the
-        largest of ``|u_min|, |u_max|, |integral_threshold|`` (room for wind-up
-        in mode ``none`` before it saturates, counted).  Limits are PWM counts
-        and are rounded to integers.
-        """
-        word_bits = _check_word(word_bits)
-        thr = u_max if integral_threshold is None else integral_threshold
-        lims = [int(_round_half_away(v)) for v in (u_min, u_max, thr)]
-        qs = [choose_q(abs(g), word_bits, max_frac=2 * word_bits - 2 - sig_frac) for g in (kp, ki_ts, backcalc_gain)]
-        qi = choose_q(integral_headroom * max(abs(v) for v in lims), 2 * word_bits, max_frac=2 * word_bits - 2)
-        if qi.frac_bits < sig_frac:
-            raise WncsError(f"FixedPI: signal format with {sig_frac} fractional bits leaves no room for the integral")
-        return cls(qs[0].to_int(kp), qs[1].to_int(ki_ts), qs[2].to_int(backcalc_gain),
-                   qs[0].frac_bits, qs[1].frac_bits, qs[2].frac_bits, sig_frac, qi.frac_bits, mode,
-                   lims[0], lims[1], lims[2], word_bits)
-
-    def config(self) -> dict[str, int]:
-        """The ``wncs_pi_config_t`` initialiser, field name -> integer."""
-        return {"kp": self.kp, "ki_ts": self.ki_ts, "kb": self.kb, "kp_frac": self.kp_frac,
-                "ki_frac": self.ki_frac, "kb_frac": self.kb_frac, "sig_frac": self.sig_frac,
-                "i_frac": self.i_frac, "mode": self.mode, "u_min": self.u_min, "u_max": self.u_max,
-                "threshold": self.threshold}
-
-    @property
-    def sat_events(self) -> int:
-        return self.ar.sat_events
-
-    def reset(self) -> None:
-        self.integ = 0
-
-    def _clamp(self, u: int) -> int:
-        return min(max(u, self.umin_i), self.umax_i)
-
-    def step(self, r: int, y_fb: int) -> int:
-        """One sample (``wncs_pi_step``): signal-format ``r``, ``y_fb`` -> duty (PWM counts)."""
-        ar = self.ar
-        e = ar.sig_sat(int(r) - int(y_fb))
-        i_new = ar.acc_add(self.integ, ar.align(self.ki_ts * e, self.ki_frac + self.sig_frac, self.i_frac))
-        p = ar.align(self.kp * e, self.kp_frac + self.sig_frac, self.i_frac)
-        u_raw = ar.acc_add(p, i_new)
-        mode = list(AntiWindup)[self.mode]
-        if mode is AntiWindup.THESIS:
-            self.integ = i_new
-            if u_raw > self.umax_i:
-                u, self.integ = self.umax_i, self.thr_i
-            elif u_raw < self.umin_i:
-                u, self.integ = self.umin_i, self.umin_i
-            else:
-                u = u_raw
-        elif mode is AntiWindup.CLAMP:
-            if (u_raw > self.umax_i and e > 0) or (u_raw < self.umin_i and e < 0):
-                u = self._clamp(ar.acc_add(p, self.integ))
-            else:
-                self.integ = i_new
-                u = self._clamp(u_raw)
-        elif mode is AntiWindup.BACKCALC:
-            u = self._clamp(u_raw)
-            d = ar.sig_from_acc(ar.acc_sub(u, u_raw), self.i_frac - self.sig_frac)
-            self.integ = ar.acc_add(i_new, ar.align(self.kb * d, self.kb_frac + self.sig_frac, self.i_frac))
-        else:
-            self.integ = i_new
-            u = self._clamp(u_raw)
-        return min(max(round_shift(u, self.i_frac), self.u_min), self.u_max)

@@ -54,7 +54,7 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
         files = render_mpy_project(design, res, fx, prov)
     else:
         files = render_c_project(design, res, fx, prov)
-    return files, fx["report_text"], res
+    return files, fx.report_text, res
 
 
 @dataclass

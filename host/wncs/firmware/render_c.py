@@ -27,21 +27,22 @@ the Jinja2 templates in ``templates/``. What is rendered for one (board, role):
 
 from __future__ import annotations
 
-from wncs import __version__
+import re
+
+from wncs import __version__, abi
 from wncs.assets import runtime_dir
-from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.firmware import avr_uart, logformat, protocol, variants
 from wncs.firmware.boards import Board
-from wncs.firmware.fixeddesign import WATCHDOG_MS, duty_q12_split, speed_whole_multiple
+from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.request import Resolved
-from wncs.firmware.templating import get_template
+from wncs.firmware.templating import c_int, get_template
 from wncs.firmware.wiring import wiring
-from wncs.registry import MODEL_FULL_SCALE, Role, SetpointSource
+from wncs.registry import MODEL_FULL_SCALE, Discretisation, Role, SetpointSource
 
-__all__ = ["render_c_project"]
+__all__ = ["CDesign", "c_comment", "render_c_project"]
 
 FIRMWARE = runtime_dir()
 
@@ -88,7 +89,120 @@ def _link_uart(board: Board, role: Role, log_port: str | None, baud: int) -> dic
     return {"uart": setting, "rings": rings}
 
 
-def render_c_project(design: dict, res: Resolved, fx: dict, prov: Provenance) -> dict:
+def c_comment(text) -> str:
+    """``text`` safe inside a C block comment: one line, no comment terminator, printable ASCII."""
+    t = "".join(ch if 32 <= ord(ch) < 127 else " " for ch in str(text))
+    return t.replace("*/", "* /").replace("/*", "/ *")
+
+
+def _c_literal(p: abi.Param, x: int) -> str:
+    """One value as the C literal of its type (unsigned ``u``/``UL``; an enum by its macro name)."""
+    if p.c_names is not None:
+        return p.c_names[p.choices.index(x)]
+    bits, signed = abi.CTYPES[p.ctype]
+    if signed:
+        return c_int(x)
+    return f"{x}UL" if bits == 32 else f"{x}u"
+
+
+class CDesign:
+    """The C text of one node's design ABI values (:class:`~wncs.firmware.fixeddesign.FixedDesign`).
+
+    ``defines``/``arrays`` write the values of ``include/wncs_design.h``, ``asserts`` the
+    ``_Static_assert`` of every range and of the ABI version, ``consts`` the compile-time constants of
+    ``lib/wncs/wncs_consts.h``. Names and types come from :data:`wncs.abi.PARAMS`.
+    """
+
+    def __init__(self, fx: FixedDesign):
+        self.fx = fx
+        self.v = fx.values
+        self.params = abi.params(fx.groups)
+
+    def _comment(self, p: abi.Param) -> str:
+        return c_comment(abi.describe(p, self.fx.origin.get(p.name)))
+
+    def define(self, name: str) -> str:
+        """``#define WNCS_NAME value  /* doc (unit): origin */``."""
+        p = abi.param(name)
+        return f"#define {p.c_macro} {_c_literal(p, self.v[name])}  /* {self._comment(p)} */"
+
+    def array(self, name: str, per_line: int = 0) -> str:
+        """``static const type wncs_name[len] = {...};`` (``per_line``: values per line, 0: one line)."""
+        p = abi.param(name)
+        ctype = {"sig": "wncs_sig_t", "coef": "wncs_coef_t"}.get(p.ctype, p.ctype)
+        vals = [_c_literal(p, x) for x in self.v[name]]
+        head = (f"static const {ctype} {p.c_macro}[{self.c_expr(p.length)}] WNCS_MAYBE_UNUSED"
+                + (" WNCS_PROGMEM" if p.progmem else "") + " = {")
+        if not per_line:
+            return f"/* {self._comment(p)} */\n{head} {', '.join(vals)} }};"
+        rows = [", ".join(vals[i:i + per_line]) + "," for i in range(0, len(vals), per_line)]
+        return f"/* {self._comment(p)} */\n{head}\n" + "\n".join("    " + r for r in rows) + "\n};"
+
+    def block(self, group: abi.Group, skip=()) -> list[str]:
+        """Every value of ``group`` (defines, then arrays), except ``skip``."""
+        ps = [p for p in self.params if p.group is group and p.name not in skip]
+        out = [self.define(p.name) for p in ps if not p.is_array]
+        out += [self.array(p.name, 8 if len(self.v[p.name]) > 16 else 0) for p in ps if p.is_array]
+        return out
+
+    def c_expr(self, expr) -> str:
+        """An ABI range or length expression in C (the values' macro names)."""
+        if isinstance(expr, int):
+            return str(expr)
+        out = re.sub(r"\b[a-z][a-z0-9_]*\b", lambda m: abi.param(m.group(0)).c_macro, expr)
+        return out if re.fullmatch(r"[A-Z0-9_]+", out) else f"({out})"
+
+    def asserts(self) -> list[str]:
+        """``WNCS_STATIC_ASSERT`` lines: the ABI version, then every scalar's range and every array's length."""
+        out = ["WNCS_STATIC_ASSERT(WNCS_DESIGN_ABI_VERSION == WNCS_ABI_VERSION, \"include/wncs_design.h was generated for "
+               "another design ABI than this runtime's (lib/wncs): regenerate the project with gen-firmware\");"]
+        for p in self.params:
+            m = p.c_macro
+            if p.is_array:
+                n = self.c_expr(p.length)
+                out.append(f"WNCS_STATIC_ASSERT(sizeof({m}) / sizeof({m}[0]) == {n}, \"{p.name}: {p.length} entries\");")
+                continue
+            if p.choices is not None:
+                alts = p.c_names or [_c_literal(p, x) for x in p.choices]
+                cond = " || ".join(f"{m} == {a}" for a in alts)
+                out.append(f"WNCS_STATIC_ASSERT({cond}, \"{p.name} must be one of {', '.join(map(str, p.choices))}\");")
+                continue
+            conds, shown = [], []
+            tlo, thi = abi.type_range(p.ctype, self.v["word_bits"])
+            signed = abi.CTYPES[p.ctype][1]
+            for bound, op, tb in ((p.lo, ">=", tlo), (p.hi, "<=", thi)):
+                shown.append(str(bound if bound is not None else tb))
+                if bound is None and p.ctype in ("sig", "coef"):
+                    expr = "WNCS_SIG_MIN" if op == ">=" else "WNCS_SIG_MAX"
+                elif bound is None:
+                    expr = str(tb) if signed or op == "<=" else None
+                else:
+                    expr = self.c_expr(bound)
+                if expr is None or (not signed and op == ">=" and expr == "0"):
+                    continue  # an unsigned value is >= 0 by its type
+                conds.append(f"{m} {op} {expr}")
+            out.append(f"WNCS_STATIC_ASSERT({' && '.join(conds)}, \"{p.name} out of its range {shown[0]}..{shown[1]}\");")
+        return out
+
+    def consts(self) -> list[str]:
+        """The ``WNCS_K_*`` compile-time constants of ``wncs_consts.h``."""
+        out = []
+        for p in self.params:
+            if not p.const or (isinstance(p.const, abi.Group) and not self.fx.has(p.const)):
+                continue
+            x = self.v[p.name]
+            if p.const_if_nonzero and not x:
+                continue
+            if p.is_array:
+                out.append(f"#define {p.const_name} {{ {', '.join(_c_literal(p, y) for y in x)} }}  /* {self._comment(p)} */")
+            elif p.ctype == "uint8_t" and p.choices == (0, 1):
+                out.append(f"#define {p.const_name} 1  /* {self._comment(p)} */")
+            else:
+                out.append(f"#define {p.const_name} {_c_literal(p, x)}  /* {self._comment(p)} */")
+        return out
+
+
+def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provenance) -> dict:
     """Every file of one C project, in memory: relative path -> text.
 
     Parameters
@@ -97,48 +211,47 @@ def render_c_project(design: dict, res: Resolved, fx: dict, prov: Provenance) ->
         The design (``design.json``).
     res : Resolved
         The checked request.
-    fx : dict
+    fx : FixedDesign
         :func:`wncs.firmware.fixeddesign.fixed_design` of the two.
     prov : Provenance
         The banner's design file, digest and regenerate command.
     """
     board = res.board
-    name = prov.name
-    design_source = prov.design_source
-    digest = prov.digest
+    v = fx.values
     banner_line = prov.banner_line
-    banner_c = "/* " + banner_line + " */"
+    banner_c = "/* " + c_comment(banner_line) + " */"
     log_port, soft_log = _log_port(board, res.role)
     uses_soft_at = res.role is Role.HC05_AT and board["at"]["port"] == "soft"
     ctx = {
         "banner_line": banner_line,
         "banner_c": banner_c,
         "board": board.data,
+        "board_title": c_comment(board["board"]["title"]),
+        "board_name": c_comment(board.name),
         "board_pwm_max": board.pwm_max,
         "role": res.role,
         "role_macro": res.role.macro,
         "controller": res.controller,
         "SetpointSource": SetpointSource,  # the templates compare the setpoint against its members
         "Role": Role,  # and the role against these
+        "Group": abi.Group,
         "setpoint": res.setpoint,
-        "design": design,
         "fx": fx,
-        "ts_ms": fx["ts_ms"],
-        "slots": fx["slots"],
+        "v": v,
+        "cd": CDesign(fx),
+        "abi_version": abi.ABI_VERSION,
+        "plant_method": abi.check_text("plant_method", design["plant_discrete"].get("method", Discretisation.ZOH)),
         "log_port": "WNCS_LOG" if log_port else None,
         "log_port_expr": None if soft_log else log_port,
         "uses_soft_log": soft_log,
         "uses_soft_at": uses_soft_at,
         "drives_motor": res.role.motor,
-        "watchdog_ms": WATCHDOG_MS,
         "log_header": logformat.log_header(res.role) if res.role in logformat.LOG_ROLES else None,
         "log_print": lambda values, indent="  ": logformat.log_print_c(res.role, values, indent=indent),
         "log_store": lambda values, indent="  ": logformat.log_store_c(res.role, values, indent=indent),
-        "duty_q12_split": duty_q12_split(fx["pwm_max"]) if fx.get("word_bits") == 16 else None,
-        "speed_whole": speed_whole_multiple(fx["rpc_int"], fx["rpc_frac"], fx["sig_q"].frac_bits, fx["word_bits"]),
         "model_full_scale": MODEL_FULL_SCALE,
         "control_frame_len": protocol.PROTOCOL.message("control").frame_len,
-        "link_uart": _link_uart(board, res.role, log_port, int(design["link"]["baud"])),
+        "link_uart": _link_uart(board, res.role, log_port, v["link_baud"]),
     }
     # the board template wants the port symbol
     bctx = dict(ctx, log_port=None if soft_log else log_port)
@@ -151,7 +264,7 @@ def render_c_project(design: dict, res: Resolved, fx: dict, prov: Provenance) ->
     files["lib/wncs/wncs_protocol.h"] = protocol.render_c()
     files["lib/wncs/wncs_consts.h"] = get_template("runtime/wncs_consts.h.j2").render(**ctx)  # replaces the default
     files[f"lib/wncs/{variants.HEADER}"] = variants.render_c()
-    wiring_rows, notes = wiring(board, res.role, int(design["link"]["baud"]), pot_full_rps(design), soft_log)
+    wiring_rows, notes = wiring(board, res.role, v["link_baud"], fx.floats["pot_full_rps"], soft_log)
     if res.role is Role.HC05_AT:
         log_baud = 38400  # the passthrough's USB side (hc05_at.cpp.j2)
     else:
@@ -163,23 +276,18 @@ def render_c_project(design: dict, res: Resolved, fx: dict, prov: Provenance) ->
     files["README.md"] = get_template("project/README.md.j2").render(
         **ctx,
         role_description=res.role.description,
-        design_source=design_source,
-        design_summary_line=(f"design '{name}', Ts = {fx['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
+        design_source=prov.design_source,
+        design_summary_line=(f"design '{prov.name}', Ts = {v['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
                              f"ki = {design['controller']['ki']:g}"),
         controller_line=res.controller_line(),
         log_line=log_line,
         wiring=wiring_rows,
         notes=notes,
     )
-    files["wncs-report.txt"] = "# " + banner_line + "\n" + fx["report_text"]
+    files["wncs-report.txt"] = "# " + banner_line + "\n" + fx.report_text
     link_role = res.role.link
     files[PROJECT_FILE] = render_manifest(build_manifest(
-        banner=banner_line, version=__version__, digest=digest, design_source=design_source, command=res.command(), board=board,
-        role=res.role, controller=res.controller, delay_model=res.delay_model, delay=res.delay,
-        setpoint=res.setpoint, ts_ms=fx["ts_ms"], slots=fx["slots"],
-        rps_per_count=fx["rps_per_count"], link_port=board["link"]["port"] if link_role else None,
-        link_baud=int(design["link"]["baud"]) if link_role else None, log_port=log_port,
+        prov=prov, board=board, res=res, fx=fx, link_port=board["link"]["port"] if link_role else None,
+        link_baud=v["link_baud"] if link_role else None, log_port=log_port,
         log_baud=log_baud, monitor_baud=log_baud or 115200))
     return files
-
-

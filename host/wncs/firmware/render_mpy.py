@@ -23,17 +23,18 @@ manifest. What is rendered for one (board, role):
 
 from __future__ import annotations
 
-from wncs import __version__
+from wncs import __version__, abi
 from wncs.assets import mpy_runtime_dir
-from wncs.firmware import protocol
+from wncs.firmware import protocol, variants
+from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.request import Resolved
 from wncs.firmware.templating import environment
 from wncs.firmware.wiring import wiring
-from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, Role
+from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, Discretisation, Role
 
-__all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "render_mpy_project", "py_literal"]
+__all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "PyDesign", "py_comment", "render_mpy_project", "py_literal"]
 
 #: The runtime modules copied to ``lib/`` (``firmware/mpy/``), in dependency order.
 RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", "wncs_smith.py", "wncs_node.py")
@@ -64,7 +65,41 @@ def _env():
     return env
 
 
-def render_mpy_project(design: dict, res: Resolved, fx: dict, prov: Provenance) -> dict:
+def py_comment(text) -> str:
+    """``text`` safe in a Python comment: one line of printable ASCII."""
+    return "".join(ch if 32 <= ord(ch) < 127 else " " for ch in str(text))
+
+
+class PyDesign:
+    """The MicroPython text of one node's design ABI values: ``NAME = value  # doc (unit): origin``."""
+
+    def __init__(self, fx: FixedDesign):
+        self.fx = fx
+        self.v = fx.values
+        self.params = abi.params(fx.groups)
+
+    def _comment(self, p: abi.Param) -> str:
+        return py_comment(abi.describe(p, self.fx.origin.get(p.name)))
+
+    def line(self, name: str) -> str:
+        """One value: a scalar, or an array as a tuple (8 values per line when long)."""
+        p = abi.param(name)
+        x = self.v[name]
+        if not p.is_array:
+            return f"{p.py_name} = {int(x)}  # {self._comment(p)}"
+        vals = [str(int(y)) for y in x]
+        if len(vals) <= 16:
+            return f"# {self._comment(p)}\n{p.py_name} = ({', '.join(vals)}{',' if len(vals) == 1 else ''})"
+        rows = [", ".join(vals[i:i + 8]) + "," for i in range(0, len(vals), 8)]
+        return f"# {self._comment(p)}\n{p.py_name} = (\n" + "\n".join("    " + r for r in rows) + "\n)"
+
+    def block(self, group: abi.Group) -> list[str]:
+        """Every value of ``group``: scalars first, then arrays (the order of wncs_design.h)."""
+        ps = [p for p in self.params if p.group is group]
+        return [self.line(p.name) for p in ps if not p.is_array] + [self.line(p.name) for p in ps if p.is_array]
+
+
+def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provenance) -> dict:
     """Render every file of one MicroPython project in memory.
 
     Parameters are those of :func:`wncs.firmware.render_c.render_c_project`.
@@ -74,25 +109,28 @@ def render_mpy_project(design: dict, res: Resolved, fx: dict, prov: Provenance) 
     files : dict
         Relative path -> text.
     """
-
     board = res.board
     env = _env()
-    digest = prov.digest
-    design_source = prov.design_source
-    banner_line = prov.mpy_banner_line
+    banner_line = prov.banner_line
     banner_py = "# " + banner_line
     period = int(board["micropython"]["ms_period"])
+    v = fx.values
     ctx = {
         "banner_line": banner_line,
         "banner_py": banner_py,
         "board": board.data,
+        "board_title": py_comment(board["board"]["title"]),
         "role": res.role,
         "role_text": res.role.description,
         "node_class": NODE_CLASSES.get(res.role, ""),
         "controller": res.controller,
         "setpoint": res.setpoint,
-        "design": design,
         "fx": fx,
+        "v": v,
+        "pd": PyDesign(fx),
+        "Group": abi.Group,
+        "abi_version": abi.ABI_VERSION,
+        "plant_method": abi.check_text("plant_method", design["plant_discrete"].get("method", Discretisation.ZOH)),
         "ms_period_bits": period.bit_length() - 1,
         "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else "",
         "duty_q12_max": DUTY_Q12_MAX,
@@ -103,35 +141,34 @@ def render_mpy_project(design: dict, res: Resolved, fx: dict, prov: Provenance) 
         "wncs_design.py": env.get_template("mpy/wncs_design.py.j2").render(**ctx),
         "wncs_board.py": env.get_template("mpy/wncs_board.py.j2").render(**ctx),
         "lib/wncs_protocol.py": protocol.render_py(),
+        f"lib/{variants.MODULE}": variants.render_py(),
     }
     rt = mpy_runtime_dir()
     for name in RUNTIME_MODULES:
         files[f"lib/{name}"] = (rt / name).read_text(encoding="utf-8")
-    rows, notes = wiring(board, res.role, int(design["link"]["baud"]), fx["pot_full_rps"])
+    rows, notes = wiring(board, res.role, v["link_baud"], fx.floats["pot_full_rps"])
     label = str(board["pins"].get("label", "{}"))
     mcu = str(board["board"]["mcu"]).upper()
     rows = [(sig, label.format(pin) if isinstance(pin, int) else pin, to.replace("the Due's pins", f"the {mcu}'s pins"))
-              for sig, pin, to in rows]
+            for sig, pin, to in rows]
     log_line = f"{ctx['log_header']}, print() on the REPL" if ctx["log_header"] else "no log stream on this node"
     files["README.md"] = env.get_template("mpy/README.md.j2").render(
         **ctx,
         role_description=res.role.description,
-        design_source=design_source,
-        design_summary_line=f"Ts = {fx['ts_ms']} ms, kp = {design['controller']['kp']:g}, ki = {design['controller']['ki']:g}",
+        design_source=prov.design_source,
+        design_summary_line=f"design '{prov.name}', Ts = {v['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
+                            f"ki = {design['controller']['ki']:g}",
         controller_line=res.controller_line(),
         log_line=log_line,
         wiring=rows,
         notes=notes,
     )
-    files["wncs-report.txt"] = "# " + banner_line + "\n" + fx["report_text"]
+    files["wncs-report.txt"] = "# " + banner_line + "\n" + fx.report_text
     link_role = res.role.link
     log_baud = int(board["log"]["baud"])
     files[PROJECT_FILE] = render_manifest(build_manifest(
-        banner=banner_line, version=__version__, digest=digest, design_source=design_source, command=res.command(),
-        board=board, role=res.role, controller=res.controller, delay_model=res.delay_model, delay=res.delay,
-        setpoint=res.setpoint, ts_ms=fx["ts_ms"], slots=fx["slots"], rps_per_count=fx["rps_per_count"],
-        link_port=board["link"]["port"] if link_role else None,
-        link_baud=int(design["link"]["baud"]) if link_role else None,
+        prov=prov, board=board, res=res, fx=fx, link_port=board["link"]["port"] if link_role else None,
+        link_baud=v["link_baud"] if link_role else None,
         log_port=board["log"]["port"] if ctx["log_header"] else None, log_baud=log_baud,
         monitor_baud=38400 if res.role is Role.HC05_AT else log_baud))
     return files

@@ -15,7 +15,6 @@ layer does with the generated C parser.
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -26,6 +25,7 @@ import numpy as np
 
 from wncs.assets import mpy_host_dir
 from wncs.errors import WncsError
+from wncs.firmware.manifest import load_manifest
 from wncs.firmware.protocol import PROTOCOL, Parser, encode
 from wncs.sim.node import FRAME_DTYPE
 
@@ -59,14 +59,10 @@ class MpyNode:
         project = Path(project)
         if not (project / "main.py").is_file() or not (project / "wncs_board.py").is_file():
             raise WncsError(f"{project} has no main.py / wncs_board.py; give a folder written by gen-firmware for a MicroPython board")
-        design = (project / "wncs_design.py").read_text(encoding="utf-8")
-        m = re.search(r"^PWM_FULL = (\d+)", design, re.M)
-        role = re.search(r'^ROLE = "([a-z0-9-]+)"', design, re.M)
-        if not m or not role:
-            raise WncsError(f"{project / 'wncs_design.py'} lacks PWM_FULL or ROLE; regenerate it with gen-firmware")
-        self.role = role.group(1)
+        man = load_manifest(project)  # the design ABI's view: refused with one line if of another version
+        self.role = man["role"]
         #: full scale of the controller's duties (control counts, the log's duty column)
-        self.duty_max = int(m.group(1))
+        self.duty_max = int(man["design_abi"]["values"]["pwm_full"])
         #: full scale of pwm()[1]: machine.PWM.duty_u16
         self.pwm_max = 65535
         self.word_bits = 32

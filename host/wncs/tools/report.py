@@ -53,7 +53,7 @@ from wncs.design.pipeline import load_design, summary
 from wncs.design.rtt import estimate_trace
 from wncs.errors import WncsError
 from wncs.fileio import atomic_savefig, atomic_write_text, claim_folder, write_manifest
-from wncs.registry import SERIES_DELAY_MODELS, ControllerKind, NetworkPreset
+from wncs.registry import SERIES_DELAY_MODELS, ControllerKind, Discretisation, NetworkPreset
 from wncs.sim import scenarios
 from wncs.sim.runner import run_scenario
 
@@ -369,7 +369,7 @@ def margin_rows(design: dict) -> list[tuple]:
     c = design["controller"]
     plant = _plant_tf(design)
 
-    zoh = control.sample_system(plant, ts, method="zoh")
+    zoh = control.sample_system(plant, ts, method=Discretisation.ZOH.control_method)
     loops = [
         ("G(s) (thesis ch. 5)", plant),
         ("(kp + ki/s) G(s)", st.pi_continuous(c["kp"], c["ki"]) * plant),
