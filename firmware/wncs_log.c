@@ -1,11 +1,6 @@
 /* wncs_log.c -- see wncs_log.h. */
 #include "wncs_log.h"
 
-#if defined(__AVR__) && !defined(WNCS_NO_PROGMEM)
-#  define READ_U32(p) ((uint32_t)pgm_read_dword(p))
-#else
-#  define READ_U32(p) (*(p))
-#endif
 
 enum { ST_IDLE = 0, ST_HEADER, ST_FIELD, ST_DIGITS, ST_LF };
 
@@ -64,7 +59,7 @@ static void format_field(wncs_log_t *l)
         l->digits[nd++] = '-';
     }
     for (i = 0u; i < 10u; i++) {
-        uint32_t p = READ_U32(&k_pow10[i]);
+        uint32_t p = WNCS_READ_U32(&k_pow10[i]);
         char d = '0';
         while (m >= p) { /* at most 9 times (4 for the first place: m < 4.3e9) */
             m -= p;

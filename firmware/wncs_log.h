@@ -27,11 +27,7 @@ extern "C" {
 
 #define WNCS_LOG_MAX_FIELDS 8u
 
-#if defined(__AVR__) && !defined(WNCS_NO_PROGMEM)
-#  define WNCS_LOG_TEXT_BYTE(p) ((char)pgm_read_byte(p))
-#else
-#  define WNCS_LOG_TEXT_BYTE(p) (*(p))
-#endif
+#define WNCS_LOG_TEXT_BYTE(p) WNCS_READ_CHAR(p) /* program memory where the architecture has it (wncs_arch.h) */
 
 typedef struct {
     int32_t v[WNCS_LOG_MAX_FIELDS]; /* the line's values                                   */

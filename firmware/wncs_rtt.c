@@ -65,20 +65,13 @@ int wncs_rtt_on_recv(wncs_rtt_t *r, uint8_t id, uint32_t t_ms, uint16_t hold_ms)
         return 0;                           /* unknown, stale or answered */
     }
     dt = t_ms - *rtt_stamp(r, s);           /* wrap-safe: unsigned modulo 2^32 */
-#if defined(__AVR__) && defined(__GNUC__)
-    /* dt - hold_ms and its borrow (dt < hold_ms) from one 32-bit subtraction: the same test and value as the
-       compare and the subtraction below (~6 cycles less) */
-    {
-        uint8_t borrow;
-        if (dt >= 0x80000000u) {
-            return 0;                       /* reply "before" the send: bogus   */
-        }
-        __asm__("sub %A0, %A2" "\n\t" "sbc %B0, %B2" "\n\t" "sbc %C0, __zero_reg__" "\n\t"
-                "sbc %D0, __zero_reg__" "\n\t" "sbc %1, %1"
-                : "+r"(dt), "=r"(borrow) : "r"(hold_ms));
-        if (borrow) {
-            return 0;                       /* hold exceeds the round trip: bogus */
-        }
+#if defined(WNCS_ARCH_HAS_SUB_BORROW)
+    /* dt - hold_ms and its borrow (dt < hold_ms) from one subtraction: the same test and value as below */
+    if (dt >= 0x80000000u) {
+        return 0;                           /* reply "before" the send: bogus   */
+    }
+    if (wncs_arch_sub_borrow(&dt, hold_ms)) {
+        return 0;                           /* hold exceeds the round trip: bogus */
     }
     r->tag[s] = 0u;                         /* answered: a second reply is ignored */
 #else

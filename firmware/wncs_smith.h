@@ -37,6 +37,9 @@
 #include "wncs_fixed.h"
 #include "wncs_df1.h"
 #include "wncs_variants.h" /* WNCS_SMITH_RING, WNCS_SMITH_EXACT / _PADE / _DFR */
+#if defined(WNCS_ARCH_SMITH_H)
+#  include WNCS_ARCH_SMITH_H
+#endif
 
 #if (WNCS_SMITH_RING & (WNCS_SMITH_RING - 1u)) != 0u || WNCS_SMITH_RING < 4u || WNCS_SMITH_RING > 256u
 #error "WNCS_SMITH_RING must be a power of two in 4..256"
@@ -123,55 +126,32 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas);
 /*
  * wncs_smith_y_fb -- y_fb = sat(y_meas + yh - yd), fig. 4.17 (wncs_smith_feedback's result): the exact sum
  * saturated to a signal, one saturation event when it is clamped.
- * On AVR in 16 bits: d = yh - yd, then y_meas + d, each with the signed-overflow flag V of its last byte
- * operation. Where neither overflows the sum is exact and in range; where only the second does, y_meas + d
- * left the signal range towards d's sign, and that limit is the exact sum's saturation; where the first does
- * (a model error beyond the signal range) the sum is taken in the accumulator. The same integer and the same
- * event as the accumulator form, in ~10 cycles where that takes ~30 (issue 10; tests/test_simavr.py).
+ * The AVR layer does it in 16 bits on the overflow flag (wncs_arch_smith_y_fb): the same integer and the
+ * same event as the accumulator form (tests/test_smith_avr.py).
  */
 WNCS_INLINE wncs_sig_t wncs_smith_y_fb(wncs_sig_t y_meas, wncs_sig_t yh, wncs_sig_t yd)
 {
-#if defined(__AVR__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
-    wncs_sig_t d = yh, r = y_meas;
-    uint8_t ov = 0u;
-    __asm__("sub %A0, %A2" "\n\t" "sbc %B0, %B2" "\n\t" "brvc .+2" "\n\t" "ldi %1, 1" : "+r"(d), "+d"(ov) : "r"(yd));
-    if (ov == 0u) {
-        __asm__("add %A0, %A2" "\n\t" "adc %B0, %B2" "\n\t" "brvc .+2" "\n\t" "ldi %1, 1" : "+r"(r), "+d"(ov) : "r"(d));
-        if (ov != 0u) {
-            WNCS_SAT_NOTE();
-            r = d > 0 ? WNCS_SIG_MAX : WNCS_SIG_MIN;
-        }
-        return r;
-    }
-#endif
+#if defined(WNCS_ARCH_HAS_SMITH_Y_FB)
+    return wncs_arch_smith_y_fb(y_meas, yh, yd);
+#else
     return wncs_sig_sat((wncs_acc_t)y_meas + (wncs_acc_t)yh - (wncs_acc_t)yd);
+#endif
 }
 
 /*
  * wncs_smith_add_x_2f -- acc + x 2^frac, a plain sum (wraps modulo 2^(2W); the 3-term all-pass of
  * wncs_smith_feedback adds its x[k-2] term, coefficient 1.0, with it, under the generator's bound
- * WNCS_K_DELAY_3TERM that no partial sum reaches 2^31). On AVR for a compile-time 8 <= frac <= 15 by bytes:
- * x 2^frac has x's bits from bit frac on, i.e. a low byte 0, a second byte x's low byte << (frac - 8) and a
- * high half x >> (16 - frac) (arithmetic); they are added to acc's three upper bytes with the carry (3 cycles
- * and a few single-bit steps, where the hardware product with 2^frac and its 32-bit add take ~25). Elsewhere
- * the product with 2^frac (frac <= W - 2 makes 2^frac a coefficient). The same integer either way
+ * WNCS_K_DELAY_3TERM that no partial sum reaches 2^31): the product with 2^frac (frac <= W - 2 makes 2^frac a
+ * coefficient), or the AVR layer's byte additions (wncs_arch_smith_add_x_2f). The same integer either way
  * (tests/test_smith_avr.py).
  */
 WNCS_INLINE wncs_acc_t wncs_smith_add_x_2f(wncs_acc_t acc, wncs_sig_t x, uint8_t frac)
 {
-#if defined(__AVR__) && defined(__GNUC__) && WNCS_WORD_BITS == 16
-    if (__builtin_constant_p(frac) && frac >= 8u && frac <= 15u) {
-        int16_t hi = (int16_t)(x >> (16u - frac));
-        uint8_t lo = (uint8_t)x, i;
-        for (i = 8u; i < frac; ++i) {
-            lo = (uint8_t)(lo << 1); /* single-bit steps: gcc -Os makes a loop of the shift by (frac - 8) here */
-            WNCS_SHIFT_STEP(lo);
-        }
-        __asm__("add %B0, %1" "\n\t" "adc %C0, %A2" "\n\t" "adc %D0, %B2" : "+r"(acc) : "r"(lo), "r"(hi));
-        return acc;
-    }
-#endif
+#if defined(WNCS_ARCH_HAS_SMITH_ADD_X_2F)
+    return wncs_arch_smith_add_x_2f(acc, x, frac);
+#else
     return (wncs_acc_t)((wncs_uacc_t)acc + (wncs_uacc_t)wncs_mul((wncs_coef_t)((wncs_uacc_t)1u << frac), x));
+#endif
 }
 
 /*

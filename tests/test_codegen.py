@@ -66,14 +66,17 @@ def test_golden_project_is_current(name, rendered):
 def test_runtime_copies_and_generated_headers_are_current(rendered):
     headers = {h: (golden.GOLDEN_DIR / "protocol" / (h + golden.SUFFIX)).read_text(encoding="utf-8")
                for h in golden.GENERATED_LIB_HEADERS}
-    runtime = {p.name: p.read_text(encoding="utf-8") for p in (ROOT / "firmware").glob("wncs_*.[ch]")}
+    fw = ROOT / "firmware"
+    runtime = {p.relative_to(fw).as_posix(): p.read_text(encoding="utf-8")
+               for p in [*fw.glob("wncs_*.[ch]"), *fw.glob("arch/*/wncs_*.[ch]")]}
+    assert any(k.startswith("arch/avr/") for k in runtime), "no architecture layer in firmware/arch/"
     assert runtime, "no runtime sources in firmware/"
     assert not set(headers) & set(runtime), "a generated header has a hand-written copy in firmware/"
     # the design's constants replace the runtime's default (which defines none: the runtime tests' path)
     for h in golden.PROJECT_LIB_HEADERS:
         assert "#define WNCS_K_" not in runtime.pop(h), f"firmware/{h} must define no constant"
     for name, files in rendered.items():
-        libs = {rel.split("/")[-1]: t for rel, t in files.items() if rel.startswith("lib/wncs/")}
+        libs = {rel[len("lib/wncs/"):]: t for rel, t in files.items() if rel.startswith("lib/wncs/")}
         for h, text in headers.items():
             assert libs.pop(h) == text, f"{name}: lib/wncs/{h} differs from its golden file"
         for h in golden.PROJECT_LIB_HEADERS:
@@ -84,7 +87,8 @@ def test_runtime_copies_and_generated_headers_are_current(rendered):
 def test_every_generated_file_has_the_banner(rendered):
     for name, files in rendered.items():
         for rel, text in files.items():
-            if rel.startswith("lib/wncs/wncs_") and rel.split("/")[-1] not in golden.GENERATED_LIB_HEADERS:
+            copy = rel.startswith("lib/wncs/wncs_") or rel.startswith("lib/wncs/arch/")
+            if copy and rel.split("/")[-1] not in golden.GENERATED_LIB_HEADERS:
                 continue  # runtime copies (sources, not generated)
             head = "\n".join(text.splitlines()[:3])
             assert "do not edit" in head, f"{name}/{rel} has no 'generated, do not edit' banner"

@@ -71,7 +71,7 @@ def test_avr_paths_give_the_c99_integers_and_count_each_saturation(runtime, tmp_
         + [int(v) for v in rng.integers(-2**30 - 2**16, 2**30 + 2**16, 300)]
     write_cases(tmp_path, "uint32_t", [v & 0xFFFFFFFF for v in vals])
     out = list(run_program(tmp_path, PROGRAM, len(vals) * RECORD + 2, len(vals) * RECORD * 12 * 16 + 200_000,
-                           include_dirs=[runtime], sources=[runtime / "wncs_fixed.c"]))
+                           include_dirs=[runtime], sources=[runtime / "wncs_fixed.c", runtime / "arch" / "avr" / "wncs_fixed_avr.c"]))
     assert len(out) == len(vals) * RECORD + 2
     raw = np.frombuffer(bytes(out[:-2]), dtype=np.uint8).reshape(-1, RECORD)
     sig = raw[:, :8].copy().view("<i2").reshape(-1, 4).astype(np.int64)
@@ -161,7 +161,7 @@ def test_rtt_estimator_on_the_avr_follows_the_rules(runtime, tmp_path):
             out_ref.append(ref.sample())
     write_cases(tmp_path, [("op", "uint8_t"), ("id", "uint8_t"), ("t", "uint32_t"), ("hold", "uint16_t")], ops)
     out = run_program(tmp_path, RTT_PROGRAM, len(ops) * 2, len(ops) * 2 * 12 * 16 + 400_000, include_dirs=[runtime],
-                      sources=[runtime / "wncs_rtt.c", runtime / "wncs_fixed.c"])
+                      sources=[runtime / "wncs_rtt.c", runtime / "wncs_fixed.c", runtime / "arch" / "avr" / "wncs_fixed_avr.c"])
     got = np.frombuffer(bytes(out), dtype="<u2").astype(np.int64)
     assert got.tolist() == out_ref
     assert sum(1 for (o, *_), v in zip(ops, out_ref) if o == 1 and v == 1) > 100  # accepted replies

@@ -79,7 +79,7 @@ def _valid_stream(rng: random.Random) -> bytes:
 
 def test_fuzz_frame_parser(fuzz_dir):
     binary = fuzz_dir / "fuzz_parser"
-    subprocess.run(["clang", *FLAGS, "-I", str(fuzz_dir), str(FUZZ / "fuzz_parser.c"), "-o", str(binary)],
+    subprocess.run(["clang", *FLAGS, "-I", str(fuzz_dir), "-I", str(FIRMWARE), str(FUZZ / "fuzz_parser.c"), "-o", str(binary)],
                    check=True, capture_output=True)
     corpus = fuzz_dir / "corpus-parser"
     corpus.mkdir()
@@ -130,7 +130,7 @@ def test_fuzz_target_catches_a_broken_parser(fuzz_dir, tmp_path):
     assert broken != header
     (tmp_path / "wncs_protocol.h").write_text(broken)
     binary = tmp_path / "fuzz_broken"
-    subprocess.run(["clang", *FLAGS, "-I", str(tmp_path), str(FUZZ / "fuzz_parser.c"),
+    subprocess.run(["clang", *FLAGS, "-I", str(tmp_path), "-I", str(FIRMWARE), str(FUZZ / "fuzz_parser.c"),
                     "-o", str(binary)], check=True, capture_output=True)
     corpus = tmp_path / "corpus"
     corpus.mkdir()

@@ -12,6 +12,10 @@ import shutil
 import subprocess
 
 import pytest
+from pathlib import Path
+
+#: The runtime's folder: the protocol header includes its architecture selector (wncs_arch.h, arch/).
+RUNTIME = Path(__file__).resolve().parents[1] / "firmware"
 
 from avr_program import PRELUDE, run_program
 from wncs.firmware import protocol as P
@@ -99,7 +103,7 @@ def driver(header_dir):
     src.write_text(_driver_source())
     exe = header_dir / "driver"
     # The driver itself uses stdio, so only the header is held to the strict flags (test below).
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-I", str(header_dir),
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-I", str(header_dir), "-I", str(RUNTIME),
                     str(src), "-o", str(exe)], check=True, capture_output=True, timeout=60)
 
     def run(mode: str, data: bytes) -> str:
@@ -153,7 +157,7 @@ def test_header_compiles_strict(header_dir, cc, tmp_path):
                    "    (void)wncs_decode_sensor(in, n, &s);\n"
                    "    return (uint8_t)(id + wncs_encode_control(&c, out) + wncs_encode_sensor(&s, out));\n"
                    "}\n")
-    res = subprocess.run([*cc, *STRICT, "-O2", "-I", str(header_dir), "-c", str(src), "-o", str(tmp_path / "use.o")],
+    res = subprocess.run([*cc, *STRICT, "-O2", "-I", str(header_dir), "-I", str(RUNTIME), "-c", str(src), "-o", str(tmp_path / "use.o")],
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "use.o").stat().st_size > 0
@@ -507,19 +511,22 @@ int main(void)
 
 @pytest.mark.toolchain
 def test_avr_frame_crc_on_the_chip_is_the_crc(header_dir, tmp_path):
-    """wncs_frame_crc_of as the AVR build has it (the assembler steps with the hardware multiplier, both
-    exits: even and odd payload lengths), run in simavr, against the Python CRC (binascii) for 240 cases:
-    exact (a CRC has no tolerance)."""
+    """wncs_frame_crc_of as the AVR build has it (the AVR layer's assembler steps with the hardware multiplier,
+    arch/avr/wncs_crc_avr.h, both exits: even and odd payload lengths) and as the portable C (-DWNCS_PORTABLE),
+    each run in simavr, against the Python CRC (binascii) for 240 cases: exact (a CRC has no tolerance)."""
     from wncs.firmware.toolchain import toolchain_available
     from wncs.sim.simavr import simavr_available
 
     if not (toolchain_available("avr-gcc") and simavr_available()):
         pytest.skip("avr-gcc or simavr not installed (scripts/setup.sh)")
-    text = (header_dir / "wncs_protocol.h").read_text()
-    assert "__AVR_HAVE_MUL__" in text  # the assembler path is the one compiled for the ATmega328P
-    out = run_program(tmp_path, PRELUDE + _AVR_CRC_PROGRAM, 2 * _AVR_CRC_CASES, 3_900_000,
-                      include_dirs=[header_dir], flags=("-std=c99", "-Wall", "-Werror"))
-    assert len(out) == 2 * _AVR_CRC_CASES  # every result came, no more
-    got = [out[2 * i] | out[2 * i + 1] << 8 for i in range(_AVR_CRC_CASES)]
+    assert "WNCS_ARCH_CRC_H" in (header_dir / "wncs_protocol.h").read_text()
+    assert "__AVR_HAVE_MUL__" in (RUNTIME / "arch" / "avr" / "wncs_crc_avr.h").read_text()  # the ATmega328P's path
     want = [P.crc16(payload + bytes([extra]), crc) for crc, payload, extra in _crc_cases()]
-    assert got == want
+    for extra_flags in ((), ("-DWNCS_PORTABLE",)):
+        folder = tmp_path / ("portable" if extra_flags else "avr")
+        folder.mkdir()
+        out = run_program(folder, PRELUDE + _AVR_CRC_PROGRAM, 2 * _AVR_CRC_CASES, 3_900_000,
+                          include_dirs=[header_dir, RUNTIME], flags=("-std=c99", "-Wall", "-Werror", *extra_flags))
+        assert len(out) == 2 * _AVR_CRC_CASES  # every result came, no more
+        got = [out[2 * i] | out[2 * i + 1] << 8 for i in range(_AVR_CRC_CASES)]
+        assert got == want, extra_flags

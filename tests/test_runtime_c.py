@@ -649,7 +649,7 @@ def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path, proto_dir):
         pytest.skip("avr-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / (src + ".o")
     cmd = ["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-DWNCS_WORD_BITS=16", f"-I{_generated_include(tmp_path / 'generated')}", f"-I{proto_dir}", "-c", str(FW / src), "-o", str(obj)]
+           "-DWNCS_WORD_BITS=16", f"-I{_generated_include(tmp_path / 'generated')}", f"-I{proto_dir}", f"-I{FW}", "-c", str(FW / src), "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     und = subprocess.run(["avr-nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout.split()
@@ -671,7 +671,7 @@ def test_avr_setpoint_profile_calls_no_division(tmp_path, proto_dir):
         pytest.skip("avr-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / "wncs_node.o"
     subprocess.run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-std=c99", "-ffunction-sections", "-DWNCS_WORD_BITS=16",
-                    f"-I{proto_dir}", "-c", str(FW / "wncs_node.c"), "-o", str(obj)], check=True)
+                    f"-I{proto_dir}", f"-I{FW}", "-c", str(FW / "wncs_node.c"), "-o", str(obj)], check=True)
     dump = subprocess.run(["avr-objdump", "-dr", str(obj)], capture_output=True, text=True, check=True).stdout
     sections = dict(re.findall(r"Disassembly of section \.text\.(\w+):\n(.*?)(?=Disassembly of section|\Z)", dump, re.S))
     div = re.compile(r"__u?divmod[hsq]i4")
@@ -696,7 +696,7 @@ def test_arm_objects_build_without_float(src, tmp_path, proto_dir):
         pytest.skip("arm-none-eabi-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / (src + ".o")
     cmd = ["arm-none-eabi-gcc", "-mcpu=cortex-m3", "-mthumb", "-Os", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-DWNCS_WORD_BITS=32", f"-I{_generated_include(tmp_path / 'generated')}", f"-I{proto_dir}", "-c", str(FW / src), "-o", str(obj)]
+           "-DWNCS_WORD_BITS=32", f"-I{_generated_include(tmp_path / 'generated')}", f"-I{proto_dir}", f"-I{FW}", "-c", str(FW / src), "-o", str(obj)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     nm = shutil.which("arm-none-eabi-nm")

@@ -517,6 +517,57 @@ def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
     assert bytes(avr_log) == host_log
 
 
+def _portable_copy(proj, dest):
+    """The generated project with -DWNCS_PORTABLE in its build flags: the portable C instead of the AVR layer."""
+    import shutil
+
+    shutil.copytree(proj, dest)
+    ini = (dest / "platformio.ini").read_text()
+    (dest / "platformio.ini").write_text(ini.replace("build_flags =", "build_flags =\n    -DWNCS_PORTABLE", 1))
+    return dest
+
+
+def _control_bytes(elf, harness, frames) -> bytes:
+    """The controller's TX bytes for a list of sensor frames, one every Ts."""
+    out = bytearray()
+    with AvrChip(elf, harness) as chip:
+        chip.run_until(F_CPU // 10)
+        t = F_CPU // 10
+        for frame in frames:
+            t += TS_CYCLES
+            _push_frame(chip, frame, t)
+            chip.run_until(t + 120_000)
+            _, v = chip.take_tx()
+            out += bytes(int(x) for x in v)
+            t += 120_000
+    return bytes(out)
+
+
+def test_the_portable_build_on_the_chip_equals_the_avr_layer(ctrl_node, harness, tmp_path):
+    """firmware/arch/avr/ gives the very integers of the portable C: the adaptive DFR controller built for the Uno
+    with -DWNCS_PORTABLE (no AVR assembly: wncs_arch.h selects no layer) sends the same control frames as the AVR
+    build over 600 sensor frames that saturate the PI (stalls), overflow the encoder and corrupt bytes. The two
+    builds differ (the portable one has none of the AVR layer's code: no wncs_sat_note_keep, another size)."""
+    from wncs.firmware.toolchain import build_avr_project
+
+    proj, build = ctrl_node
+    portable = build_avr_project(_portable_copy(proj, tmp_path / "portable"), tmp_path / "avr")
+    assert portable.text != build.text
+    assert not elf_labels(portable.elf, ("wncs_sat_note_keep",)) and elf_labels(build.elf, ("wncs_sat_note_keep",))
+    rng = np.random.default_rng(11)
+    frames = []
+    for i in range(600):
+        counts = 0 if i % 150 < 25 else (0xFFFF if i % 97 == 13 else 40 + int(rng.integers(0, 12)))
+        f = bytearray(_sensor(i, counts=counts, echo=(i - 3) & 0xFF, hold=int(rng.integers(0, 256))))
+        if rng.random() < 0.04:
+            f[int(rng.integers(0, len(f)))] ^= 1 << int(rng.integers(0, 8))
+        frames.append(bytes(f))
+    a = _control_bytes(build.elf, harness, frames)
+    b = _control_bytes(portable.elf, harness, frames)
+    assert len(a) > 500 * PROTOCOL.message("control").frame_len
+    assert a == b
+
+
 def test_cli_hil_simavr_needs_the_uno(run_cli):
     """--hil simavr with another board: one line naming the fix, no traceback."""
     from conftest import assert_one_line_error
@@ -666,7 +717,7 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     write_cases(tmp_path, "int16_t", cases)
     lib = proj / "lib" / "wncs"
     out = list(run_program(tmp_path, MUL_DIFF, len(cases) * 38 + 4, len(cases) * 38 * 12 * 16 + 100_000,
-                           include_dirs=[lib], sources=[lib / "wncs_fixed.c"], harness=harness))
+                           include_dirs=[lib], sources=[lib / "wncs_fixed.c", lib / "arch" / "avr" / "wncs_fixed_avr.c"], harness=harness))
     tail = np.frombuffer(bytes(out[-4:]), dtype="<u2")
     raw = np.frombuffer(bytes(out[:-4]), dtype=np.uint8).reshape(-1, 38)
     assert len(raw) == len(cases)

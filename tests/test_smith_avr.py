@@ -58,7 +58,7 @@ def test_smith_y_fb_duty_sig_and_add_x_2f_on_the_avr_are_the_exact_values(ctrl_p
     write_cases(tmp_path, "int16_t", cases)
     lib = ctrl_project / "lib" / "wncs"
     out = list(run_program(tmp_path, SMITH_AVR, 16 * len(cases) + 2, len(cases) * 16 * 12 * 16 + 100_000,
-                           include_dirs=[lib, ctrl_project / "include"], sources=[lib / "wncs_fixed.c"]))
+                           include_dirs=[lib, ctrl_project / "include"], sources=[lib / "wncs_fixed.c", lib / "arch" / "avr" / "wncs_fixed_avr.c"]))
     assert len(out) == 16 * len(cases) + 2
     raw = np.frombuffer(bytes(out[:-2]), dtype=np.uint8).reshape(-1, 16)
     got = raw[:, :4].copy().view("<i2").reshape(-1, 2).astype(np.int64)

@@ -42,9 +42,15 @@ from wncs.firmware.templating import c_int, get_template
 from wncs.firmware.wiring import wiring
 from wncs.registry import MODEL_FULL_SCALE, Discretisation, Role, SetpointSource
 
-__all__ = ["CDesign", "c_comment", "render_c_project"]
+__all__ = ["CDesign", "c_comment", "render_c_project", "runtime_sources"]
 
 FIRMWARE = runtime_dir()
+
+
+def runtime_sources() -> list:
+    """The C runtime a project's ``lib/wncs/`` copies: ``firmware/wncs_*.[ch]`` and the architecture layers
+    ``firmware/arch/<name>/`` (wncs_arch.h selects one at compile time)."""
+    return sorted(FIRMWARE.glob("wncs_*.[ch]")) + sorted(FIRMWARE.glob("arch/*/wncs_*.[ch]"))
 
 
 def _log_port(board: Board, role: str) -> tuple[str | None, bool]:
@@ -259,8 +265,8 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
     files["include/wncs_board.h"] = get_template(f"boards/{board['board']['template']}.h.j2").render(**bctx)
     files["include/wncs_design.h"] = get_template("design/wncs_design.h.j2").render(**ctx)
     files["src/main.cpp"] = get_template(f"roles/{res.role.template}.cpp.j2").render(**ctx)
-    for src in sorted(FIRMWARE.glob("wncs_*.[ch]")):
-        files[f"lib/wncs/{src.name}"] = src.read_text(encoding="utf-8")
+    for src in runtime_sources():
+        files[f"lib/wncs/{src.relative_to(FIRMWARE).as_posix()}"] = src.read_text(encoding="utf-8")
     files["lib/wncs/wncs_protocol.h"] = protocol.render_c()
     files["lib/wncs/wncs_consts.h"] = get_template("runtime/wncs_consts.h.j2").render(**ctx)  # replaces the default
     files[f"lib/wncs/{variants.HEADER}"] = variants.render_c()

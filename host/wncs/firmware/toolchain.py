@@ -209,7 +209,7 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
     out.mkdir(parents=True, exist_ok=True)
     own = sorted((project / "src").glob("*.c*"))
     for d in lib_dirs:
-        own += sorted(d.glob("*.c*"))
+        own += sorted(d.rglob("*.c*"))  # recursively, as PlatformIO builds a library (lib/wncs/arch/<name>/)
     sources = own + [src for d in core_libs for src in sorted(d.glob("*.c*"))]
     own_set = set(own)
     objs = []

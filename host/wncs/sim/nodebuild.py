@@ -123,8 +123,8 @@ def _node_sources(project: Path) -> tuple[Path, list[Path], list[Path]]:
     main = project / "src" / "main.cpp"
     if not main.is_file():
         raise WncsError(f"{project} has no src/main.cpp; give a folder written by gen-firmware")
-    libs = sorted((project / "lib" / "wncs").glob("wncs_*.c"))
-    heads = sorted((project / "include").glob("*.h")) + sorted((project / "lib" / "wncs").glob("*.h"))
+    libs = sorted((project / "lib" / "wncs").rglob("wncs_*.c"))  # arch/<name>/ too: empty where not selected
+    heads = sorted((project / "include").glob("*.h")) + sorted((project / "lib" / "wncs").rglob("*.h"))
     return main, libs, heads
 
 
