@@ -5,7 +5,7 @@ The co-simulation advances the motor to every event (ticks, frame arrivals) at a
 times, so every step has a new ``dt``. ``wncs.sim.motor.Motor.advance`` is closed form in the
 modal coordinates; the reference is the textbook step ``z <- expm(M dt) z`` of the augmented
 (speed state, angle) system that the old ``plant.Motor`` computed once per distinct ``dt``.
-Both give the same state to 1e-9 (tests/test_motor.py). Best of 5 runs of 20000 random steps,
+Both give the same state to 1e-9 (tests/sim/test_motor.py). Best of 5 runs of 20000 random steps,
 for the thesis's first-order motor and a second-order one (eq. 2.22).
 
     python bench/bench_motor.py

@@ -14,7 +14,7 @@
  *
  * One macro, WNCS_PORTABLE, selects the portable C for everything but the memory placement: the host and
  * the Cortex-M3 build it always, and the AVR build with -DWNCS_PORTABLE is held to the same outputs as the
- * AVR layer on simavr (tests/test_simavr.py). A new chip is a new folder and a branch here.
+ * AVR layer on simavr (tests/sim/test_simavr.py). A new chip is a new folder and a branch here.
  */
 #ifndef WNCS_ARCH_H
 #define WNCS_ARCH_H

@@ -9,7 +9,7 @@
  * emits byte moves and constant shifts (AVR has no barrel shifter: a 32-bit shift by a run-time count
  * is a loop of ~7 cycles per bit) and straight-line filters of the known order. The init functions
  * refuse (return -1) a configuration that disagrees with the constants, so the two cannot drift.
- * The arithmetic is the same either way (bit-exact: tests/test_numeric_golden.py).
+ * The arithmetic is the same either way (bit-exact: tests/firmware/test_numeric_golden.py).
  */
 #ifndef WNCS_CONSTS_H
 #define WNCS_CONSTS_H

@@ -31,7 +31,7 @@
 /* rps per count a whole multiple of 2^(rpc_frac - sig_frac) (the thesis motor: 20480 / 2^8 = 80): the
    rounding shift of counts * rpc is exact, so the speed is counts * (rpc >> shift), saturating where
    that product passes WNCS_SIG_MAX (the same integers and the same saturation event as the general
-   form; tests/test_node_c.py checks every count). The generator decides and proves it
+   form; tests/firmware/test_node_c.py checks every count). The generator decides and proves it
    (wncs.firmware.codegen.speed_whole_multiple, WNCS_K_RPC_WHOLE in wncs_consts.h). */
 #if defined(WNCS_K_RPC_WHOLE) && WNCS_WORD_BITS == 16
 #  define NODE_RPC_WHOLE ((uint16_t)(WNCS_K_RPC_WHOLE))
@@ -164,7 +164,7 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int c
  * at most one subtraction; a longer gap (an outage), or d below base (the millis() wrap), takes
  * wncs_urem32's shift-and-subtract. Either way t equals d % period exactly, for any sequence of times;
  * the window is the part of that step's repetition that d = now - t0 reaches without wrapping, so every
- * time inside it has the same d % period step (tests/test_node_c.py: against the % formula).
+ * time inside it has the same d % period step (tests/firmware/test_node_c.py: against the % formula).
  */
 static NODE_NOINLINE wncs_sig_t setpoint_find(wncs_setpoint_t *s, const wncs_node_config_t *c, uint32_t now_ms)
 {

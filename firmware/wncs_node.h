@@ -18,7 +18,7 @@
  *   setpoint (profile, potentiometer, serial "S<rps>\n" parser): wncs_setpoint_*.
  *
  * wncs.sim.smith.ReferenceController is the float mirror of the controller and wired steps (same
- * rules, same order, same names); tests/test_node_c.py runs both on the same frames.
+ * rules, same order, same names); tests/firmware/test_node_c.py runs both on the same frames.
  *
  * One configuration, generated into include/wncs_design.h as `wncs_node_cfg`, serves every role. It is
  * passed to every call (the same one each time) and not kept in the state structs: the state is

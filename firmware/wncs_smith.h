@@ -127,7 +127,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas);
  * wncs_smith_y_fb -- y_fb = sat(y_meas + yh - yd), fig. 4.17 (wncs_smith_feedback's result): the exact sum
  * saturated to a signal, one saturation event when it is clamped.
  * The AVR layer does it in 16 bits on the overflow flag (wncs_arch_smith_y_fb): the same integer and the
- * same event as the accumulator form (tests/test_smith_avr.py).
+ * same event as the accumulator form (tests/firmware/test_smith_avr.py).
  */
 WNCS_INLINE wncs_sig_t wncs_smith_y_fb(wncs_sig_t y_meas, wncs_sig_t yh, wncs_sig_t yd)
 {
@@ -143,7 +143,7 @@ WNCS_INLINE wncs_sig_t wncs_smith_y_fb(wncs_sig_t y_meas, wncs_sig_t yh, wncs_si
  * wncs_smith_feedback adds its x[k-2] term, coefficient 1.0, with it, under the generator's bound
  * WNCS_K_DELAY_3TERM that no partial sum reaches 2^31): the product with 2^frac (frac <= W - 2 makes 2^frac a
  * coefficient), or the AVR layer's byte additions (wncs_arch_smith_add_x_2f). The same integer either way
- * (tests/test_smith_avr.py).
+ * (tests/firmware/test_smith_avr.py).
  */
 WNCS_INLINE wncs_acc_t wncs_smith_add_x_2f(wncs_acc_t acc, wncs_sig_t x, uint8_t frac)
 {

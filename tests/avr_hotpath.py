@@ -1,6 +1,6 @@
 """Static check of an AVR ELF's hot path (issue 10): what the code reachable from a root function calls.
 
-A test tool (like ``goldens.py``), used by ``tests/test_simavr.py``. It reads ``avr-objdump -d -C``
+A test tool (like ``goldens.py``), used by ``tests/sim/test_simavr.py``. It reads ``avr-objdump -d -C``
 of an ELF built exactly as for the board, follows every direct ``call``/``rcall``/``jmp``/``rjmp``
 from a root function through the functions it reaches (libgcc helpers are leaves), and reports
 

@@ -1,7 +1,7 @@
 """Small AVR test programs on simavr's ATmega328P: a C ``main`` that writes its results over USART0.
 
-A test tool (like ``goldens.py`` and ``avr_hotpath.py``), used by ``tests/test_fixed_avr.py``,
-``tests/test_smith_avr.py``, ``tests/test_simavr.py`` (the fixed-point products) and ``tests/test_protocol.py``
+A test tool (like ``goldens.py`` and ``avr_hotpath.py``), used by ``tests/firmware/test_fixed_avr.py``,
+``tests/firmware/test_smith_avr.py``, ``tests/sim/test_simavr.py`` (the fixed-point products) and ``tests/firmware/test_protocol.py``
 (the AVR CRC). A test writes its program as :func:`case_loop` (the C it runs for each case of ``cases.h``)
 or as :data:`PRELUDE` + its own ``main`` (which calls ``uart_init()`` first, then ``put``/``put16``/``put32``),
 its cases as a flash table (:func:`write_cases`, read with ``pgm_read_*``), and :func:`run_program` builds

@@ -2,11 +2,11 @@
 
 ``tests/golden/<variant>/`` holds every generated file of each (board, role,
 controller variant) for the built-in thesis design, with a ``.golden``
-suffix (they are expected outputs, not sources). ``tests/test_codegen.py``
+suffix (they are expected outputs, not sources). ``tests/firmware/test_project.py``
 regenerates them in memory and diffs, so CI fails when committed generated
 code is stale. Regenerate after an intended change with::
 
-    python tests/goldens.py           # or: WNCS_REGEN_GOLDEN=1 pytest tests/test_codegen.py
+    python tests/goldens.py           # or: WNCS_REGEN_GOLDEN=1 pytest tests/firmware/test_project.py
 
 The runtime copies in ``lib/wncs/`` are not stored per project: the test
 checks they equal ``firmware/`` byte for byte, and the generated protocol

@@ -3,7 +3,7 @@
 ``scipy.signal.tf2ss`` of the plant, the shaft angle appended as an integrator of the output, and
 the zero-order hold over each step from ``scipy.linalg.expm`` of the augmented matrix
 ``[[A, 0, B], [C, 0, D], [0, 0, 0]] dt`` (no cache: one expm per step). Used by
-``tests/test_motor.py`` (equality to 1e-9) and ``bench/bench_motor.py`` (the speed ratio).
+``tests/sim/test_motor.py`` (equality to 1e-9) and ``bench/bench_motor.py`` (the speed ratio).
 """
 
 import numpy as np

@@ -4,7 +4,7 @@ Each variant is a member of a small :class:`~enum.StrEnum` whose ``.value`` is t
 type it (``--controller adaptive-smith``, ``model = "dfr"``); a member *is* that string, so it
 compares, hashes and serialises (JSON, TOML, f-strings) as the plain name. Each member carries a
 one-line ``description`` and its ``thesis`` reference. Nothing else in wncs spells a variant name
-as a string literal (``tests/test_registry.py`` checks it with :mod:`ast`): argparse choices,
+as a string literal (``tests/package/test_registry.py`` checks it with :mod:`ast`): argparse choices,
 config and design validation, code generation, the scenarios, the reference controller and the
 emulator all take their lists and their comparisons from here.
 

@@ -4,7 +4,7 @@
  *     r y tau_ms          (r, y: signals in the design's signal format; tau_ms: RTT estimate)
  * and prints per sample:
  *     fb duty yhat yhat_d  (fb: PI feedback, duty: board PWM counts, yhat/yhat_d: Smith model outputs)
- * Built by tests/test_numeric_golden.py with the host gcc for the word size of the board.
+ * Built by tests/firmware/test_numeric_golden.py with the host gcc for the word size of the board.
  */
 #include <stdio.h>
 #include "wncs_design.h"

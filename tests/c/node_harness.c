@@ -1,5 +1,5 @@
 /*
- * ctypes harness of the node steps (firmware/wncs_node.c) for tests/test_node_c.py.
+ * ctypes harness of the node steps (firmware/wncs_node.c) for tests/firmware/test_node_c.py.
  *
  * Built with the host gcc, per generated project (its include/wncs_design.h gives wncs_node_cfg)
  * and word size (-DWNCS_WORD_BITS=16 for the Uno, 32 for the Due), together with the project's

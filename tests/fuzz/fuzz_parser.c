@@ -8,7 +8,7 @@
  *     ever accepted: its CRC over header, payload and CRC-extra matches) and what
  *     wncs_decode_<msg> accepts;
  *   - counters.frames counts the accepted messages.
- * Built with clang -fsanitize=fuzzer,address,undefined (tests/test_fuzz.py).
+ * Built with clang -fsanitize=fuzzer,address,undefined (tests/firmware/test_fuzz.py).
  */
 #include <stdint.h>
 #include <stdlib.h>

@@ -4,7 +4,7 @@
  * CRC-16/CCITT-FALSE of a frame's payload and its CRC-extra byte from the state after HDR, as the portable C
  * of wncs_protocol.h: the C compiler spends 20 cycles a step, this 13. One multiply by 32 gives x >> 3 (r1)
  * and x << 5 (r0) at once, and two steps per loop pass swap the roles of the two CRC registers instead of
- * moving them (an odd payload_len swaps them once and enters at the second step). tests/test_protocol.py runs
+ * moving them (an odd payload_len swaps them once and enters at the second step). tests/firmware/test_protocol.py runs
  * it in simavr against the bitwise CRC.
  */
 #ifndef WNCS_CRC_AVR_H

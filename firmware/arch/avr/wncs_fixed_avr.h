@@ -6,8 +6,8 @@
  * saturation counter and WNCS_INLINE, before the primitives. Each hook below is announced by a
  * WNCS_ARCH_HAS_* macro; a primitive whose hook exists calls it first, and a hook that returns 0 (or is
  * absent) leaves the value to the portable C. Every path is checked against Python integers at its limits
- * on simavr (tests/test_fixed_avr.py, tests/test_smith_avr.py), and the whole node against its portable
- * build (-DWNCS_PORTABLE) and the host build (tests/test_simavr.py).
+ * on simavr (tests/firmware/test_fixed_avr.py, tests/firmware/test_smith_avr.py), and the whole node against its portable
+ * build (-DWNCS_PORTABLE) and the host build (tests/sim/test_simavr.py).
  */
 #ifndef WNCS_FIXED_AVR_H
 #define WNCS_FIXED_AVR_H
@@ -82,7 +82,7 @@ WNCS_INLINE wncs_acc_t wncs_mul(wncs_coef_t c, wncs_sig_t x)
     /* Signed 16x16->32 in four hardware multiplies (Atmel AVR201 muls16x16_32), inline: avr-gcc calls
        __mulhisi3 (-> __umulhisi3 and sign fix-ups, ~40 cycles with the call and its fixed registers);
        this is ~20. mulsu's result sign (C) extends the cross products into the top byte. The same
-       product (tests/test_simavr.py::test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products). */
+       product (tests/sim/test_simavr.py::test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products). */
     int32_t r;
     uint8_t z;
     __asm__("clr   %[z]"          "\n\t"

@@ -1,7 +1,7 @@
 /*
  * arch/avr/wncs_smith_avr.h -- the AVR layer of the Smith predictor's hot spots (wncs_smith.h): the feedback
  * sum y + yhat - yhat_d on the overflow flag, and the 3-term all-pass's 2^F x[k-2] term by bytes. The same
- * integers and saturation events as the portable C (tests/test_smith_avr.py). Included by wncs_smith.h
+ * integers and saturation events as the portable C (tests/firmware/test_smith_avr.py). Included by wncs_smith.h
  * through wncs_arch.h (WNCS_ARCH_SMITH_H), after the fixed-point primitives it falls back on.
  */
 #ifndef WNCS_SMITH_AVR_H

@@ -23,7 +23,7 @@ Where the code deliberately differs from the thesis
   (Ts = 0.02 s); here every discrete coefficient is a polynomial in
   :math:`A = 2\\tau/T_s`, valid for any sampling period.
 * Eq. 4.20 (second-order Pade) is misprinted in the thesis; see
-  ``docs/thesis-errata.md`` and ``tests/test_delay.py``.
+  ``docs/thesis-errata.md`` and ``tests/design/test_delay.py``.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ THESIS_ISE_TAUS = (0.04, 0.12, 0.24, 0.30, 1.0)
 #: Simulation horizon (s) of Table 4.3, inferred from its Marshall row: the
 #: Marshall step response oscillates for ever, so its ISE grows as
 #: ``2*T + tau*(1 - sin 4 + sin(8 T/tau)/4)``; the tau = 1 s entry (41.88)
-#: gives T = 20 s (see ``tests/test_delay.py::test_horizon_inferred_from_marshall_row``).
+#: gives T = 20 s (see ``tests/design/test_delay.py::test_horizon_inferred_from_marshall_row``).
 THESIS_ISE_HORIZON = 20.0
 
 #: Largest exact delay, in samples, that ``discrete('exact', ...)`` realises.

@@ -16,7 +16,7 @@ discretisation. :func:`zoh_expansion` spells out the thesis's own derivation
 (eq. 2.41-2.43) with :func:`scipy.signal.residue`, as an independent check of
 the ZOH result and to locate the thesis's arithmetic slips.
 
-Thesis disagreements established here (see ``tests/test_discretize.py``):
+Thesis disagreements established here (see ``tests/design/test_discretize.py``):
 
 * eq. 2.44 ``G(z) = 0.0831/(z - 0.92)`` is not the ZOH discretisation the
   thesis derives; ZOH gives ``0.0800/(z - 0.9252)``. The published numbers are

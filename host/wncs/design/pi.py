@@ -7,7 +7,7 @@ of eq. 2.70. The controller is the parallel form with a backward-Euler
 
     Gc(z) = kp + ki_ts / (1 - z^-1) = K (z - kp/K) / (z - 1),   K = kp + ki_ts   (eq. 2.56-2.57)
 
-Thesis disagreements (tests in ``tests/test_pi.py``):
+Thesis disagreements (tests in ``tests/design/test_pi.py``):
 
 * one symbol ``K_I`` for two quantities: eq. 2.54/2.55/2.66 use the per-sample
   gain (root locus "Ki = 9.13" is ``ki_ts``), eq. 2.68-2.70 the continuous one
@@ -314,7 +314,7 @@ def loop_margins(loop: control.TransferFunction) -> Margins:
     """Margins of a discrete open loop with :func:`control.stability_margins`.
 
     Two python-control 0.10.2 limitations are worked around (both visible on
-    the thesis loop, ``tests/test_pi.py``): a spurious phase crossover at
+    the thesis loop, ``tests/design/test_pi.py``): a spurious phase crossover at
     ``w = 0`` with gain margin ~1e-13 when the loop has the integrator pole at
     ``z = 1`` (python-control issue #784), and no phase crossover reported
     at the Nyquist frequency ``pi/Ts``, where ``L(-1)`` is real and a

@@ -64,7 +64,7 @@ def exact_weights(ts_ms: int, word_bits: int) -> list[int]:
     rem = tau mod Ts ms and weighs the two ring entries with f = round(rem 2^F / Ts), F = word_bits - 2,
     computed as ((rem << F) + Ts div 2) div Ts. This is that integer for rem = 0 .. Ts-1, computed
     exactly (Python integers), so the table the generated runtime indexes by rem gives the very same f
-    as the division it replaces (tests/test_codegen.py compares them with the C division).
+    as the division it replaces (tests/firmware/test_project.py compares them with the C division).
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ read it instead of parsing headers or asking the user again.
 
 The manifest is rendered from the same values the headers are rendered from
 (:func:`wncs.firmware.project.render_project`), so the two cannot disagree;
-``tests/test_manifest.py`` checks it on every golden project. Its ``design_abi`` is the
+``tests/firmware/test_manifest.py`` checks it on every golden project. Its ``design_abi`` is the
 emulator's view of the design ABI (:mod:`wncs.abi`): the version the project was generated for,
 its groups, every scalar value and each array's length. :func:`load_manifest` refuses a project
 of another ABI version with one line.

@@ -296,7 +296,7 @@ class Protocol:
 
         HDR is a constant per message, so this state is too: the generated C starts each frame's CRC
         from it (``WNCS_<M>_CRC_HDR``) instead of from 0xFFFF, one CRC step fewer per frame; the CRC
-        value is the same (``tests/test_protocol.py`` checks the C constant against this and the frames
+        value is the same (``tests/firmware/test_protocol.py`` checks the C constant against this and the frames
         byte for byte against :func:`encode`).
         """
         return crc16(bytes([m.header]))

@@ -64,7 +64,7 @@ class Motor:
     ``chi = (phi - 1 - lambda dt)/lambda^2`` (series for ``|lambda dt| <
     1e-5``), ``beta = V^-1 B``, ``gamma = C V``. This equals the matrix
     exponential of the augmented system ``[[A, 0, B], [C, 0, D], [0, 0, 0]]``
-    (tests/test_motor.py checks it against ``scipy.linalg.expm`` and
+    (tests/sim/test_motor.py checks it against ``scipy.linalg.expm`` and
     python-control to 1e-9), is exact for any ``dt`` -- two half steps equal
     one whole step -- and costs about a microsecond without a per-``dt``
     cache, which matters because the event times of a network co-simulation

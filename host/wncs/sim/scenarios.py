@@ -145,7 +145,7 @@ def profile_period(profile) -> float:
     profile at whole milliseconds ``T_i = round(1000 t_i)`` and start it again
     after ``T_last + (T_last - T_prev) + 1`` ms: the last level lasts as long
     as the step before it (1 ms with a single entry at 0). This mirrors that
-    expression; ``tests/test_scenarios.py`` checks it against the setpoint the
+    expression; ``tests/sim/test_scenarios.py`` checks it against the setpoint the
     generated C controller logs over several periods.
     """
     ms = [int(round(float(t) * 1000.0)) for t, _ in profile]

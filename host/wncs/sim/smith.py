@@ -18,7 +18,7 @@ switch), as in ``firmware/wncs_smith.c``.
 ``firmware/wncs_node.c`` (``wncs_ctrl_on_sensor``, ``wncs_ctrl_on_loop``,
 ``wncs_wired_on_tick``) in float, sample for sample, with the same rules in
 the same order and the same state names, so that the fixed-point C node run by
-:mod:`wncs.sim.emulator` (and directly by ``tests/test_node_c.py``) can be
+:mod:`wncs.sim.emulator` (and directly by ``tests/firmware/test_node_c.py``) can be
 checked against it: the restart rules (link back after an outage, the plant
 has just stopped the motor), the RTT estimator (:class:`wncs.design.rtt.RttEstimator`,
 run in ms as the C does), the overdue-frame prediction (``wncs_ctrl_on_time``:
@@ -35,7 +35,7 @@ fixed delay) is resolved by :func:`wncs.design.loop.resolve_loop`, as ``gen-firm
 With a perfect model (``Ghat = G``, ``G_d`` = the loop delay) the predictor
 removes the delay from the characteristic equation (thesis eq. 4.16): the
 closed loop is the delay-free loop followed by the delay
-(``tests/test_smith.py``).
+(``tests/sim/test_smith.py``).
 """
 
 from __future__ import annotations

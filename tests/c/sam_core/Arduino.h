@@ -1,6 +1,6 @@
 /*
  * A stand-in for the Arduino SAM core's Arduino.h (arduino/ArduinoCore-sam 1.6.x), for
- * tests/test_warnings.py: the SAM core is not packaged in Debian, so the generated Due sketch
+ * tests/firmware/test_compiler_warnings.py: the SAM core is not packaged in Debian, so the generated Due sketch
  * (src/main.cpp + include/wncs_board.h) is compiled with arm-none-eabi-g++ against the
  * declarations it uses, with the core's own signatures and typedefs (byte, boolean: a parameter
  * named `byte` shadows the typedef, as with the real core). Declarations only: compiled, not linked.

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
 import goldens as golden
 
 from wncs.firmware import protocol as P
 
-ROOT = Path(__file__).resolve().parents[1]
 FUZZ = ROOT / "tests" / "fuzz"
 FIRMWARE = ROOT / "firmware"
 RUNS = int(os.environ.get("WNCS_FUZZ_RUNS", "1000000"))

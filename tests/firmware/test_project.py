@@ -187,13 +187,10 @@ def test_uno_project_builds_against_the_arduino_avr_core(name, projects, tmp_pat
 
 @needs_avr
 @pytest.mark.parametrize("dm", ["dfr", "pade", "exact"])
-def test_uno_adaptive_smith_controller_fits_40_percent(dm, projects, tmp_path_factory):
-    """Issue acceptance: the controller with the adaptive Smith predictor uses <= 40 % of flash and SRAM.
-
-    Held again: issue 9's loss-tolerant controller had taken the table predictors to 13,128 B of flash
-    (40.7 %) and 822 B of SRAM (40.1 %); issue 10's round 2 (the board layer's own link driver instead of
-    HardwareSerial, -574 B / -57 B, and the 3-term all-pass) brought them to 12,468 B (38.7 %) and 765 B
-    (37.4 %); after its rounds 4 and 5 11,836 B (36.7 %) and 770 B (37.6 %) with the DFR table."""
+def test_uno_adaptive_smith_controller_within_its_guard(dm, projects, tmp_path_factory):
+    """The controller with the adaptive Smith predictor, the Uno's largest role, within its guard: 40 % of flash
+    and of SRAM, the memory budget of a role (bench/bench_codesize.py prints every role's figures); the DFR
+    controller stays some 3 points below it in both."""
     build = build_avr_project(projects[f"uno-controller-adaptive-smith-{dm}"], tmp_path_factory.getbasetemp() / "avr-build")
     assert build.flash <= 0.40 * UNO_FLASH_BYTES, f"flash {build.flash} B = {100 * build.flash / UNO_FLASH_BYTES:.1f} %"
     assert build.sram <= 0.40 * UNO_SRAM_BYTES, f"SRAM {build.sram} B = {100 * build.sram / UNO_SRAM_BYTES:.1f} %"

@@ -23,13 +23,13 @@ from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
 import goldens as golden
 from wncs.firmware.fixeddesign import WATCHDOG_MS
 from wncs.firmware.project import generate
 from wncs.registry import Role
 from wncs.firmware.toolchain import build_avr_project, toolchain_available
 
-ROOT = Path(__file__).resolve().parents[1]
 SAM_API = ROOT / "tests" / "c" / "sam_api"
 
 needs_avr = pytest.mark.skipif(not toolchain_available("avr-gcc"), reason="needs avr-gcc and arduino-core-avr")

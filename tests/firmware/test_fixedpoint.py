@@ -1,7 +1,7 @@
 """wncs.firmware.fixedpoint: Q-format choice, the PI's formats, the quantisation report.
 
 The report's bounds are checked against the runtime's Python twin (the MicroPython runtime under
-CPython, wncs.sim.mpyref), which tests/test_runtime_c.py holds bit-exact with the compiled C.
+CPython, wncs.sim.mpyref), which tests/firmware/test_runtime_c.py holds bit-exact with the compiled C.
 """
 
 from __future__ import annotations

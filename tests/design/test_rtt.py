@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import csv
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import DATA
 from wncs.errors import WncsError
 from wncs.design.rtt import RttEstimator, estimate_eq42, estimate_trace
 from wncs.registry import RTT_RING as RING_SIZE
 
-TABLE41 = Path(__file__).resolve().parent / "data" / "table41_events.csv"
+TABLE41 = DATA / "table41_events.csv"
 #: Table 4.1 columns, transcribed.
 T1 = [0, 23, 45, 74, 83, 108, 124, 143, 167]          # t_1: send stamps of 50, 60, ..., 130
 T2 = [23, 45, 74, 83, 108, 124, 143, 167, 184]        # t_2

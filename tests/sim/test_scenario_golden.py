@@ -33,7 +33,7 @@ def test_short_scenario_golden(board, tmp_path):
     path = golden.GOLDEN_DIR / "numeric" / f"scenario-{board}-adaptive-dfr-relay.csv.golden"
     if REGEN:
         atomic_write_text(path, text)
-    assert path.is_file(), "no scenario golden: run WNCS_REGEN_GOLDEN=1 pytest tests/test_scenario_golden.py"
+    assert path.is_file(), "no scenario golden: run WNCS_REGEN_GOLDEN=1 pytest tests/sim/test_scenario_golden.py"
     want = path.read_text()
     assert len(rows) > 100  # ~150 samples in 3 s at 20 ms
     assert text == want, f"the generated C's closed-loop behaviour changed ({board}); regenerate if intended"

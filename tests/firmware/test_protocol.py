@@ -12,14 +12,14 @@ import shutil
 import subprocess
 
 import pytest
-from pathlib import Path
-
-#: The runtime's folder: the protocol header includes its architecture selector (wncs_arch.h, arch/).
-RUNTIME = Path(__file__).resolve().parents[1] / "firmware"
 
 from avr_program import PRELUDE, run_program
-from wncs.firmware import protocol as P
+from conftest import ROOT
 from wncs.errors import WncsError
+from wncs.firmware import protocol as P
+
+#: The runtime's folder: the protocol header includes its architecture selector (wncs_arch.h, arch/).
+RUNTIME = ROOT / "firmware"
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wsign-conversion", "-Wshadow"]
 

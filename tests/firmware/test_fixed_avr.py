@@ -4,7 +4,7 @@ Each path gives the integer of the portable C99 definition (the exact value roun
 clamped, the form the host build and the Python model ``wncs.firmware.fixedpoint`` compute) and counts one
 saturation event per clamped result, checked against a Python reference on the operands where the paths'
 branches change (the int16 and int32 limits, the rounding half-way points) and on random ones. The older paths
-are checked by ``tests/test_simavr.py::test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products``.
+are checked by ``tests/sim/test_simavr.py::test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products``.
 """
 from __future__ import annotations
 

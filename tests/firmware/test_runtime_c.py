@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from conftest import ROOT
 from wncs.firmware import variants
 from wncs.firmware.fixedpoint import allpass_table, choose_q, pi_config, quantisation_report
 from wncs.sim.mpyref import load_runtime
@@ -31,10 +32,9 @@ from wncs.registry import AntiWindup
 
 PI_MODES = AntiWindup.values()
 
-ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
 RUNTIME = ["wncs_fixed.c", "wncs_df1.c", "wncs_pi.c", "wncs_rtt.c", "wncs_smith.c", "wncs_fresh.c", "wncs_log.c"]
-#: cross-compiled too (they include the generated protocol header; tests/test_node_c.py runs them on the host)
+#: cross-compiled too (they include the generated protocol header; tests/firmware/test_node_c.py runs them on the host)
 CROSS = RUNTIME + ["wncs_node.c"]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 

@@ -7,12 +7,12 @@ tests/data/real-motor.
 
 import json
 import math
-from pathlib import Path
 
 import control as ct
 import numpy as np
 import pytest
 
+from conftest import DATA
 from wncs.errors import WncsError
 from wncs.design.ident import (
     ORDER_RULE_POINTS,
@@ -30,7 +30,7 @@ from wncs.design.ident import (
 )
 from wncs.sim.plant import THESIS_DEN, THESIS_NUM, random_potentiometer, thesis_like_datasets
 
-REAL = Path(__file__).parent / "data" / "real-motor" / "step_pwm255_20ms.csv"
+REAL = DATA / "real-motor" / "step_pwm255_20ms.csv"
 TS = 0.02
 K_TRUE = THESIS_NUM[0] / THESIS_DEN[1]  # 1.0697
 TAU_TRUE = 1.0 / THESIS_DEN[1]  # 0.2572 s

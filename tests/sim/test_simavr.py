@@ -351,25 +351,12 @@ def controller_steps(ctrl_node, harness):
     return steps
 
 
-def test_controller_step_within_budget(controller_steps):
-    """The whole step on the real sketch never exceeds its budget: what the firmware reaches today, a guard
-    against regressions (bench/bench_cycles.py prints the figures). Here 1,702 / 1,764 / 2,123 cycles min / mean
-    / max (133 us max, 0.66 % of the sample period; round 3 gave 2,610 / 2,740, round 4 2,390 / 2,549): round 4
-    made the parser, the CRCs, the link driver and the node step cheaper, round 5 the control law (bench/README.md
-    lists the steps). The budget leaves ~6 % for other inputs."""
-    budget = 2_250
-    assert max(controller_steps) <= budget, f"step max {max(controller_steps)} cycles > budget {budget}"
-
-
-def test_controller_step_meets_the_issue_10_max(controller_steps):
-    """Issue 10: the whole step <= 3,000 cycles max (here 2,123)."""
-    assert max(controller_steps) <= 3_000, f"step max {max(controller_steps)} cycles"
-
-
-def test_controller_step_meets_the_issue_10_mean(controller_steps):
-    """Issue 10: the whole step <= 2,500 cycles mean (here 1,764 on these inputs, with saturated counts on
-    purpose; 1,745 on bench/bench_cycles.py's)."""
-    assert np.mean(controller_steps) <= 2_500, f"step mean {np.mean(controller_steps):.0f} cycles"
+def test_controller_step_within_its_guard(controller_steps):
+    """The whole step on the real sketch stays below its guard: a regression check, not the budget (the budget,
+    2,500 cycles mean and 3,000 max, is bench/bench_cycles.py's, which prints the figures). The guard, 2,250
+    cycles, is about 6 % above the largest step these inputs (saturated counts on purpose) reach."""
+    guard = 2_250
+    assert max(controller_steps) <= guard, f"step max {max(controller_steps)} cycles > guard {guard}"
 
 
 @pytest.fixture(scope="module")
@@ -420,23 +407,15 @@ def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
     assert text(bare.elf) == text(build.elf)
 
 
-def test_control_law_within_budget(law_cycles):
+def test_control_law_within_its_guard(law_cycles):
     """The control law measured between its labels: every frame of a sensor sample runs the five intervals (RTT
-    receive; RTT sample .. predictor; PI; RTT send; predictor's sent) and costs 472-696 cycles on these
-    inputs (654 mean; bench/bench_cycles.py prints the figures and their split by source line). The budget
-    (a guard against regressions) leaves ~6 %."""
+    receive; RTT sample .. predictor; PI; RTT send; predictor's sent), and stays below its guard, 740 cycles,
+    about 6 % above the largest these inputs reach (the budget, 800, is bench/bench_cycles.py's)."""
     pairs, law, spans = law_cycles
     assert pairs >= 5 and set(spans) == {5}
     assert max(law) <= 740, f"control law max {max(law)} cycles"
     # (the plain PI's law is ~245 cycles: a frame below 400 has lost the predictor from between the marks)
     assert min(law) >= 400, f"control law min {min(law)} cycles: the marks no longer enclose the law?"
-
-
-def test_control_law_meets_the_issue_10_goal(law_cycles):
-    """Issue 10: the control law (RTT + adaptive Smith + PI) <= 800 cycles, on every frame (654 mean / 696 max on
-    these inputs; the issue's aim of 600 is not reached: 641 mean on bench/bench_cycles.py's)."""
-    assert np.mean(law_cycles[1]) <= 800, f"control law mean {np.mean(law_cycles[1]):.0f} cycles"
-    assert max(law_cycles[1]) <= 800, f"control law max {max(law_cycles[1])} cycles"
 
 
 def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):

@@ -11,15 +11,14 @@ import ast
 import json
 import re
 import subprocess
-from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
 from wncs import registry as R
 from wncs.errors import WncsError
 from wncs.firmware import variants
 
-ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "host" / "wncs"
 FW = ROOT / "firmware"
 

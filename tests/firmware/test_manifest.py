@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
 import goldens as golden
 from wncs import abi
 from wncs.errors import WncsError
 from wncs.firmware import protocol, variants
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest, log_spec_of
 
-HOST = Path(__file__).resolve().parents[1] / "host"
+HOST = ROOT / "host"
 
 
 def _golden(name: str, rel: str) -> str:

@@ -16,7 +16,7 @@ from conftest import assert_one_line_error
 import goldens as golden
 from wncs.firmware.project import generate
 from wncs.firmware.request import GenOptions
-from test_serialtools import FakeHc05, FakeNode, Pty
+from serial_fakes import FakeHc05, FakeNode, Pty
 
 TIMEOUT = 60
 

@@ -13,8 +13,9 @@ import importlib
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
-PKG = Path(__file__).resolve().parents[1] / "host" / "wncs"
+PKG = ROOT / "host" / "wncs"
 
 #: subpackage -> the wncs subpackages it must not import.
 FORBIDDEN = {

@@ -5,13 +5,13 @@ from __future__ import annotations
 import random
 import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
 
+from conftest import ROOT
 from wncs.firmware import variants
 
-FW = Path(__file__).resolve().parents[1] / "firmware"
+FW = ROOT / "firmware"
 
 DRIVER = r"""
 #include <stdio.h>

@@ -38,7 +38,7 @@ def design():
 def rt():
     """The MicroPython runtime imported under CPython, with the generated protocol and constants modules.
 
-    Its bit-exactness with the compiled C is tests/test_runtime_c.py's (the runtime is the C's Python twin).
+    Its bit-exactness with the compiled C is tests/firmware/test_runtime_c.py's (the runtime is the C's Python twin).
     """
     return load_runtime(32)
 

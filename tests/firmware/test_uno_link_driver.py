@@ -3,7 +3,7 @@
 The baud setting and the receiver tolerance against the ATmega328P datasheet, the ring sizes, which
 roles get the driver, and, with avr-gcc, that the core's HardwareSerial is not linked (and cannot be:
 its interrupt vectors clash with the driver's). The driver on the simulated chip is in
-tests/test_simavr.py.
+tests/sim/test_simavr.py.
 """
 
 from __future__ import annotations

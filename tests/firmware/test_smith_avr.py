@@ -2,7 +2,7 @@
 
 ``wncs_smith_y_fb`` (y_fb = sat(y + yh - yd) with the V flag of two 16-bit operations), ``wncs_smith_duty_sig``
 (sat(duty 2^F) by compares of the duty) and ``wncs_smith_add_x_2f`` (acc + x 2^F by bytes) have AVR paths that the host build never runs; the differential test
-(tests/test_simavr.py) reaches their saturation branches rarely if at all. Here every boundary is run on the
+(tests/sim/test_simavr.py) reaches their saturation branches rarely if at all. Here every boundary is run on the
 simulated chip against the exact integers, and the saturation events are counted (one per clamped result).
 Built with avr-gcc -Os against a generated project's runtime (lib/wncs: its wncs_consts.h, F = 5).
 """

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import DATA
 from wncs.errors import WncsError
 from wncs.sim.network import (
     Channel,
@@ -20,7 +20,7 @@ from wncs.sim.network import (
     network_from_spec,
 )
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = DATA
 TS = 0.02  # s, the thesis sampling period
 SER8 = 8 * 10 / 115200  # s, one 8-byte frame at 115200 baud 8N1
 

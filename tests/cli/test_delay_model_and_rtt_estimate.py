@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
-from conftest import assert_one_line_error
+from conftest import DATA, assert_one_line_error
 from wncs.design import delay
 from wncs.errors import WncsError
 
-TABLE41 = Path(__file__).resolve().parent / "data" / "table41_events.csv"
+TABLE41 = DATA / "table41_events.csv"
 TABLE41_OUT = "sample_ms,estimate_ms\n0,0\n20,20\n40,40\n60,60\n80,74\n100,60\n120,63\n140,50\n160,60\n180,59\n200,60\n"
 
 

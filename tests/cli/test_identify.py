@@ -9,15 +9,14 @@ the subprocess to prove the user sees one line and no traceback.
 import json
 import os
 import stat
-from pathlib import Path
 
 import pytest
 
-from conftest import CliResult, assert_one_line_error
+from conftest import CliResult, DATA, assert_one_line_error
 from wncs import cli
 from wncs.commands import identify
 
-REAL = Path(__file__).parent / "data" / "real-motor" / "step_pwm255_20ms.csv"
+REAL = DATA / "real-motor" / "step_pwm255_20ms.csv"
 
 
 def _identify_in_process(capsys, *args):

@@ -599,7 +599,7 @@ def test_reference_controller_mirrors_the_node(build, design, board, variant):
     """The same frames and loop() calls into the C node and wncs.sim.smith.ReferenceController: the restart,
     prediction, late- and early-frame decisions, link state and RTT estimates are identical, the duty within
     one count of the design's 8-bit unit (the fixed-point quantisation of the PI and predictor, as in
-    tests/test_numeric_golden.py)."""
+    tests/firmware/test_numeric_golden.py)."""
     name = f"{board}-controller-{variant}"
     lib = build(name)
     assert lib.dll.h_ctrl_init(0) == 0
