@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Cycle cost of one controller step on the ATmega328P, measured in simavr (issue 10).
+"""Cycle cost of one controller step on the ATmega328P, measured in simavr.
 
 First the real generated sketch (built exactly as for the board) runs in the wncs simavr harness
 (wncs.sim.simavr): 300 sensor frames arrive over the link at the sample rate and the harness's
@@ -257,11 +257,11 @@ def main() -> int:
             name = f"{ctl}, {dm}" if dm else ctl
             print(f"ATmega328P, generated controller sketch as built for the Uno ({name}), simavr harness: whole step "
                   f"(parse .. send, log and interrupts excluded) min/mean/max {st.min()} / {st.mean():.0f} / {st.max()} "
-                  f"cycles ({st.mean() / 16:.0f} us mean); issue-10 goals <= 2,500 mean / 3,000 max")
+                  f"cycles ({st.mean() / 16:.0f} us mean); budget <= 2,500 mean / 3,000 max")
             split = ", ".join(f"{f} {c:.0f}" for f, c in r["law_files"].items() if c >= 0.5)
             print(f"  control law (RTT + {'Smith predictor + ' if dm else ''}PI), measured between its WNCS_LAW_MARK "
                   f"labels (call overheads included): min/mean/max {law.min()} / {law.mean():.0f} / {law.max()} "
-                  f"cycles; issue-10 goal <= 800 (600); by source line: {split}")
+                  f"cycles; budget <= 800; by source line: {split}")
     else:
         print("libsimavr-dev missing: the real-sketch measurement is skipped (scripts/setup.sh installs it)")
     with tempfile.TemporaryDirectory() as tmp:

@@ -6,7 +6,7 @@ second order with time constants uniform in 0.1..1 s, dead time uniform in 0..2 
 Each is written as a plant.json and designed by the real command, ``python -m wncs design --plant
 plant.json`` in a subprocess (imports, tuner, delay margin, the firmware check, the JSON write: what
 a user waits for), and also in-process (``build_design`` + ``check_design``, without the start-up).
-Goal (issue 8): under 3 s for any first- or second-order plant.
+Goal: under 3 s for any first- or second-order plant.
 
     python bench/bench_design.py [--n 10] [--seed 1]
 """

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Cycle cost of the controller's log on the ATmega328P, measured in simavr (issue 9).
+"""Cycle cost of the controller's log on the ATmega328P, measured in simavr.
 
 The Uno controller's log goes to a TX-only SoftwareSerial. The generated controller now only
 stores the line's seven integers in the per-frame step (wncs_log_line) and loop() sends one

@@ -6,13 +6,13 @@
  *     y[k] = sum_{i=0..n} b_i x[k-i]  -  sum_{i=1..n} a_i y[k-i]      (a_0 = 1)
  *
  * Coefficients are wncs_coef_t with `coef_frac` fractional bits (their own Q
- * format, chosen by wncs.fixedpoint.quantise_coeffs); x and y share one signal
+ * format, chosen by wncs.firmware.fixedpoint.quantise_coeffs); x and y share one signal
  * Q format.  All 2n+1 products are summed exactly-or-saturated in wncs_acc_t
  * (order: b_0 x[k], b_1 x[k-1] ... b_n x[k-n], then - a_1 y[k-1] ... - a_n y[k-n])
  * and stored once with a rounding shift by coef_frac (wncs_sig_from_acc).
  * Used for the plant model Ghat(z) (eq. 4.17), the delay model G_d(z)
  * (eq. 4.19/4.20) and the combined (1 - G_d) Ghat block of fig. 4.17.
- * wncs.fixedpoint.FixedDF1 is the bit-exact Python model.
+ * firmware/mpy/wncs_df1.py is the bit-exact Python twin.
  */
 #ifndef WNCS_DF1_H
 #define WNCS_DF1_H
@@ -50,7 +50,7 @@ void wncs_df1_push(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y);
  * format frac given by the caller (f->order and f->coef_frac must equal them). Written out for each
  * i < WNCS_DF1_MAX_ORDER rather than as a loop: with n and frac compile-time constants (wncs_consts.h:
  * the Smith predictor's model order and formats) the inlined copy is straight-line code of the known
- * order with a rounding shift by a constant (issue 10). The same products, sums and rounding in the
+ * order with a rounding shift by a constant. The same products, sums and rounding in the
  * same order as the loop (thesis eq. 4.26), so the same integers.
  */
 WNCS_INLINE void wncs_df1_push_k(wncs_df1_t *f, wncs_sig_t x, wncs_sig_t y, uint8_t n)

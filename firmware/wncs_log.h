@@ -1,11 +1,11 @@
 /*
- * wncs_log.h -- a log line that never delays control (issue 9).
+ * wncs_log.h -- a log line that never delays control.
  *
- * The controller's log used to be printed in the per-frame step: on the Uno the log port is a
- * TX-only SoftwareSerial, which blocks (interrupts off) ~87 us per byte at 115200 baud, 4.7 ms
- * for a 50-byte line and 13 ms with the header line, while link bytes wait.
+ * Printing a line in the per-frame step would delay control: on the Uno the log port is a TX-only
+ * SoftwareSerial, which blocks (interrupts off) ~87 us per byte at 115200 baud, 4.7 ms for a 50-byte
+ * line and 13 ms with the header line, while link bytes wait.
  *
- * Here the step only *stores* the line's integers (wncs_log_line: a copy of at most
+ * So the step only *stores* the line's integers (wncs_log_line: a copy of at most
  * WNCS_LOG_MAX_FIELDS int32 values, no formatting, no division); wncs_log_next() formats a field
  * when it gets to it, without division (powers of ten, in flash, are subtracted), returns one
  * character per call, and the sketch's loop()

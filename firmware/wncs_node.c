@@ -6,7 +6,7 @@
 /* ================================================================== units */
 
 /* The unit helpers read the encoder scale, the signal format and the duty split from the generated
-   project's compile-time constants (wncs_consts.h) when it has them: shifts by constants (issue 10). */
+   project's compile-time constants (wncs_consts.h) when it has them: shifts by constants. */
 #if defined(WNCS_K_RPC)
 #  define NODE_RPC ((wncs_coef_t)WNCS_K_RPC)
 #  define NODE_RPC_SHIFT ((uint8_t)(WNCS_K_RPC_FRAC - WNCS_K_SIG_FRAC))
@@ -32,7 +32,7 @@
    rounding shift of counts * rpc is exact, so the speed is counts * (rpc >> shift), saturating where
    that product passes WNCS_SIG_MAX (the same integers and the same saturation event as the general
    form; tests/firmware/test_node_c.py checks every count). The generator decides and proves it
-   (wncs.firmware.codegen.speed_whole_multiple, WNCS_K_RPC_WHOLE in wncs_consts.h). */
+   (wncs.firmware.fixeddesign.speed_whole_multiple, WNCS_K_RPC_WHOLE in wncs_consts.h). */
 #if defined(WNCS_K_RPC_WHOLE) && WNCS_WORD_BITS == 16
 #  define NODE_RPC_WHOLE ((uint16_t)(WNCS_K_RPC_WHOLE))
 #endif
@@ -284,8 +284,7 @@ static NODE_NOINLINE void ctrl_rest(wncs_ctrl_t *n)
    sample) or the duty in use again (out->held: a predicted sample or a burst's frame; see
    wncs_ctrl_on_time). The setpoint and the PI run in the callers, before it: inline on the sensor path,
    so this shared tail (out of line: two callers) keeps few values live across its calls and its
-   prologue saves 4 registers, not the 17 it saved with the PI's 32-bit arithmetic inside (issue 10,
-   round 4). */
+   prologue saves few registers (with the PI's 32-bit arithmetic inside it would save 17). */
 static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {

@@ -57,7 +57,7 @@ typedef struct {
     uint16_t duty_q12_max;           /* link duty full scale (Q12 of full PWM: 4095)            */
     uint16_t duty_q12_a, duty_q12_b; /* 16-bit boards: duty -> Q12 without a division when        */
     uint16_t duty_q12_m;             /* m != 0: a duty + ((b duty + pwm_full/2) m) >> 16 (checked  */
-                                     /* by the generator for every duty, codegen.duty_q12_split)  */
+                                     /* by the generator for every duty, fixeddesign.duty_q12_split) */
     uint8_t setpoint_source;         /* WNCS_SETPOINT_*                                        */
     uint8_t profile_len;             /* >= 1                                                   */
     const uint32_t *profile_ms;      /* from profile_ms[i] on the setpoint is profile_sig[i]     */

@@ -7,7 +7,7 @@
 /*
  * The numbers the step reads: the compile-time constants of a generated project (wncs_consts.h,
  * WNCS_K_PI_*) or the configuration copied at init. With constants every alignment below is a shift by a
- * constant and the limits in i_frac are constants (issue 10); the arithmetic is the same.
+ * constant and the limits in i_frac are constants; the arithmetic is the same.
  */
 #if defined(WNCS_K_PI)
 #  define PI_K(field, k) (k)

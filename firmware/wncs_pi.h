@@ -17,11 +17,11 @@
  * Fixed point: r, y_fb in the signal format (sig_frac), e = sat(r - y_fb) is a
  * signal; kp, ki_ts, kb are coefficients with their own fractional bits; the
  * integral contribution I and u are kept in the accumulator with i_frac
- * fractional bits (chosen by wncs.fixedpoint.FixedPI so that I has room for
+ * fractional bits (chosen by wncs.firmware.fixedpoint.pi_config so that I has room for
  * several times the output range).  Products are aligned to i_frac with a
  * rounding shift.  In backcalc mode the tracking error clamp(u_raw) - u_raw is
  * first narrowed to a signal (saturating, counted) so that kb * it remains a
- * W x W product.  wncs.fixedpoint.FixedPI is the bit-exact Python model.
+ * W x W product.  firmware/mpy/wncs_pi.py is the bit-exact Python twin.
  */
 #ifndef WNCS_PI_H
 #define WNCS_PI_H

@@ -8,7 +8,7 @@
  * (wncs_consts.h, WNCS_K_SMITH) or the state set at init. With constants the model is straight-line code
  * of its order with constant shifts, and the exact delay's split of tau into whole samples and a
  * weight needs no division (a reciprocal and a weight table, both proven exact by the generator,
- * wncs.firmware.codegen.exact_split / exact_weights); the arithmetic is the same (issue 10).
+ * wncs.firmware.fixeddesign.exact_split / exact_weights); the arithmetic is the same.
  */
 #if defined(WNCS_K_SMITH)
 #  define SM_KIND WNCS_K_SMITH_KIND
@@ -148,7 +148,7 @@ void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms)
             tau_ms = (uint16_t)tmax;
         }
 #if defined(WNCS_K_SMITH_RECIP_M)
-        /* n = tau div Ts as (tau M) >> S, a 16x16->32 product: exact for every tau <= tmax (codegen.exact_split) */
+        /* n = tau div Ts as (tau M) >> S, a 16x16->32 product: exact for every tau <= tmax (fixeddesign.exact_split) */
         s->n_int = (uint8_t)(((uint32_t)tau_ms * (uint16_t)WNCS_K_SMITH_RECIP_M) >> WNCS_K_SMITH_RECIP_S);
         rem = (uint16_t)(tau_ms - (uint16_t)s->n_int * SM_TS_MS);
         s->w_frac = WNCS_READ_COEF(&smith_weights[rem]); /* = the division below, for every rem */
@@ -200,7 +200,7 @@ wncs_sig_t wncs_smith_feedback(wncs_smith_t *s, wncs_sig_t y_meas)
 #if defined(WNCS_K_DELAY_3TERM)
         /* the all-pass b = {c2, c1, 1}, a = {c1, c2} in 3 terms with plain sums: the generator proved that no
            partial sum of this form or of wncs_df1_step_k's saturating 5 can reach 2^31 (WNCS_K_DELAY_3TERM,
-           wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer (issue 10) */
+           wncs.firmware.fixedpoint.allpass_three_term_bound), so both give the same integer */
         wncs_df1_t *f = &s->delay;
         wncs_sig_t x0 = f->x[0], x1 = f->x[1];
         wncs_acc_t acc = wncs_mul_diff(f->a[1], yh, f->y[1]);

@@ -69,7 +69,7 @@ typedef struct {
 
 /* The fields wncs_smith_feedback reads and writes on every sample come first, so that on AVR all of them (up to
    the all-pass's y[k-2], byte 63) are within reach of one pointer's displacement (ldd/std, 0..63); the ring
-   last (issue 10). */
+   last. */
 typedef struct {
     wncs_sig_t u_prev;           /* duty sent at k-1, signal format                        */
     uint16_t entry;              /* table entry in use                                     */
@@ -93,7 +93,7 @@ void wncs_smith_retau(wncs_smith_t *s, uint16_t tau_ms);
 /*
  * wncs_smith_set_tau -- the delay tau_m (ms) of eq. 4.13/4.19/4.20 (see wncs_smith_retau, which does the
  * work). Does nothing if tau is unchanged (the exact kind's division runs only on a change); the test is
- * inline, so the adaptive controller's frames whose RTT estimate has not changed make no call (issue 10).
+ * inline, so the adaptive controller's frames whose RTT estimate has not changed make no call.
  */
 #if defined(WNCS_K_SMITH) && defined(WNCS_K_TABLE_FRAC)
 void wncs_smith_load_entry(wncs_smith_t *s, uint16_t e);
@@ -160,7 +160,7 @@ WNCS_INLINE wncs_acc_t wncs_smith_add_x_2f(wncs_acc_t acc, wncs_sig_t x, uint8_t
  * For frac <= W - 2 by compares of duty itself and the shift in the signal type: |duty| <= 2^15 keeps
  * duty 2^frac within the accumulator (wncs_acc_shl_sat never saturates there), so wncs_sig_sat's bounds are
  * duty > SIG_MAX >> frac and duty < -(SIG_MAX >> frac) - 1; the same integer and event as
- * wncs_sig_sat(wncs_acc_shl_sat(duty, frac)), without its 32-bit shift on AVR (issue 10).
+ * wncs_sig_sat(wncs_acc_shl_sat(duty, frac)), without its 32-bit shift on AVR.
  */
 WNCS_INLINE wncs_sig_t wncs_smith_duty_sig(int16_t duty, uint8_t frac)
 {

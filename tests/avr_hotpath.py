@@ -1,4 +1,4 @@
-"""Static check of an AVR ELF's hot path (issue 10): what the code reachable from a root function calls.
+"""Static check of an AVR ELF's hot path : what the code reachable from a root function calls.
 
 A test tool (like ``goldens.py``), used by ``tests/sim/test_simavr.py``. It reads ``avr-objdump -d -C``
 of an ELF built exactly as for the board, follows every direct ``call``/``rcall``/``jmp``/``rjmp``

@@ -12,7 +12,7 @@ The runtime copies in ``lib/wncs/`` are not stored per project: the test
 checks they equal ``firmware/`` byte for byte, and the generated protocol
 and variant headers are stored once (``tests/golden/protocol/``). The design's
 compile-time constants ``lib/wncs/wncs_consts.h`` differ per project: each golden
-project stores its own (it replaces the runtime's empty default, issue 10).
+project stores its own (it replaces the runtime's empty default).
 """
 
 from __future__ import annotations

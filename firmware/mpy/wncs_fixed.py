@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: MIT
 """wncs_fixed -- saturating fixed-point primitives, bit-exact with firmware/wncs_fixed.h.
 
-The MicroPython twin of the C runtime's ``wncs_fixed.h`` (and of
-``wncs.firmware.fixedpoint.FixedArith``): a value of a Q format with F
+The MicroPython twin of the C runtime's ``wncs_fixed.h``, and the one Python implementation of it
+(the tests and tools load it under CPython: ``wncs.sim.mpyref``): a value of a Q format with F
 fractional bits is the integer round(v * 2^F); a coefficient x signal product
 is exact in the accumulator (2W bits); every add, subtract, shift and
 narrowing that would leave its C type saturates to the type's limit and

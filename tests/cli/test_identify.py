@@ -157,7 +157,7 @@ def test_failed_run_leaves_the_old_plant_json(capsys, tmp_path):
     assert out.read_text() == '{"old": true}\n'
 
 
-# ----------------------------------------------------------------------------- issue 8 defects
+# ----------------------------------------------------------------------------- a user's own motor
 
 
 @pytest.mark.parametrize("sep, decimal", [(";", "."), (";", ","), ("\t", "."), ("\t", ",")])

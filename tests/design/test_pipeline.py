@@ -276,7 +276,7 @@ def test_generated_pot_full_scale_follows_the_design():
     assert d["setpoint"]["pot_full_rps"] == pytest.approx(0.75 * 0.2009 / 4.332 * 255, rel=5e-3)
 
 
-# --------------------------------------------------------------------------- issue 8 defects
+# --------------------------------------------------------------------------- a user's own motor
 
 
 def test_design_is_named_after_its_own_source(tmp_path):

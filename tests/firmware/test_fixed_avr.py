@@ -1,4 +1,4 @@
-"""The AVR assembly paths of wncs_fixed.h added in issue 10 round 5, on the simulated chip (simavr).
+"""The AVR layer's assembly paths (firmware/arch/avr/wncs_fixed_avr.h) on the simulated chip (simavr).
 
 Each path gives the integer of the portable C99 definition (the exact value rounded half away from zero and
 clamped, the form the host build and the Python model ``wncs.firmware.fixedpoint`` compute) and counts one

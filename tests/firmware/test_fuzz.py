@@ -1,4 +1,4 @@
-"""Fuzzing in CI (issue 9): libFuzzer with ASan + UBSan on the C frame parser, the plant's gate and the node steps.
+"""Fuzzing in CI: libFuzzer with ASan + UBSan on the C frame parser, the plant's gate and the node steps.
 
 The targets (tests/fuzz/*.c) check their invariants with abort(); a crash, a sanitizer report or a
 violated invariant makes libFuzzer exit non-zero with the input that caused it. Each run is bounded

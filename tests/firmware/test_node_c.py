@@ -652,7 +652,7 @@ def test_reference_controller_mirrors_the_node(build, design, board, variant):
     assert worst <= 1.0, f"{name}: duty differs from the float reference by {worst:.3f} of {MODEL_FULL_SCALE} counts"
 
 
-# ============================================================================ loss tolerance (issue 9)
+# ============================================================================ loss tolerance
 def _pred_state(lib):
     out = (I64 * 5)()
     lib.dll.h_ctrl_pred_state(out)

@@ -251,7 +251,7 @@ def test_a_board_with_finer_pwm_scales_gains_limits_and_model(monkeypatch, desig
     assert fx.sig_q.max_value >= 4095
 
 
-# --------------------------------------------------------------------------- issue 8 defects
+# --------------------------------------------------------------------------- banners and a user's own design
 
 
 def test_banners_name_the_design_file_and_the_design(run_gen_firmware, tmp_path):

@@ -666,7 +666,7 @@ def test_avr_objects_have_no_float_or_64bit_multiply(src, tmp_path, proto_dir):
 @pytest.mark.toolchain
 def test_avr_setpoint_profile_calls_no_division(tmp_path, proto_dir):
     """The setpoint profile (wncs_setpoint_at, wncs_urem32) calls no division helper on the ATmega328P,
-    which has no divide instruction; the node's other functions still do (duty -> Q12: issue 10)."""
+    which has no divide instruction; the node's other functions still do (duty -> Q12)."""
     if not (shutil.which("avr-gcc") and shutil.which("avr-objdump")):
         pytest.skip("avr-gcc not installed (scripts/setup.sh)")
     obj = tmp_path / "wncs_node.o"

@@ -1,4 +1,4 @@
-"""No stale actuation (issue 9): the generated Uno plant node applies only answers to recent samples.
+"""No stale actuation: the generated Uno plant node applies only answers to recent samples.
 
 The plant node (generated sources, host board layer) is driven frame by frame through
 :class:`wncs.sim.emulator.Node`; the control frames are built with the Python codec, so each test

@@ -1,4 +1,4 @@
-"""The Uno's own link UART driver (templates/boards/uno_link_uart.h.j2, wncs.firmware.avr_uart; issue 10).
+"""The Uno's own link UART driver (templates/boards/uno_link_uart.h.j2, wncs.firmware.avr_uart).
 
 The baud setting and the receiver tolerance against the ATmega328P datasheet, the ring sizes, which
 roles get the driver, and, with avr-gcc, that the core's HardwareSerial is not linked (and cannot be:

@@ -1,11 +1,11 @@
-"""Hardware watchdog on the nodes that drive the motor (issue 9).
+"""Hardware watchdog on the nodes that drive the motor.
 
 Uno: the generated sketch is built against Debian's Arduino AVR core and the ELF is inspected: the
 MCUSR-clear / WDT-disable routine runs in .init3 (after the stack set-up, before the C runtime's data
 copy and the core's init()), the plant's loop kicks the WDT, and ``wdt_enable(WDTO_250MS)`` is
 compiled in (WDTCSR = WDE | WDP2 = 0x0C, checked in the disassembly). The test that a
 deliberately hung loop (``-DWNCS_TEST_HANG_AFTER_MS=N``) resets the MCU runs in simavr (the simavr
-harness, issue 10); here the hang build must compile and contain the hang loop.
+harness); here the hang build must compile and contain the hang loop.
 
 Due: the Arduino SAM core is not packaged in Debian. The generated sketch is compiled with
 arm-none-eabi-g++ against ``tests/c/sam_api``, the declarations of the SAM core's API the board layer

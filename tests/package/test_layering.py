@@ -1,4 +1,4 @@
-"""Data flows one way through the pipeline: design -> firmware -> sim -> tools (issue 7).
+"""Data flows one way through the pipeline: design -> firmware -> sim -> tools.
 
 Every subpackage is imported (so it exists and loads), and the ``import`` statements of its modules
 (all of them, also those deferred into functions) are read with :mod:`ast`: a module may import the
@@ -79,3 +79,47 @@ def test_foundations_import_no_stage(name):
     path = PKG / name / "__init__.py" if (PKG / name).is_dir() else PKG / f"{name}.py"
     stages = {n for _, n in _wncs_imports(path) if _layer(n) in ("design", "firmware", "sim", "tools", "commands")}
     assert not stages, f"wncs.{name} imports {sorted(stages)}"
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """wncs module -> the wncs modules it imports (deferred imports included)."""
+    mods = {".".join(("wncs", *p.relative_to(PKG).with_suffix("").parts)).removesuffix(".__init__"): p
+            for p in PKG.rglob("*.py")}
+    graph = {}
+    for name, path in mods.items():
+        deps = set()
+        for _, dotted in _wncs_imports(path):
+            while dotted and dotted not in mods:
+                dotted = dotted.rpartition(".")[0]
+            if dotted and dotted != name:
+                deps.add(dotted)
+        graph[name] = deps
+    return graph
+
+
+def test_the_import_graph_has_no_circle():
+    graph, state, cycles = _module_graph(), {}, []
+
+    def visit(m, stack):
+        state[m] = 1
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                cycles.append(" -> ".join(stack[stack.index(d):] + [d]))
+            elif d not in state:
+                visit(d, stack + [d])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    assert not cycles, "import circles:\n" + "\n".join(cycles)
+
+
+def test_no_module_imports_another_modules_private_names():
+    bad = []
+    for path in sorted(PKG.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("wncs"):
+                bad += [f"{path.relative_to(PKG)}:{node.lineno}: {node.module}.{a.name}" for a in node.names
+                        if a.name.startswith("_") and not a.name.startswith("__")]
+    assert not bad, "private names imported across modules:\n" + "\n".join(bad)

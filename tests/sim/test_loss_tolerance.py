@@ -1,4 +1,4 @@
-"""Loss tolerance goals of issue 9 on the emulator (adaptive Smith, DFR; generated C nodes).
+"""Loss tolerance on the emulator (adaptive Smith, DFR; generated C nodes).
 
 Each goal is checked on two seeds of a 20 s run over the thesis-like step profile. IAE ratios
 are those of wncs.sim.scenarios.evaluate (IAE over the eq. 4.16 bound of the same run).

@@ -215,7 +215,7 @@ def test_6_dfr_pade_and_exact_delay_models_compared(design):
     assert abs(ms["dfr"].iae - ms["exact"].iae) < 0.06 * ms["exact"].iae
 
 
-# --------------------------------------------------------------------------- issue 8 defects
+# --------------------------------------------------------------------------- a user's own design
 
 
 def test_bound_follows_the_profile_as_the_firmware_repeats_it(design):
@@ -241,8 +241,8 @@ def test_bound_follows_the_profile_as_the_firmware_repeats_it(design):
 
 def test_duplicate_sample_times_from_a_bunched_delivery_are_metrics_not_errors(design):
     """A heavy outage delivers queued frames in the same millisecond. The controller steps (and logs) only
-    the first of a bunch (issue 9), so its sample times no longer repeat; a log that has them (an older
-    controller, a recording) still gives the bound: here the same run with every 50th sample repeated."""
+    the first of a bunch, so its sample times do not repeat; a log that has them (another controller, a
+    recording) still gives the bound: here the same run with every 50th sample repeated."""
     from wncs.sim.emulator import SimConfig, simulate
 
     run_ = simulate(SimConfig(design=design, controller="smith", delay=0.06, network="relay+outage=3:1",

@@ -132,7 +132,7 @@ def test_tick_is_exactly_20_ms(plant_elf, harness):
         # What bounds it: the main context's longest interrupts-off stretch plus one instruction. An
         # entry that meets another ISR in progress (the AVR does not nest them: Timer0's millis() tick,
         # INT0, USART RX/UDRE, each well under 100 cycles) waits for its RETI too; the first and last
-        # entries of this run meet none (the plant's step is unchanged by issue 10's controller work).
+        # entries of this run meet none (the plant's step is not the controller's).
         assert abs((last - first) - (n - 1) * 16_000) <= 16, "Timer2 compare interrupts are not 1 ms apart"
         assert n in (999, 1000)
         c, v = chip.take_tx()
@@ -202,9 +202,9 @@ def _arms_watchdog(elf) -> bool:
 
 def test_watchdog_resets_a_hung_plant(plant_elf, harness):
     """A plant whose loop hangs is reset by the hardware watchdog (simavr models the WDT) and comes
-    back with the motor off. Skipped until the firmware arms the WDT (issue 9)."""
+    back with the motor off (skipped, with the reason, for a firmware that does not arm the WDT)."""
     if not _arms_watchdog(plant_elf):
-        pytest.skip("the plant firmware does not arm the watchdog yet (no wdr instruction; issue 9)")
+        pytest.skip("the plant firmware does not arm the watchdog (no wdr instruction)")
     with AvrChip(plant_elf, harness) as chip:
         for k in range(1, 6):
             _push_frame(chip, _control(k, 2048), k * TS_CYCLES + 90_000)
@@ -212,7 +212,7 @@ def test_watchdog_resets_a_hung_plant(plant_elf, harness):
         assert chip.pwm > 0
         chip.hang()
         t_hang = chip.cycle
-        chip.run_until(6 * TS_CYCLES + 2 * F_CPU)  # the longest WDT period is 8 s; issue 9 uses <= 2 s
+        chip.run_until(6 * TS_CYCLES + 2 * F_CPU)  # the longest WDT period is 8 s; the nodes use <= 2 s
         cnt = chip.counters()
         assert cnt["resets"] >= 1 and cnt["last_mcusr"] & 0x08, "no watchdog reset (WDRF)"
         # the plant arms the WDT at 250 ms (WDTO_250MS; the oscillator is +-10 %)
@@ -263,11 +263,9 @@ def test_uart_burst_after_a_hold_outage_is_parsed_and_not_stepped(ctrl_node, har
     """Six frames back to back (what the link delivers when a 'hold' outage ends): no overrun, every
     frame parsed and answered, the PI stepped on none of them (each comes less than Ts/4 after the
     previous one: the model steps with it, the answer repeats the duty in use, no log line), and the
-    loop goes on with the next frame on time.
-
-    Was a strict xfail (docs/simavr.md): the soft log blocked ~3.5 ms per frame and the core's 32-byte RX
-    ring overflowed. The log is now deferred (firmware/wncs_log.h, issue 9) and sent only while no
-    link byte waits, so the burst is parsed as it arrives."""
+    loop goes on with the next frame on time. The log is deferred (firmware/wncs_log.h) and sent only while no
+    link byte waits, so the burst is parsed as it arrives (a log printed in the step would block ~3.5 ms per
+    frame and overflow the 32-byte RX ring)."""
     flen = PROTOCOL.message("sensor").frame_len
     periods = [TS_CYCLES] * 20 + [flen * BYTE_CYCLES] * 6 + [TS_CYCLES] * 20
     cnt, frames, log, _ = _feed_controller(ctrl_node[1].elf, harness, periods)
@@ -555,7 +553,7 @@ def test_cli_hil_simavr_needs_the_uno(run_cli):
     assert_one_line_error(res, "--board uno")
 
 
-# ---------------------------------------------------------------------------- hot path (issue 10)
+# ---------------------------------------------------------------------------- hot path
 
 #: libgcc helpers the controller's per-frame path must not reach: division, 32x32 multiplies, run-time shifts
 FORBIDDEN = ("__udivmodsi4", "__divmodsi4", "__udivmodhi4", "__divmodhi4", "__udivmodqi4", "__divmodqi4",
@@ -606,7 +604,7 @@ def test_hot_path_check_catches_each_planted_construct(tmp_path):
 @pytest.mark.parametrize("controller,delay_model", [("adaptive-smith", "dfr"), ("adaptive-smith", "pade"),
                                                     ("adaptive-smith", "exact"), ("smith", "exact"), ("pi", None)])
 def test_controller_hot_path_has_no_division_no_32x32_multiply_no_shift_loop(design, harness, controller, delay_model):
-    """Issue 10 on the ELF built for the board: from the frame handler (HOT_ROOT: parse every byte, RTT,
+    """On the ELF built for the board: from the frame handler (HOT_ROOT: parse every byte, RTT,
     predictor, PI, encode, send; the log left out) no division, no 32x32 multiply, no shift by a run-time
     count (helper or inline loop) and no indirect call is reachable (tests/avr_hotpath.py, which
     test_hot_path_check_catches_each_planted_construct shows can fail). Then, on simavr, 200 frames with
@@ -679,8 +677,8 @@ MUL_DIFF = case_loop(["wncs_fixed.h"], r"""
 
 
 def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harness, tmp_path):
-    """The AVR inline assembly of wncs_fixed.h, on the simulated chip: wncs_mul_diff(c, a, b) = c (a - b) with the
-    17-bit difference (the 3-term all-pass, issue 10) and wncs_mul(c, a) = c a, exactly, for the extremes of int16
+    """The AVR layer's inline assembly (firmware/arch/avr/wncs_fixed_avr.h), on the simulated chip: wncs_mul_diff(c, a, b) = c (a - b) with the
+    17-bit difference (the 3-term all-pass) and wncs_mul(c, a) = c a, exactly, for the extremes of int16
     (+-32767, -32768, 0, +-1, the carries between bytes) and random operands; and the AVR paths of the saturating
     narrowing (wncs_sig_sat's 16-bit range test) and of wncs_sig_add/sub (GCC's overflow builtins) give the exact
     value clamped to int16, on sums, differences and products across the boundaries, the rounding shifts by 1..7

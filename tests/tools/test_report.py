@@ -114,7 +114,7 @@ def test_progress_bar_on_a_terminal_is_one_updating_line():
     assert "[###-------] 2/3 b" in out and "[##########] 3/3 ok" in out
 
 
-# --------------------------------------------------------------------------- issue 8 defects
+# --------------------------------------------------------------------------- a user's own design
 
 
 def test_manifest_lists_every_file_of_the_report(quick_report):
@@ -217,7 +217,7 @@ def test_full_length_scenario_18_smith60_relay_2_runs_on_both_boards(board):
     names = [s.name for s in scenarios.list_scenarios()]
     assert (5 + names.index("smith60-relay-2") + 1, 6 + len(names)) == (18, 31)   # progress step 18/31
     res, (m, m2), yb, _ = report._run_scenario(sc, load_design(None), board, quick=False)
-    # the run that broke the metrics; since issue 9 the controller steps (and logs) only the first frame of
-    # a bunch (the others step the model and are answered with the duty in use), so t no longer repeats
+    # a bunched delivery: the controller steps (and logs) only the first frame of a bunch (the others step the
+    # model and are answered with the duty in use), so t does not repeat
     assert np.all(np.diff(res.t) > 0)
     assert yb.shape == res.t.shape and m.iae_bound > 0 and math.isfinite(m.iae_ratio) and math.isfinite(m2.iae_ratio)

@@ -253,7 +253,7 @@ def test_monitor_with_nothing_is_an_error(pty_pair):
             S.monitor(ser, duration=0.2)
 
 
-# ----------------------------------------------------------------------------- issue 8 defects
+# ----------------------------------------------------------------------------- more bad answers
 
 
 def test_configure_failing_at_the_pin_says_what_was_already_applied(pty_pair):

@@ -27,7 +27,7 @@ import math
 from pathlib import Path
 
 from wncs.design.config import load_config
-from wncs.design.pipeline import _plant_from_json, build_design, resolve_plant
+from wncs.design.pipeline import plant_from_json, build_design, resolve_plant
 from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import Discretisation, OpenLoop, names
@@ -101,7 +101,7 @@ def _plant_from(obj, where, converted=False):
         if not _number(theta) or theta < 0:
             raise WncsError(f"{where}: input_delay must be a number of seconds >= 0 (got {theta!r})")
         return num, den, float(theta)
-    num, den, theta, _ = _plant_from_json(obj, where)
+    num, den, theta, _ = plant_from_json(obj, where)
     return num, den, theta
 
 

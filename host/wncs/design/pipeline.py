@@ -34,7 +34,7 @@ from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import AntiWindup, DelayModel, SmithMode
 
-__all__ = ["build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
+__all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
@@ -67,7 +67,7 @@ def _nums(v):
         isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
 
 
-def _plant_from_json(pj: dict, where: str) -> tuple[list, list, float, dict]:
+def plant_from_json(pj: dict, where: str) -> tuple[list, list, float, dict]:
     """``(num, den, input_delay, info)`` of a ``plant.json`` (``wncs identify``), output converted to rps."""
 
     if not isinstance(pj, dict):
@@ -104,13 +104,13 @@ def resolve_plant(cfg: dict, plant_json: dict | None = None, plant_where: str | 
 
     pc = cfg["plant"]
     if plant_json is not None:
-        return _plant_from_json(plant_json, plant_where or "plant.json")
+        return plant_from_json(plant_json, plant_where or "plant.json")
     if pc.get("file"):
         path = Path(pc["file"])
         if not path.is_absolute():
             path = Path(cfg.get("_dir", ".")) / path
         pj = read_json(path, f"plant file (plant.file of {cfg.get('_source', 'wncs.toml')})")
-        num, den, theta, info = _plant_from_json(pj, str(path))
+        num, den, theta, info = plant_from_json(pj, str(path))
         info["source"] = f"{path} (plant.file of {cfg.get('_source')})"
         return num, den, theta, info
     k = per_rps(pc["output_units"], "plant.output_units")

@@ -1,6 +1,6 @@
 """The AVR USART of the Uno's own link driver: baud setting, its error, and the ring sizes.
 
-The Uno's board layer owns the link's UART (``templates/boards/uno_link_uart.h.j2``, issue 10)
+The Uno's board layer owns the link's UART (``templates/boards/uno_link_uart.h.j2``)
 where a role uses the hardware USART0 for the link and for nothing else: a receive interrupt into
 a ring, transmit straight to UDR0 or through a ring drained by the data-register-empty interrupt.
 This module chooses its numbers at generation time:

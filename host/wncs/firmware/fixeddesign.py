@@ -58,7 +58,7 @@ __all__ = [
 
 
 def exact_weights(ts_ms: int, word_bits: int) -> list[int]:
-    """Interpolation weights of the exact delay for every remainder (issue 10: no division per frame).
+    """Interpolation weights of the exact delay for every remainder (no division per frame).
 
     ``wncs_smith_set_tau`` (firmware/wncs_smith.c) splits tau into n = tau div Ts whole samples and
     rem = tau mod Ts ms and weighs the two ring entries with f = round(rem 2^F / Ts), F = word_bits - 2,
@@ -81,7 +81,7 @@ def exact_split(ts_ms: int, tau_max_ms: int) -> tuple[int, int]:
     """Reciprocal (M, S) with (tau M) >> S == tau div Ts for every 0 <= tau <= tau_max_ms.
 
     The exact delay's split of tau into whole samples without a division on the per-frame path
-    (issue 10): M < 2^16 so that tau M is a 16x16->32 product on AVR. The smallest S is taken,
+    : M < 2^16 so that tau M is a 16x16->32 product on AVR. The smallest S is taken,
     M = ceil(2^S / Ts), and the identity is checked for every tau of the range (at most 65,536 values).
 
     Raises

@@ -52,7 +52,7 @@ _AVR_C = ["-std=gnu11", "-fno-fat-lto-objects"]
 _AVR_CXX = ["-std=gnu++11", "-fpermissive", "-fno-exceptions", "-fno-threadsafe-statics", "-Wno-error=narrowing"]
 
 
-#: The warnings the generated code is held to (issue 7: 0 warnings with -Wall -Wextra; -Wshadow catches a
+#: The warnings the generated code is held to (0 warnings with -Wall -Wextra; -Wshadow catches a
 #: parameter shadowing the Arduino cores' ``byte`` typedef).
 WARN_FLAGS = ("-Wall", "-Wextra", "-Wshadow")
 

@@ -46,7 +46,7 @@ from wncs.sim.nodebuild import build_node, generate_sources
 from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, BoardKind, ControllerKind, NetworkPreset, Role
 from wncs.sim.simresult import SimResult, assemble
 
-__all__ = ["EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]  # EMULATED_CONTROLLERS: re-exported
+__all__ = ["check_config", "EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]  # EMULATED_CONTROLLERS: re-exported
 
 
 @dataclass
@@ -106,7 +106,8 @@ class SimConfig:
 
 
 
-def _check_config(cfg: SimConfig) -> None:
+def check_config(cfg: SimConfig) -> None:
+    """Check a simulation's configuration before anything is built; a one-line WncsError naming what is wrong."""
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
         raise WncsError("SimConfig.design must be a design dict (design.json, from `wncs design`)")
     load_board(cfg.board)  # one line naming the known boards, or the bad board file
@@ -139,7 +140,7 @@ def simulate(cfg: SimConfig) -> SimResult:
     WncsError
         Bad configuration, a design the generator rejects, or no host compiler.
     """
-    _check_config(cfg)
+    check_config(cfg)
     design = dict(cfg.design)
     if cfg.setpoint is not None:
         design["setpoint"] = dict(design.get("setpoint", {}), profile=[[float(t), float(r)] for t, r in cfg.setpoint])

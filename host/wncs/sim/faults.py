@@ -1,4 +1,4 @@
-"""Fault sweeps of the emulated loop: IAE ratio, motor stops and wrong actuations against faults (issue 9).
+"""Fault sweeps of the emulated loop: IAE ratio, motor stops and wrong actuations against faults.
 
 One sweep varies one fault of the link at a time on a base network (default ``p2p``) and runs
 the generated C nodes in :func:`wncs.sim.emulator.simulate` for each value and seed:

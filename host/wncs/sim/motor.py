@@ -23,7 +23,7 @@ import scipy.signal
 from wncs.errors import WncsError
 from wncs.registry import MODEL_FULL_SCALE
 
-__all__ = ["Motor", "DeadTimeMotor"]
+__all__ = ["Motor", "DeadTimeMotor", "positive_value"]
 
 
 def _poly(name, p):
@@ -39,7 +39,7 @@ def _poly(name, p):
     return a[nz[0]:]
 
 
-def _positive(name, v, allow_zero=False):
+def positive_value(name, v, allow_zero=False):
     ok = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and math.isfinite(v)
     if not ok or v < 0 or (v == 0 and not allow_zero):
         raise WncsError(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0 (got {v!r})")
@@ -112,15 +112,15 @@ class Motor:
         if num.size > den.size:
             raise WncsError("motor transfer function is improper (numerator degree > denominator degree); "
                             "give a proper num/den")
-        self.ts = _positive("ts", ts)
+        self.ts = positive_value("ts", ts)
         if isinstance(slots, bool) or not isinstance(slots, (int, np.integer)) or slots < 1:
             raise WncsError(f"slots must be an integer >= 1 (got {slots!r})")
         self.slots = int(slots)
         if isinstance(pwm_max, bool) or not isinstance(pwm_max, (int, np.integer)) or pwm_max < 1:
             raise WncsError(f"pwm_max must be an integer >= 1 (got {pwm_max!r})")
         self.pwm_max = int(pwm_max)
-        self.noise_std = _positive("noise_std", noise_std, allow_zero=True)
-        self.deadzone = _positive("deadzone", deadzone, allow_zero=True)
+        self.noise_std = positive_value("noise_std", noise_std, allow_zero=True)
+        self.deadzone = positive_value("deadzone", deadzone, allow_zero=True)
         self.num = num / den[0]
         self.den = den / den[0]
         A, B, C, D = scipy.signal.tf2ss(self.num, self.den)
@@ -179,12 +179,12 @@ class Motor:
         **kwargs
             Passed to :class:`Motor` (``ts``, ``slots``, ``noise_std``, ...).
         """
-        J = _positive("J", J)
-        b = _positive("b", b, allow_zero=True)
-        K = _positive("K", K)
-        R = _positive("R", R)
-        L = _positive("L", L, allow_zero=True)
-        vpc = _positive("volts_per_count", volts_per_count)
+        J = positive_value("J", J)
+        b = positive_value("b", b, allow_zero=True)
+        K = positive_value("K", K)
+        R = positive_value("R", R)
+        L = positive_value("L", L, allow_zero=True)
+        vpc = positive_value("volts_per_count", volts_per_count)
         den = np.polyadd(np.polymul([J, b], [L, R]), [K * K])
         num = [K * vpc / (2.0 * math.pi)]
         return cls(num, den, **kwargs)
@@ -332,7 +332,7 @@ class DeadTimeMotor:
 
     def __init__(self, motor: Motor, dead_time: float):
         self._m = motor
-        self.dead_time = _positive("plant dead time", dead_time, allow_zero=True)
+        self.dead_time = positive_value("plant dead time", dead_time, allow_zero=True)
         self._queue: list = []
         self._t = 0.0
 

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from wncs.errors import WncsError
-from wncs.sim.motor import Motor, _positive
+from wncs.sim.motor import Motor, positive_value
 
 __all__ = [
     "Experiment",
@@ -67,7 +67,7 @@ def random_potentiometer(n, ts, lo=0, hi=255, seed=0):
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise WncsError(f"number of samples must be an integer >= 1 (got {n!r})")
-    ts = _positive("ts", ts)
+    ts = positive_value("ts", ts)
     if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
         raise WncsError(f"potentiometer range must have hi > lo (got lo={lo!r}, hi={hi!r})")
     rng = np.random.default_rng(seed)
@@ -108,7 +108,7 @@ def simulate_experiment(motor, duty, ts=None):
     Experiment
         ``(t, duty, rps)``; ``duty`` as applied (clamped, integer).
     """
-    ts = motor.ts if ts is None else _positive("ts", ts)
+    ts = motor.ts if ts is None else positive_value("ts", ts)
     duty = np.asarray(duty, dtype=float)
     if duty.ndim != 1 or duty.size == 0 or not np.all(np.isfinite(duty)):
         raise WncsError("duty must be a non-empty 1-D sequence of finite PWM counts")

@@ -56,7 +56,7 @@ from wncs.firmware.manifest import load_manifest, log_spec_of
 from wncs.firmware.protocol import PROTOCOL
 from wncs.firmware.toolchain import build_avr_project, toolchain_available
 from wncs.registry import FIRMWARE_CONTROLLERS, ControllerKind, Role
-from wncs.sim.cosim import _check_config
+from wncs.sim.cosim import check_config
 from wncs.sim.motor import Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.nodebuild import default_build_dir, generate_sources
@@ -539,7 +539,7 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
         As the host emulator's, ``meta["hil"] = "simavr"``; ``counters["simavr"]`` has the
         harness's counters of both chips (overruns, late bytes, interrupt cycles).
     """
-    _check_config(cfg)
+    check_config(cfg)
     if cfg.board != "uno":
         raise WncsError(f"--hil simavr simulates the Uno's ATmega328P; use --board uno (got {cfg.board!r})")
     kind = ControllerKind.parse(cfg.controller, "controller")

@@ -234,7 +234,7 @@ def _audit_actuations(applied: list, plant_frames: np.ndarray, down_log: list, s
     control frame the plant read in that ``loop()`` whose (clamped) duty is the one written.
     It is *corrupt* if no control frame the controller sent has its bytes (a corrupted frame that
     passed the CRC), and *stale* if it answers a plant sample sent before the last failsafe stop
-    preceding the write (the stale actuation of issue 9).
+    preceding the write (a stale actuation).
 
     Returns
     -------
