@@ -449,7 +449,8 @@ def validate(values: Mapping[str, object], where: str = "the design") -> None:
                 raise WncsError(f"{where}: {what} = {x} (from {p.source}) must be one of "
                                 f"{', '.join(map(str, p.choices))}")
             if not lo <= x <= hi:
-                raise WncsError(f"{where}: {what} = {x} (from {p.source}: {p.doc}) is outside {lo}..{hi} ({p.unit})")
+                raise WncsError(f"{where}: {what} = {x} (from {p.source}: {p.doc}) is outside {lo}..{hi} ({p.unit}); "
+                                f"change {p.source} and run `wncs design` again")
     ms = values["profile_ms"]
     if any(b <= a for a, b in zip(ms, ms[1:])):
         raise WncsError(f"{where}: setpoint.profile's times must increase (profile_ms {list(ms)[:8]}...)")

@@ -32,10 +32,13 @@ __all__ = [
     "atomic_savefig",
     "check_output_file",
     "claim_folder",
+    "check_writable_tree",
     "write_manifest",
     "read_text",
     "read_json",
     "read_toml",
+    "MAX_INPUT_BYTES",
+    "MAX_NESTING",
 ]
 
 
@@ -136,13 +139,38 @@ def check_output_file(path: str | os.PathLike, flag: str = "-o", example: str = 
     return p
 
 
+def _contained(out: Path, rel: str, manifest: Path) -> str:
+    """``rel``, a manifest entry, checked: a relative, normalised path inside ``out`` with no symlinked folder on
+    the way; else one line naming the entry (and nothing is touched)."""
+    fix = f"delete {manifest} (and the files you want gone) or choose another -o"
+    pure = Path(rel)
+    if (not rel or "\0" in rel or "\\" in rel or pure.is_absolute() or pure.as_posix() != rel
+            or any(part in ("", ".", "..") for part in rel.split("/"))):
+        raise WncsError(f"{manifest} lists {rel[:80]!r}, which is not a plain relative path inside the folder; {fix}")
+    _check_no_symlinked_folder(out, rel, f"{manifest} lists {rel[:80]!r}")
+    return rel
+
+
+def _check_no_symlinked_folder(out: Path, rel: str, what: str) -> None:
+    """Refuse a path ``out/rel`` that runs through a symlinked folder (it would write or delete elsewhere)."""
+    cur = out
+    for part in Path(rel).parts[:-1]:
+        cur = cur / part
+        if cur.is_symlink():
+            raise WncsError(f"{what}: {cur} is a symbolic link; a tool's output folder holds no linked folders "
+                            "(remove the link or choose another -o)")
+
+
 def claim_folder(out: str | os.PathLike, manifest: str, tool: str, ignore: tuple = ()) -> set[str]:
     """Check that ``tool`` may write into folder ``out``; return the files its last run wrote there.
 
     The rule of ``gen-firmware`` and ``reproduce``: the folder is new, empty
     (apart from the names in ``ignore``), or holds ``manifest`` (written by
     :func:`write_manifest` on an earlier run of the same tool). A folder of
-    someone else's files is refused, so nothing there is overwritten.
+    someone else's files is refused, so nothing there is overwritten. Every
+    manifest entry must be a plain relative path inside the folder, reached
+    through no symbolic link: a planted ``../victim`` or ``/etc/x`` stops the
+    tool with one line, before it writes or deletes anything.
 
     Returns
     -------
@@ -155,11 +183,14 @@ def claim_folder(out: str | os.PathLike, manifest: str, tool: str, ignore: tuple
     if not out.exists():
         return set()
     man = out / manifest
+    if man.is_symlink():
+        raise WncsError(f"{man} is a symbolic link; delete it or choose another -o")
     if man.is_file():
         try:
-            return set(man.read_text(encoding="utf-8").split())
+            entries = man.read_text(encoding="utf-8").splitlines()
         except (OSError, UnicodeDecodeError):
             raise WncsError(f"cannot read {man}; delete it or choose another -o") from None
+        return {_contained(out, e, man) for e in entries if e}
     try:
         foreign = sorted(p.name for p in out.iterdir() if p.name not in ignore)
     except OSError as exc:
@@ -171,26 +202,55 @@ def claim_folder(out: str | os.PathLike, manifest: str, tool: str, ignore: tuple
     return set()
 
 
+def check_writable_tree(out: str | os.PathLike, files) -> None:
+    """Refuse to write the relative paths ``files`` under ``out`` if any runs through a symlinked folder."""
+    out = Path(out)
+    for rel in files:
+        _check_no_symlinked_folder(out, rel, f"cannot write {rel}")
+
+
 def write_manifest(out: str | os.PathLike, manifest: str, files) -> None:
     """Record the relative paths ``files`` that a tool wrote into ``out`` (see :func:`claim_folder`)."""
     atomic_write_text(Path(out) / manifest, "".join(f"{f}\n" for f in sorted(files)))
 
 
-def read_text(path: str | os.PathLike, what: str = "file") -> str:
+#: The largest input file wncs reads, by kind (bytes): a design, plant or project file is a few kB; a CSV of
+#: identification data at 50 Hz is about 30 B a sample, so 16 MiB holds over two hours of it.
+MAX_INPUT_BYTES = {"text": 16 << 20, "json": 8 << 20, "toml": 1 << 20}
+#: The deepest nesting a JSON or TOML input may have (a design is 4 levels deep).
+MAX_NESTING = 32
+
+
+def read_text(path: str | os.PathLike, what: str = "file", max_bytes: int | None = None) -> str:
     """Read a UTF-8 text file, turning every failure into one :class:`WncsError` line.
 
-    A missing file, a folder, an unreadable file and a binary file (bytes that
-    are not UTF-8, or NUL bytes) are each named as such.
+    A missing file, a folder, an unreadable file, a binary file (bytes that are not UTF-8, or NUL bytes) and a
+    file larger than ``max_bytes`` (default ``MAX_INPUT_BYTES["text"]``; checked before it is read) are each
+    named as such.
     """
     path = Path(path)
+    limit = MAX_INPUT_BYTES["text"] if max_bytes is None else int(max_bytes)
     try:
-        data = path.read_bytes()
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise WncsError(f"{what} {path} does not exist; check the path") from None
+    except OSError as exc:
+        raise WncsError(f"cannot read {what} {path}: {exc.strerror}") from None
+    if path.is_file() and size > limit:
+        raise WncsError(f"{what} {path} is {size / 2**20:.1f} MiB, more than the {limit / 2**20:g} MiB wncs reads "
+                        "from such a file; give a smaller file (split a long recording)")
+    try:
+        with path.open("rb") as fh:
+            data = fh.read(limit + 1)
     except FileNotFoundError:
         raise WncsError(f"{what} {path} does not exist; check the path") from None
     except IsADirectoryError:
         raise WncsError(f"{what} {path} is a folder; give a file") from None
     except OSError as exc:
         raise WncsError(f"cannot read {what} {path}: {exc.strerror}") from None
+    if len(data) > limit:  # a file that grew, or a device
+        raise WncsError(f"{what} {path} is more than the {limit / 2**20:g} MiB wncs reads from such a file; give a "
+                        "smaller file")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -201,19 +261,49 @@ def read_text(path: str | os.PathLike, what: str = "file") -> str:
     return text.removeprefix("\ufeff")
 
 
+def _depth(obj, limit: int) -> int:
+    """The nesting depth of a parsed JSON/TOML value, stopping past ``limit`` (iterative: no recursion)."""
+    stack, deepest = [(obj, 1)], 0
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, (dict, list)):
+            deepest = max(deepest, d)
+            if deepest > limit:
+                return deepest
+            stack.extend((x, d + 1) for x in (v.values() if isinstance(v, dict) else v))
+    return deepest
+
+
+def _check_nesting(obj, what: str, path) -> None:
+    if _depth(obj, MAX_NESTING) > MAX_NESTING:
+        raise WncsError(f"{what} {path} is nested deeper than {MAX_NESTING} levels, which no wncs file "
+                        "is; check that it is the right file")
+
+
 def read_toml(path: str | os.PathLike, what: str = "file") -> dict:
-    """Read a TOML file (:func:`read_text`, then :mod:`tomllib`); a syntax error is one line."""
-    text = read_text(path, what)
+    """Read a TOML file (:func:`read_text`, then :mod:`tomllib`); a syntax error, an oversized or too deeply
+    nested file is one line."""
+    text = read_text(path, what, MAX_INPUT_BYTES["toml"])
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise WncsError(f"{what} {path} is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise WncsError(f"{what} {path} is nested deeper than {MAX_NESTING} levels, which no wncs file "
+                        "is; check that it is the right file") from None
+    _check_nesting(data, what, path)
+    return data
 
 
 def read_json(path: str | os.PathLike, what: str = "file") -> Any:
     """Read a JSON file (:func:`read_text`, then :func:`json.loads`); every failure is one line."""
-    text = read_text(path, what)
+    text = read_text(path, what, MAX_INPUT_BYTES["json"])
     try:
-        return json.loads(text)
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise WncsError(f"{what} {path} is not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise WncsError(f"{what} {path} is nested deeper than {MAX_NESTING} levels, which no wncs file "
+                        "is; check that it is the right file") from None
+    _check_nesting(data, what, path)
+    return data

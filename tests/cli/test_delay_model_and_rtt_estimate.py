@@ -59,6 +59,9 @@ def test_delay_model_difference_equation(run_cli):
         (["--kind", "taylor", "--tau", "0.1"], "invalid choice: 'taylor'"),
         (["--kind", "dfr", "--order", "1", "--tau", "0.1"], "--order applies only to --kind pade"),
         (["--kind", "dfr", "--tau", "abc"], "--tau"),
+        (["--kind", "pade", "--tau", "1e300", "--ts", "0.02"], "--tau must be a delay of 0..10 s"),
+        (["--kind", "dfr", "--tau", "0.1", "--ts", "1e-300"], "--ts must be a sampling period of 0.0001..10 s"),
+        (["--kind", "marshall", "--tau", "0.1", "--ts", "1e300"], "--ts must be a sampling period"),
     ],
 )
 def test_delay_model_bad_values(run_cli, args, needle):

@@ -116,7 +116,7 @@ GOOD = "time_ms,pwm,rps\n" + "".join(f"{20 * i},{100 + (i // 10) * 20},{2.5 * (i
     "make_args, needles",
     [
         (lambda p: [p / "nope.csv"], ["does not exist"]),
-        (lambda p: [p], ["is a directory"]),
+        (lambda p: [p], ["is a folder"]),
         (lambda p: [_csv(p, "a.csv", GOOD), "--output-col", "speed"], ["no output column 'speed'", "available columns: time_ms, pwm, rps"]),
         (lambda p: [_csv(p, "a.csv", "when,pwm,rps\n" + "0,1,2\n" * 30)], ["cannot find the time column", "--time-col"]),
         (lambda p: [_csv(p, "a.csv", GOOD.replace("\n60,", "\n60x,", 1))], ["line 5", "is not a number"]),
@@ -139,6 +139,15 @@ def test_bad_inputs_are_one_line_exit_2(capsys, tmp_path, make_args, needles):
     res = _identify_in_process(capsys, *make_args(tmp_path))
     assert res.rc == 2
     assert_one_line_error(res, *needles)
+
+
+def test_a_csv_past_the_input_limit_is_refused_before_it_is_read(capsys, tmp_path):
+    """A 41 MB recording once took 1.09 GB to identify: the size is checked before the file is read."""
+    big = _csv(tmp_path, "big.csv", GOOD)
+    with open(big, "ab") as f:
+        f.truncate(41_000_000)                         # sparse: the size is what is checked
+    res = _identify_in_process(capsys, big)
+    assert_one_line_error(res, "big.csv is 39.1 MiB, more than the 16 MiB", "split a long recording")
 
 
 def test_output_that_is_not_a_regular_file_is_refused(capsys, tmp_path):

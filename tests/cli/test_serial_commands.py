@@ -35,14 +35,27 @@ def _records(text, n_fields):
 def test_hc05_configure_master(run_cli, pty_pair):
     with FakeHc05(pty_pair) as fake:
         res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "master", "--name", "WNCS-C",
-                      "--pin", "1234", "--bind", "98d3:31:fb1234", timeout=TIMEOUT)
+                      "--pin", "7391", "--bind", "98d3:31:fb1234", timeout=TIMEOUT)
     assert res.rc == 0, res.stderr
     assert res.stdout.splitlines() == [
-        "role: master (verified)", "name: WNCS-C (verified)", "pin: 1234 (verified)", "uart: 115200,0,0 (verified)",
+        "role: master (verified)", "name: WNCS-C (verified)", "pin: 7391 (verified)", "uart: 115200,0,0 (verified)",
         "cmode: 0 (verified)", "bind: 98d3,31,fb1234 (verified)", "address: 98d3:31:fb1234"]
-    assert fake.commands[:7] == ["AT", "AT+NAME=WNCS-C", "AT+ROLE=1", "AT+PSWD=1234", "AT+UART=115200,0,0",
+    assert fake.commands[:7] == ["AT", "AT+NAME=WNCS-C", "AT+ROLE=1", "AT+PSWD=7391", "AT+UART=115200,0,0",
                                  "AT+CMODE=0", "AT+BIND=98d3,31,fb1234"]
     assert fake.state["NAME"] == "WNCS-C" and fake.state["CMODE"] == "0"
+
+
+def test_hc05_configure_refuses_the_factory_pin_without_insecure_pin(run_cli, pty_pair):
+    with FakeHc05(pty_pair) as fake:
+        res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
+                      "--pin", "1234", timeout=TIMEOUT)
+        assert res.rc == 2
+        assert_one_line_error(res, "'1234' is a factory PIN", "--insecure-pin")
+        assert fake.commands == []
+        ok = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
+                     "--pin", "1234", "--insecure-pin", timeout=TIMEOUT)
+    assert ok.rc == 0, ok.stderr
+    assert "pin: 1234 (verified)" in ok.stdout.splitlines()
 
 
 def test_hc05_at_prints_answer(run_cli, pty_pair):
@@ -56,7 +69,7 @@ def test_hc05_at_prints_answer(run_cli, pty_pair):
 def test_hc05_error_answer_is_one_line(run_cli, pty_pair):
     with FakeHc05(pty_pair, errors={"AT+ROLE=0": "1D"}):
         res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
-                      "--pin", "1234", timeout=TIMEOUT)
+                      "--pin", "7391", timeout=TIMEOUT)
     assert res.rc == 2
     assert_one_line_error(res, "ERROR:(1D)", "AT+ROLE=0")
 
@@ -211,9 +224,9 @@ def test_hc05_at_prints_ok_only_when_the_module_sent_it(run_cli, pty_pair):
 
 
 def test_hc05_configure_failing_at_the_pin_is_one_line_naming_the_applied_settings(run_cli, pty_pair):
-    with FakeHc05(pty_pair, errors={"AT+PSWD=1234": "10"}):
+    with FakeHc05(pty_pair, errors={"AT+PSWD=7391": "10"}):
         res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
-                      "--pin", "1234", timeout=TIMEOUT)
+                      "--pin", "7391", timeout=TIMEOUT)
     assert_one_line_error(res, "ERROR:(10)", "already applied: NAME=WNCS-P (reads back WNCS-P), ROLE=0",
                           "not applied: UART")
 

@@ -33,6 +33,7 @@ def test_list_names_every_scenario(run_cli):
         (["--controller", "lqr"], ["--controller", "invalid choice"]),
         (["--delay-model", "marshall"], ["--delay-model", "invalid choice"]),
         (["--duration", "0"], ["--duration"]),
+        (["--duration", "3600.5"], ["--duration", "(0, 3600]"]),
         (["--duration", "nan"], ["--duration"]),
         (["--duration", "abc"], ["--duration", "invalid float"]),
         (["--delay", "-0.1", "--controller", "smith"], ["--delay"]),
@@ -128,3 +129,17 @@ def test_unwritable_output_fails_before_the_run(run_cli, tmp_path):
     (tmp_path / "afile").write_text("x")
     res = run_cli("simulate", "--duration", "1000", "--csv", "afile/o.csv")  # 1000 s would take ~20 s to run
     assert_one_line_error(res, "--csv", "afile", "not a folder")
+
+
+def test_a_design_profile_longer_than_the_cap_is_refused_with_the_way_out(run_cli, tmp_path):
+    """A two-point profile whose last step is at 10^5 s (28 hours) would make the run last that long (and take
+    gigabytes): refused with one line before anything runs, and --duration runs a part of it."""
+    from wncs.design.pipeline import load_design
+
+    d = load_design(None)
+    d["setpoint"]["profile"] = [[0.0, 50.0], [1.0e5, 60.0]]
+    (tmp_path / "long.json").write_text(json.dumps(d))
+    res = run_cli("simulate", "--design", "long.json", timeout=120)
+    assert_one_line_error(res, "setpoint profile lasts", "more than the 3600 s", "--duration")
+    ok = run_cli("simulate", "--design", "long.json", "--duration", "2", "--json", timeout=300)
+    assert ok.rc == 0, ok.stderr

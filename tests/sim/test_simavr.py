@@ -7,6 +7,8 @@ real toolchains and libsimavr; they are skipped, with the reason, where those ar
 
 from __future__ import annotations
 
+import copy
+
 import math
 import subprocess
 
@@ -174,10 +176,17 @@ def test_encoder_counts_exact_at_top_speed_with_link_traffic(design, plant_elf, 
     assert expected[3] >= int(TS_CYCLES / period)
 
 
-def test_failsafe_stops_the_motor_without_control(design, plant_elf, harness):
+@pytest.mark.parametrize("n_stop", [None, 254])
+def test_failsafe_stops_the_motor_without_control(design, plant_elf, harness, n_stop):
     """After the last control frame the plant holds the duty for WNCS_MISSED_FRAMES_STOP samples
-    (link.failsafe_s), then writes PWM 0 and flags STOPPED (thesis 3.10; docs/firmware safety)."""
-    n_stop = int(design["link"]["missed_frames_stop"])
+    (link.failsafe_s), then writes PWM 0 and flags STOPPED (thesis 3.10; docs/firmware safety): the
+    design's, and the largest the design ABI allows (254: the 8-bit counter must still exceed it)."""
+    if n_stop is None:
+        n_stop = int(design["link"]["missed_frames_stop"])
+    else:
+        design = copy.deepcopy(design)
+        design["link"]["missed_frames_stop"] = n_stop
+        plant_elf = build_uno_node(design, "plant")[1].elf
     with AvrChip(plant_elf, harness) as chip:
         for k in range(1, 11):
             _push_frame(chip, _control(k, 2048), k * TS_CYCLES + 90_000)

@@ -31,26 +31,42 @@ def test_configure_master_issues_table_3_3_and_verifies(pty_pair):
     assert fake.state["ROLE"] == "1" and fake.state["BIND"] == "98d3:31:fb1234"
 
 
-def test_configure_slave_and_master_any(pty_pair):
+def test_configure_slave(pty_pair):
     with FakeHc05(pty_pair) as fake, S.Hc05(pty_pair.path) as hc:
-        got = hc.configure(role="slave", name="WNCS-P", pin="1234")
-        assert "AT+CMODE=1" not in fake.commands and got["address"] == "98d3:31:fb1234"
-        assert fake.state["ROLE"] == "0" and fake.state["UART"] == "115200,0,0"
-        fake.commands.clear()
-        got = hc.configure(role="master", name="WNCS-C", pin="1234")
-        assert "AT+CMODE=1" in fake.commands and not any(c.startswith("AT+BIND") for c in fake.commands)
-        assert got["cmode"] == 1
+        got = hc.configure(role="slave", name="WNCS-P", pin="7391")
+    assert not any(c.startswith(("AT+CMODE", "AT+BIND")) for c in fake.commands) and got["address"] == "98d3:31:fb1234"
+    assert fake.state["ROLE"] == "0" and fake.state["UART"] == "115200,0,0"
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(role="slave", pin="1234"), "'1234' is a factory PIN"),
+    (dict(role="slave", pin="0000"), "'0000' is a factory PIN"),
+    (dict(role="slave", pin="739"), "'739' is shorter than 4 characters"),
+    (dict(role="master", pin="7391"), "the master needs --bind ADDR"),
+    (dict(role="master", pin="7391", cmode=1, bind="98d3:31:fb1234"), "cmode 1 lets the master connect to any"),
+])
+def test_guessable_pins_and_an_unbound_master_are_refused_before_sending(pty_pair, kwargs, needle):
+    with FakeHc05(pty_pair) as fake, S.Hc05(pty_pair.path) as hc:
+        with pytest.raises(WncsError, match=needle):
+            hc.configure(name="WNCS-X", **kwargs)
+    assert fake.commands == []                                  # refused before the module is touched
+
+
+def test_insecure_pin_accepts_the_factory_pin(pty_pair):
+    with FakeHc05(pty_pair) as fake, S.Hc05(pty_pair.path) as hc:
+        got = hc.configure(role="slave", name="WNCS-P", pin="1234", insecure_pin=True)
+    assert got["pin"] == "1234" and "AT+PSWD=1234" in fake.commands
 
 
 @pytest.mark.parametrize("errors, needles", [
     ({"AT+ROLE=1": "1D"}, ["ERROR:(1D)", "AT+ROLE=1", "undocumented error code 1D"]),
-    ({"AT+PSWD=1234": "10"}, ["ERROR:(10)", "pass key too long"]),
+    ({"AT+PSWD=7391": "10"}, ["ERROR:(10)", "pass key too long"]),
     ({"AT+UART=115200,0,0": "12"}, ["ERROR:(12)", "invalid baud rate"]),
 ])
 def test_error_answers_are_one_line_with_meaning(pty_pair, errors, needles):
     with FakeHc05(pty_pair, errors=errors), S.Hc05(pty_pair.path) as hc:
         with pytest.raises(WncsError) as ei:
-            hc.configure(role="master", name="WNCS-C", pin="1234")
+            hc.configure(role="master", name="WNCS-C", pin="7391", bind="98d3:31:fb1234")
     msg = str(ei.value)
     assert "\n" not in msg
     for n in needles:
@@ -60,7 +76,7 @@ def test_error_answers_are_one_line_with_meaning(pty_pair, errors, needles):
 def test_verification_catches_a_setting_that_did_not_stick(pty_pair):
     with FakeHc05(pty_pair, stuck_name=True), S.Hc05(pty_pair.path) as hc:
         with pytest.raises(WncsError, match="reports NAME 'HC-05' after setting 'WNCS-C'"):
-            hc.configure(role="slave", name="WNCS-C", pin="1234")
+            hc.configure(role="slave", name="WNCS-C", pin="7391")
 
 
 def test_silent_module_times_out_bounded(pty_pair):
@@ -96,14 +112,13 @@ def test_at_rejects_malformed_commands(pty_pair, bad):
 
 
 @pytest.mark.parametrize("kwargs, needle", [
-    (dict(role="boss", name="A", pin="1"), "master or slave"),
-    (dict(role="master", name="bad name!", pin="1"), "name"),
+    (dict(role="boss", name="A", pin="7391"), "master or slave"),
+    (dict(role="master", name="bad name!", pin="7391"), "name"),
     (dict(role="master", name="A", pin="12345678901234567"), "pin"),
-    (dict(role="master", name="A", pin="1", baud=12345), "baud 12345"),
-    (dict(role="master", name="A", pin="1", cmode=0), "needs --bind"),
-    (dict(role="master", name="A", pin="1", cmode=1, bind="1:2:3"), "needs --cmode 0"),
-    (dict(role="slave", name="A", pin="1", bind="1:2:3"), "master only"),
-    (dict(role="master", name="A", pin="1", bind="zz:2:3"), "Bluetooth address"),
+    (dict(role="master", name="A", pin="7391", baud=12345), "baud 12345"),
+    (dict(role="master", name="A", pin="7391", cmode=0), "needs --bind"),
+    (dict(role="slave", name="A", pin="7391", bind="1:2:3"), "master only"),
+    (dict(role="master", name="A", pin="7391", bind="zz:2:3"), "Bluetooth address"),
 ])
 def test_configure_validates_before_sending(pty_pair, kwargs, needle):
     with FakeHc05(pty_pair) as fake, S.Hc05(pty_pair.path) as hc:
@@ -204,7 +219,31 @@ def test_capture_of_another_role_is_an_error(pty_pair, tmp_path):
     assert not out.exists()
 
 
-def test_log_csv_rewrites_periodically_and_keeps_data_when_port_dies(pty_pair, tmp_path):
+@pytest.mark.parametrize("keep, names", [(0, ["run.3.csv", "run.2.csv", "run.1.csv", "run.csv"]),
+                                         (2, ["run.2.csv", "run.1.csv", "run.csv"])])
+def test_log_csv_rotates_by_size_and_keeps_the_newest(pty_pair, tmp_path, keep, names):
+    """Rotation at 1 KiB over 200 rows (about 4.3 KiB): each file starts with the header, the rotated ones
+    reached the limit; with keep=2 the oldest file is deleted and the rest is the newest rows, in order."""
+    out = tmp_path / "run.csv"
+    rows = [f"{20 * k},{k},{k % 50},{k % 256},0" for k in range(200)]
+    script = (P.log_header("plant") + "\r\n" + "".join(r + "\r\n" for r in rows)).encode()
+    with serial.Serial(pty_pair.path, 115200, timeout=0.05) as ser:
+        with FakeNode(pty_pair, script, close_after=True):
+            with pytest.raises(WncsError, match="failed while reading"):
+                S.log_csv(ser, out, duration=5.0, rotate_mb=1 / 1024, keep=keep)
+    files = sorted(tmp_path.iterdir(), key=lambda p: -int(p.name.split(".")[1]) if p.name != "run.csv" else 0)
+    assert [p.name for p in files] == names
+    got = []
+    for p in files:
+        text = p.read_text()
+        assert text.startswith("t_ms,sample,counts,duty,missed\n")
+        if p != out:
+            assert 1024 <= len(text) < 1024 + 24
+        got += text.splitlines()[1:]
+    assert got == rows[len(rows) - len(got):] and (keep == 0) == (len(got) == len(rows))
+
+
+def test_log_csv_flushes_periodically_and_keeps_data_when_port_dies(pty_pair, tmp_path):
     out = tmp_path / "run.csv"
     script = (P.log_header("plant") + "\r\n").encode() + b"".join(
         f"{20 * k},{k},{k % 50},{k % 256},0\r\n".encode() for k in range(40))
@@ -215,7 +254,7 @@ def test_log_csv_rewrites_periodically_and_keeps_data_when_port_dies(pty_pair, t
 
         def watch():
             deadline = time.monotonic() + 3
-            while time.monotonic() < deadline and not out.exists():
+            while time.monotonic() < deadline and not (out.exists() and out.stat().st_size):
                 time.sleep(0.01)
             seen_during_run["text"] = out.read_text() if out.exists() else None
 
@@ -226,7 +265,7 @@ def test_log_csv_rewrites_periodically_and_keeps_data_when_port_dies(pty_pair, t
                 S.log_csv(ser, out, duration=5.0, flush_every=0.1)
         w.join(timeout=5)
         assert not w.is_alive()
-    # the periodic rewrite produced a complete file before the port died
+    # the periodic flush put whole lines on disk before the port died
     first = seen_during_run["text"]
     assert first is not None and first.startswith("t_ms,sample,counts,duty,missed\n") and first.endswith("\n")
     rows = out.read_text().splitlines()
@@ -258,12 +297,12 @@ def test_monitor_with_nothing_is_an_error(pty_pair):
 
 def test_configure_failing_at_the_pin_says_what_was_already_applied(pty_pair):
     """A PIN refused after NAME and ROLE were set: the line names both (read back) and what was not applied."""
-    with FakeHc05(pty_pair, errors={"AT+PSWD=1234": "10"}) as fake, S.Hc05(pty_pair.path) as hc:
+    with FakeHc05(pty_pair, errors={"AT+PSWD=7391": "10"}) as fake, S.Hc05(pty_pair.path) as hc:
         with pytest.raises(WncsError) as ei:
-            hc.configure(role="master", name="WNCS-C", pin="1234")
+            hc.configure(role="master", name="WNCS-C", pin="7391", bind="98d3:31:fb1234")
     msg = str(ei.value)
     assert "\n" not in msg
-    assert "ERROR:(10)" in msg and "AT+PSWD=1234" in msg
+    assert "ERROR:(10)" in msg and "AT+PSWD=7391" in msg
     assert "already applied: NAME=WNCS-C (reads back WNCS-C), ROLE=1 (reads back 1)" in msg
     assert "not applied: UART, CMODE" in msg
     assert fake.state["NAME"] == "WNCS-C" and fake.state["ROLE"] == "1"   # really changed on the module
@@ -273,7 +312,7 @@ def test_configure_failing_at_the_pin_says_what_was_already_applied(pty_pair):
 def test_configure_failing_at_the_first_setting_changed_nothing(pty_pair):
     with FakeHc05(pty_pair, errors={"AT+NAME=WNCS-P": "3"}), S.Hc05(pty_pair.path) as hc:
         with pytest.raises(WncsError, match=r"nothing was changed; not applied: ROLE, PSWD, UART"):
-            hc.configure(role="slave", name="WNCS-P", pin="1234")
+            hc.configure(role="slave", name="WNCS-P", pin="7391")
 
 
 def test_at_answer_reports_whether_ok_came(pty_pair):

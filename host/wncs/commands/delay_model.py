@@ -16,6 +16,13 @@ DESCRIPTION = (
 )
 
 
+#: The delays and sampling periods the command takes (s): the design's delay range, and sampling periods from
+#: 0.1 ms to 10 s (the boards run 1..255 ms); beyond them the Tustin coefficients are not finite numbers.
+MAX_TAU_S = 10.0
+MIN_TS_S = 1e-4
+MAX_TS_S = 10.0
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("delay-model", help="discrete delay model G_d(z) for a delay tau", description=DESCRIPTION)
     p.add_argument("--kind", required=True, type=str.lower, choices=DelayModel.values(), help="delay model (Table 4.2, or exact)")
@@ -54,10 +61,10 @@ def run(args) -> int:
     ts = args.ts
     if ts is None:
         ts = load_config()["sampling"]["ts"]
-    if not (args.tau >= 0 and args.tau < float("inf")):
-        raise WncsError(f"--tau must be a finite number of seconds >= 0 (got {args.tau!r})")
-    if not (ts > 0 and ts < float("inf")):
-        raise WncsError(f"--ts must be a finite number of seconds > 0 (got {ts!r})")
+    if not 0 <= args.tau <= MAX_TAU_S:
+        raise WncsError(f"--tau must be a delay of 0..{MAX_TAU_S:g} s (got {args.tau!r})")
+    if not MIN_TS_S <= ts <= MAX_TS_S:
+        raise WncsError(f"--ts must be a sampling period of {MIN_TS_S:g}..{MAX_TS_S:g} s (got {ts!r})")
     if args.order is not None and args.kind != DelayModel.PADE:
         raise WncsError(f"--order applies only to --kind {DelayModel.PADE} (got --kind {args.kind}); omit --order")
     from wncs.design import delay  # deferred: scipy, 0.7-1.5 s measured, not needed by `wncs --help`

@@ -1,6 +1,6 @@
 """``wncs hc05``: configure an HC-05 Bluetooth module through the ``hc05-at`` passthrough sketch.
 
-``wncs hc05 --port P configure --role master --name WNCS-C --pin 1234 [--bind ADDR]``
+``wncs hc05 --port P configure --role master --name WNCS-C --pin 7391 --bind ADDR``
 issues the commands of thesis table 3.3 and verifies them;
 ``wncs hc05 --port P at "AT+VERSION?"`` sends one command and prints the answer, and ``OK`` only
 if the module sent it (without it: a warning on stderr, and exit 1 unless the command is a query).
@@ -50,13 +50,18 @@ def register(subparsers) -> None:
     c.add_argument("--role", required=True, choices=["master", "slave"],
                    help="master = controller node, slave = plant node (one of each, thesis 3.9.3)")
     c.add_argument("--name", required=True, help="Bluetooth name, e.g. WNCS-C")
-    c.add_argument("--pin", required=True, help="pairing PIN, the same on both modules (e.g. 1234)")
+    c.add_argument("--pin", required=True,
+                   help="pairing PIN, the same on both modules: 4..16 letters or digits of your own (e.g. 7391); "
+                        "the factory 1234 and 0000 are refused")
+    c.add_argument("--insecure-pin", dest="insecure_pin", action="store_true",
+                   help="accept a factory or shorter PIN (a bench set-up: anyone in range can pair)")
     c.add_argument("--uart-baud", dest="uart_baud", type=_int, default=115200,
                    help="baud rate of the link in data mode (default 115200, thesis 3.10)")
     c.add_argument("--cmode", type=_int, choices=[0, 1],
-                   help="master: 0 = connect to --bind only, 1 = any slave (default: 0 with --bind, else 1)")
+                   help="master: 0 = connect to --bind only (the default); 1 (any slave) is refused")
     c.add_argument("--bind", metavar="ADDR",
-                   help="master: the slave's address as its AT+ADDR? prints it (98d3:31:fb1234) or 98:D3:31:FB:12:34")
+                   help="master, required: the slave's address as its AT+ADDR? prints it (98d3:31:fb1234) "
+                        "or 98:D3:31:FB:12:34")
     c.set_defaults(func=run)
     a = sub.add_parser("at", help="send one AT command and print the answer")
     a.add_argument("command", help='e.g. "AT+VERSION?"')
@@ -83,7 +88,7 @@ def run(args) -> int:
                      else "; the command is not confirmed"), file=sys.stderr)
             return 0 if query else 1  # a query's answer is its value; an unconfirmed setting is a failure
         got = hc.configure(role=args.role, name=args.name, pin=args.pin, baud=args.uart_baud,
-                           cmode=args.cmode, bind=args.bind)
+                           cmode=args.cmode, bind=args.bind, insecure_pin=args.insecure_pin)
     for k in ("role", "name", "pin", "uart", "cmode", "bind"):
         if k in got:
             print(f"{k}: {got[k]} (verified)")

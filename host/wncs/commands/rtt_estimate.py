@@ -9,7 +9,7 @@ from pathlib import Path
 
 from wncs.design.config import load_config
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text
+from wncs.fileio import atomic_write_text, read_text
 from wncs.design.rtt import EVENTS, estimate_trace
 from wncs.registry import RTT_RING
 
@@ -47,12 +47,7 @@ def _number(text: str, what: str, where: str) -> float:
 def read_events(path) -> list[tuple]:
     """Read and validate a trace CSV; every problem is one :class:`WncsError` line naming the row."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise WncsError(f"events file {path} does not exist; check the path") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise WncsError(f"cannot read events file {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    text = read_text(path, "events file")
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None:

@@ -1,8 +1,9 @@
 """``wncs monitor``, ``wncs log`` and ``wncs capture``: read a node's log lines over USB serial.
 
 * ``monitor`` prints each line in engineering units (s, rps, PWM counts);
-* ``log`` records the lines to a CSV (raw integers, one column per field,
-  rewritten atomically every ``--flush-every`` s and at the end);
+* ``log`` records the lines to a CSV (raw integers, one column per field),
+  appended as they come, flushed every ``--flush-every`` s and rotated at
+  ``--rotate-mb`` MiB, in constant memory;
 * ``capture`` records an ``ident`` stream to ``time_ms,pwm,rps`` for ``wncs identify``.
 
 Garbage and partial lines are counted and skipped; the counts go to stderr.
@@ -52,6 +53,16 @@ def _count(v: str) -> int:
     return x
 
 
+def _count0(v: str) -> int:
+    try:
+        x = int(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {v!r})") from None
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {v!r})")
+    return x
+
+
 def _common(p, role=True) -> None:
     p.add_argument("--port", required=True, help="serial port of the node (e.g. /dev/ttyACM0) or a pyserial URL")
     p.add_argument("--project", metavar="DIR",
@@ -75,11 +86,16 @@ def register(subparsers) -> None:
 
     lg = subparsers.add_parser("log", help="record a node's log lines to CSV",
                                description="Record a node's log lines to a CSV (the line's integers, one column "
-                                           "per field; the file is rewritten atomically every --flush-every s).")
+                                           "per field), appended as they come, flushed to disk every --flush-every "
+                                           "s and rotated at --rotate-mb MiB (run.csv -> run.1.csv -> run.2.csv).")
     _common(lg)
     lg.add_argument("-o", "--output", required=True, metavar="run.csv", help="CSV to write")
     lg.add_argument("--flush-every", dest="flush_every", type=_number(0.0, "a number of seconds >= 0", True),
-                    default=1.0, help="rewrite the CSV every S seconds (0: only at the end; default 1)")
+                    default=1.0, help="flush the CSV to disk every S seconds (0: only at the end; default 1)")
+    lg.add_argument("--rotate-mb", dest="rotate_mb", type=_number(0.0, "a size in MiB >= 0", True),
+                    default=64.0, help="start a new file when the CSV reaches this many MiB (0: never; default 64)")
+    lg.add_argument("--keep", type=_count0, default=0,
+                    help="rotated files to keep, the oldest deleted beyond it (default 0: keep them all)")
     lg.set_defaults(func=run_log)
 
     c = subparsers.add_parser("capture", help="record an ident run to time_ms,pwm,rps for `wncs identify`",
@@ -140,7 +156,8 @@ def run_log(args) -> int:
     from wncs.tools.serialtools import log_csv  # deferred: see run_monitor
 
     from_project(args, ("baud", "role"))
-    res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every)
+    res = log_csv(args.port, args.output, args.baud, args.duration, args.role, args.flush_every,
+                  args.rotate_mb, args.keep)
     print(f"log: wrote {res.stream.records} rows to {args.output}; {res.summary()}", file=sys.stderr)
     return 0
 

@@ -41,11 +41,17 @@ __all__ = ["register", "run", "resolve", "DESCRIPTION"]
 DESCRIPTION = ("Co-simulate the generated controller and plant nodes over a network model and print the "
                "loop's metrics (IAE, overshoot, RTT estimator error, the eq. 4.16 bound).")
 
-_MAX_DURATION = 3600.0
 #: The network without --network or --scenario.
 _DEFAULT_NETWORK = NetworkPreset.RELAY
 #: The predictor's delay model when the design's has no firmware realisation.
 _FALLBACK_DELAY_MODEL = DelayModel.DFR
+
+
+def _max_duration() -> float:
+    """The emulator's cap on a run (wncs.sim.cosim.MAX_DURATION_S), imported with the scenarios (see there)."""
+    from wncs.sim.cosim import MAX_DURATION_S  # deferred with the scenarios
+
+    return MAX_DURATION_S
 
 
 def _scenarios():
@@ -106,8 +112,9 @@ def _check_flags(args):
     """Reject bad flag values before anything slow runs; returns the scenario or None."""
     scenarios = _scenarios()
     sc = scenarios.get(args.scenario) if args.scenario is not None else None
-    if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= _MAX_DURATION):
-        raise WncsError(f"--duration must be a number of seconds in (0, {_MAX_DURATION:g}] (got {args.duration!r})")
+    cap = _max_duration()
+    if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= cap):
+        raise WncsError(f"--duration must be a number of seconds in (0, {cap:g}] (got {args.duration!r})")
     if args.delay is not None and not (math.isfinite(args.delay) and 0 <= args.delay <= 10):
         raise WncsError(f"--delay must be a round-trip delay in seconds in [0, 10] (got {args.delay!r})")
     if args.seed is not None and args.seed < 0:
@@ -156,6 +163,9 @@ def resolve(args, design: dict) -> dict:
         v = getattr(args, key)
         if v is not None:
             base[key] = v
+    if base["duration"] > _max_duration():  # a design's long profile: capped like the flag, with the way out
+        raise WncsError(f"the design's setpoint profile lasts {base['duration']:g} s, more than the {_max_duration():g} s "
+                        "an emulated run may take; pass --duration to simulate a part of it")
     hil = getattr(args, "hil", "host")
     base["board"] = args.board or ("uno" if hil == "simavr" else "due")
     kind = base["controller"] = ControllerKind(base["controller"])

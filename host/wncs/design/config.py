@@ -61,6 +61,16 @@ def _str(v):
     return None if isinstance(v, str) and v else "a non-empty string"
 
 
+def _project_name(v):
+    """The design's name: the design ABI's ``project`` label (it reaches every generated file's banner)."""
+    try:
+        abi.check_text("project", v)
+    except WncsError:
+        t = abi.text("project")
+        return f"a name of 1..{t.max_len} letters, digits, spaces, '-', '_' and '.'"
+    return None
+
+
 def _poly(v):
     if not isinstance(v, list) or not v or not all(
         isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v
@@ -112,7 +122,7 @@ def _ts_ms(v):
 #: section -> key -> (validator, required). Validators return None or the
 #: description of what the value must be.
 SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
-    "project": {"name": (_str, True)},
+    "project": {"name": (_project_name, True)},
     "plant": {
         "num": (_poly, True),
         "den": (_poly, True),

@@ -297,7 +297,12 @@ def discrete(kind: str, tau: float, ts: float, order: int | None = None) -> tupl
     a = 2.0 * tau / ts
     num = np.array([P.polyval(a, row) for row in pn])
     den = np.array([P.polyval(a, row) for row in pd])
-    return num / den[0], den / den[0]
+    with np.errstate(all="ignore"):
+        num, den = num / den[0], den / den[0]
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise WncsError(f"tau / ts = {tau:g} s / {ts:g} s is too large a ratio for the {kind} series' Tustin "
+                        "coefficients to be numbers; use a shorter delay or a longer sampling period")
+    return num, den
 
 
 # --------------------------------------------------------------------------- ISE (Table 4.3)

@@ -20,6 +20,7 @@ import numpy as np
 
 from wncs.design.units import per_rps
 from wncs.errors import WncsError
+from wncs.fileio import read_text
 
 __all__ = ["Data", "load_csv", "make_data", "MIN_SAMPLES", "UNEVEN_TOLERANCE"]
 
@@ -183,16 +184,7 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
     """
     path = Path(path)
     where = str(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise WncsError(f"data file {path} does not exist; check the path") from None
-    except IsADirectoryError:
-        raise WncsError(f"data file {path} is a directory; give a CSV file") from None
-    except UnicodeDecodeError:
-        raise WncsError(f"data file {path} is not a text (UTF-8) CSV file") from None
-    except OSError as exc:
-        raise WncsError(f"cannot read data file {path}: {exc.strerror}") from None
+    text = read_text(path, "data file")  # missing, a folder, binary, oversized: one line each
 
     delim = _delimiter(text)
     header = None

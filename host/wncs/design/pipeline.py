@@ -32,7 +32,7 @@ from wncs.design.config import THESIS_POT_FULL_RPS, thesis_config
 from wncs.design.units import per_rps
 from wncs.errors import WncsError
 from wncs.fileio import read_json
-from wncs.registry import AntiWindup, DelayModel, SmithMode
+from wncs.registry import AntiWindup, DelayModel, Discretisation, SmithMode
 
 __all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
@@ -400,6 +400,31 @@ def _need(d, path, kind, where):
     return cur
 
 
+#: The longest descriptive string (a note, a source) a design may hold.
+MAX_NOTE_CHARS = 400
+
+
+def _check_strings(d, where: str, path: str = "") -> None:
+    """Every string of a design (notes, sources, rules: printed by ``wncs design`` and the reports) is one line
+    of printable text of at most :data:`MAX_NOTE_CHARS`: no control character (a terminal escape, a NUL, a line
+    break) can ride in a shared file. One line naming the first that is not."""
+    if isinstance(d, dict):
+        for k, v in d.items():
+            if not isinstance(k, str) or not re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", k):
+                raise WncsError(f"{where}: a key under {path or 'the top level'} is not a name of letters, digits "
+                                "and '_-.' (write the design again with `wncs design`)")
+            _check_strings(v, where, f"{path}.{k}" if path else k)
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            _check_strings(v, where, f"{path}[{i}]")
+    elif isinstance(d, str):
+        bad = next((c for c in d if ord(c) < 32 or 127 <= ord(c) < 160), None)
+        if bad is not None or len(d) > MAX_NOTE_CHARS:
+            why = f"holds the control character {bad!r}" if bad is not None else f"has {len(d)} characters"
+            raise WncsError(f"{where}: {path} {why}; a design's texts are one line of at most {MAX_NOTE_CHARS} "
+                            "printable characters (write the design again with `wncs design`)")
+
+
 def validate_design(d: dict, where: str = "design.json") -> dict:
     """Check a design dict has every key the generator and emulator read."""
     if not isinstance(d, dict):
@@ -458,6 +483,13 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
     pot = d["setpoint"].get("pot_full_rps", THESIS_POT_FULL_RPS)
     if isinstance(pot, bool) or not isinstance(pot, (int, float)) or not math.isfinite(pot) or pot <= 0:
         raise WncsError(f"{where}: setpoint.pot_full_rps must be a speed > 0 rps (got {pot!r})")
+    _check_strings(d, where)
+    # the strings that reach generated files: typed by the design ABI (a label, an enum), refused here with the field
+    try:
+        abi.check_text("project", d.get("project", "unnamed"))
+        abi.check_text("plant_method", d["plant_discrete"].get("method", Discretisation.ZOH))
+    except WncsError as exc:
+        raise WncsError(f"{where}: {exc}") from None
     return d
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from wncs.errors import WncsError
-from wncs.fileio import atomic_write_text, claim_folder
+from wncs.fileio import atomic_write_text, check_writable_tree, claim_folder, write_manifest
 from wncs.firmware.fixeddesign import fixed_design
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.render_c import render_c_project
@@ -80,15 +80,17 @@ def generate(design: dict, opts: GenOptions, outdir, design_source: str = BUILTI
     if out.exists() and not out.is_dir():
         raise WncsError(f"output {out} exists and is not a folder; choose another -o")
     result = GenResult(out, report=report, command=res.command())
-    # the one rule for tools that write a folder (shared with `wncs reproduce`)
+    # the one rule for tools that write a folder (shared with `wncs reproduce`): entries contained, no linked folder
     old = claim_folder(out, MANIFEST, "gen-firmware", ignore=(".pio", ".vscode"))
-    man = out / MANIFEST
+    check_writable_tree(out, files)
+    # the claim first, listing the old files and the new: an interrupted run leaves a folder a rerun may take
+    write_manifest(out, MANIFEST, old | set(files))
     for rel, text in sorted(files.items()):
         (result.written if atomic_write_text(out / rel, text) else result.unchanged).append(rel)
     for rel in sorted(old - set(files)):
         p = out / rel
-        if p.is_file():
+        if p.is_file() and not p.is_symlink():
             p.unlink()
             result.removed.append(rel)
-    atomic_write_text(man, "\n".join(sorted(files)) + "\n")
+    write_manifest(out, MANIFEST, files)
     return result

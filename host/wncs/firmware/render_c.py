@@ -38,11 +38,11 @@ from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.request import Resolved
-from wncs.firmware.templating import c_int, get_template
+from wncs.firmware.templating import c_comment, c_int, get_template, one_line
 from wncs.firmware.wiring import wiring
 from wncs.registry import MODEL_FULL_SCALE, Discretisation, Role, SetpointSource
 
-__all__ = ["CDesign", "c_comment", "render_c_project", "runtime_sources"]
+__all__ = ["CDesign", "render_c_project", "runtime_sources"]
 
 FIRMWARE = runtime_dir()
 
@@ -93,12 +93,6 @@ def _link_uart(board: Board, role: Role, log_port: str | None, baud: int) -> dic
     setting = avr_uart.usart_setting(int(board["board"]["f_cpu"]), baud)
     rings = avr_uart.ring_sizes(baud, link["loop_pass_max_us"] * 1e-6, protocol.PROTOCOL.max_frame_len, link["rx_ring_min"])
     return {"uart": setting, "rings": rings}
-
-
-def c_comment(text) -> str:
-    """``text`` safe inside a C block comment: one line, no comment terminator, printable ASCII."""
-    t = "".join(ch if 32 <= ord(ch) < 127 else " " for ch in str(text))
-    return t.replace("*/", "* /").replace("/*", "/ *")
 
 
 def _c_literal(p: abi.Param, x: int) -> str:
@@ -282,15 +276,15 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
     files["README.md"] = get_template("project/README.md.j2").render(
         **ctx,
         role_description=res.role.description,
-        design_source=prov.design_source,
-        design_summary_line=(f"design '{prov.name}', Ts = {v['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
+        design_source=prov.shown_source,
+        design_summary_line=(f"design '{prov.shown_name}', Ts = {v['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
                              f"ki = {design['controller']['ki']:g}"),
         controller_line=res.controller_line(),
         log_line=log_line,
         wiring=wiring_rows,
         notes=notes,
     )
-    files["wncs-report.txt"] = "# " + banner_line + "\n" + fx.report_text
+    files["wncs-report.txt"] = "# " + one_line(banner_line) + "\n" + fx.report_text
     link_role = res.role.link
     files[PROJECT_FILE] = render_manifest(build_manifest(
         prov=prov, board=board, res=res, fx=fx, link_port=board["link"]["port"] if link_role else None,

@@ -30,11 +30,11 @@ from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.request import Resolved
-from wncs.firmware.templating import environment
+from wncs.firmware.templating import environment, one_line, py_comment
 from wncs.firmware.wiring import wiring
 from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, Discretisation, Role
 
-__all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "PyDesign", "py_comment", "render_mpy_project", "py_literal"]
+__all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "PyDesign", "render_mpy_project", "py_literal"]
 
 #: The runtime modules copied to ``lib/`` (``firmware/mpy/``), in dependency order.
 RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", "wncs_smith.py", "wncs_node.py")
@@ -63,11 +63,6 @@ def _env():
     env = environment()
     env.filters.setdefault("py", py_literal)
     return env
-
-
-def py_comment(text) -> str:
-    """``text`` safe in a Python comment: one line of printable ASCII."""
-    return "".join(ch if 32 <= ord(ch) < 127 else " " for ch in str(text))
 
 
 class PyDesign:
@@ -112,7 +107,7 @@ def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Prove
     board = res.board
     env = _env()
     banner_line = prov.banner_line
-    banner_py = "# " + banner_line
+    banner_py = "# " + py_comment(banner_line)
     period = int(board["micropython"]["ms_period"])
     v = fx.values
     ctx = {
@@ -155,15 +150,15 @@ def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Prove
     files["README.md"] = env.get_template("mpy/README.md.j2").render(
         **ctx,
         role_description=res.role.description,
-        design_source=prov.design_source,
-        design_summary_line=f"design '{prov.name}', Ts = {v['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
+        design_source=prov.shown_source,
+        design_summary_line=f"design '{prov.shown_name}', Ts = {v['ts_ms']} ms, kp = {design['controller']['kp']:g}, "
                             f"ki = {design['controller']['ki']:g}",
         controller_line=res.controller_line(),
         log_line=log_line,
         wiring=rows,
         notes=notes,
     )
-    files["wncs-report.txt"] = "# " + banner_line + "\n" + fx.report_text
+    files["wncs-report.txt"] = "# " + one_line(banner_line) + "\n" + fx.report_text
     link_role = res.role.link
     log_baud = int(board["log"]["baud"])
     files[PROJECT_FILE] = render_manifest(build_manifest(

@@ -46,7 +46,7 @@ from wncs.sim.nodebuild import build_node, generate_sources
 from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, BoardKind, ControllerKind, NetworkPreset, Role
 from wncs.sim.simresult import SimResult, assemble
 
-__all__ = ["check_config", "EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]  # EMULATED_CONTROLLERS: re-exported
+__all__ = ["MAX_DURATION_S", "check_config", "EMULATED_CONTROLLERS", "SimConfig", "SimResult", "simulate"]  # EMULATED_CONTROLLERS: re-exported
 
 
 @dataclass
@@ -106,6 +106,11 @@ class SimConfig:
 
 
 
+#: The longest emulated run (s), wherever its length comes from (a flag, a scenario, a design's profile): the
+#: traces of one run stay in memory, about 0.2 MB per emulated minute.
+MAX_DURATION_S = 3600.0
+
+
 def check_config(cfg: SimConfig) -> None:
     """Check a simulation's configuration before anything is built; a one-line WncsError naming what is wrong."""
     if not isinstance(cfg.design, dict) or "ts" not in cfg.design:
@@ -116,8 +121,9 @@ def check_config(cfg: SimConfig) -> None:
             load_board(b)
     ControllerKind.parse(cfg.controller, "controller", EMULATED_CONTROLLERS)
     d = cfg.duration
-    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0 or d > 1e6:
-        raise WncsError(f"duration must be a number of seconds in (0, 1e6] (got {d!r})")
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0 or d > MAX_DURATION_S:
+        raise WncsError(f"duration must be a number of seconds in (0, {MAX_DURATION_S:g}] (got {d!r}): an emulated "
+                        "run keeps its traces in memory")
     for name in ("motor_noise", "deadzone"):
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

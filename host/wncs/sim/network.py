@@ -73,6 +73,7 @@ from typing import Sequence
 import numpy as np
 
 from wncs.errors import WncsError
+from wncs.fileio import read_text
 from wncs.registry import LinkDirection, NetworkPreset
 
 __all__ = [
@@ -776,11 +777,9 @@ def load_trace(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndar
     path = Path(path)
     hint = "give a CSV with header t_s,rtt_s or t_s,uplink_s,downlink_s"
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise WncsError(f"network trace {path} does not exist; {hint}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise WncsError(f"cannot read network trace {path}: {getattr(exc, 'strerror', None) or exc}") from None
+        text = read_text(path, "network trace")
+    except WncsError as exc:
+        raise WncsError(f"{exc}; {hint}") from None
     rows = [(n, r) for n, r in enumerate(csv.reader(text.splitlines()), start=1)
             if r and "".join(r).strip() and not r[0].lstrip().startswith("#")]
     if not rows:

@@ -52,7 +52,7 @@ from wncs.design.pi import PIGains, analyse_gains, design_root_locus, design_tun
 from wncs.design.pipeline import load_design, summary
 from wncs.design.rtt import estimate_trace
 from wncs.errors import WncsError
-from wncs.fileio import atomic_savefig, atomic_write_text, claim_folder, write_manifest
+from wncs.fileio import atomic_savefig, atomic_write_text, check_writable_tree, claim_folder, write_manifest
 from wncs.registry import SERIES_DELAY_MODELS, ControllerKind, Discretisation, NetworkPreset
 from wncs.sim import scenarios
 from wncs.sim.runner import run_scenario
@@ -624,6 +624,7 @@ def _reproduce_into(outdir: Path, previous: set, t_start: float, quick, design, 
         # move into place: the manifest first (so the folder stays ours even if this is interrupted),
         # then the figures, stale files of the last run removed, README.md last (each an os.replace)
         rels = sorted(str(src.relative_to(stage)) for src in stage.rglob("*.png")) + ["README.md"]
+        check_writable_tree(outdir, rels)
         write_manifest(outdir, MANIFEST, previous | set(rels))
         figures = []
         for rel in rels[:-1]:

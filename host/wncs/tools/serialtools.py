@@ -15,11 +15,12 @@ path, a pty path or a pyserial URL such as ``loop://`` all work).
   ``partial``) unless it is a header line, because the port may be opened in
   the middle of a line.
 
-CSV output is written atomically (:mod:`wncs.fileio`): ``log_csv`` rewrites
-the whole file every ``flush_every`` seconds (default 1 s) and at the end, so
-an interrupted run (Ctrl-C, cable pulled, crash) keeps everything but the last
-second and a reader never sees a half-written file; ``capture`` writes once at
-the end (identification runs are short).
+``log_csv`` streams: it appends each record, flushes to disk every
+``flush_every`` seconds (default 1 s) and at the end, so an interrupted run
+(Ctrl-C, cable pulled, crash) keeps everything but the last second, and
+rotates the file by size (:class:`CsvLog`); its memory does not grow with the
+run.  ``capture`` writes once, atomically (:mod:`wncs.fileio`), at the end
+(identification runs are short).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import re
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, TextIO
 
 import serial
@@ -43,6 +45,8 @@ __all__ = [
     "LineReader",
     "HC05_ERRORS",
     "HC05_BAUDS",
+    "FACTORY_PINS",
+    "MIN_PIN_LENGTH",
     "Hc05",
     "Hc05NoAnswer",
     "AtAnswer",
@@ -51,6 +55,7 @@ __all__ = [
     "read_log",
     "format_record",
     "monitor",
+    "CsvLog",
     "log_csv",
     "capture",
 ]
@@ -87,6 +92,12 @@ HC05_ERRORS = {
     0x1B: "invalid safe mode",
     0x1C: "invalid encryption mode",
 }
+
+#: PINs HC-05 modules ship with; refused unless ``insecure_pin``.
+FACTORY_PINS = ("1234", "0000")
+
+#: Shortest PIN accepted without ``insecure_pin``.
+MIN_PIN_LENGTH = 4
 
 #: Baud rates an HC-05 accepts in ``AT+UART=``.
 HC05_BAUDS = (4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1382400)
@@ -337,7 +348,7 @@ class Hc05:
         return "; ".join(parts) + "; fix the cause and run configure again (it sets every value anew)"
 
     def configure(self, role: str, name: str, pin: str, baud: int = 115200, cmode: int | None = None,
-                  bind: str | None = None) -> dict:
+                  bind: str | None = None, insecure_pin: bool = False) -> dict:
         """Configure the module with the commands of thesis table 3.3 and verify them.
 
         Issues ``AT``, ``AT+NAME=``, ``AT+ROLE=``, ``AT+PSWD=``,
@@ -352,14 +363,20 @@ class Hc05:
         name : str
             1..32 characters of ``A-Z a-z 0-9 _ - .``.
         pin : str
-            1..16 letters or digits.
+            4..16 letters or digits, not a factory PIN (:data:`FACTORY_PINS`);
+            1..16 with ``insecure_pin``.
         baud : int
             Link baud rate, one of :data:`HC05_BAUDS` (115200, thesis 3.10).
-        cmode : {0, 1}, optional
-            Master only. 0 = connect to the bound address, 1 = any. Default: 0
-            with ``bind``, else 1.
-        bind : str, optional
-            Master only: the slave's address (see :func:`normalise_bt_address`).
+        cmode : {0}, optional
+            Master only: 0 = connect to the bound address only (the default).
+            1 (any slave in range) is refused: a master that takes any slave
+            can be captured by any HC-05 with the same PIN.
+        bind : str
+            Master only, and required for it: the slave's address (see
+            :func:`normalise_bt_address`).
+        insecure_pin : bool
+            Accept a factory or short PIN (a bench set-up; anyone in range can
+            pair with it).
 
         Returns
         -------
@@ -379,7 +396,11 @@ class Hc05:
         if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]{1,32}", name):
             raise WncsError(f"HC-05 name {name!r} must be 1..32 characters of A-Z a-z 0-9 _ - .")
         if not isinstance(pin, str) or not re.fullmatch(r"[A-Za-z0-9]{1,16}", pin):
-            raise WncsError(f"HC-05 pin {pin!r} must be 1..16 letters or digits (e.g. 1234)")
+            raise WncsError(f"HC-05 pin {pin!r} must be 4..16 letters or digits (e.g. 7391)")
+        if not insecure_pin and (pin in FACTORY_PINS or len(pin) < MIN_PIN_LENGTH):
+            why = "is a factory PIN" if pin in FACTORY_PINS else f"is shorter than {MIN_PIN_LENGTH} characters"
+            raise WncsError(f"HC-05 pin {pin!r} {why}, which anyone in range can guess; choose 4..16 letters or "
+                            "digits of your own, or pass --insecure-pin for a bench set-up")
         if baud not in HC05_BAUDS:
             raise WncsError(f"HC-05 baud {baud} is not one of {', '.join(map(str, HC05_BAUDS))}")
         if cmode not in (None, 0, 1):
@@ -390,12 +411,13 @@ class Hc05:
         if bind is not None:
             bind_value, bind_form = normalise_bt_address(bind)
         if role == "master":
-            if cmode is None:
-                cmode = 0 if bind is not None else 1
-            if cmode == 0 and bind is None:
-                raise WncsError("cmode 0 (connect to a fixed address) needs --bind ADDR, the slave's AT+ADDR? answer")
-            if cmode == 1 and bind is not None:
-                raise WncsError("--bind needs --cmode 0; with cmode 1 the master connects to any slave")
+            if cmode == 1:
+                raise WncsError("cmode 1 lets the master connect to any slave in range; bind it to its slave with "
+                                "--bind ADDR (cmode 0)")
+            if bind is None:
+                raise WncsError("the master needs --bind ADDR, the slave's address (its AT+ADDR? answer, printed "
+                                "by configuring the slave), so that it connects to that slave only")
+            cmode = 0
         self.ping()
         steps = [("NAME", name), ("ROLE", "1" if role == "master" else "0"), ("PSWD", pin), ("UART", f"{baud},0,0")]
         if role == "master":
@@ -580,41 +602,129 @@ def _csv(header, rows) -> str:
     return ",".join(header) + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows)
 
 
+class CsvLog:
+    """A CSV that grows line by line, flushed on request and rotated by size, in constant memory.
+
+    The first :meth:`write` creates ``path`` (replacing an older file) with
+    the header; a file that reached ``rotate_bytes`` is closed and renamed
+    ``run.1.csv`` (the older ones shifted to ``run.2.csv``...; beyond
+    ``keep`` they are deleted, ``keep = 0`` keeps them all) and a new
+    ``path`` begins, again with the header, so each file reads on its own.
+
+    Parameters
+    ----------
+    path : Path
+    header : list of str
+    rotate_bytes : int
+        Size at which the file is rotated; 0 = never.
+    keep : int
+        Rotated files kept; 0 = all.
+    """
+
+    def __init__(self, path, header, rotate_bytes: int = 0, keep: int = 0):
+        self.path = Path(path)
+        self.header = ",".join(header) + "\n"
+        self.rotate_bytes = rotate_bytes
+        self.keep = keep
+        self.rows = 0
+        self.files = 0
+        self._f = None
+        self._size = 0
+
+    def rotated(self, n: int) -> Path:
+        """The name of the ``n``-th newest rotated file (``run.csv`` -> ``run.1.csv``)."""
+        return self.path.with_name(f"{self.path.stem}.{n}{self.path.suffix}")
+
+    def _open(self) -> None:
+        try:
+            self._f = open(self.path, "w", encoding="ascii", newline="")
+        except OSError as exc:
+            raise WncsError(f"cannot write {self.path} ({exc.strerror}); give a writable -o") from None
+        self._f.write(self.header)
+        self._size = len(self.header)
+        self.files += 1
+
+    def _rotate(self) -> None:
+        self._f.close()
+        self._f = None
+        try:
+            n = 1
+            while self.rotated(n).exists() and (self.keep == 0 or n < self.keep):
+                n += 1
+            if self.keep and n >= self.keep and self.rotated(n).exists():
+                self.rotated(n).unlink()
+            for k in range(n, 1, -1):
+                os.replace(self.rotated(k - 1), self.rotated(k))
+            os.replace(self.path, self.rotated(1))
+        except OSError as exc:
+            raise WncsError(f"cannot rotate {self.path} ({exc.strerror}); check the folder, or give --rotate-mb 0")
+        self._open()
+
+    def write(self, row) -> None:
+        """Append one row (a sequence of integers)."""
+        if self._f is None:
+            self._open()
+        elif self.rotate_bytes and self._size >= self.rotate_bytes:
+            self._rotate()
+        line = ",".join(map(str, row)) + "\n"
+        self._f.write(line)
+        self._size += len(line)
+        self.rows += 1
+
+    def flush(self) -> None:
+        """Hand what was written to the operating system and the disk."""
+        if self._f is not None:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        if self._f is not None:
+            self.flush()
+            self._f.close()
+            self._f = None
+
+
 def log_csv(port, path, baud: int = 115200, duration: float | None = None, role: str | None = None,
-            flush_every: float = 1.0) -> ReadResult:
+            flush_every: float = 1.0, rotate_mb: float = 0.0, keep: int = 0) -> ReadResult:
     """Record a node's log lines to the CSV ``path``: one column per field, the raw integers.
 
     The columns are the log fields (``t_ms,sample,...``: names carry the units,
-    values are lossless).  The file is rewritten atomically every
-    ``flush_every`` s (0 = only at the end) and at the end.
+    values are lossless).  Each record is appended as it comes (memory stays
+    constant however long the run), the file is flushed to disk every
+    ``flush_every`` s (0 = only at the end) and at the end, so an interrupted
+    run keeps everything but the last ``flush_every`` s, and it is rotated at
+    ``rotate_mb`` MiB (see :class:`CsvLog`).
 
     Raises
     ------
     WncsError
         ``path`` cannot be written (checked before the port is opened), no
-        record received (nothing is written), or the port failed (what was
-        received is written first).
+        record received (nothing is written, an older file stays), or the port
+        failed (what was received is flushed first).
     """
     check_output_file(path, "-o", "run.csv")  # before recording: a bad path must not cost the run
-    rows: list[list[int]] = []
-    state = {"fields": None, "written": 0}
+    if not rotate_mb >= 0 or not keep >= 0:
+        raise WncsError("--rotate-mb and --keep must be >= 0 (0: never rotate, keep every rotated file)")
+    state = {"log": None}
 
     def add(rec):
-        if state["fields"] is None:
-            state["fields"] = log_fields(rec["role"])
-        rows.append([rec[f] for f in state["fields"]])
+        if state["log"] is None:
+            fields = log_fields(rec["role"])
+            state["fields"] = fields
+            state["log"] = CsvLog(path, fields, int(rotate_mb * 2 ** 20), keep)
+        state["log"].write([rec[f] for f in state["fields"]])
 
     def flush():
-        if state["fields"] is not None and len(rows) != state["written"]:
-            atomic_write_text(path, _csv(state["fields"], rows))
-            state["written"] = len(rows)
+        if state["log"] is not None:
+            state["log"].flush()
 
     try:
         res = read_log(port, baud, duration, role, raw=True, on_record=add,
                        on_tick=flush if flush_every > 0 else None, tick_s=flush_every or 1.0)
     finally:
-        flush()
-    if not rows:
+        if state["log"] is not None:
+            state["log"].close()
+    if state["log"] is None:
         raise _no_records(port, baud, res)
     return res
 
