@@ -6,7 +6,8 @@ First the real generated sketch (built exactly as for the board) runs in the wnc
 profiler sums the main-context cycles of each frame from the first link read (the board layer's
 driver's wncs_link_read_N label) to the log
 (parse, RTT, predictor, PI, encode, send; interrupts and the log excluded), for the adaptive Smith
-predictor with each delay model and for the plain PI. A second pass over the same frames measures the
+predictor with each delay model and for the plain PI, and with the authenticated link (each frame's
+Chaskey-12 tag checked or made) against the same controller without it. A second pass over the same frames measures the
 control law (RTT + Smith predictor + PI) directly: the profiler runs only between the zero-cost
 WNCS_LAW_MARK labels around the control law's calls in the runtime's controller step (wncs_node.c);
 the board's .text is checked byte-identical to a build without the labels, and to the -g build whose
@@ -177,15 +178,25 @@ def _build_without_law_marks(proj: Path, build_dir: Path):
     return build_avr_project(copy, build_dir)
 
 
-def _drive(elf: Path, mark, frames: int, skip: int) -> tuple[np.ndarray, np.ndarray]:
+def _drive(elf: Path, mark, frames: int, skip: int, auth: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Feed ``frames`` sensor frames at the sample rate to the controller ELF in simavr with the profiler's
     marks set by ``mark(chip)``; (profiled cycles per frame from frame ``skip`` on, per-instruction histogram
-    of those frames). The same inputs for every call: the runs are deterministic."""
-    from wncs.firmware.protocol import PROTOCOL, decode, encode
+    of those frames). The same inputs for every call: the runs are deterministic. ``auth``: the frames of the
+    authenticated link (protocol v3, tagged with the emulation key the ELF was built with)."""
+    from wncs.firmware.protocol import PROTOCOL, PROTOCOL_AUTH, decode
+    from wncs.firmware.protocol import encode as encode_frame
+    from wncs.sim.nodebuild import EMULATION_KEY
     from wncs.sim.simavr import F_CPU, AvrChip
 
-    flen = PROTOCOL.message("sensor").frame_len
-    clen = PROTOCOL.message("control").frame_len
+    proto = PROTOCOL_AUTH if auth else PROTOCOL
+
+    def encode(name, index, **values):
+        if auth:  # one session, the frame's 32-bit index: k
+            return encode_frame(name, proto, key=EMULATION_KEY, session=0x5EC5, index=index, **values)
+        return encode_frame(name, proto, **values)
+
+    flen = proto.message("sensor").frame_len
+    clen = proto.message("control").frame_len
     steps = []
     with AvrChip(elf) as chip:
         mark(chip)
@@ -194,20 +205,20 @@ def _drive(elf: Path, mark, frames: int, skip: int) -> tuple[np.ndarray, np.ndar
         for k in range(frames):
             if k == skip:
                 chip.histogram(start=True)
-            frame = encode("sensor", sample=k & 0xFF, counts=40 + k % 7, echo=seq, hold_ms=5, status=0)
+            frame = encode("sensor", k, sample=k & 0xFF, counts=40 + k % 7, echo=seq, hold_ms=5, status=0)
             end = F_CPU // 10 + k * 320_000 + 50_000
             chip.push_rx(frame, [end - (flen - 1 - i) * 1389 for i in range(flen)])
             chip.run_until(end + 150_000)
             _, v = chip.take_tx()
             if len(v) >= clen:
-                seq = decode(bytes(int(x) for x in v[-clen:]))["seq"]
+                seq = decode(bytes(int(x) for x in v[-clen:]), proto)["seq"]
             _, cyc = chip.take_profile()
             steps.append(int(cyc.sum()))
         hist = chip.instruction_cycles()
     return np.array(steps[skip:]), hist
 
 
-def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 300) -> dict:
+def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 300, auth: bool = False) -> dict:
     """Whole step and control law per frame (cycles) of the generated controller, as built for the board, in
     simavr.
 
@@ -218,10 +229,13 @@ def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 
     without them (``-DWNCS_NO_LAW_MARKS``). Both passes run a second build with DWARF line information
     (``-g``), also checked byte-identical, whose line table splits the law's cycles by source file
     (``law_files``: what the marks enclose besides the law's own code, e.g. the node's argument moves).
+    ``auth``: the design with the authenticated link (every sensor frame's tag checked, every control
+    frame tagged).
     """
     from wncs.sim.simavr import build_uno_node, mark_control_law, mark_controller_step
 
-    proj, build = build_uno_node(golden.thesis_design(), "controller", controller, delay_model)
+    design = golden.auth_design() if auth else golden.thesis_design()
+    proj, build = build_uno_node(design, "controller", controller, delay_model)
     work = Path(tempfile.gettempdir()) / "wncs-bench-cycles-debug"
     dbg = build_avr_project(proj, work, debug=True)
     board = _text(build.elf)
@@ -231,8 +245,8 @@ def measure_real_sketch(controller: str, delay_model: str | None, frames: int = 
         raise SystemExit("the WNCS_LAW_MARK labels changed the board's code (.text differs from the build "
                          "with -DWNCS_NO_LAW_MARKS): move them (firmware/wncs_fixed.h)")
     skip = 10  # from the 11th frame: the estimator has measured
-    steps, _ = _drive(dbg.elf, mark_controller_step, frames, skip)
-    law, hist = _drive(dbg.elf, mark_control_law, frames, skip)
+    steps, _ = _drive(dbg.elf, mark_controller_step, frames, skip, auth)
+    law, hist = _drive(dbg.elf, mark_control_law, frames, skip, auth)
     words = np.flatnonzero(hist)
     files = _line_files(dbg.elf, (int(w) * 2 for w in words))
     by_file: dict[str, float] = {}
@@ -262,6 +276,17 @@ def main() -> int:
             print(f"  control law (RTT + {'Smith predictor + ' if dm else ''}PI), measured between its WNCS_LAW_MARK "
                   f"labels (call overheads included): min/mean/max {law.min()} / {law.mean():.0f} / {law.max()} "
                   f"cycles; budget <= 800; by source line: {split}")
+        # the authenticated link: the same controller, each sensor frame's tag checked and each control frame
+        # tagged (two Chaskey-12 tags per step: one per frame)
+        for ctl, dm in (("adaptive-smith", "dfr"), ("pi", None)):
+            plain, auth = measure_real_sketch(ctl, dm), measure_real_sketch(ctl, dm, auth=True)
+            a, b = plain["step"], auth["step"]
+            name = f"{ctl}, {dm}" if dm else ctl
+            print(f"ATmega328P, authenticated link (Chaskey-12, 32-bit tags), generated controller ({name}): whole step "
+                  f"min/mean/max {b.min()} / {b.mean():.0f} / {b.max()} cycles against {a.min()} / {a.mean():.0f} / "
+                  f"{a.max()} without; the tags cost {b.mean() - a.mean():.0f} cycles a step, "
+                  f"{(b.mean() - a.mean()) / 2:.0f} a frame (budget <= 3,000 a frame); flash {auth['text_bytes']} "
+                  f"bytes against {plain['text_bytes']}")
     else:
         print("libsimavr-dev missing: the real-sketch measurement is skipped (scripts/setup.sh installs it)")
     with tempfile.TemporaryDirectory() as tmp:

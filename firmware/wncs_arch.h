@@ -11,6 +11,7 @@
  *                      events of the portable C
  *   WNCS_ARCH_SMITH_H  the Smith predictor's hot spots (wncs_smith.h)
  *   WNCS_ARCH_CRC_H    the link protocol's CRC steps (wncs_protocol.h)
+ *   WNCS_ARCH_AUTH_H   Chaskey's permutation, the link's MAC (wncs_auth.h)
  *
  * One macro, WNCS_PORTABLE, selects the portable C for everything but the memory placement: the host and
  * the Cortex-M3 build it always, and the AVR build with -DWNCS_PORTABLE is held to the same outputs as the
@@ -26,6 +27,7 @@
 #    define WNCS_ARCH_FIXED_H "arch/avr/wncs_fixed_avr.h"
 #    define WNCS_ARCH_SMITH_H "arch/avr/wncs_smith_avr.h"
 #    define WNCS_ARCH_CRC_H "arch/avr/wncs_crc_avr.h"
+#    define WNCS_ARCH_AUTH_H "arch/avr/wncs_auth_avr.h"
 #  endif
 #endif
 

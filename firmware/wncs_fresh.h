@@ -43,6 +43,9 @@ void wncs_fresh_init(wncs_fresh_t *f, uint8_t max_age);
 /* The sample number (low byte) the next sensor frame carries; call wncs_fresh_sent() after sending it. */
 uint8_t wncs_fresh_next_sample(const wncs_fresh_t *f);
 void wncs_fresh_sent(wncs_fresh_t *f);
+/* The verdict on a control frame answering sample byte `answer` (WNCS_FRESH_*), and in *k the 32-bit index of
+ * that sample (set unless UNSENT or TOO_OLD); nothing changes. */
+uint8_t wncs_fresh_find(const wncs_fresh_t *f, uint8_t answer, uint32_t *k);
 /* 1 if a control frame answering sample byte `answer` may be applied now (then later answers must be newer). */
 uint8_t wncs_fresh_accept(wncs_fresh_t *f, uint8_t answer);
 /* Failsafe stop: only answers to samples sent from now on restart the motor. */

@@ -242,7 +242,7 @@ static int node_consts_ok(const wncs_node_config_t *c)
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms)
 {
     int rc = node_consts_ok(c) ? 0 : -1;
-    wncs_parser_init(&n->parser);
+    wncs_parser_init(&n->parser); /* (authenticated link: no frame is accepted before wncs_ctrl_set_key) */
     if (c->pi == 0 || wncs_pi_init(&n->pi, c->pi) != 0) {
         rc = -1;
     }
@@ -262,6 +262,67 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
     n->plant_stopped = 0u;
     return rc;
 }
+
+#if WNCS_LINK_TAG_LEN
+static uint32_t node_le32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+}
+
+/* The controller's check of a frame with a good CRC (the parser's auth hook): a sensor frame's tag, then
+   its index against the window of its session: 1..127 samples past the last one accepted while the link
+   is up, any later sample after an outage (the plant went on counting). A session other than the one
+   followed is the plant's new boot if its frame says BOOT or the link is down; while the link is up with
+   frames of the session followed it is a recording of an earlier boot, refused (it could only feed the
+   loop old data). */
+static uint8_t ctrl_auth(void *ctx, uint8_t id, const uint8_t *frame)
+{
+    wncs_ctrl_t *n = (wncs_ctrl_t *)ctx;
+    uint32_t session, index, d;
+    if (id != WNCS_MSG_SENSOR) {
+        return WNCS_AUTH_OK; /* not for the controller: parsed, then ignored */
+    }
+    if (!wncs_tag_ok_sensor(frame, n->key)) {
+        return WNCS_AUTH_FORGED;
+    }
+    session = node_le32(&frame[WNCS_SENSOR_OFF_SESSION]);
+    index = node_le32(&frame[WNCS_SENSOR_OFF_INDEX]);
+    if (n->have_session && session == n->session) {
+        d = index - n->rx_index;
+        if (d == 0u) {
+            return WNCS_AUTH_DUPLICATE;
+        }
+        if (d > (n->link_up ? 127u : 0x7FFFFFFFu)) {
+            return WNCS_AUTH_STALE; /* behind the last one accepted (a replay), or too far ahead for a live link */
+        }
+    } else if (n->have_session && n->link_up && (frame[WNCS_SENSOR_OFF_STATUS] & WNCS_STATUS_BOOT) == 0u) {
+        return WNCS_AUTH_STALE;
+    }
+    n->session = session;
+    n->have_session = 1u;
+    n->rx_index = index;
+    return WNCS_AUTH_OK;
+}
+
+static void ctrl_parser_init(wncs_ctrl_t *n)
+{
+    wncs_parser_init(&n->parser);
+    wncs_parser_set_auth(&n->parser, ctrl_auth, n);
+}
+
+void wncs_ctrl_set_key(wncs_ctrl_t *n, const wncs_auth_key_t *key)
+{
+    n->key = key;
+    n->session = 0u;
+    n->rx_index = 0u;
+    n->ans_index = 0u;
+    n->have_session = 0u;
+    ctrl_parser_init(n);
+}
+#  define CTRL_PARSER_INIT(n) ctrl_parser_init(n)
+#else
+#  define CTRL_PARSER_INIT(n) wncs_parser_init(&(n)->parser)
+#endif
 
 uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b)
 {
@@ -285,7 +346,7 @@ static NODE_NOINLINE void ctrl_rest(wncs_ctrl_t *n)
    wncs_ctrl_on_time). The setpoint and the PI run in the callers, before it: inline on the sensor path,
    so this shared tail (out of line: two callers) keeps few values live across its calls and its
    prologue saves few registers (with the PI's 32-bit arithmetic inside it would save 17). */
-static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t now_ms,
+static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sample, uint32_t index, uint32_t now_ms,
                       wncs_ctrl_out_t *out)
 {
     wncs_control_t cf;
@@ -307,7 +368,13 @@ static void ctrl_step(wncs_ctrl_t *n, const wncs_node_config_t *c, uint8_t sampl
     cf.seq = n->seq;
     cf.answer = n->last_sample; /* protocol v2: the plant applies only answers to its recent samples */
     cf.duty = wncs_duty_q12(c, n->duty);
+#if WNCS_LINK_TAG_LEN
+    n->ans_index = index;
+    out->frame_len = wncs_encode_control(&cf, n->key, n->session, index, out->frame); /* good for that sample only */
+#else
+    (void)index;
     out->frame_len = wncs_encode_control(&cf, out->frame);
+#endif
 }
 
 void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs_sensor_t *m, uint32_t now_ms,
@@ -420,7 +487,11 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
         n->duty = wncs_pi_step(&n->pi, r, y_fb); /* PI position algorithm (eq. 2.70) */
         WNCS_LAW_MARK(off);
     }
-    ctrl_step(n, c, m->sample, now_ms, out);
+#if WNCS_LINK_TAG_LEN
+    ctrl_step(n, c, m->sample, m->index, now_ms, out);
+#else
+    ctrl_step(n, c, m->sample, 0u, now_ms, out);
+#endif
 }
 
 /*
@@ -477,7 +548,11 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
     WNCS_LAW_MARK(off);
     out->r = setpoint_find(&n->setpoint, c, now_ms); /* the same value as wncs_setpoint_at (the window not
                                                          checked: one copy of the check, on the frame path) */
-    ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), now_ms, out);
+#if WNCS_LINK_TAG_LEN
+    ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), n->ans_index + 1u, now_ms, out);
+#else
+    ctrl_step(n, c, (uint8_t)(n->last_sample + 1u), 0u, now_ms, out);
+#endif
     return 1u;
 }
 
@@ -485,16 +560,53 @@ uint8_t wncs_ctrl_on_loop(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
 {
     if (n->link_up && (uint32_t)(now_ms - n->last_rx_ms) > (uint32_t)c->missed_frames_stop * c->ts_ms) {
         n->link_up = 0u;              /* outage: restart the loop when frames come back */
-        wncs_parser_init(&n->parser); /* a rebooted plant restarts its sample counter: do not reject it as stale */
+        CTRL_PARSER_INIT(n);          /* a rebooted plant restarts its sample counter: do not reject it as stale */
     }
     return n->link_up;
 }
 
 /* ================================================================== plant node */
 
-void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
+#if WNCS_LINK_TAG_LEN
+/* The plant's check of a frame with a good CRC (the parser's auth hook): a control frame's tag must be that
+   of the sample it answers, this boot's session and that sample's 32-bit index (the freshness gate maps
+   the answer byte to it; a sample not sent or too old cannot be answered at all). Whether it is newer
+   than the last answer applied is the gate's, when the frame is applied. */
+static uint8_t plant_auth(void *ctx, uint8_t id, const uint8_t *frame)
+{
+    wncs_plant_t *p = (wncs_plant_t *)ctx;
+    uint32_t k = 0u;
+    uint8_t v;
+    if (id != WNCS_MSG_CONTROL) {
+        return WNCS_AUTH_OK; /* not for the plant: parsed, then ignored */
+    }
+    v = wncs_fresh_find(&p->fresh, frame[WNCS_CONTROL_OFF_ANSWER], &k);
+    if (v == WNCS_FRESH_UNSENT || v == WNCS_FRESH_TOO_OLD) {
+        return WNCS_AUTH_STALE;
+    }
+    return wncs_tag_ok_control(frame, p->key, p->session, k) ? (uint8_t)WNCS_AUTH_OK : (uint8_t)WNCS_AUTH_FORGED;
+}
+
+static void plant_parser_init(wncs_plant_t *p)
 {
     wncs_parser_init(&p->parser);
+    wncs_parser_set_auth(&p->parser, plant_auth, p);
+}
+
+void wncs_plant_set_key(wncs_plant_t *p, const wncs_auth_key_t *key, uint32_t session)
+{
+    p->key = key;
+    p->session = session;
+    plant_parser_init(p);
+}
+#  define PLANT_PARSER_INIT(p) plant_parser_init(p)
+#else
+#  define PLANT_PARSER_INIT(p) wncs_parser_init(&(p)->parser)
+#endif
+
+void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
+{
+    wncs_parser_init(&p->parser); /* (authenticated link: no frame is accepted before wncs_plant_set_key) */
     wncs_fresh_init(&p->fresh, c->answer_max_age);
     p->refused = 0u;
     p->applied_ms = 0u;
@@ -547,6 +659,9 @@ void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t c
     uint32_t held = now_ms - p->applied_ms;
     uint32_t bad = p->parser.counters.bad_crc + p->parser.counters.resync + p->parser.counters.duplicate
                    + p->parser.counters.stale + p->refused;
+#if WNCS_LINK_TAG_LEN
+    bad += p->parser.counters.forged; /* a frame with a wrong tag: someone without the key, flagged */
+#endif
     wncs_sensor_t *m = &out->msg;
     out->pwm_write = 0u;
     if (p->missed < 255u) {
@@ -557,7 +672,7 @@ void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t c
         out->pwm_write = 1u;
         p->stopped = 1u;
         wncs_fresh_stop(&p->fresh);   /* a restart needs an answer to a sample sent from now on */
-        wncs_parser_init(&p->parser); /* a rebooted controller restarts its seq: do not reject it as stale */
+        PLANT_PARSER_INIT(p);         /* a rebooted controller restarts its seq: do not reject it as stale */
         p->refused = 0u;
         bad = 0u;                     /* the counters restart with the parser: no spurious LINK_ERRORS */
         p->bad_seen = 0u;
@@ -574,7 +689,13 @@ void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t c
     if (p->booting) {
         p->booting--;
     }
+#if WNCS_LINK_TAG_LEN
+    m->session = p->session;
+    m->index = p->fresh.sent; /* this sample's 32-bit index (its low byte is m->sample) */
+    out->frame_len = wncs_encode_sensor(m, p->key, out->frame);
+#else
     out->frame_len = wncs_encode_sensor(m, out->frame);
+#endif
     wncs_fresh_sent(&p->fresh);
 }
 

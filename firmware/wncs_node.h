@@ -123,6 +123,13 @@ typedef struct {
     uint8_t have_sample;             /* last_sample is valid (0 after a restart)                 */
     uint8_t link_up;                 /* frames arrive (0 at start and after an outage)           */
     uint8_t plant_stopped;           /* the last frame had status STOPPED                        */
+#if WNCS_LINK_TAG_LEN
+    const wncs_auth_key_t *key;      /* the pair's key (wncs_ctrl_set_key)                       */
+    uint32_t session;                /* the plant's session of the last authenticated frame      */
+    uint32_t rx_index;               /* its sample index (the window: 1..127 past it)             */
+    uint32_t ans_index;              /* index of last_sample (a control frame's tag binds it)     */
+    uint8_t have_session;            /* session is valid                                         */
+#endif
 } wncs_ctrl_t;
 
 typedef struct {
@@ -141,6 +148,12 @@ typedef struct {
 /* Returns 0, or -1 if the PI or the predictor configuration is invalid (or smith storage is
  * missing for a predictor configuration). smith: storage for the predictor, 0 without one. */
 int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *smith, uint32_t now_ms);
+#if WNCS_LINK_TAG_LEN
+/* The pair's key, after wncs_ctrl_init (authenticated link): every sensor frame's tag is checked and a
+ * frame is accepted only 1..127 samples past the last authenticated one of the plant's session; another
+ * session (a plant that rebooted) is taken when its frame is flagged BOOT or the link is down. */
+void wncs_ctrl_set_key(wncs_ctrl_t *n, const wncs_auth_key_t *key);
+#endif
 /* One received link byte: 1 if it completed an accepted sensor frame (in n->parser.msg.sensor). */
 uint8_t wncs_ctrl_rx(wncs_ctrl_t *n, uint8_t b);
 /* The per-frame step (thesis 4.3, 4.8, fig. 4.17/4.24) for an accepted sensor frame. out->frame_len is 0
@@ -175,6 +188,10 @@ typedef struct {
     uint8_t controlled;              /* a control frame has been applied since reset              */
     uint8_t booting;                 /* sensor frames still to flag BOOT                          */
     uint8_t clamped;                 /* the duty in use was clamped to duty_q12_max               */
+#if WNCS_LINK_TAG_LEN
+    const wncs_auth_key_t *key;      /* the pair's key (wncs_plant_set_key)                      */
+    uint32_t session;                /* this boot's session, in every sensor frame               */
+#endif
 } wncs_plant_t;
 
 typedef struct {
@@ -186,6 +203,12 @@ typedef struct {
 } wncs_plant_out_t;
 
 void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c);
+#if WNCS_LINK_TAG_LEN
+/* The pair's key and this boot's session (a number no earlier boot drew: the board's), after
+ * wncs_plant_init (authenticated link): a control frame applies only if its tag is that of the
+ * session and index of the sample it answers. */
+void wncs_plant_set_key(wncs_plant_t *p, const wncs_auth_key_t *key, uint32_t session);
+#endif
 /* One received link byte: 1 if it completed and applied a control frame (write p->duty_q12).
  * A control frame the parser accepts is applied only if it answers one of the last answer_max_age
  * samples, newer than the last answer applied and sent after a failsafe stop (wncs_fresh.h; else

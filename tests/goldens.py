@@ -25,7 +25,7 @@ from wncs.firmware.project import render_project
 from wncs.firmware.request import GenOptions
 from wncs.fileio import atomic_write_text
 
-__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "GENERATED_MPY_MODULES", "PROJECT_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "render_variant",
+__all__ = ["GOLDEN_DIR", "GENERATED_LIB_HEADERS", "GENERATED_MPY_MODULES", "PROJECT_LIB_HEADERS", "VARIANTS", "MPY_VARIANTS", "ALL_VARIANTS", "AUTH_VARIANTS", "AUTH_PROTOCOL_DIR", "auth_design", "render_variant",
            "golden_files", "regenerate"]
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
@@ -65,6 +65,16 @@ VARIANTS = _variants()
 #: and the generated wncs_protocol.py, stored once as tests/golden/protocol/wncs_protocol.py.golden).
 MPY_VARIANTS = _variants(("pico", "esp32"))
 ALL_VARIANTS = {**VARIANTS, **MPY_VARIANTS}
+#: the authenticated link (link.auth = chaskey12-32): the frame roles on each kind of board, rendered with the
+#: public test-vector key (wncs.firmware.linkauth.TEST_KEY: golden files hold no secret); their generated
+#: protocol modules are stored once under tests/golden/protocol/v3/.
+AUTH_VARIANTS = {
+    f"{name}-auth": ALL_VARIANTS[name]
+    for name in ("uno-plant", "uno-controller-adaptive-smith-dfr", "due-plant", "due-controller-pi", "pico-plant",
+                 "pico-controller-adaptive-smith-dfr")
+}
+#: where the authenticated protocol's generated modules are stored
+AUTH_PROTOCOL_DIR = GOLDEN_DIR / "protocol" / "v3"
 
 
 def thesis_design() -> dict:
@@ -74,8 +84,23 @@ def thesis_design() -> dict:
     return load_design(None)
 
 
+def auth_design(design: dict | None = None) -> dict:
+    """The thesis design with the authenticated link."""
+    import copy
+
+    d = copy.deepcopy(design or thesis_design())
+    d["link"]["auth"] = "chaskey12-32"
+    return d
+
+
 def render_variant(name: str, design: dict | None = None) -> dict:
     """Render one golden variant: relative path -> text (every file of the project)."""
+    if name in AUTH_VARIANTS:
+        from wncs.firmware.linkauth import TEST_KEY
+
+        files, _, _ = render_project(auth_design(design), AUTH_VARIANTS[name], design_source="thesis defaults",
+                                     key=TEST_KEY)
+        return files
     files, _, _ = render_project(design or thesis_design(), ALL_VARIANTS[name], design_source="thesis defaults")
     return files
 
@@ -91,12 +116,19 @@ def regenerate(root: Path = GOLDEN_DIR) -> int:
     design = thesis_design()
     changed = 0
     keep = set()
-    for name in ALL_VARIANTS:
-        files = render_variant(name, design)
+
+
+    def store(name: str, files: dict) -> int:
+        n = 0
         for rel, text in golden_files(files).items():
             path = root / name / (rel + SUFFIX)
             keep.add(path)
-            changed += atomic_write_text(path, text)
+            n += atomic_write_text(path, text)
+        return n
+
+    for name in ALL_VARIANTS:
+        files = render_variant(name, design)
+        changed += store(name, files)
         if name in MPY_VARIANTS:
             for module in GENERATED_MPY_MODULES:
                 path = root / "protocol" / (module + SUFFIX)
@@ -107,12 +139,20 @@ def regenerate(root: Path = GOLDEN_DIR) -> int:
                 path = root / "protocol" / (header + SUFFIX)
                 keep.add(path)
                 changed += atomic_write_text(path, files[f"lib/wncs/{header}"])
+    for name in AUTH_VARIANTS:
+        files = render_variant(name, design)
+        changed += store(name, files)
+        for lib_rel in ("lib/wncs/wncs_protocol.h", "lib/wncs_protocol.py"):
+            if lib_rel in files:
+                path = root / "protocol" / "v3" / (Path(lib_rel).name + SUFFIX)
+                keep.add(path)
+                changed += atomic_write_text(path, files[lib_rel])
     for path in root.rglob("*" + SUFFIX):
         if path not in keep and path.parent.name != "numeric":
             path.unlink()
             changed += 1
     for d in sorted(root.iterdir()) if root.is_dir() else []:
-        if d.is_dir() and d.name not in ALL_VARIANTS and d.name not in ("protocol", "numeric"):
+        if d.is_dir() and d.name not in ALL_VARIANTS and d.name not in AUTH_VARIANTS and d.name not in ("protocol", "numeric"):
             shutil.rmtree(d)
     return changed
 

@@ -64,4 +64,9 @@ static inline uint16_t wncs_pot_read_q10(void)
 {
     return (uint16_t)analogRead(WNCS_POT_PIN);
 }
+/* This boot's session (authenticated link): the emulator's (wncs_host_set_session), as a board's drawn value. */
+static inline uint32_t wncs_board_session(void)
+{
+    return wncs_host_session();
+}
 #endif

@@ -24,6 +24,7 @@
  *   wncs_host_counters(out[7])            that decoder's counters (frames, bad_header, bad_crc,
  *                                         resync, skipped, duplicate = 0, stale = 0)
  *   wncs_host_capture(port, on)           keep (1) or discard (0) what a port transmits
+ *   wncs_host_set_session(s)              what wncs_board_session() returns (an authenticated plant's boot)
  *   wncs_host_set_analog(pin, value)      what analogRead(pin) returns
  *   wncs_host_sat_events()                wncs_sat_events of the fixed-point runtime
  */
@@ -42,10 +43,12 @@
 #error "compile with -DWNCS_HOST_PWM_MAX=<board PWM full scale>"
 #endif
 
-#define WNCS_HOST_ABI 2
+#define WNCS_HOST_ABI 3
 #define WNCS_HOST_PORTS 4
 #define WNCS_HOST_LINK_PORT 1
 #define WNCS_HOST_MAX_PAYLOAD 16
+static_assert(WNCS_MAX_FRAME_LEN - 4u - WNCS_LINK_TAG_LEN <= WNCS_HOST_MAX_PAYLOAD - 2,
+              "a payload does not fit FrameRecord.payload");
 
 void setup();
 void loop();
@@ -83,14 +86,28 @@ struct Host {
     uint16_t analog[128] = {0};
     uint8_t pins_out[128] = {0};
     wncs_parser_t shadow;
+    uint32_t session = 1u;      /* what wncs_board_session() returns (wncs_host_set_session) */
     std::vector<FrameRecord> frames;
     uint8_t *bind_tx = 0;
     uint32_t bind_tx_cap = 0;
     uint16_t *bind_lens = 0;
     uint32_t bind_lens_cap = 0;
     uint32_t *bind_pwm = 0;
-    Host() { wncs_parser_init(&shadow); }
+    Host();
 };
+
+#if WNCS_LINK_TAG_LEN
+/* The shadow decoder records every CRC-valid frame: it checks no tag (it has no key) and keeps no window. */
+uint8_t shadow_accept_all(void *, uint8_t, const uint8_t *) { return WNCS_AUTH_OK; }
+#endif
+
+Host::Host()
+{
+    wncs_parser_init(&shadow);
+#if WNCS_LINK_TAG_LEN
+    wncs_parser_set_auth(&shadow, shadow_accept_all, 0);
+#endif
+}
 
 Host host;
 
@@ -105,27 +122,22 @@ void shadow_feed(uint8_t b)
         return;
     }
     FrameRecord r;
-    uint8_t buf[WNCS_MAX_FRAME_LEN];
-    uint8_t n = 0u;
     memset(&r, 0, sizeof r);
     r.t_ms = host.now_ms;
     r.loop_index = host.loops;
     r.id = id;
     switch (id) {
     case WNCS_MSG_SENSOR:
-        n = wncs_encode_sensor(&host.shadow.msg.sensor, buf);
+        wncs_pack_sensor(&host.shadow.msg.sensor, r.payload);
+        r.len = (uint8_t)WNCS_SENSOR_PAYLOAD_LEN;
         break;
     case WNCS_MSG_CONTROL:
-        n = wncs_encode_control(&host.shadow.msg.control, buf);
+        wncs_pack_control(&host.shadow.msg.control, r.payload);
+        r.len = (uint8_t)WNCS_CONTROL_PAYLOAD_LEN;
         break;
     default:
         return;
     }
-    r.len = (uint8_t)(n - 4u);
-    if (r.len > sizeof r.payload) {
-        r.len = (uint8_t)sizeof r.payload;
-    }
-    memcpy(r.payload, buf + 2, r.len);
     host.frames.push_back(r);
 }
 
@@ -245,6 +257,8 @@ uint8_t wncs_host_tick_take(uint16_t *counts)
     return f;
 }
 
+uint32_t wncs_host_session(void) { return host.session; }
+
 void wncs_host_pwm_write_q12(uint16_t duty_q12)
 {
     if (duty_q12 > WNCS_DUTY_Q12_MAX) duty_q12 = WNCS_DUTY_Q12_MAX;
@@ -263,6 +277,9 @@ WNCS_API int wncs_host_pwm_max(void) { return WNCS_HOST_PWM_MAX; }
 WNCS_API int wncs_host_word_bits(void) { return WNCS_WORD_BITS; }
 
 WNCS_API void wncs_host_set_time(uint32_t now_ms) { host.now_ms = now_ms; }
+
+/* The session wncs_board_session() draws at the next setup() (an authenticated plant). */
+WNCS_API void wncs_host_set_session(uint32_t session) { host.session = session; }
 
 WNCS_API void wncs_host_setup(uint32_t now_ms)
 {

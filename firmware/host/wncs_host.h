@@ -11,6 +11,7 @@ extern "C" {
 void wncs_host_board_init(uint8_t with_encoder, uint8_t with_tick);
 uint8_t wncs_host_tick_take(uint16_t *counts);
 void wncs_host_pwm_write_q12(uint16_t duty_q12);
+uint32_t wncs_host_session(void);
 #ifdef __cplusplus
 }
 #endif

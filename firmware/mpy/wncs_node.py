@@ -118,14 +118,36 @@ class Setpoint:
         return self.serial_sp
 
 
-class ControllerNode:
-    """The controller node (controller.cpp.j2): ``setup()`` once, then ``loop()`` forever."""
+def _tagger(key):
+    """The link's tagger under the pair's key (an authenticated link: protocol TAG_LEN != 0), else None."""
+    if not P.TAG_LEN:
+        return None
+    if key is None:
+        raise ValueError("the link is authenticated: give the node the pair's key (wncs_key.KEY)")
+    from wncs_auth import Tagger
 
-    def __init__(self, board, d):
+    return Tagger(key)
+
+
+class ControllerNode:
+    """The controller node (controller.cpp.j2): ``setup()`` once, then ``loop()`` forever.
+
+    ``key``: the pair's key (``wncs_key.KEY``) on an authenticated link (wncs_ctrl_set_key).
+    """
+
+    def __init__(self, board, d, key=None):
         check_design(d)
         self.board = board
         self.d = d
         self.parser = P.Parser()
+        self.tagger = _tagger(key)
+        if self.tagger is not None:
+            self.parser.auth = self.check_sensor
+        # the plant's session and the index of the last authenticated frame and of last_sample, as halves
+        self.have_session = 0
+        self.s_hi = self.s_lo = 0
+        self.ri_hi = self.ri_lo = 0
+        self.ai_hi = self.ai_lo = 0
         self.pi = PI.from_design(d)
         self.rtt = RTT(d.TS_MS, d.RTT_MAX_MS, board.MS_PERIOD)
         self.smith = None
@@ -169,6 +191,39 @@ class ControllerNode:
             self.smith.reset()
         self.setpoint.start(b.millis())
 
+    @micropython.native
+    def check_sensor(self, ident, buf):
+        """The parser's auth check (wncs_node.c ctrl_auth): a sensor frame's tag, then its index 1..127 past
+        the last one accepted of its session (any later one after an outage); another session only when
+        its frame says BOOT or the link is down."""
+        if ident != P.MSG_SENSOR:
+            return P.AUTH_OK
+        t = self.tagger
+        if not t.check(t.block(buf, 1, P.SENSOR_MAC_LEN), buf, 2 + P.SENSOR_PAYLOAD_LEN):
+            return P.AUTH_FORGED
+        o = P.SENSOR_OFF_SESSION
+        s_lo = buf[o] | (buf[o + 1] << 8)
+        s_hi = buf[o + 2] | (buf[o + 3] << 8)
+        o = P.SENSOR_OFF_INDEX
+        i_lo = buf[o] | (buf[o + 1] << 8)
+        i_hi = buf[o + 2] | (buf[o + 3] << 8)
+        if self.have_session and s_hi == self.s_hi and s_lo == self.s_lo:
+            d_lo = i_lo - self.ri_lo
+            d_hi = (i_hi - self.ri_hi - (1 if d_lo < 0 else 0)) & 0xFFFF
+            d_lo &= 0xFFFF
+            if d_hi == 0 and d_lo == 0:
+                return P.AUTH_DUPLICATE
+            if (d_hi != 0 or d_lo > 127) if self.link_up else d_hi >= 0x8000:
+                return P.AUTH_STALE
+        elif self.have_session and self.link_up and not buf[P.SENSOR_OFF_STATUS] & P.STATUS_BOOT:
+            return P.AUTH_STALE
+        self.have_session = 1
+        self.s_hi = s_hi
+        self.s_lo = s_lo
+        self.ri_hi = i_hi
+        self.ri_lo = i_lo
+        return P.AUTH_OK
+
     def rest(self):
         """PI and predictor from rest (ctrl_rest): at a restart, and while the plant reports STOPPED."""
         self.pi.reset()
@@ -187,7 +242,11 @@ class ControllerNode:
             self.duty = self.pi.step(r, y_fb)
         duty = self.duty
         self.seq = (self.seq + 1) & 0xFF
-        P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # protocol v2: answers this sample
+        if self.tagger is not None:   # good for this sample of this boot of the plant only
+            P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty), self.tagger, self.s_hi, self.s_lo,
+                             self.ai_hi, self.ai_lo)
+        else:
+            P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # answers this sample
         self.board.link_write(self.frame)
         self.rtt.on_send(self.seq, now)
         if self.smith is not None:
@@ -244,6 +303,9 @@ class ControllerNode:
             y_fb = y
         self.y = y
         self.tau_ms = tau_ms
+        if self.tagger is not None:   # the answer's tag binds this frame's index
+            self.ai_hi = self.parser.sensor_index_hi
+            self.ai_lo = self.parser.sensor_index_lo
         if held:   # a burst's frame: the duty in use again, no PI step, not logged
             return self.step(sample, y_fb, now, 1)
         self.expect_ms = (now + d.TS_MS) & 0xFFFF
@@ -285,6 +347,11 @@ class ControllerNode:
             y_fb = smith.yhat
         self.y = y
         self.tau_ms = tau_ms
+        if self.tagger is not None:   # the predicted sample's index: the last one answered + 1
+            self.ai_lo += 1
+            if self.ai_lo > 0xFFFF:
+                self.ai_lo = 0
+                self.ai_hi = (self.ai_hi + 1) & 0xFFFF
         return self.step((self.last_sample + 1) & 0xFF, y_fb, now, 1)
 
     @micropython.native
@@ -312,13 +379,18 @@ class ControllerNode:
 
 
 class PlantNode:
-    """The plant node (plant.cpp.j2)."""
+    """The plant node (plant.cpp.j2). ``key``: the pair's key (``wncs_key.KEY``) on an authenticated link
+    (wncs_plant_set_key); the session is the board's, drawn at ``setup()``."""
 
-    def __init__(self, board, d):
+    def __init__(self, board, d, key=None):
         check_design(d)
         self.board = board
         self.d = d
         self.parser = P.Parser()
+        self.tagger = _tagger(key)
+        if self.tagger is not None:
+            self.parser.auth = self.check_control
+        self.s_hi = self.s_lo = 0   # this boot's session, as halves
         self.frame = bytearray(P.SENSOR_FRAME_LEN)
         self.rx = bytearray(64)
         # freshness gate (firmware/wncs_fresh.c): sensor frames sent since reset, the oldest sample an
@@ -344,6 +416,8 @@ class PlantNode:
         if self.log:
             print(P.LOG_HEADER_PLANT)
         self.parser.init()
+        if self.tagger is not None:
+            self.s_hi, self.s_lo = self.board.session()
 
     @micropython.native
     def apply(self, seq, duty, now):
@@ -362,23 +436,43 @@ class PlantNode:
         self.controlled = 1
 
     @micropython.native
+    def fresh_find(self, answer):
+        """wncs_fresh_find: the index of the sample a control frame answering sample byte ``answer`` answers,
+        or -1 if it was not sent or is more than ANSWER_MAX_AGE samples old (Python ints: no 32-bit wrap)."""
+        if self.sent == 0:
+            return -1
+        last = self.sent - 1
+        age = ((last & 0xFF) - answer) & 0xFF
+        if age > last or age > self.d.ANSWER_MAX_AGE:
+            return -1
+        return last - age
+
+    @micropython.native
     def fresh_accept(self, answer):
         """wncs_fresh_accept: 1 if a control frame answering sample byte ``answer`` may be applied now.
 
         It must answer one of the last ANSWER_MAX_AGE samples sent, newer than the last one answered
-        and sent after the last failsafe stop (Python ints: no 32-bit wrap).
+        and sent after the last failsafe stop.
         """
-        if self.sent == 0:
-            return 0
-        last = self.sent - 1
-        age = ((last & 0xFF) - answer) & 0xFF
-        if age > last or age > self.d.ANSWER_MAX_AGE:
-            return 0
-        k = last - age
-        if k < self.floor:
+        k = self.fresh_find(answer)
+        if k < 0 or k < self.floor:
             return 0
         self.floor = k + 1
         return 1
+
+    @micropython.native
+    def check_control(self, ident, buf):
+        """The parser's auth check (wncs_node.c plant_auth): a control frame's tag must be that of this boot's
+        session and the index of the sample it answers; a sample not sent or too old cannot be answered."""
+        if ident != P.MSG_CONTROL:
+            return P.AUTH_OK
+        k = self.fresh_find(buf[P.CONTROL_OFF_ANSWER])
+        if k < 0:
+            return P.AUTH_STALE
+        t = self.tagger
+        n = t.put32(t.put32(t.block(buf, 1, 1 + P.CONTROL_PAYLOAD_LEN), self.s_hi, self.s_lo), (k >> 16) & 0xFFFF,
+                    k & 0xFFFF)
+        return P.AUTH_OK if t.check(n, buf, 2 + P.CONTROL_PAYLOAD_LEN) else P.AUTH_FORGED
 
     @micropython.native
     def on_tick(self, counts, now):
@@ -387,6 +481,8 @@ class PlantNode:
         c = self.parser.counters
         held = (now - self.applied_ms) & self.mask
         bad = c[P.C_BAD_CRC] + c[P.C_RESYNC] + c[P.C_DUPLICATE] + c[P.C_STALE] + self.refused
+        if P.TAG_LEN:
+            bad += c[P.C_FORGED]   # a frame with a wrong tag: someone without the key, flagged
         if self.missed < 255:
             self.missed += 1
         if self.missed > d.MISSED_FRAMES_STOP and self.controlled and not self.stopped:
@@ -405,7 +501,12 @@ class PlantNode:
         self.bad_seen = bad
         if self.booting:
             self.booting -= 1
-        P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status)
+        if self.tagger is not None:   # the session and this sample's 32-bit index, under the tag
+            sent = self.sent
+            P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status, self.s_hi, self.s_lo,
+                            (sent >> 16) & 0xFFFF, sent & 0xFFFF, self.tagger)
+        else:
+            P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status)
         self.board.link_write(self.frame)
         self.sent += 1
         if self.log:

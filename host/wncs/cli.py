@@ -29,6 +29,7 @@ COMMANDS = [
     "faults",
     "reproduce",
     "hc05",
+    "keygen",
     "serial_tools",
 ]
 

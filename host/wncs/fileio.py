@@ -48,8 +48,9 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> bool:
-    """Write ``data`` to ``path`` atomically.
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, mode: int | None = None) -> bool:
+    """Write ``data`` to ``path`` atomically, with permission bits ``mode`` (default: a new file's usual
+    mode under the umask; a secret gets 0o600, set before the file takes its name).
 
     Returns
     -------
@@ -62,7 +63,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> bool:
         raise WncsError(f"cannot write {path}: it exists and is not a regular file; choose another output path")
     if path.is_file():
         try:
-            if path.read_bytes() == data:
+            if path.read_bytes() == data and (mode is None or (path.stat().st_mode & 0o777) == mode):
                 return False
         except OSError:
             pass
@@ -75,7 +76,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> bool:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file a new file's usual mode
+        os.chmod(tmp, (0o666 & ~_umask()) if mode is None else mode)  # mkstemp makes 0600
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -86,9 +87,9 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> bool:
     return True
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> bool:
-    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
+def atomic_write_text(path: str | os.PathLike, text: str, mode: int | None = None) -> bool:
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically (``mode``: see :func:`atomic_write_bytes`)."""
+    return atomic_write_bytes(path, text.encode("utf-8"), mode)
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> bool:

@@ -34,6 +34,7 @@ __all__ = [
     "NetworkPreset",
     "OpenLoop",
     "GainsChoice",
+    "LinkAuth",
     "Discretisation",
     "BoardKind",
     "EncoderPull",
@@ -326,6 +327,13 @@ class GainsChoice(Variant):
     TUNER = "tuner", "the crossover/phase-margin tuner", "2.6.3.1"
     ROOT_LOCUS = "root-locus", "the root-locus design", "2.6.3.2"
     THESIS = "thesis", "the thesis's published tuner gains", "2.7"
+
+
+class LinkAuth(Variant):
+    """The link's authentication (``[link] auth``, ``link.auth``; docs/security.md)."""
+
+    NONE = "none", "no tag: the thesis's link (protocol v2)", "3.10"
+    CHASKEY12_32 = "chaskey12-32", "every frame tagged: Chaskey-12 under the pair's key, 32 bits (protocol v3)", ""
 
 
 class Discretisation(Variant):

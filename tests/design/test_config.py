@@ -56,7 +56,8 @@ def test_failsafe_time_becomes_whole_samples(tmp_path):
 
     d = build_design(load_config())
     assert d["link"] == {"baud": 115200, "missed_frames_stop": 15, "failsafe_s": pytest.approx(0.3),
-                         "overdue_ms": 10, "overdue_source": "auto"}           # auto: Ts/2 = 10 ms
+                         "overdue_ms": 10, "overdue_source": "auto",          # auto: Ts/2 = 10 ms
+                         "auth": "chaskey12-32"}                              # a new design: the authenticated link
     p = tmp_path / "wncs.toml"
     p.write_text("[link]\nfailsafe_s = 0.21\n")  # rounded up: never stop earlier than asked
     assert build_design(load_config(p))["link"]["missed_frames_stop"] == 11

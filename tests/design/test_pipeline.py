@@ -264,12 +264,13 @@ def test_scenarios_and_simulate_play_the_designs_setpoints(thesis):
 
 
 def test_generated_pot_full_scale_follows_the_design():
+    from wncs.firmware.linkauth import TEST_KEY
     from wncs.firmware.project import render_project
     from wncs.firmware.request import GenOptions
 
     plant = {"num": [0.2009], "den": [1.0, 4.332], "units": {"input": "pwm", "output": "rps"}}
     d = build_design(load_config(), plant, "p.json")
-    files, _, _ = render_project(d, GenOptions(board="uno", role="controller", controller="pi"))
+    files, _, _ = render_project(d, GenOptions(board="uno", role="controller", controller="pi"), key=TEST_KEY)
     header = next(t for rel, t in files.items() if rel.endswith("wncs_design.h"))
     pot = next(line for line in header.splitlines() if line.startswith("#define WNCS_POT_FULL "))
     assert pot.endswith(f": {d['setpoint']['pot_full_rps']:g} rps */")

@@ -281,3 +281,19 @@ def test_a_design_without_the_plant_method_is_the_zoh_one(design, tmp_path, caps
                             "--design", str(tmp_path / "old.json"), "-o", str(tmp_path / "fw")])
     assert rc == 0, capsys.readouterr().err
     assert "the zoh discretisation" in (tmp_path / "fw" / "include" / "wncs_design.h").read_text()
+
+
+def test_a_profile_longer_than_the_targets_type_is_refused_at_generation(design, tmp_path, capsys):
+    """200,000 setpoint steps (a 4 MB design, within the input limit) against a uint8_t length: one line at
+    generation, naming the value, its range and the design key, not a compiler error later (the design
+    ABI's check, the same for every target)."""
+    board = "uno"
+    d = json.loads(json.dumps(design))
+    d["setpoint"]["profile"] = [[i * 0.1, 50.0] for i in range(200_000)]
+    (tmp_path / "long.json").write_text(json.dumps(d))
+    rc = gen_firmware_main(["--board", board, "--role", "controller", "--design", str(tmp_path / "long.json"),
+                            "-o", str(tmp_path / "fw")])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert "profile_len = 200000 (from setpoint.profile" in err and "outside 1..255" in err and "wncs design" in err
+    assert not (tmp_path / "fw").exists()

@@ -111,7 +111,8 @@ def test_gen_firmware_micropython_is_idempotent_with_manifest(tmp_path, design):
 
     man = load_manifest(out)  # the same manifest as the C projects: board, role, link, log columns
     assert man["board"]["name"] == "pico" and man["board"]["pwm_max"] == 255 and man["role"] == "plant"
-    assert man["link"] == {"port": "UART0", "baud": 115200} and man["log"]["port"] == "usb-repl"
+    assert man["link"] == {"port": "UART0", "baud": 115200, "protocol": 2, "auth": "none", "key_id": None}
+    assert man["log"]["port"] == "usb-repl"
     r2 = generate(design, GenOptions(board="pico", role="plant"), out)
     assert r2.written == [] and set(r2.unchanged) == set(r1.written)
     r3 = generate(design, GenOptions(board="pico", role="echo-slave"), out)
@@ -188,12 +189,17 @@ def test_the_vm_is_micropython():
 
 
 @needs_vm
-@pytest.mark.parametrize("ctl,dm", [("pi", None), ("smith", "exact"), ("adaptive-smith", "dfr"), ("adaptive-smith", "pade")])
-def test_controller_step_allocates_nothing(ctl, dm, design, tmp_path):
-    """gc.mem_alloc() before/after 1000 controller steps (parse, RTT, predictor, PI, frame) = 0 bytes."""
+@pytest.mark.parametrize("ctl,dm,auth", [("pi", None, False), ("smith", "exact", False), ("adaptive-smith", "dfr", False),
+                                         ("adaptive-smith", "pade", False), ("adaptive-smith", "dfr", True)])
+def test_controller_step_allocates_nothing(ctl, dm, auth, design, tmp_path):
+    """gc.mem_alloc() before/after 1000 controller steps (parse, RTT, predictor, PI, frame) = 0 bytes; on the
+    authenticated link too (the sensor frame's tag checked, the control frame's made, on 16-bit halves)."""
+    from wncs.firmware.linkauth import TEST_KEY
     from wncs.sim.mpy_node import MpyNode
 
-    generate(design, GenOptions(board="pico", role="controller", controller=ctl, delay_model=dm), tmp_path / "c")
+    d = golden.auth_design(design) if auth else design
+    generate(d, GenOptions(board="pico", role="controller", controller=ctl, delay_model=dm), tmp_path / "c",
+             key=TEST_KEY if auth else None)
     node = MpyNode(tmp_path / "c")
     try:
         node.setup(0)

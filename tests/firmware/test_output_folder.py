@@ -65,11 +65,11 @@ def test_an_interrupted_first_run_can_be_run_again(tmp_path, design, monkeypatch
     real = project.atomic_write_text
     calls = {"n": 0}
 
-    def dies_after_three(path, text):
+    def dies_after_three(path, text, mode=None):
         calls["n"] += 1
         if calls["n"] > 3:                   # the manifest and two files written, then the power goes
             raise KeyboardInterrupt
-        return real(path, text)
+        return real(path, text, mode=mode)
 
     monkeypatch.setattr(project, "atomic_write_text", dies_after_three)
     with pytest.raises(KeyboardInterrupt):

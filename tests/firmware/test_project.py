@@ -63,6 +63,24 @@ def test_golden_project_is_current(name, rendered):
         assert text == want, f"{name}/{rel} differs from its golden file: run python tests/goldens.py if intended"
 
 
+@pytest.mark.parametrize("name", sorted(golden.AUTH_VARIANTS))
+def test_authenticated_golden_project_is_current(name, design):
+    """The frame roles with the authenticated link: their files (the key file of the public test key
+    included) and the tagged protocol (v3), stored once."""
+    files = golden.render_variant(name, design)
+    own = golden.golden_files(files)
+    gdir = golden.GOLDEN_DIR / name
+    stored = {str(p.relative_to(gdir))[: -len(golden.SUFFIX)] for p in gdir.rglob("*" + golden.SUFFIX)}
+    assert stored == set(own), f"golden file set of {name} is stale: run python tests/goldens.py"
+    for rel, text in own.items():
+        assert text == (gdir / (rel + golden.SUFFIX)).read_text(encoding="utf-8"), f"{name}/{rel}: run python tests/goldens.py"
+    proto = files.get("lib/wncs/wncs_protocol.h") or files["lib/wncs_protocol.py"]
+    module = "wncs_protocol.h" if "lib/wncs/wncs_protocol.h" in files else "wncs_protocol.py"
+    assert proto == (golden.AUTH_PROTOCOL_DIR / (module + golden.SUFFIX)).read_text(encoding="utf-8")
+    assert ("include/wncs_key.h" in files) != ("wncs_key.py" in files)
+    assert "wncs_key" in files[".gitignore"]
+
+
 def test_runtime_copies_and_generated_headers_are_current(rendered):
     headers = {h: (golden.GOLDEN_DIR / "protocol" / (h + golden.SUFFIX)).read_text(encoding="utf-8")
                for h in golden.GENERATED_LIB_HEADERS}

@@ -4,7 +4,9 @@ The plant node (generated sources, host board layer) is driven frame by frame th
 :class:`wncs.sim.emulator.Node`; the control frames are built with the Python codec, so each test
 says exactly which sample a frame answers. The plant's rule (``firmware/wncs_fresh.h``): a control
 frame is applied only if it answers one of the last ``WNCS_ANSWER_MAX_AGE`` samples sent, newer than
-the sample the last applied frame answered, and sent after a failsafe stop.
+the sample the last applied frame answered, and sent after a failsafe stop. Every test runs on the
+thesis's link (protocol v2) and on the authenticated one (v3), whose control frames are tagged for the
+sample they answer (the latest sent with that sample number): the gate's rules are the same.
 """
 
 from __future__ import annotations
@@ -18,13 +20,16 @@ from wncs.design.pipeline import build_design
 from wncs.firmware import protocol as P
 from wncs.registry import TABLE_MAX_MS
 from wncs.sim.emulator import Node, build_node, generate_sources, host_compiler_available
+from wncs.sim.nodebuild import EMULATION_KEY
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
 
-@pytest.fixture(scope="module")
-def design():
-    return build_design(load_config())
+@pytest.fixture(scope="module", params=["none", "chaskey12-32"])
+def design(request):
+    d = build_design(load_config())
+    d["link"]["auth"] = request.param
+    return d
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +43,7 @@ class Plant:
 
     def __init__(self, lib, design):
         self.node = Node(lib)
+        self.proto = P.protocol_for(design)
         self.ts_ms = int(round(design["ts"] * 1000))
         self.stop_after = int(design["link"]["missed_frames_stop"])
         self.node.capture(0, False)
@@ -50,7 +56,7 @@ class Plant:
         self.t += self.ts_ms
         out = self.node.step(self.t, None, counts)
         (frame,) = out
-        m = P.decode(frame)
+        m = P.decode(frame, self.proto)
         self.samples.append(m["sample"])
         self.status.append(m["status"])
         return m
@@ -69,9 +75,14 @@ class Plant:
     def close(self):
         self.node.close()
 
-
-def control(seq: int, answer: int, duty: int) -> bytes:
-    return P.encode("control", seq=seq & 0xFF, answer=answer & 0xFF, duty=duty)
+    def control(self, seq: int, answer: int, duty: int) -> bytes:
+        """A control frame answering sample number ``answer``; on the authenticated link tagged for the latest
+        sample sent with that number (session 1: the host board's)."""
+        kw = {}
+        if self.proto.tag:
+            index = max((k for k, s in enumerate(self.samples) if s == answer & 0xFF), default=answer & 0xFF)
+            kw = {"key": EMULATION_KEY, "binds": {"session": 1, "index": index}}
+        return P.encode("control", self.proto, seq=seq & 0xFF, answer=answer & 0xFF, duty=duty, **kw)
 
 
 @pytest.fixture
@@ -89,7 +100,7 @@ def test_stale_burst_after_a_failsafe_stop_never_restarts_the_motor(plant):
     sent = {}
     for seq in range(1, 11):
         m = plant.tick()
-        sent[seq] = control(seq, m["sample"], 4000 if seq in (3, 4) else 2000 + seq)
+        sent[seq] = plant.control(seq, m["sample"], 4000 if seq in (3, 4) else 2000 + seq)
         plant.rx(sent[seq])
         assert plant.duty == (4000 if seq in (3, 4) else 2000 + seq)
     # silence: the failsafe stops the motor on the (missed_frames_stop + 1)-th tick without control
@@ -107,10 +118,10 @@ def test_stale_burst_after_a_failsafe_stop_never_restarts_the_motor(plant):
     # stop (recent, never answered, newer than the last applied answer) is refused too ...
     stop_tick = 10 + plant.stop_after + 1  # ticks: 10 answered, then the stop on the next silent one
     assert plant.status[stop_tick - 2] & STOPPED == 0 and plant.status[stop_tick - 1] & STOPPED
-    plant.rx(control(1, plant.samples[stop_tick - 2], 3000))
+    plant.rx(plant.control(1, plant.samples[stop_tick - 2], 3000))
     assert plant.duty == 0
     # ... and a fresh answer (to the sample just sent) restarts the motor
-    plant.rx(control(2, m["sample"], 3000))
+    plant.rx(plant.control(2, m["sample"], 3000))
     assert plant.duty == 3000
     assert not (plant.tick()["status"] & STOPPED)
 
@@ -118,18 +129,18 @@ def test_stale_burst_after_a_failsafe_stop_never_restarts_the_motor(plant):
 def test_duplicated_and_reordered_frames_are_refused(plant):
     m1 = plant.tick()
     m2 = plant.tick()
-    plant.rx(control(1, m1["sample"], 1000))
+    plant.rx(plant.control(1, m1["sample"], 1000))
     assert plant.duty == 1000
     w = plant.writes
-    plant.rx(control(1, m1["sample"], 1000))   # duplicate
-    plant.rx(control(7, m1["sample"], 3333))   # same answer, other seq (the parser would take it)
+    plant.rx(plant.control(1, m1["sample"], 1000))   # duplicate
+    plant.rx(plant.control(7, m1["sample"], 3333))   # same answer, other seq (the parser would take it)
     assert plant.writes == w and plant.duty == 1000
     # reordered: the answer to m3 overtakes the answer to m2; the later-arriving older one is refused
     m3 = plant.tick()
-    plant.rx(control(9, m3["sample"], 3000))
+    plant.rx(plant.control(9, m3["sample"], 3000))
     assert plant.duty == 3000
-    plant.rx(control(8, m2["sample"], 2000))   # stale seq and older answer
-    plant.rx(control(10, m2["sample"], 2000))  # fresh seq, older answer: the answer gate alone refuses it
+    plant.rx(plant.control(8, m2["sample"], 2000))   # stale seq and older answer
+    plant.rx(plant.control(10, m2["sample"], 2000))  # fresh seq, older answer: the answer gate alone refuses it
     assert plant.duty == 3000
 
 
@@ -145,38 +156,38 @@ def test_answers_older_than_the_rtt_clamp_are_refused(plant, design):
         if first is None:
             first = m["sample"]
             seq += 1
-            plant.rx(control(seq, m["sample"], 500))
+            plant.rx(plant.control(seq, m["sample"], 500))
     # the last sample sent is first + max_age + 2; an answer to first + 2 is max_age old: accepted;
     # it must be newer than the last applied answer (first): it is
     seq += 1
-    plant.rx(control(seq, first + 1, 600))     # max_age + 1 old: refused
+    plant.rx(plant.control(seq, first + 1, 600))     # max_age + 1 old: refused
     assert plant.duty == 0                     # the watchdog stopped the motor meanwhile (no control)
     # restart fresh, then check the age window on a running motor
     m = plant.tick()
     seq += 1
-    plant.rx(control(seq, m["sample"], 700))
+    plant.rx(plant.control(seq, m["sample"], 700))
     assert plant.duty == 700
     base = plant.samples[-1]
     for _ in range(4):  # fewer than missed_frames_stop: still running
         plant.tick()
     seq += 1
-    plant.rx(control(seq, base + 4, 800))      # 0 samples old: applied
+    plant.rx(plant.control(seq, base + 4, 800))      # 0 samples old: applied
     assert plant.duty == 800
     seq += 1
-    plant.rx(control(seq, base + 5, 900))      # a sample not sent yet: refused
+    plant.rx(plant.control(seq, base + 5, 900))      # a sample not sent yet: refused
     assert plant.duty == 800
 
 
 def test_unsent_and_wrapped_answers(plant):
-    plant.rx(control(1, 0, 1234))              # nothing sent yet
+    plant.rx(plant.control(1, 0, 1234))              # nothing sent yet
     assert plant.duty == 0
     # 300 samples under control: the 8-bit sample number wraps, the 32-bit count does not
     for k in range(300):
         m = plant.tick()
-        plant.rx(control(k + 2, m["sample"], 1000 + (k % 7)))
+        plant.rx(plant.control(k + 2, m["sample"], 1000 + (k % 7)))
         assert plant.duty == 1000 + (k % 7)
     assert plant.samples[255] == 255 and plant.samples[256] == 0
     # an answer to the sample with the same low byte 256 samples ago is mapped to the recent one
     # (age 0): it is not newer than the last applied one, so refused
-    plant.rx(control(302, plant.samples[-1], 2222))
+    plant.rx(plant.control(302, plant.samples[-1], 2222))
     assert plant.duty == 1000 + (299 % 7)

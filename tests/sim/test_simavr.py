@@ -728,3 +728,49 @@ def test_wncs_mul_diff_and_mul_on_the_avr_are_the_exact_products(ctrl_node, harn
     events = sum(int(x != sat(x)) for c, a, b in cases for x in (a + b, a - b, c * a, a + b, a - b))
     events += sum(int(v != sat32(v)) for x, y in xy for v in (x + y, x - y))
     assert events > 100 and tail.tolist() == [events, 0xFFFF]
+
+
+def _steps_of(elf, harness, frames, proto, key=None):
+    """Whole-step cycles (wncs.sim.simavr.mark_controller_step) of the controller ELF for ``frames`` sensor frames
+    at the sample rate (counts varying, the echo following the control frames)."""
+    from wncs.firmware.protocol import Parser
+
+    flen = proto.message("sensor").frame_len
+    radio = Parser(proto, auth=lambda m, f: 0)
+    out = []
+    with AvrChip(elf, harness) as chip:
+        mark_controller_step(chip)
+        chip.run_until(F_CPU // 10)
+        seq = 0
+        for k in range(frames):
+            values = dict(sample=k & 0xFF, counts=40 + k % 9, echo=seq, hold_ms=5, status=0)
+            if proto.tag:
+                values.update(session=0x5EC5, index=k)
+            frame = encode("sensor", proto, key=key, **values)
+            end = F_CPU // 10 + k * TS_CYCLES + 50_000
+            chip.push_rx(frame, [end - (flen - 1 - i) * BYTE_CYCLES for i in range(flen)])
+            chip.run_until(end + 150_000)
+            got = [m for m in radio.feed(bytes(int(x) for x in chip.take_tx()[1])) if m.name == "control"]
+            radio._last.clear()
+            if got:
+                seq = got[-1]["seq"]
+            out.append(int(chip.take_profile()[1].sum()))
+    return np.array(out[10:])
+
+
+def test_the_authenticated_link_costs_the_uno_controller_within_its_guard(design, ctrl_node, harness):
+    """The same controller (adaptive Smith, DFR) and the same sensor frames with and without the authenticated link:
+    each step checks one sensor frame's tag and tags one control frame, and parses and sends 16 more bytes.
+    The cost per frame, half the difference of the mean steps, stays below its guard, 2,250 cycles, about
+    6 % above what is measured (2,118; the budget, 3,000 a frame, is bench/bench_cycles.py's, which prints
+    both steps)."""
+    from wncs.firmware.protocol import PROTOCOL_AUTH
+    from wncs.sim.nodebuild import EMULATION_KEY
+
+    auth = copy.deepcopy(design)
+    auth["link"]["auth"] = "chaskey12-32"
+    plain = _steps_of(ctrl_node[1].elf, harness, 60, PROTOCOL)
+    tagged = _steps_of(build_uno_node(auth, "controller", "adaptive-smith", "dfr")[1].elf, harness, 60, PROTOCOL_AUTH,
+                       EMULATION_KEY)
+    per_frame = (tagged.mean() - plain.mean()) / 2
+    assert 1_000 < per_frame <= 2_250, f"{per_frame:.0f} cycles a frame (steps {plain.mean():.0f} -> {tagged.mean():.0f})"

@@ -7,7 +7,7 @@ The folder of this script comes first on sys.path (the ``machine`` and ``time`` 
 PROJECT and PROJECT/lib, as on the board. Commands, one per line on stdin; one reply line each
 on file descriptor FD (stdout is the node's REPL: its log):
 
-  S now                  millis() = now, main.setup()
+  S now [session]        millis() = now, main.setup() (an authenticated plant's session: default 1)
   T now tick [hexrx]     millis() = now, the link RX bytes pushed, if tick >= 0: `tick` encoder
                          edges (the Pin IRQ handler called that often) and the Timer callback;
                          then main.loop() once. Reply: flags q12 counts writes hexchunk...
@@ -86,7 +86,10 @@ def alloc_check(n, log):
     frame = bytearray(P.SENSOR_FRAME_LEN)
     frames = []
     for k in range(n):
-        P.encode_sensor(frame, k & 0xFF, 40 + (k * 7) % 60, node.seq, 3, 0)
+        if P.TAG_LEN:   # the authenticated link: frames of one session, tagged under the node's key
+            P.encode_sensor(frame, k & 0xFF, 40 + (k * 7) % 60, node.seq, 3, 0, 0x5EC5, 0x1234, 0, k, node.tagger)
+        else:
+            P.encode_sensor(frame, k & 0xFF, 40 + (k * 7) % 60, node.seq, 3, 0)
         frames.append(bytes(frame))
     u = _uart()
     gc.collect()
@@ -117,6 +120,9 @@ while True:
             r = step(int(f[1]), int(f[2]), binascii.unhexlify(f[3]) if len(f) > 3 else b"")
         elif c == "S":
             time.NOW[0] = int(f[1])
+            if hasattr(wncs_board, "session"):   # an authenticated plant: the emulator's session, as the host C's
+                s = int(f[2]) if len(f) > 2 else 1
+                wncs_board.session = lambda: ((s >> 16) & 0xFFFF, s & 0xFFFF)
             main.setup()
             r = "ok"
         elif c == "A":

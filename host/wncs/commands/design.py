@@ -17,6 +17,7 @@ from wncs.design.config import GAINS_CHOICES, apply_gains_choice, load_config
 from wncs.design.pipeline import build_design, summary
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_json, read_json
+from wncs.registry import LinkAuth
 
 __all__ = ["register", "run"]
 
@@ -38,6 +39,8 @@ def register(sub):
     p.add_argument("--crossover", type=float, metavar="RAD_S",
                    help="tuner: gain crossover in rad/s (default: chosen from the plant, Ts and the round trip)")
     p.add_argument("-o", "--output", required=True, metavar="design.json", help="where to write the design")
+    p.add_argument("--key", metavar="FILE", help="the pair's key file of an authenticated link (default: the design's "
+                   "name with .key, beside it); made if it does not exist, kept if it does")
     p.add_argument("-q", "--quiet", action="store_true", help="do not print the summary")
     p.set_defaults(func=run)
 
@@ -70,8 +73,28 @@ def run(args) -> int:
         raise WncsError(f"plant file {args.plant} is not a JSON object; write one with `wncs identify`")
     design = build_design(cfg, plant, args.plant)
     check_design(design)
+    key_note = _pair_key(design, out, args.key)
     atomic_write_json(out, design)
     if not args.quiet:
         print(summary(design))
         print(f"wrote {out}")
+        if key_note:
+            print(key_note)
     return 0
+
+
+def _pair_key(design: dict, out: Path, key_path: str | None) -> str | None:
+    """An authenticated link's key file: made beside the design (or at --key) if it does not exist, kept if it
+    does (boards built with it keep talking to each other); never inside the design, which may be shared."""
+    from wncs.firmware.linkauth import generate_key, key_id, read_key, write_key
+
+    if design["link"].get("auth", LinkAuth.NONE) == LinkAuth.NONE:
+        if key_path is not None:
+            raise WncsError(f"--key {key_path}: the design's link is not authenticated (link.auth = none); omit --key")
+        return None
+    path = Path(key_path) if key_path is not None else out.with_suffix(".key")
+    if path.exists():
+        return f"kept the pair's key {path} (id {key_id(read_key(path))}): build both boards with it"
+    write_key(path, generate_key())
+    return (f"wrote the pair's key {path} (id {key_id(read_key(path))}, mode 0600): build both boards with it "
+            "(gen-firmware --design ... picks it up); keep it private, share the design alone")

@@ -10,7 +10,7 @@ from __future__ import annotations
 from wncs.design.pipeline import load_design
 from wncs.errors import WncsError
 from wncs.firmware.boards import board_names
-from wncs.registry import FIRMWARE_CONTROLLERS, FIRMWARE_DELAY_MODELS, LOOP_ROLES, Role, SetpointSource
+from wncs.registry import FIRMWARE_CONTROLLERS, FIRMWARE_DELAY_MODELS, LOOP_ROLES, LinkAuth, Role, SetpointSource
 
 __all__ = ["DESCRIPTION", "add_arguments", "register", "run"]
 
@@ -32,8 +32,32 @@ def add_arguments(p):
     p.add_argument("--delay-model", dest="delay_model", help=f"{_names(FIRMWARE_DELAY_MODELS)} (Smith predictor roles; default: from the design)")
     p.add_argument("--delay", type=str, help="classical Smith predictor's fixed delay in s (default: smith.tau_fixed of the design)")
     p.add_argument("--setpoint", help=f"setpoint source: {_names(SetpointSource)} (default: {SetpointSource.PROFILE})")
+    p.add_argument("--key", metavar="FILE", help="the pair's key file for a design with an authenticated link "
+                   "(default: the design's .key beside it, written by `wncs design`; `wncs keygen` makes one)")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="project folder to write (created; unchanged files are not rewritten)")
     p.add_argument("--report", action="store_true", help="print the fixed-point quantisation report (always stored in the project)")
+
+
+def _key(args, design: dict) -> bytes | None:
+    """The pair's key: --key, else the design's own key file (design.key beside design.json) if the design's
+    link is authenticated; a --key for a design whose link is not is refused (it would protect nothing)."""
+    from pathlib import Path
+
+    from wncs.firmware.linkauth import read_key
+    from wncs.firmware.protocol import protocol_for
+
+    tagged = bool(protocol_for(design).tag)
+    if args.key is not None:
+        if not tagged:
+            raise WncsError(f"--key {args.key}: the design's link is not authenticated (link.auth = "
+                            f"{design.get('link', {}).get('auth', LinkAuth.NONE)}), so the key would protect nothing; "
+                            f"set [link] auth = \"{LinkAuth.CHASKEY12_32}\" and run `wncs design` again, or omit --key")
+        return read_key(args.key)
+    if tagged and args.design is not None:
+        beside = Path(args.design).with_suffix(".key")
+        if beside.is_file():
+            return read_key(beside)
+    return None
 
 
 def register(sub):
@@ -63,7 +87,8 @@ def run(args) -> int:
     )
     precheck(opts)  # flags first: a typo fails before the design is computed
     design = load_design(args.design)
-    result = generate(design, opts, args.output, args.design if args.design is not None else BUILTIN_DESIGN)
+    key = _key(args, design)
+    result = generate(design, opts, args.output, args.design if args.design is not None else BUILTIN_DESIGN, key)
     print(result.summary())
     if args.report:
         print(result.report)

@@ -19,7 +19,7 @@ from wncs import abi
 from wncs.errors import WncsError
 from wncs.fileio import read_toml
 from wncs.design.thesis import THESIS_GAINS
-from wncs.registry import AntiWindup, DelayModel, Discretisation, GainsChoice, SmithMode
+from wncs.registry import AntiWindup, DelayModel, Discretisation, GainsChoice, LinkAuth, SmithMode
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
            "validate_config"]
@@ -164,6 +164,8 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "missed_frames_stop": (_num(1, 254, integer=True), False),  # the plant counts missed samples in 8 bits
         # the controller predicts a sensor frame this long after its expected arrival (s, < Ts; "auto": Ts/2)
         "overdue_s": (_auto_or(_num(0, 1.0, lo_open=True)), False),
+        # the link's frames tagged with the pair's key (Chaskey-12, 32 bits) or not ("none": the thesis's link)
+        "auth": (_choice(*LinkAuth.values()), False),
     },
     "setpoint": {"profile": (_profile, True), "pot_full_rps": (_auto_or(_num(0, lo_open=True)), True)},
 }
@@ -283,6 +285,7 @@ def thesis_config() -> dict:
     apply_gains_choice(cfg, "thesis")
     cfg["setpoint"]["profile"] = [list(p) for p in THESIS_SETPOINT_PROFILE]
     cfg["setpoint"]["pot_full_rps"] = THESIS_POT_FULL_RPS
+    cfg["link"]["auth"] = LinkAuth.NONE.value  # the thesis's link, as its figures were measured on
     validate_config({k: v for k, v in cfg.items() if not k.startswith("_")}, "thesis project")
     cfg["_source"] = "built-in thesis motor (thesis gains)"
     return cfg

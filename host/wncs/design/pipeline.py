@@ -32,7 +32,7 @@ from wncs.design.config import THESIS_POT_FULL_RPS, thesis_config
 from wncs.design.units import per_rps
 from wncs.errors import WncsError
 from wncs.fileio import read_json
-from wncs.registry import AntiWindup, DelayModel, Discretisation, SmithMode
+from wncs.registry import AntiWindup, DelayModel, Discretisation, LinkAuth, SmithMode
 
 __all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
@@ -202,7 +202,7 @@ def _link(cfg: dict, ts: float) -> dict:
         raise WncsError(f"link.overdue_s = {over!r} s is {over_ms} ms; it must be at least 1 ms and below Ts = "
                         f"{ts_ms} ms (a later deadline would pass the next frame's arrival), or \"auto\" (Ts/2)")
     return {"baud": int(link["baud"]), "missed_frames_stop": n, "failsafe_s": n * ts, "overdue_ms": over_ms,
-            "overdue_source": "auto" if over == "auto" else "config"}
+            "overdue_source": "auto" if over == "auto" else "config", "auth": link.get("auth", LinkAuth.CHASKEY12_32.value)}
 
 
 def design_name(cfg: dict, plant_where: str | None = None) -> str:
@@ -484,6 +484,10 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
     if isinstance(pot, bool) or not isinstance(pot, (int, float)) or not math.isfinite(pot) or pot <= 0:
         raise WncsError(f"{where}: setpoint.pot_full_rps must be a speed > 0 rps (got {pot!r})")
     _check_strings(d, where)
+    auth = d["link"].get("auth", LinkAuth.NONE)  # designs written before the authenticated link: the thesis's
+    if auth not in LinkAuth.values():
+        raise WncsError(f"{where}: link.auth = {auth!r} must be {_alternatives(LinkAuth)}; set [link] auth and run "
+                        "`wncs design` again")
     # the strings that reach generated files: typed by the design ABI (a label, an enum), refused here with the field
     try:
         abi.check_text("project", d.get("project", "unnamed"))

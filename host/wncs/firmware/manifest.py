@@ -27,6 +27,7 @@ from wncs import __version__
 from wncs.abi import ABI_VERSION
 from wncs.errors import WncsError
 from wncs.firmware import logformat
+from wncs.registry import LinkAuth
 
 __all__ = ["PROJECT_FILE", "FORMAT", "FORMAT_VERSION", "build_manifest", "render_manifest", "load_manifest",
            "log_spec_of"]
@@ -45,7 +46,7 @@ _BOARD_KEYS = ("name", "mcu", "f_cpu", "word_bits", "pwm_bits", "pwm_max")
 
 
 def build_manifest(*, prov, board, res, fx, link_port: str | None, link_baud: int | None, log_port: str | None,
-                   log_baud: int | None, monitor_baud: int) -> dict:
+                   log_baud: int | None, monitor_baud: int, proto=None, key: bytes | None = None) -> dict:
     """The manifest of one project as a dict (see docs/formats.md).
 
     Parameters
@@ -65,7 +66,15 @@ def build_manifest(*, prov, board, res, fx, link_port: str | None, link_baud: in
         for roles that write no log lines.
     monitor_baud : int
         The USB serial rate of ``platformio.ini``'s monitor.
+    proto : wncs.firmware.protocol.Protocol, optional
+        The link's protocol (its version and tag: ``link.protocol``, ``link.auth``).
+    key : bytes, optional
+        The pair's key the project was built with: only its public id goes in (``link.key_id``).
     """
+    from wncs.firmware.linkauth import key_id
+    from wncs.firmware.protocol import PROTOCOL
+
+    proto = proto or PROTOCOL
     b = board["board"]
     role = res.role
     v = fx.values
@@ -104,7 +113,9 @@ def build_manifest(*, prov, board, res, fx, link_port: str | None, link_baud: in
         "ts_ms": int(v["ts_ms"]),
         "ts_s": v["ts_ms"] / 1000.0,
         "sensor": {"slots": int(v["slots"]), "rps_per_count": float(fx.floats["rps_per_count"])},
-        "link": None if link_port is None else {"port": link_port, "baud": int(link_baud)},
+        "link": None if link_port is None else {
+            "port": link_port, "baud": int(link_baud), "protocol": proto.version, "auth": proto.tag or LinkAuth.NONE.value,
+            "key_id": key_id(key) if key is not None else None},
         "log": log,
         "monitor_baud": int(monitor_baud),
         "design_abi": fx.view(),

@@ -18,24 +18,46 @@ from pathlib import Path
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, check_writable_tree, claim_folder, write_manifest
 from wncs.firmware.fixeddesign import fixed_design
+from wncs.firmware.protocol import protocol_for
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.render_c import render_c_project
 from wncs.firmware.render_mpy import render_mpy_project
 from wncs.firmware.request import BUILTIN_DESIGN, GenOptions, Resolved, resolve_options
-from wncs.registry import BoardKind
+from wncs.firmware.linkauth import KEY_FILES
+from wncs.registry import BoardKind, Role
 
-__all__ = ["MANIFEST", "render_project", "generate", "GenResult"]
+__all__ = ["MANIFEST", "FRAME_ROLES", "link_key", "render_project", "generate", "GenResult"]
 
 #: The folder claim: every file ``gen-firmware`` wrote into a project folder, one per line.
 MANIFEST = ".wncs-manifest"
 
 
-def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_DESIGN) -> tuple[dict, str, Resolved]:
+#: The roles that send and receive the link's frames (and need the pair's key on an authenticated link).
+FRAME_ROLES = (Role.PLANT, Role.CONTROLLER)
+
+
+def link_key(design: dict, role: Role, key: bytes | None, design_source: str = BUILTIN_DESIGN) -> bytes | None:
+    """The key a project of ``role`` is built with: the pair's key if the design's link is authenticated
+    (``link.auth``) and the role sends frames, else None; one line if that key is missing."""
+    if not protocol_for(design).tag or role not in FRAME_ROLES:
+        return None
+    if key is None:
+        raise WncsError(f"{design_source}: the design's link is authenticated (link.auth = {design['link']['auth']}) "
+                        f"and a {role} node needs the pair's key: give --key FILE (the .key `wncs design` wrote "
+                        "beside the design, or `wncs keygen -o FILE` for a new pair)")
+    return bytes(key)
+
+
+def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_DESIGN,
+                   key: bytes | None = None) -> tuple[dict, str, Resolved]:
     """Render every file of one project in memory.
 
     ``design_source`` is the design file as the user named it (banners say
     which file and which design, by its name, a project came from, and the
     regenerate command carries ``--design``), or :data:`~wncs.firmware.request.BUILTIN_DESIGN`.
+    ``key`` is the pair's key (:mod:`wncs.firmware.linkauth`), needed by the frame roles of a design
+    with an authenticated link (:func:`link_key`); it goes into the project's key file only
+    (``include/wncs_key.h``, ``wncs_key.py``), which the project's ``.gitignore`` keeps out of git.
 
     Returns
     -------
@@ -50,10 +72,11 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
     if res.board.kind is BoardKind.MICROPYTHON and res.board.word_bits != 32:
         raise WncsError(f"{res.board.path}: a MicroPython board runs the 32-bit fixed point (board.word_bits = 32)")
     fx = fixed_design(design, res)
+    key = link_key(design, res.role, key, design_source)
     if res.board.kind is BoardKind.MICROPYTHON:
-        files = render_mpy_project(design, res, fx, prov)
+        files = render_mpy_project(design, res, fx, prov, key)
     else:
-        files = render_c_project(design, res, fx, prov)
+        files = render_c_project(design, res, fx, prov, key)
     return files, fx.report_text, res
 
 
@@ -73,9 +96,11 @@ class GenResult:
                 + (f", {len(self.removed)} stale removed" if self.removed else "") + f"  ({self.command})")
 
 
-def generate(design: dict, opts: GenOptions, outdir, design_source: str = BUILTIN_DESIGN) -> GenResult:
-    """Validate, render and write one project; only changed files are rewritten."""
-    files, report, res = render_project(design, opts, design_source)
+def generate(design: dict, opts: GenOptions, outdir, design_source: str = BUILTIN_DESIGN,
+             key: bytes | None = None) -> GenResult:
+    """Validate, render and write one project; only changed files are rewritten (the key file with
+    mode 0600)."""
+    files, report, res = render_project(design, opts, design_source, key)
     out = Path(outdir)
     if out.exists() and not out.is_dir():
         raise WncsError(f"output {out} exists and is not a folder; choose another -o")
@@ -86,7 +111,8 @@ def generate(design: dict, opts: GenOptions, outdir, design_source: str = BUILTI
     # the claim first, listing the old files and the new: an interrupted run leaves a folder a rerun may take
     write_manifest(out, MANIFEST, old | set(files))
     for rel, text in sorted(files.items()):
-        (result.written if atomic_write_text(out / rel, text) else result.unchanged).append(rel)
+        mode = 0o600 if rel in KEY_FILES else None  # the pair's secret: its owner's only
+        (result.written if atomic_write_text(out / rel, text, mode=mode) else result.unchanged).append(rel)
     for rel in sorted(old - set(files)):
         p = out / rel
         if p.is_file() and not p.is_symlink():

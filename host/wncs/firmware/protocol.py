@@ -84,13 +84,21 @@ from wncs.firmware.logformat import (  # noqa: F401  (re-exported: the log lines
     parse_log_header,
     parse_log_line,
 )
-from wncs.registry import Role
+from wncs.registry import LinkAuth, Role
 
 __all__ = [
     "Field",
     "MessageType",
     "Protocol",
     "PROTOCOL",
+    "PROTOCOL_AUTH",
+    "PROTOCOLS",
+    "protocol_for",
+    "TAGS",
+    "AUTH_OK",
+    "AUTH_FORGED",
+    "AUTH_STALE",
+    "AUTH_DUPLICATE",
     "CTYPES",
     "Message",
     "Parser",
@@ -98,6 +106,7 @@ __all__ = [
     "crc16",
     "encode",
     "decode",
+    "tag_ok",
     "frame_len",
     "link_load",
     "render_c",
@@ -120,8 +129,15 @@ __all__ = [
 #: C type -> size in bytes (only unsigned types: no implementation-defined conversions in C).
 CTYPES = {"uint8_t": 1, "uint16_t": 2, "uint32_t": 4}
 
-#: Parser counters, in the order of the C struct ``wncs_counters_t``.
+#: Parser counters, in the order of the C struct ``wncs_counters_t`` (``Protocol.counters``: ``forged`` too
+#: with a tag).
 COUNTERS = ("frames", "bad_header", "bad_crc", "resync", "skipped", "duplicate", "stale")
+
+#: Frame tags: name -> bytes.
+TAGS = {"": 0, LinkAuth.CHASKEY12_32.value: 4}
+
+#: Verdicts of a tagged protocol's receiver on a frame with a good CRC (C ``WNCS_AUTH_*``).
+AUTH_OK, AUTH_FORGED, AUTH_STALE, AUTH_DUPLICATE = 0, 1, 2, 3
 
 
 _IDENT = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -181,6 +197,12 @@ class MessageType:
         In wire order.
     seq_field : str
         The field holding the sequence number (uint8, mod-256 window).
+    tag_len : int
+        Bytes of the MAC tag after the payload (0: an unauthenticated protocol).
+    mac_binds : tuple of str
+        Fields of the frame this one answers that its MAC covers too, though it does not carry them
+        (the receiver knows them): a control frame's tag binds the session and the 32-bit index of the
+        sensor frame it answers.
     """
 
     name: str
@@ -188,6 +210,8 @@ class MessageType:
     doc: str
     fields: tuple
     seq_field: str
+    tag_len: int = 0
+    mac_binds: tuple = ()
 
     @property
     def payload_len(self) -> int:
@@ -196,8 +220,16 @@ class MessageType:
 
     @property
     def frame_len(self) -> int:
-        """Bytes on the wire: sync, header, payload, 2 CRC bytes."""
-        return 2 + self.payload_len + 2
+        """Bytes on the wire: sync, header, payload, tag, 2 CRC bytes."""
+        return 2 + self.payload_len + self.tag_len + 2
+
+    def field(self, name: str) -> Field:
+        """The field ``name`` (a programming error if there is none)."""
+        return next(f for f in self.fields if f.name == name)
+
+    def offset(self, name: str) -> int:
+        """Offset of field ``name`` within the payload."""
+        return next(o for f, o in self.offsets() if f.name == name)
 
     @property
     def header(self) -> int:
@@ -227,12 +259,16 @@ class Protocol:
     crc : str
         Name of the CRC (only ``"crc16-ccitt-false"``: poly 0x1021, init 0xFFFF,
         no reflection, no final xor; check value 0x29B1 for ``b"123456789"``).
+    tag : str
+        The frames' MAC: ``""`` (none) or ``"chaskey12-32"`` (:mod:`wncs.firmware.linkauth`: Chaskey-12
+        truncated to 4 bytes, over :meth:`mac_message`).
     """
 
     version: int
     sync: int
     messages: tuple
     crc: str = "crc16-ccitt-false"
+    tag: str = ""
     _by_name: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _extra: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -245,6 +281,16 @@ class Protocol:
         """Check the definition (programming errors, hence ``ValueError``)."""
         if self.crc != "crc16-ccitt-false":
             raise ValueError(f"unsupported CRC {self.crc!r}")
+        if self.tag not in TAGS:
+            raise ValueError(f"unsupported tag {self.tag!r}")
+        for m in self.messages:
+            if m.tag_len != TAGS[self.tag]:
+                raise ValueError(f"message {m.name}: tag_len must be {TAGS[self.tag]} with tag {self.tag!r}")
+            for b in m.mac_binds:
+                if not any(b in (f.name for f in o.fields) for o in self.messages if o is not m):
+                    raise ValueError(f"message {m.name}: mac_binds {b!r} is no field of another message")
+            if self.tag and self.mac_len(m) >= 16:
+                raise ValueError(f"message {m.name}: its MAC message must be shorter than one Chaskey block")
         if not (0 <= self.version <= 255 and 0 < self.sync < 255):
             raise ValueError("version must be 0..255 and sync 1..254")
         ids, names = set(), set()
@@ -278,6 +324,36 @@ class Protocol:
         """The longest frame (the parser buffer size)."""
         return max(m.frame_len for m in self.messages)
 
+    @property
+    def tag_len(self) -> int:
+        """Bytes of every frame's tag (0 without one)."""
+        return TAGS[self.tag]
+
+    @property
+    def counters(self) -> tuple:
+        """The parser's counters: :data:`COUNTERS`, and ``forged`` (a good CRC, a wrong tag) with a tag."""
+        return COUNTERS + (("forged",) if self.tag else ())
+
+    def bind_field(self, m: MessageType, name: str) -> Field:
+        """The field of another message that ``m``'s MAC binds as ``name``."""
+        return next(f for o in self.messages if o is not m for f in o.fields if f.name == name)
+
+    def mac_len(self, m: MessageType) -> int:
+        """Bytes of :meth:`mac_message` for ``m``."""
+        return 1 + m.payload_len + sum(self.bind_field(m, b).size for b in m.mac_binds)
+
+    def mac_message(self, m: MessageType, payload: bytes, binds: Mapping[str, int] | None = None) -> bytes:
+        """What the tag of an ``m`` frame authenticates: HDR, the payload, then each of ``m.mac_binds``
+        little endian (the answered frame's values the receiver knows). HDR is the domain: the frames of
+        the two directions are never the same message."""
+        binds = binds or {}
+        out = bytearray([m.header]) + bytes(payload)
+        for b in m.mac_binds:
+            if b not in binds:
+                raise WncsError(f"message {m.name}: its tag binds {b}; give it")
+            out += int(binds[b]).to_bytes(self.bind_field(m, b).size, "little")
+        return bytes(out)
+
     def message(self, name: str) -> MessageType:
         """The message called ``name``; :class:`WncsError` if there is none."""
         try:
@@ -308,6 +384,8 @@ class Protocol:
         ``"wncs v<version> <name> <id> <field>:<ctype> ..."``.
         """
         text = f"wncs v{self.version} {m.name} {m.id} " + " ".join(f"{f.name}:{f.ctype}" for f in m.fields)
+        if self.tag:
+            text += f" tag:{self.tag} binds:" + ",".join(m.mac_binds)
         c = crc16(text.encode("ascii"))
         return (c & 0xFF) ^ (c >> 8)
 
@@ -322,48 +400,74 @@ class Protocol:
         raise WncsError(f"{message}.{field_name} has no bit {bit!r}")
 
 
-#: The wncs link, protocol version 2 (v2: the control frame names the sample it answers).
+_SENSOR_DOC = "plant -> controller, one per 20 ms sample (clock driven, thesis 3.10)"
+_SENSOR_FIELDS = (
+    Field("sample", "uint8_t", "sample counter of the plant node, +1 per sample, wraps at 256"),
+    Field("counts", "uint16_t", "encoder counts in this sample (saturates at 65535: status enc_overflow)"),
+    Field("echo", "uint8_t", "seq of the last control frame applied (the RTT id, thesis 4.3)"),
+    Field("hold_ms", "uint8_t", "ms between applying that control frame and sending this one (saturates at 255)"),
+    Field(
+        "status",
+        "uint8_t",
+        "status bits WNCS_STATUS_*",
+        bits=(
+            ("stopped", "motor stopped by the link watchdog (missed_frames_stop control frames missing)"),
+            ("enc_overflow", "encoder count saturated in this sample"),
+            ("duty_clamped", "the last control duty was above the board maximum and was clamped"),
+            ("link_errors", "the plant's parser counted bad or rejected frames since the last sensor frame"),
+            ("boot", "first frames after a plant reset (sample counter restarted)"),
+        ),
+    ),
+)
+_CONTROL_DOC = "controller -> plant, one per received sensor frame (event driven, thesis 3.10)"
+_CONTROL_FIELDS = (
+    Field("seq", "uint8_t", "sequence number of this control frame, +1 per frame"),
+    Field("answer", "uint8_t", "sample number of the sensor frame this frame answers (the plant applies only answers to recent samples)"),
+    Field("duty", "uint16_t", "PWM duty as a Q12 fraction of full scale (0..4095), whatever the boards' PWM resolution"),
+)
+
+#: The wncs link, protocol version 2 (v2: the control frame names the sample it answers). No tag: the
+#: link of the thesis, and of designs without ``link.auth``.
 PROTOCOL = Protocol(
     version=2,
     sync=0xA5,  # 10100101: not 0x00/0xFF (what a noisy or broken line reads), not printable ASCII
     messages=(
-        MessageType(
-            "sensor",
-            1,
-            "plant -> controller, one per 20 ms sample (clock driven, thesis 3.10)",
-            (
-                Field("sample", "uint8_t", "sample counter of the plant node, +1 per sample, wraps at 256"),
-                Field("counts", "uint16_t", "encoder counts in this sample (saturates at 65535: status enc_overflow)"),
-                Field("echo", "uint8_t", "seq of the last control frame applied (the RTT id, thesis 4.3)"),
-                Field("hold_ms", "uint8_t", "ms between applying that control frame and sending this one (saturates at 255)"),
-                Field(
-                    "status",
-                    "uint8_t",
-                    "status bits WNCS_STATUS_*",
-                    bits=(
-                        ("stopped", "motor stopped by the link watchdog (missed_frames_stop control frames missing)"),
-                        ("enc_overflow", "encoder count saturated in this sample"),
-                        ("duty_clamped", "the last control duty was above the board maximum and was clamped"),
-                        ("link_errors", "the plant's parser counted bad or rejected frames since the last sensor frame"),
-                        ("boot", "first frames after a plant reset (sample counter restarted)"),
-                    ),
-                ),
-            ),
-            seq_field="sample",
-        ),
-        MessageType(
-            "control",
-            2,
-            "controller -> plant, one per received sensor frame (event driven, thesis 3.10)",
-            (
-                Field("seq", "uint8_t", "sequence number of this control frame, +1 per frame"),
-                Field("answer", "uint8_t", "sample number of the sensor frame this frame answers (the plant applies only answers to recent samples)"),
-                Field("duty", "uint16_t", "PWM duty as a Q12 fraction of full scale (0..4095), whatever the boards' PWM resolution"),
-            ),
-            seq_field="seq",
-        ),
+        MessageType("sensor", 1, _SENSOR_DOC, _SENSOR_FIELDS, seq_field="sample"),
+        MessageType("control", 2, _CONTROL_DOC, _CONTROL_FIELDS, seq_field="seq"),
     ),
 )
+
+#: The authenticated link, protocol version 3: every frame ends with a Chaskey-12 tag of 4 bytes
+#: (:mod:`wncs.firmware.linkauth`). A sensor frame also carries the plant's session (a number drawn at
+#: each boot) and the 32-bit index of its sample, which its tag covers; a control frame's tag covers
+#: the session and index of the sample it answers (``mac_binds``), so it is good for that one sample
+#: of that one boot of the plant and for nothing else: a recorded frame never applies again, and a
+#: frame without the key never applies at all.
+PROTOCOL_AUTH = Protocol(
+    version=3,
+    sync=0xA5,
+    tag=LinkAuth.CHASKEY12_32.value,
+    messages=(
+        MessageType("sensor", 1, _SENSOR_DOC, _SENSOR_FIELDS + (
+            Field("session", "uint32_t", "the plant's session: drawn at each boot (a new one for each)"),
+            Field("index", "uint32_t", "the 32-bit index of this sample in the session (sample = its low byte)"),
+        ), seq_field="sample", tag_len=4),
+        MessageType("control", 2, _CONTROL_DOC, _CONTROL_FIELDS, seq_field="seq", tag_len=4,
+                    mac_binds=("session", "index")),
+    ),
+)
+
+#: Protocol by the design's ``link.auth``.
+PROTOCOLS = {LinkAuth.NONE.value: PROTOCOL, LinkAuth.CHASKEY12_32.value: PROTOCOL_AUTH}
+
+
+def protocol_for(design: Mapping | None) -> Protocol:
+    """The protocol of a design: :data:`PROTOCOL_AUTH` if its ``link.auth`` asks for tags, else :data:`PROTOCOL`."""
+    auth = ((design or {}).get("link") or {}).get("auth", LinkAuth.NONE)
+    try:
+        return PROTOCOLS[auth]
+    except KeyError:
+        raise WncsError(f"link.auth = {auth!r} must be one of {', '.join(PROTOCOLS)}") from None
 
 
 def frame_len(name: str, protocol: Protocol = PROTOCOL) -> int:
@@ -387,17 +491,23 @@ class Message(dict):
     __hash__ = None
 
 
-def _frame_crc(protocol: Protocol, m: MessageType, hdr_and_payload: bytes) -> int:
-    return crc16(bytes(hdr_and_payload) + bytes([protocol._extra[m.id]]))
+def _frame_crc(protocol: Protocol, m: MessageType, covered: bytes) -> int:
+    """The CRC of a frame: over HDR, payload and tag (``covered``), then the CRC-extra byte."""
+    return crc16(bytes(covered) + bytes([protocol._extra[m.id]]))
 
 
-def encode(name: str, protocol: Protocol = PROTOCOL, **values: int) -> bytes:
+def encode(name: str, protocol: Protocol = PROTOCOL, key: bytes | None = None,
+           binds: Mapping[str, int] | None = None, **values: int) -> bytes:
     """Encode one frame.
 
     Parameters
     ----------
     name : str
         Message name (``"sensor"`` or ``"control"``).
+    key : bytes, optional
+        The pair's key: needed with a tagged protocol (the frame's tag, :mod:`wncs.firmware.linkauth`).
+    binds : dict, optional
+        The values of the message's ``mac_binds`` (a control frame: the answered sample's session and index).
     **values : int
         Every field of the message, each within its C type's range.
 
@@ -409,8 +519,10 @@ def encode(name: str, protocol: Protocol = PROTOCOL, **values: int) -> bytes:
     Raises
     ------
     WncsError
-        Unknown message, missing, unknown or out-of-range field.
+        Unknown message, missing, unknown or out-of-range field, a tagged protocol without a key.
     """
+    from wncs.firmware.linkauth import link_tag  # deferred: only tagged protocols use it
+
     m = protocol.message(name)
     names = [f.name for f in m.fields]
     missing = [n for n in names if n not in values]
@@ -418,12 +530,17 @@ def encode(name: str, protocol: Protocol = PROTOCOL, **values: int) -> bytes:
     if missing or extra:
         what = f"missing {', '.join(missing)}" if missing else f"unknown {', '.join(extra)}"
         raise WncsError(f"message {name}: {what}; its fields are {', '.join(names)}")
-    out = bytearray([protocol.sync, m.header])
+    payload = bytearray()
     for f in m.fields:
         v = values[f.name]
         if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= f.max:
             raise WncsError(f"message {name}: {f.name}={v!r} is not an integer in 0..{f.max} ({f.ctype})")
-        out += v.to_bytes(f.size, "little")
+        payload += v.to_bytes(f.size, "little")
+    out = bytearray([protocol.sync, m.header]) + payload
+    if protocol.tag:
+        if key is None:
+            raise WncsError(f"protocol v{protocol.version} tags every frame: give the pair's key")
+        out += link_tag(key, protocol.mac_message(m, payload, binds))
     out += _frame_crc(protocol, m, out[1:]).to_bytes(2, "little")
     return bytes(out)
 
@@ -433,7 +550,7 @@ def _unpack(m: MessageType, payload: bytes) -> Message:
 
 
 def decode(frame: bytes, protocol: Protocol = PROTOCOL) -> Message:
-    """Decode one whole frame (no sequence check; see :class:`Parser` for streams).
+    """Decode one whole frame (no sequence or tag check; see :class:`Parser` for streams, :func:`tag_ok`).
 
     Raises
     ------
@@ -450,7 +567,18 @@ def decode(frame: bytes, protocol: Protocol = PROTOCOL) -> Message:
         raise WncsError(f"{m.name} frame has {len(frame)} bytes, expected {m.frame_len}")
     if int.from_bytes(frame[-2:], "little") != _frame_crc(protocol, m, frame[1:-2]):
         raise WncsError(f"{m.name} frame fails its CRC (corrupted, or built for another protocol version)")
-    return _unpack(m, frame[2:-2])
+    return _unpack(m, frame[2:2 + m.payload_len])
+
+
+def tag_ok(frame: bytes, key: bytes, protocol: Protocol = PROTOCOL_AUTH,
+           binds: Mapping[str, int] | None = None) -> bool:
+    """Whether a whole frame of a tagged protocol carries the tag of its payload (and ``binds``) under ``key``."""
+    from wncs.firmware.linkauth import link_tag
+
+    frame = bytes(frame)
+    m = protocol.by_header()[frame[1]]
+    payload = frame[2:2 + m.payload_len]
+    return link_tag(key, protocol.mac_message(m, payload, binds)) == frame[2 + m.payload_len:2 + m.payload_len + m.tag_len]
 
 
 class Parser:
@@ -459,15 +587,20 @@ class Parser:
     Parameters
     ----------
     protocol : Protocol, optional
+    auth : callable, optional
+        With a tagged protocol: ``auth(message_type, frame) -> verdict`` for every frame whose CRC is
+        good (:data:`AUTH_OK`, :data:`AUTH_FORGED`, :data:`AUTH_STALE`, :data:`AUTH_DUPLICATE`); it is the
+        receiver's window (the 8-bit one is not used). Without it every frame is refused as forged.
 
     Attributes
     ----------
     counters : dict
-        :data:`COUNTERS` -> int, see the module docstring.
+        ``protocol.counters`` -> int, see the module docstring.
     """
 
-    def __init__(self, protocol: Protocol = PROTOCOL):
+    def __init__(self, protocol: Protocol = PROTOCOL, auth=None):
         self.protocol = protocol
+        self.auth = auth
         self._headers = protocol.by_header()
         self.reset()
 
@@ -476,7 +609,7 @@ class Parser:
         self._buf = bytearray()
         self._synced = True
         self._last: dict[int, int] = {}
-        self.counters = {k: 0 for k in COUNTERS}
+        self.counters = {k: 0 for k in self.protocol.counters}
 
     def forget(self, name: str) -> None:
         """Forget the sequence window of message ``name`` (``wncs_parser_forget``): its next frame is accepted."""
@@ -512,19 +645,26 @@ class Parser:
                 c["bad_crc"] += 1
                 self._drop(1)
                 continue
-            msg = _unpack(m, bytes(buf[2:n - 2]))
+            frame = bytes(buf[:n])
+            msg = _unpack(m, frame[2:2 + m.payload_len])
             del buf[:n]
             self._synced = True
-            seq = msg[m.seq_field]
-            if m.id in self._last:
-                d = (seq - self._last[m.id]) & 0xFF
-                if d == 0:
-                    c["duplicate"] += 1
+            if self.protocol.tag:
+                verdict = self.auth(m, frame) if self.auth is not None else AUTH_FORGED
+                if verdict != AUTH_OK:
+                    c[{AUTH_FORGED: "forged", AUTH_DUPLICATE: "duplicate"}.get(verdict, "stale")] += 1
                     continue
-                if d >= 128:
-                    c["stale"] += 1
-                    continue
-            self._last[m.id] = seq
+            else:
+                seq = msg[m.seq_field]
+                if m.id in self._last:
+                    d = (seq - self._last[m.id]) & 0xFF
+                    if d == 0:
+                        c["duplicate"] += 1
+                        continue
+                    if d >= 128:
+                        c["stale"] += 1
+                        continue
+                self._last[m.id] = seq
             c["frames"] += 1
             result = msg
         return result
@@ -569,12 +709,15 @@ def _c_context(protocol: Protocol) -> dict:
             fields.append({"name": f.name, "ctype": f.ctype, "doc": f.doc, "size": f.size, "offset": off,
                            "bits": [(n.upper(), d, 1 << i) for i, (n, d) in enumerate(f.bits)],
                            "upper": f.name.upper()})
+        binds = [{"name": b, "ctype": protocol.bind_field(m, b).ctype, "size": protocol.bind_field(m, b).size}
+                 for b in m.mac_binds]
         msgs.append({"name": m.name, "upper": m.name.upper(), "id": m.id, "doc": m.doc, "fields": fields,
                      "payload_len": m.payload_len, "frame_len": m.frame_len, "header": m.header,
                      "crc_extra": protocol.crc_extra(m), "crc_hdr": protocol.crc_after_header(m),
-                     "seq_field": m.seq_field})
+                     "seq_field": m.seq_field, "tag_len": m.tag_len, "binds": binds,
+                     "mac_len": protocol.mac_len(m) if protocol.tag else 0})
     max_id = max(m.id for m in protocol.messages)
-    return {"p": protocol, "messages": msgs, "counters": COUNTERS, "max_id": max_id,
+    return {"p": protocol, "messages": msgs, "counters": protocol.counters, "max_id": max_id,
             "log_roles": [(Role(r).macro, log_header(r)) for r in LOG_ROLES]}
 
 

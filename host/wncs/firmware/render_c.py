@@ -32,7 +32,7 @@ import re
 from wncs import __version__, abi
 from wncs.assets import runtime_dir
 from wncs.errors import WncsError
-from wncs.firmware import avr_uart, logformat, protocol, variants
+from wncs.firmware import avr_uart, linkauth, logformat, protocol, variants
 from wncs.firmware.boards import Board
 from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
@@ -70,7 +70,8 @@ def _log_port(board: Board, role: str) -> tuple[str | None, bool]:
     return log, False
 
 
-def _link_uart(board: Board, role: Role, log_port: str | None, baud: int) -> dict | None:
+def _link_uart(board: Board, role: Role, log_port: str | None, baud: int,
+               proto: protocol.Protocol = protocol.PROTOCOL) -> dict | None:
     """The board layer's own link UART driver for this role, or None (the core's port object).
 
     ``board.link.driver = "usart0"``: a link role whose link port is the hardware USART0
@@ -91,7 +92,7 @@ def _link_uart(board: Board, role: Role, log_port: str | None, baud: int) -> dic
         if not isinstance(link.get(key), int) or link[key] <= 0:
             raise WncsError(f"{board.path}: link.{key} must be a positive integer (needed by link.driver \"usart0\")")
     setting = avr_uart.usart_setting(int(board["board"]["f_cpu"]), baud)
-    rings = avr_uart.ring_sizes(baud, link["loop_pass_max_us"] * 1e-6, protocol.PROTOCOL.max_frame_len, link["rx_ring_min"])
+    rings = avr_uart.ring_sizes(baud, link["loop_pass_max_us"] * 1e-6, proto.max_frame_len, link["rx_ring_min"])
     return {"uart": setting, "rings": rings}
 
 
@@ -202,7 +203,7 @@ class CDesign:
         return out
 
 
-def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provenance) -> dict:
+def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provenance, key: bytes | None = None) -> dict:
     """Every file of one C project, in memory: relative path -> text.
 
     Parameters
@@ -215,8 +216,11 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
         :func:`wncs.firmware.fixeddesign.fixed_design` of the two.
     prov : Provenance
         The banner's design file, digest and regenerate command.
+    key : bytes, optional
+        The pair's key (an authenticated link's plant and controller: ``include/wncs_key.h``).
     """
     board = res.board
+    proto = protocol.protocol_for(design)
     v = fx.values
     banner_line = prov.banner_line
     banner_c = "/* " + c_comment(banner_line) + " */"
@@ -250,8 +254,11 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
         "log_print": lambda values, indent="  ": logformat.log_print_c(res.role, values, indent=indent),
         "log_store": lambda values, indent="  ": logformat.log_store_c(res.role, values, indent=indent),
         "model_full_scale": MODEL_FULL_SCALE,
-        "control_frame_len": protocol.PROTOCOL.message("control").frame_len,
-        "link_uart": _link_uart(board, res.role, log_port, v["link_baud"]),
+        "control_frame_len": proto.message("control").frame_len,
+        "link_uart": _link_uart(board, res.role, log_port, v["link_baud"], proto),
+        "proto": proto,
+        "auth": key is not None,
+        "key_id": linkauth.key_id(key) if key is not None else None,
     }
     # the board template wants the port symbol
     bctx = dict(ctx, log_port=None if soft_log else log_port)
@@ -261,7 +268,10 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
     files["src/main.cpp"] = get_template(f"roles/{res.role.template}.cpp.j2").render(**ctx)
     for src in runtime_sources():
         files[f"lib/wncs/{src.relative_to(FIRMWARE).as_posix()}"] = src.read_text(encoding="utf-8")
-    files["lib/wncs/wncs_protocol.h"] = protocol.render_c()
+    files["lib/wncs/wncs_protocol.h"] = protocol.render_c(proto)
+    if key is not None:
+        files["include/wncs_key.h"] = linkauth.render_c_key(key, banner_c)
+    files[".gitignore"] = "# " + one_line(banner_line) + "\n" + linkauth.GITIGNORE
     files["lib/wncs/wncs_consts.h"] = get_template("runtime/wncs_consts.h.j2").render(**ctx)  # replaces the default
     files[f"lib/wncs/{variants.HEADER}"] = variants.render_c()
     wiring_rows, notes = wiring(board, res.role, v["link_baud"], fx.floats["pot_full_rps"], soft_log)
@@ -289,5 +299,5 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
     files[PROJECT_FILE] = render_manifest(build_manifest(
         prov=prov, board=board, res=res, fx=fx, link_port=board["link"]["port"] if link_role else None,
         link_baud=v["link_baud"] if link_role else None, log_port=log_port,
-        log_baud=log_baud, monitor_baud=log_baud or 115200))
+        log_baud=log_baud, monitor_baud=log_baud or 115200, proto=proto, key=key))
     return files

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from wncs import __version__, abi
 from wncs.assets import mpy_runtime_dir
-from wncs.firmware import protocol, variants
+from wncs.firmware import linkauth, protocol, variants
 from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
 from wncs.firmware.provenance import Provenance
@@ -37,7 +37,8 @@ from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, Discretisation, Role
 __all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "PyDesign", "render_mpy_project", "py_literal"]
 
 #: The runtime modules copied to ``lib/`` (``firmware/mpy/``), in dependency order.
-RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", "wncs_smith.py", "wncs_node.py")
+RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", "wncs_smith.py", "wncs_auth.py",
+                   "wncs_node.py")
 
 #: role -> node class of ``wncs_node`` (hc05-at is a passthrough in main.py).
 NODE_CLASSES = {
@@ -94,7 +95,7 @@ class PyDesign:
         return [self.line(p.name) for p in ps if not p.is_array] + [self.line(p.name) for p in ps if p.is_array]
 
 
-def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provenance) -> dict:
+def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provenance, key: bytes | None = None) -> dict:
     """Render every file of one MicroPython project in memory.
 
     Parameters are those of :func:`wncs.firmware.render_c.render_c_project`.
@@ -105,6 +106,7 @@ def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Prove
         Relative path -> text.
     """
     board = res.board
+    proto = protocol.protocol_for(design)
     env = _env()
     banner_line = prov.banner_line
     banner_py = "# " + py_comment(banner_line)
@@ -116,6 +118,7 @@ def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Prove
         "board": board.data,
         "board_title": py_comment(board["board"]["title"]),
         "role": res.role,
+        "Role": Role,
         "role_text": res.role.description,
         "node_class": NODE_CLASSES.get(res.role, ""),
         "controller": res.controller,
@@ -130,14 +133,20 @@ def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Prove
         "log_header": protocol.log_header(res.role) if res.role in protocol.LOG_ROLES else "",
         "duty_q12_max": DUTY_Q12_MAX,
         "model_full_scale": MODEL_FULL_SCALE,
+        "proto": proto,
+        "auth": key is not None,
+        "key_id": linkauth.key_id(key) if key is not None else None,
     }
     files = {
         "main.py": env.get_template("mpy/main.py.j2").render(**ctx),
         "wncs_design.py": env.get_template("mpy/wncs_design.py.j2").render(**ctx),
         "wncs_board.py": env.get_template("mpy/wncs_board.py.j2").render(**ctx),
-        "lib/wncs_protocol.py": protocol.render_py(),
+        "lib/wncs_protocol.py": protocol.render_py(proto),
         f"lib/{variants.MODULE}": variants.render_py(),
+        ".gitignore": "# " + one_line(banner_line) + "\n" + linkauth.GITIGNORE,
     }
+    if key is not None:
+        files["wncs_key.py"] = linkauth.render_py_key(key, banner_py)
     rt = mpy_runtime_dir()
     for name in RUNTIME_MODULES:
         files[f"lib/{name}"] = (rt / name).read_text(encoding="utf-8")
@@ -165,5 +174,5 @@ def render_mpy_project(design: dict, res: Resolved, fx: FixedDesign, prov: Prove
         prov=prov, board=board, res=res, fx=fx, link_port=board["link"]["port"] if link_role else None,
         link_baud=v["link_baud"] if link_role else None,
         log_port=board["log"]["port"] if ctx["log_header"] else None, log_baud=log_baud,
-        monitor_baud=38400 if res.role is Role.HC05_AT else log_baud))
+        monitor_baud=38400 if res.role is Role.HC05_AT else log_baud, proto=proto, key=key))
     return files

@@ -26,7 +26,8 @@ import numpy as np
 from wncs.assets import mpy_host_dir
 from wncs.errors import WncsError
 from wncs.firmware.manifest import load_manifest
-from wncs.firmware.protocol import PROTOCOL, Parser, encode
+from wncs.firmware.protocol import AUTH_OK, PROTOCOL, PROTOCOLS, Parser
+from wncs.registry import LinkAuth
 from wncs.sim.node import FRAME_DTYPE
 
 __all__ = ["micropython_command", "MpyNode"]
@@ -82,9 +83,12 @@ class MpyNode:
         self._capture = {0: True}
         self._log_pos = 0
         self._loops = 0
-        self._shadow = Parser(PROTOCOL)
+        link = man.get("link") or {}
+        self._proto = PROTOCOLS.get(link.get("auth", LinkAuth.NONE), PROTOCOL)
+        # every CRC-valid frame recorded: no tag checked (no key here), no window
+        self._shadow = Parser(self._proto, auth=lambda m, frame: AUTH_OK)
         self._frames = []
-        self._ids = {m.header: m for m in PROTOCOL.messages}
+        self._ids = {m.header: m for m in self._proto.messages}
 
     # -- the command channel
     def _cmd(self, line: str) -> str:
@@ -106,9 +110,9 @@ class MpyNode:
             raise WncsError(f"the MicroPython node raised {rep[2:]}")
         return rep
 
-    def setup(self, now_ms: int = 0) -> None:
-        """millis() = now, the node's setup()."""
-        self._cmd(f"S {int(now_ms)}")
+    def setup(self, now_ms: int = 0, session: int | None = None) -> None:
+        """millis() = now, the node's setup(); ``session``: what an authenticated plant's board draws (default 1)."""
+        self._cmd(f"S {int(now_ms)}" + ("" if session is None else f" {int(session) & 0xFFFFFFFF}"))
 
     def _shadow_feed(self, now: int, data: bytes) -> None:
         p = self._shadow
@@ -178,8 +182,8 @@ class MpyNode:
 
         arr = np.zeros(len(self._frames), dtype=FRAME_DTYPE)
         for i, (t, loop, msg) in enumerate(self._frames):
-            m = PROTOCOL.message(msg.name)
-            raw = encode(msg.name, **msg)
+            m = self._proto.message(msg.name)
+            raw = b"\0\0" + b"".join(msg[f.name].to_bytes(f.size, "little") for f in m.fields)
             arr[i]["t_ms"] = t
             arr[i]["loop"] = loop
             arr[i]["id"] = m.id

@@ -91,8 +91,11 @@ class Node:
         self._txmv = memoryview(self._tx).cast("B")
 
     # -- driving
-    def setup(self, now_ms: int = 0) -> None:
-        """Set ``millis()`` and call the sketch's ``setup()``."""
+    def setup(self, now_ms: int = 0, session: int | None = None) -> None:
+        """Set ``millis()`` and call the sketch's ``setup()``; ``session``: what the board draws at this boot
+        (an authenticated plant's ``wncs_board_session()``; default 1)."""
+        if session is not None:
+            self._lib.wncs_host_set_session(ctypes.c_uint32(int(session) & 0xFFFFFFFF))
         self._lib.wncs_host_setup(int(now_ms))
 
     def step(self, now_ms: int, rx: bytes | None = None, tick: int | None = None) -> list[bytes]:

@@ -36,12 +36,15 @@ from wncs.assets import host_layer_dir
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text
 from wncs.firmware.project import render_project
+from wncs.firmware.linkauth import TEST_KEY
+from wncs.firmware.protocol import protocol_for
 from wncs.firmware.request import GenOptions
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest
 
 __all__ = [
     "HOST_DIR",
     "HOST_ABI",
+    "EMULATION_KEY",
     "default_build_dir",
     "host_compiler_available",
     "generate_sources",
@@ -50,8 +53,11 @@ __all__ = [
 
 #: The host layer (Arduino shim, host board layer, hooks).
 HOST_DIR = host_layer_dir()
+#: The key of an emulated pair on an authenticated link: the published test-vector key (an emulation needs a
+#: key, not a secret one; the same one every run, so runs are reproducible).
+EMULATION_KEY = TEST_KEY
 #: Version of the interface between the host layer and :class:`wncs.sim.node.Node`.
-HOST_ABI = 2
+HOST_ABI = 3
 
 _CFLAGS = ["-O2", "-fPIC", "-fvisibility=hidden", "-Wall"]
 
@@ -102,7 +108,8 @@ def generate_sources(design: dict, board: str, role: str, controller: str | None
     if hit is not None and (hit / ".complete").is_file():
         return hit  # rendering both nodes costs ~0.2 s each: once per process and request
     files, _report, _res = render_project(design, GenOptions(board=board, role=role, controller=controller,
-                                                             delay_model=delay_model, delay=delay))
+                                                             delay_model=delay_model, delay=delay),
+                                          key=EMULATION_KEY if protocol_for(design).tag else None)
     h = hashlib.sha256()
     for rel in sorted(files):
         h.update(rel.encode() + b"\0" + files[rel].encode() + b"\0")

@@ -53,7 +53,7 @@ from wncs.assets import runtime_dir
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.manifest import load_manifest, log_spec_of
-from wncs.firmware.protocol import PROTOCOL
+from wncs.firmware.protocol import PROTOCOL, protocol_for
 from wncs.firmware.toolchain import build_avr_project, toolchain_available
 from wncs.registry import FIRMWARE_CONTROLLERS, ControllerKind, Role
 from wncs.sim.cosim import check_config
@@ -650,7 +650,7 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
     k = np.clip(k, 0, max(len(up_log) - 1, 0))
     # the tick of each row is the latest plant frame with that sample number sent before the row's time
     up_t = np.array([rec.t_send for rec in up_log])
-    sensor = PROTOCOL.message("sensor")
+    sensor = protocol_for(design).message("sensor")
     offs = dict((f.name, o) for f, o in sensor.offsets())
     sent = np.frombuffer(b"".join(rec.sent for rec in up_log), dtype=np.uint8).reshape(-1, sensor.frame_len)
     smp = sent[:, 2 + offs["sample"]].astype(np.int64)

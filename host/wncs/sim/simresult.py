@@ -19,7 +19,7 @@ import numpy as np
 
 from wncs.errors import WncsError
 from wncs.firmware.logformat import parse_log_header
-from wncs.firmware.protocol import PROTOCOL
+from wncs.firmware.protocol import PROTOCOL, protocol_for
 from wncs.registry import MODEL_FULL_SCALE, ControllerKind, Role
 from wncs.sim.smith import ReferenceController
 
@@ -96,9 +96,9 @@ class SimResult:
 
 
 
-def decode_frames(frames: np.ndarray, name: str) -> dict:
+def decode_frames(frames: np.ndarray, name: str, protocol=PROTOCOL) -> dict:
     """The fields of the ``name`` frames among a node's frame records, by field name (int64 arrays)."""
-    m = PROTOCOL.message(name)
+    m = protocol.message(name)
     sel = frames[frames["id"] == m.id]
     out = {"t_ms": sel["t_ms"].astype(np.int64), "loop": sel["loop"].astype(np.int64)}
     pl = sel["payload"].astype(np.int64)
@@ -206,7 +206,12 @@ def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
         by_loop.setdefault(lp, []).append(j)
     smp, cnt, echo = frames["sample"].tolist(), frames["counts"].tolist(), frames["echo"].tolist()
     hold, st, tms = frames["hold_ms"].tolist(), frames["status"].tolist(), frames["t_ms"].tolist()
+    tagged = "index" in frames
+    if tagged:
+        index, session = frames["index"].tolist(), frames["session"].tolist()
     last = None
+    follow = None  # authenticated link: (session, index) of the last frame accepted (wncs_node.c ctrl_auth)
+    boot = PROTOCOL.bit("sensor", "status", "boot")
     rows = []
     for L, t in enumerate(loop_ms, start=1):
         if t >= 0:
@@ -214,7 +219,15 @@ def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
         else:
             t = -t - 1
         for j in by_loop.get(L, ()):
-            if last is not None and not 1 <= ((smp[j] - last) & 0xFF) <= 127:
+            if tagged:
+                if follow is not None and session[j] == follow[0]:
+                    d = (index[j] - follow[1]) & 0xFFFFFFFF
+                    if d == 0 or d > (127 if ref.link_up else 0x7FFFFFFF):
+                        continue  # the controller's window past the last authenticated frame rejects it
+                elif follow is not None and ref.link_up and not st[j] & boot:
+                    continue      # another session while the link is up: refused
+                follow = (session[j], index[j])
+            elif last is not None and not 1 <= ((smp[j] - last) & 0xFF) <= 127:
                 continue  # the C parser's sample window rejects it (duplicate, stale)
             last = smp[j]
             d = ref.on_sensor(smp[j], cnt[j], echo[j], hold[j], st[j], tms[j])
@@ -222,7 +235,7 @@ def _reference_rows(ref, frames: dict, loop_ms: list) -> list:
                 rows.append((d, ref.last["tau_ms"], ref.last["u"], ref.last["y_fb"]))
         up = ref.link_up
         if not ref.on_loop(t) and up:
-            last = None   # the watchdog re-initialises the C parser
+            last = None   # the watchdog re-initialises the C parser (an authenticated controller keeps its session)
     return rows
 
 
@@ -312,7 +325,8 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
     log, val = parse_log(raw["log"], log_spec, Role.CONTROLLER)
     t_ms = log["t_ms"]
     n = len(t_ms)
-    frames = decode_frames(ctrl.frames(), "sensor")
+    proto = protocol_for(design)
+    frames = decode_frames(ctrl.frames(), "sensor", proto)
     idx = _match(log["sample"], t_ms, frames["sample"], frames["t_ms"])
     fr = {key: v[idx] for key, v in frames.items()}
     # plant tick of each sample: k = s + 256 m, the latest with tick time (k + 1) Ts <= t
@@ -345,7 +359,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         rtt_ref = a[:, 1] / 1000.0
         u_ref = a[:, 2]
         fb_ref = a[:, 3]
-    sensor = PROTOCOL.message("sensor")
+    sensor = proto.message("sensor")
     st_off = 2 + dict((f.name, o) for f, o in sensor.offsets())["status"]
     stopped_bit = PROTOCOL.bit("sensor", "status", "stopped")
     sent = np.frombuffer(b"".join(rec.sent for rec in up_log), dtype=np.uint8).reshape(-1, sensor.frame_len)

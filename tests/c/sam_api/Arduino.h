@@ -29,6 +29,15 @@ extern void analogReadResolution(int res);
 extern void analogWriteResolution(int res);
 extern uint32_t millis(void);
 extern void attachInterrupt(uint32_t pin, void (*callback)(void), uint32_t mode);
+/* the true random number generator (CMSIS sam3x8e.h, libsam pmc.h and trng.h) */
+typedef struct Trng Trng;
+#define TRNG ((Trng *)0x400BC000U)
+#define ID_TRNG 41
+#define TRNG_ISR_DATRDY (0x1u << 0)
+extern uint32_t pmc_enable_periph_clk(uint32_t ul_id);
+extern void trng_enable(Trng *p_trng);
+extern uint32_t trng_get_interrupt_status(Trng *p_trng);
+extern uint32_t trng_read_output_data(Trng *p_trng);
 static inline void __disable_irq(void) { __asm volatile ("cpsid i" : : : "memory"); }
 static inline void __enable_irq(void) { __asm volatile ("cpsie i" : : : "memory"); }
 #ifdef __cplusplus
