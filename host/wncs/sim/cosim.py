@@ -107,7 +107,7 @@ class SimConfig:
 
 
 #: The longest emulated run (s), wherever its length comes from (a flag, a scenario, a design's profile): the
-#: traces of one run stay in memory, about 0.2 MB per emulated minute.
+#: traces of one run stay in memory.
 MAX_DURATION_S = 3600.0
 
 
