@@ -160,8 +160,9 @@ def _line_files(elf: Path, addrs) -> dict[int, str]:
 
 
 def _text(elf: Path) -> bytes:
-    return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
-                          capture_output=True, check=True).stdout
+    from wncs.firmware.toolchain import elf_image
+
+    return elf_image(elf)
 
 
 def _build_without_law_marks(proj: Path, build_dir: Path):

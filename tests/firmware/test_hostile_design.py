@@ -40,7 +40,7 @@ from wncs.cli import gen_firmware_main
 from wncs.design.pipeline import MAX_NOTE_CHARS
 from wncs.firmware import provenance
 from wncs.firmware.project import render_project
-from wncs.firmware.toolchain import build_avr_project, toolchain_available
+from wncs.firmware.toolchain import build_avr_project, elf_image, toolchain_available
 
 #: One hostile value per kind of escape it tries.
 HOSTILE = {
@@ -264,10 +264,7 @@ def test_the_hostile_uno_sketch_builds_like_the_benign_one(trees, tmp_path, name
     images = []
     for i, (files, _) in enumerate(trees[name]):
         build = build_avr_project(_write(files, tmp_path / str(i)), tmp_path / "build")
-        image = tmp_path / f"{i}.bin"
-        subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", "-j", ".data", str(build.elf), str(image)],
-                       check=True)
-        images.append(image.read_bytes())
+        images.append(elf_image(build.elf, (".text", ".data")))
     assert images[0] == images[1] and len(images[0]) > 4000
 
 

@@ -405,9 +405,7 @@ def test_control_law_marks_cost_nothing(ctrl_node, tmp_path):
     ini.write_text(ini.read_text().replace("build_flags =", "build_flags = -DWNCS_NO_LAW_MARKS", 1))
     bare = build_avr_project(copy, tmp_path / "build")
 
-    def text(elf):
-        return subprocess.run(["avr-objcopy", "-O", "binary", "-j", ".text", str(elf), "/dev/stdout"],
-                              capture_output=True, check=True).stdout
+    from wncs.firmware.toolchain import elf_image as text
 
     assert elf_labels(bare.elf, ("wncs_law_",)) == {}
     assert len(elf_labels(build.elf, ("wncs_law_on_",))) >= 5

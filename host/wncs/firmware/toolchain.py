@@ -20,6 +20,7 @@ import os
 import re
 import shutil
 import subprocess
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +37,7 @@ __all__ = [
     "toolchain_available",
     "UNO_FLASH_BYTES",
     "UNO_SRAM_BYTES",
+    "elf_image",
 ]
 
 #: Debian's arduino-core-avr installs the core here.
@@ -291,3 +293,18 @@ def arm_warnings(sources, include_dirs, out_dir, defines=("WNCS_WORD_BITS=32",),
                     f"arm-none-eabi-gcc {src.name}")
         found += _own_warnings(proc.stderr, roots)
     return list(dict.fromkeys(found))
+
+
+def elf_image(elf, sections=(".text",)) -> bytes:
+    """The bytes of ``sections`` of an AVR ELF (``avr-objcopy -O binary``), for comparing two builds' code.
+
+    Through a temporary file: objcopy writes a binary by renaming a file it made, so ``/dev/stdout`` gives
+    nothing. An empty image is an error (a comparison of two empty images would prove nothing).
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "image.bin"
+        cmd = ["avr-objcopy", "-O", "binary", *(a for s in sections for a in ("-j", s)), str(elf), str(out)]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0 or not out.is_file() or out.stat().st_size == 0:
+            raise WncsError(f"avr-objcopy gave no {', '.join(sections)} bytes for {elf}: {r.stderr.strip()}")
+        return out.read_bytes()
