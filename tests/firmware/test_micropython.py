@@ -445,8 +445,8 @@ def test_the_only_difference_of_micropython_plants_is_their_pwm_resolution(desig
 
     init, step = mpy_node.MpyNode.__init__, mpy_node.MpyNode._step
 
-    def init8(self, project):
-        init(self, project)
+    def init8(self, project, vm="unix"):
+        init(self, project, vm)
         self.pwm_max = 255
 
     def step8(self, *args):

@@ -11,6 +11,21 @@ allocation check of the node's step measures the node.
 
 __all__ = ["Pin", "PWM", "UART", "Timer", "ADC", "disable_irq", "enable_irq", "idle", "reset", "freq"]
 
+try:  # the board's UART copies in C: here a viper loop, so that a step's cost is the node's, not the shim's
+    import micropython
+
+    @micropython.viper
+    def _copy(dst, d0: int, src, s0: int, n: int):
+        d = ptr8(dst)  # noqa: F821 (viper's cast)
+        s = ptr8(src)  # noqa: F821
+        i = 0
+        while i < n:
+            d[d0 + i] = s[s0 + i]
+            i += 1
+except ImportError:  # CPython
+    def _copy(dst, d0, src, s0, n):
+        dst[d0:d0 + n] = src[s0:s0 + n]
+
 _pins = {}
 _uarts = {}
 _timers = []
@@ -121,14 +136,14 @@ class UART:
         """RX bytes arrive (emulator)."""
         n = self.rx_tail - self.rx_head
         if self.rx_head:
-            for i in range(n):
-                self.rx[i] = self.rx[self.rx_head + i]
+            _copy(self.rx, 0, self.rx, self.rx_head, n)
             self.rx_head = 0
             self.rx_tail = n
-        for b in data:
-            if self.rx_tail < UART.RX_CAP:
-                self.rx[self.rx_tail] = b
-                self.rx_tail += 1
+        m = len(data)
+        if m > UART.RX_CAP - self.rx_tail:
+            m = UART.RX_CAP - self.rx_tail
+        _copy(self.rx, self.rx_tail, data, 0, m)
+        self.rx_tail += m
 
     def take(self):
         """(tx bytes, chunk end offsets) written since the last take (emulator)."""
@@ -150,9 +165,7 @@ class UART:
         if n > m:
             n = m
         h = self.rx_head
-        rx = self.rx
-        for i in range(n):
-            buf[i] = rx[h + i]
+        _copy(buf, 0, self.rx, h, n)
         self.rx_head = h + n
         if self.rx_head == self.rx_tail:
             self.rx_head = 0
@@ -161,11 +174,11 @@ class UART:
 
     def write(self, data):
         t = self.tx_len
-        tx = self.tx
-        for b in data:
-            if t < UART.TX_CAP:
-                tx[t] = b
-                t += 1
+        m = len(data)
+        if m > UART.TX_CAP - t:
+            m = UART.TX_CAP - t
+        _copy(self.tx, t, data, 0, m)
+        t += m
         self.tx_len = t
         if self.n_chunks < UART.MAX_CHUNKS:
             self.ends[self.n_chunks] = t

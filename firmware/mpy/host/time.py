@@ -5,23 +5,24 @@ __all__ = ["NOW", "PERIOD", "ticks_ms", "ticks_us", "ticks_diff", "ticks_add", "
 
 NOW = [0]
 PERIOD = 1 << 30
+MASK = PERIOD - 1        # made once: PERIOD (2^30) itself is a heap int on a 32-bit VM, PERIOD - 1 a small one
+HALF = PERIOD >> 1
 
 
 def ticks_ms():
-    return NOW[0] & (PERIOD - 1)
+    return NOW[0] & MASK
 
 
 def ticks_us():
-    return (NOW[0] * 1000) & (PERIOD - 1)
+    return ((NOW[0] & 0xFFFFF) * 1000) & MASK   # NOW mod 2^20 ms: the product stays a small int
 
 
 def ticks_diff(a, b):
-    half = PERIOD >> 1
-    return ((a - b + half) & (PERIOD - 1)) - half
+    return ((a - b + HALF) & MASK) - HALF
 
 
 def ticks_add(a, d):
-    return (a + d) & (PERIOD - 1)
+    return (a + d) & MASK
 
 
 def sleep_ms(ms):

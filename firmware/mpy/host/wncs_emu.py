@@ -13,7 +13,11 @@ on file descriptor FD (stdout is the node's REPL: its log):
                          then main.loop() once. Reply: flags q12 counts writes hexchunk...
                          (flags 1: the PWM was written in this call)
   A pin value            what ADC(pin).read_u16() returns
-  Q                      sat_events ticks_missed loops
+  Q                      sat_events ticks_missed loops alloc_bytes measured_steps
+  L measure lock         measure 0/1: from now on, gc.mem_alloc() growth over each T's node code (the edge
+                         handler, the Timer callback, loop()) adds to alloc_bytes (the GC off meanwhile);
+                         lock 0/1: that code runs under micropython.heap_lock() (an allocation raises
+                         MemoryError, replied as E)
   M n log                gc.mem_alloc() growth (bytes) over n loop() calls of a controller, each fed one
                          sensor frame (the allocation check); log 0/1: without/with its log line
   X                      exit
@@ -26,8 +30,8 @@ PROJECT = sys.argv[1]
 sys.path.insert(1, PROJECT + "/lib")
 sys.path.insert(1, PROJECT)
 
-import binascii  # noqa: E402
 import gc  # noqa: E402
+import micropython  # noqa: E402
 
 import machine  # noqa: E402
 import time  # noqa: E402
@@ -36,33 +40,85 @@ import main  # noqa: E402
 import wncs_board  # noqa: E402
 import wncs_fixed  # noqa: E402
 
-out = open("/dev/fd/" + sys.argv[2], "w")
+try:  # the unix port: binascii, files and sys.stdin
+    from binascii import hexlify, unhexlify
+    _out = open("/dev/fd/" + sys.argv[2], "w")
+    readline = sys.stdin.readline
+
+    def reply(s):
+        _out.write(s)   # unbuffered (flush() on a pipe is EINVAL on the unix port)
+except ImportError:  # the 32-bit VM (no extmod): its wncs_vm32 module does the I/O
+    import wncs_vm32
+    _fd = int(sys.argv[2])
+    readline = wncs_vm32.readline
+
+    def reply(s):
+        wncs_vm32.write(_fd, s)
+
+    def hexlify(b):
+        return "".join("%02x" % c for c in b)
+
+    def unhexlify(h):
+        return bytes(int(h[i:i + 2], 16) for i in range(0, len(h), 2))
 loops = 0
 ticks_missed = 0
 writes_seen = 0
+measure = 0
+lock = 0
+alloc_bytes = 0
+measured = 0
 
 
 def _uart():
     return machine._uarts.get(wncs_board.LINK_UART)
 
 
+def node_code(tick, p):
+    """What the board runs between two commands: `tick` encoder edges and the Timer callback, then loop()
+    (index loops only: a range or list iterator would be the driver's allocation, not the node's)."""
+    if tick >= 0:
+        if p is not None and p.handler is not None:
+            h = p.handler
+            n = tick if tick < 0xFFFF else 0xFFFF
+            i = 0
+            while i < n:
+                h(p)
+                i += 1
+        timers = machine._timers
+        i = 0
+        while i < len(timers):
+            t = timers[i]
+            if t.callback is not None:
+                t.callback(t)
+            i += 1
+    main.loop()
+
+
 def step(now, tick, rx):
-    global loops, writes_seen
+    global loops, writes_seen, alloc_bytes, measured
     time.NOW[0] = now
     u = _uart()
     if rx and u is not None:
         u.push(rx)
-    if tick >= 0:
-        p = machine._pins.get(wncs_board._enc.ident) if wncs_board._enc is not None else None
-        if p is not None and p.handler is not None:
-            h = p.handler
-            for _ in range(tick if tick < 0xFFFF else 0xFFFF):
-                h(p)
-        for t in machine._timers:
-            if t.callback is not None:
-                t.callback(t)
+    p = machine._pins.get(wncs_board._enc.ident) if (tick >= 0 and wncs_board._enc is not None) else None
     loops += 1
-    main.loop()
+    if measure:
+        if gc.mem_free() < 32768:   # room for one step, collected outside the count
+            gc.collect()
+        gc.disable()
+        a = gc.mem_alloc()
+        if lock:
+            micropython.heap_lock()
+        try:
+            node_code(tick, p)
+        finally:
+            if lock:
+                micropython.heap_unlock()
+            alloc_bytes += gc.mem_alloc() - a
+            measured += 1
+            gc.enable()
+    else:
+        node_code(tick, p)
     flags = 0
     if wncs_board._pwm_writes != writes_seen:
         writes_seen = wncs_board._pwm_writes
@@ -72,7 +128,8 @@ def step(now, tick, rx):
         data, ends = u.take()
         start = 0
         for e in ends:
-            parts.append(binascii.hexlify(data[start:e]).decode())
+            h = hexlify(data[start:e])
+            parts.append(h if isinstance(h, str) else h.decode())
             start = e
     return " ".join(parts)
 
@@ -100,6 +157,8 @@ def alloc_check(n, log):
         u.push(frames[k])
         u.tx_len = 0
         u.n_chunks = 0
+        if gc.mem_free() < 32768:   # room for one step, collected outside the count
+            gc.collect()
         a = gc.mem_alloc()
         main.loop()
         grown += gc.mem_alloc() - a
@@ -108,7 +167,7 @@ def alloc_check(n, log):
 
 
 while True:
-    line = sys.stdin.readline()
+    line = readline()
     if not line:
         break
     f = line.split()
@@ -117,7 +176,7 @@ while True:
     c = f[0]
     try:
         if c == "T":
-            r = step(int(f[1]), int(f[2]), binascii.unhexlify(f[3]) if len(f) > 3 else b"")
+            r = step(int(f[1]), int(f[2]), unhexlify(f[3]) if len(f) > 3 else b"")
         elif c == "S":
             time.NOW[0] = int(f[1])
             if hasattr(wncs_board, "session"):   # an authenticated plant: the emulator's session, as the host C's
@@ -129,15 +188,19 @@ while True:
             machine._analog[int(f[1])] = int(f[2])
             r = "ok"
         elif c == "Q":
-            r = "%d %d %d" % (wncs_fixed.sat_events, wncs_board._ticks_missed, loops)
+            r = "%d %d %d %d %d" % (wncs_fixed.sat_events_get(), wncs_board._ticks_missed, loops, alloc_bytes, measured)
+        elif c == "L":
+            measure = int(f[1])
+            lock = int(f[2]) if len(f) > 2 else 0
+            r = "ok"
         elif c == "M":
             r = str(alloc_check(int(f[1]), int(f[2]) if len(f) > 2 else 0))
         elif c == "X":
-            out.write("bye\n")
+            reply("bye\n")
             break
         else:
             r = "E unknown command " + c
     except Exception as e:  # the host side raises one clear line
         r = "E " + type(e).__name__ + ": " + str(e)
-    out.write(r + "\n")
+    reply(r + "\n")
 

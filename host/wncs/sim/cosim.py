@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.manifest import load_manifest, log_spec_of
-from wncs.sim.mpy_node import MpyNode
+from wncs.sim.mpy_node import VMS, MpyNode
 from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.node import LOG_PORT, Node
@@ -84,6 +84,13 @@ class SimConfig:
         Static friction dead zone, model PWM counts.
     reference : bool
         Run :class:`wncs.sim.smith.ReferenceController` in shadow.
+    mpy_vm : {"unix", "vm32"}
+        The VM a MicroPython node runs in (:data:`wncs.sim.mpy_node.VMS`): the unix port or the
+        32-bit VM with the boards' 31-bit small ints.
+    mpy_heap : {"off", "measure", "lock"}
+        ``measure``: count the heap bytes each MicroPython node's code allocates over the run
+        (``meta["heap"]``: role -> [bytes, steps]); ``lock``: run that code under
+        ``micropython.heap_lock()``, so that any allocation stops the run with a WncsError.
     build_dir : str or None
         Build cache (default :func:`default_build_dir`).
     """
@@ -103,6 +110,8 @@ class SimConfig:
     deadzone: float = 0.0
     reference: bool = False
     build_dir: str | None = None
+    mpy_vm: str = "unix"
+    mpy_heap: str = "off"
 
 
 
@@ -135,6 +144,10 @@ def check_config(cfg: SimConfig) -> None:
             for p in sp)
         if not ok or any(b[0] <= a[0] for a, b in zip(sp, sp[1:])) or sp[0][0] < 0:
             raise WncsError("setpoint must be a list of [t_s, rps] pairs with increasing t_s >= 0, e.g. [[0, 100], [4, 150]]")
+    if cfg.mpy_vm not in VMS:
+        raise WncsError(f"mpy_vm must be one of {', '.join(VMS)} (got {cfg.mpy_vm!r})")
+    if cfg.mpy_heap not in ("off", "measure", "lock"):
+        raise WncsError(f"mpy_heap must be off, measure or lock (got {cfg.mpy_heap!r})")
 
 
 
@@ -180,7 +193,9 @@ def simulate(cfg: SimConfig) -> SimResult:
         for b, p in libs:
             if load_board(b).kind is BoardKind.MICROPYTHON:
 
-                nodes.append(MpyNode(p))
+                nodes.append(MpyNode(p, vm=cfg.mpy_vm))
+                if cfg.mpy_heap != "off":
+                    nodes[-1].measure(True, heap_lock=cfg.mpy_heap == "lock")
             else:
                 nodes.append(Node(p))
         t1 = time.perf_counter()
@@ -190,6 +205,9 @@ def simulate(cfg: SimConfig) -> SimResult:
             raw = _run_network(nodes[0], nodes[1], motor, cfg, design, ts_ms)
         wall_run = time.perf_counter() - t1
         res = assemble(raw, cfg, design, nodes, ts_ms, log_spec)
+        if cfg.mpy_heap != "off":
+            roles = [str(Role.WIRED)] if wired else [str(Role.PLANT), str(Role.CONTROLLER)]
+            res.meta["heap"] = {r: list(n.alloc) for r, n in zip(roles, nodes) if isinstance(n, MpyNode)}
     finally:
         for n in nodes:
             n.close()
