@@ -146,8 +146,10 @@ void wncs_setpoint_serial(wncs_setpoint_t *s, const wncs_node_config_t *c, int c
     } else if (ch >= '0' && ch <= '9' && s->serial_acc >= 0 && s->serial_acc < 100000) {
         s->serial_acc = s->serial_acc * 10 + (ch - '0');
     } else if ((ch == '\n' || ch == '\r') && s->serial_acc >= 0) {
-        wncs_acc_t v = (wncs_acc_t)s->serial_acc << c->sig_frac;
-        s->serial_sp = (wncs_sig_t)(v > c->pot_full ? c->pot_full : v);
+        /* min(acc 2^sig_frac, pot_full), compared before the shift: up to 999999 whole rps would not
+           fit the accumulator shifted (16-bit words: 2^20 << 14) */
+        s->serial_sp = (s->serial_acc > (int32_t)(c->pot_full >> c->sig_frac))
+                           ? c->pot_full : (wncs_sig_t)((wncs_acc_t)s->serial_acc << c->sig_frac);
         s->serial_acc = -1;
     } else {
         s->serial_acc = -1;

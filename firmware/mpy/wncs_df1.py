@@ -5,10 +5,15 @@
 
 every product exact, every sum saturating in the accumulator, in the C order (b_0 x[k], b_1 x[k-1] ...
 b_n x[k-n], then - a_1 y[k-1] ... - a_n y[k-n]), stored once with a rounding shift by coef_frac.
-The history lives in preallocated lists: ``step`` allocates nothing.
+The history lives in preallocated arrays: ``step`` allocates nothing. On the 16-bit profile (the
+MicroPython boards) the step runs in machine words (``@micropython.viper``, see wncs_fixed): its
+int32 partial sums never become heap ints on a 31-bit small-int VM.
 """
 
-from wncs_fixed import acc_add, acc_sub, sig_from_acc
+from array import array
+
+import wncs_fixed
+from wncs_fixed import SAT, acc_add, acc_sub, ptr16, sig_from_acc, uint  # noqa: F401 (viper's casts)
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
@@ -23,10 +28,18 @@ class DF1:
     def __init__(self, order, b, a, coef_frac):
         self.order = order
         self.coef_frac = coef_frac
-        self.b = [0] * (order + 1)
-        self.a = [0] * order
-        self.x = [0] * order
-        self.y = [0] * order
+        if wncs_fixed.WORD_BITS == 16:  # int16 words in arrays, the step in machine words
+            self.b = array("h", [0] * (order + 1))
+            self.a = array("h", [0] * (order + 1))
+            self.x = array("h", [0] * (order + 1))
+            self.y = array("h", [0] * (order + 1))
+            self.step = self.step16
+        else:   # 32-bit words: exact Python ints (CPython, the Due's reference)
+            self.b = [0] * (order + 1)
+            self.a = [0] * order
+            self.x = [0] * order
+            self.y = [0] * order
+            self.step = self.step32
         self.set_coeffs(b, a)
 
     def set_coeffs(self, b, a):
@@ -58,9 +71,73 @@ class DF1:
         hx[0] = x
         hy[0] = y
 
+    @micropython.viper
+    def step16(self, x: int) -> int:
+        """One sample of eq. 4.26 on the 16-bit profile (int16 words, int32 accumulator, as wncs_df1_step_k
+        with W = 16); returns y[k] and shifts x[k], y[k] into the history."""
+        n = int(self.order)
+        frac = int(self.coef_frac)
+        b = ptr16(self.b)
+        a = ptr16(self.a)
+        hx = ptr16(self.x)
+        hy = ptr16(self.y)
+        one = 1
+        amax = (one << 31) - 1   # INT32_MAX, made at run time: a literal past 2^30 is an object
+        amin = 0 - amax - 1
+        sat = 0
+        acc = ((b[0] ^ 0x8000) - 0x8000) * x
+        i = 0
+        while i < n:   # + b_{i+1} x[k-1-i], saturating (wncs_acc_add)
+            t = ((b[i + 1] ^ 0x8000) - 0x8000) * ((hx[i] ^ 0x8000) - 0x8000)
+            if t > 0 and acc > amax - t:
+                acc = amax
+                sat += 1
+            elif t < 0 and acc < amin - t:
+                acc = amin
+                sat += 1
+            else:
+                acc = acc + t
+            i += 1
+        i = 0
+        while i < n:   # - a_{i+1} y[k-1-i], saturating (wncs_acc_sub)
+            t = ((a[i] ^ 0x8000) - 0x8000) * ((hy[i] ^ 0x8000) - 0x8000)
+            if t < 0 and acc > amax + t:
+                acc = amax
+                sat += 1
+            elif t > 0 and acc < amin + t:
+                acc = amin
+                sat += 1
+            else:
+                acc = acc - t
+            i += 1
+        y = acc   # wncs_sig_from_acc: round half away from zero on |acc| (unsigned), then saturate
+        if frac > 0:
+            half = uint(1) << uint(frac - 1)
+            if acc >= 0:
+                y = int((uint(acc) + half) >> uint(frac))
+            else:
+                y = 0 - int((uint(0) - uint(acc) + half) >> uint(frac))
+        if y > 32767:
+            y = 32767
+            sat += 1
+        elif y < -32768:
+            y = -32768
+            sat += 1
+        i = n - 1
+        while i > 0:
+            hx[i] = hx[i - 1]
+            hy[i] = hy[i - 1]
+            i -= 1
+        if n > 0:
+            hx[0] = x
+            hy[0] = y
+        if sat:
+            wncs_fixed.sat_add(sat)
+        return y
+
     @micropython.native
-    def step(self, x):
-        """One sample of eq. 4.26; returns y[k] and shifts x[k], y[k] into the history."""
+    def step32(self, x):
+        """One sample of eq. 4.26 in exact integers (32-bit words); returns y[k] and shifts x[k], y[k] into the history."""
         b = self.b
         a = self.a
         hx = self.x

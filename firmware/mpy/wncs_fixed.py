@@ -16,21 +16,63 @@ and under MicroPython, where every value below 2^62 (unix port) or 2^30
 (32-bit ports: rp2, esp32) is a small int that needs no heap.
 
 ``configure(word_bits)`` selects W (32: the Due's runtime, the default; 16:
-the Uno's).
+the Uno's and the MicroPython boards').
+
+Machine words on MicroPython. A 32-bit MicroPython VM (rp2, esp32) has 31-bit small ints: an
+int32 accumulator of the 16-bit profile is a heap object past 2^30. So the kernels that
+accumulate (``wncs_df1``, ``wncs_pi``) run their W = 16 step under ``@micropython.viper``, in
+machine words: signals and coefficients in ``array('h')`` read through ``ptr16`` (a zero-extending
+load, sign-extended by ``sx16``'s expression ``(v ^ 0x8000) - 0x8000``), every sum saturating with
+C's overflow-free tests, so no machine word ever wraps and the result is the C runtime's. Under
+CPython the stand-ins below make the same source the bit-exact model: ``ptr16`` loads
+zero-extended and stores truncated as the machine does, ``uint`` and ``int`` are the identity.
+32-bit words need a 64-bit accumulator, which MicroPython's machine words are not: W = 32 runs
+under CPython only (the Due's reference), and ``configure(32)`` is refused on MicroPython.
 """
+
+import sys
+from array import array
 
 try:
     import micropython  # re-exported: the other runtime modules import it from here
-except ImportError:  # CPython (the tests' bit-exact model): the decorator changes nothing
+    ptr16 = uint = None  # viper's casts: the compiler's own inside @micropython.viper code
+except ImportError:  # CPython (the tests' bit-exact model): the decorators change nothing
     class micropython:  # noqa: N801
-        """Stand-in for MicroPython's module: ``native`` is the identity."""
+        """Stand-in for MicroPython's module: ``native`` and ``viper`` are the identity."""
 
         @staticmethod
         def native(f):
             return f
 
+        @staticmethod
+        def viper(f):
+            return f
 
-__all__ = ["configure", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
+    class _Ptr16:
+        """viper's ``ptr16(buf)`` on CPython: loads zero-extended, stores the low 16 bits (as the machine)."""
+
+        __slots__ = ("a",)
+
+        def __init__(self, a):
+            self.a = a
+
+        def __getitem__(self, i):
+            return self.a[i] & 0xFFFF
+
+        def __setitem__(self, i, v):
+            v &= 0xFFFF
+            self.a[i] = v - 0x10000 if v & 0x8000 else v
+
+    def ptr16(a):
+        """viper's ``ptr16`` cast (CPython stand-in)."""
+        return _Ptr16(a)
+
+    def uint(v):
+        """viper's ``uint`` cast (CPython stand-in: the identity; the kernels never wrap a word)."""
+        return v
+
+
+__all__ = ["configure", "ptr16", "uint", "SAT", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
            "sig_add", "sig_sub", "rshift_round", "shl_sat", "align", "sig_from_acc"]
 
 WORD_BITS = 32
@@ -39,7 +81,9 @@ SIG_MIN = -0x80000000
 ACC_MAX = 0x7FFFFFFFFFFFFFFF
 ACC_MIN = -0x8000000000000000
 SATCOUNT_MAX = 0xFFFFFFFF
-sat_events = 0
+#: the saturation-event counter (wncs_sat_events) as two 16-bit halves (lo, hi), so that viper code
+#: counts in it too: SAT[0] + 65536 SAT[1], saturating at SATCOUNT_MAX
+SAT = array("h", [0, 0])
 
 
 def configure(word_bits):
@@ -47,6 +91,9 @@ def configure(word_bits):
     global WORD_BITS, SIG_MAX, SIG_MIN, ACC_MAX, ACC_MIN, SATCOUNT_MAX
     if word_bits not in (16, 32):
         raise ValueError("word_bits must be 16 or 32")
+    if word_bits == 32 and sys.implementation.name == "micropython":
+        raise ValueError("32-bit words need a 64-bit accumulator: MicroPython nodes run the 16-bit profile "
+                         "(regenerate the project with gen-firmware)")
     WORD_BITS = word_bits
     SIG_MAX = (1 << (word_bits - 1)) - 1
     SIG_MIN = -(1 << (word_bits - 1))
@@ -55,23 +102,39 @@ def configure(word_bits):
     SATCOUNT_MAX = (1 << word_bits) - 1
 
 
+@micropython.viper
+def sat_add(n: int):
+    """Count n >= 0 saturation events in SAT (the counter itself saturates at SATCOUNT_MAX: 2^16 - 1 on the
+    16-bit profile; the 32-bit one counts on CPython only)."""
+    s = ptr16(SAT)
+    lo = s[0] + n
+    hi = s[1] + (lo >> 16)
+    lo = lo & 0xFFFF
+    if int(WORD_BITS) == 16 and hi != 0:
+        hi = 0
+        lo = 0xFFFF
+    elif hi > 0xFFFF:
+        hi = 0xFFFF
+        lo = 0xFFFF
+    s[0] = lo
+    s[1] = hi
+
+
 @micropython.native
 def sat_note():
     """Count one saturation event (the counter itself saturates)."""
-    global sat_events
-    if sat_events < SATCOUNT_MAX:
-        sat_events += 1
+    sat_add(1)
 
 
 def sat_events_get():
     """Saturation events since the last reset."""
-    return sat_events
+    return (SAT[0] & 0xFFFF) | ((SAT[1] & 0xFFFF) << 16)
 
 
 def sat_events_reset():
     """Clear the saturation-event counter."""
-    global sat_events
-    sat_events = 0
+    SAT[0] = 0
+    SAT[1] = 0
 
 
 @micropython.native

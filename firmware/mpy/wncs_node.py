@@ -79,6 +79,7 @@ class Setpoint:
         ms = d.PROFILE_MS
         n = len(ms)
         self.period = ms[n - 1] + (ms[n - 1] - (ms[n - 2] if n > 1 else 0)) + 1
+        self.mask = board.MS_PERIOD - 1   # made once: MS_PERIOD itself (2^30) is a heap int on a 32-bit VM
 
     def start(self, now):
         """The profile's time origin (millis() at setup)."""
@@ -91,7 +92,7 @@ class Setpoint:
         if self.source == SETPOINT_PROFILE:
             ms = d.PROFILE_MS
             n = len(ms)
-            t = ((now - self.t0) & (self.board.MS_PERIOD - 1)) % self.period
+            t = ((now - self.t0) & self.mask) % self.period
             i = self.i
             if t < ms[i]:
                 i = 0
@@ -110,8 +111,9 @@ class Setpoint:
             elif 0x30 <= ch <= 0x39 and 0 <= self.serial_acc < 100000:
                 self.serial_acc = self.serial_acc * 10 + (ch - 0x30)
             elif (ch == 10 or ch == 13) and self.serial_acc >= 0:
-                v = self.serial_acc << d.SIG_FRAC
-                self.serial_sp = d.POT_FULL if v > d.POT_FULL else v
+                # min(acc 2^SIG_FRAC, POT_FULL), compared before the shift (the product stays a small int)
+                acc = self.serial_acc
+                self.serial_sp = d.POT_FULL if acc > (d.POT_FULL >> d.SIG_FRAC) else acc << d.SIG_FRAC
                 self.serial_acc = -1
             else:
                 self.serial_acc = -1
@@ -274,7 +276,7 @@ class ControllerNode:
             self.last_rx_ms = now
             if hold_ms < HOLD_SATURATED_MS:
                 self.rtt.on_recv(echo, now, hold_ms)
-            self.expect_ms = (now + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
+            self.expect_ms = ((now & 0xFFFF) + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
             return -1
         if not self.link_up or (stopped and not self.plant_stopped):
             self.rest()
@@ -308,7 +310,7 @@ class ControllerNode:
             self.ai_lo = self.parser.sensor_index_lo
         if held:   # a burst's frame: the duty in use again, no PI step, not logged
             return self.step(sample, y_fb, now, 1)
-        self.expect_ms = (now + d.TS_MS) & 0xFFFF
+        self.expect_ms = ((now & 0xFFFF) + d.TS_MS) & 0xFFFF   # the low 16 bits first: now + Ts may pass 2^30
         duty = self.step(sample, y_fb, now, 0)
         if self.log:
             if sample == 0:

@@ -8,10 +8,15 @@
 The configuration tuple is the C ``wncs_pi_config_t`` initialiser (kp, ki_ts, kb, kp_frac, ki_frac,
 kb_frac, sig_frac, i_frac, mode, u_min, u_max, threshold); ``PI.from_design`` takes it from the
 generated ``wncs_design`` (its PI_* values).
-Integers only; ``step`` allocates nothing while its values stay small ints.
+Integers only; ``step`` allocates nothing. On the 16-bit profile (the MicroPython boards) it runs in
+machine words (``@micropython.viper``, see wncs_fixed), with the integral and the limits (int32) kept as
+16-bit halves in an array: ``k`` holds (hi, lo) of umin_i, umax_i, thr_i, integ.
 """
 
-from wncs_fixed import acc_add, acc_sub, align, rshift_round, shl_sat, sig_from_acc, sig_sub
+from array import array
+
+import wncs_fixed
+from wncs_fixed import acc_add, acc_sub, align, ptr16, rshift_round, shl_sat, sig_from_acc, sig_sub, uint  # noqa: F401
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
@@ -37,6 +42,26 @@ class PI:
         self.umax_i = shl_sat(self.u_max, self.i_frac)
         self.thr_i = shl_sat(self.threshold, self.i_frac)
         self.integ = 0
+        if wncs_fixed.WORD_BITS == 16:
+            # int32 values as (hi, lo) halves: umin_i, umax_i, thr_i, integ (k[6], k[7])
+            self.k = array("h", [0] * 8)
+            for j, v in enumerate((self.umin_i, self.umax_i, self.thr_i)):
+                self._put(j, v)
+            self.step = self.step16
+        else:
+            self.step = self.step32
+
+    def _put(self, j, v):
+        """k[2j], k[2j + 1] = the halves of the int32 v."""
+        self.k[2 * j] = v >> 16
+        lo = v & 0xFFFF
+        self.k[2 * j + 1] = lo - 0x10000 if lo & 0x8000 else lo
+
+    def integral(self):
+        """The integral I (i_frac fractional bits)."""
+        if wncs_fixed.WORD_BITS == 16:
+            return (self.k[6] << 16) | (self.k[7] & 0xFFFF)
+        return self.integ
 
     @classmethod
     def from_design(cls, d):
@@ -47,6 +72,9 @@ class PI:
     def reset(self):
         """I = 0 (thesis step 2)."""
         self.integ = 0
+        if wncs_fixed.WORD_BITS == 16:
+            self.k[6] = 0
+            self.k[7] = 0
 
     @micropython.native
     def _clamp(self, u):
@@ -56,9 +84,179 @@ class PI:
             return self.umin_i
         return u
 
+    @micropython.viper
+    def step16(self, r: int, y_fb: int) -> int:
+        """One sample of eq. 2.70 on the 16-bit profile (int16 signals, int32 accumulator, as wncs_pi_step
+        with W = 16): the duty in board PWM counts.
+
+        The three gain products (ki Ts e, kp e, and kb d for the back-calculation) go through one
+        wncs_mul_align in a loop over j: viper inlines nothing, and a call would box the int32 results."""
+        k = ptr16(self.k)
+        one = 1
+        amax = (one << 31) - 1   # INT32_MAX, made at run time: a literal past 2^30 is an object
+        amin = 0 - amax - 1
+        umin = (((k[0] ^ 0x8000) - 0x8000) << 16) | k[1]
+        umax = (((k[2] ^ 0x8000) - 0x8000) << 16) | k[3]
+        integ = (((k[6] ^ 0x8000) - 0x8000) << 16) | k[7]
+        i_frac = int(self.i_frac)
+        sig_frac = int(self.sig_frac)
+        mode = int(self.mode)
+        sat = 0
+        e = r - y_fb   # wncs_sig_sub
+        if e > 32767:
+            e = 32767
+            sat += 1
+        elif e < -32768:
+            e = -32768
+            sat += 1
+        ti = 0
+        p = 0
+        i_new = 0
+        u_raw = 0
+        u = 0
+        dd = 0
+        j = 0
+        while j < 3:
+            if j == 0:
+                v = int(self.ki_ts) * e
+                frm = int(self.ki_frac) + sig_frac
+            elif j == 1:
+                v = int(self.kp) * e
+                frm = int(self.kp_frac) + sig_frac
+            else:
+                v = int(self.kb) * dd
+                frm = int(self.kb_frac) + sig_frac
+            if frm >= i_frac:   # wncs_mul_align: a rounding right shift (wncs_acc_rshift_round) ...
+                n = frm - i_frac
+                if n > 0:
+                    half = uint(1) << uint(n - 1)
+                    if v >= 0:
+                        v = int((uint(v) + half) >> uint(n))
+                    else:
+                        v = 0 - int((uint(0) - uint(v) + half) >> uint(n))
+            else:   # ... or a saturating left shift (wncs_acc_shl_sat)
+                n = i_frac - frm
+                lim = int(uint(amax) >> uint(n))
+                if v > lim:
+                    v = amax
+                    sat += 1
+                elif v < 0 - lim - 1:
+                    v = amin
+                    sat += 1
+                else:
+                    v = int(uint(v) << uint(n))
+            if j == 0:
+                ti = v
+            elif j == 1:
+                p = v
+                # i_new = wncs_acc_add(integ, ti); u_raw = wncs_acc_add(p, i_new)
+                if ti > 0 and integ > amax - ti:
+                    i_new = amax
+                    sat += 1
+                elif ti < 0 and integ < amin - ti:
+                    i_new = amin
+                    sat += 1
+                else:
+                    i_new = integ + ti
+                if i_new > 0 and p > amax - i_new:
+                    u_raw = amax
+                    sat += 1
+                elif i_new < 0 and p < amin - i_new:
+                    u_raw = amin
+                    sat += 1
+                else:
+                    u_raw = p + i_new
+                u = u_raw
+                if mode != 3:
+                    break
+                # AW_BACKCALC: d = sat(round((clamp(u_raw) - u_raw) / 2^(i_frac - sig_frac))), then kb d (j = 2)
+                if u > umax:
+                    u = umax
+                elif u < umin:
+                    u = umin
+                if u_raw < 0 and u > amax + u_raw:   # wncs_acc_sub(u, u_raw)
+                    dd = amax
+                    sat += 1
+                elif u_raw > 0 and u < amin + u_raw:
+                    dd = amin
+                    sat += 1
+                else:
+                    dd = u - u_raw
+                n = i_frac - sig_frac
+                if n > 0:
+                    half = uint(1) << uint(n - 1)
+                    if dd >= 0:
+                        dd = int((uint(dd) + half) >> uint(n))
+                    else:
+                        dd = 0 - int((uint(0) - uint(dd) + half) >> uint(n))
+                if dd > 32767:
+                    dd = 32767
+                    sat += 1
+                elif dd < -32768:
+                    dd = -32768
+                    sat += 1
+            else:   # I = wncs_acc_add(i_new, kb d)
+                if v > 0 and i_new > amax - v:
+                    integ = amax
+                    sat += 1
+                elif v < 0 and i_new < amin - v:
+                    integ = amin
+                    sat += 1
+                else:
+                    integ = i_new + v
+            j += 1
+        if mode == 1:   # AW_THESIS (step 8): I = threshold above u_max, u_min below
+            integ = i_new
+            if u_raw > umax:
+                u = umax
+                integ = (((k[4] ^ 0x8000) - 0x8000) << 16) | k[5]
+            elif u_raw < umin:
+                u = umin
+                integ = umin
+        elif mode == 2:   # AW_CLAMP: the integral held while the output saturates and e drives it further
+            if (u_raw > umax and e > 0) or (u_raw < umin and e < 0):
+                if integ > 0 and p > amax - integ:
+                    u = amax
+                    sat += 1
+                elif integ < 0 and p < amin - integ:
+                    u = amin
+                    sat += 1
+                else:
+                    u = p + integ
+            else:
+                integ = i_new
+            if u > umax:
+                u = umax
+            elif u < umin:
+                u = umin
+        elif mode != 3:   # AW_NONE (AW_BACKCALC: u and I set in the loop)
+            integ = i_new
+            if u > umax:
+                u = umax
+            elif u < umin:
+                u = umin
+        k[6] = integ >> 16
+        k[7] = integ
+        duty = u   # round(u / 2^i_frac), clamped to [u_min, u_max]
+        if i_frac > 0:
+            half = uint(1) << uint(i_frac - 1)
+            if u >= 0:
+                duty = int((uint(u) + half) >> uint(i_frac))
+            else:
+                duty = 0 - int((uint(0) - uint(u) + half) >> uint(i_frac))
+        if sat:
+            wncs_fixed.sat_add(sat)
+        u_max = int(self.u_max)
+        u_min = int(self.u_min)
+        if duty > u_max:
+            return u_max
+        if duty < u_min:
+            return u_min
+        return duty
+
     @micropython.native
-    def step(self, r, y_fb):
-        """One sample of eq. 2.70: the duty in board PWM counts (wncs_pi_step)."""
+    def step32(self, r, y_fb):
+        """One sample of eq. 2.70 in exact integers (32-bit words): the duty in board PWM counts (wncs_pi_step)."""
         i_frac = self.i_frac
         e = sig_sub(r, y_fb)
         i_new = acc_add(self.integ, align(self.ki_ts * e, self.i_shift_from, i_frac))

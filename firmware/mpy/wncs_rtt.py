@@ -29,6 +29,7 @@ class RTT:
     def __init__(self, ts_ms, max_ms, ms_period=1 << 32):
         self.t_send = [0] * RING
         self.id = [0] * RING
+        self.valid = bytearray(RING)   # outstanding ids (the C's 32-bit mask, one byte a slot: no int past 2^30)
         self.ts_ms = ts_ms
         self.max_ms = max_ms
         self.mask = ms_period - 1
@@ -40,7 +41,7 @@ class RTT:
         for i in range(RING):
             self.t_send[i] = 0
             self.id[i] = 0
-        self.valid = 0
+            self.valid[i] = 0
         self.estimate_ms = 0
         self.last_ms = 0
         self.fresh = 0
@@ -52,19 +53,18 @@ class RTT:
         s = ident & (RING - 1)
         self.t_send[s] = t_ms
         self.id[s] = ident
-        self.valid |= 1 << s
+        self.valid[s] = 1
 
     @micropython.native
     def on_recv(self, ident, t_ms, hold_ms):
         """Message ``ident`` came back at t_ms having been held hold_ms: 1 if accepted, else 0."""
         s = ident & (RING - 1)
-        bit = 1 << s
-        if (self.valid & bit) == 0 or self.id[s] != ident:
+        if self.valid[s] == 0 or self.id[s] != ident:
             return 0
         dt = (t_ms - self.t_send[s]) & self.mask
         if dt >= self.half or dt < hold_ms:
             return 0
-        self.valid &= ~bit
+        self.valid[s] = 0
         dt -= hold_ms
         self.last_ms = self.max_ms if dt > self.max_ms else dt
         self.fresh = 1

@@ -206,7 +206,7 @@ _SP_C = tuple(f"WNCS_SETPOINT_{m.name}" for m in SetpointSource)
 #: The ABI, in the order the renderers write it.
 PARAMS: tuple[Param, ...] = (
     # ------------------------------------------------------------------ node: every role
-    _p("word_bits", "uint8_t", "bits", "word size of the fixed point (16: Uno, 32: Due and the MicroPython boards)",
+    _p("word_bits", "uint8_t", "bits", "word size of the fixed point (16: Uno and the MicroPython boards, 32: Due)",
        choices=(16, 32), const=True, source="board.word_bits", c_name="WNCS_DESIGN_WORD_BITS"),
     _p("ts_ms", "uint16_t", "ms", "sampling period Ts (thesis 2.5)", lo=1, hi=255, const=Group.SMITH, source="ts"),
     _p("sig_frac", "uint8_t", "fractional bits", "fractional bits of every signal (speeds in rps, duties in board counts)",

@@ -76,11 +76,14 @@ def test_every_target_carries_exactly_the_abi_values(name, design):
 
 @pytest.mark.parametrize("variant", ["controller-adaptive-smith-dfr", "controller-smith-exact", "controller-pi", "plant",
                                      "wired"])
-def test_the_due_and_a_micropython_board_get_the_same_set_and_integers(variant, design):
-    """Both 32-bit words with 8-bit control counts: the MicroPython node is bit-exact with the Due's."""
-    due = _c_values(golden.render_variant(f"due-{variant}", design)["include/wncs_design.h"])
+def test_the_uno_and_a_micropython_board_get_the_same_set_and_integers(variant, design):
+    """Both the 16-bit profile with 8-bit control counts: the MicroPython node is bit-exact with the Uno's C
+    (the values that differ are the board's own: its link rate)."""
+    uno = _c_values(golden.render_variant(f"uno-{variant}", design)["include/wncs_design.h"])
     pico = _py_values(golden.render_variant(f"pico-{variant}", design)["wncs_design.py"])
-    assert due == pico and len(due) >= 25
+    assert uno.pop("word_bits") == pico.pop("word_bits") == 16
+    assert {k for k in uno if uno[k] != pico.get(k)} <= {"link_baud"}
+    assert uno.keys() == pico.keys() and len(uno) >= 24
 
 
 def _values(design, board="uno", **kw):

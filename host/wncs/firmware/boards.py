@@ -14,6 +14,7 @@ from pathlib import Path
 
 from wncs.assets import boards_dir
 from wncs.errors import WncsError
+from wncs.firmware.fixedpoint import micropython_word_bits
 from wncs.registry import BoardKind, EncoderPull
 
 __all__ = ["Board", "KINDS", "MPY_ARCHS", "load_board", "board_names"]
@@ -36,7 +37,7 @@ _COMMON = {
 _REQUIRED = {
     BoardKind.C: {**_COMMON, "board": _COMMON["board"] + ("template",), "platformio": ("platform", "board", "framework"),
           "toolchain": ("cc", "cflags")},
-    BoardKind.MICROPYTHON: {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period"),
+    BoardKind.MICROPYTHON: {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period", "small_int_bits"),
                     "pwm": ("bits", "output", "frequency_hz"), "encoder": ("method", "edge", "hard", "pull"),
                     "link": ("port", "uart", "tx_pin", "rx_pin", "rxbuf"), "at": ("port", "uart"),
                     "tick": ("source", "timer_id")},
@@ -132,6 +133,13 @@ def load_board(name: str) -> Board:
         EncoderPull.parse(data["encoder"]["pull"], f"encoder.pull in {path}")
         if data["log"]["port"] != "usb-repl":
             raise WncsError(f"{path}: log.port of a MicroPython board must be \"usb-repl\" (print() on the REPL)")
+        sib = mp["small_int_bits"]
+        if not isinstance(sib, int) or isinstance(sib, bool) or sib not in (31, 63):
+            raise WncsError(f"{path}: micropython.small_int_bits must be 31 (a 32-bit port: rp2, esp32) or 63 (a 64-bit one)")
+        want = micropython_word_bits(sib)
+        if data["board"]["word_bits"] != want:
+            raise WncsError(f"{path}: board.word_bits must be {want} on a MicroPython board with {sib}-bit small ints "
+                            f"(its products must be small ints and its accumulator a 32-bit viper word)")
     if data["board"]["word_bits"] not in (16, 32):
         raise WncsError(f"{path}: board.word_bits must be 16 or 32")
     if not 8 <= int(data["pwm"]["bits"]) <= 16:

@@ -39,6 +39,7 @@ from wncs.registry import (
     SMITH_RING,
     TABLE_MAX_MS,
     AntiWindup,
+    BoardKind,
     DelayModel,
     Discretisation,
     Role,
@@ -54,6 +55,7 @@ __all__ = [
     "speed_whole_multiple",
     "exact_split",
     "exact_weights",
+    "small_int_bounds",
 ]
 
 
@@ -216,6 +218,48 @@ class FixedDesign:
                 "arrays": arrays}
 
 
+def small_int_bounds(v: dict, ms_period: int) -> list[tuple[str, int]]:
+    """The largest magnitude of every intermediate a MicroPython node computes outside viper code.
+
+    On a 31-bit small-int VM (rp2, esp32) an int past 2^30 - 1 is a heap object: these bounds, from the
+    design's values ``v`` (the ABI's, 16-bit profile) and the board's ``ticks_ms`` period, prove that
+    none is. Signals are saturated to the word (|s| <= 2^(W-1)). The PI and DF-I steps run in viper's
+    32-bit machine words, where their int32 sums saturate before they could wrap (wncs_fixed).
+    """
+    sig = 1 << (int(v["word_bits"]) - 1)
+    out = [
+        ("speed: rpc x counts (counts clamped to the signal range)", abs(v["rpc"]) * (sig - 1)),
+        ("log: signal x 100", sig * 100),
+        ("link duty: duty x 4095 + pwm_full / 2", v["pwm_full"] * DUTY_Q12_MAX + v["pwm_full"] // 2),
+        ("pot setpoint: q10 x pot_full + 511", 1023 * v["pot_full"] + 511),
+        ("serial setpoint: whole rps digits (< 10^6), then min(rps 2^sig_frac, pot_full)", max(999999, v["pot_full"])),
+        ("clock: millis() and its differences, modulo the ticks_ms period", ms_period - 1),
+        ("controller: the next frame's due time, low 16 bits + Ts x 256", 0xFFFF + v["ts_ms"] * 256),
+    ]
+    if v["has_smith"]:
+        duty = max(abs(v["pi_u_min"]), abs(v["pi_u_max"]))
+        out += [("predictor: y + yhat - yhat_d", 3 * sig),
+                ("predictor: the duty sent, x 2^sig_frac", duty << v["sig_frac"])]
+        if "smith_weights" in v:
+            out.append(("predictor: (2^(W-2) - w) y0 + w y1 (linear interpolation)", (1 << (int(v["word_bits"]) - 2)) * sig))
+    return out
+
+
+def _small_int_proof(v: dict, board) -> list[str]:
+    """The report's lines of :func:`small_int_bounds`; a WncsError naming the first bound past the small ints."""
+    bits = int(board["micropython"]["small_int_bits"])
+    top = (1 << (bits - 1)) - 1
+    bounds = small_int_bounds(v, int(board["micropython"]["ms_period"]))
+    for what, b in bounds:
+        if b > top:
+            raise WncsError(f"the {board.name} node's {what} reaches {b}, past the {bits}-bit small ints (2^{bits - 1} - 1):"
+                            " it would allocate on every step; reduce the design's ranges (speeds, slots, duty limits)")
+    worst = max(b for _, b in bounds)
+    return [f"MicroPython {bits}-bit small ints (|v| <= 2^{bits - 1} - 1 = {top}), proven for every intermediate outside viper "
+            f"(largest {worst} = 2^{math.log2(worst):.1f}):"] + [f"  {what}: <= {b}" for what, b in bounds] + [
+            f"  PI and DF-I steps: int32 in viper machine words, every sum saturating before it could wrap"]
+
+
 def fixed_design(design: dict, res: Resolved) -> FixedDesign:
     """Choose every Q format and integer a node needs: the design ABI's values for this request.
 
@@ -364,6 +408,8 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
             report.append(f"delay model {kind}: ring buffer of {SMITH_RING} samples "
                           f"(tau <= {(SMITH_RING - 1) * ts_ms - 1} ms), linear interpolation")
     abi.validate(v, f"the design for the {board.name} {res.role}")
+    if board.kind is BoardKind.MICROPYTHON:
+        report += _small_int_proof(v, board)
     return FixedDesign(values=v, groups=tuple(groups), origin=origin, sig_q=sig_q, scale=s, floats=floats,
                        delay_kind=kind, report_lines=tuple(report))
 

@@ -36,6 +36,7 @@ from wncs.registry import MODEL_FULL_SCALE, AntiWindup
 
 __all__ = [
     "WORD_BITS",
+    "micropython_word_bits",
     "QFormat",
     "choose_q",
     "quantise_coeffs",
@@ -48,6 +49,21 @@ __all__ = [
 
 #: Word sizes the C runtime supports (``WNCS_WORD_BITS``).
 WORD_BITS = (16, 32)
+
+
+def micropython_word_bits(small_int_bits: int, machine_bits: int = 32) -> int:
+    """The word size of the fixed point a MicroPython VM runs without a heap int: the widest ``W`` of
+    :data:`WORD_BITS` whose product of two ``W``-bit words (``2W - 1`` bits with the sign) is a small
+    int (``small_int_bits`` wide, sign included) and whose ``2W``-bit accumulator fits the machine word
+    that ``@micropython.viper`` computes in (``machine_bits``).
+
+    rp2 and esp32: 31-bit small ints, 32-bit words -> 16 (a 32-bit profile's int64 accumulator has no
+    machine word there, and its int32 x int32 products are heap ints).
+    """
+    fits = [w for w in WORD_BITS if 2 * w - 1 <= small_int_bits and 2 * w <= machine_bits]
+    if not fits:
+        raise WncsError(f"no fixed-point profile fits {small_int_bits}-bit small ints and {machine_bits}-bit machine words")
+    return max(fits)
 
 
 def _check_word(word_bits) -> int:

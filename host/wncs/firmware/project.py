@@ -69,8 +69,6 @@ def render_project(design: dict, opts: GenOptions, design_source: str = BUILTIN_
     """
     res = resolve_options(design, opts)
     prov = Provenance.of(design, res, design_source)
-    if res.board.kind is BoardKind.MICROPYTHON and res.board.word_bits != 32:
-        raise WncsError(f"{res.board.path}: a MicroPython board runs the 32-bit fixed point (board.word_bits = 32)")
     fx = fixed_design(design, res)
     key = link_key(design, res.role, key, design_source)
     if res.board.kind is BoardKind.MICROPYTHON:
