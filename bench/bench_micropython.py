@@ -2,8 +2,8 @@
 
 Prints, in one run, for each controller variant (``--controllers``, default pi and adaptive-smith/dfr):
 
-1. the C node (the generated Due project, ``src/main.cpp`` + ``lib/wncs``, built for the host by the
-   emulator with ``-O2``): ``wncs_host_step`` called from a small C driver in a loop over the same
+1. the C node (the generated Uno project, the C build of the pico's 16-bit profile, ``src/main.cpp`` +
+   ``lib/wncs``, built for the host by the emulator with ``-O2``): ``wncs_host_step`` called from a small C driver in a loop over the same
    sensor frames (parser, RTT estimator, predictor, PI, control frame, log line formatted and
    discarded), timed with ``clock_gettime``; ns per step;
 2. the MicroPython node (the generated pico project, unchanged, ``machine`` shim of
@@ -16,6 +16,12 @@ Prints, in one run, for each controller variant (``--controllers``, default pi a
 
 What the figures mean on the chip is in bench/README.md: only ratios and host figures are measured
 here. Run: ``python bench/bench_micropython.py [--steps 5000] [--repeat 3]``.
+
+``--m0plus`` prints instead what a step costs on the RP2040's instruction set: the pico controllers and
+the plant in the project's 32-bit VM built bare metal for the Cortex-M0+ (Thumb, ARMv6-M, the rp2 port's
+emitter), run in ``qemu-system-arm -M mps2-an385 -icount shift=0``: instructions per ``loop()`` (mean and
+max, the clock's own cost subtracted), heap bytes per step (gc.mem_alloc()), and the instructions of
+one encoder edge of the plant's IRQ handler.
 """
 
 from __future__ import annotations
@@ -145,6 +151,102 @@ run()
 """
 
 
+_M0_SCRIPT = r"""
+import sys
+sys.path.insert(0, HOST)
+sys.path.insert(1, PROJECT)
+sys.path.insert(2, PROJECT + "/lib")
+import gc
+import machine
+import time
+import wncs_vm32
+import main
+import wncs_board
+import wncs_protocol as P
+
+clock = wncs_vm32.ticks_cpu
+
+
+def calibrate():
+    best = 1 << 29
+    for _ in range(20):
+        a = clock()
+        b = clock()
+        d = (b - a) & 0x3FFFFFFF
+        if d < best:
+            best = d
+    return best
+
+
+def run():
+    main.setup()
+    node = main.node
+    node.log = 0
+    u = machine._uarts[wncs_board.LINK_UART]
+    data = wncs_vm32.readfile(FRAMES)
+    n = len(data) // LEN
+    frames = [data[k * LEN:(k + 1) * LEN] for k in range(n)]
+    ctl = bytearray(P.CONTROL_FRAME_LEN)
+    pin = machine._pins.get(wncs_board._enc.ident) if wncs_board._enc is not None else None
+    over = calibrate()
+    gc.collect()
+    total = worst = alloc = edges = 0
+    for k in range(n):
+        time.NOW[0] += 20
+        if ROLE == "controller":
+            u.push(frames[k])
+        else:   # the plant: 40 encoder edges in this tick (timed apart), the tick, the control frame of the last sample
+            if pin is not None and pin.handler is not None:
+                a = clock()
+                for _ in range(40):
+                    pin.handler(pin)
+                edges += (clock() - a) & 0x3FFFFFFF
+            for t in machine._timers:
+                if t.callback is not None:
+                    t.callback(t)
+            if k:
+                P.encode_control(ctl, k & 0xFF, (k - 1) & 0xFF, (k * 37) % 4096)
+                u.push(ctl)
+        u.tx_len = 0
+        u.n_chunks = 0
+        if gc.mem_free() < 32768:
+            gc.collect()
+        m = gc.mem_alloc()
+        a = clock()
+        main.loop()
+        d = ((clock() - a) & 0x3FFFFFFF) - over
+        alloc += gc.mem_alloc() - m
+        total += d
+        if d > worst:
+            worst = d
+    gc.collect()
+    print("RESULT", total // n, worst, alloc, n, edges // (40 * n) if edges else 0, gc.mem_alloc(), gc.mem_free())
+
+
+run()
+"""
+
+
+def bench_m0plus(project: Path, role: str, frames: Path, frame_len: int, elf: Path, tmp: Path) -> dict:
+    """Instructions per step of a generated pico node on the Cortex-M0+ instruction set (qemu -icount), bytes per step."""
+    from wncs.assets import mpy_host_dir
+    from wncs.sim.vm32 import qemu_m0plus
+
+    run = tmp / f"m0-{project.name}"
+    run.mkdir()
+    script = run / "bench_m0.py"
+    script.write_text(f"HOST = {str(mpy_host_dir())!r}\nPROJECT = {str(project)!r}\nFRAMES = {str(frames)!r}\n"
+                      f"LEN = {frame_len}\nROLE = {role!r}\n" + _M0_SCRIPT)
+    r = qemu_m0plus(elf, script)
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
+    if r.returncode != 0 or not line:
+        tail = (r.stdout + r.stderr).strip().splitlines()
+        raise SystemExit(f"bench_micropython: the M0+ run of {project.name} failed (status {r.returncode}): "
+                         f"{tail[-1] if tail else 'no output'}")
+    mean, worst, alloc, n, edge, used, free = (int(x) for x in line[0].split()[1:])
+    return {"mean": mean, "max": worst, "alloc": alloc, "steps": n, "edge": edge, "heap_used": used, "heap_free": free}
+
+
 def sensor_frames(n: int) -> bytes:
     """n sensor frames as a plant sends them (sample k, a speed ramp, echo of the last control seq, 5 ms hold)."""
     from wncs.firmware.protocol import encode
@@ -161,9 +263,9 @@ def _projects(design, controller, delay_model, tmp: Path):
     from wncs.firmware.request import GenOptions
     from wncs.sim.emulator import build_node
 
-    c = tmp / f"due-{controller}"
+    c = tmp / f"uno-{controller}"   # the C build of the pico's fixed-point profile (16-bit words)
     m = tmp / f"pico-{controller}"
-    generate(design, GenOptions(board="due", role="controller", controller=controller, delay_model=delay_model), c)
+    generate(design, GenOptions(board="uno", role="controller", controller=controller, delay_model=delay_model), c)
     generate(design, GenOptions(board="pico", role="controller", controller=controller, delay_model=delay_model), m)
     return build_node(c), m
 
@@ -216,12 +318,17 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="passes; the best is reported (default 3)")
     ap.add_argument("--controllers", default="pi,adaptive-smith:dfr,smith:exact",
                     help="comma-separated controller[:delay model] list")
+    ap.add_argument("--m0plus", action="store_true",
+                    help="instead: instructions and heap bytes per step of the pico controllers and plant on the "
+                         "Cortex-M0+ instruction set (the 32-bit VM bare metal in qemu-system-arm -icount)")
     args = ap.parse_args(argv)
     from wncs.design.pipeline import load_design
     from wncs.firmware.protocol import frame_len
 
     design = load_design(None)
     flen = frame_len("sensor")
+    if args.m0plus:
+        return main_m0plus(design, args, flen)
     with tempfile.TemporaryDirectory(prefix="wncs-bench-mpy-") as t:
         tmp = Path(t)
         frames = tmp / "frames.bin"
@@ -247,6 +354,33 @@ def main(argv=None) -> int:
                   "bytecode and state, 64-bit port); micropython.mem_info() then:")
             for ln in m["mem_info"]:
                 print("   " + ln)
+    return 0
+
+
+def main_m0plus(design, args, flen: int) -> int:
+    """The --m0plus table: each pico controller of --controllers and the plant, --steps frames each."""
+    from wncs.firmware.project import generate
+    from wncs.firmware.request import GenOptions
+    from wncs.sim.vm32 import M0PLUS_ELF, build, sdist_dir
+
+    elf = build(sdist_dir(), ROOT / ".cache" / "vm32" / M0PLUS_ELF, ROOT / ".cache" / "vm32" / "build-m0plus",
+                cross="cortex-m0plus")
+    with tempfile.TemporaryDirectory(prefix="wncs-bench-m0-") as t:
+        tmp = Path(t)
+        frames = tmp / "frames.bin"
+        frames.write_bytes(sensor_frames(args.steps))
+        print(f"pico nodes on the Cortex-M0+ instruction set: MicroPython {M0PLUS_ELF} (the project's 32-bit VM, "
+              f"thumb emitter for armv6m) on qemu-system-arm mps2-an385 -icount shift=0; {args.steps} steps each, "
+              "the log off")
+        print(f"{'node':<32} {'insns/step':>10} {'max':>8} {'heap B/step':>11} {'at 125 MHz':>11}")
+        items = [("controller", *it.partition(":")[::2]) for it in args.controllers.split(",")] + [("plant", "", "")]
+        for role, ctl, dm in items:
+            proj = tmp / f"pico-{role}-{ctl}-{dm}"
+            generate(design, GenOptions(board="pico", role=role, controller=ctl or None, delay_model=dm or None), proj)
+            m = bench_m0plus(proj, role, frames, flen, elf, tmp)
+            label = f"{role} {ctl}{':' + dm if dm else ''}".strip()
+            print(f"{label:<32} {m['mean']:>10,} {m['max']:>8,} {m['alloc'] / m['steps']:>11.1f} "
+                  f"{m['mean'] / 125:>8.0f} us" + (f"   (+ {m['edge']:,} insns per encoder edge)" if m["edge"] else ""))
     return 0
 
 
