@@ -352,16 +352,18 @@ def _drive_pair(c_node, m_node, ticks, rx_every=None):
 
 
 @needs_vm
+@pytest.mark.parametrize("vm", ["unix", "vm32"])
 @pytest.mark.parametrize("role", ["ident", "echo-master", "echo-slave", "wired", "plant"])
-def test_every_role_behaves_as_the_c_sketch(role, design):
-    """Each role's MicroPython node against the Uno's C sketch, driven by the same ticks (encoder counts)
-    and link bytes: the same link bytes and the same PWM duty (Q12) after every event, and the same log
-    lines (the plant's log is the one difference: it has none on the C boards' link port)."""
+def test_every_role_behaves_as_the_c_sketch(role, vm, design):
+    """Each role's MicroPython node, in the unix port and in the 32-bit VM, against the Uno's C sketch (the
+    same 16-bit profile), driven by the same 400 ticks (encoder counts) and link bytes: the same link bytes
+    and the same PWM duty (Q12) after every event, and the same log lines (the plant's log is the one
+    difference: it has none on the C boards' link port)."""
     from wncs.sim.emulator import Node, build_node, generate_sources
     from wncs.sim.mpy_node import MpyNode
 
     c = Node(build_node(generate_sources(design, "uno", role)))
-    m = MpyNode(generate_sources(design, "pico", role))
+    m = MpyNode(generate_sources(design, "pico", role), vm=vm)
     # control frames answer the sample of this tick (sample k - 1), every 5th one a sample 20 ticks old
     # (beyond the freshness gate's age: both plants refuse it and flag LINK_ERRORS alike)
     ctrl = lambda k: (protocol.encode("control", seq=k & 0xFF, answer=(k - (20 if k % 5 == 0 else 1)) & 0xFF,  # noqa: E731
