@@ -471,3 +471,59 @@ def test_the_only_difference_of_micropython_plants_is_their_pwm_resolution(desig
     monkeypatch.setattr(mpy_node.MpyNode, "_step", step8)
     mpy, _ = _run(design, "adaptive-dfr-relay", 12.0, board="pico")
     np.testing.assert_array_equal(mpy.duty_board, due.duty_board)
+
+
+def test_the_report_says_what_the_16_bit_profile_costs_in_iae(design):
+    """A MicroPython loop role's report gives the IAE of the 16-bit profile against the Due's 32-bit words on the
+    wired loop (thesis motor: well under 1 %); the plant (no PI) has no such line."""
+    import re
+
+    files, report, _ = render_project(design, GenOptions(board="pico", role="controller", controller="adaptive-smith",
+                                                         delay_model="dfr"))
+    m = re.search(r"profile cost: IAE ([0-9.]+) rps s with 16-bit words against ([0-9.]+) with 32-bit words "
+                  r"\(([-+0-9.e]+) %\)", report)
+    assert m, report
+    iae16, iae32, rel = (float(x) for x in m.groups())
+    assert iae16 > 0 and iae32 > 0 and abs(rel) < 1.0
+    assert "profile cost" in files["wncs-report.txt"]
+    _, plant_report, _ = render_project(design, GenOptions(board="pico", role="plant"))
+    assert "profile cost" not in plant_report
+
+
+def test_the_profile_loop_is_the_pi_loop_in_floats_where_nothing_saturates(design):
+    """loop_iae against an independent computation: with setpoints low enough that the duty never reaches its
+    limits, the fixed-point loop is e = r - y, I += ki Ts e, u = round(kp e + I) (whole PWM counts, as the
+    firmware's duty), y = Ghat(z) u[k-1], here by scipy.signal.lfilter in floats, one sample at a time. The IAE
+    agrees within 0.5 % (32-bit words: to 1e-6; the 16-bit ones' speed LSB of 1/32 rps moves a few roundings
+    of the duty)."""
+    from scipy.signal import lfilter, lfiltic
+
+    from wncs.firmware.fixeddesign import fixed_design
+    from wncs.firmware.profilecost import loop_iae
+    from wncs.firmware.request import resolve_options
+
+    profile = [[0.0, 20.0], [2.0, 30.0], [4.0, 25.0]]
+    ts = float(design["ts"])
+    names = ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac", "sig_frac", "i_frac", "mode", "u_min", "u_max",
+             "threshold")
+    for board, rel in (("due", 1e-6), ("pico", 5e-3)):
+        fx = fixed_design(design, resolve_options(design, GenOptions(board=board, role="wired")))
+        v, s = dict(fx.values), fx.scale
+        b = [x / s for x in design["plant_discrete"]["num"]]
+        a = list(design["plant_discrete"]["den"])
+        got = loop_iae(v["word_bits"], tuple(v[f"pi_{k}"] for k in names), v["sig_frac"], b, a, profile, ts)
+        kp, ki_ts = fx.floats["kp"], fx.floats["ki_ts"]
+        t = np.arange(int(np.ceil(6.0 / ts))) * ts
+        r = np.select([t >= 4.0, t >= 2.0], [25.0, 30.0], 20.0)
+        bd = b[1:]   # fed u[k-1]: y[k] = b_1 u[k-1] + ... - a_1 y[k-1] - ... (b_0 = 0)
+        zi = lfiltic(bd, a, [0.0], [0.0])
+        integ, u, iae, us = 0.0, 0.0, 0.0, []
+        for rk in r:
+            y, zi = lfilter(bd, a, [u], zi=zi)
+            e = rk - y[0]
+            iae += abs(e) * ts
+            integ += ki_ts * e
+            u = float(np.sign(kp * e + integ) * np.floor(abs(kp * e + integ) + 0.5))
+            us.append(u)
+        assert 0 < min(us) and max(us) < v["pi_u_max"], "the check needs a loop that never saturates"
+        assert got == pytest.approx(iae, rel=rel), (board, got, iae)

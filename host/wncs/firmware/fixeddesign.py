@@ -30,6 +30,7 @@ from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.fixedpoint import (QFormat, allpass_table, allpass_three_term_bound, choose_q, pi_config,
                                       quantisation_report, quantise_coeffs)
+from wncs.firmware.profilecost import profile_cost
 from wncs.firmware.request import GenOptions, Resolved, resolve_options
 from wncs.registry import (
     DUTY_Q12_MAX,
@@ -410,6 +411,15 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
     abi.validate(v, f"the design for the {board.name} {res.role}")
     if board.kind is BoardKind.MICROPYTHON:
         report += _small_int_proof(v, board)
+        if v["has_pi"] and word != 32:   # what the profile costs against the Due's 32-bit words, on the loop
+            ref = pi_config(kp, ki_ts, 32, choose_q(max(2 * y_full, 2 * r_max, pwm_max + 1), 32).frac_bits,
+                            u_min=c["u_min"] * s, u_max=c["u_max"] * s, mode=c["anti_windup"],
+                            integral_threshold=c["integral_threshold"] * s, backcalc_gain=c["backcalc_gain"])
+            names = ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac", "sig_frac", "i_frac", "mode", "u_min", "u_max",
+                     "threshold")
+            cost = profile_cost(word, tuple(v[f"pi_{k}"] for k in names), sig_q.frac_bits, tuple(ref[k] for k in names),
+                                ref["sig_frac"], [x / s for x in b], a, profile, ts)
+            report.append(cost.line())
     return FixedDesign(values=v, groups=tuple(groups), origin=origin, sig_q=sig_q, scale=s, floats=floats,
                        delay_kind=kind, report_lines=tuple(report))
 

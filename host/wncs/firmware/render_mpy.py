@@ -28,6 +28,7 @@ from wncs.assets import mpy_runtime_dir
 from wncs.firmware import linkauth, protocol, variants
 from wncs.firmware.fixeddesign import FixedDesign
 from wncs.firmware.manifest import PROJECT_FILE, build_manifest, render_manifest
+from wncs.firmware.mpyref import RUNTIME_MODULES  # re-exported: the modules a project's lib/ gets
 from wncs.firmware.provenance import Provenance
 from wncs.firmware.request import Resolved
 from wncs.firmware.templating import environment, one_line, py_comment
@@ -35,10 +36,6 @@ from wncs.firmware.wiring import wiring
 from wncs.registry import DUTY_Q12_MAX, MODEL_FULL_SCALE, Discretisation, Role
 
 __all__ = ["RUNTIME_MODULES", "NODE_CLASSES", "PyDesign", "render_mpy_project", "py_literal"]
-
-#: The runtime modules copied to ``lib/`` (``firmware/mpy/``), in dependency order.
-RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", "wncs_smith.py", "wncs_auth.py",
-                   "wncs_node.py")
 
 #: role -> node class of ``wncs_node`` (hc05-at is a passthrough in main.py).
 NODE_CLASSES = {
