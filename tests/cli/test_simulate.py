@@ -143,3 +143,21 @@ def test_a_design_profile_longer_than_the_cap_is_refused_with_the_way_out(run_cl
     assert_one_line_error(res, "setpoint profile lasts", "more than the 3600 s", "--duration")
     ok = run_cli("simulate", "--design", "long.json", "--duration", "2", "--json", timeout=300)
     assert ok.rc == 0, ok.stderr
+
+
+def test_without_a_design_one_line_names_the_thesis_motor_and_errors_are_apart_from_rejections(run_cli, tmp_path):
+    """No --design: exit 0 and exactly one stderr line, that this is the built-in thesis motor and how to pass
+    one's own (gen-firmware too). On a lossless relay run the parsers drop nothing (parser_errors 0) while
+    the controller still rejects its late frames (controller_rejected, a field of its own)."""
+    res = run_cli("simulate", "--scenario", "adaptive-dfr-relay", "--duration", "5", "--json")
+    assert res.rc == 0, res.stderr
+    err = res.stderr.strip().splitlines()
+    assert len(err) == 1 and "built-in thesis motor" in err[0] and "--design design.json" in err[0]
+    obj = json.loads(res.stdout)
+    assert obj["frames_lost"] == 0 and obj["parser_errors"] == 0 and obj["controller_rejected"] > 0
+    gen = run_cli("gen-firmware", "--board", "due", "--role", "controller", "-o", str(tmp_path / "p"))
+    assert gen.rc == 0 and gen.stderr.strip().splitlines() == [err[0].replace("wncs simulate", "gen-firmware")]
+    design = run_cli("design", "-o", str(tmp_path / "d.json"))
+    assert design.rc == 0, design.stderr
+    own = run_cli("simulate", "--design", str(tmp_path / "d.json"), "--duration", "1", "--json")
+    assert own.rc == 0 and "built-in thesis motor" not in own.stderr

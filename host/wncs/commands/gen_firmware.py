@@ -7,7 +7,9 @@ firmware realises exact, pade, dfr"); the help lists the registry's names.
 
 from __future__ import annotations
 
-from wncs.design.pipeline import load_design
+import sys
+
+from wncs.design.pipeline import builtin_design_note, load_design
 from wncs.errors import WncsError
 from wncs.firmware.boards import board_names
 from wncs.registry import FIRMWARE_CONTROLLERS, FIRMWARE_DELAY_MODELS, LOOP_ROLES, LinkAuth, Role, SetpointSource
@@ -89,6 +91,8 @@ def run(args) -> int:
     design = load_design(args.design)
     key = _key(args, design)
     result = generate(design, opts, args.output, args.design if args.design is not None else BUILTIN_DESIGN, key)
+    if args.design is None:   # after the work: an error stays the one line it is
+        print(builtin_design_note("gen-firmware"), file=sys.stderr)
     print(result.summary())
     if args.report:
         print(result.report)

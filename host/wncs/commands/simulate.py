@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wncs.design.pipeline import load_design
+from wncs.design.pipeline import builtin_design_note, load_design
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, check_output_file
 from wncs.firmware.boards import load_board
@@ -275,6 +275,8 @@ def run(args) -> int:
     else:
         run_ = run_scenario(sim_cfg)
     res, m, m2 = run_.result, run_.metrics, run_.metrics_after_first_step
+    if args.design is None:   # after the run: an error stays the one line it is
+        print(builtin_design_note("wncs simulate"), file=sys.stderr)
     if plot is not None:
         from wncs.tools.report import plot_result  # deferred: matplotlib, only with --plot (0.3-0.9 s measured)
 
@@ -292,7 +294,7 @@ def run(args) -> int:
     for k in ("iae", "iae_bound", "iae_ratio", "overshoot_percent"):
         out[f"{k}_after_first_step"] = d2.get(k)
     counters = getattr(res, "counters", None) or {}
-    for k in ("samples", "frames_lost", "parser_errors", "stopped_samples"):
+    for k in ("samples", "frames_lost", "parser_errors", "controller_rejected", "stopped_samples"):
         v = counters.get(k)
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             out[k] = v

@@ -34,7 +34,8 @@ from wncs.errors import WncsError
 from wncs.fileio import read_json
 from wncs.registry import AntiWindup, DelayModel, Discretisation, LinkAuth, SmithMode
 
-__all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "thesis_design", "design_name", "summary", "resolve_plant",
+__all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "builtin_design_note", "thesis_design",
+           "design_name", "summary", "resolve_plant",
            "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
@@ -512,6 +513,12 @@ def load_design(path: str | Path | None) -> dict:
     if path is None:
         return thesis_design()
     return validate_design(read_json(path, "design file"), str(path))
+
+
+def builtin_design_note(command: str) -> str:
+    """The one stderr line of a command given no ``--design``: it runs the thesis motor, and how to pass yours."""
+    return (f"{command}: no --design given: this is the built-in thesis motor's design; for your own motor pass "
+            "--design design.json (from `wncs design`)")
 
 
 def summary(d: dict) -> str:

@@ -379,7 +379,8 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         "controller_link": cc,
         "plant_link": pc,
         "controller_rejected": int(len(frames["sample"]) - n),
-        "parser_errors": sum(c["bad_header"] + c["bad_crc"] for c in (cc, pc)) + int(len(frames["sample"]) - n),
+        # frames the parsers dropped (bad header or CRC), apart from the controller's rejections above
+        "parser_errors": sum(c["bad_header"] + c["bad_crc"] for c in (cc, pc)),
         "stopped_samples": stopped,
         "motor_stops": stops,
         "actuations": audit["actuations"],
