@@ -282,6 +282,10 @@ def test_simulate_cli_with_pico(tmp_path):
 
     out = json.loads(r.stdout)
     assert out["controller_board"] == "pico" and out["plant_board"] == "pico" and out["iae"] > 0
+    r32 = subprocess.run([sys.executable, "-m", "wncs", "simulate", "--board", "pico", "--scenario", "adaptive-dfr-relay",
+                          "--duration", "3", "--json", "--mpy-vm", "vm32"], capture_output=True, text=True, timeout=300)
+    assert r32.returncode == 0, r32.stderr
+    assert json.loads(r32.stdout)["iae"] == out["iae"]   # the 32-bit VM computes the same integers
     r = subprocess.run([sys.executable, "-m", "wncs", "simulate", "--controller-board", "pico", "--board", "nope"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode != 0 and "unknown board 'nope'" in r.stderr and "Traceback" not in r.stderr

@@ -85,6 +85,9 @@ def register(subparsers) -> None:
     p.add_argument("--controller-board", dest="controller_board", metavar="BOARD",
                    help="board of the controller node only (mixed pairs, e.g. --controller-board pico --board uno)")
     p.add_argument("--plant-board", dest="plant_board", metavar="BOARD", help="board of the plant node only")
+    p.add_argument("--mpy-vm", dest="mpy_vm", choices=("unix", "vm32"), default="unix",
+                   help="the VM a MicroPython node runs in: the unix port (default) or the 32-bit VM with the boards' "
+                        "31-bit small ints (built by scripts/setup.sh)")
     p.add_argument("--hil", choices=("host", "simavr"), default="host",
                    help="where the firmware runs: host (the generated C compiled for this machine, board layer "
                         "replaced, or a MicroPython board's project in the MicroPython VM; default) or simavr (both "
@@ -267,7 +270,7 @@ def run(args) -> int:
     # run in shadow (wncs.sim.smith.ReferenceController; ~30 ms per 20 s emulated; the host emulator only)
     fields["reference"] = csv_path is not None or plot is not None
     sim_cfg = SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
-                        plant_board=cfg["plant_board"], **fields)
+                        plant_board=cfg["plant_board"], mpy_vm=args.mpy_vm, **fields)
     if args.hil == "simavr":
         from wncs.sim.simavr import simulate_simavr  # deferred: only with --hil simavr
 
