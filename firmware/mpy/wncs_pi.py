@@ -57,12 +57,6 @@ class PI:
         lo = v & 0xFFFF
         self.k[2 * j + 1] = lo - 0x10000 if lo & 0x8000 else lo
 
-    def integral(self):
-        """The integral I (i_frac fractional bits)."""
-        if wncs_fixed.WORD_BITS == 16:
-            return (self.k[6] << 16) | (self.k[7] & 0xFFFF)
-        return self.integ
-
     @classmethod
     def from_design(cls, d):
         """The PI of a generated ``wncs_design`` (its PI_* values, the design ABI)."""
@@ -119,13 +113,13 @@ class PI:
         while j < 3:
             if j == 0:
                 v = int(self.ki_ts) * e
-                frm = int(self.ki_frac) + sig_frac
+                frm = int(self.i_shift_from)
             elif j == 1:
                 v = int(self.kp) * e
-                frm = int(self.kp_frac) + sig_frac
+                frm = int(self.p_shift_from)
             else:
                 v = int(self.kb) * dd
-                frm = int(self.kb_frac) + sig_frac
+                frm = int(self.b_shift_from)
             if frm >= i_frac:   # wncs_mul_align: a rounding right shift (wncs_acc_rshift_round) ...
                 n = frm - i_frac
                 if n > 0:

@@ -503,19 +503,18 @@ def test_the_profile_loop_is_the_pi_loop_in_floats_where_nothing_saturates(desig
     from scipy.signal import lfilter, lfiltic
 
     from wncs.firmware.fixeddesign import fixed_design
+    from wncs.firmware.fixedpoint import PI_CONFIG_FIELDS
     from wncs.firmware.profilecost import loop_iae
     from wncs.firmware.request import resolve_options
 
     profile = [[0.0, 20.0], [2.0, 30.0], [4.0, 25.0]]
     ts = float(design["ts"])
-    names = ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac", "sig_frac", "i_frac", "mode", "u_min", "u_max",
-             "threshold")
     for board, rel in (("due", 1e-6), ("pico", 5e-3)):
         fx = fixed_design(design, resolve_options(design, GenOptions(board=board, role="wired")))
         v, s = dict(fx.values), fx.scale
         b = [x / s for x in design["plant_discrete"]["num"]]
         a = list(design["plant_discrete"]["den"])
-        got = loop_iae(v["word_bits"], tuple(v[f"pi_{k}"] for k in names), v["sig_frac"], b, a, profile, ts)
+        got = loop_iae(v["word_bits"], {k: v[f"pi_{k}"] for k in PI_CONFIG_FIELDS}, b, a, profile, ts)
         kp, ki_ts = fx.floats["kp"], fx.floats["ki_ts"]
         t = np.arange(int(np.ceil(6.0 / ts))) * ts
         r = np.select([t >= 4.0, t >= 2.0], [25.0, 30.0], 20.0)

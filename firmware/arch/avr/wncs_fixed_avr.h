@@ -357,7 +357,7 @@ WNCS_INLINE wncs_uacc_t wncs_uacc_shl(wncs_uacc_t m, uint8_t n)
  * wncs_acc_rshift_round -- v / 2^n rounded half away from zero: for a compile-time n of 1..7 without the
  * negations, of 17..23 on 16-bit halves, otherwise the portable formula on the shift chains.
  */
-#define WNCS_ARCH_HAS_RSHIFT_ROUND 1
+#define WNCS_ARCH_HAS_RSHIFT_ROUND  /* this layer has its own (wncs_fixed.h tests only that it is defined) */
 WNCS_INLINE wncs_acc_t wncs_acc_rshift_round(wncs_acc_t v, uint8_t n)
 {
     wncs_uacc_t m, q;

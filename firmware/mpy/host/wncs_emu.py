@@ -94,6 +94,25 @@ def node_code(tick, p):
     main.loop()
 
 
+def metered(locked, tick, p):
+    """node_code(tick, p) and the heap bytes it allocates (gc.mem_alloc(), the GC off meanwhile; collected
+    before when the heap runs low); locked: under micropython.heap_lock(), where an allocation raises."""
+    if gc.mem_free() < 32768:
+        gc.collect()
+    gc.disable()
+    a = gc.mem_alloc()
+    if locked:
+        micropython.heap_lock()
+    try:
+        node_code(tick, p)
+    finally:
+        if locked:
+            micropython.heap_unlock()
+        grown = gc.mem_alloc() - a
+        gc.enable()
+    return grown
+
+
 def step(now, tick, rx):
     global loops, writes_seen, alloc_bytes, measured
     time.NOW[0] = now
@@ -103,20 +122,8 @@ def step(now, tick, rx):
     p = machine._pins.get(wncs_board._enc.ident) if (tick >= 0 and wncs_board._enc is not None) else None
     loops += 1
     if measure:
-        if gc.mem_free() < 32768:   # room for one step, collected outside the count
-            gc.collect()
-        gc.disable()
-        a = gc.mem_alloc()
-        if lock:
-            micropython.heap_lock()
-        try:
-            node_code(tick, p)
-        finally:
-            if lock:
-                micropython.heap_unlock()
-            alloc_bytes += gc.mem_alloc() - a
-            measured += 1
-            gc.enable()
+        alloc_bytes += metered(lock, tick, p)
+        measured += 1
     else:
         node_code(tick, p)
     flags = 0
@@ -149,20 +156,13 @@ def alloc_check(n, log):
             P.encode_sensor(frame, k & 0xFF, 40 + (k * 7) % 60, node.seq, 3, 0)
         frames.append(bytes(frame))
     u = _uart()
-    gc.collect()
-    gc.disable()
     grown = 0
     for k in range(n):
         time.NOW[0] = 1000 + 20 * k
         u.push(frames[k])
         u.tx_len = 0
         u.n_chunks = 0
-        if gc.mem_free() < 32768:   # room for one step, collected outside the count
-            gc.collect()
-        a = gc.mem_alloc()
-        main.loop()
-        grown += gc.mem_alloc() - a
-    gc.enable()
+        grown += metered(0, -1, None)   # loop() alone
     return grown
 
 

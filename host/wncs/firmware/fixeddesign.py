@@ -293,7 +293,8 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
     pot_full = pot_full_rps(design)   # the design's (the thesis's 0..200 rps range, 3.10, for its motor)
     r_max = max(max(abs(p[1]) for p in profile), pot_full)
     # signals hold speeds (and their differences, x2) and board duties (the model input)
-    sig_q = choose_q(max(2 * y_full, 2 * r_max, pwm_max + 1), word)
+    sig_range = max(2 * y_full, 2 * r_max, pwm_max + 1)
+    sig_q = choose_q(sig_range, word)
     rps_per_count = float(design["sensor"]["rps_per_count"])
     rpc_ints, rpc_q = quantise_coeffs([rps_per_count], word)
     rpc = int(rpc_ints[0])
@@ -346,9 +347,13 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
         # PI, in board counts: gains and limits scaled by s
         groups.append(Group.PI)
         kp, ki_ts = float(c["kp"]) * s, float(c["ki_ts"]) * s
-        pic = pi_config(kp, ki_ts, word, sig_q.frac_bits, u_min=c["u_min"] * s, u_max=c["u_max"] * s,
-                        mode=c["anti_windup"], integral_threshold=c["integral_threshold"] * s,
-                        backcalc_gain=c["backcalc_gain"])
+
+        def pi_at(word_bits, sig_frac):
+            return pi_config(kp, ki_ts, word_bits, sig_frac, u_min=c["u_min"] * s, u_max=c["u_max"] * s,
+                             mode=c["anti_windup"], integral_threshold=c["integral_threshold"] * s,
+                             backcalc_gain=c["backcalc_gain"])
+
+        pic = pi_at(word, sig_q.frac_bits)
         v["has_pi"] = 1
         v.update({f"pi_{k}": int(x) for k, x in pic.items()})
         floats.update({"kp": kp, "ki_ts": ki_ts, "kb": float(c["backcalc_gain"])})
@@ -412,14 +417,8 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
     if board.kind is BoardKind.MICROPYTHON:
         report += _small_int_proof(v, board)
         if v["has_pi"] and word != 32:   # what the profile costs against the Due's 32-bit words, on the loop
-            ref = pi_config(kp, ki_ts, 32, choose_q(max(2 * y_full, 2 * r_max, pwm_max + 1), 32).frac_bits,
-                            u_min=c["u_min"] * s, u_max=c["u_max"] * s, mode=c["anti_windup"],
-                            integral_threshold=c["integral_threshold"] * s, backcalc_gain=c["backcalc_gain"])
-            names = ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac", "sig_frac", "i_frac", "mode", "u_min", "u_max",
-                     "threshold")
-            cost = profile_cost(word, tuple(v[f"pi_{k}"] for k in names), sig_q.frac_bits, tuple(ref[k] for k in names),
-                                ref["sig_frac"], [x / s for x in b], a, profile, ts)
-            report.append(cost.line())
+            ref = pi_at(32, choose_q(sig_range, 32).frac_bits)
+            report.append(profile_cost(word, pic, ref, [x / s for x in b], a, profile, ts).line())
     return FixedDesign(values=v, groups=tuple(groups), origin=origin, sig_q=sig_q, scale=s, floats=floats,
                        delay_kind=kind, report_lines=tuple(report))
 

@@ -43,6 +43,7 @@ __all__ = [
     "allpass_table",
     "allpass_three_term_bound",
     "pi_config",
+    "PI_CONFIG_FIELDS",
     "QuantisationReport",
     "quantisation_report",
 ]
@@ -302,6 +303,12 @@ def allpass_three_term_bound(table: Sequence[int], table_frac: int, x_max: int, 
     coef = int(np.max(np.abs(c[:, 0]) + np.abs(c[:, 1])))
     bound = coef * (x_max + y_max + 1) + (x_max << int(table_frac))
     return bound if bound < (1 << (2 * word_bits - 1)) else None
+
+
+#: The fields of :func:`pi_config`'s result in the order of the C ``wncs_pi_config_t`` initialiser (and of
+#: the tuple the MicroPython ``wncs_pi.PI`` takes).
+PI_CONFIG_FIELDS = ("kp", "ki_ts", "kb", "kp_frac", "ki_frac", "kb_frac", "sig_frac", "i_frac", "mode", "u_min", "u_max",
+                    "threshold")
 
 
 def pi_config(kp: float, ki_ts: float, word_bits: int, sig_frac: int, *, u_min: float = 0,

@@ -16,6 +16,11 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numpy as np
+
+from wncs.design.setpoint import setpoint_at
+from wncs.firmware.fixedpoint import PI_CONFIG_FIELDS
+
 __all__ = ["ProfileCost", "loop_iae", "profile_cost"]
 
 
@@ -46,28 +51,23 @@ def _runtime(word_bits: int):
     return load_runtime(word_bits)
 
 
-def loop_iae(word_bits: int, pi_cfg: tuple, sig_frac: int, b, a, profile, ts: float) -> float:
-    """IAE (rps s) of the wired loop y = Ghat(z) u, u = the PI of ``pi_cfg`` (the C config initialiser,
-    board counts) on the speed in ``sig_frac`` fractional bits, over ``profile`` ([t_s, rps] steps) once.
+def loop_iae(word_bits: int, pi_cfg: dict, b, a, profile, ts: float) -> float:
+    """IAE (rps s) of the wired loop y = Ghat(z) u, u = the PI of ``pi_cfg`` (:func:`~wncs.firmware.fixedpoint.pi_config`,
+    board counts) on the speed in its ``sig_frac`` fractional bits, over ``profile`` ([t_s, rps] steps) once.
 
     ``b``, ``a``: Ghat(z) from board counts to rps (b_0 = 0, a_0 = 1).
     """
     rt = _runtime(word_bits)
-    pi = rt.wncs_pi.PI(tuple(int(x) for x in pi_cfg))
+    pi = rt.wncs_pi.PI(tuple(int(pi_cfg[k]) for k in PI_CONFIG_FIELDS))
     top = (1 << (word_bits - 1)) - 1
-    scale = float(1 << sig_frac)
+    scale = float(1 << int(pi_cfg["sig_frac"]))
     n = len(a) - 1
     us = [0.0] * (n + 1)   # u[k-1] .. u[k-n-1]
     ys = [0.0] * (n + 1)   # y[k-1] .. y[k-n]
     t_end = float(profile[-1][0]) + max(float(profile[-1][0]) - float(profile[-2][0]) if len(profile) > 1 else 2.0, 1.0)
-    steps = int(math.ceil(t_end / ts))
+    rs = setpoint_at(profile, np.arange(int(math.ceil(t_end / ts))) * ts, repeat=False)
     iae = 0.0
-    i = 0
-    for k in range(steps):
-        t = k * ts
-        while i + 1 < len(profile) and t >= profile[i + 1][0]:
-            i += 1
-        r = float(profile[i][1]) if t >= profile[i][0] else 0.0
+    for r in rs.tolist():
         y = sum(b[j] * us[j - 1] for j in range(1, n + 1)) - sum(a[j] * ys[j - 1] for j in range(1, n + 1))
         iae += abs(r - y) * ts
         y_q = max(-top - 1, min(top, round(y * scale)))
@@ -78,8 +78,6 @@ def loop_iae(word_bits: int, pi_cfg: tuple, sig_frac: int, b, a, profile, ts: fl
     return iae
 
 
-def profile_cost(word_bits: int, pi_cfg: tuple, sig_frac: int, ref_cfg: tuple, ref_sig_frac: int, b, a, profile,
-                 ts: float) -> ProfileCost:
-    """:class:`ProfileCost` of the ``word_bits`` PI (``pi_cfg``, ``sig_frac``) against the 32-bit one (``ref_cfg``)."""
-    return ProfileCost(word_bits, loop_iae(word_bits, pi_cfg, sig_frac, b, a, profile, ts),
-                       loop_iae(32, ref_cfg, ref_sig_frac, b, a, profile, ts))
+def profile_cost(word_bits: int, pi_cfg: dict, ref_cfg: dict, b, a, profile, ts: float) -> ProfileCost:
+    """:class:`ProfileCost` of the ``word_bits`` PI (``pi_cfg``) against the 32-bit one (``ref_cfg``)."""
+    return ProfileCost(word_bits, loop_iae(word_bits, pi_cfg, b, a, profile, ts), loop_iae(32, ref_cfg, b, a, profile, ts))
