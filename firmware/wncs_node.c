@@ -262,6 +262,8 @@ int wncs_ctrl_init(wncs_ctrl_t *n, const wncs_node_config_t *c, wncs_smith_t *sm
     n->have_sample = 0u;
     n->link_up = 0u;
     n->plant_stopped = 0u;
+    n->plant_fault = 0u;
+    n->plant_boot = 0u;
     return rc;
 }
 
@@ -390,6 +392,12 @@ void wncs_ctrl_on_sensor(wncs_ctrl_t *n, const wncs_node_config_t *c, const wncs
     uint8_t held;
     out->restarted = 0u;
     out->predicted = 0u;
+    n->plant_fault = wncs_status_fault(m->status);
+    out->fault = n->plant_fault;
+    if ((m->status & WNCS_STATUS_BOOT) != 0u && !n->plant_boot) {
+        n->link_up = 0u; /* the plant was reset: its samples count from 0 again; the loop restarts from rest */
+    }
+    n->plant_boot = (uint8_t)((m->status & WNCS_STATUS_BOOT) != 0u);
     out->y = y; /* (held, y_fb, tau_ms, r, duty, sample and frame_len: once each, on either path below) */
     /* RTT estimator (thesis 4.2-4.3, eq. 4.2): a new echo is a measurement (every frame, a late one too),
        none a vacant sample; a saturated hold is no measurement */
@@ -532,6 +540,7 @@ uint8_t wncs_ctrl_on_time(wncs_ctrl_t *n, const wncs_node_config_t *c, uint32_t 
     out->restarted = 0u;
     out->predicted = 1u;
     out->held = 1u;
+    out->fault = n->plant_fault;
     out->tau_ms = n->rtt.estimate_ms;
     out->y = 0;
     out->y_fb = 0;
@@ -620,6 +629,14 @@ void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
     p->controlled = 0u;
     p->booting = WNCS_BOOT_FRAMES;
     p->clamped = 0u;
+    wncs_guard_init(&p->guard);
+}
+
+void wncs_plant_fault(wncs_plant_t *p, uint8_t fault)
+{
+    wncs_guard_latch(&p->guard, fault);
+    p->duty_q12 = 0u;
+    p->stopped = 1u;
 }
 
 void wncs_plant_on_control(wncs_plant_t *p, const wncs_node_config_t *c, const wncs_control_t *m, uint32_t now_ms)
@@ -639,6 +656,10 @@ void wncs_plant_on_control(wncs_plant_t *p, const wncs_node_config_t *c, const w
 
 uint8_t wncs_plant_rx(wncs_plant_t *p, const wncs_node_config_t *c, uint8_t b, uint32_t now_ms)
 {
+    if (p->guard.fault != WNCS_FAULT_NONE) {
+        (void)wncs_parser_feed(&p->parser, b); /* counted, never applied: a latched fault waits for a reset */
+        return 0u;
+    }
     if (p->stopped) {
         /* stopped, the answer gate alone decides: a controller that rebooted (seq restarted) while old
            frames were replayed must not be locked out by the sequence window */
@@ -679,6 +700,15 @@ void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t c
         bad = 0u;                     /* the counters restart with the parser: no spurious LINK_ERRORS */
         p->bad_seen = 0u;
     }
+    if (wncs_guard_tick(&p->guard, &c->guard, c->ts_ms, p->duty_q12, counts) != WNCS_FAULT_NONE
+        && (p->duty_q12 != 0u || !p->stopped)) {
+        p->duty_q12 = 0u;             /* motor interlock: a sensor fault stops the motor, latched */
+        out->pwm_write = 1u;
+        if (!p->stopped) {
+            p->stopped = 1u;
+            wncs_fresh_stop(&p->fresh);
+        }
+    }
     out->duty_q12 = p->duty_q12;
     m->sample = wncs_fresh_next_sample(&p->fresh);
     m->counts = counts;
@@ -686,7 +716,7 @@ void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t c
     m->hold_ms = (uint8_t)(held > WNCS_HOLD_SATURATED_MS ? WNCS_HOLD_SATURATED_MS : held);
     m->status = (uint8_t)((p->stopped ? WNCS_STATUS_STOPPED : 0u) | (counts == 0xFFFFu ? WNCS_STATUS_ENC_OVERFLOW : 0u)
                           | (p->clamped ? WNCS_STATUS_DUTY_CLAMPED : 0u) | (bad != p->bad_seen ? WNCS_STATUS_LINK_ERRORS : 0u)
-                          | (p->booting ? WNCS_STATUS_BOOT : 0u));
+                          | (p->booting ? WNCS_STATUS_BOOT : 0u) | wncs_fault_status(p->guard.fault));
     p->bad_seen = bad;
     if (p->booting) {
         p->booting--;
@@ -716,6 +746,8 @@ uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p, const wncs_node_config_t *
 int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms)
 {
     w->sample = 0u;
+    w->duty_q12 = 0u;
+    wncs_guard_init(&w->guard);
     wncs_setpoint_init(&w->setpoint, c, now_ms);
     return (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0 || !node_consts_ok(c)) ? -1 : 0;
 }
@@ -727,6 +759,14 @@ void wncs_wired_on_tick(wncs_wired_t *w, const wncs_node_config_t *c, uint16_t c
     w->sample = (uint8_t)(w->sample + 1u);
     out->y = wncs_speed_from_counts(c, counts);
     out->r = wncs_setpoint_at(&w->setpoint, c, now_ms);
-    out->duty = wncs_pi_step(&w->pi, out->r, out->y);
-    out->duty_q12 = wncs_duty_q12(c, out->duty);
+    out->fault = wncs_guard_tick(&w->guard, &c->guard, c->ts_ms, w->duty_q12, counts);
+    if (out->fault != WNCS_FAULT_NONE) {
+        wncs_pi_reset(&w->pi);        /* motor interlock: duty 0, latched, no wind-up behind it */
+        out->duty = 0;
+        out->duty_q12 = 0u;
+    } else {
+        out->duty = wncs_pi_step(&w->pi, out->r, out->y);
+        out->duty_q12 = wncs_duty_q12(c, out->duty);
+    }
+    w->duty_q12 = out->duty_q12;
 }

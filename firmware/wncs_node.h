@@ -33,6 +33,7 @@
 #include "wncs_rtt.h"
 #include "wncs_smith.h"
 #include "wncs_fresh.h"
+#include "wncs_guard.h"
 #include "wncs_protocol.h"
 
 #ifdef __cplusplus
@@ -70,6 +71,7 @@ typedef struct {
                                      /* samples or is refused (wncs_fresh.h; 1..255)             */
     uint16_t overdue_ms;             /* controller: a sensor frame not arrived this long after its */
                                      /* expected arrival is predicted (1..ts_ms-1; link.overdue_s) */
+    wncs_guard_config_t guard;       /* plant, wired: the motor interlock's limits (wncs_guard.h)  */
 } wncs_node_config_t;
 
 /* ------------------------------------------------------------------ units */
@@ -123,6 +125,8 @@ typedef struct {
     uint8_t have_sample;             /* last_sample is valid (0 after a restart)                 */
     uint8_t link_up;                 /* frames arrive (0 at start and after an outage)           */
     uint8_t plant_stopped;           /* the last frame had status STOPPED                        */
+    uint8_t plant_fault;             /* the fault code of the last frame (WNCS_FAULT_*)           */
+    uint8_t plant_boot;              /* the last frame had status BOOT (a plant just reset)       */
 #if WNCS_LINK_TAG_LEN
     const wncs_auth_key_t *key;      /* the pair's key (wncs_ctrl_set_key)                       */
     uint32_t session;                /* the plant's session of the last authenticated frame      */
@@ -143,6 +147,7 @@ typedef struct {
     wncs_sig_t r, y, y_fb;           /* setpoint, measured speed, PI feedback (signal format)    */
     int16_t duty;                    /* PI output, board PWM counts                              */
     uint16_t tau_ms;                 /* RTT estimate                                             */
+    uint8_t fault;                   /* the plant's latched motor fault (WNCS_FAULT_*, 0: none)    */
 } wncs_ctrl_out_t;
 
 /* Returns 0, or -1 if the PI or the predictor configuration is invalid (or smith storage is
@@ -188,6 +193,7 @@ typedef struct {
     uint8_t controlled;              /* a control frame has been applied since reset              */
     uint8_t booting;                 /* sensor frames still to flag BOOT                          */
     uint8_t clamped;                 /* the duty in use was clamped to duty_q12_max               */
+    wncs_guard_t guard;              /* the motor interlock: a latched fault holds the PWM at 0    */
 #if WNCS_LINK_TAG_LEN
     const wncs_auth_key_t *key;      /* the pair's key (wncs_plant_set_key)                      */
     uint32_t session;                /* this boot's session, in every sensor frame               */
@@ -219,10 +225,14 @@ uint8_t wncs_plant_rx(wncs_plant_t *p, const wncs_node_config_t *c, uint8_t b, u
 /* Apply an accepted control frame: the duty (clamped to duty_q12_max) from now on. */
 void wncs_plant_on_control(wncs_plant_t *p, const wncs_node_config_t *c, const wncs_control_t *m, uint32_t now_ms);
 /* The sample tick: failsafe (after missed_frames_stop samples without control: duty 0, STOPPED,
- * wncs_fresh_stop), then the sensor frame of the sample with its encoder counts (counted as sent:
- * the caller sends out->frame before it feeds the next link byte). */
+ * wncs_fresh_stop), the motor interlock (wncs_guard.h: a stall or overspeed latches a fault, duty 0,
+ * STOPPED and FAULT, and no control frame applies until wncs_plant_init), then the sensor frame of the
+ * sample with its encoder counts (counted as sent: the caller sends out->frame before it feeds the next
+ * link byte). */
 void wncs_plant_on_tick(wncs_plant_t *p, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,
                         wncs_plant_out_t *out);
+/* Latch a fault found outside the interlock (WNCS_FAULT_INIT: a board init failed): duty 0 from now on. */
+void wncs_plant_fault(wncs_plant_t *p, uint8_t fault);
 /* 1 while under control (a duty applied, not stopped): the LED. */
 uint8_t wncs_plant_under_control(const wncs_plant_t *p);
 /* The duty in use in board PWM counts (for the log; divides). */
@@ -233,6 +243,8 @@ uint32_t wncs_plant_pwm_counts(const wncs_plant_t *p, const wncs_node_config_t *
 typedef struct {
     wncs_pi_t pi;
     wncs_setpoint_t setpoint;
+    wncs_guard_t guard;              /* the motor interlock: a latched fault holds the PWM at 0    */
+    uint16_t duty_q12;               /* the duty in use (written at the last tick)               */
     uint8_t sample;                  /* sample counter of the next tick                          */
 } wncs_wired_t;
 
@@ -241,9 +253,12 @@ typedef struct {
     wncs_sig_t r, y;                 /* setpoint, measured speed (signal format)                 */
     int16_t duty;                    /* board PWM counts                                        */
     uint16_t duty_q12;               /* the duty to write (Q12 of full PWM)                      */
+    uint8_t fault;                   /* the latched motor fault (WNCS_FAULT_*): duty 0, PI at rest */
 } wncs_wired_out_t;
 
 int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms);
+/* One tick: the interlock on the duty in use and the counts (a latched fault: duty 0 and the PI at rest
+ * until wncs_wired_init), else setpoint, PI and the new duty. */
 void wncs_wired_on_tick(wncs_wired_t *w, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,
                         wncs_wired_out_t *out);
 

@@ -48,6 +48,10 @@ static inline void wncs_board_init(uint8_t with_encoder, uint8_t with_tick)
     wncs_host_board_init(with_encoder, with_tick);
 }
 
+/* The emulator hands whole counts per sample, after its model of the boards' glitch filter
+   (wncs.sim.sensorfault): no edge is rejected here. */
+static inline uint16_t wncs_encoder_glitches(void) { return 0u; }
+
 /* True once per sample raised by the emulator; *counts gets that sample's encoder edges. */
 static inline uint8_t wncs_tick_take(uint16_t *counts)
 {

@@ -22,6 +22,7 @@ attributes) as long as the integers stay small ints; the log line is written wit
 import wncs_fixed
 import wncs_protocol as P
 from wncs_fixed import rshift_round, sig_from_acc
+from wncs_guard import Guard, fault_status, status_fault
 from wncs_pi import PI
 from wncs_rtt import RTT
 from wncs_variants import ABI_VERSION, DUTY_Q12_MAX, HOLD_SATURATED_MS, LOST_FRAMES_MAX, SETPOINT_POT, SETPOINT_PROFILE
@@ -174,6 +175,8 @@ class ControllerNode:
         self.duty = 0              # the duty in use (of the last control frame sent)
         self.link_up = 0
         self.plant_stopped = 0
+        self.plant_fault = 0
+        self.plant_boot = 0
         self.mask = board.MS_PERIOD - 1
         self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
         self.log = board.LOG
@@ -266,6 +269,10 @@ class ControllerNode:
         """
         d = self.d
         stopped = status & P.STATUS_STOPPED
+        boot = status & P.STATUS_BOOT
+        if boot and not self.plant_boot:
+            self.link_up = 0   # the plant was reset: its samples count from 0 again; the loop restarts from rest
+        self.plant_boot = 1 if boot else 0
         ahead = (sample - self.last_sample) & 0xFF
         y = speed_from_counts(d, counts)
         smith = self.smith
@@ -315,7 +322,7 @@ class ControllerNode:
         if self.log:
             if sample == 0:
                 print(P.LOG_HEADER_CONTROLLER)
-            print(now, sample, crps(d, self.r), crps(d, y), duty, tau_ms, crps(d, y_fb), sep=",")
+            print(now, sample, crps(d, self.r), crps(d, y), duty, tau_ms, crps(d, y_fb), self.plant_fault, sep=",")
         return duty
 
     @micropython.native
@@ -369,6 +376,7 @@ class ControllerNode:
         while n > 0:
             for i in range(n):
                 if p.feed(rx[i]) == P.MSG_SENSOR:
+                    self.plant_fault = status_fault(p.sensor_status)   # the plant's latched motor fault, logged
                     self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms,
                                    p.sensor_status, b.millis())
             n = b.link_readinto(rx)
@@ -395,8 +403,15 @@ class PlantNode:
         self.s_hi = self.s_lo = 0   # this boot's session, as halves
         self.frame = bytearray(P.SENSOR_FRAME_LEN)
         self.rx = bytearray(64)
-        # freshness gate (firmware/wncs_fresh.c): sensor frames sent since reset, the oldest sample an
-        # answer may still answer, control frames refused
+        self.guard = Guard(d)
+        self.init_state()
+        self.mask = board.MS_PERIOD - 1
+        self.log = board.LOG
+
+    def init_state(self):
+        """The state of a plant after reset (wncs_plant_init): no control, no fault. The freshness gate
+        (firmware/wncs_fresh.c): sensor frames sent since reset, the oldest sample an answer may still
+        answer, control frames refused."""
         self.sent = 0
         self.floor = 0
         self.refused = 0
@@ -409,11 +424,17 @@ class PlantNode:
         self.applied_ms = 0
         self.bad_seen = 0
         self.duty_q12 = 0
-        self.mask = board.MS_PERIOD - 1
-        self.log = board.LOG
+        self.guard.init()
+
+    def fault(self, code):
+        """Latch a fault found outside the interlock (FAULT_INIT): duty 0 from now on (wncs_plant_fault)."""
+        self.guard.latch(code)
+        self.duty_q12 = 0
+        self.stopped = 1
 
     def setup(self):
-        """setup(): board with encoder and tick, link, log header."""
+        """setup(): board with encoder and tick, link, log header (a reset: the state of wncs_plant_init)."""
+        self.init_state()
         self.board.init(1, 1)
         if self.log:
             print(P.LOG_HEADER_PLANT)
@@ -496,17 +517,24 @@ class PlantNode:
             self.refused = 0
             bad = 0
             self.bad_seen = 0
+        fault = self.guard.tick(self.duty_q12, counts)
+        if fault and (self.duty_q12 != 0 or not self.stopped):
+            self.board.pwm_write_q12(0)   # motor interlock: a sensor fault stops the motor, latched
+            self.duty_q12 = 0
+            if not self.stopped:
+                self.stopped = 1
+                self.floor = self.sent
         s = self.sent & 0xFF
         status = ((P.STATUS_STOPPED if self.stopped else 0) | (P.STATUS_ENC_OVERFLOW if counts == 0xFFFF else 0)
                   | (P.STATUS_DUTY_CLAMPED if self.clamped else 0) | (P.STATUS_LINK_ERRORS if bad != self.bad_seen else 0)
-                  | (P.STATUS_BOOT if self.booting else 0))
+                  | (P.STATUS_BOOT if self.booting else 0) | fault_status(fault))
         self.bad_seen = bad
         if self.booting:
             self.booting -= 1
         if self.tagger is not None:   # the session and this sample's 32-bit index, under the tag
             sent = self.sent
-            P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status, self.s_hi, self.s_lo,
-                            (sent >> 16) & 0xFFFF, sent & 0xFFFF, self.tagger)
+            P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status, self.s_hi,
+                            self.s_lo, (sent >> 16) & 0xFFFF, sent & 0xFFFF, self.tagger)
         else:
             P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status)
         self.board.link_write(self.frame)
@@ -514,7 +542,8 @@ class PlantNode:
         if self.log:
             if s == 0:
                 print(P.LOG_HEADER_PLANT)
-            print(now, s, counts, self.duty_q12 * d.PWM_FULL // DUTY_Q12_MAX, self.missed, sep=",")
+            print(now, s, counts, self.duty_q12 * d.PWM_FULL // DUTY_Q12_MAX, self.missed, fault, self.board.glitches(),
+                  sep=",")
 
     @micropython.native
     def loop(self):
@@ -530,7 +559,7 @@ class PlantNode:
             for i in range(n):
                 if self.stopped:
                     p.have_seq[P.MSG_CONTROL] = 0  # stopped, the answer gate alone decides (wncs_parser_forget)
-                if p.feed(rx[i]) == P.MSG_CONTROL:
+                if p.feed(rx[i]) == P.MSG_CONTROL and not self.guard.fault:   # a latched fault: never applied
                     if self.fresh_accept(p.control_answer):
                         self.apply(p.control_seq, p.control_duty, b.millis())
                     else:
@@ -548,10 +577,15 @@ class WiredNode:
         self.d = d
         self.pi = PI.from_design(d)
         self.setpoint = Setpoint(board, d)
+        self.guard = Guard(d)
+        self.duty_q12 = 0
         self.sample = 0
 
     def setup(self):
-        """setup(): board with encoder and tick, log header, profile start."""
+        """setup(): board with encoder and tick, log header, profile start (a reset: no fault)."""
+        self.sample = 0
+        self.duty_q12 = 0
+        self.guard.init()
         self.board.init(1, 1)
         print(P.LOG_HEADER_WIRED)
         self.pi.reset()
@@ -567,13 +601,21 @@ class WiredNode:
             now = b.millis()
             y = speed_from_counts(d, counts)
             r = self.setpoint.value(now)
-            duty = self.pi.step(r, y)
-            b.pwm_write_q12(duty_q12(d, duty))
+            fault = self.guard.tick(self.duty_q12, counts)
+            if fault:
+                self.pi.reset()   # motor interlock: duty 0, latched, no wind-up behind it
+                duty = 0
+                q = 0
+            else:
+                duty = self.pi.step(r, y)
+                q = duty_q12(d, duty)
+            self.duty_q12 = q
+            b.pwm_write_q12(q)
             s = self.sample
             if s == 0:
                 print(P.LOG_HEADER_WIRED)
             self.sample = (s + 1) & 0xFF
-            print(now, s, crps(d, r), crps(d, y), duty, sep=",")
+            print(now, s, crps(d, r), crps(d, y), duty, fault, b.glitches(), sep=",")
 
 
 class IdentNode:

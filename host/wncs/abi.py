@@ -76,7 +76,7 @@ __all__ = [
 #: Version of this declaration. A generated project carries it (``WNCS_DESIGN_ABI_VERSION``,
 #: ``ABI_VERSION``, the manifest's ``design_abi.version``); the runtime and the emulator refuse
 #: another. Bump it with any change to :data:`PARAMS` or :data:`TEXTS`.
-ABI_VERSION = 1
+ABI_VERSION = 2
 
 #: The largest order of the runtime's Direct-Form-I filter (C ``WNCS_DF1_MAX_ORDER``).
 DF1_MAX_ORDER = 4
@@ -237,6 +237,17 @@ PARAMS: tuple[Param, ...] = (
        "this many samples (the RTT clamp in samples, rounded up)", lo=1, hi=255, source="ts"),
     _p("watchdog_ms", "uint16_t", "ms", "hardware watchdog of the nodes that drive the motor", lo=16, hi=8000,
        source="wncs.firmware.fixeddesign.WATCHDOG_MS"),
+    _p("guard_duty_q12", "uint16_t", "Q12 of full PWM", "the motor interlock's duty: at or above it the motor must "
+       "turn (wncs.design.guard)", lo=1, hi=4095, source="wncs.design.guard (the plant model)"),
+    _p("guard_still_ms", "uint16_t", "ms", "that duty without an encoder edge this long latches FAULT stall",
+       lo="2 * ts_ms", hi=60000, source="wncs.design.guard (the plant model and sensor.slots)"),
+    _p("guard_over_counts", "uint16_t", "counts per sample", "more counts in a sample than this is an overspeed "
+       "sample (far above the motor's top speed)", lo=1, hi=65534, source="wncs.design.guard (the plant model)"),
+    _p("guard_over_samples", "uint8_t", "samples", "overspeed samples in a row that latch FAULT overspeed", lo=1,
+       hi=255, source="wncs.design.guard"),
+    _p("guard_edge_us", "uint16_t", "us", "the encoder glitch filter: an edge closer than this to the last one "
+       "counted is rejected (0: closer than any board timer resolves)", lo=0, hi=65535,
+       source="wncs.design.guard (the plant model and sensor.slots)"),
     _p("pot_full", "sig", "rps, sig_frac fractional bits", "setpoint of the full potentiometer (and the largest serial one)",
        lo=0, source="setpoint.pot_full_rps"),
     _p("setpoint_source", "uint8_t", "-", "where the setpoint comes from (--setpoint)", choices=tuple(range(len(SetpointSource))),

@@ -31,6 +31,7 @@ __all__ = [
     "SmithMode",
     "Role",
     "SetpointSource",
+    "MotorFault",
     "NetworkPreset",
     "OpenLoop",
     "GainsChoice",
@@ -282,6 +283,31 @@ class SetpointSource(Variant):
     SERIAL = "serial", "'S<rps>' lines on the log port", ""
 
 
+class MotorFault(Variant):
+    """The motor faults the interlock of a motor node latches (``wncs_guard``; the sensor frame's ``fault``).
+
+    The code is the member's index (0: none). A latched fault holds the PWM at 0 until the node is reset.
+    """
+
+    NONE = "none", "no fault", ""
+    STALL = "stall", "duty above the guard's threshold and no encoder edge for guard_still_ms: a cut encoder wire, " \
+        "an encoder stuck high or low, a blocked rotor", ""
+    OVERSPEED = "overspeed", "encoder counts far above the motor's top speed for guard_over_samples samples in a " \
+        "row: electrical noise on the encoder line", ""
+    INIT = "init", "a board init step failed (timer, PWM, encoder interrupt): the node never drives the motor", ""
+
+    @property
+    def code(self) -> int:
+        """The code on the link and in the logs."""
+        return list(MotorFault).index(self)
+
+    @classmethod
+    def name_of(cls, code: int) -> str:
+        """The fault's name for a code; ``code <n>`` for a code this version does not know."""
+        members = list(cls)
+        return members[code].value if 0 <= int(code) < len(members) else f"code {int(code)}"
+
+
 class NetworkPreset(Variant):
     """The built-in network models of ``--network`` (``fixed:S`` and trace files are parsed by wncs.sim.network)."""
 
@@ -403,4 +429,5 @@ def shared_constants() -> list[tuple[str, int, str]]:
     rows += [(f"SMITH_{m.name}", m.c_id, f"delay model '{m.value}' (thesis {m.thesis})") for m in FIRMWARE_DELAY_MODELS]
     rows += [(f"AW_{m.name}", m.c_id, f"anti-windup '{m.value}'") for m in AntiWindup]
     rows += [(f"SETPOINT_{m.name}", i, f"setpoint source '{m.value}'") for i, m in enumerate(SetpointSource)]
+    rows += [(f"FAULT_{m.name}", m.code, f"motor fault '{m.value}'") for m in MotorFault]
     return rows

@@ -19,11 +19,11 @@ from conftest import ROOT
 from wncs.firmware import protocol as P
 
 N_LINES = 1_000_000
-FIELDS = "t_ms,sample,counts,duty,missed"
+FIELDS = "t_ms,sample,counts,duty,missed,fault,glitches"
 
 
 def _row(k: int) -> str:
-    return f"{20 * k},{k},{k % 50},{k % 4096},{k % 3}"
+    return f"{20 * k},{k},{k % 50},{k % 4096},{k % 3},{k % 4},{k % 7}"
 
 
 def _peak_rss_kib(pid: int) -> int:
@@ -70,13 +70,18 @@ def test_a_million_lines_in_constant_memory_rotated_and_none_lost(tmp_path):
         os.close(slave)
     assert proc.returncode == 0, err
     assert f"wrote {N_LINES} rows" in err and "garbage=0" in err
-    # A leak of one row per line (a list of five ints, >= 100 B) would add >= 85 MiB over the last 900,000
+    # A leak of one row per line (a list of six ints, >= 100 B) would add >= 85 MiB over the last 900,000
     # lines; 2 MiB covers the allocator's and the interpreter's own growth.
     assert late - early < 2048, (early, late)
-    # rotated at 4 MiB (about 23 MB of CSV: 5 full files and the current one), oldest run.5.csv first; each
+    # rotated at 4 MiB (about 29 MB of CSV: 6 or 7 full files and the current one), oldest first; each
     # rotated file reached the limit and holds at most one line more, and each starts with the header
+    full, size = 0, len(FIELDS) + 1
+    for k in range(N_LINES):
+        size += len(_row(k)) + 1
+        if size >= 4 << 20:
+            full, size = full + 1, len(FIELDS) + 1
     files = sorted(tmp_path.glob("run.*.csv"), key=lambda p: -int(p.name.split(".")[1])) + [out]
-    assert [p.name for p in files] == [f"run.{k}.csv" for k in range(5, 0, -1)] + ["run.csv"]
+    assert full >= 5 and [p.name for p in files] == [f"run.{k}.csv" for k in range(full, 0, -1)] + ["run.csv"]
     rows = []
     for p in files:
         text = p.read_text()

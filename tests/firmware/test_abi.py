@@ -111,7 +111,7 @@ def test_validate_refuses_missing_extra_and_malformed_values(design):
     v = _values(design, controller="adaptive-smith", delay_model="dfr")
     with pytest.raises(WncsError, match="tau_ms .* is missing"):
         abi.validate({k: x for k, x in v.items() if k != "tau_ms"})
-    with pytest.raises(WncsError, match="bogus are not values of the design ABI v1"):
+    with pytest.raises(WncsError, match=f"bogus are not values of the design ABI v{abi.ABI_VERSION}"):
         abi.validate(dict(v, bogus=1))
     with pytest.raises(WncsError, match="plant_a has 2 entries, the design ABI wants plant_order = 1"):
         abi.validate(dict(v, plant_a=(1, 2)))
@@ -146,7 +146,7 @@ def _compile(header_text: str, tmp_path, name: str):
     ("WNCS_MISSED_FRAMES_STOP", "254u", "255u", "missed_frames_stop out of its range 1..254"),
     ("WNCS_OVERDUE_MS", "19u", "20u", "overdue_ms out of its range 1..ts_ms - 1"),
     ("WNCS_PI_U_MIN", "255", "256", "pi_u_min out of its range -32767..pi_u_max"),
-    ("WNCS_DESIGN_ABI_VERSION", "1u", "99u", "generated for another design ABI"),
+    ("WNCS_DESIGN_ABI_VERSION", f"{abi.ABI_VERSION}u", "99u", "generated for another design ABI"),
 ])
 def test_the_c_compiler_holds_the_same_bounds(macro, good, bad, needle, tmp_path, design):
     """The header's static asserts refuse exactly where abi.validate does: the last good value compiles."""
@@ -166,7 +166,7 @@ def test_the_micropython_runtime_refuses_another_abi(design):
     d = load_design(text)
     rt.wncs_node.check_design(d)
     d.ABI_VERSION = abi.ABI_VERSION + 1
-    with pytest.raises(ValueError, match="design ABI v2, this runtime .* reads v1: regenerate"):
+    with pytest.raises(ValueError, match=f"design ABI v{abi.ABI_VERSION + 1}, this runtime .* reads v{abi.ABI_VERSION}: regenerate"):
         rt.wncs_node.PlantNode(object(), d)
 
 

@@ -107,7 +107,7 @@ def test_bad_manifests_give_one_line(tmp_path):
     good = json.loads(_golden("uno-controller-pi", PROJECT_FILE))
     good["design_abi"]["version"] = 0
     p.write_text(json.dumps(good), encoding="utf-8")
-    with pytest.raises(WncsError, match=r"design ABI v0, this wncs reads v1; regenerate it: gen-firmware --board uno"):
+    with pytest.raises(WncsError, match=rf"design ABI v0, this wncs reads v{abi.ABI_VERSION}; regenerate it: gen-firmware --board uno"):
         load_manifest(tmp_path)
 
 
@@ -132,7 +132,7 @@ def test_log_print_statements_come_from_the_definition():
     with pytest.raises(WncsError, match="gives rtt_ms"):
         log_print_c("ident", dict(exprs, rtt_ms="x"))
     # the scales of the definition are what the reader applies: 1234 centi-rps = 12.34 rps exactly
-    rec = parse_log_line("1240,62,1234,-5,180,80,-125", "controller")
+    rec = parse_log_line("1240,62,1234,-5,180,80,-125,1", "controller")
     assert rec == {"role": "controller", "t_s": 1.24, "sample": 62, "setpoint_rps": 12.34, "speed_rps": -0.05,
-                   "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25}
-    assert parse_log_line("1240,62,1234,5,-180,80,-125", "controller") is None  # duty is unsigned
+                   "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25, "fault": 1}
+    assert parse_log_line("1240,62,1234,5,-180,80,-125,0", "controller") is None  # duty is unsigned

@@ -35,7 +35,7 @@ PI_MODES = AntiWindup.values()
 FW = ROOT / "firmware"
 RUNTIME = ["wncs_fixed.c", "wncs_df1.c", "wncs_pi.c", "wncs_rtt.c", "wncs_smith.c", "wncs_fresh.c", "wncs_log.c"]
 #: cross-compiled too (they include the generated protocol header; tests/firmware/test_node_c.py runs them on the host)
-CROSS = RUNTIME + ["wncs_node.c"]
+CROSS = RUNTIME + ["wncs_node.c", "wncs_guard.c"]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 
 TS = 0.02

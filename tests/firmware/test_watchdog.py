@@ -93,13 +93,14 @@ def test_uno_plant_clears_mcusr_in_init3_and_kicks_the_wdt(design, tmp_path_fact
 
 
 @needs_avr
-def test_uno_controller_has_no_watchdog_but_clears_mcusr(design, tmp_path_factory):
+def test_uno_controller_arms_the_watchdog_after_clearing_mcusr(design, tmp_path_factory):
+    """The controller closes the loop: a hung one resets (and answers again) within 250 ms, as the motor nodes do."""
     root = tmp_path_factory.mktemp("wdt-ctrl")
     build = build_avr_project(_project(design, "uno-controller-pi", root), root / "avr")
     sym = _symbols(build.elf)
     assert sym["__init"] < sym["wncs_wdt_early"] < sym["__do_copy_data"]
     text = subprocess.run(["avr-objdump", "-d", str(build.elf)], capture_output=True, text=True, check=True).stdout
-    assert text.count("wdr") == 1                    # only the early disable
+    assert text.count("wdr") >= 2                    # the early disable, then the kick of every loop()
 
 
 @needs_avr
@@ -127,8 +128,8 @@ def _arm_object(design, name: str, tmp: Path) -> str:
 
 @needs_arm
 @pytest.mark.parametrize("name, motor", [("due-plant", True), ("due-wired", True), ("due-ident", True),
-                                         ("due-controller-pi", False)])
-def test_due_sketch_defines_watchdog_setup_only_on_motor_nodes(design, tmp_path, name, motor):
+                                         ("due-controller-pi", True), ("due-echo-master", False)])
+def test_due_sketch_defines_watchdog_setup_on_motor_and_loop_nodes(design, tmp_path, name, motor):
     nm = _arm_object(design, name, tmp_path)
     defined = {line.split(None, 2)[2] for line in nm.splitlines() if re.match(r"^[0-9a-f]+ T ", line)}
     undefined = {line.strip()[2:] for line in nm.splitlines() if line.strip().startswith("U ")}

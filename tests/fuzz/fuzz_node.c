@@ -19,7 +19,9 @@
  *     reports an applied control frame or the failsafe stops the motor (then it is 0 and the
  *     frame says STOPPED); an applied frame answers a sample sent at most answer_max_age samples
  *     ago (the model counts the samples in 64 bits); a failsafe stop happens after exactly
- *     missed_frames_stop + 1 silent ticks; every sensor frame decodes.
+ *     missed_frames_stop + 1 silent ticks; every sensor frame decodes. The counts of each tick are link
+ *     bytes too (0 .. 65535): the motor interlock (wncs_guard.h) may latch a fault, and then the duty is
+ *     0, the frame says STOPPED and the fault, and no control frame applies again.
  */
 #include <stdint.h>
 #include <stdlib.h>
@@ -92,6 +94,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             age = (uint8_t)((uint8_t)last - answer);
             CHECK(age <= last && age <= c->answer_max_age);
             CHECK(plant.duty_q12 <= c->duty_q12_max);
+            CHECK(plant.guard.fault == WNCS_FAULT_NONE); /* a latched fault: never applied */
             controlled = 1u;
             stopped = 0u;
             silent = 0u;
@@ -104,11 +107,19 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             since_tick = 0u;
             now += c->ts_ms + jitter;
             silent++;
+            uint8_t was_fault = (uint8_t)(plant.guard.fault != WNCS_FAULT_NONE);
+            uint16_t held = plant.duty_q12;
             wncs_plant_on_tick(&plant, c, (uint16_t)(b * 257u), now, &out);
             CHECK(wncs_decode_sensor(out.frame, out.frame_len, &m));
             CHECK(m.sample == (uint8_t)sent);
+            CHECK(wncs_status_fault(m.status) == plant.guard.fault);
             sent++;
-            if (controlled && !stopped && silent > c->missed_frames_stop) {
+            if (plant.guard.fault != WNCS_FAULT_NONE) {
+                CHECK(plant.duty_q12 == 0u && out.duty_q12 == 0u);
+                CHECK(out.pwm_write == (uint8_t)(!was_fault && (held != 0u || !stopped)) || (controlled && !stopped
+                      && silent > c->missed_frames_stop && out.pwm_write == 1u));
+                stopped = 1u;
+            } else if (controlled && !stopped && silent > c->missed_frames_stop) {
                 CHECK(out.pwm_write == 1u && out.duty_q12 == 0u && plant.duty_q12 == 0u);
                 stopped = 1u;
             } else {

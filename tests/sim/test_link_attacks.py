@@ -210,6 +210,7 @@ def test_the_uno_firmware_in_simavr_under_the_forging_attack(auth):
     byte = 1389                       # one 8N1 byte at 115200 baud, cycles
     levels = {round(q * 255 / 4095) for q in (1000, 1200)}
     with AvrChip(elf, build_harness()) as chip:
+        chip.push_edges(list(range(16_000, 100 * 320_000 + 2_000_000, 16_000)))  # the motor turns (50 rps)
         cycle, seq, n = 0, 0, 0
         while n < 100:
             cycle += 40_000          # 2.5 ms steps: each sensor frame is answered within its sample

@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 
 from avr_program import NEEDS_CHIP, case_loop, run_program, write_cases
+from wncs.firmware.logformat import log_fields
 from wncs.firmware.protocol import PROTOCOL, decode, encode
+from wncs.registry import Role
 from wncs.sim import scenarios
 from wncs.sim.cosim import simulate
 from wncs.sim.node import Node
@@ -176,6 +178,11 @@ def test_encoder_counts_exact_at_top_speed_with_link_traffic(design, plant_elf, 
     assert expected[3] >= int(TS_CYCLES / period)
 
 
+def _spin(chip, start, end, period=16_000):
+    """Encoder edges from cycle ``start`` to ``end``, one every ``period`` cycles (1 ms: 50 rps at 20 slots)."""
+    chip.push_edges(list(range(start + period, end, period)))
+
+
 @pytest.mark.parametrize("n_stop", [None, 254])
 def test_failsafe_stops_the_motor_without_control(design, plant_elf, harness, n_stop):
     """After the last control frame the plant holds the duty for WNCS_MISSED_FRAMES_STOP samples
@@ -188,6 +195,7 @@ def test_failsafe_stops_the_motor_without_control(design, plant_elf, harness, n_
         design["link"]["missed_frames_stop"] = n_stop
         plant_elf = build_uno_node(design, "plant")[1].elf
     with AvrChip(plant_elf, harness) as chip:
+        _spin(chip, 0, (14 + n_stop) * TS_CYCLES)   # the motor turns: the failsafe, not the interlock, stops it
         for k in range(1, 11):
             _push_frame(chip, _control(k, 2048), k * TS_CYCLES + 90_000)
         chip.run_until(11 * TS_CYCLES)
@@ -283,7 +291,8 @@ def test_uart_burst_after_a_hold_outage_is_parsed_and_not_stepped(ctrl_node, har
     answers = [f["answer"] for f in frames]
     assert answers[:len(periods)] == list(range(len(periods))), answers
     assert all(f["duty"] == frames[19]["duty"] for f in frames[20:26])     # the burst: the duty in use
-    lines = [ln.split(",") for ln in log.splitlines() if ln.count(",") == 6 and ln[:1].isdigit()]
+    n_cols = len(log_fields(Role.CONTROLLER))
+    lines = [ln.split(",") for ln in log.splitlines() if ln.count(",") == n_cols - 1 and ln[:1].isdigit()]
     assert [int(x[1]) for x in lines[:40]] == list(range(20)) + list(range(26, 46))   # no line for the burst
 
 
@@ -511,19 +520,28 @@ def _portable_copy(proj, dest):
     return dest
 
 
+#: Timer0's overflow (millis()) every 64 x 256 cycles, and its vector on the ATmega328P
+T0_OVF_CYCLES, T0_OVF_VECTOR = 16_384, 16
+
+
 def _control_bytes(elf, harness, frames) -> bytes:
-    """The controller's TX bytes for a list of sensor frames, one every Ts."""
+    """The controller's TX bytes for a list of sensor frames, one every 27 Timer0 overflows (27.6 ms).
+
+    Every frame's last byte arrives 3,000 cycles after an overflow of Timer0, so the millis() the step reads
+    (a few hundred cycles later in either build) is the same in two builds of different speed: a frame that
+    ended next to an overflow would be stepped 1 ms apart, and the RTT estimate would differ by that ms.
+    """
     out = bytearray()
     with AvrChip(elf, harness) as chip:
         chip.run_until(F_CPU // 10)
-        t = F_CPU // 10
+        ovf = chip.isr_stats()[T0_OVF_VECTOR][4]   # the last overflow so far
+        t = ovf + 3_000
         for frame in frames:
-            t += TS_CYCLES
+            t += 27 * T0_OVF_CYCLES
             _push_frame(chip, frame, t)
             chip.run_until(t + 120_000)
             _, v = chip.take_tx()
             out += bytes(int(x) for x in v)
-            t += 120_000
     return bytes(out)
 
 

@@ -1,9 +1,14 @@
 # SPDX-License-Identifier: MIT
-"""A ``time`` shim for the emulator: ticks_ms() is the emulator's clock (NOW[0], ms), wrapping as on the chip."""
+"""A ``time`` shim for the emulator: ticks_ms() is the emulator's clock (NOW[0], ms), wrapping as on the chip.
 
-__all__ = ["NOW", "PERIOD", "ticks_ms", "ticks_us", "ticks_diff", "ticks_add", "sleep_ms", "sleep_us", "sleep"]
+ticks_us() is the same clock in us plus US[0], the offset the emulator sets while it raises a sample's encoder
+edges (spread over the sample, as a turning motor gives them: the boards' glitch filter reads ticks_us).
+"""
+
+__all__ = ["NOW", "US", "PERIOD", "ticks_ms", "ticks_us", "ticks_diff", "ticks_add", "sleep_ms", "sleep_us", "sleep"]
 
 NOW = [0]
+US = [0]
 PERIOD = 1 << 30
 MASK = PERIOD - 1        # made once: PERIOD (2^30) itself is a heap int on a 32-bit VM, PERIOD - 1 a small one
 HALF = PERIOD >> 1
@@ -14,7 +19,7 @@ def ticks_ms():
 
 
 def ticks_us():
-    return ((NOW[0] & 0xFFFFF) * 1000) & MASK   # NOW mod 2^20 ms: the product stays a small int
+    return ((NOW[0] & 0xFFFFF) * 1000 + US[0]) & MASK   # NOW mod 2^20 ms: the product stays a small int
 
 
 def ticks_diff(a, b):

@@ -80,10 +80,14 @@ def node_code(tick, p):
         if p is not None and p.handler is not None:
             h = p.handler
             n = tick if tick < 0xFFFF else 0xFFFF
+            ts_us = wncs_board.TS_MS * 1000
+            us = time.US
             i = 0
             while i < n:
+                us[0] = ((i + 1) * ts_us) // n - ts_us   # the sample's edges spread over it, the last one now
                 h(p)
                 i += 1
+            us[0] = 0
         timers = machine._timers
         i = 0
         while i < len(timers):

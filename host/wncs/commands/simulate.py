@@ -31,6 +31,7 @@ from wncs.registry import (
     PREDICTOR_CONTROLLERS,
     ControllerKind,
     DelayModel,
+    MotorFault,
     NetworkPreset,
     SmithMode,
     names,
@@ -92,6 +93,11 @@ def register(subparsers) -> None:
                    help="where the firmware runs: host (the generated C compiled for this machine, board layer "
                         "replaced, or a MicroPython board's project in the MicroPython VM; default) or simavr (both "
                         "Uno ELFs as built for the board, on simavr's ATmega328P)")
+    p.add_argument("--motor-fault", dest="motor_fault", metavar="KIND@START[-END][:RATE]",
+                   help="a fault of the motor's own sensor or shaft: cut, stuck-high, stuck-low, stall or emi (noise "
+                        "edges per s), e.g. cut@7 or emi@7:50000; the plant's interlock must stop the motor")
+    p.add_argument("--plant-reset", dest="plant_reset", type=float, metavar="S",
+                   help="press the motor node's reset at S seconds (clears a latched fault)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the network's random delays (default 0)")
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
@@ -122,6 +128,16 @@ def _check_flags(args):
         raise WncsError(f"--delay must be a round-trip delay in seconds in [0, 10] (got {args.delay!r})")
     if args.seed is not None and args.seed < 0:
         raise WncsError(f"--seed must be >= 0 (got {args.seed})")
+    if getattr(args, "motor_fault", None) is not None:
+        from wncs.sim.sensorfault import parse_fault  # deferred with the emulator
+
+        try:
+            parse_fault(args.motor_fault)
+        except WncsError as exc:
+            raise WncsError(f"--motor-fault: {exc}") from None
+    pr = getattr(args, "plant_reset", None)
+    if pr is not None and not (math.isfinite(pr) and pr >= 0):
+        raise WncsError(f"--plant-reset must be a time in seconds >= 0 (got {pr!r})")
 
     for flag in ("board", "controller_board", "plant_board"):
         v = getattr(args, flag, None)
@@ -270,7 +286,8 @@ def run(args) -> int:
     # run in shadow (wncs.sim.smith.ReferenceController; ~30 ms per 20 s emulated; the host emulator only)
     fields["reference"] = csv_path is not None or plot is not None
     sim_cfg = SimConfig(design=design, board=cfg["board"], controller_board=cfg["controller_board"],
-                        plant_board=cfg["plant_board"], mpy_vm=args.mpy_vm, **fields)
+                        plant_board=cfg["plant_board"], mpy_vm=args.mpy_vm, motor_fault=args.motor_fault,
+                        plant_reset_s=args.plant_reset, **fields)
     if args.hil == "simavr":
         from wncs.sim.simavr import simulate_simavr  # deferred: only with --hil simavr
 
@@ -297,10 +314,15 @@ def run(args) -> int:
     for k in ("iae", "iae_bound", "iae_ratio", "overshoot_percent"):
         out[f"{k}_after_first_step"] = d2.get(k)
     counters = getattr(res, "counters", None) or {}
-    for k in ("samples", "frames_lost", "parser_errors", "controller_rejected", "stopped_samples"):
+    for k in ("samples", "frames_lost", "parser_errors", "controller_rejected", "stopped_samples", "fault_samples"):
         v = counters.get(k)
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             out[k] = v
+    out["fault"] = counters.get("fault", MotorFault.NONE.value)
+    mf = (getattr(res, "meta", None) or {}).get("motor_fault")
+    if mf is not None:
+        out["motor_fault"] = mf["spec"]
+        out["fault_stop_s"] = mf["stop_s"] if math.isfinite(mf["stop_s"]) else None
     meta = getattr(res, "meta", None) or {}
     if isinstance(meta.get("network"), str):
         out["network_description"] = meta["network"]
@@ -329,6 +351,12 @@ def run(args) -> int:
     print(f"  RTT estimate error mean {fmtv(d['rtt_error_mean_ms'], ' ms', '{:.3g}')}, max "
           f"{fmtv(d['rtt_error_max_ms'], ' ms', '{:.3g}')}   (true round trip "
           f"{fmtv(d['rtt_true_min_ms'], '', '{:.0f}')}..{fmtv(d['rtt_true_max_ms'], ' ms', '{:.0f}')})")
+    if mf is not None or out["fault"] != MotorFault.NONE.value:
+        stop = out.get("fault_stop_s")
+        print(f"  motor fault {out.get('motor_fault', '(none injected)')}: interlock latched {out['fault']}, "
+              + ("motor not stopped" if mf is not None and stop is None else
+                 f"PWM 0 {stop * 1000:.0f} ms after the fault" if stop is not None else "")
+              + (f", {out['fault_samples']} samples faulted" if "fault_samples" in out else ""))
     if plot is not None:
         print(f"  plot: {plot}")
     if csv_path is not None:

@@ -25,6 +25,7 @@ import numpy as np
 from wncs import abi
 from wncs.abi import Group
 from wncs.design import delay as delay_mod
+from wncs.design.guard import guard_of_design
 from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
@@ -300,6 +301,7 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
     rpc = int(rpc_ints[0])
     split = duty_q12_split(pwm_max) if word == 16 else None
     sp = res.setpoint or SetpointSource.PROFILE
+    guard = guard_of_design(design)  # derived here from the model, never read from the file
     v = {
         "word_bits": word,
         "ts_ms": ts_ms,
@@ -319,6 +321,11 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
         "rtt_max_ms": TABLE_MAX_MS,
         "answer_max_age": -(-TABLE_MAX_MS // ts_ms),
         "watchdog_ms": WATCHDOG_MS,
+        "guard_duty_q12": min(DUTY_Q12_MAX, math.ceil(guard.duty_min * DUTY_Q12_MAX / MODEL_FULL_SCALE - 1e-9)),
+        "guard_still_ms": int(round(guard.still_s * 1000)),
+        "guard_over_counts": min(65534, guard.over_counts),
+        "guard_over_samples": guard.over_samples,
+        "guard_edge_us": min(65535, int(math.floor(guard.edge_min_s * 1e6))),
         "pot_full": int(sig_q.to_int(pot_full)),
         "setpoint_source": list(SetpointSource).index(sp),
         "profile_len": len(profile),
@@ -341,7 +348,8 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
     groups = [Group.NODE]
     report = [f"wncs quantisation report  board={board.name} ({word}-bit words)  role={res.role}",
               f"signals (rps, board PWM counts): {sig_q}, resolution {sig_q.resolution:.3g}, range +-{sig_q.max_value:.6g}",
-              f"encoder: {rps_per_count:g} rps/count -> {rpc} in {rpc_q} (error {abs(rpc_q.to_float(rpc) - rps_per_count):.3g} rps/count)"]
+              f"encoder: {rps_per_count:g} rps/count -> {rpc} in {rpc_q} (error {abs(rpc_q.to_float(rpc) - rps_per_count):.3g} rps/count)",
+              guard.summary()]
     kind = None
     if res.controller is not None:
         # PI, in board counts: gains and limits scaled by s

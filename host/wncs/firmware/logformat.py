@@ -103,14 +103,18 @@ LOG_FIELD_DEFS = {f.name: f for f in (
     _f("missed", "ticks", 1, "missed", False, "ticks the plant node missed so far"),
     _f("sent", "byte", 1, "sent", False, "last echo byte sent (1..150)"),
     _f("received", "byte", 1, "received", False, "echo byte received"),
+    _f("fault", "code", 1, "fault", False, "the motor fault the plant's interlock latched (0 none, 1 stall, "
+       "2 overspeed, 3 init: wncs.registry.MotorFault)"),
+    _f("glitches", "edges", 1, "glitches", False, "encoder edges the glitch filter rejected since reset (saturates at "
+       "65535): bounce or noise closer than guard_edge_us to the last edge counted"),
 )}
 
 #: role -> its log columns, in column order (docs/formats.md, "Log lines"): the one definition the
 #: C print statements (:func:`log_print_c`) and every reader (:func:`parse_log_line`, the emulator) use.
 LOG_ROLES = {
-    Role.CONTROLLER: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps"),
-    Role.PLANT: ("t_ms", "sample", "counts", "duty", "missed"),
-    Role.WIRED: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty"),
+    Role.CONTROLLER: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps", "fault"),
+    Role.PLANT: ("t_ms", "sample", "counts", "duty", "missed", "fault", "glitches"),
+    Role.WIRED: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "fault", "glitches"),
     Role.IDENT: ("t_ms", "sample", "duty", "counts"),
     Role.ECHO_MASTER: ("t_ms", "sent", "received", "rtt_ms"),
 }

@@ -416,6 +416,9 @@ _SENSOR_FIELDS = (
             ("duty_clamped", "the last control duty was above the board maximum and was clamped"),
             ("link_errors", "the plant's parser counted bad or rejected frames since the last sensor frame"),
             ("boot", "first frames after a plant reset (sample counter restarted)"),
+            ("fault_stall", "motor fault latched (also STOPPED, PWM 0 until a reset): a stall, no encoder edge at a duty that turns the motor"),
+            ("fault_overspeed", "motor fault latched (also STOPPED, PWM 0 until a reset): encoder counts far above the motor's top speed"),
+            ("fault_init", "motor fault latched (also STOPPED, PWM 0 until a reset): a board init step failed"),
         ),
     ),
 )

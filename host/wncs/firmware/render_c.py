@@ -250,6 +250,9 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
         "uses_soft_log": soft_log,
         "uses_soft_at": uses_soft_at,
         "drives_motor": res.role.motor,
+        # the hardware watchdog: every node that drives the motor, and the controller (a hung controller
+        # resets and answers again; meanwhile the plant's failsafe has stopped the motor)
+        "watchdog": res.role.motor or res.role is Role.CONTROLLER,
         "log_header": logformat.log_header(res.role) if res.role in logformat.LOG_ROLES else None,
         "log_print": lambda values, indent="  ": logformat.log_print_c(res.role, values, indent=indent),
         "log_store": lambda values, indent="  ": logformat.log_store_c(res.role, values, indent=indent),

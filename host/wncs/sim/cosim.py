@@ -41,6 +41,7 @@ from wncs.firmware.manifest import load_manifest, log_spec_of
 from wncs.sim.mpy_node import VMS, MpyNode
 from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.network import network_from_spec
+from wncs.sim.sensorfault import FaultyMotor, parse_fault, stop_time
 from wncs.sim.node import LOG_PORT, Node
 from wncs.sim.nodebuild import build_node, generate_sources
 from wncs.registry import EMULATED_CONTROLLERS, MODEL_FULL_SCALE, BoardKind, ControllerKind, NetworkPreset, Role
@@ -84,6 +85,12 @@ class SimConfig:
         Static friction dead zone, model PWM counts.
     reference : bool
         Run :class:`wncs.sim.smith.ReferenceController` in shadow.
+    motor_fault : str or None
+        A fault of the motor's own sensor or shaft, ``KIND@START[:RATE]`` (:mod:`wncs.sim.sensorfault`:
+        a cut encoder wire, an encoder stuck high or low, a blocked rotor, noise edges).
+    plant_reset_s : float or None
+        Reset the motor node (plant, or the wired board) at the first tick from this time on: its
+        ``setup()`` again, as the reset button does (the interlock's latched fault is cleared).
     mpy_vm : {"unix", "vm32"}
         The VM a MicroPython node runs in (:data:`wncs.sim.mpy_node.VMS`): the unix port or the
         32-bit VM with the boards' 31-bit small ints.
@@ -112,6 +119,8 @@ class SimConfig:
     build_dir: str | None = None
     mpy_vm: str = "unix"
     mpy_heap: str = "off"
+    motor_fault: str | None = None
+    plant_reset_s: float | None = None
 
 
 
@@ -146,6 +155,11 @@ def check_config(cfg: SimConfig) -> None:
             raise WncsError("setpoint must be a list of [t_s, rps] pairs with increasing t_s >= 0, e.g. [[0, 100], [4, 150]]")
     if cfg.mpy_vm not in VMS:
         raise WncsError(f"mpy_vm must be one of {', '.join(VMS)} (got {cfg.mpy_vm!r})")
+    if cfg.motor_fault is not None:
+        parse_fault(cfg.motor_fault)
+    r = cfg.plant_reset_s
+    if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r < 0):
+        raise WncsError(f"plant_reset_s must be a time >= 0 s or None (got {r!r})")
     if cfg.mpy_heap not in ("off", "measure", "lock"):
         raise WncsError(f"mpy_heap must be off, measure or lock (got {cfg.mpy_heap!r})")
 
@@ -188,6 +202,10 @@ def simulate(cfg: SimConfig) -> SimResult:
                       noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
     if float(design["plant"].get("input_delay", 0.0) or 0.0) > 0:
         motor = DeadTimeMotor(motor, float(design["plant"]["input_delay"]))   # the identified dead time
+    fault = parse_fault(cfg.motor_fault) if cfg.motor_fault is not None else None
+    if fault is not None:
+        edge_us = int(load_manifest(srcs[0][1])["design_abi"]["values"]["guard_edge_us"])  # the motor node's glitch filter
+        motor = FaultyMotor(motor, fault, edge_us * 1e-6, seed=cfg.seed)
     nodes = []
     try:
         for b, p in libs:
@@ -205,6 +223,9 @@ def simulate(cfg: SimConfig) -> SimResult:
             raw = _run_network(nodes[0], nodes[1], motor, cfg, design, ts_ms)
         wall_run = time.perf_counter() - t1
         res = assemble(raw, cfg, design, nodes, ts_ms, log_spec)
+        if fault is not None:
+            until = math.inf if cfg.plant_reset_s is None else float(cfg.plant_reset_s)
+            res.meta["motor_fault"] = {"spec": fault.spec, "stop_s": stop_time(raw["pwm_writes"], fault.start_s, until)}
         if cfg.mpy_heap != "off":
             roles = [str(Role.WIRED)] if wired else [str(Role.PLANT), str(Role.CONTROLLER)]
             res.meta["heap"] = {r: list(n.alloc) for r, n in zip(roles, nodes) if isinstance(n, MpyNode)}
@@ -227,25 +248,37 @@ def _run_wired(node: Node, motor: Motor, cfg: SimConfig, ts_ms: int) -> dict:
     t_end = int(round(cfg.duration * 1000))
     tick_speed, tick_counts = [], []
     tr_t, tr_v, tr_u = [], [], []
+    pwm_writes = []  # (t_s, duty Q12) of every PWM write
     step = node._step
     pwm_state = node._pwm
     t_motor = 0.0
     k = ts_ms
+    reset_ms = _reset_ms(cfg)
     while k <= t_end:
         tt = k * 0.001
         motor.advance(tt - t_motor)
         t_motor = tt
-        c = motor.read_encoder()
+        if k >= reset_ms:
+            reset_ms = math.inf
+            node.setup(k)     # the reset button: setup() again
+        c = abs(motor.read_encoder())  # a single-channel encoder counts its edges either way
         tick_speed.append(motor.speed)
         tick_counts.append(c)
         if step(k, None, 0, c) & 0x10000:
             motor.set_duty(pwm_state[1] * scale)
+            pwm_writes.append((tt, int(pwm_state[0])))
         tr_t.append(tt)
         tr_v.append(motor.speed)
         tr_u.append(motor.u)
         k += ts_ms
     return {"single_board": True, "tick_speed": tick_speed, "tick_counts": tick_counts, "trace": (tr_t, tr_v, tr_u),
+            "pwm_writes": pwm_writes,
             "log": node.pop(LOG_PORT).decode("ascii", "replace"), "pwm_max": pwm_max}
+
+
+def _reset_ms(cfg: SimConfig) -> float:
+    """The ms of the motor node's reset (inf: none)."""
+    return math.inf if cfg.plant_reset_s is None else math.ceil(float(cfg.plant_reset_s) * 1000.0)
 
 
 #: Idle ``loop()`` calls of the controller between events, every this many ms: a node's loop() spins
@@ -276,6 +309,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
     up_send, down_send = up.send, down.send
     tick_append, loop_append = tick_speed.append, ctrl_loop_ms.append
     applied = []  # (plant loop index, time, duty Q12) of every PWM write caused by a control delivery
+    pwm_writes = []  # (t_s, duty Q12) of every PWM write of the plant
     t_motor = 0.0
     k = ts_ms
     inf = math.inf
@@ -283,6 +317,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
     da = down_next()
     poll_ms = POLL_MS
     p = k - ts_ms + poll_ms          # the controller's next idle loop() (between the events)
+    reset_ms = _reset_ms(cfg)
 
     def idle_loop(t_ms, t_s):
         """The controller's loop() with no byte (its overdue deadline, watchdog, log): sends what it
@@ -335,13 +370,17 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
                 tr_v.append(motor.speed)
                 tr_u.append(motor.u)
                 applied.append((plant.loops, da_, int(pwm_state[0])))
+                pwm_writes.append((da_, int(pwm_state[0])))
             da = down_next()
         else:
             if k > t_end:
                 break
             motor.advance(tt - t_motor)
             t_motor = tt
-            c = motor.read_encoder()
+            if k >= reset_ms:
+                reset_ms = math.inf
+                plant.setup(k, session=2)  # the reset button: setup() again (a new boot: a new session)
+            c = abs(motor.read_encoder())  # a single-channel encoder counts its edges either way
             v = motor.speed
             tick_append(v)
             n = pstep(k, None, 0, c)
@@ -351,6 +390,7 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
                 ua = up_next()
             if n & 0x10000:
                 motor.set_duty(pwm_state[1] * scale)
+                pwm_writes.append((tt, int(pwm_state[0])))
             tr_t.append(tt)
             tr_v.append(v)
             tr_u.append(motor.u)
@@ -359,5 +399,5 @@ def _run_network(plant: Node, ctrl: Node, motor: Motor, cfg: SimConfig, design: 
             p = k + poll_ms
             k += ts_ms
     return {"single_board": False, "net": net, "tick_speed": tick_speed, "ctrl_loop_ms": ctrl_loop_ms,
-            "trace": (tr_t, tr_v, tr_u), "applied": applied, "log": ctrl.pop(LOG_PORT).decode("ascii", "replace"),
+            "trace": (tr_t, tr_v, tr_u), "applied": applied, "pwm_writes": pwm_writes, "log": ctrl.pop(LOG_PORT).decode("ascii", "replace"),
             "pwm_max": pwm_max}

@@ -217,6 +217,10 @@ class Motor:
         self.u = 0.0
         self.time = 0.0
 
+    def block(self) -> None:
+        """A blocked rotor: speed and every state 0 now, the angle not yet counted and the duty kept."""
+        self._w = [0.0 if self._real else 0j for _ in self._w]
+
     def duty_in(self, duty: float) -> float:
         """The input acting for a commanded duty (clamp to ``[0, pwm_max]``, dead zone; not rounded)."""
         if duty != duty:

@@ -50,6 +50,7 @@ from wncs.design.pi import PIController, PIGains
 from wncs.design.rtt import RttEstimator
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
+from wncs.firmware.protocol import PROTOCOL
 from wncs.registry import (
     EMULATED_CONTROLLERS,
     FIRMWARE_DELAY_MODELS,
@@ -63,6 +64,10 @@ from wncs.registry import (
     Role,
     SetpointSource,
 )
+
+#: the sensor frame's status bits the controller reads
+_STOPPED = PROTOCOL.bit("sensor", "status", "stopped")
+_BOOT = PROTOCOL.bit("sensor", "status", "boot")
 
 __all__ = [
     "SmithPredictor",
@@ -365,6 +370,7 @@ class ReferenceController:
         self.have_sample = False
         self.link_up = False
         self.plant_stopped = False
+        self.plant_boot = False
         self.sample = 0          # the wired loop's sample counter
         self.last = {}
 
@@ -423,7 +429,11 @@ class ReferenceController:
         """
         now_ms = int(now_ms)
         sample &= 0xFF
-        stopped = bool(status & 0x01)
+        stopped = bool(status & _STOPPED)
+        boot = bool(status & _BOOT)
+        if boot and not self.plant_boot:
+            self.link_up = False   # the plant was reset: its samples count from 0 again; restart from rest
+        self.plant_boot = boot
         ahead = (sample - self.last_sample) & 0xFF
         y = counts * self.rps_per_count
         if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:

@@ -38,7 +38,7 @@ import serial
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, check_output_file
 from wncs.firmware.logformat import LogStream, log_fields
-from wncs.registry import MODEL_FULL_SCALE, Role
+from wncs.registry import MODEL_FULL_SCALE, MotorFault, Role
 
 __all__ = [
     "open_port",
@@ -562,7 +562,10 @@ def read_log(port, baud: int = 115200, duration: float | None = None, role: str 
 
 
 def format_record(rec: dict) -> str:
-    """One record in engineering units: ``t=1.240s sample=62 setpoint=100.00rps ... rtt=0.080s``."""
+    """One record in engineering units: ``t=1.240s sample=62 setpoint=100.00rps ... rtt=0.080s ... fault=none``.
+
+    The motor fault column shows the fault's name (:class:`wncs.registry.MotorFault`), a latched one in
+    capitals (``fault=STALL``)."""
     out = []
     for k, v in rec.items():
         if k == "role":
@@ -571,6 +574,9 @@ def format_record(rec: dict) -> str:
             out.append(f"{k[:-2]}={v:.3f}s")
         elif k.endswith("_rps"):
             out.append(f"{k[:-4]}={v:.2f}rps")
+        elif k == "fault":
+            name = MotorFault.name_of(v)   # a latched fault in capitals: it stands out in a scrolling monitor
+            out.append(f"fault={name if v == 0 else name.upper()}")
         else:
             out.append(f"{k}={v}")
     return " ".join(out)

@@ -28,6 +28,7 @@ extern uint32_t analogRead(uint32_t ulPin);
 extern void analogReadResolution(int res);
 extern void analogWriteResolution(int res);
 extern uint32_t millis(void);
+extern uint32_t micros(void);
 extern void attachInterrupt(uint32_t pin, void (*callback)(void), uint32_t mode);
 /* the true random number generator (CMSIS sam3x8e.h, libsam pmc.h and trng.h) */
 typedef struct Trng Trng;
