@@ -405,6 +405,7 @@ class PlantNode:
         self.rx = bytearray(64)
         self.guard = Guard(d)
         self.init_state()
+        self.deadline_ms = (d.MISSED_FRAMES_STOP + 2) * d.TS_MS
         self.mask = board.MS_PERIOD - 1
         self.log = board.LOG
 
@@ -500,6 +501,7 @@ class PlantNode:
     @micropython.native
     def on_tick(self, counts, now):
         """One tick Ts: watchdog, then the sensor frame of the sample."""
+        self.board.feed()   # the hardware watchdog: fed by the control path only
         d = self.d
         c = self.parser.counters
         held = (now - self.applied_ms) & self.mask
@@ -551,8 +553,19 @@ class PlantNode:
         b = self.board
         p = self.parser
         counts = b.tick_take()
+        now = b.millis()
         if counts >= 0:
-            self.on_tick(counts, b.millis())
+            self.on_tick(counts, now)
+        elif self.controlled and not self.stopped and ((now - self.applied_ms) & self.mask) > self.deadline_ms:
+            # the failsafe by time, whatever the ticks do (a soft timer held back by a blocking call): one sample
+            # after the tick count's deadline, so that on time the two agree and the tick count stops first
+            b.pwm_write_q12(0)
+            self.duty_q12 = 0
+            self.stopped = 1
+            self.floor = self.sent
+            self.parser.init()
+            self.refused = 0
+            self.bad_seen = 0
         rx = self.rx
         n = b.link_readinto(rx)
         while n > 0:
@@ -598,6 +611,7 @@ class WiredNode:
         d = self.d
         counts = b.tick_take()
         if counts >= 0:
+            b.feed()   # the hardware watchdog: fed by the control path only
             now = b.millis()
             y = speed_from_counts(d, counts)
             r = self.setpoint.value(now)
@@ -652,6 +666,7 @@ class IdentNode:
         d = self.d
         counts = b.tick_take()
         if counts >= 0:
+            b.feed()   # the hardware watchdog: fed by the control path only
             now = b.millis()
             s = self.sample
             if s == 0:

@@ -5,11 +5,14 @@ The emulator (wncs_emu.py) puts this folder first on sys.path, so ``import machi
 generated board layer finds these classes instead of the chip's. Pins remember their IRQ
 handler, the PWM its duty_u16, the UARTs are byte FIFOs (RX pushed by the emulator, TX
 collected per write call), the Timer keeps its callback for the emulator to call every Ts,
-ADC.read_u16 returns what the emulator set. Nothing allocates after construction, so the
-allocation check of the node's step measures the node.
+ADC.read_u16 returns what the emulator set, the WDT remembers when it was last fed (in the
+emulator's ms, ``time.NOW``). A UART given ``fail`` raises OSError as a failing driver does.
+Nothing allocates after construction, so the allocation check of the node's step measures the node.
 """
 
-__all__ = ["Pin", "PWM", "UART", "Timer", "ADC", "disable_irq", "enable_irq", "idle", "reset", "freq"]
+import time
+
+__all__ = ["Pin", "PWM", "UART", "Timer", "ADC", "WDT", "disable_irq", "enable_irq", "idle", "reset", "freq"]
 
 try:  # the board's UART copies in C: here a viper loop, so that a step's cost is the node's, not the shim's
     import micropython
@@ -30,6 +33,7 @@ _pins = {}
 _uarts = {}
 _timers = []
 _analog = {}
+_wdts = []
 
 
 def disable_irq():
@@ -126,6 +130,7 @@ class UART:
         self.tx_len = 0
         self.ends = [0] * UART.MAX_CHUNKS
         self.n_chunks = 0
+        self.fail = False
         _uarts[ident] = self
 
     def init(self, baudrate=9600, **kw):
@@ -155,6 +160,8 @@ class UART:
 
     # -- the node's side
     def any(self):
+        if self.fail:
+            raise OSError(5, "UART %d failed" % self.ident)   # EIO
         return self.rx_tail - self.rx_head
 
     def readinto(self, buf, nbytes=-1):
@@ -204,6 +211,23 @@ class Timer:
 
     def deinit(self):
         self.callback = None
+
+
+class WDT:
+    """The hardware watchdog: armed once, never stopped; ``expired(now)`` says whether it would have reset."""
+
+    def __init__(self, id=0, timeout=5000):
+        self.timeout = timeout
+        self.fed = time.NOW[0]
+        self.feeds = 0
+        _wdts.append(self)
+
+    def feed(self):
+        self.fed = time.NOW[0]
+        self.feeds += 1
+
+    def expired(self, now):
+        return now - self.fed > self.timeout
 
 
 class ADC:
