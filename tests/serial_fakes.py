@@ -133,7 +133,7 @@ class FakeHc05(_Device):
             "NAME": (lambda v: 0 < len(v) <= 32, "3"),
             "ROLE": (lambda v: v in ("0", "1", "2"), "11"),
             "PSWD": (lambda v: 0 < len(v) <= 16, "10"),
-            "UART": (lambda v: re.fullmatch(r"(9600|38400|115200),[01],[012]", v), "12"),
+            "UART": (lambda v: re.fullmatch(r"(9600|19200|38400|57600|115200),[01],[012]", v), "12"),
             "CMODE": (lambda v: v in ("0", "1", "2"), "0"),
             "BIND": (lambda v: re.fullmatch(r"[0-9a-f]{1,4},[0-9a-f]{1,2},[0-9a-f]{1,6}", v), "7"),
         }

@@ -50,6 +50,15 @@ def test_57600_at_16_mhz_uses_normal_speed_as_the_core_does():
     assert s.actual == pytest.approx(F_CPU / (16 * 17))
 
 
+@pytest.mark.parametrize("baud, ubrr, u2x, error_pct", [(115200, 16, True, 2.12), (57600, 34, True, -0.79),
+                                                       (38400, 51, True, 0.16), (9600, 207, True, 0.16)])
+def test_the_drivers_setting_is_the_nearest_of_both_modes(baud, ubrr, u2x, error_pct):
+    """The board layer's driver takes, of normal and double speed, the UBRR nearest the rate (the datasheet's
+    "Examples of UBRRn Settings" at 16 MHz: 57600 is -0.8 % with U2Xn = 1, +2.1 % without)."""
+    s = avr_uart.usart_setting_best(F_CPU, baud)
+    assert (s.ubrr, s.u2x) == (ubrr, u2x) and 100 * s.error == pytest.approx(error_pct, abs=0.01)
+
+
 def test_receiver_tolerance_matches_the_datasheet_tables():
     """Datasheet "Recommended Maximum Receiver Baud Rate Error", D = 8 (8N1): normal speed 95.36 / 104.58 %,
     double speed 96.00 / 103.90 % (two decimals, as printed)."""

@@ -129,18 +129,23 @@ def test_wired_loop_tracks_a_step(design, build_dir):
 
 
 def test_rtt_estimate_converges_to_fixed_delay(design, build_dir):
-    """fixed:0.3 (round trip 300 ms + 1.5 ms of UART serialisation): the C estimate locks on within 2 ms.
+    """fixed:0.3 (round trip 300 ms + the UART serialisation of both frames, 3.1 ms at 57600 baud): the C estimate
+    locks on within 2 ms.
 
     The first measurable control frame answers the first sensor frame without STOPPED (the
     controller restarts, forgetting send stamps, while the plant reports STOPPED): that frame is
     sent after the first control is applied (0.02 + 0.30 s), answered at +0.15 s and measured one
     round trip later, at about 0.8 s.
     """
+    from wncs.firmware.protocol import PROTOCOL
+
     r = _sim(design, build_dir, controller="adaptive-smith", network="fixed:0.3", duration=3.0, reference=False)
-    locked = np.flatnonzero(np.abs(r.rtt_est - 0.3) <= 0.002)
+    ser = (PROTOCOL.message("sensor").frame_len + PROTOCOL.message("control").frame_len) * 10 / design["link"]["baud"]
+    rtt = 0.3 + ser
+    locked = np.flatnonzero(np.abs(r.rtt_est - rtt) <= 0.002)
     assert locked.size and r.t[locked[0]] < 0.9
     after = r.t >= r.t[locked[0]]
-    assert np.all(np.abs(r.rtt_est[after] - 0.3) <= 0.002)
+    assert np.all(np.abs(r.rtt_est[after] - rtt) <= 0.002)
     assert np.all(np.abs(r.rtt_est[after] - r.rtt_true[after]) <= 0.002)  # ms truncation of millis()
 
 

@@ -86,7 +86,13 @@ def test_2_s_outage_stops_after_the_failsafe_time_and_resumes(design, build_dir,
     assert not np.any((act > t_stop) & (act < 8.0))           # and nothing held back restarts it
     assert r.counters["motor_stops"] == 1 and r.counters["applied_stale"] == 0
     resumed = act[act > 8.0].min()
-    assert resumed < 8.6                                      # within a round trip and a few samples
+    # within a round trip (relay: up to 0.4 s), the held frames' backlog through the UARTs (hold: 2 s of sensor
+    # frames up and of the controller's answers down at the link's baud, 0.31 s at 57600) and a few samples
+    from wncs.firmware.protocol import PROTOCOL
+
+    per_sample = PROTOCOL.message("sensor").frame_len + PROTOCOL.message("control").frame_len
+    backlog = 2.0 / float(design["ts"]) * per_sample * 10 / design["link"]["baud"]
+    assert resumed < 8.6 + (backlog if mode == "hold" else 0.0)
     assert v[tt > resumed].max() - 100.0 <= 40.0
     late = (tt > 11.0)
     assert abs(np.mean(v[late]) - 100.0) < 2.5                # back on the setpoint

@@ -29,7 +29,8 @@ from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, elf_l
 pytestmark = NEEDS_CHIP
 
 TS_CYCLES = 320_000         # 20 ms at 16 MHz
-BYTE_CYCLES = 1389          # one 8N1 byte at 115200 baud, cycles (10 bits / 115200 * 16e6)
+LINK_BAUD = 115200          # the default design's link.baud
+BYTE_CYCLES = 10 * 16_000_000 // LINK_BAUD  # one 8N1 byte, cycles (1,388)
 SLOT_RPS = 2.5              # one encoder count per 20 ms sample at 20 slots, rps
 
 
@@ -255,6 +256,11 @@ def _feed_controller(elf, harness, periods):
         cnt = chip.counters()
         cnt["ring_overruns"] = chip.peek(chip.data_symbol("wncs_link_rx_overruns"))  # the driver's count
         _, v = chip.take_tx()
+        clen, more = PROTOCOL.message("control").frame_len, 0
+        while len(v) % clen and more < 20:   # a prediction's frame on the wire at the end: let it finish
+            chip.run_until(chip.cycle + F_CPU // 1000)
+            v = np.concatenate([v, chip.take_tx()[1]])
+            more += 1
         _, lv = chip.take_log()
     return cnt, _frames(v, "control"), bytes(int(x) for x in lv).decode("ascii", "replace"), flen
 
@@ -301,9 +307,9 @@ UCSR0A, UCSR0B, UCSR0C, UBRR0L, UBRR0H = 0xC0, 0xC1, 0xC2, 0xC4, 0xC5
 
 
 @pytest.mark.parametrize("node", ["plant", "controller"])
-def test_link_driver_sets_up_usart0_as_the_core_did(design, plant_elf, ctrl_node, harness, node):
+def test_link_driver_sets_up_usart0_at_the_nearest_setting(design, plant_elf, ctrl_node, harness, node):
     """The board layer's own driver (templates/boards/uno_link_uart.h.j2): after setup() USART0 runs 8N1 at
-    the core's setting for 115200 baud (U2X0, UBRR0 = 16), receive interrupt on, and the plant's sensor
+    the nearest setting for 115200 baud (U2X0, UBRR0 = 16, the core's too), receive interrupt on, and the plant's sensor
     frame leaves at the line rate: one byte per simavr byte time (11 bits, docs/simavr.md), +-2 %."""
     elf = plant_elf if node == "plant" else ctrl_node[1].elf
     with AvrChip(elf, harness) as chip:

@@ -5,10 +5,11 @@ where a role uses the hardware USART0 for the link and for nothing else: a recei
 a ring, transmit straight to UDR0 or through a ring drained by the data-register-empty interrupt.
 This module chooses its numbers at generation time:
 
-* the baud setting, by the Arduino AVR core's own rule (``HardwareSerial::begin``): double speed
-  (U2X0) with ``UBRR = (f_cpu / 4 / baud - 1) / 2`` in integers, except 57600 baud at 16 MHz and
-  settings above 4095, which use normal speed, ``UBRR = (f_cpu / 8 / baud - 1) / 2``. The same
-  registers as the core, so the link's timing does not change with the driver;
+* the baud setting: of normal speed and double speed (U2X0), the UBRR whose rate is nearest the
+  nominal one (:func:`usart_setting_best`; :mod:`wncs.firmware.linkrate` refuses one more than 1 %
+  off). The Arduino AVR core's own rule (``HardwareSerial::begin``: U2X0 with ``UBRR = (f_cpu / 4 /
+  baud - 1) / 2``, normal speed for 57600 at 16 MHz) is :func:`usart_setting`, kept for the roles
+  that use the core's ``Serial``;
 * whether that rate can receive at all: the ATmega328P datasheet's asynchronous receiver tolerance
   (section "Asynchronous Data Reception", eq. for R_slow / R_fast) from its sampling (S samples per
   bit, majority of samples SF..SF+2, the stop bit's middle sample SM), for 8N1 (D = 8 data bits);
@@ -28,8 +29,8 @@ from dataclasses import dataclass
 
 from wncs.errors import WncsError
 
-__all__ = ["UsartSetting", "RingSizes", "usart_setting", "receiver_tolerance", "ring_sizes", "RING_MAX",
-           "BITS_PER_BYTE"]
+__all__ = ["UsartSetting", "RingSizes", "usart_setting", "usart_setting_best", "receiver_tolerance", "ring_sizes",
+           "RING_MAX", "BITS_PER_BYTE"]
 
 #: 8N1: start bit, 8 data bits, stop bit.
 BITS_PER_BYTE = 10
@@ -103,8 +104,37 @@ def usart_setting(f_cpu: int, baud: int) -> UsartSetting:
     ratio = baud / actual  # an exact partner's rate over ours
     if not tol[0] <= ratio <= tol[1]:
         raise WncsError(f"link baud {baud} is {100 * (actual - baud) / baud:+.1f} % off on the {f_cpu / 1e6:g} MHz "
-                        f"USART (UBRR {ubrr}), outside its receiver tolerance; choose 9600, 38400 or 115200 in wncs.toml")
+                        f"USART (UBRR {ubrr}), outside its receiver tolerance; choose 9600, 38400 or 57600 in wncs.toml")
     return UsartSetting(baud, ubrr, u2x, actual, (actual - baud) / baud, tol)
+
+
+def usart_setting_best(f_cpu: int, baud: int) -> UsartSetting:
+    """Of the two modes (normal, U2X0) and the UBRR values around each exact divider, the setting whose rate
+    is nearest ``baud``: what the board layer's own link driver runs (the core's rule takes normal speed
+    for 57600 at 16 MHz, +2.12 %, where U2X0 with UBRR 34 gives -0.79 %).
+
+    Raises
+    ------
+    WncsError
+        No setting within the USART's range.
+    """
+    f_cpu, baud = int(f_cpu), int(baud)
+    if baud <= 0 or f_cpu <= 0:
+        raise WncsError(f"link baud {baud} is not a positive rate; set [link] baud in wncs.toml")
+    best = None
+    for u2x in (True, False):
+        div = 8 if u2x else 16
+        exact = f_cpu / (div * baud) - 1
+        for ubrr in {int(exact), int(exact) + 1}:
+            if not 0 <= ubrr <= 4095:
+                continue
+            actual = f_cpu / (div * (ubrr + 1))
+            err = (actual - baud) / baud
+            if best is None or abs(err) < abs(best.error) - 1e-12:
+                best = UsartSetting(baud, ubrr, u2x, actual, err, receiver_tolerance(u2x))
+    if best is None:
+        raise WncsError(f"link baud {baud} is out of the USART's range at {f_cpu} Hz; set [link] baud in wncs.toml")
+    return best
 
 
 def _pow2_at_least(n: int) -> int:

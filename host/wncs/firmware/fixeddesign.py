@@ -29,6 +29,8 @@ from wncs.design.guard import guard_of_design
 from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
+from wncs.firmware.linkrate import MAX_ERROR as LINK_MAX_ERROR
+from wncs.firmware.linkrate import good_rates, uart_rate
 from wncs.firmware.fixedpoint import (QFormat, allpass_table, allpass_three_term_bound, choose_q, pi_config,
                                       quantisation_report, quantise_coeffs)
 from wncs.firmware.profilecost import profile_cost
@@ -350,6 +352,14 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
               f"signals (rps, board PWM counts): {sig_q}, resolution {sig_q.resolution:.3g}, range +-{sig_q.max_value:.6g}",
               f"encoder: {rps_per_count:g} rps/count -> {rpc} in {rpc_q} (error {abs(rpc_q.to_float(rpc) - rps_per_count):.3g} rps/count)",
               guard.summary()]
+    if res.role.link:
+        rate = uart_rate(board, v["link_baud"])
+        line = (f"link: {v['link_baud']} baud 8N1; this board's UART makes {rate.actual:.1f} ({rate.setting}), "
+                f"{100 * rate.error:+.2f} %")
+        if abs(rate.error) > LINK_MAX_ERROR:
+            good = ", ".join(f"{g.baud} ({100 * g.error:+.2f} %)" for g in good_rates(board)[:3])
+            line += f"; NOTE: above the {100 * LINK_MAX_ERROR:g} % an HC-05 link should keep: {good} are within it"
+        report.append(line)
     kind = None
     if res.controller is not None:
         # PI, in board counts: gains and limits scaled by s

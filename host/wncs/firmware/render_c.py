@@ -91,7 +91,7 @@ def _link_uart(board: Board, role: Role, log_port: str | None, baud: int,
     for key in ("loop_pass_max_us", "rx_ring_min"):
         if not isinstance(link.get(key), int) or link[key] <= 0:
             raise WncsError(f"{board.path}: link.{key} must be a positive integer (needed by link.driver \"usart0\")")
-    setting = avr_uart.usart_setting(int(board["board"]["f_cpu"]), baud)
+    setting = avr_uart.usart_setting_best(int(board["board"]["f_cpu"]), baud)
     rings = avr_uart.ring_sizes(baud, link["loop_pass_max_us"] * 1e-6, proto.max_frame_len, link["rx_ring_min"])
     return {"uart": setting, "rings": rings}
 

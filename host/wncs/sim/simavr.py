@@ -652,7 +652,9 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
     up_t = np.array([rec.t_send for rec in up_log])
     sensor = protocol_for(design).message("sensor")
     offs = dict((f.name, o) for f, o in sensor.offsets())
-    sent = np.frombuffer(b"".join(rec.sent for rec in up_log), dtype=np.uint8).reshape(-1, sensor.frame_len)
+    data = b"".join(rec.sent for rec in up_log)
+    data = data[:len(data) - len(data) % sensor.frame_len]  # a frame still on the wire at the end of the run
+    sent = np.frombuffer(data, dtype=np.uint8).reshape(-1, sensor.frame_len)
     smp = sent[:, 2 + offs["sample"]].astype(np.int64)
     for i in range(n):
         j = int(k[i])
