@@ -306,3 +306,17 @@ def test_speed_whole_multiple_only_where_exact():
     assert speed_whole_multiple(20480, 13, 5, 32) is None
     assert speed_whole_multiple(20480, 4, 5, 16) is None
     assert speed_whole_multiple(3, 5, 5, 16) == 3  # s = 0: counts * rpc
+
+
+@pytest.mark.parametrize("variant", ["uno-plant", "due-controller-pi"])
+def test_platformio_names_the_upload_port_to_set(variant):
+    """Two boards on one PC: the project shows where to name this node's port (commented: a port that does not
+    exist on the user's PC would fail the upload), and configparser reads the file with no such key set."""
+    import configparser
+
+    text = golden.render_variant(variant)["platformio.ini"]
+    assert ";upload_port = /dev/serial/by-id/" in text and ";monitor_port = /dev/serial/by-id/" in text
+    cp = configparser.ConfigParser(inline_comment_prefixes=(";",))
+    cp.read_string(text)
+    env = cp[f"env:{variant.split('-')[0]}"]
+    assert "upload_port" not in env and env["board"]

@@ -161,3 +161,18 @@ def test_stop_time_reads_the_pwm_writes():
 def test_bad_fault_specs_are_one_line(spec, msg):
     with pytest.raises(WncsError, match=msg):
         parse_fault(spec)
+
+
+def test_the_faults_command_sweeps_the_motor_faults(run_cli):
+    """`wncs faults --axes sensor`: each fault kind at each start time, the fault latched and the worst stop."""
+    res = run_cli("faults", "--axes", "sensor", "--board", "uno", "--seeds", "1", "--duration", "14", "--json")
+    assert res.rc == 0, res.stderr
+    import json
+
+    got = {p["kind"]: p for p in json.loads(res.stdout)["sensor"]}
+    assert set(got) == {"cut", "stuck-high", "stuck-low", "stall", "emi"}
+    for kind, p in got.items():
+        assert p["fault"] == ("overspeed" if kind == "emi" else "stall") and p["runs"] == 4
+        assert p["worst_stop_s"] <= STOP_BUDGET_S
+    bad = run_cli("faults", "--axes", "sensor", "--duration", "10")
+    assert bad.rc == 2 and "--duration must be >= 14" in bad.stderr and "Traceback" not in bad.stderr

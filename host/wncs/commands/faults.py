@@ -25,7 +25,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("faults", help="sweep link faults over the emulated loop (table and plot)",
                               description=DESCRIPTION)
     p.add_argument("--axes", default="loss,ber,outage,spikes", metavar="A,B",
-                   help="which faults to sweep: loss, ber, outage, spikes (default all)")
+                   help="which faults to sweep: loss, ber, outage, spikes (the link's; default all of them) and "
+                        "sensor (the motor's own: a cut encoder wire, stuck encoder, blocked rotor, noise)")
     p.add_argument("--network", default=NetworkPreset.P2P.value, metavar="PRESET",
                    help=f"base network (default {NetworkPreset.P2P})")
     p.add_argument("--controller", default=ControllerKind.ADAPTIVE_SMITH.value, choices=names(FIRMWARE_CONTROLLERS))
@@ -47,9 +48,14 @@ def run(args) -> int:
     from wncs.sim.network import network_from_spec
 
     axes = [a.strip() for a in args.axes.split(",") if a.strip()]
+    sensor = "sensor" in axes
+    axes = [a for a in axes if a != "sensor"]
     bad = [a for a in axes if a not in faults.AXES]
-    if not axes or bad:
-        raise WncsError(f"--axes {args.axes!r}: choose from {', '.join(faults.AXES)}, comma separated")
+    if (not axes and not sensor) or bad:
+        raise WncsError(f"--axes {args.axes!r}: choose from {', '.join(faults.AXES)} and sensor, comma separated")
+    if sensor and args.duration < max(faults.SENSOR_STARTS) + 2.0:
+        raise WncsError(f"--duration must be >= {max(faults.SENSOR_STARTS) + 2:g} s for the sensor axis "
+                        f"(the last fault starts at {max(faults.SENSOR_STARTS):g} s)")
     if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 600.0):
         raise WncsError(f"--duration must be in [1, 600] s (got {args.duration!r})")
     if args.seed < 0 or not 1 <= args.seeds <= 20:
@@ -70,16 +76,24 @@ def run(args) -> int:
     design = load_design(args.design)
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     points = faults.run_sweep(design, axes, base=args.network, seeds=seeds, duration=args.duration, board=args.board,
-                              controller=args.controller, delay_model=args.delay_model)
+                              controller=args.controller, delay_model=args.delay_model) if axes else []
+    spoints = faults.run_sensor_sweep(design, base=args.network, seeds=seeds, duration=args.duration, board=args.board,
+                                      controller=args.controller, delay_model=args.delay_model) if sensor else []
     title = (f"{args.controller}" + (f" ({args.delay_model})" if ControllerKind(args.controller).predictor else "")
              + f" on {args.network}, {args.duration:g} s, seeds {seeds[0]}..{seeds[-1]}")
-    if plot is not None:
+    if plot is not None and points:
         faultplot.plot_sweep(points, plot, title)
     if args.json:
-        print(json.dumps({"title": title, "points": [p.to_dict() for p in points]}))
+        print(json.dumps({"title": title, "points": [p.to_dict() for p in points],
+                          "sensor": [p.to_dict() for p in spoints]}))
         return 0
     print(f"fault sweep: {title}")
-    print(faults.format_table(points))
+    if points:
+        print(faults.format_table(points))
+    if spoints:
+        print(f"motor faults (the plant's interlock), {len(faults.SENSOR_STARTS)} start times x {len(seeds)} seeds, "
+              f"board {args.board}:")
+        print(faults.format_sensor_table(spoints))
     if plot is not None:
         print(f"plot: {plot}")
     sys.stdout.flush()

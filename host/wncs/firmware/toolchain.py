@@ -15,6 +15,7 @@ core.
 from __future__ import annotations
 
 import configparser
+import fcntl
 import hashlib
 import os
 import re
@@ -209,6 +210,14 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
     archive = _core_archive(build_root, variant, defines)
     out = build_root / ("proj-" + hashlib.sha1(str(project.resolve()).encode()).hexdigest()[:10])
     out.mkdir(parents=True, exist_ok=True)
+    # one build of a folder at a time: two processes (parallel tests) building the same cached project would
+    # write the same objects and ELF under each other
+    with open(out / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _build_avr_locked(project, out, inc, lib_dirs, core_libs, archive, warn_flags, debug)
+
+
+def _build_avr_locked(project, out, inc, lib_dirs, core_libs, archive, warn_flags, debug) -> AvrBuild:
     own = sorted((project / "src").glob("*.c*"))
     for d in lib_dirs:
         own += sorted(d.rglob("*.c*"))  # recursively, as PlatformIO builds a library (lib/wncs/arch/<name>/)
@@ -232,14 +241,17 @@ def build_avr_project(project: str | os.PathLike, build_dir: str | os.PathLike, 
             warnings += _own_warnings(proc.stderr, [project])
         objs.append(str(obj))
     elf = out / "firmware.elf"
+    tmp_elf = out / "firmware.elf.tmp"   # then renamed: a process that loads the ELF never reads half of one
     proc = _run(["avr-gcc", "-mmcu=atmega328p", "-Os", "-flto", "-fuse-linker-plugin", "-Wl,--gc-sections",
                  *(["-g"] if debug else []),
                  *(list(warn_flags) if warn_flags is not None else ["-w"]),
-                 "-o", str(elf), *objs, str(archive), "-lm"], "avr-gcc link")
+                 "-o", str(tmp_elf), *objs, str(archive), "-lm"], "avr-gcc link")
     if warn_flags is not None:
         warnings += _own_warnings(proc.stderr, [project])  # link-time (LTO) diagnostics
     hexf = out / "firmware.hex"
-    _run(["avr-objcopy", "-O", "ihex", "-R", ".eeprom", str(elf), str(hexf)], "avr-objcopy")
+    _run(["avr-objcopy", "-O", "ihex", "-R", ".eeprom", str(tmp_elf), str(hexf) + ".tmp"], "avr-objcopy")
+    os.replace(str(hexf) + ".tmp", hexf)
+    os.replace(tmp_elf, elf)
     size = _run(["avr-size", "-A", str(elf)], "avr-size").stdout
     sec = {m.group(1): int(m.group(2)) for m in re.finditer(r"^\.(\w+)\s+(\d+)", size, re.M)}
     return AvrBuild(elf, hexf, sec.get("text", 0), sec.get("data", 0), sec.get("bss", 0), tuple(dict.fromkeys(warnings)))

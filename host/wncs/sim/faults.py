@@ -19,6 +19,11 @@ Metrics per point (mean over the seeds): the IAE ratio of :func:`wncs.sim.scenar
 seed; ``motor_stops`` (failsafe stops: sensor frames whose STOPPED bit rises); ``wrong``
 (duties applied that the controller never sent, or answers to samples sent before a failsafe
 stop: the emulator's actuation audit). Everything is reproducible from the seed.
+
+The ``sensor`` sweep (:func:`run_sensor_sweep`) injects the motor's own faults instead
+(:mod:`wncs.sim.sensorfault`: a cut encoder wire, an encoder stuck high or low, a blocked rotor, noise
+on the encoder line) at several points of the profile, and reports the fault the plant's interlock
+latched and how long after the fault the PWM was 0 for good (worst and mean over the runs).
 """
 
 from __future__ import annotations
@@ -30,7 +35,8 @@ import numpy as np
 from wncs.errors import WncsError
 from wncs.registry import ControllerKind, DelayModel, NetworkPreset
 
-__all__ = ["AXES", "FaultPoint", "axis_spec", "run_sweep", "format_table"]
+__all__ = ["AXES", "FaultPoint", "axis_spec", "run_sweep", "format_table", "SENSOR_KINDS", "SENSOR_STARTS",
+           "SensorPoint", "run_sensor_sweep", "format_sensor_table"]
 
 #: axis -> (default values, unit, label)
 AXES = {
@@ -112,5 +118,71 @@ def format_table(points: list[FaultPoint]) -> str:
     head = ("axis", "value", "IAE ratio", "IAE/clean", "motor stops", "wrong act.", "stopped s", "network")
     rows = [(p.axis, f"{p.value:g}", f"{p.iae_ratio:.3f}", f"{p.iae_vs_clean:.3f}", f"{p.motor_stops:.1f}",
              f"{p.wrong:.1f}", f"{p.stopped_s:.2f}", p.network) for p in points]
+    w = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(r)).rstrip() for r in [head, *rows])
+
+
+#: The motor's own faults (wncs.sim.sensorfault kinds) of ``wncs faults --axes sensor``, and when they start
+#: (s, on the thesis-like profile: steady at 100 rps, steady at 150, decelerating to 60, at the step to 120).
+SENSOR_KINDS = ("cut", "stuck-high", "stuck-low", "stall", "emi")
+SENSOR_STARTS = (3.0, 7.0, 9.5, 12.0)
+
+
+@dataclass
+class SensorPoint:
+    """One motor fault over its start times and seeds: how long the interlock took to stop the motor."""
+
+    kind: str
+    worst_stop_s: float
+    mean_stop_s: float
+    fault: str
+    runs: int
+    network: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def run_sensor_sweep(design: dict, kinds=SENSOR_KINDS, base: str = NetworkPreset.P2P, seeds=(0, 1),
+                     duration: float = 16.0, board: str = "due", controller: str = ControllerKind.ADAPTIVE_SMITH,
+                     delay_model: str = DelayModel.DFR, setpoint=None, starts=SENSOR_STARTS,
+                     progress=None) -> list[SensorPoint]:
+    """Each motor fault at each start time and seed; one :class:`SensorPoint` per kind, in order.
+
+    ``emi`` injects noise edges at 10 x the encoder's edge rate at the model's top speed (what a
+    motor's brush noise on an unshielded encoder line looks like), which the boards' glitch filter
+    passes at its limit: far above the overspeed threshold.
+    """
+    from wncs.design.guard import guard_of_design
+    from wncs.sim import scenarios
+    from wncs.sim.emulator import SimConfig, simulate
+
+    prof = [list(p) for p in (setpoint or scenarios.THESIS_PROFILE)]
+    g = guard_of_design(design)
+    rate = 10.0 * g.top_rps * int(design["sensor"]["slots"])
+    out = []
+    for kind in kinds:
+        if kind not in SENSOR_KINDS:
+            raise WncsError(f"unknown motor fault {kind!r}; choose one of {', '.join(SENSOR_KINDS)}")
+        stops, codes = [], set()
+        for t0 in starts:
+            spec = f"{kind}@{t0:g}" + (f":{rate:.0f}" if kind == "emi" else "")
+            for seed in seeds:
+                res = simulate(SimConfig(design, board=board, controller=controller, delay_model=delay_model,
+                                         network=base, duration=duration, seed=seed, setpoint=prof, motor_fault=spec))
+                stops.append(res.meta["motor_fault"]["stop_s"])
+                codes.add(res.counters["fault"])
+        out.append(SensorPoint(kind, float(max(stops)), float(np.mean(stops)), "/".join(sorted(codes)), len(stops),
+                               base))
+        if progress is not None:
+            progress(out[-1])
+    return out
+
+
+def format_sensor_table(points: list[SensorPoint]) -> str:
+    """A fixed-width text table of :func:`run_sensor_sweep`."""
+    head = ("motor fault", "latched", "PWM 0 after (worst)", "(mean)", "runs", "network")
+    rows = [(p.kind, p.fault, f"{p.worst_stop_s * 1000:.0f} ms", f"{p.mean_stop_s * 1000:.0f} ms", str(p.runs),
+             p.network) for p in points]
     w = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(r)).rstrip() for r in [head, *rows])

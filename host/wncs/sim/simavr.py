@@ -59,6 +59,8 @@ from wncs.registry import FIRMWARE_CONTROLLERS, ControllerKind, Role
 from wncs.sim.cosim import check_config
 from wncs.sim.motor import Motor
 from wncs.sim.network import network_from_spec
+from wncs.sim.sensorfault import parse_fault, stop_time
+from wncs.sim.simresult import fault_counters, status_fault
 from wncs.sim.nodebuild import default_build_dir, generate_sources
 from wncs.sim.simresult import SimResult, parse_log
 
@@ -304,6 +306,10 @@ class AvrChip:
         return int(self._lib.ws_pwm_now(self._h))
 
     # -- encoder
+    def set_edge_width(self, cycles: int) -> None:
+        """The width of each encoder pulse on INT0 (default 20 us): a pulse waits for the last one to end."""
+        self._lib.ws_enc_width(self._h, int(cycles))
+
     def push_edges(self, cycles) -> None:
         """Rising edges on INT0 (PD2) at these cycles (ascending)."""
         for c in cycles:
@@ -481,11 +487,13 @@ class _Link:
 class _Encoder:
     """The motor's slot crossings as INT0 edges (see the module docstring)."""
 
-    def __init__(self, motor, chip: AvrChip):
+    def __init__(self, motor, chip: AvrChip, fault=None, seed: int = 0):
         self.motor = motor
         self.chip = chip
         self.slots = motor.slots
         self.pos = 0.0   # total slot edges passed (continuous)
+        self.fault = fault   # wncs.sim.sensorfault.SensorFault or None
+        self.rng = np.random.default_rng(seed)
 
     def plan(self, t_b: float) -> tuple:
         """Queue the edges from the motor's time to t_b for the duty held now; the state at t_b."""
@@ -500,17 +508,32 @@ class _Encoder:
         m._w, m.theta, m.time = saved
         p0 = self.pos
         p1 = p0 + (end[1] - th0) * self.slots
+        edges = []
         if p1 > p0:
             k0, k1 = math.floor(p0) + 1, math.floor(p1)
             if k1 >= k0:
                 span = (t_b - t_a) / (p1 - p0)
-                self.chip.push_edges(round((t_a + (k - p0) * span) * F_CPU) for k in range(k0, k1 + 1))
+                edges = [round((t_a + (k - p0) * span) * F_CPU) for k in range(k0, k1 + 1)]
+        f = self.fault
+        if f is not None:
+            a, b = round(f.start_s * F_CPU), round(min(f.end_s, 1e6) * F_CPU)
+            if f.kind == "emi":   # noise edges at RATE per second within the fault, beside the motor's
+                lo, hi = max(round(t_a * F_CPU), a), min(round(t_b * F_CPU), b)
+                n = int(self.rng.poisson(f.rate * (hi - lo) / F_CPU)) if hi > lo else 0
+                edges = sorted(edges + [int(x) for x in self.rng.integers(lo, hi, n)]) if n else edges
+            else:                 # cut, stuck high or low, blocked rotor: no edge on the pin
+                edges = [c for c in edges if not a <= c < b]
+        if edges:
+            self.chip.push_edges(edges)
         return end, p1
 
     def commit(self, end, p1) -> None:
         m = self.motor
         m._w, m.theta, m.time = end
         self.pos = p1
+        f = self.fault
+        if f is not None and f.kind == "stall" and f.start_s <= m.time < f.end_s:
+            m.block()
 
     def advance_to(self, t_c: float) -> None:
         """Move the real motor to t_c (a duty change there); the edges queued before t_c stand."""
@@ -572,6 +595,9 @@ def simulate_simavr(cfg, quantum_s: float = 0.001):
         raw = _run(plant, ctrl, motor, net, cfg, quantum_s)
         wall_run = time.perf_counter() - t1
         res = _assemble(raw, cfg, design, net, ts_ms, log_spec)
+        if cfg.motor_fault:
+            res.meta["motor_fault"] = {"spec": cfg.motor_fault,
+                                       "stop_s": stop_time(raw["pwm_writes"], parse_fault(cfg.motor_fault).start_s)}
         res.counters["simavr"] = {"plant": dict(plant.counters(), late_bytes=raw["late"][0], isr=plant.isr_stats()),
                                   "controller": dict(ctrl.counters(), late_bytes=raw["late"][1],
                                                      isr=ctrl.isr_stats())}
@@ -594,8 +620,9 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
     gap = 3 * 1500  # cycles: bytes of one write() leave ~1,500 cycles apart (simavr's byte time)
     up = _Link(net.uplink, ctrl, gap)
     down = _Link(net.downlink, plant, gap)
-    enc = _Encoder(motor, plant)
+    enc = _Encoder(motor, plant, parse_fault(cfg.motor_fault) if cfg.motor_fault else None, cfg.seed)
     tr_t, tr_v, tr_u = [], [], []
+    pwm_writes = []
     tick_speed = []
     log = bytearray()
     c = 0
@@ -612,6 +639,7 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
             plant.clear_edges()
             enc.advance_to(t_c)
             motor.set_duty(max(plant.pwm, 0) * 255.0 / 255.0)
+            pwm_writes.append((t_c, max(plant.pwm, 0)))
             tr_t.append(t_c)
             tr_v.append(motor.speed)
             tr_u.append(motor.u)
@@ -633,7 +661,7 @@ def _run(plant: AvrChip, ctrl: AvrChip, motor, net, cfg, quantum_s: float) -> di
         c = cb
     text = log[:log.rfind(b"\n") + 1].decode("ascii", "replace")  # a line cut by the end of the run is dropped
     return {"tick_speed": tick_speed, "trace": (tr_t, tr_v, tr_u), "log": text,
-            "late": (down.late_bytes, up.late_bytes)}
+            "late": (down.late_bytes, up.late_bytes), "pwm_writes": pwm_writes}
 
 
 def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
@@ -678,6 +706,7 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
         "bits_flipped": us.bits_flipped + ds.bits_flipped,
         "bytes_dropped": us.bytes_dropped + ds.bytes_dropped,
         "stopped_samples": int(np.count_nonzero(sent[:, 2 + offs["status"]] & stopped_bit)),
+        **fault_counters(np.array([status_fault(int(b)) for b in sent[:, 2 + offs["status"]]], dtype=np.int64)),
     }
     duty_b = log["duty"]
     return SimResult(

@@ -23,7 +23,7 @@ from wncs.firmware.protocol import PROTOCOL, protocol_for
 from wncs.registry import MODEL_FULL_SCALE, ControllerKind, MotorFault, Role
 from wncs.sim.smith import ReferenceController
 
-__all__ = ["SimResult", "assemble", "parse_log", "decode_frames"]
+__all__ = ["SimResult", "assemble", "parse_log", "decode_frames", "status_fault", "fault_counters"]
 
 
 @dataclass
@@ -286,12 +286,12 @@ def _audit_actuations(applied: list, plant_frames: np.ndarray, down_log: list, s
 _FAULT_BITS = tuple((PROTOCOL.bit("sensor", "status", f"fault_{m.value}"), m.code) for m in MotorFault if m.code)
 
 
-def _status_fault(status: int) -> int:
+def status_fault(status: int) -> int:
     """The fault code of a sensor frame's status byte (wncs_status_fault)."""
     return next((code for bit, code in _FAULT_BITS if status & bit), 0)
 
 
-def _fault_counters(codes) -> dict:
+def fault_counters(codes) -> dict:
     """``fault_samples`` (samples with a latched motor fault) and ``fault`` (the first one's name, or none)."""
     codes = np.asarray(codes, dtype=np.int64)
     hit = np.flatnonzero(codes)
@@ -333,7 +333,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
             duty_ref_board=duty_ref_b, u_ref=u_ref, fb_ref=y if cfg.reference else np.full(n, nan), rtt_est=np.zeros(n), rtt_ref=np.full(n, nan), rtt_true=np.zeros(n),
             status=np.zeros(n, dtype=np.int64), trace_t=trace[0], trace_speed=trace[1], trace_duty=trace[2],
             counters={"samples": n, "sat_events": nodes[0].sat_events, "ticks_missed": nodes[0].ticks_missed,
-                      **_fault_counters(log["fault"])},
+                      **fault_counters(log["fault"])},
             meta={"network": "wired (single board)", "pwm_max": pwm_max, "ts": ts_ms / 1000.0},
         )
 
@@ -405,7 +405,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         "applied_stale": audit["stale"],
         "sat_events_controller": ctrl.sat_events,
         "sat_events_plant": plant.sat_events,
-        **_fault_counters(np.array([_status_fault(int(b)) for b in sent[:, st_off]], dtype=np.int64)),
+        **fault_counters(np.array([status_fault(int(b)) for b in sent[:, st_off]], dtype=np.int64)),
     }
     return SimResult(
         t=val["t_s"], sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=val["setpoint_rps"],
