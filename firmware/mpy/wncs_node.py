@@ -499,6 +499,18 @@ class PlantNode:
         return P.AUTH_OK if t.check(n, buf, 2 + P.CONTROL_PAYLOAD_LEN) else P.AUTH_FORGED
 
     @micropython.native
+    def failsafe_stop(self):
+        """The link watchdog's stop: duty 0, STOPPED; a restart needs an answer to a sample sent from now on, and
+        the parser and its counters start again (a rebooted controller restarts its seq)."""
+        self.board.pwm_write_q12(0)
+        self.duty_q12 = 0
+        self.stopped = 1
+        self.floor = self.sent
+        self.parser.init()
+        self.refused = 0
+        self.bad_seen = 0
+
+    @micropython.native
     def on_tick(self, counts, now):
         """One tick Ts: watchdog, then the sensor frame of the sample."""
         self.board.feed()   # the hardware watchdog: fed by the control path only
@@ -511,14 +523,8 @@ class PlantNode:
         if self.missed < 255:
             self.missed += 1
         if self.missed > d.MISSED_FRAMES_STOP and self.controlled and not self.stopped:
-            self.board.pwm_write_q12(0)
-            self.duty_q12 = 0
-            self.stopped = 1
-            self.floor = self.sent  # a restart needs an answer to a sample sent from now on
-            self.parser.init()
-            self.refused = 0
+            self.failsafe_stop()
             bad = 0
-            self.bad_seen = 0
         fault = self.guard.tick(self.duty_q12, counts)
         if fault and (self.duty_q12 != 0 or not self.stopped):
             self.board.pwm_write_q12(0)   # motor interlock: a sensor fault stops the motor, latched
@@ -559,13 +565,7 @@ class PlantNode:
         elif self.controlled and not self.stopped and ((now - self.applied_ms) & self.mask) > self.deadline_ms:
             # the failsafe by time, whatever the ticks do (a soft timer held back by a blocking call): one sample
             # after the tick count's deadline, so that on time the two agree and the tick count stops first
-            b.pwm_write_q12(0)
-            self.duty_q12 = 0
-            self.stopped = 1
-            self.floor = self.sent
-            self.parser.init()
-            self.refused = 0
-            self.bad_seen = 0
+            self.failsafe_stop()
         rx = self.rx
         n = b.link_readinto(rx)
         while n > 0:

@@ -60,7 +60,7 @@ from wncs.sim.cosim import check_config
 from wncs.sim.motor import Motor
 from wncs.sim.network import network_from_spec
 from wncs.sim.sensorfault import parse_fault, stop_time
-from wncs.sim.simresult import fault_counters, status_fault
+from wncs.sim.simresult import status_fault_counters
 from wncs.sim.nodebuild import default_build_dir, generate_sources
 from wncs.sim.simresult import SimResult, parse_log
 
@@ -706,7 +706,7 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
         "bits_flipped": us.bits_flipped + ds.bits_flipped,
         "bytes_dropped": us.bytes_dropped + ds.bytes_dropped,
         "stopped_samples": int(np.count_nonzero(sent[:, 2 + offs["status"]] & stopped_bit)),
-        **fault_counters(np.array([status_fault(int(b)) for b in sent[:, 2 + offs["status"]]], dtype=np.int64)),
+        **status_fault_counters(sent[:, 2 + offs["status"]]),
     }
     duty_b = log["duty"]
     return SimResult(

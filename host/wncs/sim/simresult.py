@@ -23,7 +23,7 @@ from wncs.firmware.protocol import PROTOCOL, protocol_for
 from wncs.registry import MODEL_FULL_SCALE, ControllerKind, MotorFault, Role
 from wncs.sim.smith import ReferenceController
 
-__all__ = ["SimResult", "assemble", "parse_log", "decode_frames", "status_fault", "fault_counters"]
+__all__ = ["SimResult", "assemble", "parse_log", "decode_frames", "status_fault", "fault_counters", "status_fault_counters"]
 
 
 @dataclass
@@ -291,6 +291,11 @@ def status_fault(status: int) -> int:
     return next((code for bit, code in _FAULT_BITS if status & bit), 0)
 
 
+def status_fault_counters(statuses) -> dict:
+    """:func:`fault_counters` of the sensor frames' status bytes (what the plant sent)."""
+    return fault_counters(np.array([status_fault(int(b)) for b in statuses], dtype=np.int64))
+
+
 def fault_counters(codes) -> dict:
     """``fault_samples`` (samples with a latched motor fault) and ``fault`` (the first one's name, or none)."""
     codes = np.asarray(codes, dtype=np.int64)
@@ -405,7 +410,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         "applied_stale": audit["stale"],
         "sat_events_controller": ctrl.sat_events,
         "sat_events_plant": plant.sat_events,
-        **fault_counters(np.array([status_fault(int(b)) for b in sent[:, st_off]], dtype=np.int64)),
+        **status_fault_counters(sent[:, st_off]),
     }
     return SimResult(
         t=val["t_s"], sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=val["setpoint_rps"],
