@@ -109,16 +109,35 @@ static avr_cycle_count_t enc_timer(avr_t *avr, avr_cycle_count_t when, void *par
  * each UDR read, and its byte time counts 11 bits for 8N1. The harness inputs each byte when its stop
  * bit ends, so a byte in simavr's FIFO has arrived: on the real chip RXC is set at once (and stays set
  * while the two-level receive buffer holds a byte). rxc_now() cancels simavr's delayed RXC and raises
- * it now; the timer's function is simavr-internal, so it is found once among the pending cycle timers
- * (the one whose parameter is the UART and that is not the harness's). */
-static void rxc_now(ws_t *w) {
-  avr_t *avr = w->avr;
-  if (!w->rxc_timer) {
-    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
-      if (t->param == (void *)w->uart) { w->rxc_timer = t->timer; break; }
+ * it now. The RXC timer's function is simavr-internal, and the UART's transmit pump is a cycle timer
+ * with the same parameter (the UART), so it is told apart by when it appears: uart_input() notes the
+ * UART's pending timers, inputs the byte, and the one new timer is the receive pump (simavr starts it
+ * when a byte enters an empty FIFO). Cancelling the transmit pump instead would strand a byte in the
+ * transmitter (UDRE never set again): the firmware would wait on its full ring until the watchdog. */
+#define WS_UART_TIMERS 8
+static int uart_timers(ws_t *w, avr_cycle_timer_t *fn) {
+  int n = 0;
+  for (avr_cycle_timer_slot_p t = w->avr->cycle_timers.timer; t && n < WS_UART_TIMERS; t = t->next)
+    if (t->param == (void *)w->uart) fn[n++] = t->timer;
+  return n;
+}
+
+static void uart_input(ws_t *w, uint8_t v) {
+  avr_cycle_timer_t before[WS_UART_TIMERS], after[WS_UART_TIMERS];
+  int nb = w->rxc_timer ? 0 : uart_timers(w, before);
+  avr_raise_irq(w->uart_in, v);
+  if (w->rxc_timer) return;
+  int na = uart_timers(w, after);
+  for (int i = 0; i < na && !w->rxc_timer; i++) {
+    int seen = 0;
+    for (int j = 0; j < nb && !seen; j++) seen = after[i] == before[j];
+    if (!seen) w->rxc_timer = after[i];
   }
-  if (w->rxc_timer) avr_cycle_timer_cancel(avr, w->rxc_timer, w->uart);
-  avr_raise_interrupt(avr, &w->uart->rxc);
+}
+
+static void rxc_now(ws_t *w) {
+  if (w->rxc_timer) avr_cycle_timer_cancel(w->avr, w->rxc_timer, w->uart);
+  avr_raise_interrupt(w->avr, &w->uart->rxc);
 }
 
 static uint8_t udr_read(avr_t *avr, avr_io_addr_t addr, void *param) {
@@ -150,7 +169,7 @@ static avr_cycle_count_t rx_timer(avr_t *avr, avr_cycle_count_t when, void *para
     if (unread >= 2u) {
       w->rx_overruns++; /* UDR and the receive buffer full when this byte's stop bit ends: DOR */
     } else {
-      avr_raise_irq(w->uart_in, e->v & 0xFFu);
+      uart_input(w, (uint8_t)(e->v & 0xFFu));
       w->rx_raised++;
       rxc_now(w);
     }
