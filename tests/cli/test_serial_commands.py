@@ -38,11 +38,35 @@ def test_hc05_configure_master(run_cli, pty_pair):
                       "--pin", "7391", "--bind", "98d3:31:fb1234", timeout=TIMEOUT)
     assert res.rc == 0, res.stderr
     assert res.stdout.splitlines() == [
-        "role: master (verified)", "name: WNCS-C (verified)", "pin: 7391 (verified)", "uart: 115200,0,0 (verified)",
+        "role: master (verified)", "name: WNCS-C (verified)", "pin: 7391 (verified)", "uart: 57600,0,0 (verified)",
         "cmode: 0 (verified)", "bind: 98d3,31,fb1234 (verified)", "address: 98d3:31:fb1234"]
-    assert fake.commands[:7] == ["AT", "AT+NAME=WNCS-C", "AT+ROLE=1", "AT+PSWD=7391", "AT+UART=115200,0,0",
+    assert fake.commands[:7] == ["AT", "AT+NAME=WNCS-C", "AT+ROLE=1", "AT+PSWD=7391", "AT+UART=57600,0,0",
                                  "AT+CMODE=0", "AT+BIND=98d3,31,fb1234"]
     assert fake.state["NAME"] == "WNCS-C" and fake.state["CMODE"] == "0"
+
+
+def test_hc05_configure_takes_the_rate_of_a_generated_project(run_cli, pty_pair, tmp_path):
+    """The module runs at the rate the node's UART was generated for: --project reads it from the manifest
+    (a design at 38400 here), --uart-baud sets it outright; a project without a link is refused before the
+    port is touched."""
+    design = copy.deepcopy(golden.thesis_design())
+    design["link"]["baud"] = 38400
+    generate(design, GenOptions(board="uno", role="plant"), tmp_path / "plant")
+    generate(design, GenOptions(board="uno", role="wired"), tmp_path / "wired")
+    with FakeHc05(pty_pair) as fake:
+        res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
+                      "--pin", "7391", "--project", str(tmp_path / "plant"), timeout=TIMEOUT)
+        assert res.rc == 0, res.stderr
+        assert "AT+UART=38400,0,0" in fake.commands and "uart: 38400,0,0 (verified)" in res.stdout.splitlines()
+        n = len(fake.commands)
+        bad = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
+                      "--pin", "7391", "--project", str(tmp_path / "wired"), timeout=TIMEOUT)
+        assert bad.rc == 2 and len(fake.commands) == n
+        assert_one_line_error(bad, "has no HC-05 link", "wired")
+        res = run_cli("hc05", "--port", pty_pair.path, "configure", "--role", "slave", "--name", "WNCS-P",
+                      "--pin", "7391", "--uart-baud", "115200", timeout=TIMEOUT)
+    assert res.rc == 0, res.stderr
+    assert "uart: 115200,0,0 (verified)" in res.stdout.splitlines()
 
 
 def test_hc05_configure_refuses_the_factory_pin_without_insecure_pin(run_cli, pty_pair):

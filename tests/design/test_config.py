@@ -55,7 +55,7 @@ def test_failsafe_time_becomes_whole_samples(tmp_path):
     from wncs.design.pipeline import build_design
 
     d = build_design(load_config())
-    assert d["link"] == {"baud": 115200, "missed_frames_stop": 15, "failsafe_s": pytest.approx(0.3),
+    assert d["link"] == {"baud": 57600, "missed_frames_stop": 15, "failsafe_s": pytest.approx(0.3),
                          "overdue_ms": 10, "overdue_source": "auto",          # auto: Ts/2 = 10 ms
                          "auth": "chaskey12-32"}                              # a new design: the authenticated link
     p = tmp_path / "wncs.toml"

@@ -120,7 +120,7 @@ def test_gen_firmware_micropython_is_idempotent_with_manifest(tmp_path, design):
 
     man = load_manifest(out)  # the same manifest as the C projects: board, role, link, log columns
     assert man["board"]["name"] == "pico" and man["board"]["pwm_max"] == 255 and man["role"] == "plant"
-    assert man["link"] == {"port": "UART0", "baud": 115200, "protocol": 2, "auth": "none", "key_id": None}
+    assert man["link"] == {"port": "UART0", "baud": 57600, "protocol": 2, "auth": "none", "key_id": None}
     assert man["log"]["port"] == "usb-repl"
     r2 = generate(design, GenOptions(board="pico", role="plant"), out)
     assert r2.written == [] and set(r2.unchanged) == set(r1.written)

@@ -100,7 +100,7 @@ def test_which_roles_get_the_driver(design, role):
     board = files["include/wncs_board.h"]
     if OWN_DRIVER[role]:
         assert "ISR(USART_RX_vect)" in board and "#define WNCS_LINK wncs_link_uart0" in board
-        assert "#define WNCS_LINK_UBRR 16u" in board and "#define WNCS_LINK_RX_RING 32u" in board
+        assert "#define WNCS_LINK_UBRR 34u" in board and "#define WNCS_LINK_RX_RING 32u" in board
         assert "Serial." not in files["src/main.cpp"]
     else:
         assert "USART_RX_vect" not in board and "#define WNCS_LINK Serial" in board

@@ -16,6 +16,10 @@ import numpy as np
 import pytest
 
 from avr_program import NEEDS_CHIP, case_loop, run_program, write_cases
+from wncs.design.config import default_config
+from wncs.firmware.avr_uart import usart_setting_best
+from wncs.firmware.boards import load_board
+from wncs.firmware.linkrate import good_rates
 from wncs.firmware.logformat import log_fields
 from wncs.firmware.protocol import PROTOCOL, decode, encode
 from wncs.registry import Role
@@ -29,8 +33,9 @@ from wncs.sim.simavr import F_CPU, AvrChip, build_harness, build_uno_node, elf_l
 pytestmark = NEEDS_CHIP
 
 TS_CYCLES = 320_000         # 20 ms at 16 MHz
-LINK_BAUD = 115200          # the default design's link.baud
-BYTE_CYCLES = 10 * 16_000_000 // LINK_BAUD  # one 8N1 byte, cycles (1,388)
+LINK_BAUD = int(default_config()["link"]["baud"])   # the default design's link.baud (57600)
+LINK_UART = usart_setting_best(16_000_000, LINK_BAUD)  # what the link driver sets: U2X0, UBRR0 34
+BYTE_CYCLES = round(10 * 16_000_000 / LINK_UART.actual)  # one 8N1 byte at that rate, cycles (2,800)
 SLOT_RPS = 2.5              # one encoder count per 20 ms sample at 20 slots, rps
 
 
@@ -119,6 +124,27 @@ def test_simavr_agrees_with_host_emulator(design, harness, name):
     for node in ("plant", "controller"):
         assert sv[node]["rx_overruns"] == 0 and sv[node]["late_bytes"] == 0
         assert sv[node]["resets"] == 0
+
+
+@pytest.mark.parametrize("baud", [r.baud for r in good_rates(load_board("uno")) if r.baud >= 19200])
+def test_closed_loop_at_every_good_rate_of_the_uno(design, harness, baud):
+    """Both nodes at each HC-05 rate the Uno makes within 1 % (57600, 38400, 19200): every frame goes
+    out and comes in (no reset, no overrun, no late byte, 95 % of the control frames' bytes received: the
+    first frames answer the BOOT samples), and the loop settles on the setpoint (the last second within one
+    encoder count, 2.5 rps, on average). A harness that took the UART's transmit pump for its receive timer
+    (both are simavr cycle timers of the UART, docs/simavr.md) stalls the transmitter at these rates: the
+    plant waits on its full ring until the watchdog resets it, every 0.4 s. (The transient is not compared across
+    rates: the thesis's anti-windup sets I to its threshold when u saturates, so whether the first samples
+    reach 255 by one count, a matter of the frames' timing, changes the overshoot from 30 % to 75 %.)"""
+    d = copy.deepcopy(design)
+    d["link"]["baud"] = baud
+    a = simulate_simavr(scenarios.sim_config("pi-80", d, board="uno", duration=3.0))
+    sv = a.counters["simavr"]
+    for node in ("plant", "controller"):
+        assert sv[node]["resets"] == 0 and sv[node]["rx_overruns"] == 0 and sv[node]["late_bytes"] == 0
+    assert sv["plant"]["rx_raised"] >= 0.95 * 3.0 / 0.02 * PROTOCOL.message("control").frame_len
+    last = a.t >= a.t[-1] - 1.0
+    assert float(np.mean(np.abs(a.y[last] - a.r[last]))) <= SLOT_RPS
 
 
 # ---------------------------------------------------------------------------- plant node
@@ -309,20 +335,21 @@ UCSR0A, UCSR0B, UCSR0C, UBRR0L, UBRR0H = 0xC0, 0xC1, 0xC2, 0xC4, 0xC5
 @pytest.mark.parametrize("node", ["plant", "controller"])
 def test_link_driver_sets_up_usart0_at_the_nearest_setting(design, plant_elf, ctrl_node, harness, node):
     """The board layer's own driver (templates/boards/uno_link_uart.h.j2): after setup() USART0 runs 8N1 at
-    the nearest setting for 115200 baud (U2X0, UBRR0 = 16, the core's too), receive interrupt on, and the plant's sensor
-    frame leaves at the line rate: one byte per simavr byte time (11 bits, docs/simavr.md), +-2 %."""
+    the nearest setting for the design's rate (57600: U2X0, UBRR0 = 34, where the core's rule takes normal
+    speed, +2.12 %), receive interrupt on, and the plant's sensor frame leaves at the line rate: one byte per
+    simavr byte time (11 bits, docs/simavr.md), +-2 %."""
     elf = plant_elf if node == "plant" else ctrl_node[1].elf
     with AvrChip(elf, harness) as chip:
         chip.run_until(F_CPU // 10)
-        assert chip.peek(UBRR0L) | chip.peek(UBRR0H) << 8 == 16
-        assert chip.peek(UCSR0A) & 0x02            # U2X0
+        assert chip.peek(UBRR0L) | chip.peek(UBRR0H) << 8 == LINK_UART.ubrr == 34
+        assert chip.peek(UCSR0A) & 0x02 and LINK_UART.u2x  # U2X0
         assert chip.peek(UCSR0C) == 0x06           # UCSZ01 | UCSZ00: 8 data bits, no parity, 1 stop bit
         assert chip.peek(UCSR0B) & 0x98 == 0x98    # RXCIE0 | RXEN0 | TXEN0
         if node == "plant":
             chip.run_until(F_CPU // 2)
             c, _ = chip.take_tx()
             gaps = np.diff(c)[np.diff(c) < 10_000]
-            assert gaps.size > 100 and np.median(gaps) == pytest.approx(11 * F_CPU / (16e6 / 136), rel=0.02)
+            assert gaps.size > 100 and np.median(gaps) == pytest.approx(11 * F_CPU / LINK_UART.actual, rel=0.02)
 
 
 def test_link_driver_counts_a_full_receive_ring(ctrl_node, harness):

@@ -23,10 +23,10 @@ def test_configure_master_issues_table_3_3_and_verifies(pty_pair):
     with FakeHc05(pty_pair) as fake, S.Hc05(pty_pair.path, timeout=1.0) as hc:
         got = hc.configure(role="master", name="WNCS-C", pin="4321", bind="98:D3:31:FB:12:34")
     assert fake.commands == [
-        "AT", "AT+NAME=WNCS-C", "AT+ROLE=1", "AT+PSWD=4321", "AT+UART=115200,0,0", "AT+CMODE=0",
+        "AT", "AT+NAME=WNCS-C", "AT+ROLE=1", "AT+PSWD=4321", "AT+UART=57600,0,0", "AT+CMODE=0",
         "AT+BIND=98d3,31,fb1234", "AT+NAME?", "AT+ROLE?", "AT+PSWD?", "AT+UART?", "AT+CMODE?", "AT+BIND?",
         "AT+ADDR?"]
-    assert got == {"role": "master", "name": "WNCS-C", "pin": "4321", "uart": "115200,0,0", "cmode": 0,
+    assert got == {"role": "master", "name": "WNCS-C", "pin": "4321", "uart": "57600,0,0", "cmode": 0,
                    "bind": "98d3,31,fb1234", "address": "98d3:31:fb1234"}
     assert fake.state["ROLE"] == "1" and fake.state["BIND"] == "98d3:31:fb1234"
 
@@ -35,7 +35,7 @@ def test_configure_slave(pty_pair):
     with FakeHc05(pty_pair) as fake, S.Hc05(pty_pair.path) as hc:
         got = hc.configure(role="slave", name="WNCS-P", pin="7391")
     assert not any(c.startswith(("AT+CMODE", "AT+BIND")) for c in fake.commands) and got["address"] == "98d3:31:fb1234"
-    assert fake.state["ROLE"] == "0" and fake.state["UART"] == "115200,0,0"
+    assert fake.state["ROLE"] == "0" and fake.state["UART"] == "57600,0,0"
 
 
 @pytest.mark.parametrize("kwargs, needle", [
@@ -61,7 +61,7 @@ def test_insecure_pin_accepts_the_factory_pin(pty_pair):
 @pytest.mark.parametrize("errors, needles", [
     ({"AT+ROLE=1": "1D"}, ["ERROR:(1D)", "AT+ROLE=1", "undocumented error code 1D"]),
     ({"AT+PSWD=7391": "10"}, ["ERROR:(10)", "pass key too long"]),
-    ({"AT+UART=115200,0,0": "12"}, ["ERROR:(12)", "invalid baud rate"]),
+    ({"AT+UART=57600,0,0": "12"}, ["ERROR:(12)", "invalid baud rate"]),
 ])
 def test_error_answers_are_one_line_with_meaning(pty_pair, errors, needles):
     with FakeHc05(pty_pair, errors=errors), S.Hc05(pty_pair.path) as hc:
@@ -308,7 +308,7 @@ def test_configure_failing_at_the_pin_says_what_was_already_applied(pty_pair):
     assert "already applied: NAME=WNCS-C (reads back WNCS-C), ROLE=1 (reads back 1)" in msg
     assert "not applied: UART, CMODE" in msg
     assert fake.state["NAME"] == "WNCS-C" and fake.state["ROLE"] == "1"   # really changed on the module
-    assert "AT+UART=115200,0,0" not in fake.commands                      # and nothing after the failure
+    assert "AT+UART=57600,0,0" not in fake.commands                      # and nothing after the failure
 
 
 def test_configure_failing_at_the_first_setting_changed_nothing(pty_pair):

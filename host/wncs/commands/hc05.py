@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from wncs.errors import WncsError
+
 __all__ = ["register", "run", "DESCRIPTION"]
 
 DESCRIPTION = (
@@ -55,8 +57,12 @@ def register(subparsers) -> None:
                         "the factory 1234 and 0000 are refused")
     c.add_argument("--insecure-pin", dest="insecure_pin", action="store_true",
                    help="accept a factory or shorter PIN (a bench set-up: anyone in range can pair)")
-    c.add_argument("--uart-baud", dest="uart_baud", type=_int, default=115200,
-                   help="baud rate of the link in data mode (default 115200, thesis 3.10)")
+    rate = c.add_mutually_exclusive_group()
+    rate.add_argument("--uart-baud", dest="uart_baud", type=_int,
+                      help="baud rate of the link in data mode (default: the default design's, 57600)")
+    rate.add_argument("--project", metavar="DIR",
+                      help="take the link's baud rate from this generated project (its wncs-project.json): "
+                           "the module then runs at the rate the node's UART was generated for")
     c.add_argument("--cmode", type=_int, choices=[0, 1],
                    help="master: 0 = connect to --bind only (the default); 1 (any slave) is refused")
     c.add_argument("--bind", metavar="ADDR",
@@ -69,10 +75,24 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _link_baud(args) -> int | None:
+    """--uart-baud, or the link rate of --project's manifest, or None (the default design's)."""
+    if args.project is None:
+        return args.uart_baud
+    from wncs.firmware.manifest import load_manifest
+
+    link = load_manifest(args.project).get("link")
+    if not link:
+        raise WncsError(f"{args.project}: this project has no HC-05 link (its role is "
+                        f"{load_manifest(args.project).get('role')}); pass the plant's or the controller's project")
+    return int(link["baud"])
+
+
 def run(args) -> int:
     """Run ``wncs hc05``; 0 on success (errors raise :class:`~wncs.errors.WncsError`)."""
     from wncs.tools.serialtools import Hc05  # deferred: pyserial and the tools, 15-65 ms on `wncs --help` (measured)
 
+    baud = _link_baud(args) if args.hc05_action == "configure" else None  # a bad project before the port
     with Hc05(args.port, baud=args.baud, timeout=args.timeout) as hc:
         if args.hc05_action == "at":
             hc.ping()
@@ -87,7 +107,7 @@ def run(args) -> int:
                   + (" (some modules answer queries without one, thesis table 3.3)" if query
                      else "; the command is not confirmed"), file=sys.stderr)
             return 0 if query else 1  # a query's answer is its value; an unconfirmed setting is a failure
-        got = hc.configure(role=args.role, name=args.name, pin=args.pin, baud=args.uart_baud,
+        got = hc.configure(role=args.role, name=args.name, pin=args.pin, baud=baud,
                            cmode=args.cmode, bind=args.bind, insecure_pin=args.insecure_pin)
     for k in ("role", "name", "pin", "uart", "cmode", "bind"):
         if k in got:

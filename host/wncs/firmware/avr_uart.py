@@ -6,8 +6,8 @@ a ring, transmit straight to UDR0 or through a ring drained by the data-register
 This module chooses its numbers at generation time:
 
 * the baud setting: of normal speed and double speed (U2X0), the UBRR whose rate is nearest the
-  nominal one (:func:`usart_setting_best`; :mod:`wncs.firmware.linkrate` refuses one more than 1 %
-  off). The Arduino AVR core's own rule (``HardwareSerial::begin``: U2X0 with ``UBRR = (f_cpu / 4 /
+  nominal one (:func:`usart_setting_best`; :mod:`wncs.firmware.linkrate` notes one more than 1 %
+  off and refuses one more than 2 %). The Arduino AVR core's own rule (``HardwareSerial::begin``: U2X0 with ``UBRR = (f_cpu / 4 /
   baud - 1) / 2``, normal speed for 57600 at 16 MHz) is :func:`usart_setting`, kept for the roles
   that use the core's ``Serial``;
 * whether that rate can receive at all: the ATmega328P datasheet's asynchronous receiver tolerance

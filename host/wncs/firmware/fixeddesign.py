@@ -30,7 +30,7 @@ from wncs.design.pipeline import pot_full_rps
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.linkrate import MAX_ERROR as LINK_MAX_ERROR
-from wncs.firmware.linkrate import good_rates, uart_rate
+from wncs.firmware.linkrate import good_rates, link_rate_problem, uart_rate
 from wncs.firmware.fixedpoint import (QFormat, allpass_table, allpass_three_term_bound, choose_q, pi_config,
                                       quantisation_report, quantise_coeffs)
 from wncs.firmware.profilecost import profile_cost
@@ -448,7 +448,8 @@ def check_design(design: dict, boards=("due", "uno")) -> None:
     ``gen-firmware`` would refuse (a sampling time the timer cannot run, a gain or
     model that does not fit the words) is refused at design time, with the same
     one-line error. Boards whose UART cannot run the design's link baud are
-    skipped (that is a choice of board, not a fault of the design).
+    skipped (that is a choice of board, not a fault of the design): too fast for it, or more than
+    :data:`wncs.firmware.linkrate.REFUSE_ERROR` off.
     """
     pi, smith, adaptive = FIRMWARE_CONTROLLERS
     exact, pade, dfr = FIRMWARE_DELAY_MODELS
@@ -459,12 +460,12 @@ def check_design(design: dict, boards=("due", "uno")) -> None:
     checked = 0
     for name in boards:
         board = load_board(name)
-        if int(design["link"]["baud"]) > int(board["board"]["max_link_baud"]):
+        if link_rate_problem(board, int(design["link"]["baud"])):
             continue
         for role, ctl, dm in variants:
             fixed_design(design, resolve_options(design, GenOptions(board=name, role=role, controller=ctl,
                                                                      delay_model=dm)))
         checked += 1
     if not checked:
-        raise WncsError(f"link baud {design['link']['baud']} is too fast for every shipped board's UART; "
-                        "set [link] baud lower in wncs.toml")
+        raise WncsError(f"no shipped board ({', '.join(boards)}) can run the link: "
+                        + link_rate_problem(load_board(boards[0]), int(design["link"]["baud"])))

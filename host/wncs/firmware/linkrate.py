@@ -26,12 +26,17 @@ from dataclasses import dataclass
 
 from wncs.errors import WncsError
 
-__all__ = ["HC05_RATES", "MAX_ERROR", "UartRate", "uart_rate", "good_rates"]
+__all__ = ["HC05_RATES", "MAX_ERROR", "REFUSE_ERROR", "UartRate", "uart_rate", "good_rates", "link_rate_problem",
+           "check_link_rate"]
 
 #: The HC-05's data-mode rates (thesis 3.9.1, the module's AT+UART table).
 HC05_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 460800)
-#: The largest |error| of a board's rate the generator accepts.
+#: The largest |error| of a board's rate that an HC-05 link should keep (the report notes more).
 MAX_ERROR = 0.01
+#: The largest |error| the generator accepts at all: past it, one end's receiver is left about 2 % for
+#: the module's own clock and the bit sampling (of the +-4 % an 8N1 link tolerates), which a warm board or
+#: a long frame uses up.
+REFUSE_ERROR = 0.02
 
 
 @dataclass(frozen=True)
@@ -103,3 +108,31 @@ def good_rates(board) -> list[UartRate]:
         if abs(r.error) <= MAX_ERROR:
             out.append(r)
     return out
+
+
+def link_rate_problem(board, baud: int) -> str | None:
+    """Why ``board`` cannot run the link at ``baud`` (one line naming the rates it can), or None.
+
+    Too fast for the board's UART (its ``max_link_baud``), or more than :data:`REFUSE_ERROR` off.
+    """
+    baud = int(baud)
+    good = ", ".join(f"{g.baud} ({100 * g.error:+.2f} %)" for g in good_rates(board)[:3])
+    fix = f"set [link] baud in wncs.toml to one it makes within {100 * MAX_ERROR:g} %: {good}"
+    if baud > int(board["board"]["max_link_baud"]):
+        return f"link baud {baud} is too fast for the {board.name}'s UART (max {board['board']['max_link_baud']}); {fix}"
+    try:
+        r = uart_rate(board, baud)
+    except WncsError as e:
+        return f"{e}; {fix}"
+    if abs(r.error) > REFUSE_ERROR:
+        return (f"link baud {baud} is {100 * r.error:+.2f} % off on the {board.name} (its UART makes {r.actual:.0f}, "
+                f"{r.setting}), past the {100 * REFUSE_ERROR:g} % the generator accepts; {fix}")
+    return None
+
+
+def check_link_rate(board, baud: int) -> UartRate:
+    """The board's rate for ``baud``, or :class:`~wncs.errors.WncsError` with :func:`link_rate_problem`'s line."""
+    why = link_rate_problem(board, baud)
+    if why:
+        raise WncsError(why)
+    return uart_rate(board, baud)

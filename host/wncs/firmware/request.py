@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from wncs.design.loop import firmware_delay_model, resolve_loop
 from wncs.errors import WncsError
 from wncs.firmware.boards import Board, load_board
+from wncs.firmware.linkrate import check_link_rate
 from wncs.registry import FIRMWARE_CONTROLLERS, LOOP_ROLES, ControllerKind, DelayModel, Role, SetpointSource
 
 __all__ = ["BUILTIN_DESIGN", "GenOptions", "Resolved", "precheck", "resolve_options"]
@@ -98,7 +99,6 @@ def resolve_options(design: dict, opts: GenOptions) -> Resolved:
     role = Role(opts.role)
     loop = resolve_loop(design, role, opts.controller, opts.delay_model, opts.delay)
     setpoint = SetpointSource(opts.setpoint or SetpointSource.PROFILE) if role.loop else None
-    if int(design["link"]["baud"]) > int(board["board"]["max_link_baud"]):
-        raise WncsError(f"link baud {design['link']['baud']} is too fast for the {board.name}'s UART "
-                        f"(max {board['board']['max_link_baud']}); set [link] baud lower in wncs.toml")
+    if role.link:
+        check_link_rate(board, int(design["link"]["baud"]))
     return Resolved(board, role, loop.controller, loop.delay_model, loop.delay, setpoint)

@@ -347,7 +347,7 @@ class Hc05:
         parts.append("not applied: " + ", ".join(k for k, _ in skipped) if skipped else "nothing else was pending")
         return "; ".join(parts) + "; fix the cause and run configure again (it sets every value anew)"
 
-    def configure(self, role: str, name: str, pin: str, baud: int = 115200, cmode: int | None = None,
+    def configure(self, role: str, name: str, pin: str, baud: int | None = None, cmode: int | None = None,
                   bind: str | None = None, insecure_pin: bool = False) -> dict:
         """Configure the module with the commands of thesis table 3.3 and verify them.
 
@@ -365,8 +365,10 @@ class Hc05:
         pin : str
             4..16 letters or digits, not a factory PIN (:data:`FACTORY_PINS`);
             1..16 with ``insecure_pin``.
-        baud : int
-            Link baud rate, one of :data:`HC05_BAUDS` (115200, thesis 3.10).
+        baud : int, optional
+            Link baud rate, one of :data:`HC05_BAUDS`: the rate the nodes' UARTs were generated for
+            (``link.baud`` of the design; by default the default design's, 57600: the thesis's 115200
+            is 2.12 % off on the Uno, :mod:`wncs.firmware.linkrate`).
         cmode : {0}, optional
             Master only: 0 = connect to the bound address only (the default).
             1 (any slave in range) is refused: a master that takes any slave
@@ -401,6 +403,10 @@ class Hc05:
             why = "is a factory PIN" if pin in FACTORY_PINS else f"is shorter than {MIN_PIN_LENGTH} characters"
             raise WncsError(f"HC-05 pin {pin!r} {why}, which anyone in range can guess; choose 4..16 letters or "
                             "digits of your own, or pass --insecure-pin for a bench set-up")
+        if baud is None:
+            from wncs.design.config import default_config
+
+            baud = int(default_config()["link"]["baud"])
         if baud not in HC05_BAUDS:
             raise WncsError(f"HC-05 baud {baud} is not one of {', '.join(map(str, HC05_BAUDS))}")
         if cmode not in (None, 0, 1):
