@@ -615,7 +615,7 @@ void wncs_plant_set_key(wncs_plant_t *p, const wncs_auth_key_t *key, uint32_t se
 #  define PLANT_PARSER_INIT(p) wncs_parser_init(&(p)->parser)
 #endif
 
-void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
+int wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
 {
     wncs_parser_init(&p->parser); /* (authenticated link: no frame is accepted before wncs_plant_set_key) */
     wncs_fresh_init(&p->fresh, c->answer_max_age);
@@ -630,6 +630,11 @@ void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c)
     p->booting = WNCS_BOOT_FRAMES;
     p->clamped = 0u;
     wncs_guard_init(&p->guard);
+    if (!node_consts_ok(c)) {
+        wncs_plant_fault(p, WNCS_FAULT_INIT); /* a build whose constants are not its configuration's */
+        return -1;
+    }
+    return 0;
 }
 
 void wncs_plant_fault(wncs_plant_t *p, uint8_t fault)
@@ -749,7 +754,11 @@ int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_m
     w->duty_q12 = 0u;
     wncs_guard_init(&w->guard);
     wncs_setpoint_init(&w->setpoint, c, now_ms);
-    return (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0 || !node_consts_ok(c)) ? -1 : 0;
+    if (c->pi == 0 || wncs_pi_init(&w->pi, c->pi) != 0 || !node_consts_ok(c)) {
+        wncs_guard_latch(&w->guard, WNCS_FAULT_INIT); /* duty 0 from the first tick, the log says init */
+        return -1;
+    }
+    return 0;
 }
 
 void wncs_wired_on_tick(wncs_wired_t *w, const wncs_node_config_t *c, uint16_t counts, uint32_t now_ms,

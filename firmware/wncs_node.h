@@ -208,7 +208,9 @@ typedef struct {
     wncs_sensor_t msg;               /* what the frame carries                                  */
 } wncs_plant_out_t;
 
-void wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c);
+/* Returns 0, or -1 if the configuration is not the one the build's constants were generated for: then
+ * WNCS_FAULT_INIT is latched (wncs_plant_fault: duty 0, STOPPED, the fault in every sensor frame). */
+int wncs_plant_init(wncs_plant_t *p, const wncs_node_config_t *c);
 #if WNCS_LINK_TAG_LEN
 /* The pair's key and this boot's session (a number no earlier boot drew: the board's), after
  * wncs_plant_init (authenticated link): a control frame applies only if its tag is that of the
@@ -256,6 +258,8 @@ typedef struct {
     uint8_t fault;                   /* the latched motor fault (WNCS_FAULT_*): duty 0, PI at rest */
 } wncs_wired_out_t;
 
+/* Returns 0, or -1 if the PI configuration is invalid or not the build's: then WNCS_FAULT_INIT is
+ * latched (duty 0 from the first tick, the fault in the log). */
 int wncs_wired_init(wncs_wired_t *w, const wncs_node_config_t *c, uint32_t now_ms);
 /* One tick: the interlock on the duty in use and the counts (a latched fault: duty 0 and the PI at rest
  * until wncs_wired_init), else setpoint, PI and the new duty. */

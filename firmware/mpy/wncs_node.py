@@ -412,9 +412,15 @@ class PlantNode:
     def init_state(self):
         """The state of a plant after reset (wncs_plant_init): no control, no fault. The freshness gate
         (firmware/wncs_fresh.c): sensor frames sent since reset, the oldest sample an answer may still
-        answer, control frames refused."""
-        self.sent = 0
-        self.floor = 0
+        answer, control frames refused. The two 32-bit counters of the C gate (uint32_t, wrapping at 2^32
+        as there) are each kept as 16-bit halves, so they stay small ints on a 31-bit VM however long the
+        node runs; k_hi, k_lo: the sample fresh_find found."""
+        self.sent_hi = 0
+        self.sent_lo = 0
+        self.floor_hi = 0
+        self.floor_lo = 0
+        self.k_hi = 0
+        self.k_lo = 0
         self.refused = 0
         self.echo = 0
         self.missed = 255
@@ -461,27 +467,48 @@ class PlantNode:
 
     @micropython.native
     def fresh_find(self, answer):
-        """wncs_fresh_find: the index of the sample a control frame answering sample byte ``answer`` answers,
-        or -1 if it was not sent or is more than ANSWER_MAX_AGE samples old (Python ints: no 32-bit wrap)."""
-        if self.sent == 0:
+        """wncs_fresh_find: 1 and the index (k_hi, k_lo) of the sample a control frame answering sample byte
+        ``answer`` answers, or -1 if it was not sent or is more than ANSWER_MAX_AGE samples old; the 32-bit
+        arithmetic of the C, modulo 2^32, in 16-bit halves."""
+        hi = self.sent_hi
+        lo = self.sent_lo
+        if hi == 0 and lo == 0:
             return -1
-        last = self.sent - 1
-        age = ((last & 0xFF) - answer) & 0xFF
-        if age > last or age > self.d.ANSWER_MAX_AGE:
+        if lo == 0:           # last = sent - 1
+            hi = (hi - 1) & 0xFFFF
+            lo = 0xFFFF
+        else:
+            lo -= 1
+        age = ((lo & 0xFF) - answer) & 0xFF
+        if (hi == 0 and age > lo) or age > self.d.ANSWER_MAX_AGE:
             return -1
-        return last - age
+        lo -= age             # k = last - age
+        if lo < 0:
+            lo += 0x10000
+            hi = (hi - 1) & 0xFFFF
+        self.k_hi = hi
+        self.k_lo = lo
+        return 1
 
     @micropython.native
     def fresh_accept(self, answer):
         """wncs_fresh_accept: 1 if a control frame answering sample byte ``answer`` may be applied now.
 
         It must answer one of the last ANSWER_MAX_AGE samples sent, newer than the last one answered
-        and sent after the last failsafe stop.
+        and sent after the last failsafe stop (k < floor as 32-bit unsigned numbers, as the C compares).
         """
-        k = self.fresh_find(answer)
-        if k < 0 or k < self.floor:
+        if self.fresh_find(answer) < 0:
             return 0
-        self.floor = k + 1
+        hi = self.k_hi
+        lo = self.k_lo
+        if hi < self.floor_hi or (hi == self.floor_hi and lo < self.floor_lo):
+            return 0
+        lo += 1               # floor = k + 1
+        if lo > 0xFFFF:
+            lo = 0
+            hi = (hi + 1) & 0xFFFF
+        self.floor_hi = hi
+        self.floor_lo = lo
         return 1
 
     @micropython.native
@@ -490,12 +517,10 @@ class PlantNode:
         session and the index of the sample it answers; a sample not sent or too old cannot be answered."""
         if ident != P.MSG_CONTROL:
             return P.AUTH_OK
-        k = self.fresh_find(buf[P.CONTROL_OFF_ANSWER])
-        if k < 0:
+        if self.fresh_find(buf[P.CONTROL_OFF_ANSWER]) < 0:
             return P.AUTH_STALE
         t = self.tagger
-        n = t.put32(t.put32(t.block(buf, 1, 1 + P.CONTROL_PAYLOAD_LEN), self.s_hi, self.s_lo), (k >> 16) & 0xFFFF,
-                    k & 0xFFFF)
+        n = t.put32(t.put32(t.block(buf, 1, 1 + P.CONTROL_PAYLOAD_LEN), self.s_hi, self.s_lo), self.k_hi, self.k_lo)
         return P.AUTH_OK if t.check(n, buf, 2 + P.CONTROL_PAYLOAD_LEN) else P.AUTH_FORGED
 
     @micropython.native
@@ -505,7 +530,8 @@ class PlantNode:
         self.board.pwm_write_q12(0)
         self.duty_q12 = 0
         self.stopped = 1
-        self.floor = self.sent
+        self.floor_hi = self.sent_hi
+        self.floor_lo = self.sent_lo
         self.parser.init()
         self.refused = 0
         self.bad_seen = 0
@@ -531,8 +557,9 @@ class PlantNode:
             self.duty_q12 = 0
             if not self.stopped:
                 self.stopped = 1
-                self.floor = self.sent
-        s = self.sent & 0xFF
+                self.floor_hi = self.sent_hi
+                self.floor_lo = self.sent_lo
+        s = self.sent_lo & 0xFF
         status = ((P.STATUS_STOPPED if self.stopped else 0) | (P.STATUS_ENC_OVERFLOW if counts == 0xFFFF else 0)
                   | (P.STATUS_DUTY_CLAMPED if self.clamped else 0) | (P.STATUS_LINK_ERRORS if bad != self.bad_seen else 0)
                   | (P.STATUS_BOOT if self.booting else 0) | fault_status(fault))
@@ -540,13 +567,15 @@ class PlantNode:
         if self.booting:
             self.booting -= 1
         if self.tagger is not None:   # the session and this sample's 32-bit index, under the tag
-            sent = self.sent
             P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status, self.s_hi,
-                            self.s_lo, (sent >> 16) & 0xFFFF, sent & 0xFFFF, self.tagger)
+                            self.s_lo, self.sent_hi, self.sent_lo, self.tagger)
         else:
             P.encode_sensor(self.frame, s, counts, self.echo, 255 if held > 255 else held, status)
         self.board.link_write(self.frame)
-        self.sent += 1
+        self.sent_lo += 1     # sent += 1, modulo 2^32
+        if self.sent_lo > 0xFFFF:
+            self.sent_lo = 0
+            self.sent_hi = (self.sent_hi + 1) & 0xFFFF
         if self.log:
             if s == 0:
                 print(P.LOG_HEADER_PLANT)

@@ -703,3 +703,67 @@ def test_arm_objects_build_without_float(src, tmp_path, proto_dir):
     if nm:
         und = subprocess.run([nm, "-u", str(obj)], capture_output=True, text=True, check=True).stdout
         assert not re.search(r"__aeabi_[fd]\w+|__\w*(sf|df)\d\b", und), und
+
+
+# --------------------------------------------------------------------------- freshness gate across 2^32
+
+
+class _Fresh(ctypes.Structure):
+    _fields_ = [("sent", ctypes.c_uint32), ("floor", ctypes.c_uint32), ("max_age", ctypes.c_uint8),
+                ("last_verdict", ctypes.c_uint8)]
+
+
+@pytest.mark.parametrize("start", [0, 1000, (1 << 30) - 200, (1 << 31) - 200, (1 << 32) - 300])
+def test_fresh_gate_of_the_micropython_plant_is_the_c_one_across_the_32_bit_wrap(lib, ref, start):
+    """The MicroPython plant's freshness gate (wncs_node.PlantNode.fresh_*) keeps the C's two uint32_t counters
+    as 16-bit halves: the same verdicts, floors and answered indices as firmware/wncs_fresh.c over 3,000 random
+    sends, answers (mostly to the last 10 samples, else to the last 300, so that too old and not yet sent
+    occur) and failsafe stops,
+    starting below and at 2^30 (the 31-bit VM's small-int limit), 2^31 and 2^32 (the C's wrap)."""
+    d = lib.dll
+    d.wncs_fresh_init.argtypes = [ctypes.POINTER(_Fresh), ctypes.c_uint8]
+    d.wncs_fresh_accept.argtypes = [ctypes.POINTER(_Fresh), ctypes.c_uint8]
+    d.wncs_fresh_accept.restype = ctypes.c_uint8
+    d.wncs_fresh_find.argtypes = [ctypes.POINTER(_Fresh), ctypes.c_uint8, ctypes.POINTER(ctypes.c_uint32)]
+    d.wncs_fresh_find.restype = ctypes.c_uint8
+    d.wncs_fresh_sent.argtypes = d.wncs_fresh_stop.argtypes = [ctypes.POINTER(_Fresh)]
+    age = 6
+    f = _Fresh()
+    d.wncs_fresh_init(ctypes.byref(f), age)
+    f.sent = f.floor = start & 0xFFFFFFFF
+
+    class _D:
+        ANSWER_MAX_AGE = age
+
+    p = object.__new__(ref.wncs_node.PlantNode)
+    p.d = _D()
+    p.sent_hi, p.sent_lo = start >> 16 & 0xFFFF, start & 0xFFFF
+    p.floor_hi, p.floor_lo = p.sent_hi, p.sent_lo
+    p.k_hi = p.k_lo = 0
+    rng = np.random.default_rng(start & 0xFFFF)
+    applied = 0
+    for _ in range(3000):
+        op = rng.random()
+        if op < 0.45:
+            d.wncs_fresh_sent(ctypes.byref(f))
+            p.sent_lo += 1
+            if p.sent_lo > 0xFFFF:
+                p.sent_lo, p.sent_hi = 0, (p.sent_hi + 1) & 0xFFFF
+        elif op < 0.97:
+            back = rng.integers(0, 10) if rng.random() < 0.7 else rng.integers(0, 300)   # mostly recent
+            answer = int((f.sent - 1 - back) & 0xFF)
+            k = ctypes.c_uint32(0)
+            v = d.wncs_fresh_find(ctypes.byref(f), answer, ctypes.byref(k))
+            found = p.fresh_find(answer)
+            assert (found > 0) == (v in (0, 3)), (f.sent, answer, v)
+            if found > 0:
+                assert (p.k_hi << 16 | p.k_lo) == k.value
+            a = d.wncs_fresh_accept(ctypes.byref(f), answer)
+            assert p.fresh_accept(answer) == a
+            applied += a
+        else:   # a failsafe stop: only answers to samples sent from now on
+            d.wncs_fresh_stop(ctypes.byref(f))
+            p.floor_hi, p.floor_lo = p.sent_hi, p.sent_lo
+        assert (p.sent_hi << 16 | p.sent_lo) == f.sent and (p.floor_hi << 16 | p.floor_lo) == f.floor
+        assert max(p.sent_hi, p.sent_lo, p.floor_hi, p.floor_lo) <= 0xFFFF   # small ints on a 31-bit VM
+    assert applied > 300

@@ -35,6 +35,10 @@ __all__ = [
     "log_print_c",
     "log_store_c",
     "log_header",
+    "LOG_ERROR_PREFIX",
+    "log_error_line",
+    "parse_log_error",
+    "CONTROLLER_INIT_FAILED",
     "parse_log_header",
     "parse_log_line",
     "LogStream",
@@ -193,6 +197,34 @@ def log_header(role: str) -> str:
     return f"#wncs-log v{LOG_VERSION} role={role} fields={','.join(log_fields(role))}"
 
 
+#: A node that cannot run says why in one line, ``#wncs-error <code>: <text>``, and sends no data lines.
+LOG_ERROR_PREFIX = "#wncs-error "
+
+
+def log_error_line(code: str, text: str) -> str:
+    """A node's error line (no line end), e.g. ``#wncs-error init: ...``."""
+    return f"{LOG_ERROR_PREFIX}{code}: {text}"
+
+
+#: What a controller whose init refused its configuration logs (templates/roles/controller.cpp.j2): the
+#: configuration and the build's compile-time constants disagree, a project partly regenerated.
+CONTROLLER_INIT_FAILED = log_error_line(
+    "init", "the controller's configuration (wncs_design.h) does not match the constants it was built with "
+            "(wncs_consts.h); regenerate the project and build it again. It does not answer: the plant keeps "
+            "the motor stopped")
+
+
+def parse_log_error(line) -> str | None:
+    """The ``<code>: <text>`` of a node's error line, else None."""
+    if isinstance(line, (bytes, bytearray)):
+        try:
+            line = line.decode("ascii")
+        except UnicodeDecodeError:
+            return None
+    line = line.strip()
+    return line[len(LOG_ERROR_PREFIX):] if line.startswith(LOG_ERROR_PREFIX) else None
+
+
 def parse_log_header(line) -> tuple[str, tuple] | None:
     """``(role, fields)`` if ``line`` is a header line of this version and a known role, else None."""
     if isinstance(line, (bytes, bytearray)):
@@ -284,8 +316,11 @@ class LogStream:
     role : str or None
     header_role : str or None
         Role named by the last header line seen.
-    records, garbage, headers, other_role : int
-        Counts of parsed data lines, unparsable lines, header lines, lines of another role.
+    records, garbage, headers, other_role, errors : int
+        Counts of parsed data lines, unparsable lines, header lines, lines of another role, and the
+        node's error lines (:func:`log_error_line`).
+    last_error : str or None
+        The ``<code>: <text>`` of the last error line.
     """
 
     def __init__(self, role: str | None = None, raw: bool = False):
@@ -295,10 +330,16 @@ class LogStream:
         self.role = role
         self._current = role
         self.header_role = None
-        self.records = self.garbage = self.headers = self.other_role = 0
+        self.records = self.garbage = self.headers = self.other_role = self.errors = 0
+        self.last_error = None
 
     def feed(self, line) -> dict | None:
         """Feed one line; the record (see :func:`parse_log_line`) or None."""
+        err = parse_log_error(line)
+        if err is not None:
+            self.errors += 1
+            self.last_error = err
+            return None
         hdr = parse_log_header(line)
         if hdr is not None:
             self.headers += 1

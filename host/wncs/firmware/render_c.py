@@ -254,6 +254,7 @@ def render_c_project(design: dict, res: Resolved, fx: FixedDesign, prov: Provena
         # resets and answers again; meanwhile the plant's failsafe has stopped the motor)
         "watchdog": res.role.motor or res.role is Role.CONTROLLER,
         "log_header": logformat.log_header(res.role) if res.role in logformat.LOG_ROLES else None,
+        "log_init_failed": logformat.CONTROLLER_INIT_FAILED,
         "log_print": lambda values, indent="  ": logformat.log_print_c(res.role, values, indent=indent),
         "log_store": lambda values, indent="  ": logformat.log_store_c(res.role, values, indent=indent),
         "model_full_scale": MODEL_FULL_SCALE,

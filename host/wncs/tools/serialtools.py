@@ -551,7 +551,7 @@ def read_log(port, baud: int = 115200, duration: float | None = None, role: str 
                 continue
             if first:
                 first = False
-                if not line.startswith(b"#wncs-log"):
+                if not line.startswith(b"#wncs-"):   # a header or an error line: whole
                     res.partial = 1
                     continue
             rec = stream.feed(line)
@@ -590,6 +590,8 @@ def format_record(rec: dict) -> str:
 
 def _no_records(port, baud, res: ReadResult, need: str = "log") -> WncsError:
     s = res.stream
+    if s.last_error:
+        return WncsError(f"the node on {_port_name(port)} reports {s.last_error}")
     seen = f"saw role={s.header_role}, " if s.header_role else ""
     return WncsError(f"no {need} lines from {_port_name(port)} in {res.seconds:.1f} s at {baud} baud "
                      f"({seen}{res.garbage} garbage lines); check --baud and that the node runs a wncs sketch")
