@@ -15,14 +15,18 @@ operations and integer arithmetic follow the C sketches line for line:
 ``EchoMaster`` / ``EchoSlave``  the network test of thesis 3.10.1.
 
 Per frame nothing is allocated (frames are encoded into preallocated bytearrays, state lives in
-attributes) as long as the integers stay small ints; the log line is written with ``print``
-(the USB REPL). No float anywhere.
+attributes) as long as the integers stay small ints. The control, plant and wired nodes' log line is
+stored by the step and sent by ``loop()`` when the USB REPL takes it (``wncs_log.Log``, the C's
+wncs_log: a line that finds the previous one unsent is dropped and counted), so a host that stops
+reading never holds the loop; the identification and echo nodes ``print`` theirs (every row is data).
+No float anywhere.
 """
 
 import wncs_fixed
 import wncs_protocol as P
 from wncs_fixed import rshift_round, sig_from_acc
 from wncs_guard import Guard, fault_status, status_fault
+from wncs_log import Log
 from wncs_pi import PI
 from wncs_rtt import RTT
 from wncs_variants import ABI_VERSION, DUTY_Q12_MAX, HOLD_SATURATED_MS, LOST_FRAMES_MAX, SETPOINT_POT, SETPOINT_PROFILE
@@ -180,6 +184,7 @@ class ControllerNode:
         self.mask = board.MS_PERIOD - 1
         self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
         self.log = board.LOG
+        self.logger = Log(board, P.LOG_HEADER_CONTROLLER)
         # the last sample, for the log and the tests
         self.r = self.y = self.y_fb = self.tau_ms = 0
 
@@ -188,7 +193,7 @@ class ControllerNode:
         b = self.board
         b.init(0, 0)
         if self.log:
-            print(P.LOG_HEADER_CONTROLLER)
+            self.logger.line(1, 0)   # the header line, sent by loop() like every line
         self.parser.init()
         self.pi.reset()
         self.rtt.init()
@@ -319,10 +324,18 @@ class ControllerNode:
             return self.step(sample, y_fb, now, 1)
         self.expect_ms = ((now & 0xFFFF) + d.TS_MS) & 0xFFFF   # the low 16 bits first: now + Ts may pass 2^30
         duty = self.step(sample, y_fb, now, 0)
-        if self.log:
-            if sample == 0:
-                print(P.LOG_HEADER_CONTROLLER)
-            print(now, sample, crps(d, self.r), crps(d, y), duty, tau_ms, crps(d, y_fb), self.plant_fault, sep=",")
+        if self.log:   # stored, not sent: loop() sends it (the header again every 256 samples)
+            lg = self.logger
+            v = lg.v
+            v[0] = now
+            v[1] = sample
+            v[2] = crps(d, self.r)
+            v[3] = crps(d, y)
+            v[4] = duty
+            v[5] = tau_ms
+            v[6] = crps(d, y_fb)
+            v[7] = self.plant_fault
+            lg.line(sample == 0, 8)
         return duty
 
     @micropython.native
@@ -370,6 +383,8 @@ class ControllerNode:
         b = self.board
         p = self.parser
         rx = self.rx
+        if self.log:
+            self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
         n = b.link_readinto(rx)
         if n == 0:
             self.on_time(b.millis())   # no byte waiting (it may complete the frame): an overdue frame predicted
@@ -386,6 +401,8 @@ class ControllerNode:
             b.led(0)
         elif self.link_up:
             b.led(1)
+        if self.log:
+            self.logger.pump()
 
 
 class PlantNode:
@@ -408,6 +425,7 @@ class PlantNode:
         self.deadline_ms = (d.MISSED_FRAMES_STOP + 2) * d.TS_MS
         self.mask = board.MS_PERIOD - 1
         self.log = board.LOG
+        self.logger = Log(board, P.LOG_HEADER_PLANT)
 
     def init_state(self):
         """The state of a plant after reset (wncs_plant_init): no control, no fault. The freshness gate
@@ -444,7 +462,7 @@ class PlantNode:
         self.init_state()
         self.board.init(1, 1)
         if self.log:
-            print(P.LOG_HEADER_PLANT)
+            self.logger.line(1, 0)   # the header line, sent by loop()
         self.parser.init()
         if self.tagger is not None:
             self.s_hi, self.s_lo = self.board.session()
@@ -576,17 +594,25 @@ class PlantNode:
         if self.sent_lo > 0xFFFF:
             self.sent_lo = 0
             self.sent_hi = (self.sent_hi + 1) & 0xFFFF
-        if self.log:
-            if s == 0:
-                print(P.LOG_HEADER_PLANT)
-            print(now, s, counts, self.duty_q12 * d.PWM_FULL // DUTY_Q12_MAX, self.missed, fault, self.board.glitches(),
-                  sep=",")
+        if self.log:   # stored, not sent: loop() sends it
+            lg = self.logger
+            v = lg.v
+            v[0] = now
+            v[1] = s
+            v[2] = counts
+            v[3] = self.duty_q12 * d.PWM_FULL // DUTY_Q12_MAX
+            v[4] = self.missed
+            v[5] = fault
+            v[6] = self.board.glitches()
+            lg.line(s == 0, 7)
 
     @micropython.native
     def loop(self):
         """loop(): the tick, then the link (each control frame applied on arrival), then the LED."""
         b = self.board
         p = self.parser
+        if self.log:
+            self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
         counts = b.tick_take()
         now = b.millis()
         if counts >= 0:
@@ -608,6 +634,8 @@ class PlantNode:
                         self.refused += 1  # answers an old sample: never actuate on it
             n = b.link_readinto(rx)
         b.led(1 if (self.controlled and not self.stopped) else 0)
+        if self.log:
+            self.logger.pump()
 
 
 class WiredNode:
@@ -622,6 +650,7 @@ class WiredNode:
         self.guard = Guard(d)
         self.duty_q12 = 0
         self.sample = 0
+        self.logger = Log(board, P.LOG_HEADER_WIRED)
 
     def setup(self):
         """setup(): board with encoder and tick, log header, profile start (a reset: no fault)."""
@@ -629,7 +658,7 @@ class WiredNode:
         self.duty_q12 = 0
         self.guard.init()
         self.board.init(1, 1)
-        print(P.LOG_HEADER_WIRED)
+        self.logger.line(1, 0)   # the header line, sent by loop()
         self.pi.reset()
         self.setpoint.start(self.board.millis())
 
@@ -638,6 +667,7 @@ class WiredNode:
         """loop(): on each tick encoder -> PI -> PWM, and the log line."""
         b = self.board
         d = self.d
+        self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
         counts = b.tick_take()
         if counts >= 0:
             b.feed()   # the hardware watchdog: fed by the control path only
@@ -655,10 +685,18 @@ class WiredNode:
             self.duty_q12 = q
             b.pwm_write_q12(q)
             s = self.sample
-            if s == 0:
-                print(P.LOG_HEADER_WIRED)
             self.sample = (s + 1) & 0xFF
-            print(now, s, crps(d, r), crps(d, y), duty, fault, b.glitches(), sep=",")
+            lg = self.logger   # stored, not sent: sent below, when the port takes it
+            v = lg.v
+            v[0] = now
+            v[1] = s
+            v[2] = crps(d, r)
+            v[3] = crps(d, y)
+            v[4] = duty
+            v[5] = fault
+            v[6] = b.glitches()
+            lg.line(s == 0, 7)
+        self.logger.pump()
 
 
 class IdentNode:

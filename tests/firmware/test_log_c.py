@@ -76,3 +76,49 @@ def test_lines_match_print(driver):
 def test_a_line_while_busy_is_dropped_and_counted(driver):
     out = subprocess.run([str(driver)], input="d\n", capture_output=True, text=True, check=True).stdout
     assert out == "10 dropped=1 idle=0\n7|\n"
+
+
+class _Port:
+    """The board's log_write: takes at most ``room`` bytes per call (0: a host that stopped reading)."""
+
+    def __init__(self, room):
+        self.room = room
+        self.out = bytearray()
+        self.calls = 0
+
+    def log_write(self, buf, off, n):
+        self.calls += 1
+        k = min(n, self.room)
+        self.out += buf[off:off + k]
+        return k
+
+
+def test_the_micropython_log_writes_the_c_text_and_drops_as_it_does(driver):
+    """wncs_log.Log (firmware/mpy) is wncs_log.c's twin: the same text for the same lines (header line, signed
+    32-bit values), whatever the port takes per call (1, 7 or 200 bytes: a line goes out over several
+    loop() passes), and a line stored while the previous one is unsent is dropped and counted."""
+    from wncs.sim.mpyref import load_runtime
+
+    rt = load_runtime(16)
+    rng = random.Random(4)
+    edge = [0, 1, -1, 9, 10, -10, 99, 100, 2**31 - 1, -2**31, 10**9, -10**9, 999999999, 4294967, -65536]
+    lines = [edge[i:i + 7] for i in range(0, len(edge), 7)]
+    lines += [[rng.randint(-2**31, 2**31 - 1) for _ in range(rng.randint(1, 8))] for _ in range(200)]
+    text = "".join(f"{'h' if i == 0 else 'l'} {len(v)} {' '.join(map(str, v))}\n" for i, v in enumerate(lines))
+    want = subprocess.run([str(driver)], input=text, capture_output=True, text=True, check=True).stdout
+    for room in (1, 7, 200):
+        port = _Port(room)
+        log = rt.wncs_log.Log(port, "#hdr a,b")
+        for i, v in enumerate(lines):
+            log.v[:len(v)] = __import__("array").array("i", v)
+            assert log.line(i == 0, len(v)) == 1
+            while log.pump():
+                pass
+        assert port.out.decode("ascii").replace("\r", "|") == want and log.dropped == 0
+    port = _Port(0)   # nobody reading: the first line stays pending, the next ones are dropped and counted
+    log = rt.wncs_log.Log(port, "#hdr a,b")
+    log.v[0] = 7
+    assert log.line(0, 1) == 1 and log.pump() == 1
+    assert [log.line(0, 1) for _ in range(3)] == [0, 0, 0] and log.dropped == 3 and port.out == b""
+    port.room = 64   # reading again: the pending line goes out whole, then the next is taken
+    assert log.pump() == 0 and bytes(port.out) == b"7\r\n" and log.line(0, 1) == 1

@@ -8,7 +8,9 @@ Each case runs a plant (or wired) node with its motor turning under control, the
 * ``starved``: loop() goes on but the tick timer stops firing (a soft timer held back behind a blocking
   call): the ticks_ms failsafe stops the motor, and the hardware watchdog, fed by the control path
   only, is left unfed and would reset the board;
-* ``encoder``: the encoder's edges stop (a cut wire): the interlock latches a stall.
+* ``encoder``: the encoder's edges stop (a cut wire): the interlock latches a stall;
+* ``blocked_log``: from 1 s to 1.5 s the REPL's stdout takes no byte (a host that stopped reading: the
+  select shim's POLLOUT): the node keeps its period, drops the log lines meanwhile and counts them.
 
 and checks the PWM (machine.PWM.duty_u16) afterwards.
 """
@@ -44,12 +46,13 @@ sys.path.insert(0, SHIMS)
 sys.path.insert(1, PROJECT + "/lib")
 sys.path.insert(1, PROJECT)
 import machine
+import select
 import time
 import main
 import wncs_board
 import wncs_protocol as P
 
-state = {"n": 0, "seq": 0, "ticks": 0, "max_duty": 0, "stop_at": -1}
+state = {"n": 0, "seq": 0, "ticks": 0, "max_duty": 0, "stop_at": -1, "frames": 0, "blocked_ticks": 0}
 frame = bytearray(P.CONTROL_FRAME_LEN)
 real_loop = main.loop
 
@@ -71,14 +74,18 @@ def driven_loop():
     time.NOW[0] += 1                       # one loop() per ms
     u = machine._uarts.get(wncs_board.LINK_UART)
     ticking = not (CASE == "starved" and n >= 1000)
+    blocked = CASE == "blocked_log" and 1000 <= n < 1500
+    select.WRITABLE[0] = not blocked
     if time.NOW[0] % 20 == 0 and ticking:
         tick(0 if (CASE == "encoder" and n >= 1000) else 20)
         state["ticks"] += 1
+        state["blocked_ticks"] += 1 if blocked else 0
     if u is not None and time.NOW[0] % 20 == 5 and state["ticks"] and ticking:
         state["seq"] = (state["seq"] + 1) & 0xFF
         P.encode_control(frame, state["seq"], (state["ticks"] - 1) & 0xFF, 3000)
         u.push(frame)
-        u.take()
+    if u is not None and u.tx_len:
+        state["frames"] += len(u.take()[1])
     if n == 1000:
         if CASE == "interrupt":
             raise KeyboardInterrupt
@@ -107,7 +114,8 @@ except SystemExit:
 wdt = machine._wdts[0] if machine._wdts else None
 print("RESULT", ended, state["max_duty"], wncs_board._pwm.duty_u16(), state["stop_at"],
       -1 if wdt is None else wdt.timeout, -1 if wdt is None else wdt.feeds,
-      -1 if wdt is None else (time.NOW[0] - wdt.fed))
+      -1 if wdt is None else (time.NOW[0] - wdt.fed), main.node.logger.dropped if hasattr(main.node, "logger") else -1,
+      state["frames"], state["ticks"], state["blocked_ticks"])
 """
 
 
@@ -131,9 +139,10 @@ def _drive(project, case, vm="unix"):
     res = subprocess.run([_vm(vm), str(path)], capture_output=True, text=True, timeout=120)
     line = next((ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")), None)
     assert line is not None, res.stdout[-2000:] + res.stderr[-2000:]
-    ended, mx, pwm, stop_at, wdt_timeout, feeds, unfed = line.split()[1:]
+    ended, mx, pwm, stop_at, wdt_timeout, feeds, unfed, dropped, frames, ticks, blocked = line.split()[1:]
     return {"ended": ended, "max_duty": int(mx), "pwm": int(pwm), "stop_at": int(stop_at),
-            "wdt_timeout": int(wdt_timeout), "feeds": int(feeds), "unfed_ms": int(unfed)}
+            "wdt_timeout": int(wdt_timeout), "feeds": int(feeds), "unfed_ms": int(unfed), "dropped": int(dropped),
+            "frames": int(frames), "ticks": int(ticks), "blocked_ticks": int(blocked), "log": res.stdout}
 
 
 @needs_vm
@@ -180,3 +189,59 @@ def test_the_controller_arms_no_watchdog_and_runs_as_before(projects):
     """The controller drives no motor: no machine.WDT (a hung one is the plant's failsafe's to catch)."""
     r = _drive(projects["controller"], "interrupt")
     assert r["ended"] == "KeyboardInterrupt" and r["wdt_timeout"] == -1
+
+
+@needs_vm
+@pytest.mark.parametrize("vm", ["unix", "vm32"])
+@pytest.mark.parametrize("role", ["plant", "wired"])
+def test_a_host_that_stops_reading_never_holds_the_loop(projects, role, vm):
+    """500 ms without a byte taken by the REPL (25 ticks): every tick still steps (a sensor frame each, the
+    motor under control), the lines meanwhile are dropped and counted (the first of them waits and goes out
+    when the host reads again), and the log runs on afterwards."""
+    if _vm(vm) is None:
+        pytest.skip(f"needs the {vm} VM (scripts/setup.sh builds it)")
+    from wncs.firmware.logformat import LogStream
+
+    r = _drive(projects[role], "blocked_log", vm)
+    assert r["ended"] == "SystemExit" and r["max_duty"] > 0 and r["stop_at"] == -1   # never stopped while running
+    assert r["blocked_ticks"] == 25
+    assert r["dropped"] == r["blocked_ticks"] - 1
+    if role == "plant":
+        assert r["frames"] == r["ticks"]   # a sensor frame every tick, blocked or not
+    stream = LogStream(role, raw=True)
+    lines = [ln for ln in r["log"].splitlines() if not ln.startswith("RESULT")]
+    samples = [rec["sample"] for rec in (stream.feed(ln) for ln in lines) if rec is not None]
+    assert len(samples) == r["ticks"] - r["dropped"] and stream.garbage == 0
+
+
+_TICK = r"""
+import sys
+sys.path.insert(0, SHIMS)
+sys.path.insert(1, PROJECT + "/lib")
+sys.path.insert(1, PROJECT)
+import machine
+machine.Timer.HARD_SUPPORTED[0] = HAS_HARD
+import main
+import wncs_board
+main.setup()
+print("TICK", int(wncs_board.TICK_HARD), int(machine._timers[-1].hard), machine._timers[-1].period)
+"""
+
+
+@needs_vm
+@pytest.mark.parametrize("vm", ["unix", "vm32"])
+@pytest.mark.parametrize("board, supported, hard", [("pico", True, 1), ("pico", False, 0), ("esp32", True, 0)])
+def test_the_tick_is_a_hard_timer_where_the_port_has_one(tmp_path, board, supported, hard, vm):
+    """The Pico's tick asks for machine.Timer(hard=True) and takes the scheduled one on firmware that refuses
+    it (before MicroPython 1.26: TypeError); the ESP32 port has no hard timer callbacks and is not asked."""
+    if _vm(vm) is None:
+        pytest.skip(f"needs the {vm} VM (scripts/setup.sh builds it)")
+    proj = tmp_path / board
+    generate(thesis_design(), GenOptions(board=board, role="plant"), proj)
+    path = proj / "_tick.py"
+    path.write_text(_TICK.replace("SHIMS", repr(str(mpy_host_dir()))).replace("PROJECT", repr(str(proj)))
+                    .replace("HAS_HARD", repr(supported)))
+    res = subprocess.run([_vm(vm), str(path)], capture_output=True, text=True, timeout=60)
+    line = next((ln for ln in res.stdout.splitlines() if ln.startswith("TICK")), None)
+    assert line is not None, res.stdout + res.stderr
+    assert line.split()[1:] == [str(hard), str(hard), "20"]

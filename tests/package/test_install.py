@@ -83,7 +83,7 @@ def test_wheel_holds_templates_runtime_and_boards(installed):
     assert {p.name for p in rdir.glob("wncs_*.c")} >= {"wncs_pi.c", "wncs_rtt.c", "wncs_smith.c", "wncs_df1.c"}
     assert (rdir / "host" / "wncs_host.cpp").is_file()
     assert sorted(p.name for p in mdir.glob("*.py")) == sorted(p.name for p in (ROOT / "firmware" / "mpy").glob("*.py"))
-    assert {p.name for p in (mdir / "host").glob("*.py")} == {"machine.py", "time.py", "wncs_emu.py"}
+    assert {p.name for p in (mdir / "host").glob("*.py")} == {"machine.py", "select.py", "time.py", "wncs_emu.py"}
     assert (tdir / "mpy" / "main.py.j2").is_file()
     assert sorted(p.name for p in bdir.glob("*.toml")) == sorted(p.name for p in (ROOT / "boards").glob("*.toml"))
 

@@ -197,17 +197,24 @@ class Timer:
     PERIODIC = 1
     ONE_SHOT = 0
 
+    #: False: firmware without hard timer callbacks (init(hard=...) raises TypeError, as there)
+    HARD_SUPPORTED = [True]
+
     def __init__(self, ident=-1, **kw):
         self.ident = ident
         self.callback = None
         self.period = 0
+        self.hard = False
         _timers.append(self)
         if kw:
             self.init(**kw)
 
-    def init(self, mode=1, period=-1, freq=-1, callback=None):
+    def init(self, mode=1, period=-1, freq=-1, callback=None, **kw):
+        if kw and (set(kw) != {"hard"} or not Timer.HARD_SUPPORTED[0]):
+            raise TypeError("unexpected keyword argument")
         self.period = period
         self.callback = callback
+        self.hard = bool(kw.get("hard", False))
 
     def deinit(self):
         self.callback = None

@@ -13,7 +13,10 @@ on file descriptor FD (stdout is the node's REPL: its log):
                          then main.loop() once. Reply: flags q12 counts writes hexchunk...
                          (flags 1: the PWM was written in this call)
   A pin value            what ADC(pin).read_u16() returns
-  Q                      sat_events ticks_missed loops alloc_bytes measured_steps
+  Q                      sat_events ticks_missed loops alloc_bytes measured_steps log_dropped
+                         (log_dropped: the node's wncs_log.Log.dropped, -1 for a node without one)
+  W writable             the REPL's stdout takes bytes (1) or not (0: a host that stopped reading), as
+                         the board layer's select.poll sees it (the select shim's WRITABLE)
   L measure lock         measure 0/1: from now on, gc.mem_alloc() growth over each T's node code (the edge
                          handler, the Timer callback, loop()) adds to alloc_bytes (the GC off meanwhile);
                          lock 0/1: that code runs under micropython.heap_lock() (an allocation raises
@@ -35,6 +38,8 @@ import micropython  # noqa: E402
 
 import machine  # noqa: E402
 import time  # noqa: E402
+
+import select  # noqa: E402  (the shim: the REPL's stdout writable or not)
 
 import main  # noqa: E402
 import wncs_board  # noqa: E402
@@ -192,7 +197,12 @@ while True:
             machine._analog[int(f[1])] = int(f[2])
             r = "ok"
         elif c == "Q":
-            r = "%d %d %d %d %d" % (wncs_fixed.sat_events_get(), wncs_board._ticks_missed, loops, alloc_bytes, measured)
+            lg = getattr(getattr(main, "node", None), "logger", None)
+            r = "%d %d %d %d %d %d" % (wncs_fixed.sat_events_get(), wncs_board._ticks_missed, loops, alloc_bytes, measured,
+                                       lg.dropped if lg is not None else -1)
+        elif c == "W":
+            select.WRITABLE[0] = f[1] != "0"
+            r = "ok"
         elif c == "L":
             measure = int(f[1])
             lock = int(f[2]) if len(f) > 2 else 0

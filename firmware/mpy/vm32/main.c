@@ -7,7 +7,9 @@
 // modules are imported from .py files found with stat(). The GC heap is mapped executable,
 // since the native and viper emitters place machine code in it. Module wncs_vm32 gives the
 // emulator's driver and the bench the I/O that would otherwise need extmod: readline() on stdin,
-// write(fd, str), readfile(path) and a clock, ticks_cpu().
+// write(fd, str), readfile(path), a clock, ticks_cpu(), and a periodic timer, timer(period_us, cb,
+// hard), whose callback runs as a hard or a soft IRQ's does on the boards. sys.stdout.buffer is
+// MicroPython's (shared/runtime/sys_stdio_mphal.c), its POLLOUT the process's stdout's.
 //
 // Built with WNCS_VM32_BARE (Makefile CROSS=cortex-m0plus) the same port runs bare-metal on qemu's
 // mps2-an385 board with newlib's semihosting (rdimon): files and stdio go to the host through
@@ -22,7 +24,10 @@
 #include <time.h>
 #include <unistd.h>
 #if !WNCS_VM32_BARE
+#include <poll.h>
+#include <signal.h>
 #include <sys/mman.h>
+#include <sys/time.h>
 #endif
 
 #include "py/builtin.h"
@@ -33,6 +38,7 @@
 #include "py/mperrno.h"
 #include "py/mphal.h"
 #include "py/runtime.h"
+#include "py/stream.h"
 #include "shared/runtime/gchelper.h"
 
 #define DEFAULT_HEAP (256 * 1024)
@@ -56,6 +62,24 @@ mp_uint_t mp_hal_stdout_tx_strn(const char *str, size_t len) {
 // print() on the boards' REPL is cooked (\n -> \r\n); here it is raw, as on the unix port
 void mp_hal_stdout_tx_strn_cooked(const char *str, size_t len) {
     mp_hal_stdout_tx_strn(str, len);
+}
+
+// sys.stdout's POLLOUT: whether the process's stdout takes a byte now (a pipe the reader stopped reading
+// fills and is not writable: the board layer's log_write then drops lines rather than wait); bare metal,
+// semihosting writes always go through
+uintptr_t mp_hal_stdio_poll(uintptr_t poll_flags) {
+    uintptr_t ret = 0;
+    #if WNCS_VM32_BARE
+    ret = poll_flags & MP_STREAM_POLL_WR;
+    #else
+    if (poll_flags & MP_STREAM_POLL_WR) {
+        struct pollfd p = {STDOUT_FILENO, POLLOUT, 0};
+        if (poll(&p, 1, 0) == 1 && (p.revents & POLLOUT)) {
+            ret |= MP_STREAM_POLL_WR;
+        }
+    }
+    #endif
+    return ret;
 }
 
 int mp_hal_stdin_rx_chr(void) {
@@ -215,12 +239,78 @@ static mp_obj_t vm32_ticks_cpu(void) {
 }
 static MP_DEFINE_CONST_FUN_OBJ_0(vm32_ticks_cpu_obj, vm32_ticks_cpu);
 
+#if !WNCS_VM32_BARE
+// timer(period_us, callback, hard): a periodic timer of the process (setitimer, SIGALRM), the VM's
+// machine.Timer for the tick-jitter test. hard=1 calls callback(None) in the signal handler, whatever
+// the VM is doing, with the heap and the scheduler locked: a hard IRQ, as mp_irq_dispatch runs one on the
+// chip. hard=0 schedules it (mp_sched_schedule): a soft timer, run when the VM next checks for pending
+// work, between bytecodes, never inside native or viper code or a blocking call. timer(0, None, 0) stops it.
+MP_REGISTER_ROOT_POINTER(mp_obj_t wncs_vm32_timer_cb);
+static volatile int vm32_timer_hard;
+static volatile unsigned vm32_timer_errors;
+
+static void vm32_on_alarm(int sig) {
+    (void)sig;
+    mp_obj_t cb = MP_STATE_VM(wncs_vm32_timer_cb);
+    if (cb == MP_OBJ_NULL || cb == mp_const_none) {
+        return;
+    }
+    if (!vm32_timer_hard) {
+        mp_sched_schedule(cb, mp_const_none);
+        return;
+    }
+    mp_sched_lock();
+    gc_lock();
+    nlr_buf_t nlr;
+    if (nlr_push(&nlr) == 0) {
+        mp_call_function_1(cb, mp_const_none);
+        nlr_pop();
+    } else {
+        vm32_timer_errors++;   // an exception out of a hard callback (MemoryError: it allocated)
+    }
+    gc_unlock();
+    mp_sched_unlock();
+}
+
+static mp_obj_t vm32_timer(mp_obj_t period_in, mp_obj_t cb_in, mp_obj_t hard_in) {
+    mp_int_t period_us = mp_obj_get_int(period_in);
+    struct itimerval it = {{0, 0}, {0, 0}};
+    setitimer(ITIMER_REAL, &it, NULL);
+    MP_STATE_VM(wncs_vm32_timer_cb) = period_us > 0 ? cb_in : MP_OBJ_NULL;
+    vm32_timer_hard = mp_obj_is_true(hard_in);
+    vm32_timer_errors = 0;
+    if (period_us > 0) {
+        struct sigaction sa;
+        memset(&sa, 0, sizeof(sa));
+        sa.sa_handler = vm32_on_alarm;
+        sa.sa_flags = SA_RESTART;   // a write or read it interrupts goes on
+        sigemptyset(&sa.sa_mask);
+        sigaction(SIGALRM, &sa, NULL);
+        it.it_interval.tv_sec = it.it_value.tv_sec = period_us / 1000000;
+        it.it_interval.tv_usec = it.it_value.tv_usec = period_us % 1000000;
+        setitimer(ITIMER_REAL, &it, NULL);
+    }
+    return mp_const_none;
+}
+static MP_DEFINE_CONST_FUN_OBJ_3(vm32_timer_obj, vm32_timer);
+
+// timer_errors(): hard callbacks that raised since timer() (MemoryError: one that allocated).
+static mp_obj_t vm32_timer_errors_get(void) {
+    return MP_OBJ_NEW_SMALL_INT(vm32_timer_errors);
+}
+static MP_DEFINE_CONST_FUN_OBJ_0(vm32_timer_errors_obj, vm32_timer_errors_get);
+#endif
+
 static const mp_rom_map_elem_t vm32_globals_table[] = {
     { MP_ROM_QSTR(MP_QSTR___name__), MP_ROM_QSTR(MP_QSTR_wncs_vm32) },
     { MP_ROM_QSTR(MP_QSTR_readline), MP_ROM_PTR(&vm32_readline_obj) },
     { MP_ROM_QSTR(MP_QSTR_write), MP_ROM_PTR(&vm32_write_obj) },
     { MP_ROM_QSTR(MP_QSTR_readfile), MP_ROM_PTR(&vm32_readfile_obj) },
     { MP_ROM_QSTR(MP_QSTR_ticks_cpu), MP_ROM_PTR(&vm32_ticks_cpu_obj) },
+    #if !WNCS_VM32_BARE
+    { MP_ROM_QSTR(MP_QSTR_timer), MP_ROM_PTR(&vm32_timer_obj) },
+    { MP_ROM_QSTR(MP_QSTR_timer_errors), MP_ROM_PTR(&vm32_timer_errors_obj) },
+    #endif
 };
 static MP_DEFINE_CONST_DICT(vm32_globals, vm32_globals_table);
 

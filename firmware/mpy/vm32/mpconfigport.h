@@ -50,6 +50,9 @@
 #define MICROPY_PY_SYS_EXIT                     (1)
 #define MICROPY_PY_SYS_MAXSIZE                  (1)
 #define MICROPY_PY_SYS_PLATFORM                 "wncs-vm32"
+// sys.stdout.buffer and its stream write(buf, off, n), and its POLLOUT (the board layer's log_write)
+#define MICROPY_PY_SYS_STDFILES                 (1)
+#define MICROPY_PY_SYS_STDIO_BUFFER             (1)
 #define MICROPY_PY_ARRAY                        (1)
 #define MICROPY_PY_STRUCT                       (1)
 #define MICROPY_PY_COLLECTIONS                  (1)
@@ -63,6 +66,8 @@
 #define MICROPY_ENABLE_SOURCE_LINE              (1)
 #define MICROPY_ERROR_REPORTING                 (MICROPY_ERROR_REPORTING_NORMAL)
 #define MICROPY_KBD_EXCEPTION                   (1)
+// soft timer callbacks (mp_sched_schedule) and hard ones (the scheduler locked), as on the boards
+#define MICROPY_ENABLE_SCHEDULER                (1)
 
 #define MICROPY_HW_BOARD_NAME                   "wncs-vm32"
 #if WNCS_VM32_BARE

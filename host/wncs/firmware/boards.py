@@ -40,7 +40,7 @@ _REQUIRED = {
     BoardKind.MICROPYTHON: {**_COMMON, "micropython": ("port", "arch", "firmware", "ms_period", "small_int_bits"),
                     "pwm": ("bits", "output", "frequency_hz"), "encoder": ("method", "edge", "hard", "pull"),
                     "link": ("port", "uart", "tx_pin", "rx_pin", "rxbuf"), "at": ("port", "uart"),
-                    "tick": ("source", "timer_id")},
+                    "tick": ("source", "timer_id", "hard")},
 }
 
 #: mpy-cross -march values a MicroPython board may name.

@@ -28,7 +28,7 @@ __all__ = ["RUNTIME_MODULES", "MODULES", "load_runtime", "load_module", "load_de
 
 #: The runtime modules of ``firmware/mpy/`` (what a MicroPython project's ``lib/`` gets), in dependency order.
 RUNTIME_MODULES = ("wncs_fixed.py", "wncs_df1.py", "wncs_pi.py", "wncs_rtt.py", "wncs_smith.py", "wncs_auth.py", "wncs_guard.py",
-                   "wncs_node.py")
+                   "wncs_log.py", "wncs_node.py")
 
 #: The module names of a runtime namespace, in import order (generated ones first).
 MODULES = ("wncs_variants", "wncs_protocol") + tuple(m[:-3] for m in RUNTIME_MODULES)

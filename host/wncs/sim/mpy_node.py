@@ -230,6 +230,15 @@ class MpyNode:
         """Ticks raised before the node took the previous one."""
         return self._stats()[1]
 
+    @property
+    def log_dropped(self) -> int:
+        """Log lines the node dropped because its REPL did not take the previous one (-1: no such log)."""
+        return self._stats()[5]
+
+    def log_writable(self, on: bool) -> None:
+        """Whether the node's REPL stdout takes bytes (False: a host that stopped reading)."""
+        self._cmd(f"W {1 if on else 0}")
+
     def measure(self, on: bool = True, heap_lock: bool = False) -> None:
         """From now on, count the heap bytes the node's code allocates in each :meth:`step` (:attr:`alloc`);
         with ``heap_lock`` that code runs under ``micropython.heap_lock()``, so an allocation raises
