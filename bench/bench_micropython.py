@@ -183,6 +183,7 @@ def run():
     node = main.node
     node.log = 0
     u = machine._uarts[wncs_board.LINK_UART]
+    gc.collect()   # the imports' compile garbage first: the frames' buffer grows in 4 kB steps and needs them whole
     data = wncs_vm32.readfile(FRAMES)
     n = len(data) // LEN
     frames = [data[k * LEN:(k + 1) * LEN] for k in range(n)]
@@ -314,7 +315,8 @@ def bench_mpy(project: Path, frames: Path, frame_len: int, repeat: int, tmp: Pat
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=5000, help="sensor frames per pass (default 5000)")
+    ap.add_argument("--steps", type=int, help="sensor frames per pass (default 5000; 1000 with --m0plus, whose "
+                                                 "192 kB heap holds the frames of 1000)")
     ap.add_argument("--repeat", type=int, default=3, help="passes; the best is reported (default 3)")
     ap.add_argument("--controllers", default="pi,adaptive-smith:dfr,smith:exact",
                     help="comma-separated controller[:delay model] list")
@@ -322,6 +324,8 @@ def main(argv=None) -> int:
                     help="instead: instructions and heap bytes per step of the pico controllers and plant on the "
                          "Cortex-M0+ instruction set (the 32-bit VM bare metal in qemu-system-arm -icount)")
     args = ap.parse_args(argv)
+    if args.steps is None:
+        args.steps = 1000 if args.m0plus else 5000
     from wncs.design.pipeline import load_design
     from wncs.firmware.protocol import frame_len
 
