@@ -166,60 +166,8 @@ def test_the_vm_builder_refuses_a_folder_that_is_not_the_sdist(tmp_path):
         build(tmp_path, tmp_path / "vm")
 
 
-_JITTER = r"""
-import micropython
-import wncs_vm32
-from array import array
 
-N = 80
-PERIOD_US = 20000
-t = array("i", [0] * (N + 1))
-n = [0]
-inside = [0]      # 1 while the main loop is in a busy() call
-during = [0]      # callbacks that ran while it was
-
-
-def on_tick(_):   # what a tick callback may do in IRQ context: no allocation
-    k = n[0]
-    if k <= N:
-        t[k] = wncs_vm32.ticks_cpu()
-        n[0] = k + 1
-        during[0] += inside[0]
-
-
-@micropython.viper
-def busy(m: int) -> int:   # native work: a step in viper, a driver's blocking call
-    x = 0
-    i = 0
-    while i < m:
-        x += i ^ (x >> 3)
-        i += 1
-    return x
-
-
-def run(hard, m):
-    n[0] = 0
-    during[0] = 0
-    wncs_vm32.timer(PERIOD_US, on_tick, hard)
-    while n[0] <= N:
-        inside[0] = 1
-        busy(m)
-        inside[0] = 0
-    wncs_vm32.timer(0, None, 0)
-    return sorted(abs(((t[k] - t[k - 1]) & 0x3FFFFFFF) // 1000 - PERIOD_US) for k in range(1, N + 1))
-
-
-t0 = wncs_vm32.ticks_cpu()
-busy(200000)
-ns = ((wncs_vm32.ticks_cpu() - t0) & 0x3FFFFFFF) / 200000
-m = int(BUSY_US * 1000 / ns)
-for hard in (1, 0):
-    d = run(hard, m)
-    print("JITTER", hard, d[N // 2], d[int(N * 0.9)], d[-1], wncs_vm32.timer_errors(), during[0])
-"""
-
-
-def test_a_hard_tick_keeps_its_period_behind_native_work_a_soft_one_does_not(tmp_path):
+def test_a_hard_tick_keeps_its_period_behind_native_work_a_soft_one_does_not():
     """The tick's jitter, measured on the 32-bit VM with a real asynchronous timer (SIGALRM every 20 ms,
     wncs_vm32.timer: hard calls the callback in the signal handler with the heap and the scheduler locked,
     as MicroPython runs a hard IRQ on the chip; soft schedules it, as a soft timer), while the main loop runs
@@ -227,20 +175,16 @@ def test_a_hard_tick_keeps_its_period_behind_native_work_a_soft_one_does_not(tmp
     callbacks each. The hard callback runs when the timer fires, inside the call (the main loop is in one
     about all the time); the soft one waits for the call to end, never inside one, so its periods are off
     by up to 8 ms. Figures are the host's (its timer and scheduler), not the RP2040's: the point is the
-    VM's dispatch, which is the chip's. Measured unloaded (10 runs), |period - 20 ms|: hard median 2-9 us,
-    90th percentile 5-41 us; soft median 0.9-6.4 ms, 90th percentile 3.3-7.2 ms, worst 4.0-9.0 ms. With
+    VM's dispatch, which is the chip's. The figures, on an idle machine: bench/bench_tick.py (hard median a
+    few us, soft ones of ms). With
     both cores busy with other work the host delivers the signal late too (hard median 0.3-3.6 ms), so the
     asserted figures are the ones the load cannot make: at least 3/4 of the hard callbacks inside a call,
     none of the soft ones, and the soft 90th percentile above 2 ms (the difference of two delays uniform
     over 0..8 ms is above 2 ms for 56 % of the periods)."""
-    from wncs.sim.vm32 import vm32_command
+    from wncs.sim.vm32 import tick_jitter
 
-    script = tmp_path / "jitter.py"
-    script.write_text(_JITTER.replace("BUSY_US", "8000"))
-    r = subprocess.run([vm32_command(), str(script)], capture_output=True, text=True, timeout=60)
-    rows = {int(f[1]): [int(x) for x in f[2:]] for f in (ln.split() for ln in r.stdout.splitlines()) if f[0] == "JITTER"}
-    assert set(rows) == {0, 1}, r.stdout + r.stderr
-    (h50, h90, hmax, herr, hin), (s50, s90, smax, _, sin) = rows[1], rows[0]
-    assert herr == 0                                   # the hard callback allocated nothing
-    assert hin >= 0.75 * 81 and sin == 0, rows
-    assert s90 >= 2000, rows
+    j = tick_jitter(busy_us=8000)
+    h, s = j["hard"], j["soft"]
+    assert h["errors"] == 0                          # the hard callback allocated nothing
+    assert h["inside"] >= 0.75 * j["callbacks"] and s["inside"] == 0, j
+    assert s["p90_us"] >= 2000, j
