@@ -81,11 +81,11 @@ def _link_baud(args) -> int | None:
         return args.uart_baud
     from wncs.firmware.manifest import load_manifest
 
-    link = load_manifest(args.project).get("link")
-    if not link:
-        raise WncsError(f"{args.project}: this project has no HC-05 link (its role is "
-                        f"{load_manifest(args.project).get('role')}); pass the plant's or the controller's project")
-    return int(link["baud"])
+    man = load_manifest(args.project)
+    if not man.get("link"):
+        raise WncsError(f"{args.project}: this project has no HC-05 link (its role is {man.get('role')}); "
+                        "pass the plant's or the controller's project")
+    return int(man["link"]["baud"])
 
 
 def run(args) -> int:

@@ -116,18 +116,20 @@ def link_rate_problem(board, baud: int) -> str | None:
     Too fast for the board's UART (its ``max_link_baud``), or more than :data:`REFUSE_ERROR` off.
     """
     baud = int(baud)
-    good = ", ".join(f"{g.baud} ({100 * g.error:+.2f} %)" for g in good_rates(board)[:3])
-    fix = f"set [link] baud in wncs.toml to one it makes within {100 * MAX_ERROR:g} %: {good}"
     if baud > int(board["board"]["max_link_baud"]):
-        return f"link baud {baud} is too fast for the {board.name}'s UART (max {board['board']['max_link_baud']}); {fix}"
-    try:
-        r = uart_rate(board, baud)
-    except WncsError as e:
-        return f"{e}; {fix}"
-    if abs(r.error) > REFUSE_ERROR:
-        return (f"link baud {baud} is {100 * r.error:+.2f} % off on the {board.name} (its UART makes {r.actual:.0f}, "
-                f"{r.setting}), past the {100 * REFUSE_ERROR:g} % the generator accepts; {fix}")
-    return None
+        why = f"link baud {baud} is too fast for the {board.name}'s UART (max {board['board']['max_link_baud']})"
+    else:
+        try:
+            r = uart_rate(board, baud)
+        except WncsError as e:
+            why = str(e)
+        else:
+            if abs(r.error) <= REFUSE_ERROR:
+                return None
+            why = (f"link baud {baud} is {100 * r.error:+.2f} % off on the {board.name} (its UART makes "
+                   f"{r.actual:.0f}, {r.setting}), past the {100 * REFUSE_ERROR:g} % the generator accepts")
+    good = ", ".join(f"{g.baud} ({100 * g.error:+.2f} %)" for g in good_rates(board)[:3])
+    return f"{why}; set [link] baud in wncs.toml to one it makes within {100 * MAX_ERROR:g} %: {good}"
 
 
 def check_link_rate(board, baud: int) -> UartRate:
