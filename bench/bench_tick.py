@@ -5,7 +5,7 @@ The generated Pico plant takes its sample in a ``machine.Timer(hard=True)`` call
 the scheduled one on older firmware). What that buys: a 20 ms timer (a real SIGALRM,
 ``wncs_vm32.timer``) drives a tick-like callback while the main loop makes 8 ms calls of viper code
 (a node's step is native code, a blocking driver call is C); ``wncs.sim.vm32.tick_jitter`` measures
-\\|period - 20 ms\\| over 80 periods, hard (the callback in the signal handler, heap and scheduler locked,
+the period error (against 20 ms) over 80 periods, hard (the callback in the signal handler, heap and scheduler locked,
 as MicroPython runs a hard IRQ) and soft (scheduled). The figures are the host's timer, not the
 RP2040's; run it on an idle machine (another process on the cores delays the signal too).
 

@@ -173,8 +173,8 @@ def tick_jitter(busy_us: int = 8000, periods: int = 80, timeout: float = 60) -> 
     -------
     dict
         ``callbacks`` (periods + 1), and for ``hard`` and ``soft``: ``p50_us``, ``p90_us``, ``max_us`` of
-        \|period - 20 ms\|, ``errors`` (callbacks that raised: a hard one that allocated) and ``inside``
-        (callbacks that ran while the main loop was inside a viper call).
+        the period error (us, against 20 ms), ``errors`` (callbacks that raised: a hard one that
+        allocated) and ``inside`` (callbacks that ran while the main loop was inside a viper call).
     """
     import tempfile
 
