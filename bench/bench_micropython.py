@@ -101,8 +101,7 @@ def one_pass(frames, u):
     for fr in frames:
         NOW[0] += 20
         u.push(fr)
-        u.tx_len = 0
-        u.n_chunks = 0
+        u.clear_tx()
         t0 = time.ticks_us()
         main.loop()
         total += time.ticks_diff(time.ticks_us(), t0)
@@ -116,8 +115,7 @@ def growth(frames, u):
     for fr in frames:
         NOW[0] += 20
         u.push(fr)
-        u.tx_len = 0
-        u.n_chunks = 0
+        u.clear_tx()
         a = gc.mem_alloc()
         main.loop()
         grown += gc.mem_alloc() - a
@@ -208,8 +206,7 @@ def run():
             if k:
                 P.encode_control(ctl, k & 0xFF, (k - 1) & 0xFF, (k * 37) % 4096)
                 u.push(ctl)
-        u.tx_len = 0
-        u.n_chunks = 0
+        u.clear_tx()
         if gc.mem_free() < 32768:
             gc.collect()
         m = gc.mem_alloc()

@@ -184,6 +184,7 @@ class ControllerNode:
         self.mask = board.MS_PERIOD - 1
         self.watchdog_ms = d.MISSED_FRAMES_STOP * d.TS_MS
         self.log = board.LOG
+        self.led_on = 0
         self.logger = Log(board, P.LOG_HEADER_CONTROLLER)
         # the last sample, for the log and the tests
         self.r = self.y = self.y_fb = self.tau_ms = 0
@@ -192,6 +193,7 @@ class ControllerNode:
         """setup(): board, link, log header, estimator, start of the profile."""
         b = self.board
         b.init(0, 0)
+        self.led_on = 0   # init leaves the LED off
         if self.log:
             self.logger.line(1, 0)   # the header line, sent by loop() like every line
         self.parser.init()
@@ -389,8 +391,10 @@ class ControllerNode:
         if n == 0:
             self.on_time(b.millis())   # no byte waiting (it may complete the frame): an overdue frame predicted
         while n > 0:
-            for i in range(n):
-                if p.feed(rx[i]) == P.MSG_SENSOR:
+            i = 0
+            while i < n:   # each byte fed in turn (feed_from: one call up to each accepted message)
+                i = p.feed_from(rx, i, n)
+                if p.msg == P.MSG_SENSOR:
                     self.plant_fault = status_fault(p.sensor_status)   # the plant's latched motor fault, logged
                     self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms,
                                    p.sensor_status, b.millis())
@@ -398,8 +402,10 @@ class ControllerNode:
         if self.link_up and ((b.millis() - self.last_rx_ms) & self.mask) > self.watchdog_ms:
             self.link_up = 0
             p.init()
+            self.led_on = 0
             b.led(0)
-        elif self.link_up:
+        elif self.link_up and not self.led_on:   # the LED written when it changes (a call less a loop)
+            self.led_on = 1
             b.led(1)
         if self.log:
             self.logger.pump()
@@ -425,6 +431,7 @@ class PlantNode:
         self.deadline_ms = (d.MISSED_FRAMES_STOP + 2) * d.TS_MS
         self.mask = board.MS_PERIOD - 1
         self.log = board.LOG
+        self.led_on = 0
         self.logger = Log(board, P.LOG_HEADER_PLANT)
 
     def init_state(self):
@@ -461,6 +468,7 @@ class PlantNode:
         """setup(): board with encoder and tick, link, log header (a reset: the state of wncs_plant_init)."""
         self.init_state()
         self.board.init(1, 1)
+        self.led_on = 0   # init leaves the LED off
         if self.log:
             self.logger.line(1, 0)   # the header line, sent by loop()
         self.parser.init()
@@ -624,16 +632,21 @@ class PlantNode:
         rx = self.rx
         n = b.link_readinto(rx)
         while n > 0:
-            for i in range(n):
-                if self.stopped:
+            i = 0
+            while i < n:   # each byte fed in turn (feed_from: one call up to each accepted message)
+                if self.stopped:   # (it changes on an accepted message only, where feed_from returns)
                     p.have_seq[P.MSG_CONTROL] = 0  # stopped, the answer gate alone decides (wncs_parser_forget)
-                if p.feed(rx[i]) == P.MSG_CONTROL and not self.guard.fault:   # a latched fault: never applied
+                i = p.feed_from(rx, i, n)
+                if p.msg == P.MSG_CONTROL and not self.guard.fault:   # a latched fault: never applied
                     if self.fresh_accept(p.control_answer):
                         self.apply(p.control_seq, p.control_duty, b.millis())
                     else:
                         self.refused += 1  # answers an old sample: never actuate on it
             n = b.link_readinto(rx)
-        b.led(1 if (self.controlled and not self.stopped) else 0)
+        on = 1 if (self.controlled and not self.stopped) else 0
+        if on != self.led_on:   # the LED written when it changes (a call less a loop)
+            self.led_on = on
+            b.led(on)
         if self.log:
             self.logger.pump()
 

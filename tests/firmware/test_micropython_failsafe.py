@@ -84,13 +84,13 @@ def driven_loop():
         state["seq"] = (state["seq"] + 1) & 0xFF
         P.encode_control(frame, state["seq"], (state["ticks"] - 1) & 0xFF, 3000)
         u.push(frame)
-    if u is not None and u.tx_len:
+    if u is not None and u.tx_pending():
         state["frames"] += len(u.take()[1])
     if n == 1000:
         if CASE == "interrupt":
             raise KeyboardInterrupt
         if CASE == "uart":
-            u.fail = True
+            u.set_fail(True)
     pwm = wncs_board._pwm.duty_u16()
     if pwm > state["max_duty"]:
         state["max_duty"] = pwm

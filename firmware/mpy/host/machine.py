@@ -6,7 +6,8 @@ generated board layer finds these classes instead of the chip's. Pins remember t
 handler, the PWM its duty_u16, the UARTs are byte FIFOs (RX pushed by the emulator, TX
 collected per write call), the Timer keeps its callback for the emulator to call every Ts,
 ADC.read_u16 returns what the emulator set, the WDT remembers when it was last fed (in the
-emulator's ms, ``time.NOW``). A UART given ``fail`` raises OSError as a failing driver does.
+emulator's ms, ``time.NOW``). A UART given ``set_fail(True)`` raises OSError as a failing driver does.
+On the 32-bit VM the UART's FIFOs are its C ``wncs_vm32.Fifo``, as the board's driver is C.
 Nothing allocates after construction, so the allocation check of the node's step measures the node.
 """
 
@@ -28,6 +29,11 @@ try:  # the board's UART copies in C: here a viper loop, so that a step's cost i
 except ImportError:  # CPython
     def _copy(dst, d0, src, s0, n):
         dst[d0:d0 + n] = src[s0:s0 + n]
+
+try:  # the 32-bit VM: the UART's FIFOs in C, as the board's driver is
+    from wncs_vm32 import Fifo as _Fifo
+except ImportError:   # the unix port, CPython
+    _Fifo = None
 
 _pins = {}
 _uarts = {}
@@ -132,6 +138,17 @@ class UART:
         self.n_chunks = 0
         self.fail = False
         _uarts[ident] = self
+        if _Fifo is not None:   # the same methods, the C FIFO's (bound once: no allocation per call)
+            f = _Fifo(ident, UART.RX_CAP, UART.TX_CAP, UART.MAX_CHUNKS)
+            self.rx = self.tx = None
+            self.any = f.any
+            self.readinto = f.readinto
+            self.write = f.write
+            self.push = f.push
+            self.take = f.take
+            self.clear_tx = f.clear_tx
+            self.tx_pending = f.tx_pending
+            self.set_fail = f.set_fail
 
     def init(self, baudrate=9600, **kw):
         self.baudrate = baudrate
@@ -150,6 +167,19 @@ class UART:
         _copy(self.rx, self.rx_tail, data, 0, m)
         self.rx_tail += m
 
+    def set_fail(self, flag):
+        """From now on any() and readinto() raise OSError (EIO), as a failing driver does (emulator)."""
+        self.fail = bool(flag)
+
+    def tx_pending(self):
+        """TX bytes written since the last take (emulator)."""
+        return self.tx_len
+
+    def clear_tx(self):
+        """Forget the TX bytes written (emulator)."""
+        self.tx_len = 0
+        self.n_chunks = 0
+
     def take(self):
         """(tx bytes, chunk end offsets) written since the last take (emulator)."""
         out = bytes(self.tx[:self.tx_len])
@@ -165,6 +195,8 @@ class UART:
         return self.rx_tail - self.rx_head
 
     def readinto(self, buf, nbytes=-1):
+        if self.fail:
+            raise OSError(5, "UART %d failed" % self.ident)   # EIO
         n = self.rx_tail - self.rx_head
         if n <= 0:
             return None

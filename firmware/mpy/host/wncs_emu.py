@@ -140,7 +140,7 @@ def step(now, tick, rx):
         writes_seen = wncs_board._pwm_writes
         flags = 1
     parts = [str(flags), str(wncs_board._pwm_q12), str(wncs_board._pwm_counts), str(wncs_board._pwm_writes)]
-    if u is not None and u.tx_len:
+    if u is not None and u.tx_pending():
         data, ends = u.take()
         start = 0
         for e in ends:
@@ -169,8 +169,7 @@ def alloc_check(n, log):
     for k in range(n):
         time.NOW[0] = 1000 + 20 * k
         u.push(frames[k])
-        u.tx_len = 0
-        u.n_chunks = 0
+        u.clear_tx()
         grown += metered(0, -1, None)   # loop() alone
     return grown
 

@@ -9,7 +9,12 @@
 #include <sys/types.h>
 #include <alloca.h>
 
-#define MICROPY_CONFIG_ROM_LEVEL                (MICROPY_CONFIG_ROM_LEVEL_CORE_FEATURES)
+#define MICROPY_CONFIG_ROM_LEVEL                (MICROPY_CONFIG_ROM_LEVEL_EXTRA_FEATURES)
+
+// the rp2 port's optimisations (its EXTRA_FEATURES level brings the attribute fast path and the map
+// lookup cache)
+#define MICROPY_OPT_COMPUTED_GOTO               (1)
+#define MICROPY_QSTR_BYTES_IN_HASH              (1)
 
 // the boards' integer and float model
 #define MICROPY_OBJ_REPR                        (MICROPY_OBJ_REPR_A)
@@ -60,6 +65,7 @@
 #define MICROPY_PY_BUILTINS_MEMORYVIEW          (1)
 #define MICROPY_PY_BUILTINS_STR_OP_MODULO       (1)
 #define MICROPY_PY_BUILTINS_HELP                (0)
+#define MICROPY_PY_BUILTINS_INPUT               (0)
 #define MICROPY_PY_IO                           (0)
 #define MICROPY_PY_UCTYPES                      (0)
 #define MICROPY_HELPER_REPL                     (0)

@@ -17,6 +17,7 @@ virtual environment's Python, where :func:`vm32_command` finds it.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import shutil
 import subprocess
@@ -66,6 +67,15 @@ def vm32_command() -> str:
     return found
 
 
+def _port_digest(sdist: Path, cross: str) -> str:
+    """sha256 of the port's files, the sdist's folder and the target: what a build folder was made from."""
+    h = hashlib.sha256(f"{sdist}\0{cross}\0".encode())
+    for f in sorted(port_dir().rglob("*")):
+        if f.is_file():
+            h.update(f.relative_to(port_dir()).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def build(sdist: Path, out: Path, build_dir: Path | None = None, jobs: int | None = None, cross: str = "") -> Path:
     """Build the VM from the unpacked sdist folder ``sdist`` into the executable ``out``.
 
@@ -79,12 +89,19 @@ def build(sdist: Path, out: Path, build_dir: Path | None = None, jobs: int | Non
     if not (sdist / "py" / "mkrules.mk").is_file():
         raise WncsError(f"{sdist}: not an unpacked {SDIST.split('==')[0]} sdist (no py/mkrules.mk)")
     bdir = Path(build_dir).resolve() if build_dir else out.parent / ("vm32-build" + (f"-{cross}" if cross else ""))
+    # MicroPython's makefiles do not rebuild on a changed mpconfigport.h (its qstr and module tables go stale):
+    # a build folder made from other port files is started again
+    stamp = bdir / ".wncs-port"
+    digest = _port_digest(sdist, cross)
+    if bdir.is_dir() and (not stamp.is_file() or stamp.read_text() != digest):
+        shutil.rmtree(bdir)
     cmd = ["make", "-s", f"-j{jobs or os.cpu_count() or 1}", "-C", str(port_dir()),
            f"MPY_TOP={sdist}", f"BUILD={bdir}"] + ([f"CROSS={cross}"] if cross else [])
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         tail = [ln for ln in (r.stderr + r.stdout).splitlines() if ln.strip()]
         raise WncsError(f"building the 32-bit MicroPython VM failed: {tail[-1] if tail else 'make failed'}")
+    stamp.write_text(digest)
     exe = bdir / (M0PLUS_ELF if cross else EXECUTABLE)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
