@@ -25,7 +25,7 @@
 extern "C" {
 #endif
 
-#define WNCS_LOG_MAX_FIELDS 8u
+#define WNCS_LOG_MAX_FIELDS 10u
 
 #define WNCS_LOG_TEXT_BYTE(p) WNCS_READ_CHAR(p) /* program memory where the architecture has it (wncs_arch.h) */
 

@@ -174,7 +174,7 @@ GARBAGE = [
     b"12,3\r\n",                                # a partial line
     b"x" * 400 + b"\r\n",                       # over-long line
     b"#wncs-log v9 role=ident fields=a\r\n",    # a header of another version
-    b"1,2,3,4,5,6,7,8,9\r\n",                   # wrong field count (no role has 9)
+    b"1,2,3,4,5,6,7,8,9,10,11\r\n",             # wrong field count (no role has 11)
     b"20,-3,1,1\r\n",                           # negative sample
 ]
 
@@ -208,7 +208,7 @@ class FakeNode(_Device):
                 if self.role == "ident":
                     line = ident_line(k)
                 else:
-                    line = f"{20 * k},{k},{k % 100},{(7 * k) % 256},0,0,0\r\n".encode()
+                    line = f"{20 * k},{k},{k % 100},{(7 * k) % 256},0,0,0,850,0\r\n".encode()
                 if not self.write(line):
                     break
                 if k % 9 == 8:

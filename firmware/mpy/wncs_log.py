@@ -18,7 +18,7 @@ from wncs_fixed import micropython
 __all__ = ["MAX_FIELDS", "Log"]
 
 #: fields per line (WNCS_LOG_MAX_FIELDS)
-MAX_FIELDS = 8
+MAX_FIELDS = 10
 _POW10 = (1000000000, 100000000, 10000000, 1000000, 100000, 10000, 1000, 100, 10, 1)
 
 

@@ -35,7 +35,7 @@ from wncs_variants import ABI_VERSION, DUTY_Q12_MAX, HOLD_SATURATED_MS, LOST_FRA
 from wncs_fixed import micropython  # noqa: F401
 
 
-__all__ = ["check_design", "speed_from_counts", "crps", "duty_q12", "Setpoint", "ControllerNode", "PlantNode", "WiredNode",
+__all__ = ["check_design", "speed_from_counts", "crps", "duty_q12", "Setpoint", "StepTime", "ControllerNode", "PlantNode", "WiredNode",
            "IdentNode", "EchoMaster", "EchoSlave"]
 
 
@@ -136,6 +136,31 @@ def _tagger(key):
     return Tagger(key)
 
 
+class StepTime:
+    """A node's own step time (wncs_steptime.h): the longest loop() since reset (``max_us``, saturating at
+    65535 us) and the loops longer than the design's overrun limit (``overruns``, saturating at 65535), for
+    the log's step_max_us and overruns columns. loop() notes its duration once per call (board.micros()
+    and board.ticks_diff: time.ticks_us and time.ticks_diff, modulo their period)."""
+
+    def __init__(self, overrun_us):
+        self.overrun_us = overrun_us
+        self.max_us = 0
+        self.overruns = 0
+
+    def init(self):
+        """From reset (wncs_steptime_init)."""
+        self.max_us = 0
+        self.overruns = 0
+
+    @micropython.native
+    def note(self, us):
+        """One loop() of us microseconds (wncs_steptime_note)."""
+        if us > self.max_us:
+            self.max_us = 65535 if us > 65535 else us
+        if us > self.overrun_us and self.overruns < 65535:
+            self.overruns += 1
+
+
 class ControllerNode:
     """The controller node (controller.cpp.j2): ``setup()`` once, then ``loop()`` forever.
 
@@ -186,6 +211,7 @@ class ControllerNode:
         self.log = board.LOG
         self.led_on = 0
         self.logger = Log(board, P.LOG_HEADER_CONTROLLER)
+        self.steps = StepTime(d.OVERRUN_US)
         # the last sample, for the log and the tests
         self.r = self.y = self.y_fb = self.tau_ms = 0
 
@@ -194,6 +220,7 @@ class ControllerNode:
         b = self.board
         b.init(0, 0)
         self.led_on = 0   # init leaves the LED off
+        self.steps.init()
         if self.log:
             self.logger.line(1, 0)   # the header line, sent by loop() like every line
         self.parser.init()
@@ -337,7 +364,9 @@ class ControllerNode:
             v[5] = tau_ms
             v[6] = crps(d, y_fb)
             v[7] = self.plant_fault
-            lg.line(sample == 0, 8)
+            v[8] = self.steps.max_us
+            v[9] = self.steps.overruns
+            lg.line(sample == 0, 10)
         return duty
 
     @micropython.native
@@ -383,6 +412,7 @@ class ControllerNode:
         """loop(): the overdue check if no link byte waits, drain the link (one control step per accepted
         sensor frame), then the link watchdog."""
         b = self.board
+        t0 = b.micros()   # this loop's own time, noted at its end (StepTime)
         p = self.parser
         rx = self.rx
         if self.log:
@@ -409,6 +439,7 @@ class ControllerNode:
             b.led(1)
         if self.log:
             self.logger.pump()
+        self.steps.note(b.ticks_diff(b.micros(), t0))
 
 
 class PlantNode:
@@ -433,6 +464,7 @@ class PlantNode:
         self.log = board.LOG
         self.led_on = 0
         self.logger = Log(board, P.LOG_HEADER_PLANT)
+        self.steps = StepTime(d.OVERRUN_US)
 
     def init_state(self):
         """The state of a plant after reset (wncs_plant_init): no control, no fault. The freshness gate
@@ -469,6 +501,7 @@ class PlantNode:
         self.init_state()
         self.board.init(1, 1)
         self.led_on = 0   # init leaves the LED off
+        self.steps.init()
         if self.log:
             self.logger.line(1, 0)   # the header line, sent by loop()
         self.parser.init()
@@ -612,12 +645,15 @@ class PlantNode:
             v[4] = self.missed
             v[5] = fault
             v[6] = self.board.glitches()
-            lg.line(s == 0, 7)
+            v[7] = self.steps.max_us
+            v[8] = self.steps.overruns
+            lg.line(s == 0, 9)
 
     @micropython.native
     def loop(self):
         """loop(): the tick, then the link (each control frame applied on arrival), then the LED."""
         b = self.board
+        t0 = b.micros()   # this loop's own time, noted at its end (StepTime)
         p = self.parser
         if self.log:
             self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
@@ -649,6 +685,7 @@ class PlantNode:
             b.led(on)
         if self.log:
             self.logger.pump()
+        self.steps.note(b.ticks_diff(b.micros(), t0))
 
 
 class WiredNode:
@@ -664,6 +701,7 @@ class WiredNode:
         self.duty_q12 = 0
         self.sample = 0
         self.logger = Log(board, P.LOG_HEADER_WIRED)
+        self.steps = StepTime(d.OVERRUN_US)
 
     def setup(self):
         """setup(): board with encoder and tick, log header, profile start (a reset: no fault)."""
@@ -671,6 +709,7 @@ class WiredNode:
         self.duty_q12 = 0
         self.guard.init()
         self.board.init(1, 1)
+        self.steps.init()
         self.logger.line(1, 0)   # the header line, sent by loop()
         self.pi.reset()
         self.setpoint.start(self.board.millis())
@@ -679,6 +718,7 @@ class WiredNode:
     def loop(self):
         """loop(): on each tick encoder -> PI -> PWM, and the log line."""
         b = self.board
+        t0 = b.micros()   # this loop's own time, noted at its end (StepTime)
         d = self.d
         self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
         counts = b.tick_take()
@@ -708,8 +748,11 @@ class WiredNode:
             v[4] = duty
             v[5] = fault
             v[6] = b.glitches()
-            lg.line(s == 0, 7)
+            v[7] = self.steps.max_us
+            v[8] = self.steps.overruns
+            lg.line(s == 0, 9)
         self.logger.pump()
+        self.steps.note(b.ticks_diff(b.micros(), t0))
 
 
 class IdentNode:

@@ -76,7 +76,7 @@ __all__ = [
 #: Version of this declaration. A generated project carries it (``WNCS_DESIGN_ABI_VERSION``,
 #: ``ABI_VERSION``, the manifest's ``design_abi.version``); the runtime and the emulator refuse
 #: another. Bump it with any change to :data:`PARAMS` or :data:`TEXTS`.
-ABI_VERSION = 2
+ABI_VERSION = 3
 
 #: The largest order of the runtime's Direct-Form-I filter (C ``WNCS_DF1_MAX_ORDER``).
 DF1_MAX_ORDER = 4
@@ -237,6 +237,8 @@ PARAMS: tuple[Param, ...] = (
        "this many samples (the RTT clamp in samples, rounded up)", lo=1, hi=255, source="ts"),
     _p("watchdog_ms", "uint16_t", "ms", "hardware watchdog of the nodes that drive the motor", lo=16, hi=8000,
        source="wncs.firmware.fixeddesign.WATCHDOG_MS"),
+    _p("overrun_us", "uint32_t", "us", "a loop() longer than this is an overrun, counted in the log (sampling.overrun "
+       "of Ts)", lo=1, hi="ts_ms * 1000", source="sampling.overrun"),
     _p("guard_duty_q12", "uint16_t", "Q12 of full PWM", "the motor interlock's duty: at or above it the motor must "
        "turn (wncs.design.guard)", lo=1, hi=4095, source="wncs.design.guard (the plant model)"),
     _p("guard_still_ms", "uint16_t", "ms", "that duty without an encoder edge this long latches FAULT stall",

@@ -19,11 +19,11 @@ from conftest import ROOT
 from wncs.firmware import protocol as P
 
 N_LINES = 1_000_000
-FIELDS = "t_ms,sample,counts,duty,missed,fault,glitches"
+FIELDS = "t_ms,sample,counts,duty,missed,fault,glitches,step_max_us,overruns"
 
 
 def _row(k: int) -> str:
-    return f"{20 * k},{k},{k % 50},{k % 4096},{k % 3},{k % 4},{k % 7}"
+    return f"{20 * k},{k},{k % 50},{k % 4096},{k % 3},{k % 4},{k % 7},{k % 9000},{k % 5}"
 
 
 def _peak_rss_kib(pid: int) -> int:

@@ -155,11 +155,12 @@ def test_log_writes_raw_csv(run_cli, pty_pair, tmp_path):
                       timeout=TIMEOUT)
     assert res.rc == 0, res.stderr
     text = (tmp_path / "run.csv").read_text()
-    assert text.splitlines()[0] == "t_ms,sample,counts,duty,missed,fault,glitches"
+    assert text.splitlines()[0] == "t_ms,sample,counts,duty,missed,fault,glitches,step_max_us,overruns"
     rows = [list(map(int, l.split(","))) for l in text.splitlines()[1:]]
     assert len(rows) > 50
-    for t, k, counts, duty, missed, fault, glitches in rows:
-        assert (t, counts, duty, missed, fault, glitches) == (20 * k, k % 100, 7 * k % 256, 0, 0, 0)
+    for t, k, counts, duty, missed, fault, glitches, step_max_us, overruns in rows:
+        assert (t, counts, duty, missed, fault, glitches, step_max_us, overruns) == (20 * k, k % 100, 7 * k % 256, 0, 0, 0,
+                                                                                    850, 0)
     assert f"wrote {len(rows)} rows" in res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv"]
 

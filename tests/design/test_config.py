@@ -79,6 +79,34 @@ def test_bad_failsafe(tmp_path, text, needle):
     assert needle in str(exc.value) and "\n" not in str(exc.value)
 
 
+def test_overrun_limit(tmp_path):
+    """sampling.overrun: the fraction of Ts past which a node's loop() is an overrun, in the design and in
+    every generated node (WNCS_OVERRUN_US, OVERRUN_US); out of (0, 1] in a config or a design: one line."""
+    from wncs.design.pipeline import build_design, validate_design
+    from wncs.firmware.fixeddesign import fixed_design
+    from wncs.firmware.request import GenOptions, resolve_options
+
+    d = build_design(load_config())
+    assert d["timing"] == {"overrun": 0.5}
+    fx = fixed_design(d, resolve_options(d, GenOptions(board="uno", role="plant")))
+    assert dict(fx.values)["overrun_us"] == 10000   # 0.5 x 20 ms
+    p = tmp_path / "wncs.toml"
+    p.write_text("[sampling]\noverrun = 0.25\n")
+    d4 = build_design(load_config(p))
+    assert dict(fixed_design(d4, resolve_options(d4, GenOptions(board="uno", role="plant"))).values)["overrun_us"] == 5000
+    for bad in ("0", "1.5", "-0.1", '"half"'):
+        p.write_text(f"[sampling]\noverrun = {bad}\n")
+        with pytest.raises(WncsError, match="sampling.overrun") as exc:
+            load_config(p)
+        assert "\n" not in str(exc.value)
+    for bad in (0, 2, True, "x"):
+        with pytest.raises(WncsError, match=r"timing.overrun must be a fraction of ts in \(0, 1\]"):
+            validate_design(dict(d, timing={"overrun": bad}))
+    old = {k: v for k, v in d.items() if k != "timing"}   # a design written before it: Ts/2
+    assert dict(fixed_design(validate_design(old), resolve_options(old, GenOptions(board="uno", role="plant"))).values)[
+        "overrun_us"] == 10000
+
+
 def test_overdue_margin(tmp_path):
     """link.overdue_s: the controller's deadline for a sensor frame after its expected arrival, in whole ms."""
     from wncs.design.pipeline import build_design

@@ -132,7 +132,7 @@ def test_log_print_statements_come_from_the_definition():
     with pytest.raises(WncsError, match="gives rtt_ms"):
         log_print_c("ident", dict(exprs, rtt_ms="x"))
     # the scales of the definition are what the reader applies: 1234 centi-rps = 12.34 rps exactly
-    rec = parse_log_line("1240,62,1234,-5,180,80,-125,1", "controller")
+    rec = parse_log_line("1240,62,1234,-5,180,80,-125,1,250,0", "controller")
     assert rec == {"role": "controller", "t_s": 1.24, "sample": 62, "setpoint_rps": 12.34, "speed_rps": -0.05,
-                   "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25, "fault": 1}
+                   "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25, "fault": 1, "step_max_s": 0.00025, "overruns": 0}
     assert parse_log_line("1240,62,1234,5,-180,80,-125,0", "controller") is None  # duty is unsigned

@@ -188,3 +188,41 @@ def test_a_hard_tick_keeps_its_period_behind_native_work_a_soft_one_does_not():
     assert h["errors"] == 0                          # the hard callback allocated nothing
     assert h["inside"] >= 0.75 * j["callbacks"] and s["inside"] == 0, j
     assert s["p90_us"] >= 2000, j
+
+
+@pytest.mark.parametrize("overrun,counted", [(0.5, False), (0.25, True)])
+def test_the_controller_reports_its_own_step_time_and_overruns(design, tmp_path, monkeypatch, overrun, counted):
+    """The pico controller on the 32-bit VM measures each loop() with board.micros() (time.ticks_us) and logs the
+    longest (step_max_us) and the loops past sampling.overrun of Ts (overruns). Its clock is made to advance
+    7,000 us within every loop (board.micros replaced in main.py): step_max_us is 7,000; at overrun 0.5
+    (10 ms) nothing is counted, at 0.25 (5 ms) every loop is, at least one a logged sample. Without the
+    stand-in the emulator's clock stands still within a loop: 0 and 0, as the host C's micros()."""
+    import copy
+
+    import wncs.sim.cosim as cosim
+
+    real = cosim.generate_sources
+
+    def slow(*args, **kw):
+        out = real(*args, **kw)
+        main = out / "main.py"
+        if main.is_file() and "ControllerNode" in main.read_text():
+            main.write_text(main.read_text() + "\n_us = [0]\n\n\ndef _slow_micros():\n    _us[0] += 7000\n"
+                            "    return _us[0] & 0x3FFFFFFF\n\n\nboard.micros = _slow_micros\n")
+        return out
+
+    d = copy.deepcopy(design)
+    d["timing"]["overrun"] = overrun
+    cfg = _cfg(d, False, controller_board="pico", mpy_vm="vm32", build_dir=str(tmp_path / "still"))
+    cfg.duration = 2.0
+    still = simulate(cfg).counters
+    assert still["controller_step_max_us"] == 0 and still["controller_overruns"] == 0
+    monkeypatch.setattr(cosim, "generate_sources", slow)
+    cfg.build_dir = str(tmp_path / "slow")
+    res = simulate(cfg)
+    c = res.counters
+    assert c["controller_step_max_us"] == 7000
+    if counted:
+        assert c["controller_overruns"] >= len(res.t) >= 50
+    else:
+        assert c["controller_overruns"] == 0

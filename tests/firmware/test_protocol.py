@@ -430,34 +430,35 @@ def test_status_bits():
 
 def test_log_headers():
     assert P.log_header("controller") == (
-        "#wncs-log v1 role=controller fields=t_ms,sample,setpoint_crps,speed_crps,duty,rtt_ms,fb_crps,fault")
-    assert P.log_header("echo-master") == "#wncs-log v1 role=echo-master fields=t_ms,sent,received,rtt_ms"
+        "#wncs-log v2 role=controller fields=t_ms,sample,setpoint_crps,speed_crps,duty,rtt_ms,fb_crps,fault,"
+        "step_max_us,overruns")
+    assert P.log_header("echo-master") == "#wncs-log v2 role=echo-master fields=t_ms,sent,received,rtt_ms"
     for role, fields in P.LOG_ROLES.items():
         assert P.parse_log_header(P.log_header(role) + "\r\n") == (role, fields)
-    assert P.parse_log_header("#wncs-log v2 role=ident fields=t_ms,sample,duty,counts") is None
-    assert P.parse_log_header("#wncs-log v1 role=ident fields=t_ms,duty") is None
+    assert P.parse_log_header("#wncs-log v1 role=ident fields=t_ms,sample,duty,counts") is None   # another version
+    assert P.parse_log_header("#wncs-log v2 role=ident fields=t_ms,duty") is None
     with pytest.raises(WncsError, match="unknown log role"):
         P.log_header("sensor")
 
 
 def test_parse_log_line_units():
-    r = P.parse_log_line("1240,62,10000,9750,180,80,-125,0\r\n", "controller")
+    r = P.parse_log_line("1240,62,10000,9750,180,80,-125,0,1520,3\r\n", "controller")
     assert r == {"role": "controller", "t_s": 1.24, "sample": 62, "setpoint_rps": 100.0, "speed_rps": 97.5,
-                 "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25, "fault": 0}
-    assert P.parse_log_line("1240,62,10000,9750,180,80,-125,0") == r      # 8 fields: only controller
+                 "duty": 180, "rtt_s": 0.08, "fb_rps": -1.25, "fault": 0, "step_max_s": 0.00152, "overruns": 3}
+    assert P.parse_log_line("1240,62,10000,9750,180,80,-125,0,1520,3") == r      # 10 fields: only controller
     assert P.parse_log_line(b"20,1,255,44", "ident") == {"role": "ident", "t_s": 0.02, "sample": 1, "duty": 255,
                                                          "counts": 44}
     assert P.parse_log_line("20,1,255,44") is None                      # 4 fields: ident or echo-master
-    assert P.parse_log_line("20,1,110,255,0,0,0", "plant")["counts"] == 110
+    assert P.parse_log_line("20,1,110,255,0,0,0,900,0", "plant")["counts"] == 110
     for bad in ["", "abc", "20,1,255", "20,1,255,44,5", "20,1,2x5,44", "20,-1,255,44", "20,,255,44",
-                b"20,1,\xff5,44", "#wncs-log v1 role=ident fields=t_ms,sample,duty,counts", "20,1,255,12345678901"]:
+                b"20,1,\xff5,44", "#wncs-log v2 role=ident fields=t_ms,sample,duty,counts", "20,1,255,12345678901"]:
         assert P.parse_log_line(bad, "ident") is None, bad
 
 
 def test_log_stream_follows_header_and_counts():
     s = P.LogStream()
     lines = ["garbage", P.log_header("ident"), "0,0,0,0", "20,1,255", "40,2,255,12", "\x00\x01",
-             P.log_header("plant"), "60,3,12,255,0,0,0", P.log_header("ident"), "80,4,255,30"]
+             P.log_header("plant"), "60,3,12,255,0,0,0,900,0", P.log_header("ident"), "80,4,255,30"]
     recs = [r for r in map(s.feed, lines) if r]
     assert [r["sample"] for r in recs] == [0, 2, 4]
     assert (s.role, s.records, s.garbage, s.headers, s.other_role) == ("ident", 3, 3, 3, 1)

@@ -49,7 +49,7 @@ def test_build_is_cached_and_nodes_are_independent(design, build_dir):
         for t in range(5):
             a.step(t)
         assert (a.loops, b.loops) == (5, 0)        # separate globals
-        assert a.pop(0).startswith(b"#wncs-log v1 role=controller")
+        assert a.pop(0).startswith(b"#wncs-log v2 role=controller")
     finally:
         a.close()
         b.close()

@@ -147,6 +147,23 @@ def test_closed_loop_at_every_good_rate_of_the_uno(design, harness, baud):
     assert float(np.mean(np.abs(a.y[last] - a.r[last]))) <= SLOT_RPS
 
 
+@pytest.mark.parametrize("overrun", [0.5, 0.005])
+def test_the_uno_controller_reports_its_own_step_time(design, harness, overrun):
+    """The Uno controller's log carries its longest loop() (step_max_us, micros() on the chip's Timer0) and the
+    loops past sampling.overrun of Ts (overruns). Its longest loop is at least its step (1,726 cycles at the
+    least in bench/bench_cycles.py: 108 us) and far below Ts/2: at the default 0.5 (10 ms) none is counted. At
+    0.005 (100 us, below every stepping loop) at least one a logged sample is."""
+    d = copy.deepcopy(design)
+    d["timing"]["overrun"] = overrun
+    a = simulate_simavr(scenarios.sim_config("pi-80", d, board="uno", duration=3.0))
+    c = a.counters
+    assert 108 <= c["controller_step_max_us"] <= 2000, c["controller_step_max_us"]
+    if overrun == 0.5:
+        assert c["controller_overruns"] == 0
+    else:
+        assert c["controller_overruns"] >= len(a.t) >= 100
+
+
 # ---------------------------------------------------------------------------- plant node
 
 
@@ -540,7 +557,25 @@ def test_controller_bit_identical_to_host_build(design, ctrl_node, harness):
         a, h = _ControlStream().feed(avr_tx), _ControlStream().feed(host_tx)
         i = next((i for i, (x, y) in enumerate(zip(a, h)) if x != y), min(len(a), len(h)))
         raise AssertionError(f"first difference at control frame {i}: avr {a[i - 2:i + 3]} host {h[i - 2:i + 3]}")
-    assert bytes(avr_log) == host_log
+    # the log lines equal but for the node's own loop() time, which is the chip's (micros() of Timer0) on the AVR
+    # and 0 on the host, whose clock stands still within a loop: those two columns are compared apart
+    cols = log_fields(Role.CONTROLLER)
+    t_col, o_col = cols.index("step_max_us"), cols.index("overruns")
+
+    def split(text: bytes):
+        same, times = [], []
+        for ln in text.decode("ascii").splitlines():
+            f = ln.split(",")
+            if len(f) == len(cols) and not ln.startswith("#"):
+                times.append((int(f[t_col]), int(f[o_col])))
+                f[t_col] = f[o_col] = "-"
+            same.append(",".join(f))
+        return same, times
+
+    (avr_same, avr_times), (host_same, host_times) = split(bytes(avr_log)), split(host_log)
+    assert avr_same == host_same
+    assert set(host_times) == {(0, 0)} and len(avr_times) == len(host_times) > 1000
+    assert all(o == 0 for _, o in avr_times) and 108 <= max(t for t, _ in avr_times) <= 2000
 
 
 def _portable_copy(proj, dest):

@@ -219,13 +219,13 @@ def test_capture_of_another_role_is_an_error(pty_pair, tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("keep, names", [(0, ["run.4.csv", "run.3.csv", "run.2.csv", "run.1.csv", "run.csv"]),
+@pytest.mark.parametrize("keep, names", [(0, ["run.5.csv", "run.4.csv", "run.3.csv", "run.2.csv", "run.1.csv", "run.csv"]),
                                          (2, ["run.2.csv", "run.1.csv", "run.csv"])])
 def test_log_csv_rotates_by_size_and_keeps_the_newest(pty_pair, tmp_path, keep, names):
-    """Rotation at 1 KiB over 200 rows (about 4.7 KiB): each file starts with the header, the rotated ones
+    """Rotation at 1 KiB over 200 rows (5.2 KiB of rows, the headers on top): each file starts with the header, the rotated ones
     reached the limit; with keep=2 the oldest file is deleted and the rest is the newest rows, in order."""
     out = tmp_path / "run.csv"
-    rows = [f"{20 * k},{k},{k % 50},{k % 256},0,0,0" for k in range(200)]
+    rows = [f"{20 * k},{k},{k % 50},{k % 256},0,0,0,900,0" for k in range(200)]
     script = (P.log_header("plant") + "\r\n" + "".join(r + "\r\n" for r in rows)).encode()
     with serial.Serial(pty_pair.path, 115200, timeout=0.05) as ser:
         with FakeNode(pty_pair, script, close_after=True):
@@ -236,9 +236,9 @@ def test_log_csv_rotates_by_size_and_keeps_the_newest(pty_pair, tmp_path, keep, 
     got = []
     for p in files:
         text = p.read_text()
-        assert text.startswith("t_ms,sample,counts,duty,missed,fault,glitches\n")
+        assert text.startswith("t_ms,sample,counts,duty,missed,fault,glitches,step_max_us,overruns\n")
         if p != out:
-            assert 1024 <= len(text) < 1024 + 24
+            assert 1024 <= len(text) <= 1024 + max(len(r) for r in rows)   # past the limit by one row at most
         got += text.splitlines()[1:]
     assert got == rows[len(rows) - len(got):] and (keep == 0) == (len(got) == len(rows))
 
@@ -246,7 +246,7 @@ def test_log_csv_rotates_by_size_and_keeps_the_newest(pty_pair, tmp_path, keep, 
 def test_log_csv_flushes_periodically_and_keeps_data_when_port_dies(pty_pair, tmp_path):
     out = tmp_path / "run.csv"
     script = (P.log_header("plant") + "\r\n").encode() + b"".join(
-        f"{20 * k},{k},{k % 50},{k % 256},0,0,0\r\n".encode() for k in range(40))
+        f"{20 * k},{k},{k % 50},{k % 256},0,0,0,900,0\r\n".encode() for k in range(40))
     seen_during_run = {}
 
     with serial.Serial(pty_pair.path, 115200, timeout=0.05) as ser:
@@ -267,10 +267,11 @@ def test_log_csv_flushes_periodically_and_keeps_data_when_port_dies(pty_pair, tm
         assert not w.is_alive()
     # the periodic flush put whole lines on disk before the port died
     first = seen_during_run["text"]
-    assert first is not None and first.startswith("t_ms,sample,counts,duty,missed,fault,glitches\n") and first.endswith("\n")
+    assert first is not None and first.startswith("t_ms,sample,counts,duty,missed,fault,glitches,step_max_us,overruns\n") \
+        and first.endswith("\n")
     rows = out.read_text().splitlines()
-    assert rows[0] == "t_ms,sample,counts,duty,missed,fault,glitches" and len(rows) == 41
-    assert rows[13] == "240,12,12,12,0,0,0"
+    assert rows[0] == "t_ms,sample,counts,duty,missed,fault,glitches,step_max_us,overruns" and len(rows) == 41
+    assert rows[13] == "240,12,12,12,0,0,0,900,0"
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]      # no temp file left behind
 
 
@@ -278,14 +279,15 @@ def test_monitor_prints_engineering_units(pty_pair):
     import io
 
     buf = io.StringIO()
-    script = (P.log_header("controller") + "\n1240,62,10000,9750,180,80,-125,0\n1260,63,10000,0,0,80,-125,1\n").encode()
+    script = (P.log_header("controller") + "\n1240,62,10000,9750,180,80,-125,0,532,0\n1260,63,10000,0,0,80,-125,1,532,2\n"
+              ).encode()
     with serial.Serial(pty_pair.path, 115200, timeout=0.05) as ser:
         with FakeNode(pty_pair, script):
             S.monitor(ser, duration=0.3, out=buf)
     assert buf.getvalue() == ("t=1.240s sample=62 setpoint=100.00rps speed=97.50rps duty=180 rtt=0.080s "
-                              "fb=-1.25rps fault=none\n"
+                              "fb=-1.25rps fault=none step_max=532us overruns=0\n"
                               "t=1.260s sample=63 setpoint=100.00rps speed=0.00rps duty=0 rtt=0.080s "
-                              "fb=-1.25rps fault=STALL\n")
+                              "fb=-1.25rps fault=STALL step_max=532us overruns=2\n")
 
 
 def test_monitor_with_nothing_is_an_error(pty_pair):

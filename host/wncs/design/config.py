@@ -131,7 +131,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
         "input_delay": (_num(0, 10), True),
         "file": (_str, False),
     },
-    "sampling": {"ts": (_ts_ms, True)},
+    "sampling": {"ts": (_ts_ms, True), "overrun": (_num(0, 1, lo_open=True), True)},
     "actuator": {"min": (_num(), True), "max": (_num(), True)},
     "sensor": {"slots": (_num(1, 10000, integer=True), True)},
     "controller": {

@@ -161,7 +161,7 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
     time_s, t_s, time, t, ...``; input ``pwm, duty, u, input, ...``; output
     ``rps, rpm, speed, y, output, ...`` (or names containing pwm/duty,
     rps/rpm/speed). ``time_col``, ``input_col``, ``output_col`` override.
-    A ``#wncs-log v1 ... fields=...`` header (docs/formats.md) is accepted
+    A ``#wncs-log vN ... fields=...`` header (docs/formats.md) is accepted
     as the header row; a ``_crps`` (centi-rps) output is converted to rps.
     The separator (comma, semicolon or tab) is detected with
     :class:`csv.Sniffer`; in a semicolon or tab file a decimal comma

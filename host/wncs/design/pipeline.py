@@ -360,6 +360,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         "wncs_design": DESIGN_VERSION,
         "project": design_name(cfg, plant_where if plant_json is not None else (cfg["plant"].get("file") or None)),
         "ts": ts,
+        "timing": {"overrun": float(cfg["sampling"]["overrun"])},
         "units": {"input": cfg["plant"]["input_units"], "output": "rps", "time": "s"},
         "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], "input_delay": theta, **pinfo},
         "plant_discrete": gz.to_dict(),
@@ -481,6 +482,11 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
         raise WncsError(f"{where}: setpoint.profile must be a list of [time_s, rps] pairs")
     if any(p[1] < 0 for p in prof) or any(b[0] <= a[0] for a, b in zip(prof, prof[1:])) or prof[0][0] < 0:
         raise WncsError(f"{where}: setpoint.profile needs increasing times >= 0 and speeds >= 0")
+    timing = d.get("timing", {})   # designs written before it: the default overrun, Ts/2
+    over = timing.get("overrun", 0.5) if isinstance(timing, dict) else None
+    if isinstance(over, bool) or not isinstance(over, (int, float)) or not math.isfinite(over) or not 0 < over <= 1:
+        raise WncsError(f"{where}: timing.overrun must be a fraction of ts in (0, 1] (got {over!r}); set "
+                        "[sampling] overrun and run `wncs design` again")
     pot = d["setpoint"].get("pot_full_rps", THESIS_POT_FULL_RPS)
     if isinstance(pot, bool) or not isinstance(pot, (int, float)) or not math.isfinite(pot) or pot <= 0:
         raise WncsError(f"{where}: setpoint.pot_full_rps must be a speed > 0 rps (got {pot!r})")

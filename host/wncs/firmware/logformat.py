@@ -1,6 +1,6 @@
 """The firmware's log lines: one definition of their columns, for the C that prints them and the host that reads them.
 
-A node writes a header line ``#wncs-log v1 role=<role> fields=<f1>,<f2>,...``
+A node writes a header line ``#wncs-log v2 role=<role> fields=<f1>,<f2>,...``
 and then one line of comma-separated integers per sample (docs/formats.md,
 "Log lines"). :data:`LOG_FIELD_DEFS` says what every column is (unit, scale,
 sign) and :data:`LOG_ROLES` which columns each role prints, in order. From
@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 #: Version of the log-line format (the ``v1`` of the header line).
-LOG_VERSION = 1
+LOG_VERSION = 2
 
 @dataclass(frozen=True)
 class LogField:
@@ -109,6 +109,10 @@ LOG_FIELD_DEFS = {f.name: f for f in (
     _f("received", "byte", 1, "received", False, "echo byte received"),
     _f("fault", "code", 1, "fault", False, "the motor fault the plant's interlock latched (0 none, 1 stall, "
        "2 overspeed, 3 init: wncs.registry.MotorFault)"),
+    _f("step_max_us", "s", 1e-6, "step_max_s", False, "the longest loop() of the node since reset, us (saturates at "
+       "65535): its own step time, measured with micros() / time.ticks_us()"),
+    _f("overruns", "loops", 1, "overruns", False, "loops longer than the design's overrun limit (sampling.overrun of "
+       "Ts) since reset (saturates at 65535)"),
     _f("glitches", "edges", 1, "glitches", False, "encoder edges the glitch filter rejected since reset (saturates at "
        "65535): bounce or noise closer than guard_edge_us to the last edge counted"),
 )}
@@ -116,9 +120,11 @@ LOG_FIELD_DEFS = {f.name: f for f in (
 #: role -> its log columns, in column order (docs/formats.md, "Log lines"): the one definition the
 #: C print statements (:func:`log_print_c`) and every reader (:func:`parse_log_line`, the emulator) use.
 LOG_ROLES = {
-    Role.CONTROLLER: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps", "fault"),
-    Role.PLANT: ("t_ms", "sample", "counts", "duty", "missed", "fault", "glitches"),
-    Role.WIRED: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "fault", "glitches"),
+    Role.CONTROLLER: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "rtt_ms", "fb_crps", "fault",
+                      "step_max_us", "overruns"),
+    Role.PLANT: ("t_ms", "sample", "counts", "duty", "missed", "fault", "glitches", "step_max_us", "overruns"),
+    Role.WIRED: ("t_ms", "sample", "setpoint_crps", "speed_crps", "duty", "fault", "glitches", "step_max_us",
+                 "overruns"),
     Role.IDENT: ("t_ms", "sample", "duty", "counts"),
     Role.ECHO_MASTER: ("t_ms", "sent", "received", "rtt_ms"),
 }
@@ -193,7 +199,7 @@ def log_fields(role: str) -> tuple:
 
 
 def log_header(role: str) -> str:
-    """The header line of ``role`` (no line end), e.g. ``#wncs-log v1 role=ident fields=t_ms,sample,duty,counts``."""
+    """The header line of ``role`` (no line end), e.g. ``#wncs-log v2 role=ident fields=t_ms,sample,duty,counts``."""
     return f"#wncs-log v{LOG_VERSION} role={role} fields={','.join(log_fields(role))}"
 
 

@@ -62,7 +62,7 @@ from wncs.sim.network import network_from_spec
 from wncs.sim.sensorfault import parse_fault, stop_time
 from wncs.sim.simresult import status_fault_counters
 from wncs.sim.nodebuild import default_build_dir, generate_sources
-from wncs.sim.simresult import SimResult, parse_log
+from wncs.sim.simresult import SimResult, parse_log, step_time_counters
 
 __all__ = [
     "HARNESS_SOURCE",
@@ -708,6 +708,7 @@ def _assemble(raw: dict, cfg, design: dict, net, ts_ms: int, log_spec: tuple):
         "stopped_samples": int(np.count_nonzero(sent[:, 2 + offs["status"]] & stopped_bit)),
         **status_fault_counters(sent[:, 2 + offs["status"]]),
     }
+    counters.update(step_time_counters(log))   # the controller's own loop() time on the chip
     duty_b = log["duty"]
     return SimResult(
         t=val["t_s"], sample=k, t_sample=np.asarray(up_t[k] if len(up_t) else [], dtype=float),

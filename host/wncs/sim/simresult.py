@@ -23,7 +23,7 @@ from wncs.firmware.protocol import PROTOCOL, protocol_for
 from wncs.registry import MODEL_FULL_SCALE, ControllerKind, MotorFault, Role
 from wncs.sim.smith import ReferenceController
 
-__all__ = ["SimResult", "assemble", "parse_log", "decode_frames", "status_fault", "fault_counters", "status_fault_counters"]
+__all__ = ["SimResult", "assemble", "parse_log", "decode_frames", "status_fault", "fault_counters", "status_fault_counters", "step_time_counters"]
 
 
 @dataclass
@@ -291,6 +291,15 @@ def status_fault(status: int) -> int:
     return next((code for bit, code in _FAULT_BITS if status & bit), 0)
 
 
+def step_time_counters(log: dict) -> dict:
+    """The controller's own loop() time from its log's last line (wncs_steptime.h): ``controller_step_max_us``,
+    its longest loop since reset, and ``controller_overruns``, the loops over the design's overrun limit
+    (both 0 on the host emulator, whose clock stands still within a loop; the chip's on simavr)."""
+    if "step_max_us" not in log or not len(log["step_max_us"]):
+        return {}
+    return {"controller_step_max_us": int(log["step_max_us"][-1]), "controller_overruns": int(log["overruns"][-1])}
+
+
 def status_fault_counters(statuses) -> dict:
     """:func:`fault_counters` of the sensor frames' status bytes (what the plant sent)."""
     return fault_counters(np.array([status_fault(int(b)) for b in statuses], dtype=np.int64))
@@ -411,6 +420,7 @@ def assemble(raw: dict, cfg, design: dict, nodes: list, ts_ms: int, log_spec: tu
         "sat_events_controller": ctrl.sat_events,
         "sat_events_plant": plant.sat_events,
         **status_fault_counters(sent[:, st_off]),
+        **step_time_counters(log),
     }
     return SimResult(
         t=val["t_s"], sample=k, t_sample=(k + 1) * ts_ms / 1000.0, r=val["setpoint_rps"],

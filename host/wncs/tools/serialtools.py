@@ -576,7 +576,9 @@ def format_record(rec: dict) -> str:
     for k, v in rec.items():
         if k == "role":
             continue
-        if k.endswith("_s"):
+        if k == "step_max_s":   # us: a step of a few hundred us reads 0.000s in ms
+            out.append(f"step_max={round(v * 1e6)}us")
+        elif k.endswith("_s"):
             out.append(f"{k[:-2]}={v:.3f}s")
         elif k.endswith("_rps"):
             out.append(f"{k[:-4]}={v:.2f}rps")
