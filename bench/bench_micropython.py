@@ -149,6 +149,31 @@ run()
 """
 
 
+#: The clock and the file reader of the project's VM: wncs_vm32.ticks_cpu counts virtual ns, an instruction each
+_M0_PRELUDE_VM32 = r"""
+import wncs_vm32
+
+clock = wncs_vm32.ticks_cpu
+readfile = wncs_vm32.readfile
+"""
+
+#: ... of MicroPython's qemu port: the built-in time.ticks_us (taken before the shim shadows `time`) counts virtual
+#: us, 1000 instructions each; the project, the shims and the frames are in the ROMFS image, mounted at /rom
+_M0_PRELUDE_QEMU_PORT = r"""
+import os
+import time as _builtin_time
+import vfs
+
+if "rom" not in os.listdir("/"):   # the port may have mounted it at boot
+    vfs.mount(vfs.VfsRom(vfs.rom_ioctl(2, 0)), "/rom")
+clock = _builtin_time.ticks_us
+
+
+def readfile(path):
+    with open(path, "rb") as f:
+        return f.read()
+"""
+
 _M0_SCRIPT = r"""
 import sys
 sys.path.insert(0, HOST)
@@ -157,12 +182,9 @@ sys.path.insert(2, PROJECT + "/lib")
 import gc
 import machine
 import time
-import wncs_vm32
 import main
 import wncs_board
 import wncs_protocol as P
-
-clock = wncs_vm32.ticks_cpu
 
 
 def calibrate():
@@ -182,9 +204,9 @@ def run():
     node.log = 0
     u = machine._uarts[wncs_board.LINK_UART]
     gc.collect()   # the imports' compile garbage first: the frames' buffer grows in 4 kB steps and needs them whole
-    data = wncs_vm32.readfile(FRAMES)
+    data = readfile(FRAMES)
     n = len(data) // LEN
-    frames = [data[k * LEN:(k + 1) * LEN] for k in range(n)]
+    frames = memoryview(data)   # one buffer: a list of 1000 frames would take 30 kB of the heap
     ctl = bytearray(P.CONTROL_FRAME_LEN)
     pin = machine._pins.get(wncs_board._enc.ident) if wncs_board._enc is not None else None
     over = calibrate()
@@ -193,7 +215,7 @@ def run():
     for k in range(n):
         time.NOW[0] += 20
         if ROLE == "controller":
-            u.push(frames[k])
+            u.push(frames[k * LEN:(k + 1) * LEN])
         else:   # the plant: 40 encoder edges in this tick (timed apart), the tick, the control frame of the last sample
             if pin is not None and pin.handler is not None:
                 a = clock()
@@ -218,11 +240,22 @@ def run():
         if d > worst:
             worst = d
     gc.collect()
-    print("RESULT", total // n, worst, alloc, n, edges // (40 * n) if edges else 0, gc.mem_alloc(), gc.mem_free())
+    print("RESULT", total, worst, alloc, n, edges, gc.mem_alloc(), gc.mem_free())
 
 
 run()
 """
+
+
+def _m0_result(out: str, name: str, scale: int) -> dict:
+    """The RESULT line of an M0 script's output, in instructions (``scale`` instructions a clock unit)."""
+    line = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
+    if not line:
+        tail = out.strip().splitlines()
+        raise SystemExit(f"bench_micropython: the M0 run of {name} printed no result: {tail[-1] if tail else 'no output'}")
+    total, worst, alloc, n, edges, used, free = (int(x) for x in line[0].split()[1:])
+    return {"mean": round(total * scale / n), "max": worst * scale, "alloc": alloc, "steps": n,
+            "edge": round(edges * scale / (40 * n)) if edges else 0, "heap_used": used, "heap_free": free}
 
 
 def bench_m0plus(project: Path, role: str, frames: Path, frame_len: int, elf: Path, tmp: Path) -> dict:
@@ -233,16 +266,101 @@ def bench_m0plus(project: Path, role: str, frames: Path, frame_len: int, elf: Pa
     run = tmp / f"m0-{project.name}"
     run.mkdir()
     script = run / "bench_m0.py"
-    script.write_text(f"HOST = {str(mpy_host_dir())!r}\nPROJECT = {str(project)!r}\nFRAMES = {str(frames)!r}\n"
-                      f"LEN = {frame_len}\nROLE = {role!r}\n" + _M0_SCRIPT)
+    script.write_text(_M0_PRELUDE_VM32 + f"HOST = {str(mpy_host_dir())!r}\nPROJECT = {str(project)!r}\n"
+                      f"FRAMES = {str(frames)!r}\nLEN = {frame_len}\nROLE = {role!r}\n" + _M0_SCRIPT)
     r = qemu_m0plus(elf, script)
-    line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
-    if r.returncode != 0 or not line:
+    if r.returncode != 0:
         tail = (r.stdout + r.stderr).strip().splitlines()
         raise SystemExit(f"bench_micropython: the M0+ run of {project.name} failed (status {r.returncode}): "
                          f"{tail[-1] if tail else 'no output'}")
-    mean, worst, alloc, n, edge, used, free = (int(x) for x in line[0].split()[1:])
-    return {"mean": mean, "max": worst, "alloc": alloc, "steps": n, "edge": edge, "heap_used": used, "heap_free": free}
+    return _m0_result(r.stdout, project.name, 1)
+
+
+#: The environment variable naming a MicroPython source tree (a clone of micropython/micropython) for
+#: ``--m0plus --qemu-port``
+QEMU_PORT_SRC = "WNCS_MICROPYTHON_SRC"
+
+
+def qemu_port_build(src: Path, build: Path) -> tuple[Path, Path]:
+    """mpy-cross and MicroPython's qemu port (MPS2_AN385, Cortex-M3) from the source tree ``src``, with the
+    project's ``wncs_shim`` as a user C module (the shims' built-ins, as on the project's own VM); the
+    firmware is built into ``build``. Returns (mpy-cross, firmware.elf)."""
+    import os
+
+    jobs = f"-j{os.cpu_count() or 1}"
+    usermod = ROOT / "firmware" / "mpy" / "vm32" / "usermod"
+    for cmd in (["make", "-s", jobs, "-C", str(src / "mpy-cross")],
+                # nothing frozen (the port's test manifest needs micropython-lib); the heap of the project's VM
+                ["make", "-s", jobs, "-C", str(src / "ports" / "qemu"), "BOARD=MPS2_AN385", f"BUILD={build}",
+                 f"USER_C_MODULES={usermod}", "FROZEN_MANIFEST=", "MICROPY_HEAP_SIZE=196608"]):
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            tail = [ln for ln in (r.stderr + r.stdout).splitlines() if ln.strip()]
+            raise SystemExit(f"bench_micropython: {' '.join(cmd[:5])} failed: {tail[-1] if tail else 'make failed'}")
+    return src / "mpy-cross" / "build" / "mpy-cross", build / "firmware.elf"
+
+
+def _romfs(src: Path, mpy_cross: Path, project: Path, frames: Path, out: Path) -> None:
+    """A ROMFS image of the project (its .py compiled with ``mpy-cross -march=armv6m``: the RP2040's native
+    code), the shims of firmware/mpy/host and the frames, written with the tree's own ROMFS writer
+    (tools/mpremote/mpremote/romfs.py)."""
+    import importlib.util
+
+    from wncs.assets import mpy_host_dir
+
+    spec = importlib.util.spec_from_file_location("mp_romfs", src / "tools" / "mpremote" / "mpremote" / "romfs.py")
+    romfs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(romfs)
+    w = romfs.VfsRomWriter()
+
+    def add_dir(name: str, files: list[Path]) -> None:
+        w.opendir(name)
+        for f in sorted(files):
+            if f.suffix == ".py":
+                mpy = out.parent / (f.stem + ".mpy")
+                r = subprocess.run([str(mpy_cross), "-march=armv6m", "-o", str(mpy), str(f)], capture_output=True,
+                                   text=True)
+                if r.returncode != 0:
+                    raise SystemExit(f"bench_micropython: mpy-cross {f.name}: {r.stderr.strip().splitlines()[-1]}")
+                w.mkfile(mpy.name, mpy.read_bytes())
+            else:
+                w.mkfile(f.name, f.read_bytes())
+        w.closedir()
+
+    add_dir("host", [f for f in mpy_host_dir().glob("*.py") if f.name != "wncs_emu.py"])
+    add_dir("project", list(project.glob("*.py")))
+    add_dir("lib", list((project / "lib").glob("*.py")))
+    add_dir("data", [frames])
+    out.write_bytes(w.finalise())
+
+
+def bench_qemu_port(src: Path, mpy_cross: Path, firmware: Path, project: Path, role: str, frames: Path,
+                    frame_len: int, tmp: Path) -> dict:
+    """The same bench script in MicroPython's qemu port (mps2-an385 under -icount shift=0), over its REPL UART
+    with the tree's tools/pyboard.py (``execpty:``, as the tree's own ``make test`` runs it)."""
+    run = tmp / f"qp-{project.name}"
+    run.mkdir()
+    img = run / "romfs.img"
+    _romfs(src, mpy_cross, project, frames, img)
+    script = (_M0_PRELUDE_QEMU_PORT + f"HOST = '/rom/host'\nPROJECT = '/rom/project'\nFRAMES = '/rom/data/{frames.name}'\n"
+              f"LEN = {frame_len}\nROLE = {role!r}\n" + _M0_SCRIPT.replace('PROJECT + "/lib"', '"/rom/lib"'))
+    sys.path.insert(0, str(src / "tools"))
+    try:
+        import pyboard
+    finally:
+        sys.path.pop(0)
+    qemu = (f"qemu-system-arm -machine mps2-an385 -nographic -monitor null -semihosting -icount shift=0 "
+            f"-device loader,file={img},addr=0x21000000,force-raw=on -serial pty -kernel {firmware}")
+    pyb = pyboard.Pyboard("execpty:" + qemu)
+    try:
+        pyb.enter_raw_repl()
+        out = pyb.exec_(script, timeout=600).decode("ascii", "replace")
+    except pyboard.PyboardError as exc:
+        raise SystemExit(f"bench_micropython: the qemu port run of {project.name} failed: "
+                         f"{str(exc).strip().splitlines()[-1] if str(exc).strip() else exc}")
+    finally:
+        pyb.close()
+    return _m0_result(out, project.name, 1000)
 
 
 def sensor_frames(n: int) -> bytes:
@@ -320,7 +438,12 @@ def main(argv=None) -> int:
     ap.add_argument("--m0plus", action="store_true",
                     help="instead: instructions and heap bytes per step of the pico controllers and plant on the "
                          "Cortex-M0+ instruction set (the 32-bit VM bare metal in qemu-system-arm -icount)")
+    ap.add_argument("--qemu-port", action="store_true",
+                    help=f"with --m0plus: the same nodes also in MicroPython's own qemu port (mps2-an385), built from "
+                         f"the source tree ${QEMU_PORT_SRC} names, their .mpy from its mpy-cross -march=armv6m")
     args = ap.parse_args(argv)
+    if args.qemu_port and not args.m0plus:
+        ap.error("--qemu-port goes with --m0plus")
     if args.steps is None:
         args.steps = 1000 if args.m0plus else 5000
     from wncs.design.pipeline import load_design
@@ -364,6 +487,16 @@ def main_m0plus(design, args, flen: int) -> int:
     from wncs.firmware.request import GenOptions
     from wncs.sim.vm32 import M0PLUS_ELF, build, sdist_dir
 
+    port = None
+    if args.qemu_port:
+        import os
+
+        src = os.environ.get(QEMU_PORT_SRC, "")
+        if not src or not (Path(src) / "ports" / "qemu" / "Makefile").is_file():
+            raise SystemExit(f"bench_micropython: --qemu-port needs ${QEMU_PORT_SRC}, a MicroPython source tree "
+                             f"(git clone https://github.com/micropython/micropython), got {src or 'nothing'}")
+        src = Path(src).resolve()
+        port = (src, *qemu_port_build(src, ROOT / ".cache" / "vm32" / "qemu-port-mps2-an385"))
     elf = build(sdist_dir(), ROOT / ".cache" / "vm32" / M0PLUS_ELF, ROOT / ".cache" / "vm32" / "build-m0plus",
                 cross="cortex-m0plus")
     with tempfile.TemporaryDirectory(prefix="wncs-bench-m0-") as t:
@@ -382,6 +515,10 @@ def main_m0plus(design, args, flen: int) -> int:
             label = f"{role} {ctl}{':' + dm if dm else ''}".strip()
             print(f"{label:<32} {m['mean']:>10,} {m['max']:>8,} {m['alloc'] / m['steps']:>11.1f} "
                   f"{m['mean'] / 125:>8.0f} us" + (f"   (+ {m['edge']:,} insns per encoder edge)" if m["edge"] else ""))
+            if port is not None:
+                q = bench_qemu_port(*port, proj, role, frames, flen, tmp)
+                print(f"{'  qemu port (Cortex-M3 VM)':<32} {q['mean']:>10,} {q['max']:>8,} {q['alloc'] / q['steps']:>11.1f} "
+                      f"{q['mean'] / 125:>8.0f} us" + (f"   (+ {q['edge']:,} insns per encoder edge)" if q["edge"] else ""))
     return 0
 
 

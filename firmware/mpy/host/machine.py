@@ -7,7 +7,7 @@ handler, the PWM its duty_u16, the UARTs are byte FIFOs (RX pushed by the emulat
 collected per write call), the Timer keeps its callback for the emulator to call every Ts,
 ADC.read_u16 returns what the emulator set, the WDT remembers when it was last fed (in the
 emulator's ms, ``time.NOW``). A UART given ``set_fail(True)`` raises OSError as a failing driver does.
-On the 32-bit VM the UART's FIFOs are its C ``wncs_vm32.Fifo``, as the board's driver is C.
+On the 32-bit VM the UART's FIFOs are its C ``wncs_shim.Fifo``, as the board's driver is C.
 Nothing allocates after construction, so the allocation check of the node's step measures the node.
 """
 
@@ -30,8 +30,8 @@ except ImportError:  # CPython
     def _copy(dst, d0, src, s0, n):
         dst[d0:d0 + n] = src[s0:s0 + n]
 
-try:  # the 32-bit VM: the UART's FIFOs in C, as the board's driver is
-    from wncs_vm32 import Fifo as _Fifo
+try:  # a VM with wncs_shim (the 32-bit VM): the UART's FIFOs in C, as the board's driver is
+    from wncs_shim import Fifo as _Fifo
 except ImportError:   # the unix port, CPython
     _Fifo = None
 
@@ -129,18 +129,18 @@ class UART:
     def __init__(self, ident, baudrate=9600, **kw):
         self.ident = ident
         self.baudrate = baudrate
-        self.rx = bytearray(UART.RX_CAP)
         self.rx_head = 0
         self.rx_tail = 0
-        self.tx = bytearray(UART.TX_CAP)
         self.tx_len = 0
-        self.ends = [0] * UART.MAX_CHUNKS
         self.n_chunks = 0
         self.fail = False
         _uarts[ident] = self
-        if _Fifo is not None:   # the same methods, the C FIFO's (bound once: no allocation per call)
+        if _Fifo is None:
+            self.rx = bytearray(UART.RX_CAP)
+            self.tx = bytearray(UART.TX_CAP)
+            self.ends = [0] * UART.MAX_CHUNKS
+        else:   # the same methods, the C FIFO's (bound once: no allocation per call)
             f = _Fifo(ident, UART.RX_CAP, UART.TX_CAP, UART.MAX_CHUNKS)
-            self.rx = self.tx = None
             self.any = f.any
             self.readinto = f.readinto
             self.write = f.write

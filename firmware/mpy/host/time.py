@@ -3,7 +3,7 @@
 
 ticks_us() is the same clock in us plus US[0], the offset the emulator sets while it raises a sample's encoder
 edges (spread over the sample, as a turning motor gives them: the boards' glitch filter reads ticks_us).
-On the 32-bit VM the ticks functions are its C built-ins on the same two lists (wncs_vm32.clock), as the
+On the 32-bit VM the ticks functions are its C built-ins on the same two lists (wncs_shim.clock), as the
 board's are C: a node's step then costs what the node's own code does.
 """
 
@@ -32,14 +32,14 @@ def ticks_add(a, d):
     return (a + d) & MASK
 
 
-try:  # the 32-bit VM: the same functions in C on the same lists, as the board's are built-ins
-    import wncs_vm32
+try:  # a VM with wncs_shim (the 32-bit VM): the same functions in C on the same lists, as the board's are built-ins
+    import wncs_shim
 
-    wncs_vm32.clock(NOW, US)
-    ticks_ms = wncs_vm32.ticks_ms  # noqa: F811
-    ticks_us = wncs_vm32.ticks_us  # noqa: F811
-    ticks_diff = wncs_vm32.ticks_diff  # noqa: F811
-    ticks_add = wncs_vm32.ticks_add  # noqa: F811
+    wncs_shim.clock(NOW, US)
+    ticks_ms = wncs_shim.ticks_ms  # noqa: F811
+    ticks_us = wncs_shim.ticks_us  # noqa: F811
+    ticks_diff = wncs_shim.ticks_diff  # noqa: F811
+    ticks_add = wncs_shim.ticks_add  # noqa: F811
 except ImportError:   # the unix port, CPython
     pass
 

@@ -36,9 +36,10 @@ CFLAGS += $(ARCH_FLAGS) $(INC) -std=gnu99 -Os -Wall -Werror -Wno-error=unused-fu
           -DNDEBUG -fdata-sections -ffunction-sections
 LDFLAGS += $(PORT_LDFLAGS) -Wl,--gc-sections
 
-SRC_QSTR += $(PORT_DIR)/main.c $(MPY_TOP)/shared/runtime/sys_stdio_mphal.c
-OBJ = $(PY_CORE_O) $(BUILD)/port/main.o $(PORT_OBJ) $(BUILD)/shared/runtime/gchelper_generic.o \
-      $(BUILD)/shared/runtime/sys_stdio_mphal.o
+# wncs_shim (usermod/wncs_shim/): the time and machine shims' built-ins, also a user C module of MicroPython's ports
+SRC_QSTR += $(PORT_DIR)/main.c $(PORT_DIR)/usermod/wncs_shim/modwncs_shim.c $(MPY_TOP)/shared/runtime/sys_stdio_mphal.c
+OBJ = $(PY_CORE_O) $(BUILD)/port/main.o $(BUILD)/port/usermod/wncs_shim/modwncs_shim.o $(PORT_OBJ) \
+      $(BUILD)/shared/runtime/gchelper_generic.o $(BUILD)/shared/runtime/sys_stdio_mphal.o
 
 all: $(BUILD)/$(EXE)
 

@@ -10,6 +10,7 @@
 // write(fd, str), readfile(path), a clock, ticks_cpu(), and a periodic timer, timer(period_us, cb,
 // hard), whose callback runs as a hard or a soft IRQ's does on the boards. sys.stdout.buffer is
 // MicroPython's (shared/runtime/sys_stdio_mphal.c), its POLLOUT the process's stdout's.
+// Module wncs_shim (usermod/wncs_shim/: the time and machine shims' C built-ins) is built in as well.
 //
 // Built with WNCS_VM32_BARE (Makefile CROSS=cortex-m0plus) the same port runs bare-metal on qemu's
 // mps2-an385 board with newlib's semihosting (rdimon): files and stdio go to the host through
@@ -214,8 +215,12 @@ static mp_obj_t vm32_readfile(mp_obj_t path_in) {
     if (fd < 0) {
         mp_raise_OSError(MP_ENOENT);
     }
+    // the file's size first, so that the bytes take one block of the heap (growing it in steps needs a free
+    // block of each size in turn, which a heap as full as a board's may not have)
+    off_t size = lseek(fd, 0, SEEK_END);
+    lseek(fd, 0, SEEK_SET);
     vstr_t data;
-    vstr_init(&data, 4096);
+    vstr_init(&data, size > 0 ? (size_t)size + 1 : 4096);
     for (;;) {
         char *p = vstr_add_len(&data, 4096);
         ssize_t n = read(fd, p, 4096);
@@ -301,239 +306,12 @@ static mp_obj_t vm32_timer_errors_get(void) {
 static MP_DEFINE_CONST_FUN_OBJ_0(vm32_timer_errors_obj, vm32_timer_errors_get);
 #endif
 
-// ---------------------------------------------------------------- the shims' built-ins
-// What the boards' firmware has in C and the project's `time` and `machine` shims (firmware/mpy/host/) are
-// otherwise Python functions for: on this VM the shims bind these, so that a step's count is the node's
-// Python and not the shim's, as on the chip.
-//
-// clock(now, us): the emulator's clock, the shim's lists NOW and US (ms, and the us offset within it);
-// ticks_ms(), ticks_us(), ticks_diff(a, b), ticks_add(a, d): MicroPython's ticks functions on it, modulo
-// 2^30 as the boards' (the shim's formulas: ticks_us = (NOW mod 2^20) * 1000 + US).
-MP_REGISTER_ROOT_POINTER(mp_obj_t wncs_vm32_clock_now);
-MP_REGISTER_ROOT_POINTER(mp_obj_t wncs_vm32_clock_us);
-#define VM32_TICKS_MASK (0x3FFFFFFFu)
-#define VM32_TICKS_HALF (0x20000000u)
-
-static mp_uint_t vm32_list_head(mp_obj_t list) {
-    if (list == MP_OBJ_NULL) {
-        mp_raise_msg(&mp_type_RuntimeError, MP_ERROR_TEXT("wncs_vm32.clock() not set"));
-    }
-    size_t len;
-    mp_obj_t *items;
-    mp_obj_list_get(list, &len, &items);
-    return len ? (mp_uint_t)mp_obj_int_get_truncated(items[0]) : 0;
-}
-
-static mp_obj_t vm32_clock(mp_obj_t now_in, mp_obj_t us_in) {
-    if (!mp_obj_is_type(now_in, &mp_type_list) || !mp_obj_is_type(us_in, &mp_type_list)) {
-        mp_raise_TypeError(MP_ERROR_TEXT("clock(now, us): two lists"));
-    }
-    MP_STATE_VM(wncs_vm32_clock_now) = now_in;
-    MP_STATE_VM(wncs_vm32_clock_us) = us_in;
-    return mp_const_none;
-}
-static MP_DEFINE_CONST_FUN_OBJ_2(vm32_clock_obj, vm32_clock);
-
-static mp_obj_t vm32_ticks_ms(void) {
-    return MP_OBJ_NEW_SMALL_INT(vm32_list_head(MP_STATE_VM(wncs_vm32_clock_now)) & VM32_TICKS_MASK);
-}
-static MP_DEFINE_CONST_FUN_OBJ_0(vm32_ticks_ms_obj, vm32_ticks_ms);
-
-static mp_obj_t vm32_ticks_us(void) {
-    mp_uint_t ms = vm32_list_head(MP_STATE_VM(wncs_vm32_clock_now)) & 0xFFFFFu;
-    mp_uint_t us = vm32_list_head(MP_STATE_VM(wncs_vm32_clock_us));
-    return MP_OBJ_NEW_SMALL_INT((ms * 1000u + us) & VM32_TICKS_MASK);
-}
-static MP_DEFINE_CONST_FUN_OBJ_0(vm32_ticks_us_obj, vm32_ticks_us);
-
-static mp_obj_t vm32_ticks_diff(mp_obj_t a_in, mp_obj_t b_in) {
-    mp_uint_t d = ((mp_uint_t)mp_obj_get_int_truncated(a_in) - (mp_uint_t)mp_obj_get_int_truncated(b_in) + VM32_TICKS_HALF)
-                  & VM32_TICKS_MASK;
-    return MP_OBJ_NEW_SMALL_INT((mp_int_t)d - (mp_int_t)VM32_TICKS_HALF);
-}
-static MP_DEFINE_CONST_FUN_OBJ_2(vm32_ticks_diff_obj, vm32_ticks_diff);
-
-static mp_obj_t vm32_ticks_add(mp_obj_t a_in, mp_obj_t d_in) {
-    mp_uint_t t = ((mp_uint_t)mp_obj_get_int_truncated(a_in) + (mp_uint_t)mp_obj_get_int_truncated(d_in)) & VM32_TICKS_MASK;
-    return MP_OBJ_NEW_SMALL_INT(t);
-}
-static MP_DEFINE_CONST_FUN_OBJ_2(vm32_ticks_add_obj, vm32_ticks_add);
-
-// Fifo(ident, rx_cap, tx_cap, max_chunks): the byte FIFOs of the `machine` shim's UART in C, as the board's
-// driver is. The node's side: any(), readinto(buf[, nbytes]) (None when empty), write(buf) (each call's end
-// recorded as a chunk); the emulator's: push(data), take() -> (bytes, [chunk ends]), clear_tx(),
-// tx_pending(), set_fail(flag) (any() and readinto() then raise OSError EIO, as a failing driver does).
-typedef struct _vm32_fifo_t {
-    mp_obj_base_t base;
-    mp_int_t ident;
-    byte *rx;
-    size_t rx_cap, rx_head, rx_tail;
-    byte *tx;
-    size_t tx_cap, tx_len;
-    size_t *ends;
-    size_t max_chunks, n_chunks;
-    bool fail;
-} vm32_fifo_t;
-
-static const mp_obj_type_t vm32_fifo_type;
-
-static mp_obj_t vm32_fifo_make_new(const mp_obj_type_t *type, size_t n_args, size_t n_kw, const mp_obj_t *args) {
-    mp_arg_check_num(n_args, n_kw, 4, 4, false);
-    vm32_fifo_t *f = mp_obj_malloc(vm32_fifo_t, type);
-    f->ident = mp_obj_get_int(args[0]);
-    f->rx_cap = (size_t)mp_obj_get_int(args[1]);
-    f->tx_cap = (size_t)mp_obj_get_int(args[2]);
-    f->max_chunks = (size_t)mp_obj_get_int(args[3]);
-    f->rx = m_new(byte, f->rx_cap);
-    f->tx = m_new(byte, f->tx_cap);
-    f->ends = m_new(size_t, f->max_chunks);
-    f->rx_head = f->rx_tail = f->tx_len = f->n_chunks = 0;
-    f->fail = false;
-    return MP_OBJ_FROM_PTR(f);
-}
-
-static void vm32_fifo_check(vm32_fifo_t *f) {
-    if (f->fail) {
-        mp_raise_OSError(MP_EIO);
-    }
-}
-
-static mp_obj_t vm32_fifo_any(mp_obj_t self_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    vm32_fifo_check(f);
-    return MP_OBJ_NEW_SMALL_INT(f->rx_tail - f->rx_head);
-}
-static MP_DEFINE_CONST_FUN_OBJ_1(vm32_fifo_any_obj, vm32_fifo_any);
-
-static mp_obj_t vm32_fifo_readinto(size_t n_args, const mp_obj_t *args) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(args[0]);
-    vm32_fifo_check(f);
-    mp_buffer_info_t buf;
-    mp_get_buffer_raise(args[1], &buf, MP_BUFFER_WRITE);
-    size_t n = f->rx_tail - f->rx_head;
-    if (n == 0) {
-        return mp_const_none;
-    }
-    size_t m = buf.len;
-    if (n_args > 2) {
-        mp_int_t k = mp_obj_get_int(args[2]);
-        if (k >= 0 && (size_t)k < m) {
-            m = (size_t)k;
-        }
-    }
-    if (n > m) {
-        n = m;
-    }
-    memcpy(buf.buf, f->rx + f->rx_head, n);
-    f->rx_head += n;
-    if (f->rx_head == f->rx_tail) {
-        f->rx_head = f->rx_tail = 0;
-    }
-    return MP_OBJ_NEW_SMALL_INT(n);
-}
-static MP_DEFINE_CONST_FUN_OBJ_VAR_BETWEEN(vm32_fifo_readinto_obj, 2, 3, vm32_fifo_readinto);
-
-static mp_obj_t vm32_fifo_write(mp_obj_t self_in, mp_obj_t data_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    mp_buffer_info_t buf;
-    mp_get_buffer_raise(data_in, &buf, MP_BUFFER_READ);
-    size_t m = buf.len;
-    if (m > f->tx_cap - f->tx_len) {
-        m = f->tx_cap - f->tx_len;
-    }
-    memcpy(f->tx + f->tx_len, buf.buf, m);
-    f->tx_len += m;
-    if (f->n_chunks < f->max_chunks) {
-        f->ends[f->n_chunks++] = f->tx_len;
-    }
-    return MP_OBJ_NEW_SMALL_INT(buf.len);
-}
-static MP_DEFINE_CONST_FUN_OBJ_2(vm32_fifo_write_obj, vm32_fifo_write);
-
-static mp_obj_t vm32_fifo_push(mp_obj_t self_in, mp_obj_t data_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    mp_buffer_info_t buf;
-    mp_get_buffer_raise(data_in, &buf, MP_BUFFER_READ);
-    size_t n = f->rx_tail - f->rx_head;
-    if (f->rx_head) {
-        memmove(f->rx, f->rx + f->rx_head, n);
-        f->rx_head = 0;
-        f->rx_tail = n;
-    }
-    size_t m = buf.len;
-    if (m > f->rx_cap - f->rx_tail) {
-        m = f->rx_cap - f->rx_tail;
-    }
-    memcpy(f->rx + f->rx_tail, buf.buf, m);
-    f->rx_tail += m;
-    return mp_const_none;
-}
-static MP_DEFINE_CONST_FUN_OBJ_2(vm32_fifo_push_obj, vm32_fifo_push);
-
-static mp_obj_t vm32_fifo_take(mp_obj_t self_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    mp_obj_t items[2];
-    items[0] = mp_obj_new_bytes(f->tx, f->tx_len);
-    items[1] = mp_obj_new_list(f->n_chunks, NULL);
-    mp_obj_list_t *ends = MP_OBJ_TO_PTR(items[1]);
-    for (size_t i = 0; i < f->n_chunks; i++) {
-        ends->items[i] = MP_OBJ_NEW_SMALL_INT(f->ends[i]);
-    }
-    f->tx_len = f->n_chunks = 0;
-    return mp_obj_new_tuple(2, items);
-}
-static MP_DEFINE_CONST_FUN_OBJ_1(vm32_fifo_take_obj, vm32_fifo_take);
-
-static mp_obj_t vm32_fifo_clear_tx(mp_obj_t self_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    f->tx_len = f->n_chunks = 0;
-    return mp_const_none;
-}
-static MP_DEFINE_CONST_FUN_OBJ_1(vm32_fifo_clear_tx_obj, vm32_fifo_clear_tx);
-
-static mp_obj_t vm32_fifo_tx_pending(mp_obj_t self_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    return MP_OBJ_NEW_SMALL_INT(f->tx_len);
-}
-static MP_DEFINE_CONST_FUN_OBJ_1(vm32_fifo_tx_pending_obj, vm32_fifo_tx_pending);
-
-static mp_obj_t vm32_fifo_set_fail(mp_obj_t self_in, mp_obj_t flag_in) {
-    vm32_fifo_t *f = MP_OBJ_TO_PTR(self_in);
-    f->fail = mp_obj_is_true(flag_in);
-    return mp_const_none;
-}
-static MP_DEFINE_CONST_FUN_OBJ_2(vm32_fifo_set_fail_obj, vm32_fifo_set_fail);
-
-static const mp_rom_map_elem_t vm32_fifo_locals_table[] = {
-    { MP_ROM_QSTR(MP_QSTR_any), MP_ROM_PTR(&vm32_fifo_any_obj) },
-    { MP_ROM_QSTR(MP_QSTR_readinto), MP_ROM_PTR(&vm32_fifo_readinto_obj) },
-    { MP_ROM_QSTR(MP_QSTR_write), MP_ROM_PTR(&vm32_fifo_write_obj) },
-    { MP_ROM_QSTR(MP_QSTR_push), MP_ROM_PTR(&vm32_fifo_push_obj) },
-    { MP_ROM_QSTR(MP_QSTR_take), MP_ROM_PTR(&vm32_fifo_take_obj) },
-    { MP_ROM_QSTR(MP_QSTR_clear_tx), MP_ROM_PTR(&vm32_fifo_clear_tx_obj) },
-    { MP_ROM_QSTR(MP_QSTR_tx_pending), MP_ROM_PTR(&vm32_fifo_tx_pending_obj) },
-    { MP_ROM_QSTR(MP_QSTR_set_fail), MP_ROM_PTR(&vm32_fifo_set_fail_obj) },
-};
-static MP_DEFINE_CONST_DICT(vm32_fifo_locals, vm32_fifo_locals_table);
-
-static MP_DEFINE_CONST_OBJ_TYPE(
-    vm32_fifo_type, MP_QSTR_Fifo, MP_TYPE_FLAG_NONE,
-    make_new, vm32_fifo_make_new,
-    locals_dict, &vm32_fifo_locals
-    );
-
 static const mp_rom_map_elem_t vm32_globals_table[] = {
     { MP_ROM_QSTR(MP_QSTR___name__), MP_ROM_QSTR(MP_QSTR_wncs_vm32) },
     { MP_ROM_QSTR(MP_QSTR_readline), MP_ROM_PTR(&vm32_readline_obj) },
     { MP_ROM_QSTR(MP_QSTR_write), MP_ROM_PTR(&vm32_write_obj) },
     { MP_ROM_QSTR(MP_QSTR_readfile), MP_ROM_PTR(&vm32_readfile_obj) },
     { MP_ROM_QSTR(MP_QSTR_ticks_cpu), MP_ROM_PTR(&vm32_ticks_cpu_obj) },
-    { MP_ROM_QSTR(MP_QSTR_clock), MP_ROM_PTR(&vm32_clock_obj) },
-    { MP_ROM_QSTR(MP_QSTR_ticks_ms), MP_ROM_PTR(&vm32_ticks_ms_obj) },
-    { MP_ROM_QSTR(MP_QSTR_ticks_us), MP_ROM_PTR(&vm32_ticks_us_obj) },
-    { MP_ROM_QSTR(MP_QSTR_ticks_diff), MP_ROM_PTR(&vm32_ticks_diff_obj) },
-    { MP_ROM_QSTR(MP_QSTR_ticks_add), MP_ROM_PTR(&vm32_ticks_add_obj) },
-    { MP_ROM_QSTR(MP_QSTR_Fifo), MP_ROM_PTR(&vm32_fifo_type) },
     #if !WNCS_VM32_BARE
     { MP_ROM_QSTR(MP_QSTR_timer), MP_ROM_PTR(&vm32_timer_obj) },
     { MP_ROM_QSTR(MP_QSTR_timer_errors), MP_ROM_PTR(&vm32_timer_errors_obj) },
