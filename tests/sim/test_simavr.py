@@ -638,6 +638,19 @@ def test_the_portable_build_on_the_chip_equals_the_avr_layer(ctrl_node, harness,
     assert a == b
 
 
+def test_cli_hil_simavr_reports_the_chips_loop_time(run_cli):
+    """wncs simulate --hil simavr says how long the real controller's loop() took on the chip (JSON and text);
+    the host emulator, whose clock stands still within a loop, does not pretend to know."""
+    import json
+
+    res = run_cli("simulate", "--scenario", "pi-80", "--hil", "simavr", "--board", "uno", "--duration", "2", "--json")
+    assert res.rc == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert 108 <= out["controller_step_max_us"] <= 2000 and out["controller_overruns"] == 0
+    res = run_cli("simulate", "--scenario", "pi-80", "--board", "uno", "--duration", "1", "--json")
+    assert res.rc == 0 and "controller_step_max_us" not in json.loads(res.stdout)
+
+
 def test_cli_hil_simavr_needs_the_uno(run_cli):
     """--hil simavr with another board: one line naming the fix, no traceback."""
     from conftest import assert_one_line_error

@@ -318,6 +318,10 @@ def run(args) -> int:
         v = counters.get(k)
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             out[k] = v
+    if args.hil == "simavr":   # the chip's own loop() time (the host emulator's clock stands still within a loop)
+        for k in ("controller_step_max_us", "controller_overruns"):
+            if k in counters:
+                out[k] = counters[k]
     out["fault"] = counters.get("fault", MotorFault.NONE.value)
     mf = (getattr(res, "meta", None) or {}).get("motor_fault")
     if mf is not None:
@@ -351,6 +355,9 @@ def run(args) -> int:
     print(f"  RTT estimate error mean {fmtv(d['rtt_error_mean_ms'], ' ms', '{:.3g}')}, max "
           f"{fmtv(d['rtt_error_max_ms'], ' ms', '{:.3g}')}   (true round trip "
           f"{fmtv(d['rtt_true_min_ms'], '', '{:.0f}')}..{fmtv(d['rtt_true_max_ms'], ' ms', '{:.0f}')})")
+    if "controller_step_max_us" in out:
+        print(f"  controller loop() on the chip: longest {out['controller_step_max_us']} us, "
+              f"{out['controller_overruns']} over the design's overrun limit")
     if mf is not None or out["fault"] != MotorFault.NONE.value:
         stop = out.get("fault_stop_s")
         print(f"  motor fault {out.get('motor_fault', '(none injected)')}: interlock latched {out['fault']}, "
