@@ -417,7 +417,7 @@ class ControllerNode:
         rx = self.rx
         if self.log:
             self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
-        n = b.link_readinto(rx)
+        n = b.link_readinto(rx) or 0   # None: nothing waits
         if n == 0:
             self.on_time(b.millis())   # no byte waiting (it may complete the frame): an overdue frame predicted
         while n > 0:
@@ -428,7 +428,7 @@ class ControllerNode:
                     self.plant_fault = status_fault(p.sensor_status)   # the plant's latched motor fault, logged
                     self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms,
                                    p.sensor_status, b.millis())
-            n = b.link_readinto(rx)
+            n = b.link_readinto(rx) or 0   # None: nothing waits
         if self.link_up and ((b.millis() - self.last_rx_ms) & self.mask) > self.watchdog_ms:
             self.link_up = 0
             p.init()
@@ -666,7 +666,7 @@ class PlantNode:
             # after the tick count's deadline, so that on time the two agree and the tick count stops first
             self.failsafe_stop()
         rx = self.rx
-        n = b.link_readinto(rx)
+        n = b.link_readinto(rx) or 0   # None: nothing waits
         while n > 0:
             i = 0
             while i < n:   # each byte fed in turn (feed_from: one call up to each accepted message)
@@ -678,7 +678,7 @@ class PlantNode:
                         self.apply(p.control_seq, p.control_duty, b.millis())
                     else:
                         self.refused += 1  # answers an old sample: never actuate on it
-            n = b.link_readinto(rx)
+            n = b.link_readinto(rx) or 0   # None: nothing waits
         on = 1 if (self.controlled and not self.stopped) else 0
         if on != self.led_on:   # the LED written when it changes (a call less a loop)
             self.led_on = on
@@ -835,7 +835,7 @@ class EchoMaster:
             self.last_sent = v
             self.next_value = 1 if v >= 150 else v + 1
         rx = self.rx
-        n = b.link_readinto(rx)
+        n = b.link_readinto(rx) or 0   # None: nothing waits
         while n > 0:
             for i in range(n):
                 v = rx[i]
@@ -844,7 +844,7 @@ class EchoMaster:
                     print(now, self.last_sent, v, (now - self.sent_ms[v]) & (b.MS_PERIOD - 1), sep=",")
                 else:
                     print(now, self.last_sent, v, -1, sep=",")
-            n = b.link_readinto(rx)
+            n = b.link_readinto(rx) or 0   # None: nothing waits
 
 
 class EchoSlave:
@@ -863,7 +863,7 @@ class EchoSlave:
     def loop(self):
         """loop(): write back what was read."""
         b = self.board
-        n = b.link_readinto(self.rx)
+        n = b.link_readinto(self.rx) or 0   # None: nothing waits
         while n > 0:
             b.link_write_n(self.rx, n)
-            n = b.link_readinto(self.rx)
+            n = b.link_readinto(self.rx) or 0   # None: nothing waits
