@@ -24,7 +24,7 @@ No float anywhere.
 
 import wncs_fixed
 import wncs_protocol as P
-from wncs_fixed import rshift_round, sig_from_acc
+from wncs_fixed import rshift_round, sig_sat
 from wncs_guard import Guard, fault_status, status_fault
 from wncs_log import Log
 from wncs_pi import PI
@@ -48,10 +48,17 @@ def check_design(d):
 
 @micropython.native
 def speed_from_counts(d, counts):
-    """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC))."""
+    """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC)).
+
+    sig_from_acc with its rounding written out: counts >= 0 and RPC >= 1, so the product is never negative
+    and round half away from zero is (v >> n) + bit n-1 of v (wncs_acc_rshift_round), a call less."""
     if wncs_fixed.WORD_BITS == 16 and counts > wncs_fixed.SIG_MAX:
         counts = wncs_fixed.SIG_MAX
-    return sig_from_acc(d.RPC * counts, d.RPC_FRAC - d.SIG_FRAC)
+    v = d.RPC * counts
+    n = d.RPC_FRAC - d.SIG_FRAC
+    if n > 0:
+        v = (v >> n) + ((v >> (n - 1)) & 1)
+    return sig_sat(v)
 
 
 @micropython.native
@@ -85,6 +92,11 @@ class Setpoint:
         n = len(ms)
         self.period = ms[n - 1] + (ms[n - 1] - (ms[n - 2] if n > 1 else 0)) + 1
         self.mask = board.MS_PERIOD - 1   # made once: MS_PERIOD itself (2^30) is a heap int on a 32-bit VM
+        # the profile, looked up once (value() runs every sample)
+        self.profile = 1 if self.source == SETPOINT_PROFILE else 0
+        self.ms = ms
+        self.sig = d.PROFILE_SIG
+        self.last = n - 1
 
     def start(self, now):
         """The profile's time origin (millis() at setup)."""
@@ -93,18 +105,18 @@ class Setpoint:
     @micropython.native
     def value(self, now):
         """The setpoint at millis() = now, signal format."""
-        d = self.d
-        if self.source == SETPOINT_PROFILE:
-            ms = d.PROFILE_MS
-            n = len(ms)
+        if self.profile:
+            ms = self.ms
+            last = self.last
             t = ((now - self.t0) & self.mask) % self.period
             i = self.i
             if t < ms[i]:
                 i = 0
-            while i + 1 < n and t >= ms[i + 1]:
+            while i < last and t >= ms[i + 1]:
                 i += 1
             self.i = i
-            return d.PROFILE_SIG[i] if t >= ms[i] else 0
+            return self.sig[i] if t >= ms[i] else 0
+        d = self.d
         if self.source == SETPOINT_POT:
             return (self.board.pot_read_q10() * d.POT_FULL + 511) // 1023
         while True:
