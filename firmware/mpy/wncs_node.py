@@ -51,7 +51,8 @@ def speed_from_counts(d, counts):
     """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC)).
 
     sig_from_acc with its rounding written out: counts >= 0 and RPC >= 1, so the product is never negative
-    and round half away from zero is (v >> n) + bit n-1 of v (wncs_acc_rshift_round), a call less."""
+    and round half away from zero is (v >> n) + bit n-1 of v (wncs_acc_rshift_round), computed here instead of
+    in two more calls."""
     if wncs_fixed.WORD_BITS == 16 and counts > wncs_fixed.SIG_MAX:
         counts = wncs_fixed.SIG_MAX
     v = d.RPC * counts
@@ -446,7 +447,7 @@ class ControllerNode:
             p.init()
             self.led_on = 0
             b.led(0)
-        elif self.link_up and not self.led_on:   # the LED written when it changes (a call less a loop)
+        elif self.link_up and not self.led_on:   # the LED is written only when it changes: no board call on most loops
             self.led_on = 1
             b.led(1)
         if self.log:
@@ -692,7 +693,7 @@ class PlantNode:
                         self.refused += 1  # answers an old sample: never actuate on it
             n = b.link_readinto(rx) or 0   # None: nothing waits
         on = 1 if (self.controlled and not self.stopped) else 0
-        if on != self.led_on:   # the LED written when it changes (a call less a loop)
+        if on != self.led_on:   # the LED is written only when it changes: no board call on most loops
             self.led_on = on
             b.led(on)
         if self.log:
