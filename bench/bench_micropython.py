@@ -27,6 +27,7 @@ one encoder edge of the plant's IRQ handler.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -285,8 +286,6 @@ def qemu_port_build(src: Path, build: Path) -> tuple[Path, Path]:
     """mpy-cross and MicroPython's qemu port (MPS2_AN385, Cortex-M3) from the source tree ``src``, with the
     project's ``wncs_shim`` as a user C module (the shims' built-ins, as on the project's own VM); the
     firmware is built into ``build``. Returns (mpy-cross, firmware.elf)."""
-    import os
-
     jobs = f"-j{os.cpu_count() or 1}"
     usermod = ROOT / "firmware" / "mpy" / "vm32" / "usermod"
     for cmd in (["make", "-s", jobs, "-C", str(src / "mpy-cross")],
@@ -489,8 +488,6 @@ def main_m0plus(design, args, flen: int) -> int:
 
     port = None
     if args.qemu_port:
-        import os
-
         src = os.environ.get(QEMU_PORT_SRC, "")
         if not src or not (Path(src) / "ports" / "qemu" / "Makefile").is_file():
             raise SystemExit(f"bench_micropython: --qemu-port needs ${QEMU_PORT_SRC}, a MicroPython source tree "

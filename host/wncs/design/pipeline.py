@@ -36,7 +36,8 @@ from wncs.registry import AntiWindup, DelayModel, Discretisation, LinkAuth, Smit
 
 __all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "builtin_design_note", "thesis_design",
            "design_name", "summary", "resolve_plant",
-           "check_plant", "setpoint_plan", "pot_full_rps", "DESIGN_VERSION", "MAX_MODEL_ORDER"]
+           "check_plant", "setpoint_plan", "overrun_fraction", "DEFAULT_OVERRUN", "pot_full_rps", "DESIGN_VERSION",
+           "MAX_MODEL_ORDER"]
 
 DESIGN_VERSION = 1
 
@@ -482,8 +483,7 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
         raise WncsError(f"{where}: setpoint.profile must be a list of [time_s, rps] pairs")
     if any(p[1] < 0 for p in prof) or any(b[0] <= a[0] for a, b in zip(prof, prof[1:])) or prof[0][0] < 0:
         raise WncsError(f"{where}: setpoint.profile needs increasing times >= 0 and speeds >= 0")
-    timing = d.get("timing", {})   # designs written before it: the default overrun, Ts/2
-    over = timing.get("overrun", 0.5) if isinstance(timing, dict) else None
+    over = overrun_fraction(d) if isinstance(d.get("timing", {}), dict) else None
     if isinstance(over, bool) or not isinstance(over, (int, float)) or not math.isfinite(over) or not 0 < over <= 1:
         raise WncsError(f"{where}: timing.overrun must be a fraction of ts in (0, 1] (got {over!r}); set "
                         "[sampling] overrun and run `wncs design` again")
@@ -502,6 +502,16 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
     except WncsError as exc:
         raise WncsError(f"{where}: {exc}") from None
     return d
+
+
+#: sampling.overrun of a design written before it (the built-in default's, wncs/data/default.toml)
+DEFAULT_OVERRUN = 0.5
+
+
+def overrun_fraction(d: dict):
+    """A design's timing.overrun: the fraction of Ts past which a node's loop() is an overrun (as written:
+    validate_design checks it)."""
+    return d.get("timing", {}).get("overrun", DEFAULT_OVERRUN)
 
 
 def pot_full_rps(d: dict) -> float:

@@ -26,7 +26,7 @@ from wncs import abi
 from wncs.abi import Group
 from wncs.design import delay as delay_mod
 from wncs.design.guard import guard_of_design
-from wncs.design.pipeline import pot_full_rps
+from wncs.design.pipeline import overrun_fraction, pot_full_rps
 from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.linkrate import MAX_ERROR as LINK_MAX_ERROR
@@ -323,8 +323,7 @@ def fixed_design(design: dict, res: Resolved) -> FixedDesign:
         "rtt_max_ms": TABLE_MAX_MS,
         "answer_max_age": -(-TABLE_MAX_MS // ts_ms),
         "watchdog_ms": WATCHDOG_MS,
-        # a design written before timing.overrun: the default, Ts/2 (wncs/data/default.toml)
-        "overrun_us": max(1, int(round(float(design.get("timing", {}).get("overrun", 0.5)) * ts_ms * 1000))),
+        "overrun_us": max(1, int(round(float(overrun_fraction(design)) * ts_ms * 1000))),
         "guard_duty_q12": min(DUTY_Q12_MAX, math.ceil(guard.duty_min * DUTY_Q12_MAX / MODEL_FULL_SCALE - 1e-9)),
         "guard_still_ms": int(round(guard.still_s * 1000)),
         "guard_over_counts": min(65534, guard.over_counts),
