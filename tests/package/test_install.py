@@ -84,6 +84,10 @@ def test_wheel_holds_templates_runtime_and_boards(installed):
     assert (rdir / "host" / "wncs_host.cpp").is_file()
     assert sorted(p.name for p in mdir.glob("*.py")) == sorted(p.name for p in (ROOT / "firmware" / "mpy").glob("*.py"))
     assert {p.name for p in (mdir / "host").glob("*.py")} == {"machine.py", "select.py", "time.py", "wncs_emu.py"}
+    # the 32-bit VM's port, usermod included: `python -m wncs.sim.vm32` builds it from an installed wheel
+    port = ROOT / "firmware" / "mpy" / "vm32"
+    assert ({p.relative_to(mdir / "vm32") for p in (mdir / "vm32").rglob("*") if p.is_file()}
+            >= {p.relative_to(port) for p in port.rglob("*") if p.is_file()})
     assert (tdir / "mpy" / "main.py.j2").is_file()
     assert sorted(p.name for p in bdir.glob("*.toml")) == sorted(p.name for p in (ROOT / "boards").glob("*.toml"))
 
