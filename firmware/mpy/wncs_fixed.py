@@ -35,7 +35,7 @@ from array import array
 
 try:
     import micropython  # re-exported: the other runtime modules import it from here
-    ptr16 = uint = None  # viper's casts: the compiler's own inside @micropython.viper code
+    ptr8 = ptr16 = ptr32 = uint = None  # viper's casts: the compiler's own inside @micropython.viper code
 except ImportError:  # CPython (the tests' bit-exact model): the decorators change nothing
     class micropython:  # noqa: N801
         """Stand-in for MicroPython's module: ``native`` and ``viper`` are the identity."""
@@ -67,12 +67,50 @@ except ImportError:  # CPython (the tests' bit-exact model): the decorators chan
         """viper's ``ptr16`` cast (CPython stand-in)."""
         return _Ptr16(a)
 
+    class _Ptr32:
+        """viper's ``ptr32(buf)`` of an array('i') on CPython: loads the int32, stores the low 32 bits as an
+        int32 (as the machine)."""
+
+        __slots__ = ("a",)
+
+        def __init__(self, a):
+            self.a = a
+
+        def __getitem__(self, i):
+            return self.a[i]
+
+        def __setitem__(self, i, v):
+            v &= 0xFFFFFFFF
+            self.a[i] = v - 0x100000000 if v & 0x80000000 else v
+
+    def ptr32(a):
+        """viper's ``ptr32`` cast (CPython stand-in)."""
+        return _Ptr32(a)
+
+    class _Ptr8:
+        """viper's ``ptr8(buf)`` on CPython: loads the byte, stores the low 8 bits (as the machine)."""
+
+        __slots__ = ("a",)
+
+        def __init__(self, a):
+            self.a = a
+
+        def __getitem__(self, i):
+            return self.a[i] & 0xFF
+
+        def __setitem__(self, i, v):
+            self.a[i] = v & 0xFF
+
+    def ptr8(a):
+        """viper's ``ptr8`` cast (CPython stand-in)."""
+        return _Ptr8(a)
+
     def uint(v):
         """viper's ``uint`` cast (CPython stand-in: the identity; the kernels never wrap a word)."""
         return v
 
 
-__all__ = ["configure", "ptr16", "uint", "SAT", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
+__all__ = ["configure", "ptr8", "ptr16", "ptr32", "uint", "SAT", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
            "sig_add", "sig_sub", "rshift_round", "shl_sat", "align", "sig_from_acc"]
 
 WORD_BITS = 32
