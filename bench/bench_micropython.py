@@ -181,6 +181,9 @@ sys.path.insert(0, HOST)
 sys.path.insert(1, PROJECT)
 sys.path.insert(2, PROJECT + "/lib")
 import gc
+
+# the frames first, into a fresh heap: one 10 kB block, which the imports' compile garbage may leave nowhere
+data = readfile(FRAMES)
 import machine
 import time
 import main
@@ -204,8 +207,6 @@ def run():
     node = main.node
     node.log = 0
     u = machine._uarts[wncs_board.LINK_UART]
-    gc.collect()   # the imports' compile garbage first: the frames' buffer grows in 4 kB steps and needs them whole
-    data = readfile(FRAMES)
     n = len(data) // LEN
     frames = memoryview(data)   # one buffer: a list of 1000 frames would take 30 kB of the heap
     ctl = bytearray(P.CONTROL_FRAME_LEN)

@@ -12,13 +12,22 @@ round(tau / step); entry 0 is a bypass). Per sample: ``y_fb = s.feedback(y)``;
 ``duty = pi.step(r, y_fb)``; send; ``s.sent(duty)``.
 """
 
+from array import array
+
 import wncs_fixed
-from wncs_df1 import DF1
-from wncs_fixed import shl_sat, sig_from_acc, sig_sat
+from wncs_df1 import DF1, step_w16
+from wncs_fixed import ptr16, ptr32, sat_add, shl_sat, sig_from_acc, sig_sat  # noqa: F401 (viper's casts)
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
 from wncs_variants import SMITH_DFR, SMITH_EXACT, SMITH_PADE, SMITH_RING
+
+try:
+    from micropython import const
+except ImportError:   # CPython
+    def const(v):
+        """Stand-in for micropython.const: the value."""
+        return v
 
 
 __all__ = ["EXACT", "PADE", "DFR", "RING", "Smith"]
@@ -27,6 +36,30 @@ EXACT = SMITH_EXACT
 PADE = SMITH_PADE
 DFR = SMITH_DFR
 RING = SMITH_RING
+
+# the predictor's signals in ``sg`` (array('h') on the 16-bit profile: viper reads them through ptr16 and
+# sign-extends, as it does the ring; a ptr32 load zero-extends on a 64-bit VM)
+_U_PREV = const(0)    # the duty sent at k-1, signal format
+_YHAT = const(1)
+_YHAT_D = const(2)
+# its other words in ``st`` (array('i'), every one >= 0): state ...
+_HEAD = const(0)      # the ring's newest slot
+_N_INT = const(1)     # exact: whole samples of the delay
+_W_FRAC = const(2)    # exact: the interpolation weight, Q(interp_frac)
+_ENTRY = const(3)     # pade/dfr: the table entry in use (0: bypass; 0xFFFF: none yet)
+_TAU = const(4)       # the delay set, ms (0xFFFF: none yet)
+# ... and configuration
+_EXACT = const(5)     # 1 for the exact delay
+_SIG_FRAC = const(6)
+_TS_MS = const(7)
+_STEP_MS = const(8)   # the table's step, ms
+_LEN = const(9)       # the table's entries
+_IFRAC = const(10)    # interp_frac
+_ONE = const(11)      # 1 << interp_frac
+_MASK = const(12)     # RING - 1
+_PLANT = const(13)    # Ghat's step_w16 configuration (order | frac << 8)
+_DELAY = const(14)    # G_d's
+_WORDS = const(15)
 
 
 class Smith:
@@ -44,6 +77,12 @@ class Smith:
         {c1, c2} per entry (pade/dfr), table_frac fractional bits, entries tau = 0, step, 2 step ...
     tau_ms : int
         Initial (classical: the fixed) delay.
+
+    State and configuration are the int32 words of ``st``, the delay ring and the table arrays, so that on
+    the 16-bit profile (the MicroPython boards) ``feedback``, ``sent`` and ``set_tau`` run in machine words
+    (``@micropython.viper``: no attribute lookup per field, no heap int) and step the two filters with
+    ``wncs_df1.step_w16``; the 32-bit profile (CPython, the Due's reference) runs the same equations in exact
+    integers. ``yhat``, ``yhat_d``, ``u_prev``, ``tau_ms`` and ``entry`` read the words.
     """
 
     def __init__(self, kind, sig_frac, plant_b, plant_a, plant_frac, ts_ms, table, table_step_ms, table_frac,
@@ -54,28 +93,73 @@ class Smith:
         b = [plant_b[i + 1] for i in range(n)] + [0]
         self.plant = DF1(n, b, plant_a, plant_frac)
         self.kind = kind
-        self.sig_frac = sig_frac
-        self.ts_ms = ts_ms
-        self.table = table
         if kind != EXACT:
-            if not table or table_step_ms == 0:
+            if not table or len(table) < 2 or table_step_ms == 0:
                 raise ValueError("wncs_smith: the pade/dfr delay needs its table")
-            self.table_len = len(table) // 2
+            table_len = len(table) // 2
         else:
-            self.table_len = 0
-        self.table_step_ms = table_step_ms
-        self.delay = DF1(2, [0, 0, 0], [0, 0], 0 if kind == EXACT else table_frac)
-        self._b3 = [0, 0, 1 << (0 if kind == EXACT else table_frac)]
-        self._a2 = [0, 0]
-        self.interp_frac = wncs_fixed.WORD_BITS - 2
-        self.one = 1 << self.interp_frac
-        self.ring = [0] * RING
-        self.entry = 0xFFFF
-        self.w_frac = 0
-        self.n_int = 0
+            table = [0, 0]
+            table_len = 0
+        # the coefficients in the profile's words (the 16-bit load is zero-extended: set_tau16 only stores it
+        # into G_d's int16 words)
+        self.table = array("h" if wncs_fixed.WORD_BITS == 16 else "i", table)
+        self.delay = DF1(2, [0, 0, 1 << (0 if kind == EXACT else table_frac)], [0, 0],
+                         0 if kind == EXACT else table_frac)
+        interp_frac = wncs_fixed.WORD_BITS - 2
+        code = "h" if wncs_fixed.WORD_BITS == 16 else "i"
+        self.ring = array(code, [0] * RING)
+        self.sg = array(code, [0, 0, 0])
+        st = array("i", [0] * _WORDS)
+        st[_ENTRY] = 0xFFFF
+        st[_EXACT] = 1 if kind == EXACT else 0
+        st[_SIG_FRAC] = sig_frac
+        st[_TS_MS] = ts_ms
+        st[_STEP_MS] = table_step_ms
+        st[_LEN] = table_len
+        st[_IFRAC] = interp_frac
+        st[_ONE] = 1 << interp_frac
+        st[_MASK] = RING - 1
+        self.st = st
+        if wncs_fixed.WORD_BITS == 16:
+            st[_PLANT] = self.plant.cfg
+            st[_DELAY] = self.delay.cfg
+            self.pw = self.plant.w
+            self.dw = self.delay.w
+            self.feedback = self.feedback16
+            self.sent = self.sent16
+            self.set_tau = self.set_tau16
+        else:
+            self.feedback = self.feedback32
+            self.sent = self.sent32
+            self.set_tau = self.set_tau32
         self.reset()
-        self.tau_ms = 0xFFFF
+        st[_TAU] = 0xFFFF
         self.set_tau(tau_ms)
+
+    @property
+    def yhat(self):
+        """Ghat's output of the last sample."""
+        return self.sg[_YHAT]
+
+    @property
+    def yhat_d(self):
+        """The delayed model output of the last sample."""
+        return self.sg[_YHAT_D]
+
+    @property
+    def u_prev(self):
+        """The duty sent at the last sample, signal format."""
+        return self.sg[_U_PREV]
+
+    @property
+    def tau_ms(self):
+        """The delay set, ms."""
+        return self.st[_TAU]
+
+    @property
+    def entry(self):
+        """The delay table's entry in use (pade/dfr)."""
+        return self.st[_ENTRY]
 
     def reset(self):
         """Zero Ghat and G_d histories, the ring and the last duty (delay setting kept)."""
@@ -83,65 +167,171 @@ class Smith:
         self.delay.reset()
         for i in range(RING):
             self.ring[i] = 0
-        self.head = 0
-        self.u_prev = 0
-        self.yhat = 0
-        self.yhat_d = 0
+        self.st[_HEAD] = 0
+        for i in range(3):
+            self.sg[i] = 0
 
-    def _load_entry(self, e):
-        c1 = self.table[2 * e]
-        c2 = self.table[2 * e + 1]
-        b = self._b3
-        a = self._a2
-        a[0] = c1
-        a[1] = c2
-        b[0] = c2
-        b[1] = c1
-        self.delay.set_coeffs(b, a)
+    # -- 32-bit words, exact integers (CPython) -------------------------------------------------------
 
-    @micropython.native
-    def set_tau(self, tau_ms):
+    def set_tau32(self, tau_ms):
         """The delay tau_m in ms (eq. 4.13/4.19/4.20); nothing to do if unchanged."""
-        if tau_ms == self.tau_ms:
+        st = self.st
+        if tau_ms == st[_TAU]:
             return
-        self.tau_ms = tau_ms
-        if self.kind == EXACT:
-            tmax = (RING - 1) * self.ts_ms - 1
+        st[_TAU] = tau_ms
+        ts = st[_TS_MS]
+        if st[_EXACT]:
+            tmax = (RING - 1) * ts - 1
             if tau_ms > tmax:
                 tau_ms = tmax
-            self.n_int = tau_ms // self.ts_ms
-            rem = tau_ms % self.ts_ms
-            self.w_frac = ((rem << self.interp_frac) + self.ts_ms // 2) // self.ts_ms
+            st[_N_INT] = tau_ms // ts
+            st[_W_FRAC] = (((tau_ms % ts) << st[_IFRAC]) + ts // 2) // ts
             return
-        e = (tau_ms + self.table_step_ms // 2) // self.table_step_ms
-        if e >= self.table_len:
-            e = self.table_len - 1
-        if e != self.entry:
-            self.entry = e
+        step = st[_STEP_MS]
+        e = (tau_ms + step // 2) // step
+        if e >= st[_LEN]:
+            e = st[_LEN] - 1
+        if e != st[_ENTRY]:
+            st[_ENTRY] = e
             if e != 0:
-                self._load_entry(e)
+                c1 = self.table[2 * e]
+                c2 = self.table[2 * e + 1]
+                self.delay.set_coeffs([c2, c1, self.delay.b[2]], [c1, c2])
 
-    @micropython.native
-    def feedback(self, y_meas):
+    def feedback32(self, y_meas):
         """Advance Ghat with the duty sent at k-1, delay it, return y_fb[k] (fig. 4.17)."""
-        yh = self.plant.step(self.u_prev)
-        self.head = (self.head + 1) & (RING - 1)
+        st = self.st
+        sg = self.sg
+        yh = self.plant.step(sg[_U_PREV])
+        head = (st[_HEAD] + 1) & (RING - 1)
+        st[_HEAD] = head
         ring = self.ring
-        ring[self.head] = yh
-        if self.kind == EXACT:
-            y0 = ring[(self.head - self.n_int) & (RING - 1)]
-            y1 = ring[(self.head - self.n_int - 1) & (RING - 1)]
-            yd = sig_from_acc((self.one - self.w_frac) * y0 + self.w_frac * y1, self.interp_frac)
-        elif self.entry == 0:
+        ring[head] = yh
+        if st[_EXACT]:
+            w = st[_W_FRAC]
+            y0 = ring[(head - st[_N_INT]) & (RING - 1)]
+            y1 = ring[(head - st[_N_INT] - 1) & (RING - 1)]
+            yd = sig_from_acc((st[_ONE] - w) * y0 + w * y1, st[_IFRAC])
+        elif st[_ENTRY] == 0:
             yd = yh
             self.delay.push(yh, yd)
         else:
             yd = self.delay.step(yh)
-        self.yhat = yh
-        self.yhat_d = yd
+        sg[_YHAT] = yh
+        sg[_YHAT_D] = yd
         return sig_sat(y_meas + yh - yd)
 
-    @micropython.native
-    def sent(self, duty):
+    def sent32(self, duty):
         """Record the duty sent at sample k (board counts); it drives Ghat at k+1."""
-        self.u_prev = sig_sat(shl_sat(duty, self.sig_frac))
+        self.sg[_U_PREV] = sig_sat(shl_sat(duty, self.st[_SIG_FRAC]))
+
+    # -- 16-bit profile, machine words (the MicroPython boards) ---------------------------------------
+
+    @micropython.viper
+    def set_tau16(self, tau_ms: int):
+        """set_tau32 in machine words (every value below 2^31: tau and Ts in ms, rem 2^14)."""
+        st = ptr32(self.st)
+        if tau_ms == st[_TAU]:
+            return
+        st[_TAU] = tau_ms
+        ts = st[_TS_MS]
+        if st[_EXACT]:
+            tmax = st[_MASK] * ts - 1
+            if tau_ms > tmax:
+                tau_ms = tmax
+            st[_N_INT] = tau_ms // ts
+            st[_W_FRAC] = (((tau_ms % ts) << st[_IFRAC]) + (ts >> 1)) // ts
+            return
+        step = st[_STEP_MS]
+        e = (tau_ms + (step >> 1)) // step
+        if e >= st[_LEN]:
+            e = st[_LEN] - 1
+        if e != st[_ENTRY]:
+            st[_ENTRY] = e
+            if e != 0:   # G_d's b = {c2, c1, 1.0}, a = {c1, c2} (step_w16's words of an order-2 filter)
+                t = ptr16(self.table)
+                c1 = t[2 * e]
+                c2 = t[2 * e + 1]
+                w = ptr16(self.dw)
+                w[0] = c2
+                w[1] = c1
+                w[3] = c1
+                w[4] = c2
+
+    @micropython.viper
+    def feedback16(self, y_meas: int) -> int:
+        """feedback32 in machine words: the interpolation's products below 2^30 (weights summing to
+        2^14, |y| <= 2^15)."""
+        st = ptr32(self.st)
+        sg = ptr16(self.sg)
+        yh = int(step_w16(self.pw, st[_PLANT], (sg[_U_PREV] ^ 0x8000) - 0x8000))
+        m = st[_MASK]
+        head = (st[_HEAD] + 1) & m
+        st[_HEAD] = head
+        ring = ptr16(self.ring)
+        ring[head] = yh
+        sat = 0
+        if st[_EXACT]:
+            wf = st[_W_FRAC]
+            k = head - st[_N_INT]
+            acc = (st[_ONE] - wf) * ((ring[k & m] ^ 0x8000) - 0x8000) + wf * ((ring[(k - 1) & m] ^ 0x8000) - 0x8000)
+            f = st[_IFRAC]   # wncs_sig_from_acc: round half away from zero, then saturate
+            half = 1 << (f - 1)
+            if acc >= 0:
+                yd = (acc + half) >> f
+            else:
+                yd = 0 - ((half - acc) >> f)
+            if yd > 32767:
+                yd = 32767
+                sat += 1
+            elif yd < -32768:
+                yd = -32768
+                sat += 1
+        elif st[_ENTRY] == 0:   # bypass: G_d's history shifted (x at w[5], w[6]; y at w[7], w[8])
+            yd = yh
+            h = ptr16(self.dw)
+            h[6] = h[5]
+            h[5] = yh
+            h[8] = h[7]
+            h[7] = yd
+        else:
+            yd = int(step_w16(self.dw, st[_DELAY], yh))
+        sg[_YHAT] = yh
+        sg[_YHAT_D] = yd
+        v = y_meas + yh - yd
+        if v > 32767:
+            v = 32767
+            sat += 1
+        elif v < -32768:
+            v = -32768
+            sat += 1
+        if sat:
+            sat_add(sat)
+        return v
+
+    @micropython.viper
+    def sent16(self, duty: int):
+        """sent32 in machine words: duty 2^sig_frac tested against the int32 limits before the shift."""
+        st = ptr32(self.st)
+        n = st[_SIG_FRAC]
+        one = 1
+        amax = (one << 31) - 1   # INT32_MAX, made at run time: a literal past 2^30 is an object
+        amin = 0 - amax - 1
+        sat = 0
+        if duty > (amax >> n):   # wncs_acc_shl_sat
+            v = amax
+            sat += 1
+        elif duty < (amin >> n):
+            v = amin
+            sat += 1
+        else:
+            v = duty << n
+        if v > 32767:   # wncs_sig_sat
+            v = 32767
+            sat += 1
+        elif v < -32768:
+            v = -32768
+            sat += 1
+        ptr16(self.sg)[_U_PREV] = v
+        if sat:
+            sat_add(sat)
