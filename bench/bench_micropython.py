@@ -186,6 +186,11 @@ import gc
 data = readfile(FRAMES)
 import machine
 import time
+# the node's modules compiled from source one at a time, each with the garbage of the last one collected: on
+# a 192 kB heap the compiler's peak for wncs_node.py (about 70 kB) does not fit beside main.py's
+for _m in ("wncs_fixed", "wncs_protocol", "wncs_node"):
+    __import__(_m)
+    gc.collect()
 import main
 import wncs_board
 import wncs_protocol as P

@@ -9,7 +9,7 @@ every value stays a small int (at most 65535).
 """
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
-from wncs_fixed import micropython  # noqa: F401
+from wncs_fixed import micropython, ptr8  # noqa: F401 (viper's cast)
 import wncs_protocol as P
 from wncs_variants import FAULT_INIT, FAULT_NONE, FAULT_OVERSPEED, FAULT_STALL
 
@@ -28,8 +28,7 @@ def fault_status(fault):
     return 0
 
 
-@micropython.native
-def status_fault(status):
+def _status_fault(status):
     """The fault of a status byte, FAULT_NONE if no fault bit is set (wncs_status_fault)."""
     if status & P.STATUS_FAULT_STALL:
         return FAULT_STALL
@@ -38,6 +37,16 @@ def status_fault(status):
     if status & P.STATUS_FAULT_INIT:
         return FAULT_INIT
     return FAULT_NONE
+
+
+#: the fault of every status byte, made once at import (the controller reads one per sensor frame)
+_FAULT_OF = bytearray([_status_fault(s) for s in range(256)])
+
+
+@micropython.viper
+def status_fault(status: int) -> int:
+    """The fault of a status byte, FAULT_NONE if no fault bit is set (wncs_status_fault): a table look-up."""
+    return ptr8(_FAULT_OF)[status & 0xFF]
 
 
 class Guard:

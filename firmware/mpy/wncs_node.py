@@ -22,9 +22,11 @@ reading never holds the loop; the identification and echo nodes ``print`` theirs
 No float anywhere.
 """
 
+from array import array
+
 import wncs_fixed
 import wncs_protocol as P
-from wncs_fixed import rshift_round, sig_sat
+from wncs_fixed import ptr32, sat_add  # noqa: F401 (viper's casts)
 from wncs_guard import Guard, fault_status, status_fault
 from wncs_log import Log
 from wncs_pi import PI
@@ -34,8 +36,15 @@ from wncs_variants import ABI_VERSION, DUTY_Q12_MAX, HOLD_SATURATED_MS, LOST_FRA
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
 
+try:
+    from micropython import const
+except ImportError:   # CPython
+    def const(v):
+        """Stand-in for micropython.const: the value."""
+        return v
 
-__all__ = ["check_design", "speed_from_counts", "crps", "duty_q12", "Setpoint", "StepTime", "ControllerNode", "PlantNode", "WiredNode",
+
+__all__ = ["check_design", "units", "speed_from_counts", "crps", "duty_q12", "Setpoint", "StepTime", "ControllerNode", "PlantNode", "WiredNode",
            "IdentNode", "EchoMaster", "EchoSlave"]
 
 
@@ -46,36 +55,81 @@ def check_design(d):
                          "with gen-firmware" % (d.ABI_VERSION, ABI_VERSION))
 
 
-@micropython.native
-def speed_from_counts(d, counts):
-    """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC)).
+# the unit constants of ``units(d)`` (array('i'), every word >= 0: viper reads them through ptr32)
+_K_RPC = const(0)       # rps of one count per sample, RPC_FRAC fractional bits
+_K_SHIFT = const(1)     # RPC_FRAC - SIG_FRAC
+_K_CLAMP = const(2)     # the largest count converted: SIG_MAX on 16-bit words, every uint16 count on 32
+_K_SIG_MAX = const(3)
+_K_SIG_FRAC = const(4)
+_K_PWM_FULL = const(5)
+_K_Q12_MAX = const(6)
+_K_WORDS = const(7)
+
+
+def units(d):
+    """The design's encoder scale, signal format and PWM full scale as the words the unit helpers read
+    (the C's wncs_node_config_t units, WNCS_K_* of wncs_consts.h), after the fixed-point profile is configured."""
+    k = array("i", [0] * _K_WORDS)
+    k[_K_RPC] = d.RPC
+    k[_K_SHIFT] = d.RPC_FRAC - d.SIG_FRAC
+    k[_K_CLAMP] = wncs_fixed.SIG_MAX if wncs_fixed.WORD_BITS == 16 else 0xFFFF
+    k[_K_SIG_MAX] = wncs_fixed.SIG_MAX
+    k[_K_SIG_FRAC] = d.SIG_FRAC
+    k[_K_PWM_FULL] = d.PWM_FULL
+    k[_K_Q12_MAX] = DUTY_Q12_MAX
+    return k
+
+
+@micropython.viper
+def speed_from_counts(k, counts: int) -> int:
+    """Encoder counts of a sample -> speed in the signal format (rps): round(counts RPC / 2^(RPC_FRAC - SIG_FRAC)),
+    saturating (wncs_speed_from_counts); ``k``: units(d).
 
     sig_from_acc with its rounding written out: counts >= 0 and RPC >= 1, so the product is never negative
-    and round half away from zero is (v >> n) + bit n-1 of v (wncs_acc_rshift_round), computed here instead of
-    in two more calls."""
-    if wncs_fixed.WORD_BITS == 16 and counts > wncs_fixed.SIG_MAX:
-        counts = wncs_fixed.SIG_MAX
-    v = d.RPC * counts
-    n = d.RPC_FRAC - d.SIG_FRAC
+    and round half away from zero is (v >> n) + bit n-1 of v (wncs_acc_rshift_round). On 16-bit words
+    counts <= 2^15 - 1 and RPC < 2^15, so the product stays below 2^30 (a machine word)."""
+    c = ptr32(k)
+    if counts > c[_K_CLAMP]:
+        counts = c[_K_CLAMP]
+    v = c[_K_RPC] * counts
+    n = c[_K_SHIFT]
     if n > 0:
         v = (v >> n) + ((v >> (n - 1)) & 1)
-    return sig_sat(v)
+    if v > c[_K_SIG_MAX]:
+        sat_add(1)
+        return c[_K_SIG_MAX]
+    return v
 
 
-@micropython.native
-def crps(d, v):
-    """A signal in rps x 100 (for the log), rounded half away from zero."""
-    return rshift_round(v * 100, d.SIG_FRAC)
+@micropython.viper
+def crps(k, v: int) -> int:
+    """A signal in rps x 100 (for the log), rounded half away from zero (wncs_crps); ``k``: units(d)."""
+    n = ptr32(k)[_K_SIG_FRAC]
+    v = v * 100
+    if n == 0:
+        return v
+    if v >= 0:
+        return (v >> n) + ((v >> (n - 1)) & 1)
+    m = 0 - v
+    return 0 - ((m >> n) + ((m >> (n - 1)) & 1))
 
 
-@micropython.native
-def duty_q12(d, duty):
-    """Board PWM counts -> link duty (Q12 of full scale), rounded."""
+@micropython.viper
+def duty_q12(k, duty: int) -> int:
+    """Board PWM counts -> link duty (Q12 of full scale), rounded (wncs_duty_q12); ``k``: units(d)."""
+    c = ptr32(k)
     if duty <= 0:
         return 0
-    if duty >= d.PWM_FULL:
-        return DUTY_Q12_MAX
-    return (duty * DUTY_Q12_MAX + d.PWM_FULL // 2) // d.PWM_FULL
+    full = c[_K_PWM_FULL]
+    if duty >= full:
+        return c[_K_Q12_MAX]
+    return (duty * c[_K_Q12_MAX] + (full >> 1)) // full
+
+
+# the status bits the controller reads per sensor frame, looked up once
+_STOPPED = P.STATUS_STOPPED
+_BOOT = P.STATUS_BOOT
+_MSG_SENSOR = P.MSG_SENSOR
 
 
 class Setpoint:
@@ -85,38 +139,45 @@ class Setpoint:
         self.board = board
         self.d = d
         self.source = d.SETPOINT_SOURCE
-        self.i = 0
-        self.t0 = 0
         self.serial_sp = 0
         self.serial_acc = -1
         ms = d.PROFILE_MS
         n = len(ms)
-        self.period = ms[n - 1] + (ms[n - 1] - (ms[n - 2] if n > 1 else 0)) + 1
-        self.mask = board.MS_PERIOD - 1   # made once: MS_PERIOD itself (2^30) is a heap int on a 32-bit VM
-        # the profile, looked up once (value() runs every sample)
+        # the profile's words (viper reads them through ptr32, every one >= 0): its origin (millis() at
+        # start), the clock's mask (MS_PERIOD - 1: MS_PERIOD itself, 2^30, is a heap int on a 32-bit VM),
+        # its period, the entry in use and the last entry
+        period = ms[n - 1] + (ms[n - 1] - (ms[n - 2] if n > 1 else 0)) + 1
+        self.w = array("i", [0, board.MS_PERIOD - 1, period, 0, n - 1])
         self.profile = 1 if self.source == SETPOINT_PROFILE else 0
-        self.ms = ms
+        self.ms = array("i", ms)
         self.sig = d.PROFILE_SIG
-        self.last = n - 1
 
     def start(self, now):
         """The profile's time origin (millis() at setup)."""
-        self.t0 = now
+        self.w[0] = now
 
-    @micropython.native
-    def value(self, now):
+    @micropython.viper
+    def value(self, now: int) -> int:
         """The setpoint at millis() = now, signal format."""
-        if self.profile:
-            ms = self.ms
-            last = self.last
-            t = ((now - self.t0) & self.mask) % self.period
-            i = self.i
+        if int(self.profile):
+            w = ptr32(self.w)
+            ms = ptr32(self.ms)
+            last = w[4]
+            t = ((now - w[0]) & w[1]) % w[2]
+            i = w[3]
             if t < ms[i]:
                 i = 0
             while i < last and t >= ms[i + 1]:
                 i += 1
-            self.i = i
-            return self.sig[i] if t >= ms[i] else 0
+            w[3] = i
+            if t >= ms[i]:
+                return int(self.sig[i])
+            return 0
+        return int(self.source_value())
+
+    @micropython.native
+    def source_value(self):
+        """The setpoint of the pot or the serial source, signal format."""
         d = self.d
         if self.source == SETPOINT_POT:
             return (self.board.pot_read_q10() * d.POT_FULL + 511) // 1023
@@ -156,22 +217,34 @@ class StepTime:
     and board.ticks_diff: time.ticks_us and time.ticks_diff, modulo their period)."""
 
     def __init__(self, overrun_us):
-        self.overrun_us = overrun_us
-        self.max_us = 0
-        self.overruns = 0
+        self.s = array("i", [0, 0, overrun_us])   # max_us, overruns, the limit: viper words
 
     def init(self):
         """From reset (wncs_steptime_init)."""
-        self.max_us = 0
-        self.overruns = 0
+        self.s[0] = 0
+        self.s[1] = 0
 
-    @micropython.native
-    def note(self, us):
+    @property
+    def max_us(self):
+        """The longest loop() since reset, us (saturating at 65535)."""
+        return self.s[0]
+
+    @property
+    def overruns(self):
+        """The loops longer than the overrun limit since reset (saturating at 65535)."""
+        return self.s[1]
+
+    @micropython.viper
+    def note(self, us: int):
         """One loop() of us microseconds (wncs_steptime_note)."""
-        if us > self.max_us:
-            self.max_us = 65535 if us > 65535 else us
-        if us > self.overrun_us and self.overruns < 65535:
-            self.overruns += 1
+        s = ptr32(self.s)
+        if us > s[0]:
+            if us > 65535:
+                s[0] = 65535
+            else:
+                s[0] = us
+        if us > s[2] and s[1] < 65535:
+            s[1] = s[1] + 1
 
 
 class ControllerNode:
@@ -193,6 +266,7 @@ class ControllerNode:
         self.s_hi = self.s_lo = 0
         self.ri_hi = self.ri_lo = 0
         self.ai_hi = self.ai_lo = 0
+        self.k = units(d)
         self.pi = PI.from_design(d)
         self.rtt = RTT(d.TS_MS, d.RTT_MAX_MS, board.MS_PERIOD)
         self.smith = None
@@ -286,23 +360,27 @@ class ControllerNode:
     def step(self, sample, y_fb, now, held):
         """The control frame answering sample (sent at once): PI on y_fb, or (held: a predicted sample, a
         burst's frame) the duty in use again; returns the duty."""
-        d = self.d
         self.last_sample = sample
         self.have_sample = 1
         r = self.setpoint.value(now)
-        if not held:
-            self.duty = self.pi.step(r, y_fb)
-        duty = self.duty
-        self.seq = (self.seq + 1) & 0xFF
+        if held:
+            duty = self.duty
+        else:
+            duty = self.pi.step(r, y_fb)
+            self.duty = duty
+        seq = (self.seq + 1) & 0xFF
+        self.seq = seq
+        frame = self.frame
         if self.tagger is not None:   # good for this sample of this boot of the plant only
-            P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty), self.tagger, self.s_hi, self.s_lo,
+            P.encode_control(frame, seq, sample, duty_q12(self.k, duty), self.tagger, self.s_hi, self.s_lo,
                              self.ai_hi, self.ai_lo)
         else:
-            P.encode_control(self.frame, self.seq, sample, duty_q12(d, duty))  # answers this sample
-        self.board.link_write(self.frame)
-        self.rtt.on_send(self.seq, now)
-        if self.smith is not None:
-            self.smith.sent(duty)
+            P.encode_control(frame, seq, sample, duty_q12(self.k, duty))  # answers this sample
+        self.board.link_write(frame)
+        self.rtt.on_send(seq, now)
+        smith = self.smith
+        if smith is not None:
+            smith.sent(duty)
         self.r = r
         self.y_fb = y_fb
         return duty
@@ -315,37 +393,40 @@ class ControllerNode:
         burst's frame is answered with the duty in use and not logged (wncs_ctrl_on_sensor).
         """
         d = self.d
-        stopped = status & P.STATUS_STOPPED
-        boot = status & P.STATUS_BOOT
+        stopped = status & _STOPPED
+        boot = status & _BOOT
+        link_up = self.link_up
         if boot and not self.plant_boot:
-            self.link_up = 0   # the plant was reset: its samples count from 0 again; the loop restarts from rest
+            link_up = self.link_up = 0   # the plant was reset: its samples count from 0 again; the loop restarts from rest
         self.plant_boot = 1 if boot else 0
+        have = self.have_sample
         ahead = (sample - self.last_sample) & 0xFF
-        y = speed_from_counts(d, counts)
+        y = speed_from_counts(self.k, counts)
         smith = self.smith
-        if self.link_up and self.have_sample and 0x80 <= ahead <= 0xF0:
+        rtt = self.rtt
+        if link_up and have and 0x80 <= ahead <= 0xF0:
             self.last_sample = (sample - 1) & 0xFF   # 16+ samples behind: more than ever predicted; resync
             ahead = 1
-        if self.link_up and self.have_sample and (ahead == 0 or ahead > 0xF0):
+        if link_up and have and (ahead == 0 or ahead > 0xF0):
             self.last_rx_ms = now
             if hold_ms < HOLD_SATURATED_MS:
-                self.rtt.on_recv(echo, now, hold_ms)
+                rtt.on_recv(echo, now, hold_ms)
             self.expect_ms = ((now & 0xFFFF) + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
             return -1
-        if not self.link_up or (stopped and not self.plant_stopped):
+        if not link_up or (stopped and not self.plant_stopped):
             self.rest()
-            self.have_sample = 0
+            have = self.have_sample = 0
         elif stopped:
             self.rest()
-        held = self.have_sample and ahead == 1 and ((now - self.last_rx_ms) & self.mask) < (d.TS_MS >> 2)
+        held = have and ahead == 1 and ((now - self.last_rx_ms) & self.mask) < (d.TS_MS >> 2)
         self.plant_stopped = 1 if stopped else 0
         self.link_up = 1
         self.last_rx_ms = now
         if hold_ms < HOLD_SATURATED_MS:
-            self.rtt.on_recv(echo, now, hold_ms)
-        tau_ms = self.rtt.estimate_ms if held else self.rtt.sample(now)
+            rtt.on_recv(echo, now, hold_ms)
+        tau_ms = rtt.estimate_ms if held else rtt.sample(now)
         if smith is not None:
-            if self.have_sample and ahead > 1:
+            if have and ahead > 1:
                 lost = ahead - 1
                 if lost > LOST_FRAMES_MAX:
                     lost = LOST_FRAMES_MAX
@@ -371,14 +452,15 @@ class ControllerNode:
             v = lg.v
             v[0] = now
             v[1] = sample
-            v[2] = crps(d, self.r)
-            v[3] = crps(d, y)
+            v[2] = crps(self.k, self.r)
+            v[3] = crps(self.k, y)
             v[4] = duty
             v[5] = tau_ms
-            v[6] = crps(d, y_fb)
+            v[6] = crps(self.k, y_fb)
             v[7] = self.plant_fault
-            v[8] = self.steps.max_us
-            v[9] = self.steps.overruns
+            st = self.steps.s   # max_us, overruns
+            v[8] = st[0]
+            v[9] = st[1]
             lg.line(sample == 0, 10)
         return duty
 
@@ -437,7 +519,7 @@ class ControllerNode:
             i = 0
             while i < n:   # each byte fed in turn (feed_from: one call up to each accepted message)
                 i = p.feed_from(rx, i, n)
-                if p.msg == P.MSG_SENSOR:
+                if p.msg == _MSG_SENSOR:
                     self.plant_fault = status_fault(p.sensor_status)   # the plant's latched motor fault, logged
                     self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms,
                                    p.sensor_status, b.millis())
@@ -658,8 +740,9 @@ class PlantNode:
             v[4] = self.missed
             v[5] = fault
             v[6] = self.board.glitches()
-            v[7] = self.steps.max_us
-            v[8] = self.steps.overruns
+            st = self.steps.s   # max_us, overruns
+            v[7] = st[0]
+            v[8] = st[1]
             lg.line(s == 0, 9)
 
     @micropython.native
@@ -708,6 +791,7 @@ class WiredNode:
         check_design(d)
         self.board = board
         self.d = d
+        self.k = units(d)
         self.pi = PI.from_design(d)
         self.setpoint = Setpoint(board, d)
         self.guard = Guard(d)
@@ -738,7 +822,7 @@ class WiredNode:
         if counts >= 0:
             b.feed()   # the hardware watchdog: fed by the control path only
             now = b.millis()
-            y = speed_from_counts(d, counts)
+            y = speed_from_counts(self.k, counts)
             r = self.setpoint.value(now)
             fault = self.guard.tick(self.duty_q12, counts)
             if fault:
@@ -747,7 +831,7 @@ class WiredNode:
                 q = 0
             else:
                 duty = self.pi.step(r, y)
-                q = duty_q12(d, duty)
+                q = duty_q12(self.k, duty)
             self.duty_q12 = q
             b.pwm_write_q12(q)
             s = self.sample
@@ -756,13 +840,14 @@ class WiredNode:
             v = lg.v
             v[0] = now
             v[1] = s
-            v[2] = crps(d, r)
-            v[3] = crps(d, y)
+            v[2] = crps(self.k, r)
+            v[3] = crps(self.k, y)
             v[4] = duty
             v[5] = fault
             v[6] = b.glitches()
-            v[7] = self.steps.max_us
-            v[8] = self.steps.overruns
+            st = self.steps.s   # max_us, overruns
+            v[7] = st[0]
+            v[8] = st[1]
             lg.line(s == 0, 9)
         self.logger.pump()
         self.steps.note(b.ticks_diff(b.micros(), t0))

@@ -179,15 +179,17 @@ def test_a_hard_tick_keeps_its_period_behind_native_work_a_soft_one_does_not():
     few us, soft ones of ms). With
     both cores busy with other work the host delivers the signal late too (hard median 0.3-3.6 ms), so the
     asserted figures are the ones the load cannot make: at least 3/4 of the hard callbacks inside a call,
-    none of the soft ones, and the soft 90th percentile above 2 ms (the difference of two delays uniform
-    over 0..8 ms is above 2 ms for 56 % of the periods)."""
+    none of the soft ones, and a soft period off by more than 2 ms. Not a percentile of the soft errors: the
+    20 ms timer and the 8 ms calls lock in phase for stretches of a run (20 mod 8 = 4: the wait alternates
+    between two values), so their spread depends on where a run starts (soft p90 from 1.0 to 6.3 ms over
+    four runs on the same machine), while their largest is 6 to 10 ms."""
     from wncs.sim.vm32 import tick_jitter
 
     j = tick_jitter(busy_us=8000)
     h, s = j["hard"], j["soft"]
     assert h["errors"] == 0                          # the hard callback allocated nothing
     assert h["inside"] >= 0.75 * j["callbacks"] and s["inside"] == 0, j
-    assert s["p90_us"] >= 2000, j
+    assert s["max_us"] >= 2000, j
 
 
 @pytest.mark.parametrize("overrun,counted", [(0.5, False), (0.25, True)])
