@@ -143,14 +143,14 @@ class Setpoint:
         self.serial_acc = -1
         ms = d.PROFILE_MS
         n = len(ms)
-        # the profile's words (viper reads them through ptr32, every one >= 0): its origin (millis() at
-        # start), the clock's mask (MS_PERIOD - 1: MS_PERIOD itself, 2^30, is a heap int on a 32-bit VM),
-        # its period, the entry in use and the last entry
+        if any(v < 0 for v in d.PROFILE_SIG):   # (so is every word below: a ptr32 load zero-extends on a 64-bit VM)
+            raise ValueError("wncs_design.py: the setpoint profile's speeds must be >= 0: regenerate the project")
+        # the profile in one word array (viper reads it through ptr32): its origin (millis() at start), the
+        # clock's mask (MS_PERIOD - 1: MS_PERIOD itself, 2^30, is a heap int on a 32-bit VM), its period, the
+        # entry in use, the last entry, 1 for the profile source; then its n times (ms) and n setpoints
         period = ms[n - 1] + (ms[n - 1] - (ms[n - 2] if n > 1 else 0)) + 1
-        self.w = array("i", [0, board.MS_PERIOD - 1, period, 0, n - 1])
-        self.profile = 1 if self.source == SETPOINT_PROFILE else 0
-        self.ms = array("i", ms)
-        self.sig = d.PROFILE_SIG
+        profile = 1 if self.source == SETPOINT_PROFILE else 0
+        self.w = array("i", [0, board.MS_PERIOD - 1, period, 0, n - 1, profile] + list(ms) + list(d.PROFILE_SIG))
 
     def start(self, now):
         """The profile's time origin (millis() at setup)."""
@@ -159,20 +159,19 @@ class Setpoint:
     @micropython.viper
     def value(self, now: int) -> int:
         """The setpoint at millis() = now, signal format."""
-        if int(self.profile):
-            w = ptr32(self.w)
-            ms = ptr32(self.ms)
+        w = ptr32(self.w)
+        if w[5]:
             last = w[4]
             t = ((now - w[0]) & w[1]) % w[2]
             i = w[3]
-            if t < ms[i]:
+            if t < w[6 + i]:
                 i = 0
-            while i < last and t >= ms[i + 1]:
+            while i < last and t >= w[7 + i]:
                 i += 1
             w[3] = i
-            if t >= ms[i]:
-                return int(self.sig[i])
-            return 0
+            if t < w[6 + i]:
+                return 0
+            return w[7 + last + i]
         return int(self.source_value())
 
     @micropython.native

@@ -10,7 +10,8 @@ kb_frac, sig_frac, i_frac, mode, u_min, u_max, threshold); ``PI.from_design`` ta
 generated ``wncs_design`` (its PI_* values).
 Integers only; ``step`` allocates nothing. On the 16-bit profile (the MicroPython boards) it runs in
 machine words (``@micropython.viper``, see wncs_fixed), with the integral and the limits (int32) kept as
-16-bit halves in an array: ``k`` holds (hi, lo) of umin_i, umax_i, thr_i, integ.
+16-bit halves in an array: ``k`` holds (hi, lo) of umin_i, umax_i, thr_i, integ, then the gains, formats and
+limits the step reads (int16 words: one attribute load a step).
 """
 
 from array import array
@@ -22,8 +23,28 @@ from wncs_fixed import acc_add, acc_sub, align, ptr16, rshift_round, shl_sat, si
 from wncs_fixed import micropython  # noqa: F401
 from wncs_variants import AW_BACKCALC, AW_CLAMP, AW_NONE, AW_THESIS
 
+try:
+    from micropython import const
+except ImportError:   # CPython
+    def const(v):
+        """Stand-in for micropython.const: the value."""
+        return v
+
 
 __all__ = ["AW_NONE", "AW_THESIS", "AW_CLAMP", "AW_BACKCALC", "PI"]
+
+# the 16-bit step's configuration words in ``k`` (after the four int32 halves pairs)
+_KP = const(8)
+_KI_TS = const(9)
+_KB = const(10)
+_I_FRAC = const(11)
+_SIG_FRAC = const(12)
+_MODE = const(13)
+_I_SHIFT = const(14)
+_P_SHIFT = const(15)
+_B_SHIFT = const(16)
+_U_MIN = const(17)
+_U_MAX = const(18)
 
 
 
@@ -43,8 +64,13 @@ class PI:
         self.thr_i = shl_sat(self.threshold, self.i_frac)
         self.integ = 0
         if wncs_fixed.WORD_BITS == 16:
-            # int32 values as (hi, lo) halves: umin_i, umax_i, thr_i, integ (k[6], k[7])
-            self.k = array("h", [0] * 8)
+            # int32 values as (hi, lo) halves: umin_i, umax_i, thr_i, integ (k[6], k[7]); then the int16
+            # configuration step16 reads (_KP ...), one word array: one attribute load a step
+            cfg16 = (self.kp, self.ki_ts, self.kb, self.i_frac, self.sig_frac, self.mode, self.i_shift_from,
+                     self.p_shift_from, self.b_shift_from, self.u_min, self.u_max)
+            if any(not -0x8000 <= v <= 0x7FFF for v in cfg16):
+                raise ValueError("wncs_pi: a gain or limit does not fit the 16-bit profile's int16 words")
+            self.k = array("h", [0] * 8 + list(cfg16))
             for j, v in enumerate((self.umin_i, self.umax_i, self.thr_i)):
                 self._put(j, v)
             self.step = self.step16
@@ -63,6 +89,7 @@ class PI:
         return cls((d.PI_KP, d.PI_KI_TS, d.PI_KB, d.PI_KP_FRAC, d.PI_KI_FRAC, d.PI_KB_FRAC, d.PI_SIG_FRAC, d.PI_I_FRAC,
                     d.PI_MODE, d.PI_U_MIN, d.PI_U_MAX, d.PI_THRESHOLD))
 
+    @micropython.native
     def reset(self):
         """I = 0 (thesis step 2)."""
         self.integ = 0
@@ -92,9 +119,9 @@ class PI:
         umin = (((k[0] ^ 0x8000) - 0x8000) << 16) | k[1]
         umax = (((k[2] ^ 0x8000) - 0x8000) << 16) | k[3]
         integ = (((k[6] ^ 0x8000) - 0x8000) << 16) | k[7]
-        i_frac = int(self.i_frac)
-        sig_frac = int(self.sig_frac)
-        mode = int(self.mode)
+        i_frac = k[_I_FRAC]
+        sig_frac = k[_SIG_FRAC]
+        mode = k[_MODE]
         sat = 0
         e = r - y_fb   # wncs_sig_sub
         if e > 32767:
@@ -112,14 +139,14 @@ class PI:
         j = 0
         while j < 3:
             if j == 0:
-                v = int(self.ki_ts) * e
-                frm = int(self.i_shift_from)
+                v = ((k[_KI_TS] ^ 0x8000) - 0x8000) * e
+                frm = k[_I_SHIFT]
             elif j == 1:
-                v = int(self.kp) * e
-                frm = int(self.p_shift_from)
+                v = ((k[_KP] ^ 0x8000) - 0x8000) * e
+                frm = k[_P_SHIFT]
             else:
-                v = int(self.kb) * dd
-                frm = int(self.b_shift_from)
+                v = ((k[_KB] ^ 0x8000) - 0x8000) * dd
+                frm = k[_B_SHIFT]
             if frm >= i_frac:   # wncs_mul_align: a rounding right shift (wncs_acc_rshift_round) ...
                 n = frm - i_frac
                 if n > 0:
@@ -240,8 +267,8 @@ class PI:
                 duty = 0 - int((uint(0) - uint(u) + half) >> uint(i_frac))
         if sat:
             wncs_fixed.sat_add(sat)
-        u_max = int(self.u_max)
-        u_min = int(self.u_min)
+        u_max = (k[_U_MAX] ^ 0x8000) - 0x8000
+        u_min = (k[_U_MIN] ^ 0x8000) - 0x8000
         if duty > u_max:
             return u_max
         if duty < u_min:

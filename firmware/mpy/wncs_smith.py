@@ -16,7 +16,7 @@ from array import array
 
 import wncs_fixed
 from wncs_df1 import DF1, step_w16
-from wncs_fixed import ptr16, ptr32, sat_add, shl_sat, sig_from_acc, sig_sat  # noqa: F401 (viper's casts)
+from wncs_fixed import ptr16, ptr32, sat_add, shl_sat, sig_from_acc, sig_sat, zero16  # noqa: F401 (viper's casts)
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
@@ -161,13 +161,21 @@ class Smith:
         """The delay table's entry in use (pade/dfr)."""
         return self.st[_ENTRY]
 
+    @micropython.native
     def reset(self):
         """Zero Ghat and G_d histories, the ring and the last duty (delay setting kept)."""
+        if wncs_fixed.WORD_BITS == 16:
+            self.reset16()
+        else:
+            self.reset32()
+
+    def reset32(self):
+        """reset() on 32-bit words (CPython)."""
         self.plant.reset()
         self.delay.reset()
+        self.st[_HEAD] = 0
         for i in range(RING):
             self.ring[i] = 0
-        self.st[_HEAD] = 0
         for i in range(3):
             self.sg[i] = 0
 
@@ -257,6 +265,34 @@ class Smith:
                 w[1] = c1
                 w[3] = c1
                 w[4] = c2
+
+    @micropython.viper
+    def reset16(self):
+        """reset32 in machine words: the histories of Ghat and G_d (the last 2n words of their step_w16
+        arrays), the ring and the signals zeroed."""
+        st = ptr32(self.st)
+        st[_HEAD] = 0
+        w = ptr16(self.pw)
+        n = st[_PLANT] & 0xFF
+        i = 2 * n + 1
+        while i <= 4 * n:
+            w[i] = 0
+            i += 1
+        w = ptr16(self.dw)
+        n = st[_DELAY] & 0xFF
+        i = 2 * n + 1
+        while i <= 4 * n:
+            w[i] = 0
+            i += 1
+        ring = ptr16(self.ring)
+        i = 0
+        while i <= st[_MASK]:
+            ring[i] = 0
+            i += 1
+        sg = ptr16(self.sg)
+        sg[_U_PREV] = 0
+        sg[_YHAT] = 0
+        sg[_YHAT_D] = 0
 
     @micropython.viper
     def feedback16(self, y_meas: int) -> int:
