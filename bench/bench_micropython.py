@@ -218,7 +218,7 @@ def run():
     pin = machine._pins.get(wncs_board._enc.ident) if wncs_board._enc is not None else None
     over = calibrate()
     gc.collect()
-    total = worst = alloc = edges = 0
+    total = worst = first = alloc = edges = 0
     for k in range(n):
         time.NOW[0] += 20
         if ROLE == "controller":
@@ -244,10 +244,12 @@ def run():
         d = ((clock() - a) & 0x3FFFFFFF) - over
         alloc += gc.mem_alloc() - m
         total += d
-        if d > worst:
+        if k == 0:
+            first = d   # the first step: the controller's link-up (its loop reset from rest), the plant's first tick
+        elif d > worst:
             worst = d
     gc.collect()
-    print("RESULT", total, worst, alloc, n, edges, gc.mem_alloc(), gc.mem_free())
+    print("RESULT", total, worst, alloc, n, edges, gc.mem_alloc(), gc.mem_free(), first)
 
 
 run()
@@ -260,8 +262,8 @@ def _m0_result(out: str, name: str, scale: int) -> dict:
     if not line:
         tail = out.strip().splitlines()
         raise SystemExit(f"bench_micropython: the M0 run of {name} printed no result: {tail[-1] if tail else 'no output'}")
-    total, worst, alloc, n, edges, used, free = (int(x) for x in line[0].split()[1:])
-    return {"mean": round(total * scale / n), "max": worst * scale, "alloc": alloc, "steps": n,
+    total, worst, alloc, n, edges, used, free, first = (int(x) for x in line[0].split()[1:])
+    return {"mean": round(total * scale / n), "max": worst * scale, "first": first * scale, "alloc": alloc, "steps": n,
             "edge": round(edges * scale / (40 * n)) if edges else 0, "heap_used": used, "heap_free": free}
 
 
@@ -433,13 +435,22 @@ def bench_mpy(project: Path, frames: Path, frame_len: int, repeat: int, tmp: Pat
             "mem_free": int(free), "mem_info": mem}
 
 
+def _every_controller() -> list[str]:
+    """controller[:delay model] of every controller gen-firmware renders, with each delay model the firmware realises."""
+    from wncs.registry import FIRMWARE_CONTROLLERS, DelayModel
+
+    models = [m for m in DelayModel if m.firmware]
+    return [f"{c}:{m}" if c.predictor else str(c) for c in FIRMWARE_CONTROLLERS for m in (models if c.predictor else [None])]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, help="sensor frames per pass (default 5000; 1000 with --m0plus, whose "
                                                  "192 kB heap holds the frames of 1000)")
     ap.add_argument("--repeat", type=int, default=3, help="passes; the best is reported (default 3)")
-    ap.add_argument("--controllers", default="pi,adaptive-smith:dfr,smith:exact",
-                    help="comma-separated controller[:delay model] list")
+    ap.add_argument("--controllers", default=None,
+                    help="comma-separated controller[:delay model] list (default pi,adaptive-smith:dfr,smith:exact; "
+                         "with --m0plus every firmware controller with every delay model the firmware realises)")
     ap.add_argument("--m0plus", action="store_true",
                     help="instead: instructions and heap bytes per step of the pico controllers and plant on the "
                          "Cortex-M0+ instruction set (the 32-bit VM bare metal in qemu-system-arm -icount)")
@@ -451,6 +462,8 @@ def main(argv=None) -> int:
         ap.error("--qemu-port goes with --m0plus")
     if args.steps is None:
         args.steps = 1000 if args.m0plus else 5000
+    if args.controllers is None:
+        args.controllers = ",".join(_every_controller()) if args.m0plus else "pi,adaptive-smith:dfr,smith:exact"
     from wncs.design.pipeline import load_design
     from wncs.firmware.protocol import frame_len
 
@@ -509,18 +522,18 @@ def main_m0plus(design, args, flen: int) -> int:
         print(f"pico nodes on the Cortex-M0+ instruction set: MicroPython {M0PLUS_ELF} (the project's 32-bit VM, "
               f"thumb emitter for armv6m) on qemu-system-arm mps2-an385 -icount shift=0; {args.steps} steps each, "
               "the log off")
-        print(f"{'node':<32} {'insns/step':>10} {'max':>8} {'heap B/step':>11} {'at 125 MHz':>11}")
+        print(f"{'node':<32} {'insns/step':>10} {'max':>8} {'step 0':>8} {'heap B/step':>11} {'at 125 MHz':>11}")
         items = [("controller", *it.partition(":")[::2]) for it in args.controllers.split(",")] + [("plant", "", "")]
         for role, ctl, dm in items:
             proj = tmp / f"pico-{role}-{ctl}-{dm}"
             generate(design, GenOptions(board="pico", role=role, controller=ctl or None, delay_model=dm or None), proj)
             m = bench_m0plus(proj, role, frames, flen, elf, tmp)
             label = f"{role} {ctl}{':' + dm if dm else ''}".strip()
-            print(f"{label:<32} {m['mean']:>10,} {m['max']:>8,} {m['alloc'] / m['steps']:>11.1f} "
+            print(f"{label:<32} {m['mean']:>10,} {m['max']:>8,} {m['first']:>8,} {m['alloc'] / m['steps']:>11.1f} "
                   f"{m['mean'] / 125:>8.0f} us" + (f"   (+ {m['edge']:,} insns per encoder edge)" if m["edge"] else ""))
             if port is not None:
                 q = bench_qemu_port(*port, proj, role, frames, flen, tmp)
-                print(f"{'  qemu port (Cortex-M3 VM)':<32} {q['mean']:>10,} {q['max']:>8,} {q['alloc'] / q['steps']:>11.1f} "
+                print(f"{'  qemu port (Cortex-M3 VM)':<32} {q['mean']:>10,} {q['max']:>8,} {q['first']:>8,} {q['alloc'] / q['steps']:>11.1f} "
                       f"{q['mean'] / 125:>8.0f} us" + (f"   (+ {q['edge']:,} insns per encoder edge)" if q["edge"] else ""))
     return 0
 

@@ -349,6 +349,7 @@ class ControllerNode:
         self.ri_lo = i_lo
         return P.AUTH_OK
 
+    @micropython.native
     def rest(self):
         """PI and predictor from rest (ctrl_rest): at a restart, and while the plant reports STOPPED."""
         self.pi.reset()

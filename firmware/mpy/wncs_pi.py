@@ -74,8 +74,10 @@ class PI:
             for j, v in enumerate((self.umin_i, self.umax_i, self.thr_i)):
                 self._put(j, v)
             self.step = self.step16
+            self.reset = self.reset16
         else:
             self.step = self.step32
+            self.reset = self.reset32
 
     def _put(self, j, v):
         """k[2j], k[2j + 1] = the halves of the int32 v."""
@@ -89,13 +91,16 @@ class PI:
         return cls((d.PI_KP, d.PI_KI_TS, d.PI_KB, d.PI_KP_FRAC, d.PI_KI_FRAC, d.PI_KB_FRAC, d.PI_SIG_FRAC, d.PI_I_FRAC,
                     d.PI_MODE, d.PI_U_MIN, d.PI_U_MAX, d.PI_THRESHOLD))
 
-    @micropython.native
-    def reset(self):
+    def reset32(self):
         """I = 0 (thesis step 2)."""
         self.integ = 0
-        if wncs_fixed.WORD_BITS == 16:
-            self.k[6] = 0
-            self.k[7] = 0
+
+    @micropython.viper
+    def reset16(self):
+        """I = 0 (thesis step 2) on the 16-bit profile: its halves in ``k``."""
+        k = ptr16(self.k)
+        k[6] = 0
+        k[7] = 0
 
     @micropython.native
     def _clamp(self, u):

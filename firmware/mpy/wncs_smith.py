@@ -107,6 +107,8 @@ class Smith:
                          0 if kind == EXACT else table_frac)
         interp_frac = wncs_fixed.WORD_BITS - 2
         code = "h" if wncs_fixed.WORD_BITS == 16 else "i"
+        if RING < 4 or RING & (RING - 1):   # the ring's index is masked, reset16 zeroes it four words at a time
+            raise ValueError("wncs_smith: the ring (wncs_variants.SMITH_RING) must be a power of two, at least 4")
         self.ring = array(code, [0] * RING)
         self.sg = array(code, [0, 0, 0])
         st = array("i", [0] * _WORDS)
@@ -128,10 +130,12 @@ class Smith:
             self.feedback = self.feedback16
             self.sent = self.sent16
             self.set_tau = self.set_tau16
+            self.reset = self.reset16
         else:
             self.feedback = self.feedback32
             self.sent = self.sent32
             self.set_tau = self.set_tau32
+            self.reset = self.reset32
         self.reset()
         st[_TAU] = 0xFFFF
         self.set_tau(tau_ms)
@@ -161,16 +165,9 @@ class Smith:
         """The delay table's entry in use (pade/dfr)."""
         return self.st[_ENTRY]
 
-    @micropython.native
-    def reset(self):
-        """Zero Ghat and G_d histories, the ring and the last duty (delay setting kept)."""
-        if wncs_fixed.WORD_BITS == 16:
-            self.reset16()
-        else:
-            self.reset32()
-
     def reset32(self):
-        """reset() on 32-bit words (CPython)."""
+        """Zero Ghat and G_d histories, the ring and the last duty (delay setting kept): ``reset()`` on
+        32-bit words (CPython)."""
         self.plant.reset()
         self.delay.reset()
         self.st[_HEAD] = 0
@@ -286,9 +283,12 @@ class Smith:
             i += 1
         ring = ptr16(self.ring)
         i = 0
-        while i <= st[_MASK]:
+        while i <= st[_MASK]:   # RING a power of two, at least 4
             ring[i] = 0
-            i += 1
+            ring[i + 1] = 0
+            ring[i + 2] = 0
+            ring[i + 3] = 0
+            i += 4
         sg = ptr16(self.sg)
         sg[_U_PREV] = 0
         sg[_YHAT] = 0
