@@ -44,8 +44,9 @@ def sim_dir(tmp_path_factory):
 
 def test_simulate_then_identify_end_to_end(run_cli, tmp_path, sim_dir):
     header = (sim_dir / "ident.csv").read_text().splitlines()
-    assert header[0] == "time_ms,pwm,rps" and len(header) == 2501
-    assert len((sim_dir / "val.csv").read_text().splitlines()) == 999
+    # the thesis logger's pairing said in the file, then the columns
+    assert header[:2] == ["#wncs-ident v1 pairing=next-tick", "time_ms,pwm,rps"] and len(header) == 2502
+    assert len((sim_dir / "val.csv").read_text().splitlines()) == 1000
     res = run_cli("identify", sim_dir / "ident.csv", "--validate", sim_dir / "val.csv", "-o", "plant.json")
     assert res.rc == 0, res.stderr
     assert "time stamps in ms" in res.stdout and "chosen: order 1" in res.stdout
@@ -131,9 +132,16 @@ GOOD = "time_ms,pwm,rps\n" + "".join(f"{20 * i},{100 + (i // 10) * 20},{2.5 * (i
         (lambda p: [], ["missing DATA.csv"]),
         (lambda p: [_csv(p, "a.csv", GOOD), "--simulate-thesis", p / "s"], ["either DATA.csv or --simulate-thesis"]),
         (lambda p: ["--simulate-thesis", _csv(p, "f.txt", "x")], ["is a file"]),
+        (lambda p: [_csv(p, "a.csv", GOOD), "--slots", "0"], ["--slots", "at least 1"]),
+        (lambda p: [_csv(p, "a.csv", GOOD), "--slots", "20"], ["--slots 20", "is a speed (rps)"]),
+        (lambda p: [_csv(p, "a.csv", GOOD.replace("rps", "counts", 1))], ["encoder counts", "--slots N"]),
+        (lambda p: [_csv(p, "a.csv", GOOD), "--pairing", "sometimes"], ["invalid choice", "--pairing"]),
+        (lambda p: [_csv(p, "a.csv", "#wncs-ident v1 pairing=next-tick\n" + GOOD), "--pairing", "same-tick"],
+         ["--pairing same-tick contradicts line 1"]),
     ],
     ids=["missing", "dir", "unknown-col", "no-time-col", "text", "nan", "not-increasing", "uneven", "short",
-         "flat-output", "bad-validation", "bad-order", "out-is-dir", "no-data", "both", "sim-into-file"],
+         "flat-output", "bad-validation", "bad-order", "out-is-dir", "no-data", "both", "sim-into-file",
+         "slots-0", "slots-on-speed", "counts-no-slots", "bad-pairing", "pairing-contradicts"],
 )
 def test_bad_inputs_are_one_line_exit_2(capsys, tmp_path, make_args, needles):
     res = _identify_in_process(capsys, *make_args(tmp_path))
@@ -192,3 +200,26 @@ def test_one_column_header_names_the_separator_problem(capsys, tmp_path):
     res = _identify_in_process(capsys, p, "-o", tmp_path / "x.json")
     assert_one_line_error(res, "1 column(s)", "commas, semicolons or tabs")
     assert "--time-col" not in res.stderr
+
+
+def test_a_capture_is_read_as_it_says_a_bare_file_with_a_warning(capsys, tmp_path):
+    """The capture's line (same-tick, 20 slots) over encoder counts: no warning, the pairing said; the same
+    rows without it: the model still written, and one warning line after it naming the line to add."""
+    from wncs.sim.motor import Motor
+    from wncs.sim.plant import random_potentiometer
+
+    m = Motor((4.159,), (1.0, 3.888), ts=0.02, slots=20)   # the thesis motor, logged as the sketch does
+    m.reset()
+    rows = "time_ms,pwm,counts\n"
+    for i, d in enumerate(random_potentiometer(500, 0.02, seed=3)):
+        m.hold(d, 0.02)
+        rows += f"{20 * (i + 1)},{int(d)},{m.read_encoder()}\n"
+    res = _identify_in_process(capsys, _csv(tmp_path, "cap.csv", "#wncs-ident v1 pairing=same-tick slots=20\n" + rows),
+                               "--order", "1", "-o", tmp_path / "a.json")
+    assert res.rc == 0 and res.stderr == "", res.stderr
+    assert "pairing same-tick: line 1 (#wncs-ident)" in res.stdout and "encoder counts of the column 'counts'" in res.stdout
+    res = _identify_in_process(capsys, _csv(tmp_path, "bare.csv", rows), "--slots", "20", "--order", "1",
+                               "-o", tmp_path / "b.json")
+    assert res.rc == 0 and (tmp_path / "b.json").is_file()
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("wncs identify: warning: ") and "#wncs-ident v1 pairing=same-tick" in lines[0]

@@ -172,10 +172,11 @@ def test_capture_writes_identify_csv(run_cli, pty_pair, tmp_path, extra, rps_per
                       timeout=TIMEOUT)
     assert res.rc == 0, res.stderr
     lines = (tmp_path / "ident.csv").read_text().splitlines()
-    assert lines[0] == "time_ms,pwm,rps"
+    slots = extra[extra.index("--slots") + 1] if "--slots" in extra else "20"
+    assert lines[:2] == [f"#wncs-ident v1 pairing=same-tick slots={slots}", "time_ms,pwm,rps"]
     assert len(lines) > 50
     prev = None
-    for l in lines[1:]:
+    for l in lines[2:]:
         t, pwm, rps = l.split(",")
         k = int(t) // 20
         assert int(pwm) == 7 * k % 256
@@ -210,7 +211,8 @@ def test_capture_takes_slots_ts_and_baud_from_the_project(run_cli, pty_pair, tmp
         res = run_cli("capture", "--port", pty_pair.path, "-o", "ident.csv", "--duration", "1.0",
                       "--project", ident_project, timeout=TIMEOUT)
     assert res.rc == 0, res.stderr
-    lines = (tmp_path / "ident.csv").read_text().splitlines()[1:]
+    head, cols, *lines = (tmp_path / "ident.csv").read_text().splitlines()
+    assert head == "#wncs-ident v1 pairing=same-tick slots=100" and cols == "time_ms,pwm,rps"
     assert len(lines) > 50
     for l in lines:
         t, pwm, rps = l.split(",")

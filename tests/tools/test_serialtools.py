@@ -196,9 +196,10 @@ def test_capture_writes_identify_csv(pty_pair, tmp_path):
         with FakeNode(pty_pair, script):
             res, info = S.capture(ser, out, duration=0.6)
     rows = out.read_text().splitlines()
-    assert rows[0] == "time_ms,pwm,rps"
-    assert rows[1:4] == ["0,0,0", "20,7,2.5", "40,14,5"]          # rps = counts * 2.5 (20 slots, 20 ms)
-    assert len(rows) == 1 + len(good) and info == {"rows": 29, "missing_samples": 1}
+    # the sketch's pairing (a row: the duty of a tick and its counts) and slots, then the columns
+    assert rows[:2] == ["#wncs-ident v1 pairing=same-tick slots=20", "time_ms,pwm,rps"]
+    assert rows[2:5] == ["0,0,0", "20,7,2.5", "40,14,5"]          # rps = counts * 2.5 (20 slots, 20 ms)
+    assert len(rows) == 2 + len(good) and info == {"rows": 29, "missing_samples": 1}
     assert rows[-1] == "580,203,72.5"
 
 
@@ -207,7 +208,8 @@ def test_capture_rescales_duty_and_counts(pty_pair, tmp_path):
     with serial.Serial(pty_pair.path, 115200, timeout=0.05) as ser:
         with FakeNode(pty_pair, (P.log_header("ident") + "\n").encode() + b"100,5,4095,63\n"):
             S.capture(ser, out, duration=0.4, slots=315, ts=0.02, duty_max=4095)
-    assert out.read_text().splitlines()[1] == "100,255.0,10"      # 63 / 315 / 0.02 = 10 rps
+    assert out.read_text().splitlines()[:3] == ["#wncs-ident v1 pairing=same-tick slots=315", "time_ms,pwm,rps",
+                                                "100,255.0,10"]      # 63 / 315 / 0.02 = 10 rps
 
 
 def test_capture_of_another_role_is_an_error(pty_pair, tmp_path):

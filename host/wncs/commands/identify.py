@@ -8,10 +8,14 @@ prints a short summary and writes ``plant.json`` (docs/formats.md).
 
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from wncs.design.iddata import PAIRINGS, ident_header
+from wncs.registry import MODEL_FULL_SCALE
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_json, atomic_write_text
 
@@ -31,6 +35,11 @@ def add_arguments(p):
     p.add_argument("--output-col", metavar="C", help="name of the output (speed) column")
     p.add_argument("--output-units", choices=("rps", "rpm", "rad/s"), dest="output_units",
                    help="unit of the output (speed) column (default: from the column name, rps if it names none)")
+    p.add_argument("--slots", type=_slots, help="encoder slots per revolution: converts a counts column to rps "
+                   "(default: the file's #wncs-ident slots=)")
+    p.add_argument("--pairing", choices=PAIRINGS, help="how each row pairs duty and speed: same-tick (the duty and "
+                   "the counts of one tick: the ident sketch, `wncs capture`) or next-tick (the speed measured, then "
+                   "the row's duty applied: the thesis logger) (default: the file's #wncs-ident line, else next-tick)")
     p.add_argument("--input-delay", action="store_true", help="also estimate an input (transport) delay")
     p.add_argument("--sensor", choices=("average", "sample"), default="average",
                    help="output is the speed averaged over each period (encoder counts, default) "
@@ -40,6 +49,17 @@ def add_arguments(p):
     p.add_argument("--simulate-thesis", metavar="DIR",
                    help="write thesis-like ident.csv and val.csv into DIR (no motor needed) and stop")
     p.add_argument("--seed", type=int, default=0, help="seed of --simulate-thesis (default 0)")
+
+
+def _slots(text):
+    """``--slots``: a whole number of slots >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of slots") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n} slots: an encoder disc has at least 1")
+    return n
 
 
 def register(subparsers):
@@ -52,7 +72,7 @@ def register(subparsers):
 
 
 def _write_experiment_csv(path, exp):
-    lines = ["time_ms,pwm,rps"]
+    lines = [ident_header("next-tick"), "time_ms,pwm,rps"]   # the thesis logger's pairing (simulate_experiment)
     for t, u, y in zip(exp.t, exp.duty, exp.rps):
         lines.append(f"{int(round(t * 1000))},{int(u)},{y:g}")
     atomic_write_text(path, "\n".join(lines) + "\n")
@@ -108,7 +128,7 @@ def run(args) -> int:
         # an atomic write renames over the target: never replace a device or a pipe
         raise WncsError(f"-o {out_path} is not a regular file; give a file name such as plant.json")
     cols = dict(time_col=args.time_col, input_col=args.input_col, output_col=args.output_col,
-                output_units=args.output_units)
+                output_units=args.output_units, slots=args.slots, pairing=args.pairing)
     data = ident.load_csv(args.data, **cols)
     val = ident.load_csv(args.validate, **cols) if args.validate else None
     if val is not None and val.units["input"] != data.units["input"]:
@@ -118,6 +138,7 @@ def run(args) -> int:
           f"{data.time_unit_detected} ({data.time_unit_reason}); columns {data.names['time']}, "
           f"{data.names['input']} ({data.units['input']}), {data.names['output']} ({data.units['output']})")
     print(f"  speed unit {data.units['output']}: {data.output_unit_reason}")
+    print(f"  pairing {data.pairing}: {data.pairing_reason}")
     if val is not None:
         print(f"{val.source}: {len(val)} samples every {val.ts * 1000:.4g} ms; time stamps in "
               f"{val.time_unit_detected} ({val.time_unit_reason})")
@@ -141,4 +162,7 @@ def run(args) -> int:
                               validation_source=val.source if val is not None else None)
     atomic_write_json(out_path, doc)
     print(f"wrote {out_path}")
+    # after the model is written: a run that fails says one line, its error
+    for w in data.warnings + (val.warnings if val is not None else []) + ident.plausibility(chosen, data, MODEL_FULL_SCALE):
+        print(f"wncs identify: warning: {w}", file=sys.stderr)
     return 0

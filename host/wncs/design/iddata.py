@@ -22,7 +22,8 @@ from wncs.design.units import per_rps
 from wncs.errors import WncsError
 from wncs.fileio import read_text
 
-__all__ = ["Data", "load_csv", "make_data", "MIN_SAMPLES", "UNEVEN_TOLERANCE"]
+__all__ = ["Data", "load_csv", "make_data", "ident_header", "MIN_SAMPLES", "UNEVEN_TOLERANCE", "PAIRINGS",
+           "DEFAULT_PAIRING", "IDENT_HEADER"]
 
 #: Fewest samples accepted by :func:`load_csv`.
 MIN_SAMPLES = 20
@@ -35,8 +36,22 @@ UNEVEN_TOLERANCE = 0.10
 
 _TIME_NAMES = ("time_ms", "t_ms", "time_s", "t_s", "timestamp_ms", "millis", "ms", "time", "t", "timestamp")
 _INPUT_NAMES = ("pwm", "duty", "u", "input", "pwm_duty", "duty_pwm", "volts", "voltage", "v")
-_OUTPUT_NAMES = ("rps", "rpm", "speed", "speed_rps", "speed_rpm", "speed_crps", "y", "output", "omega")
-_OUTPUT_SCALE = {"rpm": ("rpm", 1.0), "crps": ("rps", 0.01), "rps": ("rps", 1.0)}
+_OUTPUT_NAMES = ("rps", "rpm", "rad_s", "counts", "speed", "speed_rps", "speed_rpm", "speed_crps", "speed_rad_s",
+                 "omega", "omega_rad_s", "y", "output")
+#: What a speed column's name says of its unit, tried in this order (the whole name or its ``_``
+#: suffix): (unit, scale to that unit). ``counts`` is encoder counts per sample (``--slots`` converts).
+_OUTPUT_SCALE = (("crps", ("rps", 0.01)), ("rad_s", ("rad/s", 1.0)), ("rad/s", ("rad/s", 1.0)), ("rpm", ("rpm", 1.0)),
+                 ("rps", ("rps", 1.0)), ("counts", ("counts", 1.0)))
+
+#: How a row pairs its duty with its speed (the ``pairing=`` of a ``#wncs-ident`` header line):
+#: ``same-tick``: the duty applied during a tick and the encoder counts of that tick (the identification
+#: sketch, ``wncs capture``); ``next-tick``: the speed over the period that ended at the row's time stamp,
+#: then the row's duty applied from it on (the thesis logger, 2.4.5; ``wncs identify --simulate-thesis``).
+PAIRINGS = ("same-tick", "next-tick")
+#: A file that does not say its pairing is read as this (and warned about)
+DEFAULT_PAIRING = "next-tick"
+#: The identification CSV's own header line (docs/formats.md)
+IDENT_HEADER = "#wncs-ident"
 
 
 @dataclass
@@ -65,6 +80,14 @@ class Data:
         How the time unit was decided (column-name suffix or median step).
     output_unit_reason : str
         How the speed unit was decided (``--output-units``, the column name, or assumed).
+    pairing : str
+        How the file paired each duty with a speed (:data:`PAIRINGS`). The arrays are aligned to
+        ``next-tick`` (each speed the mean over the period before its sample, driven by the previous
+        row's duty), what :func:`wncs.design.ident.tfest` models: a ``same-tick`` file loses its first row.
+    pairing_reason : str
+        How the pairing was decided (the file's header line, ``--pairing``, or assumed).
+    warnings : list of str
+        What the caller should print: a file that does not say its pairing.
     """
 
     t: np.ndarray
@@ -77,6 +100,9 @@ class Data:
     source: str = "<array>"
     time_unit_reason: str = "given in s"
     output_unit_reason: str = "given"
+    pairing: str = DEFAULT_PAIRING
+    pairing_reason: str = "given"
+    warnings: list = field(default_factory=list)
 
     def __len__(self):
         return int(self.y.size)
@@ -154,7 +180,7 @@ def _delimiter(text: str) -> str:
         return ","
 
 
-def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=None) -> Data:
+def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=None, slots=None, pairing=None) -> Data:
     """Read an experiment from a CSV file (header row; ``#`` lines are comments).
 
     Columns are found by name (case-insensitive): time ``time_ms, t_ms,
@@ -170,9 +196,16 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
     The time unit comes from the time column's suffix (``_ms`` / ``_s``);
     without one it is detected: a median step > 1 means milliseconds. The
     decision is recorded in ``time_unit_detected`` and ``time_unit_reason``.
-    The output unit is ``output_units`` (``rps``, ``rpm`` or ``rad/s``) when
-    given; only without it is it taken from the column name (rpm if the name
-    says rpm, else rps), and ``output_unit_reason`` says which.
+    The output unit comes from the column's name (``..._rps``, ``..._rpm``, ``..._rad_s``, ``..._crps``
+    or ``counts``) or from ``output_units`` (``rps``, ``rpm`` or ``rad/s``); a name and a flag that
+    disagree are an error, and a name that says nothing is rps (``output_unit_reason`` says which).
+    A ``counts`` column is encoder counts per sample, converted to rps with ``slots`` (slots per
+    revolution: the argument or the header line's ``slots=``): ``counts / slots / ts``.
+
+    A ``#wncs-ident v1 pairing=same-tick|next-tick [slots=N]`` line (:func:`ident_header`) says how the
+    rows pair duty and speed (:data:`PAIRINGS`); so does ``pairing`` (they must agree), and the
+    identification sketch's own log (``#wncs-log ... role=ident``) is same-tick. A file that says
+    nothing is read as next-tick, with a warning in ``warnings``. The arrays are aligned to next-tick.
 
     Raises
     ------
@@ -180,7 +213,8 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
         Missing file; missing or unknown column (lists the available ones);
         a non-numeric or NaN value (with its line number); time stamps that
         do not increase or are uneven (a step more than 10 % off the median,
-        with its line number); fewer than 20 samples.
+        with its line number); fewer than 20 samples; a unit, a slot count or a pairing that two
+        sources give differently; a counts column without a slot count.
     """
     path = Path(path)
     where = str(path)
@@ -188,6 +222,7 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
 
     delim = _delimiter(text)
     header = None
+    said = {}   # what the file's header lines say: key -> (value, where it says so)
     rows = []  # (line number, fields)
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
@@ -196,6 +231,10 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
         if s.startswith("#"):
             if header is None and s.startswith("#wncs-log") and "fields=" in s:
                 header = [f.strip() for f in s.split("fields=", 1)[1].split()[0].split(",")]
+                if "role=ident" in s.split():
+                    said.setdefault("pairing", ("same-tick", f"line {lineno}: the identification sketch's log"))
+            elif s.split()[0] == IDENT_HEADER:
+                _ident_line(s, lineno, where, said)
             continue
         fields = next(csv.reader(io.StringIO(s), delimiter=delim))
         if delim != ",":
@@ -252,20 +291,92 @@ def load_csv(path, time_col=None, input_col=None, output_col=None, output_units=
     t = t_raw / k
     ts = float(np.median(np.diff(t_raw))) / k
     yname = lower[yi]
-    out_unit, scale = "rps", 1.0
-    out_reason = f"assumed: the column name {header[yi]!r} names no unit; give --output-units if it is not rps"
+    name_unit, scale = None, 1.0
+    for key, (un, sc) in _OUTPUT_SCALE:  # crps before rps
+        if key in yname:
+            name_unit, scale = un, sc
+            break
     if output_units is not None:
-
         per_rps(output_units, "--output-units")
+        if name_unit is not None and name_unit != output_units:
+            raise WncsError(f"{where}: --output-units {output_units} contradicts the output column {header[yi]!r}, "
+                            f"which is in {name_unit}; drop --output-units or rename the column")
         out_unit, out_reason = output_units, "given (--output-units)"
+    elif name_unit is not None:
+        out_unit = name_unit
+        out_reason = f"from the column name {header[yi]!r}"
     else:
-        for key, (un, sc) in _OUTPUT_SCALE.items():  # crps before rps
-            if key in yname:
-                out_unit, scale = un, sc
-                out_reason = f"from the column name {header[yi]!r}; give --output-units to override"
-                break
+        out_unit = "rps"
+        out_reason = f"assumed: the column name {header[yi]!r} names no unit; give --output-units if it is not rps"
+    y = vals[:, 2] * scale
+    n_slots = _agree("slots", slots, "--slots", said, where)
+    if out_unit == "counts":
+        if n_slots is None:
+            raise WncsError(f"{where}: the output column {header[yi]!r} is encoder counts per sample: give --slots N "
+                            "(the encoder disc's slots per revolution) to convert them to speed")
+        y = y / (n_slots * ts)
+        out_unit = "rps"
+        out_reason = f"encoder counts of the column {header[yi]!r} / {n_slots} slots / {ts * 1000:g} ms"
+    elif n_slots is not None and slots is not None:
+        raise WncsError(f"{where}: --slots {slots}: the output column {header[yi]!r} is a speed ({out_unit}), not "
+                        "encoder counts; drop --slots")
+    pair = _agree("pairing", pairing, "--pairing", said, where)
+    warnings = []
+    if pair is None:
+        pair, pair_reason = DEFAULT_PAIRING, "assumed"
+        warnings.append(f"{where}: no {IDENT_HEADER} line says how its rows pair duty and speed: read as "
+                        f"{DEFAULT_PAIRING} (each speed measured before its row's duty was applied, the thesis "
+                        f"logger); a `wncs capture` file is same-tick: add '{ident_header('same-tick')}' or give "
+                        "--pairing")
+    else:
+        pair_reason = "given (--pairing)" if pairing is not None else said["pairing"][1]
+    u = vals[:, 1].copy()
+    if pair == "same-tick":   # row k: duty and counts of tick k; the counts of tick k-1 go with duty k
+        if t.size < MIN_SAMPLES + 1:
+            raise WncsError(f"{where}: only {t.size} samples; identification needs at least {MIN_SAMPLES + 1} of a "
+                            "same-tick file (record a longer experiment)")
+        t, u, y = t[:-1], u[1:], y[:-1]
     uname = lower[ui]
     in_unit = "volts" if ("volt" in uname or uname == "v") else "pwm"
-    return Data(t, vals[:, 1].copy(), vals[:, 2] * scale, ts,
+    return Data(t, u, y, ts,
                 {"time": header[ti], "input": header[ui], "output": header[yi]},
-                {"input": in_unit, "output": out_unit, "time": "s"}, unit, path.name, reason, out_reason)
+                {"input": in_unit, "output": out_unit, "time": "s"}, unit, path.name, reason, out_reason,
+                pair, pair_reason, warnings)
+
+
+def ident_header(pairing, slots=None):
+    """The identification CSV's header line (before its column row): ``#wncs-ident v1 pairing=... [slots=N]``."""
+    if pairing not in PAIRINGS:
+        raise WncsError(f"pairing must be one of {', '.join(PAIRINGS)} (got {pairing!r})")
+    return f"{IDENT_HEADER} v1 pairing={pairing}" + (f" slots={int(slots)}" if slots is not None else "")
+
+
+def _ident_line(s, lineno, where, said):
+    """Read a ``#wncs-ident`` line's keys into ``said`` (version v1; pairing, slots; other keys are left to
+    later versions)."""
+    words = s.split()
+    if len(words) < 2 or words[1] != "v1":
+        raise WncsError(f"{where}: line {lineno}: {IDENT_HEADER} of version {words[1] if len(words) > 1 else 'none'}; "
+                        "this wncs reads v1 (update wncs, or write the line as in docs/formats.md)")
+    for w in words[2:]:
+        key, eq, val = w.partition("=")
+        if not eq:
+            continue
+        if key == "pairing":
+            if val not in PAIRINGS:
+                raise WncsError(f"{where}: line {lineno}: pairing={val} is not one of {', '.join(PAIRINGS)}")
+            said["pairing"] = (val, f"line {lineno} ({IDENT_HEADER})")
+        elif key == "slots":
+            if not val.isdigit() or int(val) < 1:
+                raise WncsError(f"{where}: line {lineno}: slots={val} is not a whole number of slots >= 1")
+            said["slots"] = (int(val), f"line {lineno} ({IDENT_HEADER})")
+
+
+def _agree(key, given, flag, said, where):
+    """The value of ``key`` from the flag or the file's header (None if neither says); the two must agree."""
+    if key in said and given is not None and said[key][0] != given:
+        raise WncsError(f"{where}: {flag} {given} contradicts {said[key][1]}, which says {key}={said[key][0]}; "
+                        f"drop {flag} or fix the file")
+    if given is not None:
+        return given
+    return said[key][0] if key in said else None

@@ -41,6 +41,8 @@ __all__ = [
     "candidate_fits",
     "select_order",
     "to_plant_json",
+    "plausibility",
+    "PLAUSIBLE_TOP_RPS",
     "format_tf",
     "MIN_SAMPLES",
     "UNEVEN_TOLERANCE",
@@ -702,6 +704,42 @@ def select_order(models, validation=None):
         lines.append(f"{m.order:>5}  {f:>20.2f}  {m.fit_percent:>10.2f}  {m}{mark}")
     lines.append(f"rule (thesis 2.4.10): fits within {ORDER_RULE_POINTS:g} points -> the lower order")
     return chosen, "\n".join(lines)
+
+
+#: The speeds a DC servo motor's model may reach at full duty before :func:`plausibility` warns (rps):
+#: 3 rpm to 300,000 rpm (wider than any DC servo motor: what lies outside is a unit or a scale mixed up)
+PLAUSIBLE_TOP_RPS = (0.05, 5000.0)
+
+
+def plausibility(model, data, full_scale=255):
+    """Warnings for an identified model that no real motor of this kind has (one line each, empty if none).
+
+    A top speed ``K full_scale`` (in rps) outside :data:`PLAUSIBLE_TOP_RPS` (a unit or a scale mixed up:
+    rad/s taken for rps, counts for speed); a pole faster than half the sampling rate or slower than a third
+    of the record (neither can be told from the data); an input delay longer than a tenth of the record.
+    """
+    out = []
+    top = abs(model.in_units("rps").gain) * full_scale if data.units.get("input") == "pwm" else None
+    lo, hi = PLAUSIBLE_TOP_RPS
+    if top is not None and not lo <= top <= hi:
+        out.append(f"K = {model.in_units('rps').gain:.4g} rps/count is {top:.4g} rps ({top * 60:.4g} rpm) at full duty, "
+                   f"outside {lo:g}-{hi:g} rps of a DC servo motor: check the speed column's unit (--output-units) "
+                   "and scale (--slots for encoder counts)")
+    span = float(data.t[-1] - data.t[0]) if len(data) > 1 else 0.0
+    for p in np.atleast_1d(model.poles):
+        if p.real >= 0:
+            continue
+        tc = 1.0 / abs(p.real)
+        if tc < data.ts / 2:
+            out.append(f"a time constant of {tc * 1000:.3g} ms is below half the {data.ts * 1000:g} ms sample "
+                       "period: the data cannot show it; sample faster or fit --order 1")
+        elif span > 0 and tc > span / 3:
+            out.append(f"a time constant of {tc:.3g} s is more than a third of the {span:.3g} s record: the data "
+                       "cannot show it settle; record longer")
+    if span > 0 and model.input_delay > span / 10:
+        out.append(f"the input delay {model.input_delay * 1000:.3g} ms is longer than a tenth of the {span:.3g} s "
+                   "record: record longer, or check the time column")
+    return out
 
 
 def to_plant_json(model, validation_fit=None, candidates=(), validation_source=None):

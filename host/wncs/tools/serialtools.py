@@ -35,6 +35,7 @@ from typing import Callable, TextIO
 
 import serial
 
+from wncs.design.iddata import ident_header
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, check_output_file
 from wncs.firmware.logformat import LogStream, log_fields
@@ -747,7 +748,8 @@ def log_csv(port, path, baud: int = 115200, duration: float | None = None, role:
 
 def capture(port, path, baud: int = 115200, duration: float | None = None, slots: int = 20, ts: float = 0.02,
             duty_max: int = MODEL_FULL_SCALE) -> tuple[ReadResult, dict]:
-    """Record an ``ident`` stream to ``path`` as ``time_ms,pwm,rps`` for ``wncs identify``.
+    """Record an ``ident`` stream to ``path`` as ``time_ms,pwm,rps`` for ``wncs identify``, after the line
+    ``#wncs-ident v1 pairing=same-tick slots=N`` (the sketch pairs the duty of a tick with its counts).
 
     ``rps = counts / slots / ts`` (2.5 rps per count at 20 slots, 20 ms,
     docs/formats.md); ``pwm = duty * 255 / duty_max`` (the 8-bit duty of the
@@ -776,6 +778,7 @@ def capture(port, path, baud: int = 115200, duration: float | None = None, slots
     res = read_log(port, baud, duration, Role.IDENT, raw=True, on_record=add)
     if not rows:
         raise _no_records(port, baud, res, need=Role.IDENT)
-    atomic_write_text(path, _csv(["time_ms", "pwm", "rps"], rows))
+    # the sketch's pairing (a row: the duty of a tick and its counts) and its slot count, said in the file
+    atomic_write_text(path, ident_header("same-tick", slots) + "\n" + _csv(["time_ms", "pwm", "rps"], rows))
     info["rows"] = len(rows)
     return res, info

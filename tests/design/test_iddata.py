@@ -1,0 +1,134 @@
+"""wncs.design.iddata: the identification CSV's pairing and units, read the way the node logs them.
+
+The data are what the identification sketch logs: the motor (wncs.sim.motor.Motor: an exact zero-order
+hold over each 20 ms tick, the shaft angle integrated, the encoder's whole slot edges counted) driven by
+the random potentiometer, one row per tick holding the duty applied during the tick and the counts of
+that tick (``same-tick``), under the ``#wncs-ident`` line that ``wncs capture`` writes.
+"""
+
+import numpy as np
+import pytest
+
+from wncs.design.iddata import DEFAULT_PAIRING, ident_header, load_csv
+from wncs.design.ident import plausibility, select_order, tfest
+from wncs.errors import WncsError
+from wncs.sim.motor import Motor
+from wncs.sim.plant import random_potentiometer
+
+TS = 0.02
+
+
+def _sketch_rows(k_gain, tau, slots, n=2500, seed=0):
+    """(duty, counts) per tick of the identification sketch on a first-order motor K/(tau s + 1)."""
+    m = Motor((k_gain / tau,), (1.0, 1.0 / tau), ts=TS, slots=slots, seed=seed)
+    m.reset()
+    duty = random_potentiometer(n, TS, seed=seed)
+    counts = []
+    for d in duty:
+        m.hold(d, TS)              # the duty of this tick ...
+        counts.append(m.read_encoder())   # ... and the counts of the same tick
+    return duty, np.array(counts)
+
+
+def _write(path, duty, counts, head, column="counts", scale=1.0):
+    lines = ([head] if head else []) + [f"time_ms,pwm,{column}"]
+    lines += [f"{20 * (k + 1)},{int(d)},{c * scale:g}" for k, (d, c) in enumerate(zip(duty, counts))]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+# the range of the issue: time constants 30 ms to 1 s, 11 to 1000 slots, gains 0.05 to 5 rps/count
+MOTORS = [(0.4, 0.15, 100), (1.07, 0.04, 11), (1.07, 0.03, 60), (1.07, 1.0, 1000), (0.05, 0.5, 11), (5.0, 0.06, 500)]
+
+
+@pytest.mark.parametrize("k_gain, tau, slots", MOTORS, ids=[f"K{k}-tau{int(t * 1000)}ms-{s}slots" for k, t, s in MOTORS])
+def test_a_same_tick_capture_identifies_the_motor(tmp_path, k_gain, tau, slots):
+    """K and tau within 1 % (the goal is 5 %; noise-free whole counts give 0.2 % at worst, the 11-slot
+    0.5 s motor), the first order chosen, from the counts and the slots the capture line gives."""
+    duty, counts = _sketch_rows(k_gain, tau, slots)
+    data = load_csv(_write(tmp_path / "ident.csv", duty, counts, ident_header("same-tick", slots)))
+    assert data.pairing == "same-tick" and "line 1" in data.pairing_reason and data.warnings == []
+    assert data.units["output"] == "rps" and len(data) == len(duty) - 1
+    models = [tfest(data, order=o) for o in (1, 2)]
+    chosen, _ = select_order(models)
+    assert chosen.order == 1
+    assert models[0].gain == pytest.approx(k_gain, rel=0.01)
+    assert models[0].time_constant == pytest.approx(tau, rel=0.01)
+    assert plausibility(models[0], data) == []
+
+
+def test_the_wrong_pairing_halves_a_fast_motor(tmp_path):
+    """The same 40 ms, 11-slot capture read as next-tick (what a file without the line means): tau comes
+    out near 20 ms, a sample short. This is what the line prevents."""
+    duty, counts = _sketch_rows(1.07, 0.04, 11)
+    p = _write(tmp_path / "bare.csv", duty, counts, None)
+    data = load_csv(p, slots=11)
+    assert data.pairing == DEFAULT_PAIRING == "next-tick" and data.pairing_reason == "assumed"
+    assert len(data.warnings) == 1 and "#wncs-ident" in data.warnings[0] and "--pairing" in data.warnings[0]
+    assert tfest(data, order=1).time_constant == pytest.approx(0.0205, abs=0.002)
+    same = load_csv(p, slots=11, pairing="same-tick")
+    assert same.warnings == [] and same.pairing_reason == "given (--pairing)"
+    assert tfest(same, order=1).time_constant == pytest.approx(0.04, rel=0.01)
+
+
+def test_the_sketchs_own_log_is_same_tick_counts(tmp_path):
+    """The raw ``#wncs-log ... role=ident`` stream (t_ms, sample, duty, counts) reads as same-tick counts."""
+    duty, counts = _sketch_rows(1.07, 0.257, 20, n=300)
+    lines = ["#wncs-log v2 role=ident fields=t_ms,sample,duty,counts"]
+    lines += [f"{20 * (k + 1)},{k & 0xFF},{int(d)},{c}" for k, (d, c) in enumerate(zip(duty, counts))]
+    p = tmp_path / "log.csv"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(WncsError, match="'counts' is encoder counts per sample: give --slots N"):
+        load_csv(p)
+    data = load_csv(p, slots=20)
+    assert data.pairing == "same-tick" and "identification sketch" in data.pairing_reason
+    np.testing.assert_allclose(data.y[:3], counts[:3] / 20 / TS)   # 2.5 rps per count
+    np.testing.assert_array_equal(data.u[:3], duty[1:4])            # counts of tick k with the duty of k + 1
+
+
+@pytest.mark.parametrize("column, scale, unit", [("omega_rad_s", 2 * np.pi, "rad/s"), ("speed_rpm", 60.0, "rpm"),
+                                                 ("speed_crps", 100.0, "rps"), ("rps", 1.0, "rps")])
+def test_the_column_name_gives_the_unit(tmp_path, column, scale, unit):
+    duty, counts = _sketch_rows(1.07, 0.257, 20, n=300)
+    p = _write(tmp_path / "u.csv", duty, counts / 20 / TS, ident_header("same-tick"), column, scale)
+    data = load_csv(p)
+    assert data.units["output"] == unit and column in data.output_unit_reason
+    k = tfest(data, order=1).in_units("rps").gain
+    assert k == pytest.approx(1.07, rel=0.01)   # the same motor in rps, whatever the file's unit
+
+
+@pytest.mark.parametrize("head, column, kwargs, needles", [
+    (ident_header("same-tick"), "omega_rad_s", {"output_units": "rpm"},
+     ["--output-units rpm contradicts the output column 'omega_rad_s'", "rad/s"]),
+    (ident_header("same-tick"), "counts", {"output_units": "rps"}, ["contradicts", "counts"]),
+    (ident_header("same-tick", 20), "counts", {"slots": 11}, ["--slots 11 contradicts line 1", "slots=20"]),
+    (ident_header("same-tick"), "rps", {"slots": 20}, ["--slots 20", "is a speed (rps)", "drop --slots"]),
+    (ident_header("next-tick"), "rps", {"pairing": "same-tick"}, ["--pairing same-tick contradicts line 1",
+                                                                  "pairing=next-tick"]),
+    ("#wncs-ident v2 pairing=same-tick", "rps", {}, ["#wncs-ident of version v2", "reads v1"]),
+    ("#wncs-ident v1 pairing=sometimes", "rps", {}, ["pairing=sometimes is not one of same-tick, next-tick"]),
+    ("#wncs-ident v1 slots=0", "counts", {}, ["slots=0 is not a whole number of slots >= 1"]),
+], ids=["units-vs-name", "units-vs-counts", "slots-vs-line", "slots-on-speed", "pairing-vs-line", "version",
+        "bad-pairing", "bad-slots"])
+def test_contradictions_are_one_line_naming_both(tmp_path, head, column, kwargs, needles):
+    duty, counts = _sketch_rows(1.07, 0.257, 20, n=40)
+    p = _write(tmp_path / "c.csv", duty, counts, head, column)
+    with pytest.raises(WncsError) as exc:
+        load_csv(p, **kwargs)
+    msg = str(exc.value)
+    assert "\n" not in msg
+    for n in needles:
+        assert n in msg, msg
+
+
+def test_implausible_models_are_named(tmp_path):
+    """rad/s data read as rps at 2345x (K = 2509 rps/count: 640,000 rps at full duty) is warned about; so
+    is a motor whose time constant the record cannot show."""
+    duty, counts = _sketch_rows(1.07, 0.257, 20, n=600)
+    data = load_csv(_write(tmp_path / "big.csv", duty, counts / 20 / TS, ident_header("same-tick"), "rps", 2345.0))
+    w = plausibility(tfest(data, order=1), data)
+    assert len(w) == 1 and "rps/count" in w[0] and "outside 0.05-5000 rps" in w[0] and "--output-units" in w[0]
+    duty, counts = _sketch_rows(1.07, 8.0, 1000, n=300)   # tau 8 s, a 6 s record
+    data = load_csv(_write(tmp_path / "slow.csv", duty, counts, ident_header("same-tick", 1000)))
+    w = plausibility(tfest(data, order=1), data)
+    assert any("more than a third of the" in x for x in w), w
