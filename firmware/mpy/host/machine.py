@@ -7,7 +7,8 @@ handler, the PWM its duty_u16, the UARTs are byte FIFOs (RX pushed by the emulat
 collected per write call), the Timer keeps its callback for the emulator to call every Ts,
 ADC.read_u16 returns what the emulator set, the WDT remembers when it was last fed (in the
 emulator's ms, ``time.NOW``). A UART given ``set_fail(True)`` raises OSError as a failing driver does.
-On the 32-bit VM the UART's FIFOs are its C ``wncs_shim.Fifo``, as the board's driver is C.
+On the 32-bit VM the UART's FIFOs are its C ``wncs_shim.Fifo``, and Pin.value and PWM.duty_u16 its C
+``wncs_shim.PinValue`` and ``PwmDuty``, as the board's driver is C.
 Nothing allocates after construction, so the allocation check of the node's step measures the node.
 """
 
@@ -30,10 +31,10 @@ except ImportError:  # CPython
     def _copy(dst, d0, src, s0, n):
         dst[d0:d0 + n] = src[s0:s0 + n]
 
-try:  # a VM with wncs_shim (the 32-bit VM): the UART's FIFOs in C, as the board's driver is
-    from wncs_shim import Fifo as _Fifo
+try:  # a VM with wncs_shim (the 32-bit VM): the UART's FIFOs, Pin.value and PWM.duty_u16 in C, as the board's are
+    from wncs_shim import Fifo as _Fifo, PinValue as _PinValue, PwmDuty as _PwmDuty
 except ImportError:   # the unix port, CPython
-    _Fifo = None
+    _Fifo = _PinValue = _PwmDuty = None
 
 _pins = {}
 _uarts = {}
@@ -78,6 +79,8 @@ class Pin:
         self.handler = None
         self.trigger = 0
         self.hard = False
+        if _PinValue is not None:
+            self.value = _PinValue(self)   # value() in C (the same rule as the method below)
         _pins[ident] = self
 
     def irq(self, handler=None, trigger=1, hard=False):
@@ -103,6 +106,8 @@ class PWM:
         self.f = freq
         self.duty = duty_u16
         self.writes = 0
+        if _PwmDuty is not None:
+            self.duty_u16 = _PwmDuty(self)   # duty_u16() in C (the same rule as the method below)
 
     def duty_u16(self, v=None):
         if v is None:

@@ -12,6 +12,10 @@
 // driver is C. The node's side: any(), readinto(buf[, nbytes]) (None when empty), write(buf) (each call's
 // end recorded as a chunk); the emulator's: push(data), take() -> (bytes, [chunk ends]), clear_tx(),
 // tx_pending(), set_fail(flag) (any() and readinto() then raise OSError EIO, as a failing driver does).
+//
+// PinValue(pin), PwmDuty(pwm): the `machine` shim's Pin.value([v]) and PWM.duty_u16([v]) of one object, in
+// C as the board's are; the shim binds one to each Pin and PWM it makes. They keep the object's state in
+// its Python attributes (`v`; `duty` and `writes`), which the emulator reads.
 #include <string.h>
 
 #include "py/mperrno.h"
@@ -227,6 +231,60 @@ static MP_DEFINE_CONST_OBJ_TYPE(
     locals_dict, &shim_fifo_locals
     );
 
+// ------------------------------------------------------------------ Pin.value, PWM.duty_u16
+
+typedef struct {
+    mp_obj_base_t base;
+    mp_obj_t owner;   // the shim's Pin or PWM object
+} shim_accessor_t;
+
+static mp_obj_t shim_accessor_make_new(const mp_obj_type_t *type, size_t n_args, size_t n_kw, const mp_obj_t *args) {
+    mp_arg_check_num(n_args, n_kw, 1, 1, false);
+    shim_accessor_t *a = mp_obj_malloc(shim_accessor_t, type);
+    a->owner = args[0];
+    return MP_OBJ_FROM_PTR(a);
+}
+
+// value() -> pin.v; value(x) -> pin.v = 1 if x else 0
+static mp_obj_t shim_pin_value_call(mp_obj_t self_in, size_t n_args, size_t n_kw, const mp_obj_t *args) {
+    shim_accessor_t *a = MP_OBJ_TO_PTR(self_in);
+    mp_arg_check_num(n_args, n_kw, 0, 1, false);
+    if (n_args == 0 || args[0] == mp_const_none) {
+        return mp_load_attr(a->owner, MP_QSTR_v);
+    }
+    mp_store_attr(a->owner, MP_QSTR_v, MP_OBJ_NEW_SMALL_INT(mp_obj_is_true(args[0]) ? 1 : 0));
+    return mp_const_none;
+}
+
+static MP_DEFINE_CONST_OBJ_TYPE(
+    shim_pin_value_type, MP_QSTR_PinValue, MP_TYPE_FLAG_NONE,
+    make_new, shim_accessor_make_new,
+    call, shim_pin_value_call
+    );
+
+// duty_u16() -> pwm.duty; duty_u16(v) -> 0 <= v <= 65535 (else ValueError), pwm.duty = v, pwm.writes += 1
+static mp_obj_t shim_pwm_duty_call(mp_obj_t self_in, size_t n_args, size_t n_kw, const mp_obj_t *args) {
+    shim_accessor_t *a = MP_OBJ_TO_PTR(self_in);
+    mp_arg_check_num(n_args, n_kw, 0, 1, false);
+    if (n_args == 0 || args[0] == mp_const_none) {
+        return mp_load_attr(a->owner, MP_QSTR_duty);
+    }
+    mp_int_t v = mp_obj_get_int(args[0]);
+    if (v < 0 || v > 65535) {
+        mp_raise_ValueError(MP_ERROR_TEXT("duty_u16 must be 0..65535"));
+    }
+    mp_store_attr(a->owner, MP_QSTR_duty, MP_OBJ_NEW_SMALL_INT(v));
+    mp_int_t w = mp_obj_get_int(mp_load_attr(a->owner, MP_QSTR_writes));
+    mp_store_attr(a->owner, MP_QSTR_writes, mp_obj_new_int(w + 1));
+    return mp_const_none;
+}
+
+static MP_DEFINE_CONST_OBJ_TYPE(
+    shim_pwm_duty_type, MP_QSTR_PwmDuty, MP_TYPE_FLAG_NONE,
+    make_new, shim_accessor_make_new,
+    call, shim_pwm_duty_call
+    );
+
 static const mp_rom_map_elem_t shim_globals_table[] = {
     { MP_ROM_QSTR(MP_QSTR___name__), MP_ROM_QSTR(MP_QSTR_wncs_shim) },
     { MP_ROM_QSTR(MP_QSTR_clock), MP_ROM_PTR(&shim_clock_obj) },
@@ -235,6 +293,8 @@ static const mp_rom_map_elem_t shim_globals_table[] = {
     { MP_ROM_QSTR(MP_QSTR_ticks_diff), MP_ROM_PTR(&shim_ticks_diff_obj) },
     { MP_ROM_QSTR(MP_QSTR_ticks_add), MP_ROM_PTR(&shim_ticks_add_obj) },
     { MP_ROM_QSTR(MP_QSTR_Fifo), MP_ROM_PTR(&shim_fifo_type) },
+    { MP_ROM_QSTR(MP_QSTR_PinValue), MP_ROM_PTR(&shim_pin_value_type) },
+    { MP_ROM_QSTR(MP_QSTR_PwmDuty), MP_ROM_PTR(&shim_pwm_duty_type) },
 };
 static MP_DEFINE_CONST_DICT(shim_globals, shim_globals_table);
 
