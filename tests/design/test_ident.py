@@ -355,7 +355,10 @@ def test_plant_json_follows_docs_formats(thesis_data):
     f1, f2 = validate(m1, val), validate(m2, val)
     doc = to_plant_json(m1, validation_fit=f1, candidates=[(m1, f1), (m2, f2)], validation_source="val")
     assert set(doc) == {"wncs_plant", "order", "num", "den", "gain", "time_constant", "input_delay", "fit_percent",
-                        "fit_estimation_percent", "units", "normalisation", "source", "candidates"}
+                        "fit_estimation_percent", "units", "normalisation", "source", "candidates", "uncertainty"}
+    assert set(doc["uncertainty"]) == {"gain", "time_constant"}   # no delay estimated: none reported
+    g = doc["uncertainty"]["gain"]
+    assert g["value"] == doc["gain"] and g["ci95"][0] < g["value"] < g["ci95"][1] and g["std"] > 0
     assert doc["wncs_plant"] == 1 and doc["order"] == 1
     assert doc["gain"] == pytest.approx(doc["num"][0] / doc["den"][1])
     assert doc["fit_percent"] == f1 and doc["fit_estimation_percent"] == m1.fit_percent
@@ -366,6 +369,7 @@ def test_plant_json_follows_docs_formats(thesis_data):
     json.dumps(doc)  # plain JSON types only
     doc2 = to_plant_json(m2)
     assert "gain" not in doc2 and "time_constant" not in doc2 and len(doc2["den"]) == 3
+    assert set(doc2["uncertainty"]) == {"gain"}
 
 
 def test_tfest_bad_arguments(thesis_data):
@@ -377,3 +381,37 @@ def test_tfest_bad_arguments(thesis_data):
     flat = make_data(ident.t, ident.u, np.zeros(len(ident)))
     with pytest.raises(WncsError, match="constant"):
         tfest(flat)
+
+
+# --------------------------------------------------------------------------- parameter uncertainty
+
+
+def test_the_reported_uncertainty_is_the_spread_of_refits():
+    """Monte Carlo check of the delta method: the thesis motor behind a 40 ms dead time (the logged duty
+    reaches it two samples late; an interior delay, not one on the bound at 0) with its averaged response
+    (a 10^6-slot encoder: no quantisation to speak of) plus white noise of 1 rps, 40 realisations on one
+    input. The spread (std) of the fitted K, tau and delay agrees with the std that tfest reports within
+    35 % (the std of 40 samples has a relative standard error of 11 %: 35 % is three of those)."""
+    from wncs.design.ident import uncertainty_table
+    from wncs.sim.motor import Motor
+    from wncs.sim.plant import simulate_experiment
+
+    duty = random_potentiometer(1500, TS, seed=5)
+    m = Motor(THESIS_NUM, THESIS_DEN, ts=TS, slots=10**6)
+    m.reset()
+    exp = simulate_experiment(m, np.r_[duty[:1], duty[:1], duty[:-2]])
+    rng = np.random.default_rng(11)
+    fits = []
+    for _ in range(40):
+        y = exp.rps + rng.normal(0.0, 1.0, exp.rps.size)
+        fits.append(tfest(make_data(exp.t, duty, y), order=1, input_delay=True))
+    assert np.mean([f.input_delay for f in fits]) == pytest.approx(0.04, abs=0.002)
+    for name, value in (("gain", lambda f: f.gain), ("time_constant", lambda f: f.time_constant),
+                        ("input_delay", lambda f: f.input_delay)):
+        spread = float(np.std([value(f) for f in fits], ddof=1))
+        reported = float(np.mean([f.uncertainty[name] for f in fits]))
+        assert reported == pytest.approx(spread, rel=0.35), (name, reported, spread)
+    t = uncertainty_table(fits[0])
+    k = t["gain"]
+    assert k["ci95"][0] < K_TRUE < k["ci95"][1] or abs(k["value"] - K_TRUE) < 3 * k["std"]
+    assert t["input_delay"]["ci95"][0] >= 0.0

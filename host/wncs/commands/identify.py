@@ -96,15 +96,24 @@ def _simulate_thesis(args):
 
 
 def _describe(model):
+    from wncs.design.ident import Z95  # deferred with the module: see run
+
     out = model.units.get("output", "rps")
+    u = model.uncertainty
+
+    def pm(name, scale=1.0):
+        return f" +- {Z95 * u[name] * scale:.2g}" if name in u else ""
+
     s = f"{model}  [{model.units.get('input', 'pwm')} -> {out}]"
     if model.order == 1:
-        s += f"\n    K = {model.gain:.5g} {out}/count, tau = {model.time_constant:.4g} s"
+        s += f"\n    K = {model.gain:.5g}{pm('gain')} {out}/count, tau = {model.time_constant:.4g}{pm('time_constant')} s"
     else:
         poles = ", ".join(f"{p:.4g}" for p in model.poles)
-        s += f"\n    K = {model.gain:.5g} {out}/count, poles {poles} rad/s"
-    if model.input_delay:
-        s += f", input delay {model.input_delay * 1000:.3g} ms"
+        s += f"\n    K = {model.gain:.5g}{pm('gain')} {out}/count, poles {poles} rad/s"
+    if model.input_delay or "input_delay" in u:
+        s += f", input delay {model.input_delay * 1000:.3g}{pm('input_delay', 1000)} ms"
+    if u:
+        s += " (+- : 95 % intervals, from the fit's residuals taken as white)"
     if out != "rps":
         r = model.in_units("rps")
         s += f"\n    in rps: {r}"

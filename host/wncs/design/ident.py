@@ -42,7 +42,9 @@ __all__ = [
     "select_order",
     "to_plant_json",
     "plausibility",
+    "uncertainty_table",
     "PLAUSIBLE_TOP_RPS",
+    "Z95",
     "format_tf",
     "MIN_SAMPLES",
     "UNEVEN_TOLERANCE",
@@ -382,6 +384,9 @@ class TfModel:
         Where the estimation data came from (file, samples, ts, time unit).
     nfev : int
         Residual evaluations of the optimiser.
+    uncertainty : dict
+        Standard errors of the fit (:func:`_uncertainty`): ``gain`` (output units per input unit), and
+        ``time_constant`` (order 1) and ``input_delay`` (if estimated) in s.
     """
 
     order: int
@@ -398,6 +403,7 @@ class TfModel:
     sensor: str = "average"
     source: dict = field(default_factory=dict)
     nfev: int = 0
+    uncertainty: dict = field(default_factory=dict)
 
     @property
     def gain(self):
@@ -426,8 +432,11 @@ class TfModel:
         if output not in factors or cur not in factors:
             raise WncsError(f"cannot convert a model in {cur} to {output}; use {', '.join(SPEED_UNITS)}")
         k = factors[output] / factors[cur]
+        unc = dict(self.uncertainty)
+        if "gain" in unc:
+            unc["gain"] = unc["gain"] * k
         # the state is driven by the input alone (y = c^T x), so x0 is unchanged
-        return replace(self, num=self.num * k, units={**self.units, "output": output})
+        return replace(self, num=self.num * k, units={**self.units, "output": output}, uncertainty=unc)
 
     def response(self, data, x0="estimate"):
         """Simulated output on ``data`` (at its own ``ts``).
@@ -610,7 +619,7 @@ def tfest(data, order=1, input_delay=False, normalise=True, zero=False, sensor="
         psi = np.column_stack([sim.forced_basis(u, free_c), sim.O])
         k = sim.skip
         theta = scipy.linalg.lstsq(psi[k:], y[k:], lapack_driver="gelsy")[0]
-        return sim, theta, psi[k:] @ theta - y[k:]
+        return sim, theta, psi[k:] @ theta - y[k:], psi[k:]
 
     def residual(q):
         try:
@@ -630,7 +639,7 @@ def tfest(data, order=1, input_delay=False, normalise=True, zero=False, sensor="
     costs = [float(np.sum(residual(q) ** 2)) for q in starts]
     q0 = starts[int(np.argmin(costs))]
     res = scipy.optimize.least_squares(residual, q0, bounds=(lo, hi), x_scale="jac", method="trf")
-    sim, theta, _ = solve(res.x)
+    sim, theta, _, _ = solve(res.x)
     den, delay = den_delay(res.x)
     c_n = np.zeros(n)
     c_n[free_c] = theta[: len(free_c)]
@@ -643,8 +652,53 @@ def tfest(data, order=1, input_delay=False, normalise=True, zero=False, sensor="
     num = np.trim_zeros(c, "f") if np.any(c) else np.zeros(1)
     fit = percent_fit(data.y[sim.skip:], yhat[sim.skip:])
     src = {"data": data.source, "samples": N, "ts": ts, "time_unit_detected": data.time_unit_detected}
+    unc = _uncertainty(solve, res.x, theta, order, zero, input_delay, ts, sy.span / su.span)
     return TfModel(order, num, den, float(delay), ts, x0, fit, su, sy, dict(data.units), zero, sensor, src,
-                   int(res.nfev))
+                   int(res.nfev), unc)
+
+
+def _uncertainty(solve, q, theta, order, zero, input_delay, ts, scale):
+    """Standard errors of a :func:`tfest` fit: the covariance ``s^2 (J^T J)^-1`` of all its parameters (the
+    poles and delay ``q``, the numerator and the initial state ``theta``; J by central differences in ``q``
+    and exactly in ``theta``, s^2 the residual variance with the parameters' degrees of freedom taken off),
+    carried to the gain, the time constant and the delay by their gradients (the delta method).
+
+    It takes the residuals as white: those of whole encoder counts are correlated from sample to sample,
+    so the figures are a lower bound; a parameter on a bound (a zero delay) gets its one-sided spread.
+    """
+    _, _, r, psi = solve(q)
+    cols = []
+    for i in range(q.size):   # the prediction's change with q_i, theta held
+        h = 1e-6 * max(abs(q[i]), 1e-3)
+        qp, qm = q.copy(), q.copy()
+        qp[i] += h
+        qm[i] = max(q[i] - h, 0.0)
+        cols.append((solve(qp)[3] @ theta - solve(qm)[3] @ theta) / (qp[i] - qm[i]))
+    J = np.column_stack(cols + [psi])
+    dof = max(J.shape[0] - J.shape[1], 1)
+    s2 = float(r @ r) / dof
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    nq = q.size
+    c_n = theta[0]   # order 1: the numerator c
+    out = {}
+    ib = nq + (1 if zero else 0)
+    if order == 1:
+        tau = q[0]
+        g = np.zeros(J.shape[1])
+        g[0] = c_n * scale          # K = c tau, c = c_n scale
+        g[ib] = tau * scale
+        out["gain"] = float(np.sqrt(max(g @ cov @ g, 0.0)))
+        out["time_constant"] = float(np.sqrt(max(cov[0, 0], 0.0)))
+    else:
+        a0 = q[1]
+        b0 = theta[1 if zero else 0] * scale
+        g = np.zeros(J.shape[1])
+        g[1] = -b0 / a0 ** 2        # K = b0 / a0
+        g[ib] = scale / a0
+        out["gain"] = float(np.sqrt(max(g @ cov @ g, 0.0)))
+    if input_delay:
+        out["input_delay"] = float(np.sqrt(max(cov[nq - 1, nq - 1], 0.0)) * ts)
+    return out
 
 
 def _model_for(model, data):
@@ -775,5 +829,24 @@ def to_plant_json(model, validation_fit=None, candidates=(), validation_source=N
                    "samples": model.source.get("samples"), "ts": model.source.get("ts"),
                    "time_unit_detected": model.source.get("time_unit_detected")},
         "candidates": [{"order": int(m.order), "fit_percent": float(f)} for m, f in candidates],
+        "uncertainty": uncertainty_table(model),
     })
     return doc
+
+
+#: The two-sided 95 % point of the normal distribution (the intervals of :func:`uncertainty_table`)
+Z95 = 1.959963984540054
+
+
+def uncertainty_table(model):
+    """``{name: {"value", "std", "ci95": [lo, hi]}}`` of the gain, the time constant (order 1) and the
+    input delay (if estimated): the model's standard errors (``TfModel.uncertainty``) and their 95 %
+    intervals, value +- Z95 std (a delay's interval starts at 0)."""
+    values = {"gain": model.gain, "time_constant": model.time_constant, "input_delay": model.input_delay}
+    out = {}
+    for name, std in model.uncertainty.items():
+        v = values[name]
+        lo = v - Z95 * std
+        out[name] = {"value": float(v), "std": float(std),
+                     "ci95": [float(max(lo, 0.0) if name == "input_delay" else lo), float(v + Z95 * std)]}
+    return out
