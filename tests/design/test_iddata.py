@@ -132,3 +132,44 @@ def test_implausible_models_are_named(tmp_path):
     data = load_csv(_write(tmp_path / "slow.csv", duty, counts, ident_header("same-tick", 1000)))
     w = plausibility(tfest(data, order=1), data)
     assert any("more than a third of the" in x for x in w), w
+
+
+def _sketch_rows_fine(num, den, slots, dead_ms, n=2500, seed=0):
+    """The identification sketch on a motor with a dead time, simulated in 1 ms holds: the duty reaches
+    the motor dead_ms late, the counts of each 20 ms tick logged with that tick's duty."""
+    m = Motor(num, den, ts=TS, slots=slots, seed=seed)
+    m.reset()
+    duty = random_potentiometer(n, TS, seed=seed)
+    fine = np.repeat(duty, 20)
+    fine = np.r_[np.full(dead_ms, duty[0]), fine][:fine.size]
+    counts = []
+    for k in range(n):
+        for j in range(20):
+            m.hold(fine[20 * k + j], 0.001)
+        counts.append(m.read_encoder())
+    return duty, np.array(counts)
+
+
+# (num, den, slots, dead time ms, true order): first and second order, dead time a whole and a fractional
+# number of samples, and none
+DEAD = [((1.07 / 0.15,), (1.0, 1 / 0.15), 100, 40, 1), ((1.07 / 0.04,), (1.0, 1 / 0.04), 11, 30, 1),
+        ((1.07 / 0.024,), (1.0, 1 / 0.6 + 1 / 0.04, 1 / 0.024), 60, 40, 2), ((4.159,), (1.0, 3.888), 20, 0, 1)]
+
+
+@pytest.mark.parametrize("num, den, slots, dead_ms, order", DEAD,
+                         ids=["1st-150ms-40dead", "1st-40ms-30dead", "2nd-600-40ms-40dead", "thesis-no-dead"])
+def test_the_defaults_find_the_order_and_the_dead_time(tmp_path, num, den, slots, dead_ms, order):
+    """wncs identify's defaults (the delay estimated, the order by BIC) on a same-tick capture: the true
+    order, the dead time within 1 ms (the goal is one 20 ms sample; noise-free whole counts reach 0.1 ms),
+    K within 1 %. The thesis's rule of 2.4.10 takes the first order with a 78 ms delay for the second-order
+    motor (fits 99.42 and 99.51 %: within its 2 points)."""
+    duty, counts = _sketch_rows_fine(num, den, slots, dead_ms)
+    data = load_csv(_write(tmp_path / "ident.csv", duty, counts, ident_header("same-tick", slots)))
+    models = [tfest(data, order=o, input_delay=True) for o in (1, 2)]
+    chosen, table = select_order(models)
+    assert chosen.order == order, table
+    assert chosen.input_delay == pytest.approx(dead_ms / 1000, abs=0.001)
+    assert chosen.gain == pytest.approx(num[0] / den[-1], rel=0.01)
+    assert abs(chosen.input_delay - dead_ms / 1000) <= 3 * chosen.uncertainty["input_delay"] + 2e-4
+    if order == 2:
+        assert select_order(models, rule="thesis")[0].order == 1

@@ -344,7 +344,7 @@ def _fake(order, fit):
 
 @pytest.mark.parametrize("f1, f2, chosen", [(85.0, 86.9, 1), (85.0, 85.0 + ORDER_RULE_POINTS, 1), (85.0, 87.1, 2), (90.0, 80.0, 1)])
 def test_select_order_rule_2_4_10(f1, f2, chosen):
-    m, table = select_order([_fake(1, f1), _fake(2, f2)])
+    m, table = select_order([_fake(1, f1), _fake(2, f2)], rule="thesis")
     assert m.order == chosen
     assert f"{f1:.2f}" in table and f"{f2:.2f}" in table and "chosen" in table
 

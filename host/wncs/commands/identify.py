@@ -1,7 +1,8 @@
 """``wncs identify``: fit the motor's transfer function from a logged experiment (thesis 2.4).
 
 Fits first- and second-order continuous models (:func:`wncs.design.ident.tfest`),
-picks the order by the rule of section 2.4.10 unless ``--order`` is given,
+estimates the input delay unless ``--no-input-delay``, picks the order by the lowest BIC
+(``--order-rule thesis``: section 2.4.10) unless ``--order`` is given,
 prints a short summary and writes ``plant.json`` (docs/formats.md).
 ``--simulate-thesis DIR`` writes thesis-like example data instead.
 """
@@ -29,7 +30,10 @@ def add_arguments(p):
     p.add_argument("data", nargs="?", metavar="DATA.csv",
                    help="experiment CSV: time (ms or s), input (PWM counts), output (rps or rpm)")
     p.add_argument("--validate", metavar="VAL.csv", help="independent validation experiment (same columns)")
-    p.add_argument("--order", type=int, choices=(1, 2), help="model order (default: fit both, choose by thesis 2.4.10)")
+    p.add_argument("--order", type=int, choices=(1, 2), help="model order (default: fit both, choose by --order-rule)")
+    p.add_argument("--order-rule", choices=("bic", "thesis"), default="bic", dest="order_rule",
+                   help="how the order is chosen: bic (the lowest Bayesian information criterion, default) or "
+                        "thesis (2.4.10: fits within 2 points -> the lower order)")
     p.add_argument("--time-col", metavar="C", help="name of the time column")
     p.add_argument("--input-col", metavar="C", help="name of the input (PWM) column")
     p.add_argument("--output-col", metavar="C", help="name of the output (speed) column")
@@ -40,7 +44,10 @@ def add_arguments(p):
     p.add_argument("--pairing", choices=PAIRINGS, help="how each row pairs duty and speed: same-tick (the duty and "
                    "the counts of one tick: the ident sketch, `wncs capture`) or next-tick (the speed measured, then "
                    "the row's duty applied: the thesis logger) (default: the file's #wncs-ident line, else next-tick)")
-    p.add_argument("--input-delay", action="store_true", help="also estimate an input (transport) delay")
+    p.add_argument("--input-delay", action="store_true", default=True,
+                   help="estimate an input (transport) delay, fractional samples allowed (the default)")
+    p.add_argument("--no-input-delay", action="store_false", dest="input_delay",
+                   help="fit without an input delay")
     p.add_argument("--sensor", choices=("average", "sample"), default="average",
                    help="output is the speed averaged over each period (encoder counts, default) "
                         "or sampled at the instants")
@@ -158,7 +165,7 @@ def run(args) -> int:
     models = [ident.tfest(data, order=o, input_delay=args.input_delay, sensor=args.sensor) for o in orders]
     fits = ident.candidate_fits(models, val)
     if len(models) > 1:
-        chosen, table = ident.select_order(models, val)
+        chosen, table = ident.select_order(models, val, args.order_rule)
         print(table)
     else:
         chosen = models[0]

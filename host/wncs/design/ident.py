@@ -40,6 +40,9 @@ __all__ = [
     "validate",
     "candidate_fits",
     "select_order",
+    "bic",
+    "n_parameters",
+    "ORDER_RULES",
     "to_plant_json",
     "plausibility",
     "uncertainty_table",
@@ -641,6 +644,8 @@ def tfest(data, order=1, input_delay=False, normalise=True, zero=False, sensor="
     res = scipy.optimize.least_squares(residual, q0, bounds=(lo, hi), x_scale="jac", method="trf")
     sim, theta, _, _ = solve(res.x)
     den, delay = den_delay(res.x)
+    if delay < 1e-6 * ts:   # the optimiser's rounding off the bound at 0: no delay
+        delay = 0.0
     c_n = np.zeros(n)
     c_n[free_c] = theta[: len(free_c)]
     beta_n = theta[len(free_c):]
@@ -733,30 +738,61 @@ def candidate_fits(models, validation=None):
     return [(m, validate(m, validation) if validation is not None else m.fit_percent) for m in models]
 
 
-def select_order(models, validation=None):
-    """Pick the model order by the rule of section 2.4.10.
+#: The order rules of :func:`select_order`
+ORDER_RULES = ("bic", "thesis")
 
-    The fits (eq. 2.25; on ``validation`` if given, else on the estimation
-    data) are compared; among the models whose fit is within
-    :data:`ORDER_RULE_POINTS` (2) percentage points of the best, the lowest
-    order wins ("similar fitting ... from complexity point of view G(s) is
-    better").
+
+def n_parameters(model):
+    """The parameters a :func:`tfest` fit estimated: the poles, the numerator, the initial state and the
+    delay if it was estimated (``uncertainty`` says)."""
+    poles_num_state = 3 if model.order == 1 else 5   # tau, K, x0; a1, a0, b0, x0 (2)
+    return poles_num_state + (1 if model.zero else 0) + (1 if "input_delay" in model.uncertainty else 0)
+
+
+def bic(model):
+    """The Bayesian information criterion of a fit on its estimation data, up to a constant common to
+    every fit of the same data: ``N ln(SSR) + p ln N`` with ``SSR`` proportional to ``(1 - fit/100)^2``
+    (eq. 2.25 divides the residual norm by the same ``||y - mean y||`` for every model)."""
+    n = max(int(model.source.get("samples") or 0) - (1 if model.sensor == "average" else 0), 1)
+    rel = max(1.0 - model.fit_percent / 100.0, 1e-12)
+    return 2.0 * n * math.log(rel) + n_parameters(model) * math.log(n)
+
+
+def select_order(models, validation=None, rule="bic"):
+    """Pick the model order.
+
+    ``rule="bic"`` (default): the lowest Bayesian information criterion (:func:`bic`) on the estimation
+    data, which takes a higher order only when its better fit outweighs ``ln N`` per parameter: on data
+    of a second-order motor with whole encoder counts it takes the second order, on a first-order motor's
+    the first. ``rule="thesis"``: section 2.4.10, the fits (eq. 2.25; on ``validation`` if given, else on
+    the estimation data) compared, and among those within :data:`ORDER_RULE_POINTS` (2) percentage
+    points of the best the lowest order wins ("similar fitting ... from complexity point of view G(s) is
+    better"); it keeps a first order with a delay for a second-order motor whose fits differ by less.
 
     Returns
     -------
     (TfModel, str)
         The chosen model and a printable table of the fits.
     """
+    if rule not in ORDER_RULES:
+        raise WncsError(f"order rule must be one of {', '.join(ORDER_RULES)} (got {rule!r})")
     fits = candidate_fits(models, validation)
-    best = max(f for _, f in fits)
-    similar = [(m, f) for m, f in fits if f >= best - ORDER_RULE_POINTS]
-    chosen = min(similar, key=lambda mf: (mf[0].order, -mf[1]))[0]
+    if rule == "thesis":
+        best = max(f for _, f in fits)
+        similar = [(m, f) for m, f in fits if f >= best - ORDER_RULE_POINTS]
+        chosen = min(similar, key=lambda mf: (mf[0].order, -mf[1]))[0]
+    else:
+        chosen = min(models, key=lambda m: (bic(m), m.order))
     kind = "validation" if validation is not None else "estimation"
-    lines = [f"{'order':>5}  {'fit % (' + kind + ')':>20}  {'est. fit %':>10}  model"]
+    lines = [f"{'order':>5}  {'fit % (' + kind + ')':>20}  {'est. fit %':>10}  {'BIC':>10}  model"]
+    b0 = min(bic(m) for m, _ in fits)
     for m, f in fits:
         mark = " <- chosen" if m is chosen else ""
-        lines.append(f"{m.order:>5}  {f:>20.2f}  {m.fit_percent:>10.2f}  {m}{mark}")
-    lines.append(f"rule (thesis 2.4.10): fits within {ORDER_RULE_POINTS:g} points -> the lower order")
+        lines.append(f"{m.order:>5}  {f:>20.2f}  {m.fit_percent:>10.2f}  {bic(m) - b0:>+10.1f}  {m}{mark}")
+    if rule == "thesis":
+        lines.append(f"rule (thesis 2.4.10): fits within {ORDER_RULE_POINTS:g} points -> the lower order")
+    else:
+        lines.append("rule: the lowest BIC (N ln SSR + p ln N on the estimation data; --order-rule thesis for 2.4.10)")
     return chosen, "\n".join(lines)
 
 
