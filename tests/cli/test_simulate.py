@@ -161,3 +161,22 @@ def test_without_a_design_one_line_names_the_thesis_motor_and_errors_are_apart_f
     assert design.rc == 0, design.stderr
     own = run_cli("simulate", "--design", str(tmp_path / "d.json"), "--duration", "1", "--json")
     assert own.rc == 0 and "built-in thesis motor" not in own.stderr
+
+
+def test_check_fails_a_loop_that_swings_and_passes_one_that_settles(run_cli):
+    """The plain PI over the relay network (a 160-400 ms round trip it was not designed for) swings to 135 %
+    overshoot and on: settled false with no settling time, a limit cycle, and --check exits 1 with one line
+    saying so. The adaptive Smith predictor on the same network settles every step: exit 0."""
+    res = run_cli("simulate", "--controller", "pi", "--network", "relay", "--duration", "12", "--json", "--check")
+    assert res.rc == 1, res.stderr
+    obj = json.loads(res.stdout)
+    assert obj["settled"] is False and obj["settling_time_s"] is None
+    assert obj["limit_cycle"] is True and obj["diverging"] is False
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("wncs simulate: --check: the loop does not settle, limit-cycles"), last
+    ok = run_cli("simulate", "--controller", "adaptive-smith", "--network", "relay", "--duration", "12", "--json",
+                 "--check")
+    assert ok.rc == 0, ok.stderr
+    obj = json.loads(ok.stdout)
+    assert obj["settled"] is True and obj["limit_cycle"] is False and obj["diverging"] is False
+    assert 0 < obj["settling_time_s"] < 2.0

@@ -169,3 +169,54 @@ def test_bad_inputs_raise_one_line_errors(call, needle):
     with pytest.raises(WncsError) as exc:
         call()
     assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+# --------------------------------------------------------------------------- loop_verdict
+
+
+def _verdict_case(kind):
+    """Two setpoint steps (100 then 150 rps at 5 s), 20 ms samples; the second step's response by kind."""
+    t = np.arange(0, 10, 0.02)
+    r = np.where(t < 5, 100.0, 150.0)
+    y = np.where(t < 5, 100 * (1 - np.exp(-t / 0.3)), 100 + 50 * (1 - np.exp(-(t - 5) / 0.3)))
+    after = t > 5
+    if kind == "limit-cycle":      # a 10 rps swing at 2 Hz that never dies out
+        y = y + np.where(after, 10 * np.sin(2 * np.pi * 2 * t), 0)
+    elif kind == "diverging":      # a swing growing e-fold a second
+        y = y + np.where(after, np.exp(t - 5) * np.sin(2 * np.pi * t), 0)
+    elif kind == "slow":           # a 3 s time constant: not settled in 5 s, but no swing
+        y = np.where(t < 5, 100 * (1 - np.exp(-t / 3)), 100 * (1 - np.exp(-5 / 3)) + 60 * (1 - np.exp(-(t - 5) / 3)))
+    elif kind == "decaying":       # a 30 rps swing dying out in about a second
+        y = y + np.where(after, 30 * np.exp(-3 * (t - 5)) * np.sin(2 * np.pi * 2 * (t - 5)), 0)
+    elif kind == "dither":         # within one 2.5 rps encoder count of the setpoint: settled with quantum 2.5
+        y = y + np.where(after, 2.0 * np.sign(np.sin(2 * np.pi * 3 * t)), 0)
+    return t, y, r
+
+
+@pytest.mark.parametrize("kind, quantum, expected", [
+    ("good", 0.0, (True, False, False)),
+    ("limit-cycle", 0.0, (False, True, False)),
+    ("diverging", 0.0, (False, False, True)),
+    ("slow", 0.0, (False, False, False)),
+    ("decaying", 0.0, (True, False, False)),
+    ("dither", 0.0, (False, True, False)),     # a 2 rps swing is outside a 1 rps band (2 % of 50 rps) ...
+    ("dither", 2.5, (True, False, False)),     # ... and inside one count: what whole counts can hold
+])
+def test_loop_verdict(kind, quantum, expected):
+    from wncs.design.metrics import loop_verdict
+
+    t, y, r = _verdict_case(kind)
+    v = loop_verdict(t, y, r, quantum=quantum)
+    assert (v["settled"], v["limit_cycle"], v["diverging"]) == expected, v
+
+
+def test_loop_verdict_leaves_out_a_run_stopped_just_after_a_step():
+    """A run that ends 0.1 s into a new step has not failed to settle it: that segment is not judged."""
+    from wncs.design.metrics import loop_verdict
+
+    t, y, r = _verdict_case("good")
+    t = np.r_[t, t[-1] + 0.02 * np.arange(1, 6)]
+    y = np.r_[y, np.full(5, y[-1])]
+    r = np.r_[r, np.full(5, 60.0)]
+    assert loop_verdict(t, y, r)["settled"]
+    assert not loop_verdict(t[:-5], np.r_[y[:-10], np.full(5, 120.0)], r[:-5])["settled"]

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wncs.design.metrics import loop_verdict
 from wncs.design.pipeline import builtin_design_note, load_design
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_text, check_output_file
@@ -102,6 +103,8 @@ def register(subparsers) -> None:
     p.add_argument("--plot", metavar="out.png", help="write speed, duty and RTT against time to a PNG")
     p.add_argument("--csv", metavar="out.csv", help="write the per-sample signals to a CSV")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 (one line on stderr) when the run does not settle, limit-cycles or diverges")
     p.set_defaults(func=run)
 
 
@@ -330,9 +333,17 @@ def run(args) -> int:
     meta = getattr(res, "meta", None) or {}
     if isinstance(meta.get("network"), str):
         out["network_description"] = meta["network"]
+    y_true = getattr(res, "speed_true", None)
+    verdict = loop_verdict(res.t, res.y if y_true is None else y_true, res.r,
+                           quantum=float((design.get("sensor") or {}).get("rps_per_count", 0.0)))
+    out.update(verdict)
+    if not verdict["settled"]:   # a segment that never settles has no settling time, whatever the others did
+        out["settling_time_s"] = None
+    bad = [w for w, on in (("does not settle", not verdict["settled"]), ("limit-cycles", verdict["limit_cycle"]),
+                           ("diverges", verdict["diverging"])) if on]
     if args.json:
         print(json.dumps(out))
-        return 0
+        return _check_exit(args, bad)
     fmtv = lambda v, u="", f="{:.4g}": "n/a" if v is None else f.format(v) + u  # noqa: E731
     print(f"scenario {cfg['scenario'] or '(none)'}: controller {cfg['controller']}"
           + (f", delay model {cfg['delay_model']}" if cfg["controller"].predictor else "")
@@ -364,9 +375,21 @@ def run(args) -> int:
               + ("motor not stopped" if mf is not None and stop is None else
                  f"PWM 0 {stop * 1000:.0f} ms after the fault" if stop is not None else "")
               + (f", {out['fault_samples']} samples faulted" if "fault_samples" in out else ""))
+    if bad:
+        print(f"  the loop {', '.join(bad)} (the motor's true speed, the last setpoint step's tail)")
     if plot is not None:
         print(f"  plot: {plot}")
     if csv_path is not None:
         print(f"  csv: {csv_path}")
     sys.stdout.flush()
+    return _check_exit(args, bad)
+
+
+def _check_exit(args, bad) -> int:
+    """``--check``: 1 and one stderr line naming what went wrong, else 0."""
+    if args.check and bad:
+        sys.stdout.flush()
+        print(f"wncs simulate: --check: the loop {', '.join(bad)}; see the figures above (or --plot out.png)",
+              file=sys.stderr)
+        return 1
     return 0

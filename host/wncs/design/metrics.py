@@ -36,7 +36,8 @@ import numpy as np
 from wncs.design.discretize import as_discrete
 from wncs.errors import WncsError
 
-__all__ = ["StepMetrics", "ProfileMetrics", "LoopResult", "step_metrics", "profile_metrics", "simulate_loop"]
+__all__ = ["StepMetrics", "ProfileMetrics", "LoopResult", "step_metrics", "profile_metrics", "simulate_loop",
+           "loop_verdict"]
 
 
 @dataclass(frozen=True)
@@ -316,3 +317,58 @@ def simulate_loop(plant_dz, controller, r, n: int, rounding: bool = True, sensor
         v[k] = duty[k] if rounding else u[k]
     return LoopResult(np.arange(n) * g.ts, r, y, ym, u, duty, v)
 
+
+
+def loop_verdict(t, y, r, settle_band=0.02, quantum=0.0):
+    """Whether a closed-loop run ended well: ``{"settled", "limit_cycle", "diverging"}`` (bools).
+
+    ``settled``: every setpoint segment ends inside its band, so its settling time (:func:`step_metrics`)
+    exists; a last segment shorter than a quarter of the longest (the run stopped just after a step) is
+    left out of every test. The other two look at the last segment, with ``band`` the settling band of
+    that segment (``settle_band`` of its step, or of its setpoint when it has no step). No band is narrower
+    than ``quantum``, the speed of one encoder count per sample: a loop closed on whole counts holds its
+    speed to about a count, so a narrower band would call every such loop unsettled.
+
+    * the error's half-cycles in the last segment: its runs of one sign outside the band, each with its
+      peak; the first is the step's own transient;
+    * ``diverging``: at least three half-cycles, the last peak more than 1.5 times the largest of the first
+      half of those after the transient and above 5 bands, or the output past twice the largest setpoint;
+    * ``limit_cycle``: not settled, not diverging, and at least three half-cycles whose last peak is at
+      least half that reference (a swing that does not die out, not a slow approach).
+    """
+    t, y, r, _ = _check_inputs(t, y, r, None, settle_band)
+    starts = [0] + [int(i) + 1 for i in np.flatnonzero(np.diff(r) != 0)]
+    ends = starts[1:] + [t.size]
+    spans = [float(t[b - 1] - t[a]) for a, b in zip(starts, ends)]
+    if len(starts) > 1 and spans[-1] < 0.25 * max(spans[:-1]):   # the run stopped just after a step: not judged
+        t, y, r = t[:starts[-1]], y[:starts[-1]], r[:starts[-1]]
+        starts, ends = starts[:-1], ends[:-2] + [starts[-1]]
+    settled = True
+    for a, b in zip(starts, ends):   # each segment ends inside its band (a settling time exists)
+        seg_step = float(r[b - 1]) - float(y[a])
+        seg_band = max(settle_band * (abs(seg_step) if seg_step != 0 else max(abs(float(r[b - 1])), 1e-12)), quantum)
+        settled = settled and abs(float(y[b - 1]) - float(r[b - 1])) <= seg_band
+    start = starts[-1]
+    rf = float(r[-1])
+    step = rf - float(y[start])
+    band = max(settle_band * (abs(step) if step != 0 else max(abs(rf), 1e-12)), quantum)
+    # the half-cycles of the last segment's error: runs of one sign among the samples outside the band
+    e = rf - y[start:]
+    out = np.abs(e) > band
+    peaks, sign = [], 0.0
+    for ek, o in zip(e, out):
+        if not o:
+            continue
+        sk = 1.0 if ek > 0 else -1.0
+        if sk != sign:
+            peaks.append(0.0)
+            sign = sk
+        peaks[-1] = max(peaks[-1], abs(float(ek)))
+    runaway = float(np.max(np.abs(y))) > 2.0 * max(float(np.max(np.abs(r))), 1e-12)
+    # peaks[0] is the step's own transient: the swings after it decide, the last against the largest of the
+    # first half of them (one swing cut short by the band would be a poor reference)
+    early = max(peaks[1:1 + max(1, (len(peaks) - 1) // 2)]) if len(peaks) >= 3 else 0.0
+    grows = len(peaks) >= 3 and peaks[-1] > 1.5 * early and peaks[-1] > 5 * band
+    diverging = bool(runaway or grows)
+    limit_cycle = bool(not diverging and len(peaks) >= 3 and peaks[-1] >= 0.5 * early and not settled)
+    return {"settled": bool(settled), "limit_cycle": limit_cycle, "diverging": diverging}
