@@ -35,6 +35,7 @@ __all__ = [
     "NetworkPreset",
     "OpenLoop",
     "GainsChoice",
+    "OrderRule",
     "LinkAuth",
     "Discretisation",
     "BoardKind",
@@ -345,6 +346,13 @@ class LinkDirection(Variant):
     UP = "up", "plant -> controller (sensor frames)", ""
     DOWN = "down", "controller -> plant (control frames)", ""
     BOTH = "both", "both directions", ""
+
+
+class OrderRule(Variant):
+    """How ``wncs identify`` picks the model order (``--order-rule``)."""
+
+    BIC = "bic", "the lowest Bayesian information criterion on the estimation data", ""
+    THESIS = "thesis", "fits within 2 percentage points: the lower order", "2.4.10"
 
 
 class GainsChoice(Variant):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from wncs.design.iddata import PAIRINGS, ident_header
-from wncs.registry import MODEL_FULL_SCALE
+from wncs.registry import MODEL_FULL_SCALE, OrderRule
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_json, atomic_write_text
 
@@ -31,7 +31,7 @@ def add_arguments(p):
                    help="experiment CSV: time (ms or s), input (PWM counts), output (rps or rpm)")
     p.add_argument("--validate", metavar="VAL.csv", help="independent validation experiment (same columns)")
     p.add_argument("--order", type=int, choices=(1, 2), help="model order (default: fit both, choose by --order-rule)")
-    p.add_argument("--order-rule", choices=("bic", "thesis"), default="bic", dest="order_rule",
+    p.add_argument("--order-rule", choices=tuple(OrderRule), type=OrderRule, default=OrderRule.BIC, dest="order_rule",
                    help="how the order is chosen: bic (the lowest Bayesian information criterion, default) or "
                         "thesis (2.4.10: fits within 2 points -> the lower order)")
     p.add_argument("--time-col", metavar="C", help="name of the time column")

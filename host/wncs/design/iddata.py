@@ -356,7 +356,7 @@ def _ident_line(s, lineno, where, said):
     later versions)."""
     words = s.split()
     if len(words) < 2 or words[1] != "v1":
-        raise WncsError(f"{where}: line {lineno}: {IDENT_HEADER} of version {words[1] if len(words) > 1 else 'none'}; "
+        raise WncsError(f"{where}: line {lineno}: {IDENT_HEADER} of version {words[1] if len(words) > 1 else '(missing)'}; "
                         "this wncs reads v1 (update wncs, or write the line as in docs/formats.md)")
     for w in words[2:]:
         key, eq, val = w.partition("=")

@@ -25,6 +25,7 @@ import scipy.signal
 from wncs.design.iddata import MIN_SAMPLES, UNEVEN_TOLERANCE, Data, load_csv, make_data
 from wncs.design.units import SPEED_UNITS
 from wncs.errors import WncsError
+from wncs.registry import OrderRule
 
 __all__ = [
     "Data",
@@ -739,7 +740,7 @@ def candidate_fits(models, validation=None):
 
 
 #: The order rules of :func:`select_order`
-ORDER_RULES = ("bic", "thesis")
+ORDER_RULES = tuple(OrderRule)
 
 
 def n_parameters(model):
@@ -758,13 +759,13 @@ def bic(model):
     return 2.0 * n * math.log(rel) + n_parameters(model) * math.log(n)
 
 
-def select_order(models, validation=None, rule="bic"):
+def select_order(models, validation=None, rule=OrderRule.BIC):
     """Pick the model order.
 
-    ``rule="bic"`` (default): the lowest Bayesian information criterion (:func:`bic`) on the estimation
+    ``rule`` (:class:`wncs.registry.OrderRule`) ``bic`` (default): the lowest Bayesian information criterion (:func:`bic`) on the estimation
     data, which takes a higher order only when its better fit outweighs ``ln N`` per parameter: on data
     of a second-order motor with whole encoder counts it takes the second order, on a first-order motor's
-    the first. ``rule="thesis"``: section 2.4.10, the fits (eq. 2.25; on ``validation`` if given, else on
+    the first. ``thesis``: section 2.4.10, the fits (eq. 2.25; on ``validation`` if given, else on
     the estimation data) compared, and among those within :data:`ORDER_RULE_POINTS` (2) percentage
     points of the best the lowest order wins ("similar fitting ... from complexity point of view G(s) is
     better"); it keeps a first order with a delay for a second-order motor whose fits differ by less.
@@ -777,7 +778,7 @@ def select_order(models, validation=None, rule="bic"):
     if rule not in ORDER_RULES:
         raise WncsError(f"order rule must be one of {', '.join(ORDER_RULES)} (got {rule!r})")
     fits = candidate_fits(models, validation)
-    if rule == "thesis":
+    if rule == OrderRule.THESIS:
         best = max(f for _, f in fits)
         similar = [(m, f) for m, f in fits if f >= best - ORDER_RULE_POINTS]
         chosen = min(similar, key=lambda mf: (mf[0].order, -mf[1]))[0]
@@ -789,7 +790,7 @@ def select_order(models, validation=None, rule="bic"):
     for m, f in fits:
         mark = " <- chosen" if m is chosen else ""
         lines.append(f"{m.order:>5}  {f:>20.2f}  {m.fit_percent:>10.2f}  {bic(m) - b0:>+10.1f}  {m}{mark}")
-    if rule == "thesis":
+    if rule == OrderRule.THESIS:
         lines.append(f"rule (thesis 2.4.10): fits within {ORDER_RULE_POINTS:g} points -> the lower order")
     else:
         lines.append("rule: the lowest BIC (N ln SSR + p ln N on the estimation data; --order-rule thesis for 2.4.10)")
