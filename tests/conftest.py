@@ -62,6 +62,18 @@ def run_gen_firmware(tmp_path):
     return run
 
 
+def assert_raises_one_line(fn, *needles: str) -> None:
+    """``fn()`` raises WncsError with one line (no newline) naming each of ``needles``."""
+    from wncs.errors import WncsError
+
+    with pytest.raises(WncsError) as exc:
+        fn()
+    msg = str(exc.value)
+    assert "\n" not in msg, msg
+    for n in needles:
+        assert n in msg, msg
+
+
 def assert_one_line_error(res: CliResult, *needles: str) -> None:
     """A bad input: non-zero exit, one line on stderr naming the problem, no traceback."""
     assert res.rc != 0, res

@@ -132,7 +132,7 @@ GOOD = "time_ms,pwm,rps\n" + "".join(f"{20 * i},{100 + (i // 10) * 20},{2.5 * (i
         (lambda p: [], ["missing DATA.csv"]),
         (lambda p: [_csv(p, "a.csv", GOOD), "--simulate-thesis", p / "s"], ["either DATA.csv or --simulate-thesis"]),
         (lambda p: ["--simulate-thesis", _csv(p, "f.txt", "x")], ["is a file"]),
-        (lambda p: [_csv(p, "a.csv", GOOD), "--slots", "0"], ["--slots", "at least 1"]),
+        (lambda p: [_csv(p, "a.csv", GOOD), "--slots", "0"], ["--slots", "must be an integer > 0"]),
         (lambda p: [_csv(p, "a.csv", GOOD), "--slots", "20"], ["--slots 20", "is a speed (rps)"]),
         (lambda p: [_csv(p, "a.csv", GOOD.replace("rps", "counts", 1))], ["encoder counts", "--slots N"]),
         (lambda p: [_csv(p, "a.csv", GOOD), "--pairing", "sometimes"], ["invalid choice", "--pairing"]),

@@ -9,6 +9,7 @@ that tick (``same-tick``), under the ``#wncs-ident`` line that ``wncs capture`` 
 import numpy as np
 import pytest
 
+from conftest import assert_raises_one_line
 from wncs.design.iddata import DEFAULT_PAIRING, ident_header, load_csv
 from wncs.design.ident import plausibility, select_order, tfest
 from wncs.errors import WncsError
@@ -113,12 +114,7 @@ def test_the_column_name_gives_the_unit(tmp_path, column, scale, unit):
 def test_contradictions_are_one_line_naming_both(tmp_path, head, column, kwargs, needles):
     duty, counts = _sketch_rows(1.07, 0.257, 20, n=40)
     p = _write(tmp_path / "c.csv", duty, counts, head, column)
-    with pytest.raises(WncsError) as exc:
-        load_csv(p, **kwargs)
-    msg = str(exc.value)
-    assert "\n" not in msg
-    for n in needles:
-        assert n in msg, msg
+    assert_raises_one_line(lambda: load_csv(p, **kwargs), *needles)
 
 
 def test_implausible_models_are_named(tmp_path):

@@ -12,7 +12,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from conftest import DATA
+from conftest import DATA, assert_raises_one_line
 from wncs.errors import WncsError
 from wncs.design.ident import (
     ORDER_RULE_POINTS,
@@ -133,12 +133,7 @@ def _rows(n=30, bad=None):
 def test_bad_csv_is_one_line_naming_the_problem(tmp_path, text, kwargs, needles):
     p = tmp_path / "bad.csv"
     p.write_text(text)
-    with pytest.raises(WncsError) as exc:
-        load_csv(p, **kwargs)
-    msg = str(exc.value)
-    assert "\n" not in msg
-    for n in needles:
-        assert n in msg, msg
+    assert_raises_one_line(lambda: load_csv(p, **kwargs), *needles)
 
 
 def test_missing_file(tmp_path):

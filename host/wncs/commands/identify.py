@@ -9,12 +9,12 @@ prints a short summary and writes ``plant.json`` (docs/formats.md).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from wncs.commands import positive_int
 from wncs.design.iddata import PAIRINGS, ident_header
 from wncs.registry import MODEL_FULL_SCALE, OrderRule
 from wncs.errors import WncsError
@@ -39,7 +39,7 @@ def add_arguments(p):
     p.add_argument("--output-col", metavar="C", help="name of the output (speed) column")
     p.add_argument("--output-units", choices=("rps", "rpm", "rad/s"), dest="output_units",
                    help="unit of the output (speed) column (default: from the column name, rps if it names none)")
-    p.add_argument("--slots", type=_slots, help="encoder slots per revolution: converts a counts column to rps "
+    p.add_argument("--slots", type=positive_int, help="encoder slots per revolution: converts a counts column to rps "
                    "(default: the file's #wncs-ident slots=)")
     p.add_argument("--pairing", choices=PAIRINGS, help="how each row pairs duty and speed: same-tick (the duty and "
                    "the counts of one tick: the ident sketch, `wncs capture`) or next-tick (the speed measured, then "
@@ -56,17 +56,6 @@ def add_arguments(p):
     p.add_argument("--simulate-thesis", metavar="DIR",
                    help="write thesis-like ident.csv and val.csv into DIR (no motor needed) and stop")
     p.add_argument("--seed", type=int, default=0, help="seed of --simulate-thesis (default 0)")
-
-
-def _slots(text):
-    """``--slots``: a whole number of slots >= 1."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of slots") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"{n} slots: an encoder disc has at least 1")
-    return n
 
 
 def register(subparsers):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from wncs.commands import positive_int
 from wncs.errors import WncsError
 from wncs.firmware.manifest import PROJECT_FILE, load_manifest
 from wncs.firmware.logformat import LOG_ROLES
@@ -43,16 +44,6 @@ def _number(lo_open: float, what: str, allow_zero: bool = False):
     return conv
 
 
-def _count(v: str) -> int:
-    try:
-        x = int(v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer > 0 (got {v!r})") from None
-    if x <= 0:
-        raise argparse.ArgumentTypeError(f"must be an integer > 0 (got {v!r})")
-    return x
-
-
 def _count0(v: str) -> int:
     try:
         x = int(v)
@@ -68,7 +59,7 @@ def _common(p, role=True) -> None:
     p.add_argument("--project", metavar="DIR",
                    help=f"the node's gen-firmware project: baud, role (and for capture slots, Ts, PWM full scale) "
                         f"from its {PROJECT_FILE}")
-    p.add_argument("--baud", type=_count, help="USB serial baud rate (default: the project's log baud, else 115200)")
+    p.add_argument("--baud", type=positive_int, help="USB serial baud rate (default: the project's log baud, else 115200)")
     p.add_argument("--duration", type=_number(0.0, "a number of seconds > 0"),
                    help="seconds to read (default: until Ctrl-C)")
     if role:
@@ -103,10 +94,10 @@ def register(subparsers) -> None:
                                           "CSV time_ms,pwm,rps with rps = counts / slots / ts.")
     _common(c, role=False)
     c.add_argument("-o", "--output", required=True, metavar="ident.csv", help="CSV to write")
-    c.add_argument("--slots", type=_count, help="encoder slots per revolution (default: the project's, else 20)")
+    c.add_argument("--slots", type=positive_int, help="encoder slots per revolution (default: the project's, else 20)")
     c.add_argument("--ts", type=_number(0.0, "a sampling period in seconds > 0"),
                    help="sampling period in s (default: the project's, else 0.02)")
-    c.add_argument("--duty-max", dest="duty_max", type=_count,
+    c.add_argument("--duty-max", dest="duty_max", type=positive_int,
                    help=f"board PWM full scale; duty is rescaled to 0..{MODEL_FULL_SCALE} "
                         f"(default: the project's, else {MODEL_FULL_SCALE})")
     c.set_defaults(func=run_capture)
