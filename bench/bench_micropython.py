@@ -167,7 +167,15 @@ import vfs
 
 if "rom" not in os.listdir("/"):   # the port may have mounted it at boot
     vfs.mount(vfs.VfsRom(vfs.rom_ioctl(2, 0)), "/rom")
-clock = _builtin_time.ticks_us
+_us = _builtin_time.ticks_us
+
+
+# ticks_us read twice: the port's clock now and then reads a whole ms off (its ms count and its sub-ms
+# timer read apart), so a pair more than 50 us apart is read once more
+def clock():
+    a = _us()
+    b = _us()
+    return a if ((b - a) & 0x3FFFFFFF) < 50 else _us()
 
 
 def readfile(path):

@@ -414,7 +414,9 @@ class ControllerNode:
             self.expect_ms = ((now & 0xFFFF) + d.TS_MS * (((-ahead) & 0xFF) + 1)) & 0xFFFF   # next due (behind + 1) Ts on
             return -1
         if not link_up or (stopped and not self.plant_stopped):
-            self.rest()
+            self.pi.reset()   # rest() without its call: this is the link-up step's path
+            if smith is not None:
+                smith.reset()
             have = self.have_sample = 0
         elif stopped:
             self.rest()
@@ -510,7 +512,8 @@ class ControllerNode:
         t0 = b.micros()   # this loop's own time, noted at its end (StepTime)
         p = self.parser
         rx = self.rx
-        if self.log:
+        log = self.log
+        if log:
             self.logger.pump()   # what is pending (setup's header, a line the port did not take at once)
         n = b.link_readinto(rx) or 0   # None: nothing waits
         if n == 0:
@@ -520,19 +523,21 @@ class ControllerNode:
             while i < n:   # each byte fed in turn (feed_from: one call up to each accepted message)
                 i = p.feed_from(rx, i, n)
                 if p.msg == _MSG_SENSOR:
-                    self.plant_fault = status_fault(p.sensor_status)   # the plant's latched motor fault, logged
-                    self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms,
-                                   p.sensor_status, b.millis())
+                    status = p.sensor_status
+                    self.plant_fault = status_fault(status)   # the plant's latched motor fault, logged
+                    self.on_sensor(p.sensor_sample, p.sensor_counts, p.sensor_echo, p.sensor_hold_ms, status,
+                                   b.millis())
             n = b.link_readinto(rx) or 0   # None: nothing waits
-        if self.link_up and ((b.millis() - self.last_rx_ms) & self.mask) > self.watchdog_ms:
+        up = self.link_up
+        if up and ((b.millis() - self.last_rx_ms) & self.mask) > self.watchdog_ms:
             self.link_up = 0
             p.init()
             self.led_on = 0
             b.led(0)
-        elif self.link_up and not self.led_on:   # the LED is written only when it changes: no board call on most loops
+        elif up and not self.led_on:   # the LED is written only when it changes: no board call on most loops
             self.led_on = 1
             b.led(1)
-        if self.log:
+        if log:
             self.logger.pump()
         self.steps.note(b.ticks_diff(b.micros(), t0))
 

@@ -107,8 +107,8 @@ class Smith:
                          0 if kind == EXACT else table_frac)
         interp_frac = wncs_fixed.WORD_BITS - 2
         code = "h" if wncs_fixed.WORD_BITS == 16 else "i"
-        if RING < 4 or RING & (RING - 1):   # the ring's index is masked, reset16 zeroes it four words at a time
-            raise ValueError("wncs_smith: the ring (wncs_variants.SMITH_RING) must be a power of two, at least 4")
+        if RING < 8 or RING & (RING - 1):   # the ring's index is masked, reset16 zeroes it eight words at a time
+            raise ValueError("wncs_smith: the ring (wncs_variants.SMITH_RING) must be a power of two, at least 8")
         self.ring = array(code, [0] * RING)
         self.sg = array(code, [0, 0, 0])
         st = array("i", [0] * _WORDS)
@@ -208,11 +208,11 @@ class Smith:
         st = self.st
         sg = self.sg
         yh = self.plant.step(sg[_U_PREV])
-        head = (st[_HEAD] + 1) & (RING - 1)
-        st[_HEAD] = head
-        ring = self.ring
-        ring[head] = yh
-        if st[_EXACT]:
+        if st[_EXACT]:   # the ring of past yhat feeds the exact delay only (pade/dfr keep theirs in G_d)
+            head = (st[_HEAD] + 1) & (RING - 1)
+            st[_HEAD] = head
+            ring = self.ring
+            ring[head] = yh
             w = st[_W_FRAC]
             y0 = ring[(head - st[_N_INT]) & (RING - 1)]
             y1 = ring[(head - st[_N_INT] - 1) & (RING - 1)]
@@ -244,8 +244,9 @@ class Smith:
             tmax = st[_MASK] * ts - 1
             if tau_ms > tmax:
                 tau_ms = tmax
-            st[_N_INT] = tau_ms // ts
-            st[_W_FRAC] = (((tau_ms % ts) << st[_IFRAC]) + (ts >> 1)) // ts
+            n = tau_ms // ts   # tau >= 0: the remainder by a product, one division fewer (the M0+ has no divider)
+            st[_N_INT] = n
+            st[_W_FRAC] = (((tau_ms - n * ts) << st[_IFRAC]) + (ts >> 1)) // ts
             return
         step = st[_STEP_MS]
         e = (tau_ms + (step >> 1)) // step
@@ -266,29 +267,37 @@ class Smith:
     @micropython.viper
     def reset16(self):
         """reset32 in machine words: the histories of Ghat and G_d (the last 2n words of their step_w16
-        arrays), the ring and the signals zeroed."""
+        arrays), the ring (exact delay) and the signals zeroed."""
         st = ptr32(self.st)
         st[_HEAD] = 0
         w = ptr16(self.pw)
         n = st[_PLANT] & 0xFF
         i = 2 * n + 1
-        while i <= 4 * n:
+        end = 4 * n
+        while i <= end:
             w[i] = 0
             i += 1
         w = ptr16(self.dw)
         n = st[_DELAY] & 0xFF
         i = 2 * n + 1
-        while i <= 4 * n:
+        end = 4 * n
+        while i <= end:
             w[i] = 0
             i += 1
-        ring = ptr16(self.ring)
-        i = 0
-        while i <= st[_MASK]:   # RING a power of two, at least 4
-            ring[i] = 0
-            ring[i + 1] = 0
-            ring[i + 2] = 0
-            ring[i + 3] = 0
-            i += 4
+        if st[_EXACT]:   # the ring is read by the exact delay only
+            ring = ptr16(self.ring)
+            i = 0
+            end = st[_MASK]
+            while i <= end:   # RING a power of two, at least 8
+                ring[i] = 0
+                ring[i + 1] = 0
+                ring[i + 2] = 0
+                ring[i + 3] = 0
+                ring[i + 4] = 0
+                ring[i + 5] = 0
+                ring[i + 6] = 0
+                ring[i + 7] = 0
+                i += 8
         sg = ptr16(self.sg)
         sg[_U_PREV] = 0
         sg[_YHAT] = 0
@@ -301,13 +310,13 @@ class Smith:
         st = ptr32(self.st)
         sg = ptr16(self.sg)
         yh = int(step_w16(self.pw, st[_PLANT], (sg[_U_PREV] ^ 0x8000) - 0x8000))
-        m = st[_MASK]
-        head = (st[_HEAD] + 1) & m
-        st[_HEAD] = head
-        ring = ptr16(self.ring)
-        ring[head] = yh
         sat = 0
-        if st[_EXACT]:
+        if st[_EXACT]:   # the ring of past yhat feeds the exact delay only (pade/dfr keep theirs in G_d)
+            m = st[_MASK]
+            head = (st[_HEAD] + 1) & m
+            st[_HEAD] = head
+            ring = ptr16(self.ring)
+            ring[head] = yh
             wf = st[_W_FRAC]
             k = head - st[_N_INT]
             acc = (st[_ONE] - wf) * ((ring[k & m] ^ 0x8000) - 0x8000) + wf * ((ring[(k - 1) & m] ^ 0x8000) - 0x8000)

@@ -80,7 +80,7 @@ class Pin:
         self.trigger = 0
         self.hard = False
         if _PinValue is not None:
-            self.value = _PinValue(self)   # value() in C (the same rule as the method below)
+            self.value = _PinValue(self, self.v)   # value() in C, the level held there (the method's rule)
         _pins[ident] = self
 
     def irq(self, handler=None, trigger=1, hard=False):
@@ -94,10 +94,10 @@ class Pin:
         self.v = 1 if v else 0
 
     def on(self):
-        self.v = 1
+        self.value(1)
 
     def off(self):
-        self.v = 0
+        self.value(0)
 
 
 class PWM:

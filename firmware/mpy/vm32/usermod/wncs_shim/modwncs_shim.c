@@ -13,9 +13,9 @@
 // end recorded as a chunk); the emulator's: push(data), take() -> (bytes, [chunk ends]), clear_tx(),
 // tx_pending(), set_fail(flag) (any() and readinto() then raise OSError EIO, as a failing driver does).
 //
-// PinValue(pin), PwmDuty(pwm): the `machine` shim's Pin.value([v]) and PWM.duty_u16([v]) of one object, in
-// C as the board's are; the shim binds one to each Pin and PWM it makes. They keep the object's state in
-// its Python attributes (`v`; `duty` and `writes`), which the emulator reads.
+// PinValue(pin[, level]), PwmDuty(pwm): the `machine` shim's Pin.value([v]) and PWM.duty_u16([v]) of one
+// object, in C as the board's are; the shim binds one to each Pin and PWM it makes. A pin's level is held
+// in its PinValue; a PWM's state stays in its Python attributes (`duty`, `writes`), which the emulator reads.
 #include <string.h>
 
 #include "py/mperrno.h"
@@ -236,23 +236,26 @@ static MP_DEFINE_CONST_OBJ_TYPE(
 typedef struct {
     mp_obj_base_t base;
     mp_obj_t owner;   // the shim's Pin or PWM object
+    mp_int_t level;   // PinValue: the pin's level, held here as a board's driver holds it in its register
 } shim_accessor_t;
 
+// PinValue(pin[, level]), PwmDuty(pwm)
 static mp_obj_t shim_accessor_make_new(const mp_obj_type_t *type, size_t n_args, size_t n_kw, const mp_obj_t *args) {
-    mp_arg_check_num(n_args, n_kw, 1, 1, false);
+    mp_arg_check_num(n_args, n_kw, 1, 2, false);
     shim_accessor_t *a = mp_obj_malloc(shim_accessor_t, type);
     a->owner = args[0];
+    a->level = (n_args > 1 && mp_obj_is_true(args[1])) ? 1 : 0;
     return MP_OBJ_FROM_PTR(a);
 }
 
-// value() -> pin.v; value(x) -> pin.v = 1 if x else 0
+// value() -> the level; value(x) -> the level = 1 if x else 0
 static mp_obj_t shim_pin_value_call(mp_obj_t self_in, size_t n_args, size_t n_kw, const mp_obj_t *args) {
     shim_accessor_t *a = MP_OBJ_TO_PTR(self_in);
     mp_arg_check_num(n_args, n_kw, 0, 1, false);
     if (n_args == 0 || args[0] == mp_const_none) {
-        return mp_load_attr(a->owner, MP_QSTR_v);
+        return MP_OBJ_NEW_SMALL_INT(a->level);
     }
-    mp_store_attr(a->owner, MP_QSTR_v, MP_OBJ_NEW_SMALL_INT(mp_obj_is_true(args[0]) ? 1 : 0));
+    a->level = mp_obj_is_true(args[0]) ? 1 : 0;
     return mp_const_none;
 }
 
