@@ -13,7 +13,7 @@ int32 partial sums never become heap ints on a 31-bit small-int VM.
 from array import array
 
 import wncs_fixed
-from wncs_fixed import acc_add, acc_sub, ptr16, sat_add, sig_from_acc, uint, zero16  # noqa: F401 (viper's casts)
+from wncs_fixed import acc_add, acc_sub, ptr16, sat_add, sig_from_acc, uint  # noqa: F401 (viper's casts)
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401
@@ -56,9 +56,6 @@ class DF1:
     @micropython.native
     def reset(self):
         """Zero history (coefficients kept)."""
-        if wncs_fixed.WORD_BITS == 16:
-            zero16(self.w, 2 * self.order + 1, 2 * self.order)
-            return
         for i in range(self.order):
             self.x[i] = 0
             self.y[i] = 0

@@ -110,7 +110,7 @@ except ImportError:  # CPython (the tests' bit-exact model): the decorators chan
         return v
 
 
-__all__ = ["configure", "ptr8", "ptr16", "ptr32", "uint", "SAT", "zero16", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
+__all__ = ["configure", "ptr8", "ptr16", "ptr32", "uint", "SAT", "sat_note", "sat_events_get", "sat_events_reset", "acc_add", "acc_sub", "sig_sat",
            "sig_add", "sig_sub", "rshift_round", "shl_sat", "align", "sig_from_acc"]
 
 WORD_BITS = 32
@@ -156,17 +156,6 @@ def sat_add(n: int):
         lo = 0xFFFF
     s[0] = lo
     s[1] = hi
-
-
-@micropython.viper
-def zero16(a, start: int, n: int):
-    """a[start] .. a[start + n - 1] = 0 in an int16 word array (a reset, in machine words)."""
-    p = ptr16(a)
-    i = start
-    end = start + n
-    while i < end:
-        p[i] = 0
-        i += 1
 
 
 @micropython.native

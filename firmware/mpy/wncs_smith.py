@@ -16,7 +16,7 @@ from array import array
 
 import wncs_fixed
 from wncs_df1 import DF1, step_w16
-from wncs_fixed import ptr16, ptr32, sat_add, shl_sat, sig_from_acc, sig_sat, zero16  # noqa: F401 (viper's casts)
+from wncs_fixed import ptr16, ptr32, sat_add, shl_sat, sig_from_acc, sig_sat  # noqa: F401 (viper's casts)
 
 # the real module on MicroPython (its compiler takes @micropython.native by name), the stand-in on CPython
 from wncs_fixed import micropython  # noqa: F401

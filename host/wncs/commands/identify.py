@@ -16,7 +16,7 @@ import numpy as np
 
 from wncs.commands import positive_int
 from wncs.design.iddata import PAIRINGS, ident_header
-from wncs.registry import MODEL_FULL_SCALE, OrderRule
+from wncs.registry import OrderRule
 from wncs.errors import WncsError
 from wncs.fileio import atomic_write_json, atomic_write_text
 
@@ -168,6 +168,6 @@ def run(args) -> int:
     atomic_write_json(out_path, doc)
     print(f"wrote {out_path}")
     # after the model is written: a run that fails says one line, its error
-    for w in data.warnings + (val.warnings if val is not None else []) + ident.plausibility(chosen, data, MODEL_FULL_SCALE):
+    for w in data.warnings + (val.warnings if val is not None else []) + ident.plausibility(chosen, data):
         print(f"wncs identify: warning: {w}", file=sys.stderr)
     return 0

@@ -25,7 +25,7 @@ import scipy.signal
 from wncs.design.iddata import MIN_SAMPLES, UNEVEN_TOLERANCE, Data, load_csv, make_data
 from wncs.design.units import SPEED_UNITS
 from wncs.errors import WncsError
-from wncs.registry import OrderRule
+from wncs.registry import MODEL_FULL_SCALE, OrderRule
 
 __all__ = [
     "Data",
@@ -802,7 +802,7 @@ def select_order(models, validation=None, rule=OrderRule.BIC):
 PLAUSIBLE_TOP_RPS = (0.05, 5000.0)
 
 
-def plausibility(model, data, full_scale=255):
+def plausibility(model, data, full_scale=MODEL_FULL_SCALE):
     """Warnings for an identified model that no real motor of this kind has (one line each, empty if none).
 
     A top speed ``K full_scale`` (in rps) outside :data:`PLAUSIBLE_TOP_RPS` (a unit or a scale mixed up:

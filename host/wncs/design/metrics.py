@@ -342,7 +342,7 @@ def loop_verdict(t, y, r, settle_band=0.02, quantum=0.0):
     spans = [float(t[b - 1] - t[a]) for a, b in zip(starts, ends)]
     if len(starts) > 1 and spans[-1] < 0.25 * max(spans[:-1]):   # the run stopped just after a step: not judged
         t, y, r = t[:starts[-1]], y[:starts[-1]], r[:starts[-1]]
-        starts, ends = starts[:-1], ends[:-2] + [starts[-1]]
+        starts, ends = starts[:-1], ends[:-1]
     settled = True
     for a, b in zip(starts, ends):   # each segment ends inside its band (a settling time exists)
         seg_step = float(r[b - 1]) - float(y[a])
