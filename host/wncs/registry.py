@@ -322,7 +322,14 @@ class OpenLoop(Variant):
 
     PLANT = "plant", "the plant G(s) alone", "eq. 5.14, Table 5.1"
     PI = "pi", "the continuous PI loop (kp + ki/s) G(s)", "5"
-    PI_DISCRETE = "pi-discrete", "the loop that runs: C(z) G_zoh(z), C = kp + ki Ts/(1 - z^-1)", "eq. 2.58, 5"
+    PI_DISCRETE = "pi-discrete", "C(z) G_zoh(z), C = kp + ki Ts/(1 - z^-1), the speed sampled at the tick", "eq. 2.58, 5"
+    PI_ENCODER = ("pi-encoder", "the loop the node closes: C(z) with the encoder's mean speed over each period "
+                  "of the ZOH plant (wncs.design.trueloop)", "")
+
+    @property
+    def sampled(self) -> bool:
+        """A discrete loop with the plant's dead time inside its ZOH model."""
+        return self in (OpenLoop.PI_DISCRETE, OpenLoop.PI_ENCODER)
 
 
 class BoardKind(Variant):

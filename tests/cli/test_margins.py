@@ -61,11 +61,15 @@ def test_default_config_analyses_the_gains_wncs_design_chooses(run_cli):
     from wncs.design.pipeline import build_design
 
     achieved = build_design(load_config())["controller"]["achieved"]
-    res = run_cli("margins", "--loop", "pi-discrete", "--delays", "0", "--json")
+    res = run_cli("margins", "--loop", "pi-encoder", "--delays", "0", "--json")
     out = _json(res)
     assert out["crossover_rad_s"] == pytest.approx(achieved["crossover_rad_s"], rel=1e-6)
     assert out["rows"][0]["phase_margin_deg"] == pytest.approx(achieved["phase_margin_deg"], abs=1e-6)
-    text = run_cli("margins", "--loop", "pi-discrete", "--delays", "0").stdout
+    design = build_design(load_config())
+    assert out["delay_margin_poles_s"] == pytest.approx(design["margins"]["delay_margin_s"], abs=1e-5)
+    model = _json(run_cli("margins", "--loop", "pi-discrete", "--delays", "0", "--json"))
+    assert model["rows"][0]["phase_margin_deg"] == pytest.approx(achieved["model"]["phase_margin_deg"], abs=1e-6)
+    text = run_cli("margins", "--loop", "pi-encoder", "--delays", "0").stdout
     assert "gains designed by the tuner rule" in text
 
 

@@ -1,6 +1,7 @@
 """wncs design: the design artefact, its units, its validation and its CLI."""
 
 import json
+import re
 
 import control
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 
 from conftest import assert_one_line_error
 from wncs.design.config import load_config
-from wncs.design.pipeline import build_design, load_design, validate_design
+from wncs.design.pipeline import build_design, load_design, summary, validate_design
 from wncs.errors import WncsError
 
 
@@ -41,11 +42,15 @@ def test_design_gains_and_margins(thesis):
     assert (c["kp"], c["ki"], c["ki_ts"]) == (1.69, 7.44, pytest.approx(0.1488))
     a = c["achieved"]
     # wncs.design.pi's own tests check these against control.stability_margins; here: they are carried over
-    assert a["phase_margin_deg"] == pytest.approx(83.76, abs=0.05)
-    assert a["crossover_rad_s"] == pytest.approx(7.478, abs=0.005)
-    assert a["rise_time_s"] == pytest.approx(0.256, abs=0.005)
-    # PI loop without a predictor: unstable beyond ~196 ms of loop delay (errata 23)
-    assert thesis["margins"]["delay_margin_s"] == pytest.approx(0.196, abs=0.001)
+    m = a["model"]
+    assert m["phase_margin_deg"] == pytest.approx(83.76, abs=0.05)
+    assert m["crossover_rad_s"] == pytest.approx(7.478, abs=0.005)
+    assert m["rise_time_s"] == pytest.approx(0.256, abs=0.005)
+    # the loop the firmware closes (the encoder's mean speed; tests/design/test_trueloop.py, errata 37)
+    assert a["phase_margin_deg"] == pytest.approx(79.55, abs=0.05)
+    assert a["settled"] and a["overshoot_percent"] < 1.0
+    # PI loop without a predictor: unstable beyond ~186 ms of loop delay (errata 23, 37)
+    assert thesis["margins"]["delay_margin_s"] == pytest.approx(0.186, abs=0.001)
 
 
 def test_delay_model_is_the_tustin_dfr_at_the_round_trip(thesis):
@@ -56,12 +61,13 @@ def test_delay_model_is_the_tustin_dfr_at_the_round_trip(thesis):
     assert sum(thesis["delay"]["num"]) / sum(thesis["delay"]["den"]) == pytest.approx(1.0, abs=1e-12)
 
 
-@pytest.mark.parametrize("kind, kp, ki", [("root-locus", 11.169, 9.307 / 0.02), ("tuner", 1.156, 12.83)])
+@pytest.mark.parametrize("kind, kp, ki", [("root-locus", 11.169, 9.307 / 0.02), ("tuner", 1.290, 12.06)])
 def test_design_methods(tmp_path, kind, kp, ki):
     p = tmp_path / "wncs.toml"
     p.write_text(f'[controller]\ndesign = "{kind}"\n')
     d = build_design(load_config(p))
-    # values from wncs.design.pi's own tests (ZOH model), rounded there to 4 digits
+    # root locus: wncs.design.pi's own tests (ZOH model), rounded there to 4 digits; the tuner: on the
+    # encoder's mean speed (tests/design/test_tune.py checks its phase margin independently)
     assert d["controller"]["kp"] == pytest.approx(kp, rel=2e-3)
     assert d["controller"]["ki"] == pytest.approx(ki, rel=2e-3)
 
@@ -92,7 +98,7 @@ def test_validate_design_names_the_key(thesis):
 def test_cli_design_writes_json_and_summary(run_cli, tmp_path):
     res = run_cli("design", "--gains", "thesis", "-o", "d.json")
     assert res.rc == 0, res.stderr
-    assert "PI (gains): kp = 1.69" in res.stdout and "delay margin 196 ms" in res.stdout
+    assert "PI (gains): kp = 1.69" in res.stdout and "delay margin 186 ms" in res.stdout
     d = json.loads((tmp_path / "d.json").read_text())
     assert d["wncs_design"] == 1 and d["ts"] == 0.02
 
@@ -147,7 +153,7 @@ def _plant(num, den, **kw):
     (_plant([1.0], [1.0, 0.0]), "is not stable"),                       # an integrator: not open-loop stable
     (_plant([1.0, 0.0, 0.0], [1.0, 2.0]), "non-causal"),
     (_plant([1.0], [1.0, 2.0], input_delay=-1), "input_delay must be a number of seconds >= 0"),
-    (_plant([1.0], [0.1, 1.1, 1.0], input_delay=0.05), "the firmware's model runs at most order 4"),
+    (_plant([1.0], [0.1, 1.1, 1.0], input_delay=0.07), "the firmware's model runs at most order 4"),
     ({"num": [1.0], "den": [1.0, 2.0], "units": {"input": "pwm", "output": "furlongs"}}, "unknown speed unit"),
 ])
 def test_bad_plants_are_refused_in_one_line(run_cli, tmp_path, plant, needle):
@@ -315,3 +321,57 @@ def test_binary_or_non_utf8_files_are_one_line(run_cli, tmp_path):
         res = run_cli(*args)
         assert_one_line_error(res, needle, "is not a text file")
     assert not (tmp_path / "d.json").exists() and not (tmp_path / "fw").exists() and not (tmp_path / "rep").exists()
+
+
+def _identified(**over):
+    plant = {"num": [4.159], "den": [1.0, 3.888], "input_delay": 0.02, "units": {"input": "pwm", "output": "rps"},
+             "uncertainty": {"gain": {"value": 1.0697, "std": 0.02, "ci95": [1.03, 1.11]},
+                             "time_constant": {"value": 0.2572, "std": 0.005, "ci95": [0.247, 0.267]},
+                             "input_delay": {"value": 0.02, "std": 0.003, "ci95": [0.014, 0.026]}}}
+    plant.update(over)
+    return plant
+
+
+def test_an_identified_plant_gets_the_worst_case_over_its_intervals():
+    d = build_design(load_config(), _identified(), "p.json")
+    a = d["controller"]["achieved"]
+    w = a["worst_case"]
+    assert w["plants"] == 9 and w["settled"]      # the model and the 8 corners
+    assert w["phase_margin_deg"] < a["phase_margin_deg"] and w["gain_margin"] < a["gain_margin"]
+    assert w["overshoot_percent"] >= a["overshoot_percent"]
+    assert d["margins"]["worst_case_delay_margin_s"] < d["margins"]["delay_margin_s"]
+    assert "worst of the model and the 8 corners of its 95 % intervals" in summary(d)
+    assert "worst_case" not in build_design(load_config(), _identified(uncertainty=None), "p.json")["controller"]["achieved"]
+
+
+@pytest.mark.parametrize("unc, needle", [
+    ([1, 2], "'uncertainty' must be an object of gain, time_constant, input_delay"),
+    ({"speed": {}}, "'uncertainty' must be an object"),
+    ({"gain": {"value": 1.0, "std": 0.1, "ci95": [1.1, 1.2]}}, "uncertainty.gain must be"),
+    ({"time_constant": {"value": 0.2, "std": 0.1, "ci95": [0.0, 0.4]}}, "uncertainty.time_constant must be"),
+    ({"input_delay": {"value": 0.01, "std": "x", "ci95": [0.0, 0.02]}}, "uncertainty.input_delay must be"),
+])
+def test_a_bad_uncertainty_is_one_line(unc, needle):
+    with pytest.raises(WncsError, match=re.escape(needle)):
+        build_design(load_config(), _identified(uncertainty=unc), "p.json")
+
+
+def test_a_fractional_dead_time_too_long_for_the_model_is_rounded_for_the_predictor():
+    """Second order with 40.4 ms of dead time: order 5 exact, so the predictor's model takes 40 ms (order 4),
+    and says so; the reported figures keep the exact dead time."""
+    plant = {"num": [16.85], "den": [1.0, 26.95, 42.13], "input_delay": 0.0404, "units": {"input": "pwm", "output": "rps"}}
+    d = build_design(load_config(), plant, "p.json")
+    assert len(d["plant_discrete"]["den"]) - 1 == 4
+    assert any("takes the dead time 40.4 ms as 40 ms" in n for n in d["notes"])
+    assert d["plant"]["input_delay"] == 0.0404
+
+
+def test_given_gains_too_hot_for_the_motor_are_warned():
+    """The thesis gains x3 on the thesis motor with 60 ms of dead time: the loop the firmware closes is below
+    GM 2 and PM 30 deg, and the design says both."""
+    plant = {"num": [4.159], "den": [1.0, 3.888], "input_delay": 0.06, "units": {"input": "pwm", "output": "rps"}}
+    cfg = load_config()
+    cfg["controller"].update(design="gains", kp=5.0, ki=40.0)
+    d = build_design(cfg, plant, "p.json")
+    notes = " ".join(d["notes"])
+    assert "gain margin" in notes and "below 2" in notes and "phase margin" in notes and "below 30 deg" in notes

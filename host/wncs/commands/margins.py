@@ -4,9 +4,12 @@ Loops (``--loop``):
 
 - ``plant``: ``G(s)`` alone, as in thesis chapter 5 (eq. 5.14, Table 5.1);
 - ``pi``: continuous ``(kp + ki/s) G(s)``;
-- ``pi-discrete``: the loop that runs, ``C(z) = kp + ki Ts/(1 - z^-1)`` with
-  the ZOH plant; the delay margin is also found exactly from the closed-loop
-  poles of the fractional-delay ZOH model.
+- ``pi-discrete``: ``C(z) = kp + ki Ts/(1 - z^-1)`` with the ZOH plant, its
+  speed sampled at the tick (the thesis's loop); the delay margin is also found
+  exactly from the closed-loop poles of the fractional-delay ZOH model;
+- ``pi-encoder``: the loop the node closes, the same ``C(z)`` on the encoder's
+  mean speed over each period (:mod:`wncs.design.trueloop`; the margins
+  ``wncs design`` reports), its exact delay margin likewise.
 
 The plant comes from ``--plant plant.json`` (keys ``num``, ``den``, its
 ``units.output`` converted to rps as ``wncs design`` does), else from
@@ -183,29 +186,35 @@ def run(args) -> int:
     from wncs.design import stability as st
     from wncs.design.discretize import c2d
     from wncs.design.pi import PIGains
+    from wncs.design.trueloop import SENSOR, sensed_plant
 
     plant = control.tf(num, den)
     if args.loop == OpenLoop.PLANT:
         loop, label = plant, "G(s)"
     elif args.loop == OpenLoop.PI:
         loop, label = st.pi_continuous(kp, ki) * plant, "C(s)G(s), C = kp + ki/s"
-    else:
+    elif args.loop == OpenLoop.PI_DISCRETE:
         loop = PIGains(kp, ki, ts).tf() * c2d(num, den, ts, Discretisation.ZOH, input_delay=theta).as_control()
         label = f"C(z)G_zoh(z), C = kp + ki Ts/(1 - z^-1), Ts = {ts:g} s"
-    if theta and args.loop != OpenLoop.PI_DISCRETE:
+    else:
+        loop = PIGains(kp, ki, ts).tf() * sensed_plant(num, den, ts, theta).as_control()
+        label = f"C(z)G_enc(z), the encoder's mean speed over each period, C = kp + ki Ts/(1 - z^-1), Ts = {ts:g} s"
+    loop_kind = OpenLoop(args.loop)
+    if theta and not loop_kind.sampled:
         label += f", with the plant's dead time {theta * 1000:g} ms"
     elif theta:
-        label += f", G_zoh with the plant's dead time {theta * 1000:g} ms"
+        label += f", with the plant's dead time {theta * 1000:g} ms in the ZOH model"
     # a continuous loop's dead time is a delay like the added one: shift by it
-    shift = theta if args.loop != OpenLoop.PI_DISCRETE else 0.0
+    shift = theta if not loop_kind.sampled else 0.0
     pms = st.phase_margin_vs_delay(loop, [d + shift for d in delays])
     dm = st.delay_margin(loop)
     if shift:
         dm = dataclasses.replace(dm, delay_s=max(dm.delay_s - shift, 0.0))
     rows = [{"delay": d, "phase_margin_deg": _finite_or_none(pm)} for d, pm in zip(delays, pms)]
     exact = None
-    if args.loop == OpenLoop.PI_DISCRETE:
-        exact = st.sampled_delay_margin(plant, PIGains(kp, ki, ts).tf(), ts, dead_time=theta)
+    if loop_kind.sampled:
+        exact = st.sampled_delay_margin(plant, PIGains(kp, ki, ts).tf(), ts, dead_time=theta,
+                                        sensor=SENSOR if loop_kind is OpenLoop.PI_ENCODER else st.SENSORS[0])
     plots = None
     if args.plot:
         plots = st.plot_nyquist(loop, delays, Path(args.plot), name="L")

@@ -276,13 +276,14 @@ def apply_gains_choice(cfg: dict, choice: str | None) -> dict:
 
 
 def thesis_config() -> dict:
-    """The thesis reproduction's project: the built-in motor with the thesis's gains, setpoints and pot.
+    """The thesis reproduction's project: the built-in motor with the thesis's gains, anti-windup, setpoints and pot.
 
     ``wncs reproduce``, the scenarios and the goldens use it (:func:`wncs.design.pipeline.load_design`
     with no file), so their numbers do not depend on the tuner.
     """
     cfg = load_config()
     apply_gains_choice(cfg, "thesis")
+    cfg["controller"]["anti_windup"] = AntiWindup.THESIS.value   # its section 2.7 rule, as the thesis ran it
     cfg["setpoint"]["profile"] = [list(p) for p in THESIS_SETPOINT_PROFILE]
     cfg["setpoint"]["pot_full_rps"] = THESIS_POT_FULL_RPS
     cfg["link"]["auth"] = LinkAuth.NONE.value  # the thesis's link, as its figures were measured on

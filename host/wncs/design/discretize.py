@@ -201,7 +201,7 @@ def as_discrete(plant, ts: float | None = None) -> DiscreteTF:
 
 
 def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = Discretisation.ZOH,
-        input_delay: float = 0.0) -> DiscreteTF:
+        input_delay: float = 0.0, sensor: str = "sample") -> DiscreteTF:
     """Discretise ``G(s) = num(s)/den(s)`` at sampling time ``ts`` (thesis eq. 2.40-2.44).
 
     Parameters
@@ -223,6 +223,10 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = Dis
         A whole number ``d`` of samples multiplies the ZOH model by ``z^-d``;
         a fraction of a sample gives the modified z-transform
         (:func:`wncs.design.stability.zoh_delay_equivalent`), one more order.
+    sensor : {"sample", "average"}
+        ZOH only. ``"average"``: the output is the mean over the period before each sample, the
+        speed an encoder node computes from the counts of one period (the model its loop closes:
+        ``(1 - z^-1)/Ts`` times the ZOH model of ``G(s)/s``, one order more, no pole at ``z = 1``).
 
     Returns
     -------
@@ -250,12 +254,16 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = Dis
     theta = input_delay
     if isinstance(theta, bool) or not isinstance(theta, (int, float, np.floating)) or not math.isfinite(theta) or theta < 0:
         raise WncsError(f"input_delay (the plant's dead time) must be a number of seconds >= 0 (got {theta!r})")
-    if theta == 0:
+    average = sensor == "average"
+    if sensor not in ("sample", "average"):
+        raise WncsError(f"sensor must be 'sample' or 'average' (got {sensor!r})")
+    if theta == 0 and not average:
         return out
     if method != Discretisation.ZOH:
-        raise WncsError(f"a plant dead time (input_delay = {theta:g} s) needs discretization = \"zoh\" (got {method!r})")
+        what = f"a plant dead time (input_delay = {theta:g} s)" if theta else "an averaging sensor"
+        raise WncsError(f"{what} needs discretization = \"zoh\" (got {method!r})")
     r = theta / ts
-    if abs(r - round(r)) < 1e-9:
+    if abs(r - round(r)) < 1e-9 and not average:
         d = int(round(r))
         return DiscreteTF((0.0,) * d + out.num, out.den + (0.0,) * d, ts, method)
     from wncs.design.stability import zoh_delay_equivalent  # deferred: stability imports this module (a cycle)
@@ -263,7 +271,7 @@ def c2d(num: Sequence[float], den: Sequence[float], ts: float, method: str = Dis
     with warnings.catch_warnings():
         # the buffered-input states give exact zero coefficients that come out as round-off; cleaned below
         warnings.filterwarnings("ignore", message="Badly conditioned filter coefficients")
-        tf = control.ss2tf(zoh_delay_equivalent(sysc, ts, float(theta)))
+        tf = control.ss2tf(zoh_delay_equivalent(sysc, ts, float(theta), sensor))
     num = np.atleast_1d(np.asarray(tf.num[0][0], dtype=float))
     dent = np.atleast_1d(np.asarray(tf.den[0][0], dtype=float))
     scale = max(np.max(np.abs(num)), 1e-300)

@@ -95,7 +95,37 @@ def plant_from_json(pj: dict, where: str) -> tuple[list, list, float, dict]:
     theta = pj.get("input_delay", 0.0)
     if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not math.isfinite(theta) or theta < 0:
         raise WncsError(f"{where}: input_delay must be a number of seconds >= 0 (got {theta!r})")
+    unc = _uncertainty(pj.get("uncertainty"), where)
+    if unc:
+        info["uncertainty"] = unc
     return num, list(pj["den"]), float(theta), info
+
+
+#: The parameters of a ``plant.json`` ``uncertainty`` (:func:`wncs.design.ident.uncertainty_table`).
+UNCERTAIN_PARAMETERS = ("gain", "time_constant", "input_delay")
+
+
+def _uncertainty(u, where: str) -> dict:
+    """``plant.json``'s ``uncertainty``, checked: ``{name: {"value", "std", "ci95": [lo, hi]}}`` of
+    :data:`UNCERTAIN_PARAMETERS`, finite, ``lo <= value <= hi``, a gain's value non-zero; {} if absent."""
+    if u is None:
+        return {}
+    if not isinstance(u, dict) or any(k not in UNCERTAIN_PARAMETERS for k in u):
+        raise WncsError(f"{where}: 'uncertainty' must be an object of {', '.join(UNCERTAIN_PARAMETERS)} "
+                        "(as `wncs identify` writes it)")
+    out = {}
+    for k, e in u.items():
+        ok = isinstance(e, dict) and _nums([e.get("value"), e.get("std")]) and _nums(e.get("ci95")) \
+            and len(e["ci95"]) == 2 and e["ci95"][0] <= e["value"] <= e["ci95"][1] and e["std"] >= 0
+        if ok and k == "gain":
+            ok = e["value"] != 0
+        if ok and k != "gain":
+            ok = e["ci95"][0] >= 0 and (k != "time_constant" or e["ci95"][0] > 0)
+        if not ok:
+            raise WncsError(f"{where}: uncertainty.{k} must be {{\"value\", \"std\", \"ci95\": [lo, hi]}} with "
+                            "lo <= value <= hi (as `wncs identify` writes it)")
+        out[k] = {"value": float(e["value"]), "std": float(e["std"]), "ci95": [float(x) for x in e["ci95"]]}
+    return out
 
 
 def resolve_plant(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None):
@@ -259,12 +289,11 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     """
     # deferred: python-control and scipy add 1-5 s (measured); gen-firmware and simulate load a
     # design file through this module and need neither
-    import control
-
     from wncs.design import delay as delay_mod
     from wncs.design import pi as pi_mod
     from wncs.design import stability
     from wncs.design.discretize import c2d
+    from wncs.design import trueloop
     from wncs.design.metrics import simulate_loop
     from wncs.design.tune import tune_pi
 
@@ -275,11 +304,23 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     gz = c2d(num, den, ts, method, input_delay=theta)
     if not all(abs(p) < 1 for p in gz.poles):
         raise WncsError("the plant model is not stable (a pole outside the unit circle); check plant.num/plant.den")
+    notes = []
+    if gz.order > MAX_MODEL_ORDER and theta > 0:
+        # a fraction of a sample costs the model one order: the firmware's model takes the nearest whole
+        # sample where that fits (the analysis below keeps the exact dead time)
+        theta_m = round(theta / ts) * ts
+        gz_m = c2d(num, den, ts, method, input_delay=theta_m)
+        if gz_m.order <= MAX_MODEL_ORDER:
+            notes.append(f"the predictor's plant model takes the dead time {theta * 1000:.4g} ms as {theta_m * 1000:g} ms "
+                         f"(whole samples: the fraction would make it order {gz.order}, the firmware runs at most "
+                         f"{MAX_MODEL_ORDER})")
+            gz = gz_m
     if gz.order > MAX_MODEL_ORDER:
         raise WncsError(f"the sampled plant with its dead time has order {gz.order} (plant order {len(den) - 1} + "
                         f"{gz.order - len(den) + 1} delay samples); the firmware's model runs at most order "
                         f"{MAX_MODEL_ORDER}: shorten input_delay or raise sampling.ts")
 
+    gm = trueloop.sensed_plant(num, den, ts, theta)   # what the node's loop closes on (the encoder's mean speed)
     c = cfg["controller"]
     u_min, u_max = float(cfg["actuator"]["min"]), float(cfg["actuator"]["max"])
     kind = c["design"]
@@ -287,7 +328,6 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     dm_req = c.get("min_delay_margin_s", "auto")
     dm_req = AUTO_DELAY_MARGIN_FACTOR * tau_rt if dm_req == "auto" else float(dm_req)
     achieved = {}
-    notes = []
     if kind == "gains":
         kp, ki = float(c["kp"]), float(c["ki"])
         achieved["rule"] = "given gains (controller.kp, controller.ki)"
@@ -298,42 +338,66 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         achieved["zero"] = float(rl.zero)
         achieved["rule"] = f"z-plane root locus (zeta {c['zeta']:g}, wd/ws {c['wd_ws']:g}, eq. 2.59-2.66)"
     else:
-        tn = tune_pi(num, den, gz, ts, phase_margin_deg=c["phase_margin_deg"], crossover_rad_s=c.get("crossover_rad_s"),
-                     input_delay=theta, min_delay_margin_s=dm_req)
+        tn = tune_pi(num, den, gm, ts, phase_margin_deg=c["phase_margin_deg"], crossover_rad_s=c.get("crossover_rad_s"),
+                     input_delay=theta, min_delay_margin_s=dm_req, sensor=trueloop.SENSOR)
         kp, ki = float(tn.gains.kp), float(tn.gains.ki)
         notes += tn.notes
         achieved.update({"rule": f"phase margin {c['phase_margin_deg']:g} deg, crossover: {tn.crossover_rule}",
                          "phase_margin_target_deg": float(c["phase_margin_deg"]),
                          "open_loop_pole_rad_s": float(tn.open_loop_pole_rad_s)})
     gains = pi_mod.PIGains(kp, ki, ts)
-    m = pi_mod.loop_margins(gains.tf() * gz.as_control())
-    achieved.update(
-        {
-            "phase_margin_deg": _finite_or_none(m.phase_margin_deg),
-            "crossover_rad_s": _finite_or_none(m.crossover_rad_s),
-            "gain_margin": _finite_or_none(m.gain_margin),
-        }
-    )
+    slots = int(cfg["sensor"]["slots"])
     # a mid-range step (half the actuator range's steady speed), with the actuator limits
     r_step = 0.5 * (u_max + u_min) * gz.dc_gain
-    ctrl = pi_mod.PIController(gains, u_min, u_max, anti_windup=c["anti_windup"],
-                               integral_threshold=c.get("integral_threshold"), backcalc_gain=c["backcalc_gain"])
+    aw = {"anti_windup": c["anti_windup"], "integral_threshold": c.get("integral_threshold"),
+          "backcalc_gain": c["backcalc_gain"]}
     n_sim = max(150, int(math.ceil(3.0 / ts)))
-    sm = simulate_loop(gz, ctrl, [r_step] * n_sim, n_sim).metrics()
+    # the loop the firmware closes (wncs.design.trueloop): the design's reported figures
+    tl = trueloop.true_loop(num, den, theta, gains, u_min, u_max, slots=slots, step_rps=r_step,
+                            duration_s=n_sim * ts, **aw)
+    corners = trueloop.perturbed_plants(num, den, theta, pinfo.get("uncertainty"))
+    worst = trueloop.worst_case(
+        [tl] + [trueloop.true_loop(n_, d_, th_, gains, u_min, u_max, slots=slots, step_rps=r_step,
+                                   duration_s=n_sim * ts, **aw) for n_, d_, th_ in corners]) if corners else None
     achieved.update(
         {
+            "phase_margin_deg": tl.phase_margin_deg,
+            "crossover_rad_s": tl.crossover_rad_s,
+            "gain_margin": tl.gain_margin,
             "step_rps": r_step,
-            "rise_time_s": _finite_or_none(sm.rise_time_max),
-            "settling_time_s": _finite_or_none(sm.settling_time_max),
-            "overshoot_percent": _finite_or_none(sm.overshoot_pct_max),
+            "rise_time_s": tl.rise_time_s,
+            "settling_time_s": tl.settling_time_s,
+            "overshoot_percent": tl.overshoot_percent,
+            "settled": tl.settled,
+            "settle_band_rps": tl.settle_band_rps,
+            "loop": "the plant with its dead time, the encoder's mean speed of whole counts per period, the ZOH, "
+                    "the PI with its limits, rounding and anti-windup (wncs.design.trueloop)",
         }
     )
+    if worst is not None:
+        achieved["worst_case"] = dict(worst, over="the identified model and the corners of its parameters' 95 % "
+                                                  "intervals (gain, time constant, dead time)")
+    # the thesis's view (2.6.3): the same gains on the ZOH model with a perfect speed sensor
+    m = pi_mod.loop_margins(gains.tf() * gz.as_control())
+    ctrl = pi_mod.PIController(gains, u_min, u_max, **aw)
+    sm = simulate_loop(gz, ctrl, [r_step] * n_sim, n_sim).metrics()
+    achieved["model"] = {
+        "phase_margin_deg": _finite_or_none(m.phase_margin_deg),
+        "crossover_rad_s": _finite_or_none(m.crossover_rad_s),
+        "gain_margin": _finite_or_none(m.gain_margin),
+        "rise_time_s": _finite_or_none(sm.rise_time_max),
+        "settling_time_s": _finite_or_none(sm.settling_time_max),
+        "overshoot_percent": _finite_or_none(sm.overshoot_pct_max),
+        "loop": "the ZOH model of the plant, a perfect speed sensor (thesis 2.6.3)",
+    }
+    notes += trueloop.margin_warnings(tl.to_dict(), "the loop the firmware closes")
+    if worst is not None:
+        notes += trueloop.margin_warnings(worst, "at the worst corner of the identified uncertainty")
 
     model = cfg["delay"]["model"]
     dnum, dden = delay_mod.discrete(model, tau_rt, ts)
-    plant_c = control.tf(num, den)
-    dm_est = stability.delay_margin(gains.tf() * gz.as_control())
-    dm = stability.sampled_delay_margin(plant_c, gains.tf(), ts, dead_time=theta)
+    dm_est = stability.delay_margin(gains.tf() * gm.as_control())
+    dm = tl.delay_margin_s if tl.delay_margin_s is not None else math.inf
     if dm <= tau_rt:
         notes.append(f"the PI loop without a predictor goes unstable at {dm * 1000:.0f} ms of loop delay, "
                      f"within the {tau_rt * 1000:g} ms round trip (delay.tau): only a Smith predictor keeps it stable")
@@ -345,10 +409,11 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         "required_delay_margin_s": float(dm_req),
         "plant_dead_time_s": theta,
         "note": "loop delay (round trip, beyond the plant's own dead time) at which the PI loop without a "
-                "predictor becomes unstable (exact sampled-data loop, wncs.design.stability.sampled_delay_margin)",
+                "predictor becomes unstable (exact sampled-data loop with the encoder's mean speed, "
+                "wncs.design.stability.sampled_delay_margin)",
     }
-
-    slots = int(cfg["sensor"]["slots"])
+    if worst is not None:
+        margin["worst_case_delay_margin_s"] = worst["delay_margin_s"]
     integral_threshold = c.get("integral_threshold", u_max)
     y_full = float(gz.dc_gain) * u_max
     setpoint = setpoint_plan(cfg, y_full, achieved.get("settling_time_s"))
@@ -565,11 +630,24 @@ def summary(d: dict) -> str:
     ]
     if a.get("rule"):
         lines.append(f"     {a['rule']}")
+    def figures(f):
+        settle = fmt(f.get("settling_time_s"), "{:.0f}", 1000) + " ms" if f.get("settled", True) else "never"
+        return (f"phase margin {fmt(f.get('phase_margin_deg'), '{:.1f}')} deg, gain margin "
+                f"{fmt(f.get('gain_margin'), '{:.3g}')}, overshoot {fmt(f.get('overshoot_percent'), '{:.1f}')} %, "
+                f"settling {settle}")
+
     lines += [
-        f"     achieved: phase margin {fmt(a.get('phase_margin_deg'), '{:.1f}')} deg at "
-        f"{fmt(a.get('crossover_rad_s'), '{:.3g}')} rad/s, gain margin {fmt(a.get('gain_margin'), '{:.3g}')},"
-        f" rise time {fmt(a.get('rise_time_s'), '{:.0f}', 1000)} ms, overshoot {fmt(a.get('overshoot_percent'), '{:.1f}')} %"
-        f" (step to {a.get('step_rps', 0):.4g} rps with the actuator limits)",
+        f"     the loop the firmware closes (encoder mean speed of whole counts, limits, anti-windup): "
+        f"{figures(a)}, rise time {fmt(a.get('rise_time_s'), '{:.0f}', 1000)} ms, crossover "
+        f"{fmt(a.get('crossover_rad_s'), '{:.3g}')} rad/s (step to {a.get('step_rps', 0):.4g} rps)",
+    ]
+    if a.get("worst_case"):
+        lines.append(f"     worst of the model and the {a['worst_case'].get('plants', 1) - 1} corners of its 95 % intervals: "
+                     f"{figures(a['worst_case'])}, delay margin "
+                     f"{fmt(a['worst_case'].get('delay_margin_s'), '{:.0f}', 1000)} ms")
+    if a.get("model"):
+        lines.append(f"     on the model with a perfect sensor (thesis 2.6.3): {figures(a['model'])}")
+    lines += [
         f"     delay margin {fmt(m.get('delay_margin_s'), '{:.0f}', 1000)} ms of loop delay (PI alone, exact sampled loop;"
         f" round trip delay.tau = {d['delay']['tau'] * 1000:g} ms)",
         f"  delay model {d['delay']['model']} at tau = {d['delay']['tau'] * 1000:g} ms (round trip);"

@@ -63,6 +63,7 @@ __all__ = [
     "discrete_critical_delay",
     "modified_z_response",
     "sampled_delay_margin",
+    "SENSORS",
     "nyquist_curve",
     "plot_nyquist",
 ]
@@ -393,7 +394,19 @@ def _split_delay(tau: float, ts: float) -> tuple[int, float]:
     return d, tau - d * ts
 
 
-def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpace:
+#: What a sample of the plant's output is: its value at the sampling instant, or its mean over the
+#: period before it (the speed from the encoder counts of one period; the ``sensor`` of
+#: :func:`wncs.design.ident.tfest`).
+SENSORS = ("sample", "average")
+
+
+def _check_sensor(sensor: str) -> str:
+    if sensor not in SENSORS:
+        raise WncsError(f"sensor must be one of {', '.join(SENSORS)} (got {sensor!r})")
+    return sensor
+
+
+def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0, sensor: str = SENSORS[0]) -> control.StateSpace:
     """Exact ZOH equivalent of ``G(s) e^{-s tau}`` for any ``tau >= 0``.
 
     With ``tau = d Ts + f``, ``0 <= f < Ts``, the held input seen by the plant
@@ -409,6 +422,12 @@ def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpa
     (the modified z-transform; for ``f = 0`` it is the ZOH model of eq. 2.44
     times ``z^-d``). The past inputs ``u[k-1] ... u[k-d-1]`` are extra states.
 
+    ``sensor="average"``: the output is the mean of ``y`` over the period before the sample,
+    ``(p[k] - p[k-1]) / Ts`` with ``p' = y`` (a speed from the encoder counts of one period: the
+    angle it turned over the period). ``p`` joins ``x`` (``[[A, 0], [C, 0]]``, input ``[B; D]``),
+    and the state ``v[k] = p[k] - p[k-1]`` replaces it: its row is ``p``'s without ``p``'s own 1,
+    so the model has no pole at ``z = 1``; ``y[k] = v[k] / Ts``, no feedthrough. One more state.
+
     Parameters
     ----------
     plant : control.TransferFunction or control.StateSpace
@@ -417,15 +436,18 @@ def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpa
         Sampling time in s.
     tau : float
         Delay in s, ``>= 0``.
+    sensor : {"sample", "average"}
+        What an output sample is (:data:`SENSORS`).
 
     Returns
     -------
     control.StateSpace
         Discrete system with ``dt = ts``; ``n + d`` states (``f = 0``) or
-        ``n + d + 1`` states (``f > 0``).
+        ``n + d + 1`` states (``f > 0``), one more with ``sensor="average"``.
     """
     ts = _ts(ts)
     tau = _gain(tau, "tau")
+    average = _check_sensor(sensor) == SENSORS[1]
     if tau < 0:
         raise WncsError(f"tau must be >= 0 s (got {tau!r})")
     if not isinstance(plant, (control.TransferFunction, control.StateSpace)) or plant.isdtime(strict=True):
@@ -434,6 +456,12 @@ def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpa
         raise WncsError("plant must be single-input single-output")
     sys = control.ss(plant)
     a, b, c, dd = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    if average:    # the angle p' = y joins the state; it becomes v[k] = p[k] - p[k-1] below
+        n0 = a.shape[0]
+        a = np.block([[a, np.zeros((n0, 1))], [c, np.zeros((1, 1))]])
+        b = np.vstack([b, dd])
+        c = np.zeros((1, n0 + 1))
+        dd = np.zeros((1, 1))
     n = a.shape[0]
     d, f = _split_delay(tau, ts)
     phi, _ = _int_expm(a, b, ts)
@@ -466,10 +494,13 @@ def zoh_delay_equivalent(plant, ts: float, tau: float = 0.0) -> control.StateSpa
         B[n, 0] = 1.0                             # new u[k-1] <- u[k]
         for j in range(1, m):
             A[n + j, n + j - 1] = 1.0             # u[k-j-1] <- u[k-j]
+    if average:
+        A[n - 1, n - 1] = 0.0                     # v[k+1] = p[k+1] - p[k]: p's row without p itself
+        C[0, n - 1] = 1.0 / ts
     return control.ss(A, B, C, D, ts)
 
 
-def closed_loop_spectral_radius(plant, controller, ts: float, tau: float) -> float:
+def closed_loop_spectral_radius(plant, controller, ts: float, tau: float, sensor: str = SENSORS[0]) -> float:
     """Largest closed-loop pole magnitude of ``C(z)`` with ``ZOH[G e^{-s tau}]``.
 
     Parameters
@@ -480,8 +511,10 @@ def closed_loop_spectral_radius(plant, controller, ts: float, tau: float) -> flo
         Discrete controller ``C(z)`` with ``dt = ts`` (e.g. :meth:`wncs.design.pi.PIGains.tf`).
     ts, tau : float
         Sampling time and loop delay in s.
+    sensor : {"sample", "average"}
+        What the controller measures (:func:`zoh_delay_equivalent`).
     """
-    g = zoh_delay_equivalent(plant, ts, tau)
+    g = zoh_delay_equivalent(plant, ts, tau, sensor)
     c = control.ss(controller)
     ag, bg, cg, dg = (np.asarray(x, dtype=float) for x in (g.A, g.B, g.C, g.D))
     ac, bc, cc, dc = (np.asarray(x, dtype=float) for x in (c.A, c.B, c.C, c.D))
@@ -494,7 +527,7 @@ def closed_loop_spectral_radius(plant, controller, ts: float, tau: float) -> flo
 
 
 def discrete_critical_delay(plant, controller, ts: float, tau_max: float | None = None,
-                            step: float | None = None, xtol: float = 1e-7) -> float:
+                            step: float | None = None, xtol: float = 1e-7, sensor: str = SENSORS[0]) -> float:
     """Smallest delay (s) at which the sampled PI loop has a pole on ``|z| = 1``.
 
     Scans ``tau`` upward in steps of ``step`` (default ``Ts/4``) until the
@@ -502,6 +535,8 @@ def discrete_critical_delay(plant, controller, ts: float, tau_max: float | None 
     reaches 1, then bisects (:func:`scipy.optimize.brentq`) inside that step.
     The fractional-delay model is exact, so this is the true sampled-data
     delay margin, not the phase-margin estimate.
+
+    ``sensor`` says what the controller measures (:func:`zoh_delay_equivalent`).
 
     Returns
     -------
@@ -514,7 +549,7 @@ def discrete_critical_delay(plant, controller, ts: float, tau_max: float | None 
     tau_max = max(10.0, 100 * ts) if tau_max is None else float(tau_max)
 
     def g(t):
-        return closed_loop_spectral_radius(plant, controller, ts, t) - 1.0
+        return closed_loop_spectral_radius(plant, controller, ts, t, sensor) - 1.0
 
     if g(0.0) >= 0:
         return 0.0
@@ -655,7 +690,8 @@ def _pi_loop_phase_margins(matrices, controller_resp, k_int: int, ts: float, tau
     return out
 
 
-def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, xtol: float = 1e-9) -> float:
+def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, xtol: float = 1e-9,
+                         sensor: str = SENSORS[0]) -> float:
     """Extra loop delay (s) at which the sampled PI loop first has a pole on ``|z| = 1``.
 
     The frequency-domain counterpart of :func:`discrete_critical_delay`, whose
@@ -684,6 +720,9 @@ def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, x
         the delay that may be added to it.
     xtol : float
         Absolute tolerance on the delay, s.
+    sensor : {"sample", "average"}
+        What the controller measures (:func:`zoh_delay_equivalent`). With ``"average"`` the
+        plant's response is ``(1 - z^-1)/Ts`` times that of ``G(s)/s`` (the angle), the same model.
 
     Returns
     -------
@@ -699,9 +738,15 @@ def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, x
     nyq = math.pi / ts
     grid = np.logspace(math.log10(nyq) - 6, math.log10(nyq), 601)
     grid[-1] = nyq
-    matrices = _plant_matrices(plant)
+    average = _check_sensor(sensor) == SENSORS[1]
+    matrices = _plant_matrices(plant * control.tf([1.0], [1.0, 0.0]) if average else plant)
     controller = as_loop(controller, "controller")
     c_resp = _tf_evaluator(controller)
+    if average:
+        c_plain = c_resp
+
+        def c_resp(w):
+            return c_plain(w) * (1.0 - np.exp(-1j * np.asarray(w) * ts)) / ts
     k_int = _count_integrators(controller)
 
     def h(tau):
@@ -712,7 +757,7 @@ def sampled_delay_margin(plant, controller, ts: float, dead_time: float = 0.0, x
             return math.inf
         return min(pm / (w * ts) for w, pm in pms) - d
 
-    if closed_loop_spectral_radius(plant, controller, ts, theta) >= 1.0 - 1e-12:
+    if closed_loop_spectral_radius(plant, controller, ts, theta, sensor) >= 1.0 - 1e-12:
         return 0.0          # unstable (or marginal, e.g. a plant zero cancelling the integrator) already
     h0 = h(theta)
     if math.isinf(h0):

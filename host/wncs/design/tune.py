@@ -38,7 +38,7 @@ import scipy.optimize
 
 from wncs.design.discretize import DiscreteTF
 from wncs.design.pi import PIGains, TunerDesign, design_tuner, tuner_crossover_range
-from wncs.design.stability import sampled_delay_margin
+from wncs.design.stability import SENSORS, sampled_delay_margin
 from wncs.errors import WncsError
 
 __all__ = ["TunedPI", "slowest_time_constant", "tune_pi", "DEFAULT_BANDWIDTH_RATIO", "MIN_PHASE_MARGIN_DEG"]
@@ -90,7 +90,7 @@ def slowest_time_constant(num, den) -> float:
 
 def tune_pi(num, den, gz: DiscreteTF, ts: float, phase_margin_deg: float = 60.0,
             crossover_rad_s: float | None = None, input_delay: float = 0.0,
-            min_delay_margin_s: float = 0.0) -> TunedPI:
+            min_delay_margin_s: float = 0.0, sensor: str = SENSORS[0]) -> TunedPI:
     """PI gains for a phase margin, at a crossover chosen from the plant, Ts and the link (module docstring).
 
     Parameters
@@ -98,7 +98,8 @@ def tune_pi(num, den, gz: DiscreteTF, ts: float, phase_margin_deg: float = 60.0,
     num, den : sequence of float
         Continuous plant ``G(s)`` (PWM counts -> rps), without the dead time.
     gz : DiscreteTF
-        Its exact ZOH model with the dead time (:func:`wncs.design.discretize.c2d`).
+        Its exact ZOH model with the dead time as the controller measures it
+        (:func:`wncs.design.discretize.c2d` with ``sensor``).
     ts : float
         Sampling time, s.
     phase_margin_deg : float
@@ -109,13 +110,15 @@ def tune_pi(num, den, gz: DiscreteTF, ts: float, phase_margin_deg: float = 60.0,
         The plant's dead time, s.
     min_delay_margin_s : float
         Delay margin (beyond the dead time) the chosen crossover must keep, s.
+    sensor : {"sample", "average"}
+        What the controller measures (:data:`wncs.design.stability.SENSORS`; ``gz`` must be that model).
     """
     plant_c = control.tf(list(num), list(den))
     tau = slowest_time_constant(num, den)
     w_pole = 1.0 / tau
 
     def dm(g: PIGains) -> float:
-        return sampled_delay_margin(plant_c, g.tf(), ts, dead_time=input_delay, xtol=1e-6)
+        return sampled_delay_margin(plant_c, g.tf(), ts, dead_time=input_delay, xtol=1e-6, sensor=sensor)
 
     notes = []
     if crossover_rad_s is not None:

@@ -39,7 +39,7 @@ from wncs.errors import WncsError
 from wncs.firmware.boards import load_board
 from wncs.firmware.manifest import load_manifest, log_spec_of
 from wncs.sim.mpy_node import VMS, MpyNode
-from wncs.sim.motor import DeadTimeMotor, Motor
+from wncs.sim.motor import DeadTimeMotor, Motor, positive_value
 from wncs.sim.network import network_from_spec
 from wncs.sim.sensorfault import FaultyMotor, parse_fault, stop_time
 from wncs.sim.node import LOG_PORT, Node
@@ -91,6 +91,9 @@ class SimConfig:
     plant_reset_s : float or None
         Reset the motor node (plant, or the wired board) at the first tick from this time on: its
         ``setup()`` again, as the reset button does (the interlock's latched fault is cleared).
+    motor : (num, den, dead_time) or None
+        The motor that runs (PWM counts -> rps, s), when it is not the design's plant: the true motor
+        behind an identified model, so that a design's figures are checked on the motor itself.
     mpy_vm : {"unix", "vm32"}
         The VM a MicroPython node runs in (:data:`wncs.sim.mpy_node.VMS`): the unix port or the
         32-bit VM with the boards' 31-bit small ints.
@@ -121,6 +124,7 @@ class SimConfig:
     mpy_heap: str = "off"
     motor_fault: str | None = None
     plant_reset_s: float | None = None
+    motor: tuple | None = None
 
 
 
@@ -162,6 +166,12 @@ def check_config(cfg: SimConfig) -> None:
         raise WncsError(f"plant_reset_s must be a time >= 0 s or None (got {r!r})")
     if cfg.mpy_heap not in ("off", "measure", "lock"):
         raise WncsError(f"mpy_heap must be off, measure or lock (got {cfg.mpy_heap!r})")
+    if cfg.motor is not None:
+        m = cfg.motor
+        if not (isinstance(m, (list, tuple)) and len(m) == 3):
+            raise WncsError("motor must be (num, den, dead_time): the continuous motor in PWM counts -> rps and its "
+                            "dead time in s")
+        positive_value("motor dead time", m[2], allow_zero=True)
 
 
 
@@ -198,10 +208,14 @@ def simulate(cfg: SimConfig) -> SimResult:
     libs = [(b, p if load_board(b).kind == BoardKind.MICROPYTHON else build_node(p, bdir)) for b, p in srcs]
     log_spec = log_spec_of(load_manifest(src))  # the logging node's columns, by name
     wall_build = time.perf_counter() - wall0
-    motor = Motor(design["plant"]["num"], design["plant"]["den"], slots=int(design["sensor"]["slots"]),
-                      noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
-    if float(design["plant"].get("input_delay", 0.0) or 0.0) > 0:
-        motor = DeadTimeMotor(motor, float(design["plant"]["input_delay"]))   # the identified dead time
+    if cfg.motor is not None:
+        m_num, m_den, m_dead = cfg.motor
+    else:
+        m_num, m_den, m_dead = design["plant"]["num"], design["plant"]["den"], design["plant"].get("input_delay", 0.0)
+    motor = Motor(m_num, m_den, slots=int(design["sensor"]["slots"]),
+                  noise_std=float(cfg.motor_noise), deadzone=float(cfg.deadzone), seed=cfg.seed)
+    if float(m_dead or 0.0) > 0:
+        motor = DeadTimeMotor(motor, float(m_dead))   # the motor's dead time
     fault = parse_fault(cfg.motor_fault) if cfg.motor_fault is not None else None
     if fault is not None:
         edge_us = int(load_manifest(srcs[0][1])["design_abi"]["values"]["guard_edge_us"])  # the motor node's glitch filter
