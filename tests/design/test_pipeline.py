@@ -64,7 +64,8 @@ def test_delay_model_is_the_tustin_dfr_at_the_round_trip(thesis):
 @pytest.mark.parametrize("kind, kp, ki", [("root-locus", 11.169, 9.307 / 0.02), ("tuner", 1.290, 12.06)])
 def test_design_methods(tmp_path, kind, kp, ki):
     p = tmp_path / "wncs.toml"
-    p.write_text(f'[controller]\ndesign = "{kind}"\n')
+    # a whole-sample round trip: the root locus's gains (|T| 1.9 at Nyquist) are not robust to fractional ones
+    p.write_text(f'[controller]\ndesign = "{kind}"\n[delay]\nrtt_range_s = [0.08, 0.08]\n')
     d = build_design(load_config(p))
     # root locus: wncs.design.pi's own tests (ZOH model), rounded there to 4 digits; the tuner: on the
     # encoder's mean speed (tests/design/test_tune.py checks its phase margin independently)
@@ -375,3 +376,13 @@ def test_given_gains_too_hot_for_the_motor_are_warned():
     d = build_design(cfg, plant, "p.json")
     notes = " ".join(d["notes"])
     assert "gain margin" in notes and "below 2" in notes and "phase margin" in notes and "below 30 deg" in notes
+
+
+def test_gains_the_exact_predictor_cannot_hold_are_refused_with_the_fix():
+    """The root locus's gains (thesis 2.6.3.2) peak |T| at 1.9 near Nyquist, where the exact model's linear
+    interpolation of a fractional round trip is off by up to 1: refused, naming slower gains as the fix."""
+    cfg = load_config()
+    cfg["controller"]["design"] = "root-locus"
+    with pytest.raises(WncsError, match=r"delay model exact is not robustly stable.*use slower gains"):
+        build_design(cfg)
+    assert build_design(cfg, force=True)["delay"]["robustness"]["small_gain"] == pytest.approx(1.92, abs=0.01)

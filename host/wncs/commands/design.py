@@ -41,6 +41,8 @@ def register(sub):
     p.add_argument("-o", "--output", required=True, metavar="design.json", help="where to write the design")
     p.add_argument("--key", metavar="FILE", help="the pair's key file of an authenticated link (default: the design's "
                    "name with .key, beside it); made if it does not exist, kept if it does")
+    p.add_argument("--force", action="store_true", help="write a design whose adaptive predictor is not robustly "
+                   "stable over delay.rtt_range_s (with a warning) instead of refusing it")
     p.add_argument("-q", "--quiet", action="store_true", help="do not print the summary")
     p.set_defaults(func=run)
 
@@ -71,7 +73,7 @@ def run(args) -> int:
     plant = read_json(args.plant, "plant file") if args.plant else None
     if plant is not None and not isinstance(plant, dict):
         raise WncsError(f"plant file {args.plant} is not a JSON object; write one with `wncs identify`")
-    design = build_design(cfg, plant, args.plant)
+    design = build_design(cfg, plant, args.plant, force=args.force)
     check_design(design)
     key_note = _pair_key(design, out, args.key)
     atomic_write_json(out, design)

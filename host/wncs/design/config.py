@@ -19,7 +19,7 @@ from wncs import abi
 from wncs.errors import WncsError
 from wncs.fileio import read_toml
 from wncs.design.thesis import THESIS_GAINS
-from wncs.registry import AntiWindup, DelayModel, Discretisation, GainsChoice, LinkAuth, SmithMode
+from wncs.registry import TABLE_MAX_MS, AntiWindup, DelayModel, Discretisation, GainsChoice, LinkAuth, SmithMode
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
            "validate_config"]
@@ -108,6 +108,15 @@ def _auto_or(check):
     return inner
 
 
+def _rtt_range(v):
+    """``[lo, hi]`` round trips in s, ``0 <= lo <= hi``, at most the firmware's delay table."""
+    ok = isinstance(v, list) and len(v) == 2 and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+    if not ok or not 0 <= v[0] <= v[1] <= TABLE_MAX_MS / 1000:
+        return f"[lo, hi] in seconds with 0 <= lo <= hi <= {TABLE_MAX_MS / 1000:g}"
+    return None
+
+
 def _ts_ms(v):
     """Sampling times the boards can run: a whole number of ms within the design ABI's ``ts_ms`` range."""
     lo, hi = abi.param("ts_ms").lo, abi.param("ts_ms").hi
@@ -151,6 +160,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
     "delay": {
         "model": (_choice(*DelayModel.values()), True),
         "tau": (_num(0, 10), True),
+        "rtt_range_s": (_rtt_range, True),
     },
     "smith": {
         "mode": (_choice(*SmithMode.values()), True),
@@ -276,7 +286,8 @@ def apply_gains_choice(cfg: dict, choice: str | None) -> dict:
 
 
 def thesis_config() -> dict:
-    """The thesis reproduction's project: the built-in motor with the thesis's gains, anti-windup, setpoints and pot.
+    """The thesis reproduction's project: the built-in motor with the thesis's gains, anti-windup, delay model,
+    setpoints and pot.
 
     ``wncs reproduce``, the scenarios and the goldens use it (:func:`wncs.design.pipeline.load_design`
     with no file), so their numbers do not depend on the tuner.
@@ -284,6 +295,7 @@ def thesis_config() -> dict:
     cfg = load_config()
     apply_gains_choice(cfg, "thesis")
     cfg["controller"]["anti_windup"] = AntiWindup.THESIS.value   # its section 2.7 rule, as the thesis ran it
+    cfg["delay"]["model"] = DelayModel.DFR.value                 # its best approximation (4.9, Table 4.3)
     cfg["setpoint"]["profile"] = [list(p) for p in THESIS_SETPOINT_PROFILE]
     cfg["setpoint"]["pot_full_rps"] = THESIS_POT_FULL_RPS
     cfg["link"]["auth"] = LinkAuth.NONE.value  # the thesis's link, as its figures were measured on

@@ -264,7 +264,7 @@ def _label(stem: str) -> str:
     return out.strip(" ") or "design"
 
 
-def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None) -> dict:
+def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None, force: bool = False) -> dict:
     """Run the design pipeline.
 
     Parameters
@@ -275,6 +275,9 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         An identified plant (``plant.json``); overrides ``cfg["plant"]``.
     plant_where : str, optional
         Where ``plant_json`` came from, for error messages and provenance.
+    force : bool
+        Write a design whose adaptive predictor is not robustly stable over ``delay.rtt_range_s``
+        (:mod:`wncs.design.predictor`) with a warning, instead of refusing it.
 
     Returns
     -------
@@ -291,6 +294,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     # design file through this module and need neither
     from wncs.design import delay as delay_mod
     from wncs.design import pi as pi_mod
+    from wncs.design import predictor
     from wncs.design import stability
     from wncs.design.discretize import c2d
     from wncs.design import trueloop
@@ -396,6 +400,20 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
 
     model = cfg["delay"]["model"]
     dnum, dden = delay_mod.discrete(model, tau_rt, ts)
+    rtt_lo, rtt_hi = (float(x) for x in cfg["delay"]["rtt_range_s"])
+    e_rob, e_tau, e_w = predictor.robustness(model, gz, gains, (rtt_lo, rtt_hi))
+    robust = {"small_gain": e_rob, "at_rtt_s": e_tau, "at_rad_s": e_w, "rtt_range_s": [rtt_lo, rtt_hi],
+              "note": "max |T| |exp(-jw tau) - D_tau| over the round trips: < 1 is robustly stable "
+                      "(wncs.design.predictor)"}
+    if SmithMode(cfg["smith"]["mode"]) is SmithMode.ADAPTIVE and e_rob >= 1.0:
+        msg = (f"the adaptive Smith predictor's delay model {model} is not robustly stable over round trips of "
+               f"{rtt_lo * 1000:g}-{rtt_hi * 1000:g} ms (delay.rtt_range_s): |T| times its error reaches "
+               f"{e_rob:.2f} >= 1 at {e_tau * 1000:.0f} ms, {e_w:.3g} rad/s")
+        if not force:
+            fix = "slower gains" if model == DelayModel.EXACT else "delay.model = \"exact\""
+            raise WncsError(msg + f"; use {fix}, narrow delay.rtt_range_s to your link's, or pass --force to write "
+                                  "it anyway")
+        notes.append(msg + " (written with --force)")
     dm_est = stability.delay_margin(gains.tf() * gm.as_control())
     dm = tl.delay_margin_s if tl.delay_margin_s is not None else math.inf
     if dm <= tau_rt:
@@ -442,7 +460,8 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
             "backcalc_gain": float(c["backcalc_gain"]),
             "achieved": achieved,
         },
-        "delay": {"model": model, "tau": tau_rt, "num": [float(x) for x in dnum], "den": [float(x) for x in dden]},
+        "delay": {"model": model, "tau": tau_rt, "num": [float(x) for x in dnum], "den": [float(x) for x in dden],
+                  "robustness": robust},
         "smith": {"mode": cfg["smith"]["mode"], "tau_fixed": float(cfg["smith"]["tau_fixed"])},
         "sensor": {"slots": slots, "rps_per_count": rps_per_count},
         "link": _link(cfg, ts),
@@ -650,7 +669,10 @@ def summary(d: dict) -> str:
     lines += [
         f"     delay margin {fmt(m.get('delay_margin_s'), '{:.0f}', 1000)} ms of loop delay (PI alone, exact sampled loop;"
         f" round trip delay.tau = {d['delay']['tau'] * 1000:g} ms)",
-        f"  delay model {d['delay']['model']} at tau = {d['delay']['tau'] * 1000:g} ms (round trip);"
+        f"  delay model {d['delay']['model']} at tau = {d['delay']['tau'] * 1000:g} ms (round trip"
+        + (f"; |T| x its error <= {d['delay']['robustness']['small_gain']:.2f} over "
+           f"{d['delay']['robustness']['rtt_range_s'][0] * 1000:g}-{d['delay']['robustness']['rtt_range_s'][1] * 1000:g} ms"
+           if d["delay"].get("robustness") else "") + ");"
         f" Smith predictor {d['smith']['mode']} (classical fixed delay {d['smith']['tau_fixed'] * 1000:g} ms)",
         f"  encoder {d['sensor']['slots']} counts/rev: {d['sensor']['rps_per_count']:.4g} rps per count at Ts",
     ]
