@@ -1,7 +1,7 @@
 """The default design holds its IAE goal over the relay and p2p networks for motors across the range.
 
 The adaptive Smith predictor (the generated C controller and plant nodes in the emulator, the online
-RTT estimator, the networks' jitter) on seven motors: the thesis's, 30 ms .. 1 s, second order, dead
+RTT estimator, the networks' jitter) on the seven motors of wncs.sim.catalog: the thesis's, 30 ms .. 1 s, second order, dead
 time, 11 .. 1000 slots. Goal (the worst of three seeds): IAE at most 1.5 times the eq. 4.16 bound on
 the relay (160-400 ms, varying) and 1.2 times on p2p. Measured: relay 1.01-1.15, p2p 1.00-1.12. The
 default delay model is exact; a rational one (the thesis's DFR) on the same fast motors runs at
@@ -18,31 +18,20 @@ from wncs.design.config import load_config
 from wncs.design.pipeline import build_design
 from wncs.errors import WncsError
 from wncs.registry import ControllerKind, DelayModel, NetworkPreset
+from wncs.sim.catalog import RANGE_MOTORS, config_for
 from wncs.sim.cosim import SimConfig
 from wncs.sim.emulator import host_compiler_available
 from wncs.sim.runner import run_scenario
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
-#: name -> (num, den, dead time s, slots)
-MOTORS = {
-    "thesis": ([4.159], [1.0, 3.888], 0.0, 20),
-    "tau150-dead40-100slots": ([0.4 / 0.15], [1.0, 1 / 0.15], 0.04, 100),
-    "second-order-600-40-dead40": ([0.4 / (0.6 * 0.04)], [1.0, 1 / 0.6 + 1 / 0.04, 1 / (0.6 * 0.04)], 0.04, 60),
-    "tau40-11slots": ([1.07 / 0.04], [1.0, 25.0], 0.0, 11),
-    "tau80-dead25-48slots": ([0.6 / 0.08], [1.0, 12.5], 0.025, 48),
-    "tau30-500slots": ([0.3 / 0.03], [1.0, 1 / 0.03], 0.0, 500),
-    "tau1s-1000slots": ([0.3], [1.0, 1.0], 0.01, 1000),
-}
+MOTORS = RANGE_MOTORS
 GOAL = {NetworkPreset.RELAY: 1.5, NetworkPreset.P2P: 1.2}
 SEEDS = (0, 1, 2)
 
 
 def _cfg(name, model=None):
-    num, den, theta, slots = MOTORS[name]
-    cfg = load_config()
-    cfg["plant"].update(num=num, den=den, input_delay=theta)
-    cfg["sensor"]["slots"] = slots
+    cfg = config_for(MOTORS[name], load_config())
     if model is not None:
         cfg["delay"]["model"] = model
     return cfg

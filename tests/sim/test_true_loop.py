@@ -1,6 +1,6 @@
 """The design's figures hold on the loop the generated firmware closes (wncs.design.trueloop).
 
-For motors across the design range (time constants 30 ms .. 1 s, first and second order, dead
+For the motors of wncs.sim.catalog (time constants 30 ms .. 1 s, first and second order, dead
 time, 11 .. 1000 slots) the default design's reported overshoot and settling time of the
 mid-range step are held against the host emulator running the generated wired firmware on the
 exact motor model with its whole-count encoder. Tolerances (the issue's): 3 points of overshoot,
@@ -21,27 +21,16 @@ from wncs.design.pi import PIGains
 from wncs.design.pipeline import build_design
 from wncs.design.trueloop import sensed_plant, settle_band
 from wncs.registry import ControllerKind
+from wncs.sim.catalog import RANGE_MOTORS, config_for
 from wncs.sim.emulator import SimConfig, host_compiler_available, simulate
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
-#: name -> (num, den, dead time s, slots): continuous, PWM counts -> rps
-MOTORS = {
-    "thesis": ([4.159], [1.0, 3.888], 0.0, 20),
-    "tau150-dead40-100slots": ([0.4 / 0.15], [1.0, 1 / 0.15], 0.04, 100),
-    "second-order-600-40-dead40": ([0.4 / (0.6 * 0.04)], [1.0, 1 / 0.6 + 1 / 0.04, 1 / (0.6 * 0.04)], 0.04, 60),
-    "tau40-11slots": ([1.0 / 0.04], [1.0, 25.0], 0.0, 11),
-    "tau30-500slots": ([0.3 / 0.03], [1.0, 1 / 0.03], 0.0, 500),
-    "tau1s-1000slots": ([2.0], [1.0, 1.0], 0.0, 1000),
-}
+MOTORS = RANGE_MOTORS
 
 
 def _design(name):
-    num, den, theta, slots = MOTORS[name]
-    cfg = load_config()
-    cfg["plant"].update(num=num, den=den, input_delay=theta)
-    cfg["sensor"]["slots"] = slots
-    return build_design(cfg)
+    return build_design(config_for(MOTORS[name], load_config()))
 
 
 def _emulated(design, tmp_path, board="due", noise=0.0):
@@ -64,8 +53,7 @@ def test_reported_step_holds_on_the_emulated_firmware(name, tmp_path):
     assert abs(m.settling_time - a["settling_time_s"]) <= 0.10 * a["settling_time_s"]
 
 
-@pytest.mark.parametrize("name,board,noise", [("tau150-dead40-100slots", "uno", 0.0),
-                                               ("second-order-600-40-dead40", "due", 0.05)])
+@pytest.mark.parametrize("name,board,noise", [("tau150-dead40", "uno", 0.0), ("second-order-dead40", "due", 0.05)])
 def test_reported_step_holds_on_another_board_and_with_edge_noise(name, board, noise, tmp_path):
     d = _design(name)
     a = d["controller"]["achieved"]
@@ -80,9 +68,9 @@ def test_default_anti_windup_keeps_the_linear_overshoot(name):
     with the same gains on the same sensed plant: the default anti-windup adds no overshoot of its own."""
     d = _design(name)
     a, c = d["controller"]["achieved"], d["controller"]
-    num, den, theta, _ = MOTORS[name]
+    m = MOTORS[name]
     gains = PIGains(c["kp"], c["ki"], d["ts"])
-    cl = control.feedback(gains.tf() * sensed_plant(num, den, d["ts"], theta).as_control(), 1)
+    cl = control.feedback(gains.tf() * sensed_plant(m.num, m.den, d["ts"], m.dead_time).as_control(), 1)
     t = np.arange(400) * d["ts"]
     _, y = control.step_response(cl, t)
     linear = step_metrics(t, y, 1.0).overshoot_pct

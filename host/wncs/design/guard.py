@@ -139,14 +139,17 @@ class Guard:
 
 
 def _angle_response(num, den, theta: float, t_end: float, dt: float):
-    """Times and the angle (revolutions) of the model's response to a unit duty from rest."""
-    import control
+    """Times and the angle (revolutions) of the model's response to a unit duty from rest.
 
-    p = control.tf([float(x) for x in num], [float(x) for x in den])
-    integ = p * control.tf([1.0], [1.0, 0.0])
+    The ZOH model of ``P(s)/s`` at ``dt`` is exact for a step, so its difference equation
+    (:func:`scipy.signal.lfilter`) gives the angle at every ``dt`` without a continuous solver."""
+    import scipy.signal
+
+    from wncs.design.discretize import c2d
+
+    g = c2d([float(x) for x in num], np.polymul([float(x) for x in den], [1.0, 0.0]), dt)
     t = np.arange(0.0, t_end + dt / 2, dt)
-    _, ang = control.step_response(integ, T=t)
-    ang = np.asarray(ang, dtype=float).reshape(-1)
+    ang = scipy.signal.lfilter(g.num, g.den, np.ones(t.size))
     # the dead time shifts the response
     return t + theta, ang
 
