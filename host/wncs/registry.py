@@ -208,6 +208,15 @@ class AntiWindup(Variant):
         return f"WNCS_AW_{self.name}"
 
 
+# --------------------------------------------------------------------------- the predictor's plant model
+class PredictorModel(Variant):
+    """The plant model the Smith predictor runs (``smith.model``, ``design.json`` ``plant_discrete``)."""
+
+    ENCODER = ("encoder", "the plant as the encoder node measures it: its mean speed over each period "
+                          "(wncs.design.trueloop)", "")
+    SAMPLED = "sampled", "the ZOH model with the speed sampled at the tick (the thesis's)", "2.6.1, eq. 2.41"
+
+
 # --------------------------------------------------------------------------- Smith modes
 class SmithMode(Variant):
     """The design's Smith predictor (``smith.mode``) and the controller it defaults to."""

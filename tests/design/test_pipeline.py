@@ -220,8 +220,8 @@ def test_plant_file_in_the_config_is_used(tmp_path):
     assert d["plant"]["num"] == pytest.approx([12.05 / 60], rel=1e-12)
     assert d["plant"]["input_delay"] == 0.02
     assert "motor.json" in d["plant"]["source"]
-    # the dead time is in the loop model (z^-1 more) and so in the predictor's model
-    assert d["plant_discrete"]["num"][:2] == [0.0, 0.0] and len(d["plant_discrete"]["den"]) == 3
+    # the dead time is in the predictor's model (z^-1 more; order 1 + 1 for the encoder's mean speed + 1)
+    assert d["plant_discrete"]["num"][:2] == [0.0, 0.0] and len(d["plant_discrete"]["den"]) == 4
 
 
 def test_dead_time_reduces_the_delay_margin_by_itself(tmp_path):
@@ -364,7 +364,25 @@ def test_a_fractional_dead_time_too_long_for_the_model_is_rounded_for_the_predic
     d = build_design(load_config(), plant, "p.json")
     assert len(d["plant_discrete"]["den"]) - 1 == 4
     assert any("takes the dead time 40.4 ms as 40 ms" in n for n in d["notes"])
+    assert any("the predictor's plant model is the sampled one: the encoder model would be order 5" in n
+               for n in d["notes"])
+    assert d["plant_discrete"]["model"] == "sampled"
     assert d["plant"]["input_delay"] == 0.0404
+
+
+def test_the_predictor_runs_the_plant_as_the_encoder_measures_it():
+    """By default plant_discrete is the sensed plant (wncs.design.trueloop.sensed_plant, checked against the
+    motor's exact angle there); the thesis reproduction keeps the thesis's G(z)."""
+    from wncs.design.pipeline import thesis_design
+    from wncs.design.trueloop import sensed_plant
+
+    d = build_design(load_config())
+    g = sensed_plant([4.159], [1.0, 3.888], 0.02)
+    assert d["plant_discrete"]["model"] == "encoder" and d["smith"]["model"] == "encoder"
+    assert d["plant_discrete"]["num"] == pytest.approx(list(g.num), abs=1e-15)
+    assert d["plant_discrete"]["den"] == pytest.approx(list(g.den), abs=1e-15)
+    t = thesis_design()
+    assert t["plant_discrete"]["model"] == "sampled" and len(t["plant_discrete"]["den"]) == 2
 
 
 def test_given_gains_too_hot_for_the_motor_are_warned():
@@ -379,10 +397,15 @@ def test_given_gains_too_hot_for_the_motor_are_warned():
 
 
 def test_gains_the_exact_predictor_cannot_hold_are_refused_with_the_fix():
-    """The root locus's gains (thesis 2.6.3.2) peak |T| at 1.9 near Nyquist, where the exact model's linear
-    interpolation of a fractional round trip is off by up to 1: refused, naming slower gains as the fix."""
+    """The root locus's gains (thesis 2.6.3.2, kp 11.2, ki 465 /s) peak |T| near Nyquist, where the exact model's
+    linear interpolation of a fractional round trip is off by up to 1: refused, naming slower gains as the fix.
+    Forced, the design also says why: on the loop the firmware closes their gain margin is below 2."""
     cfg = load_config()
     cfg["controller"]["design"] = "root-locus"
     with pytest.raises(WncsError, match=r"delay model exact is not robustly stable.*use slower gains"):
         build_design(cfg)
-    assert build_design(cfg, force=True)["delay"]["robustness"]["small_gain"] == pytest.approx(1.92, abs=0.01)
+    d = build_design(cfg, force=True)
+    assert d["delay"]["robustness"]["small_gain"] > 1.0
+    assert any("gain margin" in n and "below 2" in n for n in d["notes"])
+    a = d["controller"]["achieved"]                          # errata 38
+    assert a["gain_margin"] == pytest.approx(1.01, abs=0.01) and a["phase_margin_deg"] < 1.0

@@ -23,7 +23,7 @@ PKG = ROOT / "host" / "wncs"
 FW = ROOT / "firmware"
 
 ENUMS = [R.ControllerKind, R.DelayModel, R.AntiWindup, R.SmithMode, R.Role, R.SetpointSource, R.NetworkPreset, R.Discretisation,
-         R.OpenLoop, R.BoardKind, R.EncoderPull, R.LinkDirection]
+         R.OpenLoop, R.BoardKind, R.EncoderPull, R.LinkDirection, R.PredictorModel]
 #: Every name a user types for a variant.
 VARIANT_NAMES = {m.value for e in ENUMS for m in e}
 #: Variant names that are also the names of data fields: design.json / wncs.toml sections and keys
@@ -34,7 +34,8 @@ VARIANT_NAMES = {m.value for e in ENUMS for m in e}
 #: inside the tuple compared against) and as a parameter default. Every other variant name is
 #: flagged wherever it appears.
 FIELD_NAMES = {"plant", "controller", "smith", "pi", "profile", "pot", "adaptive", "thesis",
-               "micropython"}  # also the [micropython] section of a board file and the VM command
+               "micropython",  # also the [micropython] section of a board file and the VM command
+               "encoder"}      # also a board's pins.encoder and [encoder] section
 
 
 def _docstring_nodes(tree: ast.AST) -> set[int]:

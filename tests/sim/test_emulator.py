@@ -219,7 +219,7 @@ def test_a_plant_with_dead_time_closes_through_the_generated_predictor(tmp_path)
     cfg["sensor"]["slots"] = 315
     plant = {"num": [0.2009], "den": [1.0, 4.332], "input_delay": 0.03, "units": {"input": "pwm", "output": "rps"}}
     d = build_design(cfg, plant, "real motor + 30 ms")
-    assert len(d["plant_discrete"]["den"]) == 4                 # first order + 1.5 samples
+    assert len(d["plant_discrete"]["den"]) == 5                 # first order + the mean speed + 1.5 samples
     res = simulate(SimConfig(design=d, controller="adaptive-smith", delay_model="dfr", network="p2p",
                              duration=8.0, setpoint=d["setpoint"]["profile"], build_dir=tmp_path))
     m = scenarios.evaluate(res, d, d["setpoint"]["profile"])

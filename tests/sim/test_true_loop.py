@@ -75,3 +75,25 @@ def test_default_anti_windup_keeps_the_linear_overshoot(name):
     _, y = control.step_response(cl, t)
     linear = step_metrics(t, y, 1.0).overshoot_pct
     assert a["overshoot_percent"] <= linear + 3.0
+
+
+@pytest.mark.parametrize("network,rtt", [("p2p", None), ("fixed:0.08", 0.08), ("fixed:0.3", 0.3)])
+@pytest.mark.parametrize("name", ["thesis", "tau150-dead40", "tau40-11slots", "tau80-dead25", "tau1s-1000slots"])
+def test_the_network_loop_is_the_designed_one_later_by_the_round_trip(name, network, rtt, tmp_path):
+    """The adaptive Smith predictor (exact delay, its model the plant as the encoder measures it) over a link:
+    a step taken after the RTT estimate has settled overshoots as the design's (within 3 points; measured within
+    1.1) and settles the round trip later (within 10 %; measured within 6 %): ``achieved.network`` at delay.tau,
+    and at any steady round trip."""
+    d = _design(name)
+    a = d["controller"]["achieved"]
+    r, t_step = a["step_rps"], 1.0
+    res = simulate(SimConfig(d, controller=ControllerKind.ADAPTIVE_SMITH, network=network, build_dir=str(tmp_path),
+                             duration=t_step + max(3.0, 150 * d["ts"] + 0.5), setpoint=[[0.0, 0.0], [t_step, r], [20.0, r]]))
+    k = res.t >= t_step
+    band = settle_band(r, d["sensor"]["slots"], d["ts"])
+    m = step_metrics(res.t[k] - t_step, res.speed_true[k], r, settle_band=band / r)
+    rtt = d["delay"]["tau"] if rtt is None else rtt
+    if rtt == d["delay"]["tau"]:
+        assert a["network"]["settling_time_s"] == pytest.approx(a["settling_time_s"] + rtt)
+    assert abs(m.overshoot_pct - a["overshoot_percent"]) <= 3.0
+    assert abs(m.settling_time - (a["settling_time_s"] + rtt)) <= 0.10 * (a["settling_time_s"] + rtt)

@@ -129,7 +129,7 @@ def test_gain_rows_of_a_plant_the_thesis_gains_do_not_cross_over():
     from wncs.design.pipeline import load_design
 
     d = load_design(None)
-    d = dict(d, plant_discrete=dict(d["plant_discrete"], num=[x / 20.0 for x in d["plant_discrete"]["num"]]))
+    d = dict(d, plant=dict(d["plant"], num=[x / 20.0 for x in d["plant"]["num"]]))
     rows = {r[0]: r for r in report.pi_gain_rows(d)}
     kp = rows["tuner: Kp (2.6.3.1)"]
     assert kp[2] == "-" and "no gain crossover" in kp[3]

@@ -19,7 +19,8 @@ from wncs import abi
 from wncs.errors import WncsError
 from wncs.fileio import read_toml
 from wncs.design.thesis import THESIS_GAINS
-from wncs.registry import TABLE_MAX_MS, AntiWindup, DelayModel, Discretisation, GainsChoice, LinkAuth, SmithMode
+from wncs.registry import (TABLE_MAX_MS, AntiWindup, DelayModel, Discretisation, GainsChoice, LinkAuth,
+                           PredictorModel, SmithMode)
 
 __all__ = ["load_config", "default_config", "thesis_config", "apply_gains_choice", "GAINS_CHOICES", "SCHEMA",
            "validate_config"]
@@ -164,6 +165,7 @@ SCHEMA: dict[str, dict[str, tuple[Callable[[Any], str | None], bool]]] = {
     },
     "smith": {
         "mode": (_choice(*SmithMode.values()), True),
+        "model": (_choice(*PredictorModel.values()), True),
         "tau_fixed": (_num(0, 10), True),
     },
     "link": {
@@ -287,7 +289,7 @@ def apply_gains_choice(cfg: dict, choice: str | None) -> dict:
 
 def thesis_config() -> dict:
     """The thesis reproduction's project: the built-in motor with the thesis's gains, anti-windup, delay model,
-    setpoints and pot.
+    predictor model, setpoints and pot.
 
     ``wncs reproduce``, the scenarios and the goldens use it (:func:`wncs.design.pipeline.load_design`
     with no file), so their numbers do not depend on the tuner.
@@ -296,6 +298,7 @@ def thesis_config() -> dict:
     apply_gains_choice(cfg, "thesis")
     cfg["controller"]["anti_windup"] = AntiWindup.THESIS.value   # its section 2.7 rule, as the thesis ran it
     cfg["delay"]["model"] = DelayModel.DFR.value                 # its best approximation (4.9, Table 4.3)
+    cfg["smith"]["model"] = PredictorModel.SAMPLED.value         # its G(z), the speed at the tick
     cfg["setpoint"]["profile"] = [list(p) for p in THESIS_SETPOINT_PROFILE]
     cfg["setpoint"]["pot_full_rps"] = THESIS_POT_FULL_RPS
     cfg["link"]["auth"] = LinkAuth.NONE.value  # the thesis's link, as its figures were measured on

@@ -7,7 +7,9 @@
 1. the continuous plant G(s) (thesis eq. 2.26, or the identified one), in PWM
    counts -> rps;
 2. its discretisation at Ts (eq. 2.40-2.44; ZOH by default — the thesis's
-   eq. 2.44 is in fact forward Euler, see docs/thesis-errata.md);
+   eq. 2.44 is in fact forward Euler, see docs/thesis-errata.md), and the
+   Smith predictor's model ``plant_discrete``: by default the plant as the
+   encoder node measures it (``smith.model``, :mod:`wncs.design.trueloop`);
 3. the discrete PI gains: given directly (the thesis's implemented Kp = 1.69,
    Ki = 7.44, eq. 2.68-2.70), by z-plane root locus (eq. 2.59-2.66) or by the
    frequency-domain tuner;
@@ -32,7 +34,7 @@ from wncs.design.config import THESIS_POT_FULL_RPS, thesis_config
 from wncs.design.units import per_rps
 from wncs.errors import WncsError
 from wncs.fileio import read_json
-from wncs.registry import AntiWindup, DelayModel, Discretisation, LinkAuth, SmithMode
+from wncs.registry import AntiWindup, DelayModel, Discretisation, LinkAuth, PredictorModel, SmithMode
 
 __all__ = ["plant_from_json", "build_design", "validate_design", "load_design", "builtin_design_note", "thesis_design",
            "design_name", "summary", "resolve_plant",
@@ -264,6 +266,43 @@ def _label(stem: str) -> str:
     return out.strip(" ") or "design"
 
 
+def _predictor_model(num, den, ts: float, method: str, theta: float, which, notes: list):
+    """The Smith predictor's plant model (``plant_discrete``) and what it is, within the firmware's order.
+
+    ``encoder``: the plant as the node measures it (:func:`wncs.design.trueloop.sensed_plant`);
+    ``sampled``: the ``discretization`` model, the speed at the tick. A fraction of a sample of dead
+    time costs one order, the averaging one more: past :data:`MAX_MODEL_ORDER` the dead time is taken
+    in whole samples, then (``encoder``) the sampled model is used, each step with a note. The
+    analysis keeps the exact plant.
+    """
+    from wncs.design.discretize import c2d
+    from wncs.design.trueloop import sensed_plant
+
+    theta_w = round(theta / ts) * ts
+    tries = []
+    if which is PredictorModel.ENCODER:
+        tries += [(PredictorModel.ENCODER, theta, lambda th: sensed_plant(num, den, ts, th))]
+    tries += [(PredictorModel.SAMPLED, theta, lambda th: c2d(num, den, ts, method, input_delay=th))]
+    first = None
+    for kind, th, make in tries:
+        for t in ([th, theta_w] if theta_w != th else [th]):
+            g = make(t)
+            first = first or g
+            if g.order <= MAX_MODEL_ORDER:
+                if t != theta:
+                    notes.append(f"the predictor's plant model takes the dead time {theta * 1000:.4g} ms as "
+                                 f"{t * 1000:g} ms (whole samples: the fraction costs an order; the firmware runs at "
+                                 f"most order {MAX_MODEL_ORDER})")
+                if kind is not which:
+                    notes.append(f"the predictor's plant model is the {kind.value} one: the {which.value} model would "
+                                 f"be order {sensed_plant(num, den, ts, theta_w).order} (the firmware runs at most "
+                                 f"{MAX_MODEL_ORDER})")
+                return g, kind
+    raise WncsError(f"the sampled plant with its dead time has order {first.order} (plant order {len(den) - 1} + "
+                    f"{first.order - len(den) + 1} delay samples); the firmware's model runs at most order "
+                    f"{MAX_MODEL_ORDER}: shorten input_delay or raise sampling.ts")
+
+
 def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | None = None, force: bool = False) -> dict:
     """Run the design pipeline.
 
@@ -309,20 +348,7 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     if not all(abs(p) < 1 for p in gz.poles):
         raise WncsError("the plant model is not stable (a pole outside the unit circle); check plant.num/plant.den")
     notes = []
-    if gz.order > MAX_MODEL_ORDER and theta > 0:
-        # a fraction of a sample costs the model one order: the firmware's model takes the nearest whole
-        # sample where that fits (the analysis below keeps the exact dead time)
-        theta_m = round(theta / ts) * ts
-        gz_m = c2d(num, den, ts, method, input_delay=theta_m)
-        if gz_m.order <= MAX_MODEL_ORDER:
-            notes.append(f"the predictor's plant model takes the dead time {theta * 1000:.4g} ms as {theta_m * 1000:g} ms "
-                         f"(whole samples: the fraction would make it order {gz.order}, the firmware runs at most "
-                         f"{MAX_MODEL_ORDER})")
-            gz = gz_m
-    if gz.order > MAX_MODEL_ORDER:
-        raise WncsError(f"the sampled plant with its dead time has order {gz.order} (plant order {len(den) - 1} + "
-                        f"{gz.order - len(den) + 1} delay samples); the firmware's model runs at most order "
-                        f"{MAX_MODEL_ORDER}: shorten input_delay or raise sampling.ts")
+    pm, pm_kind = _predictor_model(num, den, ts, method, theta, PredictorModel(cfg["smith"]["model"]), notes)
 
     gm = trueloop.sensed_plant(num, den, ts, theta)   # what the node's loop closes on (the encoder's mean speed)
     c = cfg["controller"]
@@ -401,10 +427,17 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
     model = cfg["delay"]["model"]
     dnum, dden = delay_mod.discrete(model, tau_rt, ts)
     rtt_lo, rtt_hi = (float(x) for x in cfg["delay"]["rtt_range_s"])
-    e_rob, e_tau, e_w = predictor.robustness(model, gz, gains, (rtt_lo, rtt_hi))
+    e_rob, e_tau, e_w = predictor.robustness(model, pm, gains, (rtt_lo, rtt_hi))
     robust = {"small_gain": e_rob, "at_rtt_s": e_tau, "at_rad_s": e_w, "rtt_range_s": [rtt_lo, rtt_hi],
               "note": "max |T| |exp(-jw tau) - D_tau| over the round trips: < 1 is robustly stable "
                       "(wncs.design.predictor)"}
+    if SmithMode(cfg["smith"]["mode"]) is SmithMode.ADAPTIVE and model == DelayModel.EXACT and tl.settled:
+        # the predictor at a steady round trip: the designed step, later by the round trip (the emulated
+        # firmware bears it out over p2p and fixed 80 / 300 ms links: tests/sim/test_true_loop.py)
+        achieved["network"] = {"rtt_s": tau_rt, "overshoot_percent": tl.overshoot_percent,
+                               "settling_time_s": tl.settling_time_s + tau_rt,
+                               "loop": "the adaptive Smith predictor with the exact delay model at the round trip "
+                                       "delay.tau, after its estimate has settled"}
     if SmithMode(cfg["smith"]["mode"]) is SmithMode.ADAPTIVE and e_rob >= 1.0:
         msg = (f"the adaptive Smith predictor's delay model {model} is not robustly stable over round trips of "
                f"{rtt_lo * 1000:g}-{rtt_hi * 1000:g} ms (delay.rtt_range_s): |T| times its error reaches "
@@ -447,7 +480,8 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         "timing": {"overrun": float(cfg["sampling"]["overrun"])},
         "units": {"input": cfg["plant"]["input_units"], "output": "rps", "time": "s"},
         "plant": {"num": [float(x) for x in num], "den": [float(x) for x in den], "input_delay": theta, **pinfo},
-        "plant_discrete": gz.to_dict(),
+        "plant_discrete": dict(pm.to_dict(), method=Discretisation.ZOH.value if pm_kind is PredictorModel.ENCODER
+                               else pm.method, model=pm_kind.value),
         "controller": {
             "design": kind,
             "kp": kp,
@@ -462,7 +496,8 @@ def build_design(cfg: dict, plant_json: dict | None = None, plant_where: str | N
         },
         "delay": {"model": model, "tau": tau_rt, "num": [float(x) for x in dnum], "den": [float(x) for x in dden],
                   "robustness": robust},
-        "smith": {"mode": cfg["smith"]["mode"], "tau_fixed": float(cfg["smith"]["tau_fixed"])},
+        "smith": {"mode": cfg["smith"]["mode"], "model": cfg["smith"]["model"],
+                  "tau_fixed": float(cfg["smith"]["tau_fixed"])},
         "sensor": {"slots": slots, "rps_per_count": rps_per_count},
         "link": _link(cfg, ts),
         "setpoint": setpoint,
@@ -546,6 +581,8 @@ def validate_design(d: dict, where: str = "design.json") -> dict:
         raise WncsError(f"{where}: plant.input_delay must be a number of seconds >= 0 (got {theta!r})")
     if not 1 <= d["sensor"]["slots"] <= 10000 or d["sensor"]["rps_per_count"] <= 0:
         raise WncsError(f"{where}: sensor.slots must be 1..10000 and sensor.rps_per_count > 0")
+    if d["plant_discrete"].get("model", PredictorModel.SAMPLED) not in PredictorModel.values():
+        raise WncsError(f"{where}: plant_discrete.model must be {_alternatives(PredictorModel)}")
     if len(d["plant_discrete"]["den"]) - 1 > MAX_MODEL_ORDER:
         raise WncsError(f"{where}: plant_discrete has order {len(d['plant_discrete']['den']) - 1}; the firmware "
                         f"runs at most order {MAX_MODEL_ORDER}")
@@ -664,6 +701,11 @@ def summary(d: dict) -> str:
         lines.append(f"     worst of the model and the {a['worst_case'].get('plants', 1) - 1} corners of its 95 % intervals: "
                      f"{figures(a['worst_case'])}, delay margin "
                      f"{fmt(a['worst_case'].get('delay_margin_s'), '{:.0f}', 1000)} ms")
+    if a.get("network"):
+        n = a["network"]
+        lines.append(f"     over the link at a {n['rtt_s'] * 1000:g} ms round trip (adaptive Smith, exact delay): overshoot "
+                     f"{fmt(n.get('overshoot_percent'), '{:.1f}')} %, settling {fmt(n.get('settling_time_s'), '{:.0f}', 1000)} ms"
+                     " from the setpoint step")
     if a.get("model"):
         lines.append(f"     on the model with a perfect sensor (thesis 2.6.3): {figures(a['model'])}")
     lines += [

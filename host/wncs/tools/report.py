@@ -47,7 +47,7 @@ from matplotlib.figure import Figure
 from wncs import __version__
 from wncs.design import delay
 from wncs.design import stability as st
-from wncs.design.discretize import DiscreteTF
+from wncs.design.discretize import DiscreteTF, c2d
 from wncs.design.pi import PIGains, analyse_gains, design_root_locus, design_tuner, loop_margins
 from wncs.design.pipeline import load_design, summary
 from wncs.design.rtt import estimate_trace
@@ -293,7 +293,9 @@ def pi_gain_rows(design: dict) -> list[tuple]:
     achieve (which must return 1.69 / 7.44) and at its default target.
     """
     ts = float(design["ts"])
-    zoh = DiscreteTF(tuple(design["plant_discrete"]["num"]), tuple(design["plant_discrete"]["den"]), ts)
+    # the thesis's section works on the ZOH model with the speed at the tick (not the predictor's model,
+    # which by default is the plant as the encoder measures it)
+    zoh = c2d(design["plant"]["num"], design["plant"]["den"], ts, input_delay=design["plant"].get("input_delay", 0.0))
     thesis_model = DiscreteTF(THESIS_EQ_2_44[0], THESIS_EQ_2_44[1], ts)
     zeta, wdws = THESIS_RL_TARGET
     rl = design_root_locus(thesis_model, zeta, wdws, ts)
