@@ -3,9 +3,10 @@
 The adaptive Smith predictor (the generated C controller and plant nodes in the emulator, the online
 RTT estimator, the networks' jitter) on the seven motors of wncs.sim.catalog: the thesis's, 30 ms .. 1 s, second order, dead
 time, 11 .. 1000 slots. Goal (the worst of three seeds): IAE at most 1.5 times the eq. 4.16 bound on
-the relay (160-400 ms, varying) and 1.2 times on p2p. Measured: relay 1.01-1.15, p2p 1.00-1.12. The
+the relay (160-400 ms, varying) and 1.2 times on p2p. Measured: relay 1.02-1.10, p2p 0.98-1.01 (1.01-1.15 and 1.00-1.12 with the
+tick-sampled predictor model; below 1 where the bound's own loop is slower than the one that runs). The
 default delay model is exact; a rational one (the thesis's DFR) on the same fast motors runs at
-3.4-8 times the bound on the relay, which the design's small-gain check (wncs.design.predictor)
+3.3-8.4 times the bound on the relay, which the design's small-gain check (wncs.design.predictor)
 refuses.
 """
 
@@ -51,7 +52,7 @@ def test_the_default_design_meets_the_iae_goal_on_relay_and_p2p(name, tmp_path):
 
 
 def test_a_rational_delay_model_the_relay_breaks_is_refused(tmp_path):
-    """The 40 ms motor with the thesis's DFR: the small-gain figure is 1.33 at the relay's 400 ms, the design
+    """The 40 ms motor with the thesis's DFR: the small-gain figure is 1.48 at the relay's 400 ms, the design
     refuses it in one line; forced, it is written with the warning, and the emulator bears the check out."""
     with pytest.raises(WncsError, match=r"delay model dfr is not robustly stable over round trips of 60-400 ms"):
         build_design(_cfg("tau40-11slots", DelayModel.DFR))

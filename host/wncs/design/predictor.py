@@ -10,8 +10,8 @@ perturbed by ``G (e^{-s tau} - D_tau)``: the small-gain theorem gives robust sta
 over the round trips ``tau`` of ``delay.rtt_range_s``. The exact model (a ring of past samples,
 linearly interpolated) has ``E`` near 0 at every ``tau``; a rational model of Table 4.2 is exact
 only while ``w tau`` is small, so on the relay's 400 ms it fails for a fast motor whose crossover
-is tens of rad/s: a 40 ms motor's adaptive DFR predictor runs at 3.4-5.3 times the IAE bound on
-the relay, the exact one at 1.08-1.12 (tests/sim/test_network_robust.py).
+is tens of rad/s: a 40 ms motor's adaptive DFR predictor runs at 4.1-5.6 times the IAE bound on
+the relay, the exact one at 1.06-1.08 (tests/sim/test_network_robust.py).
 """
 
 from __future__ import annotations
