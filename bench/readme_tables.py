@@ -16,12 +16,9 @@ import tempfile
 from pathlib import Path
 
 from wncs.design.config import load_config
-from wncs.design.metrics import step_metrics
 from wncs.design.pipeline import build_design
-from wncs.design.trueloop import settle_band
-from wncs.registry import ControllerKind
 from wncs.sim.catalog import RANGE_MOTORS, config_for
-from wncs.sim.emulator import SimConfig, simulate
+from wncs.sim.runner import emulated_step
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 BEGIN = "<!-- bench/readme_tables.py: true-loop (regenerate with python bench/readme_tables.py --write) -->"
@@ -38,11 +35,7 @@ def true_loop_table(build_dir) -> str:
     for m in RANGE_MOTORS.values():
         d = build_design(config_for(m, load_config()))
         a, c = d["controller"]["achieved"], d["controller"]
-        r = a["step_rps"]
-        res = simulate(SimConfig(d, controller=ControllerKind.WIRED, duration=max(3.0, 150 * d["ts"]),
-                                 setpoint=[[0.0, r]], build_dir=build_dir))
-        band = settle_band(r, m.slots, d["ts"])
-        s = step_metrics(res.t - res.t[0], res.speed_true, r, settle_band=band / r)
+        s = emulated_step(d, build_dir=build_dir)
         rows.append(f"| {m.what} | {c['kp']:.3g}, {c['ki']:.3g} | {_fmt(a['phase_margin_deg'], '.1f')} "
                     f"| {_fmt(a['gain_margin'], '.2f')} | {_fmt(d['margins']['delay_margin_s'] * 1000, '.0f')} "
                     f"| {_fmt(a['overshoot_percent'], '.2f')} / {s.overshoot_pct:.2f} "

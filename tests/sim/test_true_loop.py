@@ -19,10 +19,11 @@ from wncs.design.config import load_config
 from wncs.design.metrics import step_metrics
 from wncs.design.pi import PIGains
 from wncs.design.pipeline import build_design
-from wncs.design.trueloop import sensed_plant, settle_band
+from wncs.design.trueloop import sensed_plant
 from wncs.registry import ControllerKind
 from wncs.sim.catalog import RANGE_MOTORS, config_for
-from wncs.sim.emulator import SimConfig, host_compiler_available, simulate
+from wncs.sim.emulator import host_compiler_available
+from wncs.sim.runner import emulated_step
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
@@ -34,13 +35,7 @@ def _design(name):
 
 
 def _emulated(design, tmp_path, board="due", noise=0.0):
-    a = design["controller"]["achieved"]
-    r = a["step_rps"]
-    res = simulate(SimConfig(design, board=board, controller=ControllerKind.WIRED, duration=max(3.0, 150 * design["ts"]),
-                             setpoint=[[0.0, r]], motor_noise=noise, build_dir=str(tmp_path)))
-    # the design's sample 0 is the node's first tick (the first duty it writes)
-    band = settle_band(r, design["sensor"]["slots"], design["ts"])
-    return step_metrics(res.t - res.t[0], res.speed_true, r, settle_band=band / r)
+    return emulated_step(design, board=board, motor_noise=noise, build_dir=str(tmp_path))
 
 
 @pytest.mark.parametrize("name", list(MOTORS))
@@ -86,12 +81,9 @@ def test_the_network_loop_is_the_designed_one_later_by_the_round_trip(name, netw
     and at any steady round trip."""
     d = _design(name)
     a = d["controller"]["achieved"]
-    r, t_step = a["step_rps"], 1.0
-    res = simulate(SimConfig(d, controller=ControllerKind.ADAPTIVE_SMITH, network=network, build_dir=str(tmp_path),
-                             duration=t_step + max(3.0, 150 * d["ts"] + 0.5), setpoint=[[0.0, 0.0], [t_step, r], [20.0, r]]))
-    k = res.t >= t_step
-    band = settle_band(r, d["sensor"]["slots"], d["ts"])
-    m = step_metrics(res.t[k] - t_step, res.speed_true[k], r, settle_band=band / r)
+    t_step = 1.0
+    m = emulated_step(d, t_step, duration=t_step + max(3.0, 150 * d["ts"] + 0.5),
+                      controller=ControllerKind.ADAPTIVE_SMITH, network=network, build_dir=str(tmp_path))
     rtt = d["delay"]["tau"] if rtt is None else rtt
     if rtt == d["delay"]["tau"]:
         assert a["network"]["settling_time_s"] == pytest.approx(a["settling_time_s"] + rtt)

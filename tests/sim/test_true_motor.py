@@ -14,17 +14,14 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from wncs import cli
 from wncs.design.iddata import ident_header
-from wncs.design.metrics import step_metrics
-from wncs.design.trueloop import settle_band
-from wncs.registry import ControllerKind
-from wncs.sim.emulator import SimConfig, host_compiler_available, simulate
+from wncs.sim.emulator import host_compiler_available
 from wncs.sim.motor import DeadTimeMotor, Motor
 from wncs.sim.plant import random_potentiometer
+from wncs.sim.runner import emulated_step
 
 pytestmark = pytest.mark.skipif(not host_compiler_available(), reason="needs the host gcc/g++")
 
@@ -63,10 +60,6 @@ def test_the_design_of_an_identified_motor_holds_on_the_motor(name, tmp_path, ca
     d = json.loads((tmp_path / "design.json").read_text())
     a = d["controller"]["achieved"]
     assert a["settled"] and "worst_case" in a
-    r = a["step_rps"]
-    res = simulate(SimConfig(d, controller=ControllerKind.WIRED, duration=max(3.0, 150 * TS), setpoint=[[0.0, r]],
-                             motor=(num, den, theta), motor_noise=noise, build_dir=str(tmp_path / "build")))
-    band = settle_band(r, slots, TS)
-    m = step_metrics(res.t - res.t[0], res.speed_true, r, settle_band=band / r)
+    m = emulated_step(d, motor=(num, den, theta), motor_noise=noise, build_dir=str(tmp_path / "build"))
     assert abs(m.overshoot_pct - a["overshoot_percent"]) <= 3.0
     assert abs(m.settling_time - a["settling_time_s"]) <= 0.10 * a["settling_time_s"]

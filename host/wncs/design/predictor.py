@@ -31,16 +31,11 @@ _W_POINTS = 400
 _TAU_POINTS = 41
 
 
-def _resp(num, den, z):
-    zi = 1.0 / z
-    return np.polyval(np.asarray(num, float)[::-1], zi) / np.polyval(np.asarray(den, float)[::-1], zi)
-
-
 def delay_model_error(model: str, tau: float, ts: float, w) -> np.ndarray:
     """``|e^{-j w tau} - D_tau(e^{j w Ts})|`` of a delay model (:func:`wncs.design.delay.discrete`)."""
     num, den = delay_mod.discrete(model, tau, ts)
-    z = np.exp(1j * np.asarray(w, float) * ts)
-    return np.abs(np.exp(-1j * np.asarray(w, float) * tau) - _resp(num, den, z))
+    w = np.asarray(w, float)
+    return np.abs(np.exp(-1j * w * tau) - DiscreteTF(num, den, ts)(np.exp(1j * w * ts)))
 
 
 def robustness(model: str, gz: DiscreteTF, gains: PIGains, rtt_range) -> tuple[float, float, float]:
@@ -60,8 +55,7 @@ def robustness(model: str, gz: DiscreteTF, gains: PIGains, rtt_range) -> tuple[f
     nyq = math.pi / ts
     w = np.logspace(math.log10(nyq) - 4, math.log10(nyq), _W_POINTS)
     z = np.exp(1j * w * ts)
-    c = gains.kp + gains.ki_ts / (1.0 - 1.0 / z)
-    lg = c * gz(z)
+    lg = gains.tf()(z) * gz(z)
     t = np.abs(lg / (1.0 + lg))
     lo, hi = float(rtt_range[0]), float(rtt_range[1])
     taus = np.linspace(lo, hi, _TAU_POINTS) if hi > lo else np.array([lo])

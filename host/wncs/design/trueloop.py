@@ -131,8 +131,10 @@ def encoder_step(num, den, input_delay: float, ts: float, slots: int, controller
     the node's speed ``counts / (slots Ts)``; ``controller.step(r, speed)`` gives the duty held until
     ``k + 1``. ``speed`` is the motor's speed at the tick (the exact ZOH model with the dead time).
     """
-    pos_out, pos_push = _df1(*_num_den(c2d(num, np.polymul(den, [1.0, 0.0]), ts, input_delay=input_delay)))
-    spd_out, spd_push = _df1(*_num_den(c2d(num, den, ts, input_delay=input_delay)))
+    pos = c2d(num, np.polymul(den, [1.0, 0.0]), ts, input_delay=input_delay)
+    spd = c2d(num, den, ts, input_delay=input_delay)
+    pos_out, pos_push = _df1(pos.num, pos.den)
+    spd_out, spd_push = _df1(spd.num, spd.den)
     controller.reset()
     t = np.arange(n) * ts
     speed, meas, duty = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -147,10 +149,6 @@ def encoder_step(num, den, input_delay: float, ts: float, slots: int, controller
         pos_push(duty[k], p)
         spd_push(duty[k], w)
     return t, speed, meas, duty
-
-
-def _num_den(g):
-    return g.num, g.den
 
 
 def true_loop(num, den, input_delay: float, gains: PIGains, u_min: float, u_max: float, anti_windup: str,
